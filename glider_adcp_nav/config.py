@@ -1,0 +1,116 @@
+"""Configuration machinery shared by every estimator's config dataclass.
+
+Each estimator owns one frozen dataclass deriving from `ConfigBase`, declared with
+`setting(...)` so that every field carries its default (the only copy), units and a
+one-line description. Nodes declare their ROS parameters from those fields, the CLI and
+YAML files build the same dataclasses, so there is one source of defaults.
+
+`__post_init__` of a config calls `self.check(...)`, which raises `ConfigError` naming
+the field and value. Values are never silently corrected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import ConfigError, DataFileError
+
+
+def setting(default, doc: str, units: str = ""):
+    """A config field with its default, a description and units (for docs and ROS)."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "units": units})
+
+
+@dataclasses.dataclass(frozen=True)
+class ConfigBase:
+    """Base of the configuration dataclasses."""
+
+    def check(self, name: str, ok: bool, requirement: str) -> None:
+        """Raise ConfigError for field `name` unless `ok`."""
+        if not ok:
+            raise ConfigError(f"{type(self).__name__}.{name}",
+                              f"{getattr(self, name)!r} is invalid: {requirement}")
+
+    def check_positive(self, *names: str, allow_zero: bool = False) -> None:
+        for name in names:
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) \
+                and (v >= 0 if allow_zero else v > 0)
+            self.check(name, ok, "must be a finite number " + (">= 0" if allow_zero else "> 0"))
+
+    @classmethod
+    def fields(cls) -> list[dataclasses.Field]:
+        return list(dataclasses.fields(cls))
+
+    @classmethod
+    def describe(cls) -> list[tuple[str, Any, str, str]]:
+        """(name, default, units, doc) for every field, for docs and ROS parameters."""
+        return [(f.name, f.default, f.metadata.get("units", ""), f.metadata.get("doc", ""))
+                for f in dataclasses.fields(cls)]
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping[str, Any] | None):
+        """Build from a mapping; unknown keys and wrongly typed values raise ConfigError."""
+        mapping = dict(mapping or {})
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(mapping) - set(known))
+        if unknown:
+            raise ConfigError(f"{cls.__name__}.{unknown[0]}",
+                              f"unknown setting (known: {', '.join(sorted(known))})")
+        values = {}
+        for name, value in mapping.items():
+            default = known[name].default
+            values[name] = _coerce(cls.__name__, name, value, default)
+        return cls(**values)
+
+    @classmethod
+    def from_yaml(cls, path, section: str | None = None):
+        """Build from a YAML file (optionally one top-level section of it)."""
+        import yaml  # a soft dependency of the core: only config files need it
+
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise DataFileError(path, f"cannot read configuration: {exc}") from exc
+        if section is not None:
+            if section not in data:
+                raise DataFileError(path, f"no section {section!r}")
+            data = data[section] or {}
+        if not isinstance(data, dict):
+            raise DataFileError(path, "configuration must be a mapping of settings")
+        return cls.from_mapping(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+def _coerce(cls_name: str, name: str, value, default):
+    """Accept ints for float fields (YAML writes 1 for 1.0); refuse anything else."""
+    field = f"{cls_name}.{name}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(field, f"{value!r} must be true or false")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(field, f"{value!r} must be a number")
+        return float(value)
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(field, f"{value!r} must be an integer")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(field, f"{value!r} must be a string")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(field, f"{value!r} must be a list")
+        return tuple(value)
+    return value

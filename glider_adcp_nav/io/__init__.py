@@ -1,0 +1,1 @@
+"""Readers and writers of files (netCDF, bags): the I/O layer above the core."""
