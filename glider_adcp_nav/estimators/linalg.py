@@ -1,0 +1,210 @@
+"""Sparse weighted least squares with one factorisation reused, and its uncertainty.
+
+`SparseLeastSquares` solves
+
+    minimise  sum_i |(A x - d)_i|^2 / sigma_i^2  +  sum_j |(D x - e)_j|^2 / tau_j^2
+
+for a sparse design A (rows of a few nonzeros each) and an optional handful of *dense*
+rows D (e.g. a GPS displacement: the integral of every glider velocity). A and x may be
+real or complex (u + i v: east and north in one unknown).
+
+Method: the normal matrix N1 = A^H W A (W = diag 1/sigma^2) is assembled once in CSC and
+factorised once with SuperLU in symmetric mode (minimum-degree ordering on A^T + A, no
+pivoting: N1 is Hermitian positive definite, so this is a sparse LDL^H). The dense rows
+are *not* added to N1 (each would make a dense block of N1 and destroy the fill
+ordering); they enter through the Woodbury identity
+
+    N^-1 = (N1 + D^H T D)^-1 = N1^-1 - Z (T^-1 + D Z)^-1 Z^H,   Z = N1^-1 D^H,
+
+with Z computed once (one solve per dense row). Every later solve, covariance column or
+functional variance reuses the same factor.
+
+Uncertainty: the posterior covariance is N^-1 (for the given sigmas). Only what is asked
+for is computed, never a dense inverse of N: `covariance_diagonal(indices)` solves N for
+the unit vectors of the wanted unknowns, `functional_variance(L)` for the rows of L
+(positions are linear functionals of velocities), in bounded chunks.
+
+For complex unknowns with circular noise (independent east and north noise of equal
+variance sigma^2, i.e. E|n|^2 = 2 sigma^2 per row written with weight 1/sigma^2), the
+returned variances are the variance of *each* real component.
+
+`huber_weights` gives the IRLS weights of a Huber loss.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import EstimationError
+
+#: Right-hand sides solved at once when computing covariance columns; bounds memory at
+#: n x 256 values per chunk.
+_CHUNK = 256
+
+
+def huber_weights(normalised_residual, threshold: float) -> np.ndarray:
+    """IRLS weights of the Huber loss for residuals already divided by their sigma.
+
+    w = 1 where |r| <= threshold, threshold / |r| beyond (the loss grows linearly, so an
+    outlier's pull is bounded). `normalised_residual` may be complex (vector residual:
+    the weight then depends on its magnitude, the same for east and north).
+    """
+    if not threshold > 0:
+        raise ValueError(f"Huber threshold must be > 0, got {threshold!r}")
+    r = np.abs(np.asarray(normalised_residual))
+    w = np.ones_like(r, dtype=float)
+    big = r > threshold
+    w[big] = threshold / r[big]
+    return w
+
+
+class SparseLeastSquares:
+    """Factorised weighted least-squares problem (see the module docstring).
+
+    Args:
+        design: sparse (r, n) matrix A.
+        sigma: (r,) one-sigma error of each row of A (> 0).
+        dense_rows: optional (q, n) dense matrix D of a few rows with many nonzeros.
+        dense_sigma: (q,) one-sigma error of each dense row.
+
+    Raises EstimationError when the sparse part is singular (the data do not determine
+    every unknown without the dense rows) or the problem is otherwise degenerate.
+    """
+
+    def __init__(self, design, sigma, dense_rows=None, dense_sigma=None):
+        a = sp.csr_matrix(design)
+        self.n_unknowns = a.shape[1]
+        sigma = np.asarray(sigma, dtype=float).ravel()
+        if sigma.shape != (a.shape[0],) or not np.all(sigma > 0) or not np.all(np.isfinite(sigma)):
+            raise EstimationError(f"row sigmas must be {a.shape[0]} finite values > 0")
+        self.design = a
+        self.row_weight = 1.0 / sigma ** 2
+        self.complex = np.iscomplexobj(a.data)
+        self.dtype = np.complex128 if self.complex else np.float64
+        weighted_h = (a.conj().T.multiply(self.row_weight[None, :])).tocsr()
+        self._weighted_h = weighted_h  # A^H W, for right-hand sides
+        normal = (weighted_h @ a).tocsc()
+        normal.sum_duplicates()
+        self.normal_matrix = normal
+        try:
+            self._lu = spla.splu(normal, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                 options={"SymmetricMode": True})
+        except RuntimeError as exc:
+            raise EstimationError(f"the least-squares system of {self.n_unknowns} unknowns "
+                                  f"is singular: the data do not determine them ({exc})") from exc
+        self._check_factor()
+        if dense_rows is not None and np.size(dense_rows):
+            d = np.atleast_2d(np.asarray(dense_rows, dtype=self.dtype if self.complex
+                                         else np.result_type(dense_rows, float)))
+            if d.shape[1] != self.n_unknowns:
+                raise EstimationError(f"dense rows have {d.shape[1]} columns, "
+                                      f"expected {self.n_unknowns}")
+            if np.iscomplexobj(d) and not self.complex:
+                raise EstimationError("complex dense rows with a real design")
+            tau = np.asarray(dense_sigma, dtype=float).ravel()
+            if tau.shape != (d.shape[0],) or not np.all(tau > 0):
+                raise EstimationError(f"dense-row sigmas must be {d.shape[0]} values > 0")
+            self.dense_rows = d
+            self.dense_weight = 1.0 / tau ** 2
+            self._z = self._solve1(d.conj().T)                       # N1^-1 D^H   (n, q)
+            cap = np.diag(tau ** 2).astype(self.dtype) + d @ self._z  # T^-1 + D Z (q, q)
+            self._cap = np.linalg.inv(cap)                           # q x q only
+        else:
+            self.dense_rows = None
+            self.dense_weight = np.zeros(0)
+            self._z = None
+            self._cap = None
+
+    # --- internals ------------------------------------------------------------------------
+    def _check_factor(self):
+        """SuperLU in symmetric mode does not pivot: a (numerically) singular N1 shows as
+        a tiny or non-finite pivot rather than an exception."""
+        u_diag = np.abs(self._lu.U.diagonal())
+        n_diag = np.abs(self.normal_matrix.diagonal())
+        scale = n_diag.max() if n_diag.size else 0.0
+        if not np.all(np.isfinite(u_diag)) or scale == 0 or u_diag.min() < 1e-13 * scale:
+            raise EstimationError(f"the least-squares system of {self.n_unknowns} unknowns "
+                                  "is singular or nearly so: the data do not determine them")
+
+    def _solve1(self, b):
+        b = np.asarray(b, dtype=self.dtype)
+        return self._lu.solve(b)
+
+    # --- public ------------------------------------------------------------------------------
+    def apply_inverse(self, b) -> np.ndarray:
+        """N^-1 b for b of shape (n,) or (n, k), with N including the dense rows."""
+        b = np.asarray(b, dtype=self.dtype)
+        x = self._solve1(b)
+        if self._z is not None:
+            dx = self.dense_rows @ x
+            x = x - self._z @ (self._cap @ dx)
+        return x
+
+    def rhs(self, data, dense_data=None) -> np.ndarray:
+        """A^H W d (+ D^H T e): the normal-equation right-hand side(s)."""
+        d = np.asarray(data)
+        b = self._weighted_h @ d
+        if self.dense_rows is not None:
+            if dense_data is None:
+                raise EstimationError("dense rows were given but no data for them")
+            e = np.asarray(dense_data)
+            w = self.dense_weight if e.ndim == 1 else self.dense_weight[:, None]
+            b = b + self.dense_rows.conj().T @ (w * e)
+        return b
+
+    def solve(self, data, dense_data=None) -> np.ndarray:
+        """Least-squares solution(s) for data (r,) or (r, k) (and dense data (q,) / (q, k))."""
+        return self.apply_inverse(self.rhs(data, dense_data))
+
+    def residuals(self, x, data) -> np.ndarray:
+        """A x - d for the sparse rows."""
+        return self.design @ x - np.asarray(data)
+
+    def chi2(self, x, data, dense_data=None) -> float:
+        """Weighted sum of squared residuals of all rows (per real component summed)."""
+        r = self.residuals(x, data)
+        total = float(np.sum(self.row_weight * np.abs(r) ** 2))
+        if self.dense_rows is not None:
+            rd = self.dense_rows @ x - np.asarray(dense_data)
+            total += float(np.sum(self.dense_weight * np.abs(rd) ** 2))
+        return total
+
+    def covariance_columns(self, indices) -> np.ndarray:
+        """(n, len(indices)) columns of the posterior covariance N^-1."""
+        idx = np.asarray(indices, dtype=np.int64).ravel()
+        out = np.empty((self.n_unknowns, idx.size), dtype=self.dtype)
+        for start in range(0, idx.size, _CHUNK):
+            cols = idx[start:start + _CHUNK]
+            e = np.zeros((self.n_unknowns, cols.size), dtype=self.dtype)
+            e[cols, np.arange(cols.size)] = 1.0
+            out[:, start:start + cols.size] = self.apply_inverse(e)
+        return out
+
+    def covariance_diagonal(self, indices=None) -> np.ndarray:
+        """Posterior variances of the unknowns `indices` (default all), real."""
+        idx = np.arange(self.n_unknowns) if indices is None else \
+            np.asarray(indices, dtype=np.int64).ravel()
+        var = np.empty(idx.size)
+        for start in range(0, idx.size, _CHUNK):
+            cols = idx[start:start + _CHUNK]
+            e = np.zeros((self.n_unknowns, cols.size), dtype=self.dtype)
+            e[cols, np.arange(cols.size)] = 1.0
+            x = self.apply_inverse(e)
+            var[start:start + cols.size] = x[cols, np.arange(cols.size)].real
+        return var
+
+    def functional_variance(self, functionals) -> np.ndarray:
+        """Posterior variance of each linear functional l_j^T x, rows l_j of `functionals`
+        ((q, n), dense or sparse, real coefficients): diag(L N^-1 L^H)."""
+        sparse_in = sp.issparse(functionals)
+        L = sp.csr_matrix(functionals) if sparse_in else np.atleast_2d(functionals)
+        q = L.shape[0]
+        var = np.empty(q)
+        for start in range(0, q, _CHUNK):
+            block = L[start:start + _CHUNK]
+            bt = block.conj().T.toarray() if sparse_in else np.asarray(block).conj().T
+            x = self.apply_inverse(bt)
+            var[start:start + bt.shape[1]] = np.einsum("ij,ij->j", bt.conj(), x).real
+        return var
