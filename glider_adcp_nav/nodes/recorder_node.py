@@ -1,0 +1,103 @@
+"""Records chosen topics *raw* (serialized CDR) into an MCAP rosbag2 directory.
+
+Types are discovered from the graph (a topic is subscribed once a publisher of it
+appears), so the recorder needs no list of types. Each message is written with the
+node clock's time at reception: with ``use_sim_time`` and a replay publishing /clock
+that is the replayed measurement time. The bag is closed on shutdown (SIGINT included),
+so an interrupted recording is still a readable bag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+from ..config import ConfigBase, setting
+from .replay_node import message_class
+from .runtime import INPUT_QOS, LATCHED_QOS, declare_config, spin_node
+
+#: What the recorder records by default: every output of the estimator and post-dive nodes.
+DEFAULT_TOPICS = ("current_profile", "current_profile/table", "odometry", "fix",
+                  "dive/profiles", "dive/profiles/table", "dive/path", "prior_profile",
+                  "markers", "/diagnostics")
+
+
+@dataclass(frozen=True)
+class RecorderConfig(ConfigBase):
+    output: str = setting("", "bag directory to create (must not exist); empty = idle")
+    topics: tuple = setting(DEFAULT_TOPICS, "topics to record (relative names take the "
+                                            "node's namespace)")
+    discovery_period_s: float = setting(0.2, "how often to look for publishers of topics "
+                                             "not yet subscribed", "s")
+
+    def __post_init__(self):
+        self.check_positive("discovery_period_s")
+        self.check("topics", all(isinstance(t, str) and t for t in self.topics),
+                   "must be a list of topic names")
+
+
+class RecorderNode(Node):
+    """Subscribes raw to the chosen topics and writes every message to an MCAP bag."""
+
+    def __init__(self, **kwargs):
+        super().__init__("recorder", **kwargs)
+        self.config = declare_config(self, RecorderConfig)
+        self.counts: dict[str, int] = {}
+        self._recorder = None
+        self._recorded_subs = {}
+        if not self.config.output:
+            self.get_logger().info("no output parameter set: idle")
+            return
+        from ..io.bag import BagRecorder
+
+        self._recorder = BagRecorder(self.config.output)
+        self._wanted = [self.resolve_topic_name(t) for t in self.config.topics]
+        self._discover()
+        self._discovery_timer = self.create_timer(self.config.discovery_period_s, self._discover)
+        self.get_logger().info(f"recording {len(self._wanted)} topics to {self.config.output}")
+
+    def _discover(self):
+        types = dict(self.get_topic_names_and_types())
+        for topic in self._wanted:
+            if topic in self._recorded_subs or topic not in types:
+                continue
+            msgtype = types[topic][0]
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            # A transient-local reader does not match volatile writers: take the latched
+            # QoS only when every publisher is latched (e.g. prior_profile).
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for i in infos)
+            qos = LATCHED_QOS if latched else INPUT_QOS
+            self._recorded_subs[topic] = self.create_subscription(
+                message_class(msgtype), topic,
+                lambda data, t=topic, m=msgtype: self._record(t, m, data),
+                QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
+                           durability=qos.durability),
+                raw=True)
+
+    def _record(self, topic: str, msgtype: str, data: bytes):
+        self._recorder.write_raw(topic, msgtype, self.get_clock().now().nanoseconds, data)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def close(self):
+        if self._recorder is not None:
+            self._recorder.close()
+            self._recorder = None
+            total = sum(self.counts.values())
+            self.get_logger().info(f"bag {self.config.output} closed: {total} messages")
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return spin_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

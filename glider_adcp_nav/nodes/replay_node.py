@@ -1,0 +1,186 @@
+"""Replays a bag's recorded messages *raw* (serialized CDR, never deserialised).
+
+Timing: message i is published at wall time ``start + (t_i - t_0) / rate``; ``rate: 0``
+publishes as fast as the subscribers keep up (inputs are reliable keep-all, so the DDS
+history holds what a subscriber has not yet taken and nothing is dropped). With
+``clock: true`` it also publishes /clock with the bag time, for ``use_sim_time`` graphs.
+
+Topic names from the bag are published relative (leading ``/`` removed) so the node's
+namespace applies: ``--ros-args -r __ns:=/sg171`` replays a bag into glider sg171's graph.
+With ``exit_when_done`` (default) the node exits 0 after the last message has been
+acknowledged by every matched subscriber.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rosgraph_msgs.msg import Clock
+
+from ..config import ConfigBase, setting
+from ..errors import DataFileError
+from .runtime import INPUT_QOS, declare_config, spin_node
+
+#: Topics that stay absolute whatever the namespace (ROS-wide by convention).
+GLOBAL_TOPICS = ("/clock", "/diagnostics", "/tf", "/tf_static", "/rosout")
+
+
+@dataclass(frozen=True)
+class ReplayConfig(ConfigBase):
+    bag: str = setting("", "bag directory (rosbag2, MCAP) to replay; empty = idle")
+    rate: float = setting(1.0, "replay speed as a multiple of real time; 0 = as fast as "
+                               "the subscribers keep up")
+    clock: bool = setting(False, "publish /clock with the bag time (for use_sim_time)")
+    topics: tuple = setting((), "topics to replay (as named in the bag); empty = all")
+    wait_for_subscribers_s: float = setting(
+        10.0, "before starting, wait up to this long until every replayed topic has a "
+              "subscriber (0 = start at once)", "s")
+    exit_when_done: bool = setting(True, "exit (status 0) when the bag is finished")
+
+    def __post_init__(self):
+        self.check_positive("rate", "wait_for_subscribers_s", allow_zero=True)
+
+
+def message_class(msgtype: str):
+    """The rclpy class for a type name such as ``sensor_msgs/msg/PointCloud2``."""
+    parts = msgtype.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+    except (ImportError, AttributeError, IndexError) as exc:
+        raise DataFileError(msgtype, f"unknown message type {msgtype!r}") from exc
+
+
+def bag_topics(path) -> dict[str, str]:
+    """{topic: message type} of a rosbag2 directory (from its metadata, no messages read)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    try:
+        with Reader(path) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except (ReaderError, OSError) as exc:
+        raise DataFileError(path, f"cannot open bag: {exc}") from exc
+
+
+def relative_topic(topic: str) -> str:
+    return topic if topic in GLOBAL_TOPICS else topic.lstrip("/")
+
+
+class ReplayNode(Node):
+    """Publishes a bag's messages raw with their recorded timing."""
+
+    def __init__(self, **kwargs):
+        super().__init__("replay", **kwargs)
+        self.config = declare_config(self, ReplayConfig)
+        self.published = 0
+        self.done = not self.config.bag
+        self._replay_pubs = {}
+        self._messages = iter(())
+        self._pending = None
+        self._start_wall = None
+        self._t0_ns = None
+        self._last_clock_ns = None
+        self._clock_pub = None
+        if self.done:
+            self.get_logger().info("no bag parameter set: idle")
+            return
+        self._open()
+
+    # --- set-up -------------------------------------------------------------------------
+    def _open(self):
+        from ..io.bag import iter_bag_raw
+
+        wanted = set(self.config.topics)
+        topics = bag_topics(self.config.bag)
+        for topic, msgtype in topics.items():
+            if wanted and topic not in wanted:
+                continue
+            self._replay_pubs[topic] = self.create_publisher(
+                message_class(msgtype), relative_topic(topic), INPUT_QOS)
+        if self.config.clock:
+            self._clock_pub = self.create_publisher(
+                Clock, "/clock", QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                                            reliability=ReliabilityPolicy.RELIABLE))
+        self._messages = (m for m in iter_bag_raw(self.config.bag) if m[0] in self._replay_pubs)
+        self._wait_deadline = time.monotonic() + self.config.wait_for_subscribers_s
+        self.get_logger().info(f"replaying {self.config.bag} ({len(self._replay_pubs)} topics) "
+                               f"at rate {self.config.rate or 'max'}")
+
+    def _subscribers_ready(self) -> bool:
+        if time.monotonic() >= self._wait_deadline:
+            return True
+        return all(p.get_subscription_count() > 0 for p in self._replay_pubs.values())
+
+    # --- publishing ---------------------------------------------------------------------
+    def step(self) -> float | None:
+        """Publish every message due now; return seconds until the next one is due
+        (None when the bag is finished)."""
+        if self.done:
+            return None
+        if self._start_wall is None:
+            if not self._subscribers_ready():
+                return 0.05
+            self._start_wall = time.monotonic()
+        rate = self.config.rate
+        budget_end = time.monotonic() + 0.05  # stay responsive to SIGINT during a flood
+        while True:
+            if self._pending is None:
+                self._pending = next(self._messages, None)
+                if self._pending is None:
+                    self._finish()
+                    return None
+            topic, _msgtype, time_ns, data = self._pending
+            if self._t0_ns is None:
+                self._t0_ns = time_ns
+            if rate > 0:
+                due = self._start_wall + (time_ns - self._t0_ns) * 1e-9 / rate
+                wait = due - time.monotonic()
+                if wait > 0:
+                    return wait
+            elif time.monotonic() > budget_end:
+                return 0.0
+            self._publish(topic, time_ns, data)
+            self._pending = None
+
+    def _publish(self, topic, time_ns, data):
+        if self._clock_pub is not None and (self._last_clock_ns is None
+                                            or time_ns > self._last_clock_ns):
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(int(time_ns), 1_000_000_000)
+            self._clock_pub.publish(clock)
+            self._last_clock_ns = time_ns
+        self._replay_pubs[topic].publish(data)
+        self.published += 1
+
+    def _finish(self):
+        self.done = True
+        # A reliable writer keeps what a reader has not acknowledged; leaving before the
+        # acknowledgements arrive could lose the tail of a flood.
+        from rclpy.duration import Duration
+
+        for pub in self._replay_pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=10.0))
+        self.get_logger().info(f"replay finished: {self.published} messages")
+
+
+def spin_replay(executor, node: ReplayNode) -> None:
+    """Spin until the bag is done (or forever when idle / exit_when_done is false)."""
+    while True:
+        wait = node.step()
+        if wait is None and node.config.exit_when_done and node.config.bag:
+            return
+        executor.spin_once(timeout_sec=0.5 if wait is None else min(wait, 0.5))
+
+
+def main(args=None) -> int:
+    return spin_node(ReplayNode, args, spin=spin_replay)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

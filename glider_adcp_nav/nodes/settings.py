@@ -1,0 +1,78 @@
+"""Configuration dataclasses of the nodes themselves (pure Python, no rclpy).
+
+The estimators' own settings (`SlidingWindowConfig`, `InverseConfig`,
+`StateSpaceConfig`) live with the estimators; these hold what only a node needs
+(datum, frames, timing). Both become ROS parameters (`runtime.declare_config`) and
+config/*.yaml keys (`params.render_params_yaml`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..config import ConfigBase, setting
+
+
+@dataclass(frozen=True)
+class EstimatorNodeConfig(ConfigBase):
+    datum_latitude_deg: float = setting(
+        math.nan, "latitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
+    datum_longitude_deg: float = setting(
+        math.nan, "longitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
+    pressure_latitude_deg: float = setting(
+        45.0, "latitude for pressure -> depth before any datum or GPS fix is known "
+              "(afterwards the datum latitude is used)", "deg")
+    map_frame: str = setting("map", "frame_id of the local ENU frame")
+    base_frame: str = setting("base_link", "child_frame_id of odometry (glider body)")
+    reorder_window_s: float = setting(
+        2.0, "inputs are held this long (measurement time) and fed in time order", "s")
+    idle_flush_s: float = setting(
+        0.5, "feed every held input once no message has arrived for this long (wall)", "s")
+    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (node clock)", "s")
+    publish_period_s: float = setting(
+        0.0, "minimum measurement time between output updates (0 = after every ADCP "
+             "ensemble and GPS fix)", "s")
+
+    def __post_init__(self):
+        self.check("datum_latitude_deg", math.isnan(self.datum_latitude_deg)
+                   or abs(self.datum_latitude_deg) < 89.0, "NaN or within 89 deg of the equator")
+        self.check("datum_longitude_deg", math.isnan(self.datum_longitude_deg)
+                   or abs(self.datum_longitude_deg) <= 180.0, "NaN or in [-180, 180]")
+        self.check("datum_longitude_deg",
+                   math.isnan(self.datum_latitude_deg) == math.isnan(self.datum_longitude_deg),
+                   "set both datum coordinates or neither")
+        self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
+                   "must be in [-90, 90]")
+        self.check_positive("reorder_window_s", "publish_period_s", allow_zero=True)
+        self.check_positive("idle_flush_s", "diagnostics_period_s")
+
+
+@dataclass(frozen=True)
+class PostDiveNodeConfig(ConfigBase):
+    end_of_dive_depth_m: float = setting(
+        10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m")
+    pressure_latitude_deg: float = setting(
+        45.0, "latitude for pressure -> depth before any GPS fix is known (afterwards the "
+              "latest fix's latitude is used)", "deg")
+    map_frame: str = setting("map", "frame_id of dive/profiles and dive/path")
+    reorder_window_s: float = setting(
+        2.0, "inputs are held this long (measurement time) and taken in time order", "s")
+    idle_flush_s: float = setting(
+        0.5, "take every held input once no message has arrived for this long (wall)", "s")
+    prior_method: str = setting(
+        "statespace", "which solution's profile becomes the next dive's prior: "
+                      "statespace (combined profile) or inverse2 (mean of descent/ascent)")
+    max_samples_per_dive: int = setting(
+        500000, "bound on the samples buffered for one dive (memory); more are rejected")
+    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (node clock)", "s")
+
+    def __post_init__(self):
+        self.check_positive("end_of_dive_depth_m", "idle_flush_s", "diagnostics_period_s")
+        self.check_positive("reorder_window_s", allow_zero=True)
+        self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
+                   "must be in [-90, 90]")
+        self.check("prior_method", self.prior_method in ("statespace", "inverse2"),
+                   "must be statespace or inverse2")
+        self.check("max_samples_per_dive", isinstance(self.max_samples_per_dive, int)
+                   and self.max_samples_per_dive > 0, "must be a positive integer")
