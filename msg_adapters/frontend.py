@@ -9,7 +9,7 @@ from __future__ import annotations
 import functools
 import inspect
 
-from . import convert
+from . import convert, navigation, profiles, visual
 
 #: Conversions that build messages (take the kit first).
 BUILDERS = {
@@ -20,6 +20,16 @@ BUILDERS = {
     "gps_fix_to_msg": convert.gps_fix_to_msg,
     "stamp_from_time_s": convert.stamp_from_time_s,
     "stamp_from_time_ns": convert.stamp_from_time_ns,
+    "profile_to_cloud": profiles.profile_to_cloud,
+    "profiles_to_cloud": profiles.profiles_to_cloud,
+    "profile_to_table": profiles.profile_to_table,
+    "profiles_to_table": profiles.profiles_to_table,
+    "state_to_odometry": navigation.state_to_odometry,
+    "state_to_navsatfix": navigation.state_to_navsatfix,
+    "track_to_path": navigation.track_to_path,
+    "profile_markers": visual.profile_markers,
+    "track_markers": visual.track_markers,
+    "diagnostics_to_msg": visual.diagnostics_to_msg,
 }
 
 #: Conversions that read messages (kit-free: both message kinds share attribute names).
@@ -31,6 +41,12 @@ READERS = {
     "gps_fix_from_msg": convert.gps_fix_from_msg,
     "time_s_from_stamp": convert.time_s_from_stamp,
     "time_ns_from_stamp": convert.time_ns_from_stamp,
+    "profile_from_cloud": profiles.profile_from_cloud,
+    "profiles_from_cloud": profiles.profiles_from_cloud,
+    "profile_from_table": profiles.profile_from_table,
+    "profiles_from_table": profiles.profiles_from_table,
+    "state_from_odometry": navigation.state_from_odometry,
+    "diagnostics_from_msg": visual.diagnostics_from_msg,
 }
 
 

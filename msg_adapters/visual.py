@@ -1,0 +1,163 @@
+"""RViz markers (visualization_msgs/MarkerArray) and diagnostics (DiagnosticArray).
+
+Markers, all in ``map`` (x east, y north, z = -depth, metres):
+- `profile_markers`: namespace ``profile/<label>``, one ARROW per bin (id = bin index)
+  from (x0, y0, -depth) to (x0 + u*s, y0 + v*s, -depth), s = `arrow_scale_s` (metres
+  of arrow per m/s); (x0, y0) is the glider position of `state` when given, else the
+  map origin. A bin without an estimate (NaN) gets action DELETE for its id, so a
+  stale arrow never lingers. Colour per label.
+- `track_markers`: namespace ``track``: id 0 a LINE_STRIP of the track, id 1 a SPHERE
+  at its last position.
+
+Diagnostics: one DiagnosticStatus per message, values as KeyValue strings (ints as
+digits, floats with 9 significant digits, bools true/false); keys in docs/topics.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from glider_adcp_nav.types import CurrentProfile
+
+from .convert import adapts, expect_type, header, stamp_from_time_s
+from .errors import MessageAdapterError
+from .navigation import _point, track_positions_in_map
+from .topics import MAP_FRAME
+
+MARKER = "visualization_msgs/msg/Marker"
+MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+ARROW, SPHERE, LINE_STRIP = 0, 2, 4
+ADD, DELETE = 0, 2
+LEVELS = {"OK": 0, "WARN": 1, "ERROR": 2, "STALE": 3}
+#: RGBA per profile label.
+LABEL_COLOURS = {"descent": (0.2, 0.4, 1.0, 1.0), "ascent": (1.0, 0.3, 0.2, 1.0),
+                 "combined": (0.2, 0.8, 0.3, 1.0), "window": (1.0, 0.85, 0.1, 1.0),
+                 "prior": (0.6, 0.6, 0.6, 0.8)}
+TRACK_COLOUR = (1.0, 1.0, 1.0, 1.0)
+
+
+def _colour(kit, rgba):
+    return kit.make("std_msgs/msg/ColorRGBA", r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _marker(kit, hdr, ns, marker_id, kind, action, *, scale=(1.0, 1.0, 1.0), rgba=None,
+            points=(), position=(0.0, 0.0, 0.0)):
+    pose = kit.make("geometry_msgs/msg/Pose", position=_point(kit, *position),
+                    orientation=kit.make("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
+                                         z=0.0, w=1.0))
+    return kit.make(MARKER, header=hdr, ns=ns, id=int(marker_id), type=kind, action=action,
+                    pose=pose, scale=kit.make("geometry_msgs/msg/Vector3", x=scale[0],
+                                              y=scale[1], z=scale[2]),
+                    color=_colour(kit, rgba or (1.0, 1.0, 1.0, 1.0)), points=list(points),
+                    frame_locked=False)
+
+
+def profile_markers(kit, profile: CurrentProfile, state=None, *, frame_id: str = MAP_FRAME,
+                    arrow_scale_s: float = 1000.0, arrow_width_m: float = 5.0):
+    """MarkerArray of arrows for a profile (see module docstring)."""
+    if not (math.isfinite(arrow_scale_s) and arrow_scale_s > 0 and math.isfinite(arrow_width_m)
+            and arrow_width_m > 0):
+        raise MessageAdapterError(f"arrow scale {arrow_scale_s!r} s and width "
+                                  f"{arrow_width_m!r} m must be finite and > 0",
+                                  reason="invalid_value", msgtype=MARKER_ARRAY)
+    x0, y0 = (state.east_m, state.north_m) if state is not None else (0.0, 0.0)
+    hdr = header(kit, profile.time_s, frame_id)
+    ns = f"profile/{profile.label}"
+    rgba = LABEL_COLOURS[profile.label]
+    markers = []
+    for i, (z, u, v) in enumerate(zip(profile.depth_m, profile.velocity_east_m_s,
+                                      profile.velocity_north_m_s)):
+        if not (math.isfinite(u) and math.isfinite(v)):
+            markers.append(_marker(kit, hdr, ns, i, ARROW, DELETE))
+            continue
+        points = [_point(kit, x0, y0, -z),
+                  _point(kit, x0 + u * arrow_scale_s, y0 + v * arrow_scale_s, -z)]
+        markers.append(_marker(kit, hdr, ns, i, ARROW, ADD, rgba=rgba, points=points,
+                               scale=(arrow_width_m, 2 * arrow_width_m, 0.0)))
+    return kit.make(MARKER_ARRAY, markers=markers)
+
+
+def track_markers(kit, track, datum_latitude_deg: float = math.nan,
+                  datum_longitude_deg: float = math.nan, *,
+                  map_datum_deg: tuple[float, float] | None = None,
+                  frame_id: str = MAP_FRAME, line_width_m: float = 5.0):
+    """MarkerArray of a track line and its last position (see module docstring)."""
+    east, north = track_positions_in_map(track, datum_latitude_deg, datum_longitude_deg,
+                                         map_datum_deg)
+    t = np.asarray(track.time_s, float)
+    depth = np.asarray(track.glider_depth_m, float)
+    keep = np.isfinite(t) & np.isfinite(east) & np.isfinite(north) & np.isfinite(depth)
+    if not keep.any():
+        raise MessageAdapterError("track has no finite position", reason="empty",
+                                  msgtype=MARKER_ARRAY)
+    idx = np.flatnonzero(keep)
+    hdr = header(kit, float(t[idx[-1]]), frame_id)
+    points = [_point(kit, east[i], north[i], -depth[i]) for i in idx]
+    line = _marker(kit, hdr, "track", 0, LINE_STRIP, ADD, rgba=TRACK_COLOUR, points=points,
+                   scale=(line_width_m, 0.0, 0.0))
+    last = idx[-1]
+    head = _marker(kit, hdr, "track", 1, SPHERE, ADD, rgba=TRACK_COLOUR,
+                   position=(east[last], north[last], -depth[last]),
+                   scale=(3 * line_width_m,) * 3)
+    return kit.make(MARKER_ARRAY, markers=[line, head])
+
+
+# --- diagnostics -------------------------------------------------------------------------
+
+def _level(value) -> int:
+    if isinstance(value, (bytes, bytearray)) and len(value) == 1:
+        value = value[0]
+    if isinstance(value, str):
+        if value.upper() not in LEVELS:
+            raise MessageAdapterError(f"diagnostic level {value!r} is not one of "
+                                      f"{list(LEVELS)}", reason="invalid_value",
+                                      msgtype=DIAGNOSTIC_ARRAY)
+        return LEVELS[value.upper()]
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) \
+            and 0 <= int(value) <= 3:
+        return int(value)
+    raise MessageAdapterError(f"diagnostic level {value!r} is not 0..3 or a level name",
+                              reason="invalid_value", msgtype=DIAGNOSTIC_ARRAY)
+
+
+def format_value(value) -> str:
+    """A diagnostic value as text: bool true/false, int digits, float 9 significant
+    digits (nan/inf as such), anything else str()."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return format(float(value), ".9g")
+    return str(value)
+
+
+def diagnostics_to_msg(kit, name: str, level, message: str, values: dict,
+                       stamp=None, *, hardware_id: str = ""):
+    """DiagnosticArray with one status. `level`: 0..3, b'\\x01' (rclpy constant) or
+    "OK"/"WARN"/"ERROR"/"STALE". `stamp`: measurement time in float s (None: zero
+    stamp, meaning "no measurement yet")."""
+    if stamp is None:
+        hdr = kit.make("std_msgs/msg/Header",
+                       stamp=kit.make("builtin_interfaces/msg/Time", sec=0, nanosec=0),
+                       frame_id="")
+    else:
+        hdr = kit.make("std_msgs/msg/Header", stamp=stamp_from_time_s(kit, stamp), frame_id="")
+    kv = [kit.make("diagnostic_msgs/msg/KeyValue", key=str(k), value=format_value(v))
+          for k, v in dict(values).items()]
+    status = kit.make("diagnostic_msgs/msg/DiagnosticStatus", level=kit.byte(_level(level)),
+                      name=str(name), message=str(message), hardware_id=str(hardware_id),
+                      values=kv)
+    return kit.make(DIAGNOSTIC_ARRAY, header=hdr, status=[status])
+
+
+@adapts(DIAGNOSTIC_ARRAY)
+def diagnostics_from_msg(msg) -> list[dict]:
+    """[{name, level (int), message, hardware_id, values: {key: str}}] of a DiagnosticArray."""
+    expect_type(msg, DIAGNOSTIC_ARRAY)
+    return [{"name": str(s.name), "level": _level(s.level), "message": str(s.message),
+             "hardware_id": str(s.hardware_id),
+             "values": {str(kv.key): str(kv.value) for kv in s.values}} for s in msg.status]
