@@ -263,6 +263,7 @@ class DiveScenario(ConfigBase):
                    "must be >= finestructure_min_wavelength_m")
 
     def _check_sampling(self):
+        self.check("truth_interval_s", self.truth_interval_s <= 5.0, "must be <= 5 s")
         for name in ("depth_interval_s", "attitude_interval_s", "ttw_interval_s",
                      "ensemble_interval_s", "gps_fix_interval_s", "gps_last_fix_lead_s",
                      "gps_first_fix_delay_s", "surface_before_s", "surface_after_s"):
@@ -270,7 +271,6 @@ class DiveScenario(ConfigBase):
             self.check(name, abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
                        f"must be a positive multiple of truth_interval_s "
                        f"({self.truth_interval_s} s)")
-        self.check("truth_interval_s", self.truth_interval_s <= 5.0, "must be <= 5 s")
         for name in ("gps_fixes_before", "gps_fixes_after"):
             self.check(name, _is_int(getattr(self, name)) and 0 <= getattr(self, name) <= 20,
                        "must be an integer in [0, 20]")
