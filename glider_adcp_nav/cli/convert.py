@@ -1,0 +1,142 @@
+"""`glider-adcp-nav convert p*.nc ... --output DIR [--combine]`: Seaglider dives to bags.
+
+Each basestation file becomes one rosbag2 MCAP bag (a directory named after the file,
+``DIR/p1710100``) with the five input topics of docs/topics.md, stamped with the
+original measurement times, so a real dive replays like a simulated one. With
+``--combine`` consecutive dives of one glider (dive numbers n, n+1, ...) go into one bag
+per run (``DIR/p1710100-0102``); samples two files share (the GPS fix ending one dive
+and starting the next) are kept once. A file that cannot be read is reported and
+skipped; the exit status is then 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from pathlib import Path
+
+HELP = "convert Seaglider basestation p*.nc dives into rosbag2 MCAP bags"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("files", nargs="+", help="basestation per-dive netCDF files (p*.nc)")
+    parser.add_argument("--output", "-o", required=True, help="directory for the bags")
+    parser.add_argument("--combine", action="store_true",
+                        help="one bag per run of consecutive dives instead of one per dive")
+    parser.add_argument("--namespace", default="",
+                        help="topic namespace inside the bag (e.g. sg171)")
+    parser.add_argument("--adcp-orientation", choices=("auto", "up", "down"), default="auto",
+                        help="ADCP looking up or down (default: surface-echo test)")
+    parser.add_argument("--heading-reference", choices=("glider", "adcp", "file"),
+                        default="glider", help="heading that orients the ADCP velocities")
+    parser.add_argument("--magnetic-variation", default="auto", metavar="DEG|auto",
+                        help="magnetic variation, degrees east (default: from the file)")
+    parser.add_argument("--qc-config", default=None, metavar="YAML",
+                        help="AdcpQcConfig settings (YAML mapping, optional section 'qc')")
+
+
+def _magnetic_variation(text: str):
+    from ..errors import ConfigError
+
+    if text == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError as exc:
+        raise ConfigError("--magnetic-variation", f"{text!r} is neither 'auto' nor degrees") \
+            from exc
+
+
+def _qc_config(path):
+    from ..qc import AdcpQcConfig
+
+    if path is None:
+        return AdcpQcConfig()
+    import yaml
+
+    from ..errors import DataFileError
+
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise DataFileError(path, f"cannot read QC configuration: {exc}") from exc
+    return AdcpQcConfig.from_yaml(path, section="qc" if isinstance(data, dict)
+                                  and "qc" in data else None)
+
+
+def runs_of_consecutive_dives(dives) -> list[list]:
+    """Group SeagliderDive objects (any order) into runs of one glider's consecutive
+    dive numbers, each run in dive order."""
+    def key(d):
+        return (d.metadata.get("glider", ""), int(d.metadata.get("dive", "-1") or -1))
+
+    runs: list[list] = []
+    for dive in sorted(dives, key=key):
+        glider, number = key(dive)
+        if runs:
+            last_glider, last_number = key(runs[-1][-1])
+            if glider == last_glider and number == last_number + 1 and number >= 0:
+                runs[-1].append(dive)
+                continue
+        runs.append([dive])
+    return runs
+
+
+def combine_records(records):
+    """One DiveRecord from several (consecutive) ones; returns (record, removed) with
+    removed = Counter of samples present in two records (kept once)."""
+    from ..dive import STREAMS, DiveRecord
+
+    streams = {name: [s for r in records for s in getattr(r, name)] for name in STREAMS}
+    metadata = dict(records[0].metadata)
+    for key in ("source_file", "dive"):
+        values = [r.metadata.get(key, "") for r in records]
+        metadata[key] = ",".join(values)
+    return DiveRecord.from_unsorted(metadata=metadata, **streams)
+
+
+def _bag_name(run) -> str:
+    first = Path(run[0].path).stem
+    if len(run) == 1:
+        return first
+    return f"{first}-{int(run[-1].metadata['dive']):04d}"
+
+
+def run(args) -> int:
+    from ..errors import ConfigError, DataFileError
+    from ..io.bag import write_dive_bag
+    from ..io.seaglider import read_seaglider_dive
+
+    qc = _qc_config(args.qc_config)
+    magvar = _magnetic_variation(args.magnetic_variation)
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--output", f"{out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    dives, failed = [], 0
+    for name in args.files:
+        try:
+            dive = read_seaglider_dive(name, qc, magnetic_variation_deg=magvar,
+                                       heading_reference=args.heading_reference,
+                                       adcp_orientation=args.adcp_orientation)
+        except DataFileError as exc:
+            print(f"glider-adcp-nav convert: skipped: {exc}", file=sys.stderr)
+            failed += 1
+            continue
+        rejected = ", ".join(f"{k} {v}" for k, v in sorted(dive.qc_report.items())) or "none"
+        print(f"{Path(name).name}: {dive.record.describe()}; ADCP "
+              f"{dive.metadata['adcp_orientation']}-looking; removed: {rejected}")
+        for item in dive.missing:
+            print(f"{Path(name).name}: missing: {item}")
+        dives.append(dive)
+    runs = runs_of_consecutive_dives(dives) if args.combine else [[d] for d in dives]
+    for run_ in runs:
+        if len(run_) == 1:
+            record, removed = run_[0].record, Counter()
+        else:
+            record, removed = combine_records([d.record for d in run_])
+        path = out / _bag_name(run_)
+        write_dive_bag(record, path, namespace=args.namespace)
+        shared = f" ({sum(removed.values())} shared samples kept once)" if removed else ""
+        print(f"wrote {path} from {len(run_)} dive(s){shared}")
+    return 2 if failed else 0
