@@ -81,7 +81,7 @@ def _split(cols: dict, times, default_label: str | None, msgtype: str):
         valid = np.isfinite(index) & (index == np.round(index)) & (index >= 0) \
             & (index < len(PROFILE_LABELS))
         if not valid.all():
-            bad = index[~valid][0]
+            bad = float(index[~valid][0])
             raise MessageAdapterError(f"profile index {bad!r} is not one of 0..."
                                       f"{len(PROFILE_LABELS) - 1} {PROFILE_LABELS}",
                                       reason="invalid_value", msgtype=msgtype)
