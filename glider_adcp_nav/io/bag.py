@@ -136,7 +136,9 @@ def read_dive_bag(path, *, namespace: str = "") -> tuple[DiveRecord, Counter]:
     try:
         custom = dict(getattr(getattr(reader.storage, "metadata", None), "custom", None) or {})
         wanted = [c for c in reader.connections if c.topic in topics]
-        for conn, _time_ns, data in _iter_messages(path, reader, wanted):
+        # rosbags reads *every* connection when given none: skip instead
+        messages = _iter_messages(path, reader, wanted) if wanted else ()
+        for conn, _time_ns, data in messages:
             name = topics[conn.topic]
             stream = INPUT_STREAMS[name]
             if conn.msgtype != TOPICS[name].msgtype:
