@@ -213,6 +213,9 @@ def test_named_scenarios_are_realistic(dives):
         assert np.all(np.remainder(dt_ens, s.ensemble_interval_s) == 0), name
         assert np.median(dt_ens) == s.ensemble_interval_s, name
         assert r.max_cells == 15
+        # ensembles, depths and TTW come on different sensor schedules
+        assert not np.isin(r.ensemble_time_s, r.depth_time_s).any(), name
+        assert not np.isin(r.ttw_time_s, r.depth_time_s).any(), name
         ens_z = r.glider_depth_at(r.ensemble_time_s)
         down = r.ensemble_time_s < tr.bottom_time_s
         assert ens_z[down].min() > s.descent_gap_depth_m, name  # the descent gap
@@ -232,9 +235,18 @@ def test_adcp_noise_usable_range_outliers_and_dropouts(paper):
     s, r, tr = paper.scenario, paper.record, paper.truth
     noise = tr.adcp_noise_east_m_s
     core = np.abs(noise) < 5 * 0.0225  # drop the rare wide outliers
-    # first-cell std = cell_noise_m_s, last = 1.5x; 900 draws per cell: +-7 % (3 sigma)
-    assert abs(np.std(noise[:, 0][core[:, 0]]) / s.cell_noise_m_s - 1) < 0.07
-    assert abs(np.std(noise[:, -1][core[:, -1]]) / (1.5 * s.cell_noise_m_s) - 1) < 0.07
+    # first-cell std = cell_noise_m_s, last = 1.5x, each with the ensemble-common part
+    # in quadrature; 900 draws per cell: +-7 % (3 sigma of a std estimate)
+    first = math.hypot(s.cell_noise_m_s, s.ensemble_noise_m_s)
+    last = math.hypot(1.5 * s.cell_noise_m_s, s.ensemble_noise_m_s)
+    assert abs(np.std(noise[:, 0][core[:, 0]]) / first - 1) < 0.07
+    assert abs(np.std(noise[:, -1][core[:, -1]]) / last - 1) < 0.07
+    # the part common to an ensemble shows as a covariance between its cells
+    ok = core.all(axis=1)
+    cov = np.cov(noise[ok, 0], noise[ok, 1])[0, 1]
+    # covariance of two cells = ensemble_noise^2 = 2.5e-5; its estimate from ~800
+    # pairs has std ~ 0.016 * 0.017 / sqrt(800) = 1e-5
+    assert abs(cov - s.ensemble_noise_m_s ** 2) < 3e-5
     outliers = np.mean(~core)
     assert 0.0005 < outliers < 0.01  # 0.3 % outliers, most beyond 5 sigma
     valid = np.isfinite(r.cell_velocity_east_m_s)
@@ -315,6 +327,10 @@ def test_ar1_statistics():
     ("ascent_gap_depth_m", 900.0, "shallower than max_depth_m"),
     ("seafloor_depth_m", 700.0, "deeper than max_depth_m"),
     ("bottom_gap_s", -1.0, ">= 0"),
+    ("ensemble_offset_s", 15.0, "below ensemble_interval_s"),
+    ("ttw_offset_s", 2.5, "multiple of truth_interval_s"),
+    ("ensemble_noise_m_s", 0.6, "0.5"),
+    ("usable_range_loss_m_per_km", 20.0, "10 m/km"),
 ])
 def test_scenario_config_errors(field, value, match):
     with pytest.raises(ConfigError, match=match) as info:

@@ -13,11 +13,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 4290000000000
-    message_count: 2770
+    message_count: 2768
     path: downlooking_shallow_seed1.mcap-bag.mcap
     starting_time:
       nanoseconds_since_epoch: 1717200000000000000
-  message_count: 2770
+  message_count: 2768
   relative_file_paths:
   - downlooking_shallow_seed1.mcap-bag.mcap
   ros_distro: rosbags
@@ -25,7 +25,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 1717200000000000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 187
+  - message_count: 186
     topic_metadata:
       name: /adcp/ensemble
       offered_qos_profiles:
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/FluidPressure
       type_description_hash: 
         RIHS01_22dfb2b145a0bd5a31a1ac3882a1b32148b51d9b2f3bab250290d66f3595bc32
-  - message_count: 859
+  - message_count: 858
     topic_metadata:
       name: /ttw_velocity
       offered_qos_profiles:

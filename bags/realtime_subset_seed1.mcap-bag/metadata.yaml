@@ -9,10 +9,10 @@ rosbag2_bagfile_information:
     seed: '1'
     source: simulation
   duration:
-    nanoseconds: 8265000000000
+    nanoseconds: 8267000000000
   files:
   - duration:
-      nanoseconds: 8265000000000
+      nanoseconds: 8267000000000
     message_count: 5067
     path: realtime_subset_seed1.mcap-bag.mcap
     starting_time:

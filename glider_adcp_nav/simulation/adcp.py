@@ -7,13 +7,13 @@ velocity relative to the glider is the ocean velocity at the cell minus the glid
 over-the-ground velocity; vertically, the water is still, so the relative up velocity is
 the glider's sink rate. R rotates by `adcp_heading_offset_deg` (an uncorrected
 declination; identity by default). The noise drawn (Gaussian, std growing with range,
-plus rare wide outliers) is returned so tests can check every cell exactly.
+plus a part common to the ensemble, plus rare wide outliers) is returned so tests can check every cell exactly.
 
 Missing data, as at sea: no ensembles at the surface, above `descent_gap_depth_m` on the
 descent and `ascent_gap_depth_m` on the ascent, within `bottom_gap_s` of the bottom turn,
 randomly dropped ensembles, and ensembles whose cells would reach more than 10 m above
 the sea surface (unrepresentable depths); NaN cells beyond the usable range (an AR(1)
-series around `usable_range_m`: scatterers vary), in the side-lobe zone of the surface
+series around `usable_range_m`, shrinking with depth: scatterers vary), in the side-lobe zone of the surface
 or sea floor, and random cell dropouts.
 """
 
@@ -57,9 +57,9 @@ def simulate_adcp(s: DiveScenario, rng: np.random.Generator, flight: FlightPath,
     dt = s.truth_interval_s
     n = flight.time_s.size
     step = int(round(s.ensemble_interval_s / dt))
-    usable = s.usable_range_m + ar1(rng, n, s.usable_range_std_m,
-                                    s.usable_range_correlation_s, dt)
-    candidates = np.arange(0, n, step)
+    usable = (s.usable_range_m - s.usable_range_loss_m_per_km * flight.depth_m / 1000.0
+              + ar1(rng, n, s.usable_range_std_m, s.usable_range_correlation_s, dt))
+    candidates = np.arange(int(round(s.ensemble_offset_s / dt)), n, step)
     z_g = flight.depth_m[candidates]
     t_bottom = flight.time_s[flight.bottom_index]
     descending = candidates < flight.bottom_index
@@ -90,8 +90,9 @@ def simulate_adcp(s: DiveScenario, rng: np.random.Generator, flight: FlightPath,
     noise = []
     for _ in range(3):
         outlier = rng.random((m, c)) < s.outlier_probability
-        e = std * rng.standard_normal((m, c)) + outlier * (
-            s.outlier_std_m_s * rng.standard_normal((m, c)))
+        e = (std * rng.standard_normal((m, c))
+             + s.ensemble_noise_m_s * rng.standard_normal((m, 1))
+             + outlier * (s.outlier_std_m_s * rng.standard_normal((m, c))))
         noise.append(np.clip(e, -_MAX_NOISE_M_S, _MAX_NOISE_M_S))
     vel_e = cr * rel_e - sr * rel_n + noise[0]
     vel_n = sr * rel_e + cr * rel_n + noise[1]

@@ -99,6 +99,8 @@ class DiveScenario(ConfigBase):
     depth_interval_s: float = setting(5.0, "depth (pressure) sample interval", "s")
     attitude_interval_s: float = setting(5.0, "attitude sample interval", "s")
     ttw_interval_s: float = setting(5.0, "flight-model TTW sample interval", "s")
+    ttw_offset_s: float = setting(2.0, "TTW sample times lag the depth sample times by "
+                                  "this (they are on another sensor's clock)", "s")
     depth_noise_m: float = setting(0.05, "std of the depth sensor", "m")
     attitude_heading_noise_deg: float = setting(0.5, "std of the compass", "deg")
     attitude_tilt_noise_deg: float = setting(0.2, "std of the pitch/roll sensors", "deg")
@@ -115,6 +117,8 @@ class DiveScenario(ConfigBase):
     adcp_orientation: str = setting("up", "'up' or 'down' looking ADCP")
     ensemble_interval_s: float = setting(15.0, "time between ADCP ensembles (15 full "
                                          "rate, 60 real-time subset)", "s")
+    ensemble_offset_s: float = setting(7.0, "ensemble times lag the depth sample times by "
+                                       "this (the ADCP pings on its own schedule)", "s")
     n_cells: int = setting(15, "ADCP cells per ensemble")
     cell_size_m: float = setting(2.0, "ADCP cell size", "m")
     blanking_m: float = setting(0.1, "ADCP blanking distance", "m")
@@ -122,8 +126,12 @@ class DiveScenario(ConfigBase):
     usable_range_std_m: float = setting(1.5, "std of the slow usable-range variation", "m")
     usable_range_correlation_s: float = setting(600.0, "correlation time of the usable "
                                                 "range", "s")
+    usable_range_loss_m_per_km: float = setting(2.0, "decrease of the usable range with "
+                                                "depth (fewer scatterers)", "m/km")
     cell_noise_m_s: float = setting(0.015, "std of the per-cell noise at the first cell",
                                     "m/s")
+    ensemble_noise_m_s: float = setting(0.005, "std of a noise common to all cells of an "
+                                        "ensemble (motion, compass)", "m/s")
     cell_noise_range_growth: float = setting(0.5, "relative growth of the noise std from "
                                              "the first to the last cell", "1")
     outlier_probability: float = setting(0.003, "probability that a cell is an outlier", "1")
@@ -213,7 +221,9 @@ class DiveScenario(ConfigBase):
             "attitude_tilt_noise_deg", "ttw_speed_noise_fraction", "ttw_heading_noise_deg",
             "blanking_m", "usable_range_std_m", "cell_noise_range_growth", "outlier_std_m_s",
             "descent_gap_depth_m", "ascent_gap_depth_m", "bottom_gap_s", "sidelobe_fraction",
-            "seafloor_depth_m", "structure_amplitude_m_s", "finestructure_amplitude_m_s",
+            "seafloor_depth_m", "structure_amplitude_m_s", "ttw_offset_s",
+            "ensemble_offset_s", "usable_range_loss_m_per_km", "ensemble_noise_m_s",
+            "finestructure_amplitude_m_s",
             "oscillation_amplitude_m_s", "slow_variation_amplitude_m_s", "mission_gap_s",
             allow_zero=True)
         for name in ("heading_deg", "ascent_heading_change_deg", "heading_turn_rate_deg_per_h",
@@ -264,6 +274,12 @@ class DiveScenario(ConfigBase):
 
     def _check_sampling(self):
         self.check("truth_interval_s", self.truth_interval_s <= 5.0, "must be <= 5 s")
+        for name, interval in (("ttw_offset_s", "ttw_interval_s"),
+                               ("ensemble_offset_s", "ensemble_interval_s")):
+            ratio = getattr(self, name) / self.truth_interval_s
+            self.check(name, abs(ratio - round(ratio)) < 1e-9
+                       and getattr(self, name) < getattr(self, interval),
+                       f"must be a multiple of truth_interval_s below {interval}")
         for name in ("depth_interval_s", "attitude_interval_s", "ttw_interval_s",
                      "ensemble_interval_s", "gps_fix_interval_s", "gps_last_fix_lead_s",
                      "gps_first_fix_delay_s", "surface_before_s", "surface_after_s"):
@@ -293,7 +309,10 @@ class DiveScenario(ConfigBase):
                      "ensemble_dropout_probability"):
             self.check(name, _is_number(getattr(self, name)) and 0.0 <= getattr(self, name)
                        < 1.0, "must be a probability in [0, 1)")
-        self.check("cell_noise_m_s", self.cell_noise_m_s <= 0.5, "must be <= 0.5 m/s")
+        for name in ("cell_noise_m_s", "ensemble_noise_m_s"):
+            self.check(name, getattr(self, name) <= 0.5, "must be <= 0.5 m/s")
+        self.check("usable_range_loss_m_per_km", self.usable_range_loss_m_per_km <= 10.0,
+                   "must be <= 10 m/km")
         self.check("outlier_std_m_s", self.outlier_std_m_s <= 1.0, "must be <= 1 m/s")
         self.check("sidelobe_fraction", self.sidelobe_fraction < 1.0, "must be < 1")
         self.check("descent_gap_depth_m", self.descent_gap_depth_m < self.max_depth_m,

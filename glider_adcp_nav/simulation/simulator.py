@@ -171,7 +171,8 @@ def _navigation_sensors(s: DiveScenario, rng, flight: FlightPath):
 def _flight_model(s: DiveScenario, rng, flight: FlightPath):
     """The hydrodynamic model's TTW: scaled, rotated and noisy (see module docstring)."""
     dt = s.truth_interval_s
-    ti = np.arange(0, flight.time_s.size, int(round(s.ttw_interval_s / dt)))
+    ti = np.arange(int(round(s.ttw_offset_s / dt)), flight.time_s.size,
+                   int(round(s.ttw_interval_s / dt)))
     gain = np.maximum(1.0 + s.ttw_speed_noise_fraction * rng.standard_normal(ti.size), 0.0)
     gain /= s.ttw_scale
     direction = (flight.yaw_rad[ti] - math.radians(s.ttw_heading_offset_deg)
