@@ -48,8 +48,8 @@ class AdcpQcConfig(ConfigBase):
     `apl_uw_qc_config` returns the settings of the APL-UW real-time processing)."""
 
     max_tilt_deg: float = setting(
-        36.87, "reject ensembles whose instrument axis is tilted more than this from "
-               "vertical (36.87 deg = tilt factor cos(pitch)cos(roll) of 0.8)", "deg")
+        45.0, "reject ensembles whose instrument axis is tilted more than this from "
+               "vertical (tilt factor cos(pitch)cos(roll) 0.71)", "deg")
     max_vertical_mismatch_m_s: float = setting(
         0.10, "reject cells whose vertical velocity differs from minus the glider's "
               "vertical velocity by more than this", "m/s")
@@ -83,10 +83,12 @@ class AdcpQcConfig(ConfigBase):
 
 
 def apl_uw_qc_config() -> AdcpQcConfig:
-    """The thresholds of the APL-UW real-time ADCP processing (its `CleanADCP`): tilt
-    factor 0.8, |W + W_model| < 0.05 m/s against the flight model's vertical speed,
-    relative speed < 0.5 m/s, no data above 3 m, all 15 cells, no side-lobe test."""
-    return AdcpQcConfig(max_tilt_deg=math.degrees(math.acos(0.8)),
+    """The thresholds of the APL-UW real-time ADCP processing (its `CleanADCP` and
+    `Params`): tilt factor cos(pitch)cos(roll) >= 0.7 (`MAX_TILT`; the reference profiles
+    in the shared files have descent data at tilts the older 0.8 would reject),
+    |W + W_model| < 0.05 m/s against the flight model's vertical speed, relative speed
+    < 0.5 m/s, no data above 3 m, all 15 cells, no side-lobe test."""
+    return AdcpQcConfig(max_tilt_deg=math.degrees(math.acos(0.7)),
                         max_vertical_mismatch_m_s=0.05, vertical_reference="flight_model",
                         max_relative_speed_m_s=0.5, surface_blanking_m=3.0,
                         beam_angle_deg=0.0, min_range_m=0.0, max_range_m=1000.0)

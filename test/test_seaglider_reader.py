@@ -422,6 +422,6 @@ def test_qc_config_errors_and_apl_uw_settings():
     with pytest.raises(ConfigError, match="max_relative_speed_m_s"):
         AdcpQcConfig(max_relative_speed_m_s=-1.0)
     apl = apl_uw_qc_config()
-    assert math.isclose(math.cos(math.radians(apl.max_tilt_deg)), 0.8)
+    assert math.isclose(math.cos(math.radians(apl.max_tilt_deg)), 0.7)
     assert apl.vertical_reference == "flight_model"
     assert AdcpQcConfig.from_mapping(apl.to_dict()) == apl
