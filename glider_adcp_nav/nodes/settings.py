@@ -14,6 +14,17 @@ from dataclasses import dataclass
 from ..config import ConfigBase, setting
 
 
+def check_datum(config: ConfigBase) -> None:
+    """Both datum coordinates NaN (first GPS fix) or both valid."""
+    config.check("datum_latitude_deg", math.isnan(config.datum_latitude_deg)
+                 or abs(config.datum_latitude_deg) < 89.0, "NaN or within 89 deg of the equator")
+    config.check("datum_longitude_deg", math.isnan(config.datum_longitude_deg)
+                 or abs(config.datum_longitude_deg) <= 180.0, "NaN or in [-180, 180]")
+    config.check("datum_longitude_deg",
+                 math.isnan(config.datum_latitude_deg) == math.isnan(config.datum_longitude_deg),
+                 "set both datum coordinates or neither")
+
+
 @dataclass(frozen=True)
 class EstimatorNodeConfig(ConfigBase):
     datum_latitude_deg: float = setting(
@@ -21,12 +32,14 @@ class EstimatorNodeConfig(ConfigBase):
     datum_longitude_deg: float = setting(
         math.nan, "longitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
     pressure_latitude_deg: float = setting(
-        45.0, "latitude for pressure -> depth before any datum or GPS fix is known "
-              "(afterwards the datum latitude is used)", "deg")
+        45.0, "latitude for pressure -> depth before any GPS fix (and without a datum); "
+              "afterwards the latest fix's latitude is used (45 = io.bag's fallback)", "deg")
     map_frame: str = setting("map", "frame_id of the local ENU frame")
     base_frame: str = setting("base_link", "child_frame_id of odometry (glider body)")
     reorder_window_s: float = setting(
-        2.0, "inputs are held this long (measurement time) and fed in time order", "s")
+        10.0, "inputs are held this long (measurement time) and fed in time order: the "
+              "tolerated skew between topics (a replay at rate R skews by R x the wall delay)",
+        "s")
     idle_flush_s: float = setting(
         0.5, "feed every held input once no message has arrived for this long (wall)", "s")
     diagnostics_period_s: float = setting(1.0, "period of /diagnostics (node clock)", "s")
@@ -35,13 +48,7 @@ class EstimatorNodeConfig(ConfigBase):
              "ensemble and GPS fix)", "s")
 
     def __post_init__(self):
-        self.check("datum_latitude_deg", math.isnan(self.datum_latitude_deg)
-                   or abs(self.datum_latitude_deg) < 89.0, "NaN or within 89 deg of the equator")
-        self.check("datum_longitude_deg", math.isnan(self.datum_longitude_deg)
-                   or abs(self.datum_longitude_deg) <= 180.0, "NaN or in [-180, 180]")
-        self.check("datum_longitude_deg",
-                   math.isnan(self.datum_latitude_deg) == math.isnan(self.datum_longitude_deg),
-                   "set both datum coordinates or neither")
+        check_datum(self)
         self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
                    "must be in [-90, 90]")
         self.check_positive("reorder_window_s", "publish_period_s", allow_zero=True)
@@ -50,14 +57,21 @@ class EstimatorNodeConfig(ConfigBase):
 
 @dataclass(frozen=True)
 class PostDiveNodeConfig(ConfigBase):
+    datum_latitude_deg: float = setting(
+        math.nan, "latitude of the map-frame origin of dive/path (set it as for "
+                  "estimator_node); NaN = the first GPS fix seen", "deg")
+    datum_longitude_deg: float = setting(
+        math.nan, "longitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
     end_of_dive_depth_m: float = setting(
         10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m")
     pressure_latitude_deg: float = setting(
-        45.0, "latitude for pressure -> depth before any GPS fix is known (afterwards the "
-              "latest fix's latitude is used)", "deg")
+        45.0, "latitude for pressure -> depth before any GPS fix; afterwards the latest "
+              "fix's latitude is used (45 = io.bag's fallback)", "deg")
     map_frame: str = setting("map", "frame_id of dive/profiles and dive/path")
     reorder_window_s: float = setting(
-        2.0, "inputs are held this long (measurement time) and taken in time order", "s")
+        10.0, "inputs are held this long (measurement time) and taken in time order: the "
+              "tolerated skew between topics (a replay at rate R skews by R x the wall delay)",
+        "s")
     idle_flush_s: float = setting(
         0.5, "take every held input once no message has arrived for this long (wall)", "s")
     prior_method: str = setting(
@@ -68,6 +82,7 @@ class PostDiveNodeConfig(ConfigBase):
     diagnostics_period_s: float = setting(1.0, "period of /diagnostics (node clock)", "s")
 
     def __post_init__(self):
+        check_datum(self)
         self.check_positive("end_of_dive_depth_m", "idle_flush_s", "diagnostics_period_s")
         self.check_positive("reorder_window_s", allow_zero=True)
         self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
