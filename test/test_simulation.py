@@ -53,7 +53,9 @@ def test_each_adcp_cell_is_ocean_minus_glider_plus_noise(changes):
 def test_adcp_up_velocity_is_glider_sink_rate_plus_noise(paper):
     r, tr = paper.record, paper.truth
     sink = -np.gradient(tr.depth_m, tr.time_s) * -1.0  # dz/dt, positive descending
-    up = np.array([e.velocity_up_m_s for e in r.ensembles])
+    up = np.full((len(r.ensembles), r.max_cells), np.nan)
+    for k, e in enumerate(r.ensembles):
+        up[k, :e.n_cells] = e.velocity_up_m_s
     idx = np.searchsorted(tr.time_s, r.ensemble_time_s)
     ok = np.isfinite(up)
     resid = up - tr.adcp_noise_up_m_s - sink[idx, None]
@@ -68,7 +70,11 @@ def test_cell_depth_from_range_and_tilt(dives):
         idx = np.searchsorted(tr.time_s, r.ensemble_time_s)
         tilt = np.cos(tr.pitch_rad[idx]) * np.cos(tr.roll_rad[idx])
         expected = tr.depth_m[idx, None] + s.looking_sign * s.cell_range_m * tilt[:, None]
-        np.testing.assert_allclose(r.cell_depth_m, expected, rtol=0, atol=1e-9, err_msg=name)
+        present = np.isfinite(r.cell_depth_m)
+        np.testing.assert_allclose(r.cell_depth_m[present], expected[present], rtol=0,
+                                   atol=1e-9, err_msg=name)
+        # only cells more than 10 m above the sea surface are left out
+        np.testing.assert_array_equal(present, expected >= -10.0, err_msg=name)
         np.testing.assert_allclose(r.ensembles[0].cell_range_m,
                                    np.arange(1, 16) * 2.0 + 0.1, atol=1e-12)
 
@@ -189,6 +195,19 @@ def test_mission_dives_are_consecutive_and_continuous():
         assert nt.current_field is pt.current_field
 
 
+def test_mission_heading_change_turns_each_dive():
+    s = load_scenario("realtime_subset").replace(mission_heading_change_deg=180.0,
+                                                 heading_wobble_deg=0.0)
+    a, b = simulate_mission(s, 2, seed=1)
+    sel_a = a.truth.depth_m > 50
+    sel_b = b.truth.depth_m > 50
+    ya = np.median(a.truth.yaw_rad[sel_a])
+    yb = np.median(b.truth.yaw_rad[sel_b])
+    # 180 deg apart; the median of an AR(1) free (wobble 0) heading is exact to 1e-9
+    assert abs(abs(np.remainder(yb - ya + np.pi, 2 * np.pi) - np.pi) - np.pi) < 1e-9
+    assert b.scenario.heading_deg == 225.0
+
+
 def test_iter_mission_is_lazy():
     it = iter_mission(load_scenario("realtime_subset"), 700, seed=1)
     assert next(it).truth.dive_number == 1  # generating one dive does not build 700
@@ -228,7 +247,8 @@ def test_named_scenarios_are_realistic(dives):
         # model speed = true / ttw_scale with 3 % white noise: median within 2 %
         assert abs(np.median(model[sub] / true_at[sub]) * s.ttw_scale - 1) < 0.02, name
         up = s.adcp_orientation == "up"
-        assert np.all((r.cell_depth_m < ens_z[:, None]) == up), name
+        present = np.isfinite(r.cell_depth_m)
+        assert np.all((r.cell_depth_m < ens_z[:, None])[present] == up), name
 
 
 def test_adcp_noise_usable_range_outliers_and_dropouts(paper):
@@ -250,13 +270,15 @@ def test_adcp_noise_usable_range_outliers_and_dropouts(paper):
     outliers = np.mean(~core)
     assert 0.0005 < outliers < 0.01  # 0.3 % outliers, most beyond 5 sigma
     valid = np.isfinite(r.cell_velocity_east_m_s)
-    last_valid_range = np.array([e.cell_range_m[v].max() if v.any() else 0
+    last_valid_range = np.array([e.cell_range_m[v[:e.n_cells]].max() if v.any() else 0
                                  for e, v in zip(r.ensembles, valid)])
     assert 9.0 < np.median(last_valid_range) < 16.0  # usable range 10-15 m
     assert np.std(last_valid_range) > 0.5  # it varies with the scatterers
     assert valid[:, 0].mean() > 0.95  # the first cell is nearly always good
     assert valid[:, 0].mean() < 1.0  # ... but not always (dropouts)
-    q = np.array([e.quality for e in r.ensembles])
+    q = np.full(valid.shape, np.nan)
+    for k, e in enumerate(r.ensembles):
+        q[k, :e.n_cells] = e.quality
     assert np.nanmean(q[valid]) > np.nanmean(q[~valid])
 
 
@@ -268,7 +290,8 @@ def test_data_gaps_at_start_bottom_and_end(paper):
     gaps = np.diff(t)
     assert gaps.max() >= 240.0  # the bottom turn gap
     last_z = tr.depth_at(t[-1])
-    assert 5.0 < last_z < 30.0  # ensembles stop near the surface on the ascent
+    assert 5.0 < last_z < 10.0  # ensembles stop near the surface on the ascent
+    assert r.ensembles[-1].n_cells < 15  # cells above the sea surface are left out
     assert t[-1] < tr.surface_time_s
 
 

@@ -13,11 +13,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 8267000000000
-    message_count: 5067
+    message_count: 5069
     path: realtime_subset_seed1.mcap-bag.mcap
     starting_time:
       nanoseconds_since_epoch: 1717200000000000000
-  message_count: 5067
+  message_count: 5069
   relative_file_paths:
   - realtime_subset_seed1.mcap-bag.mcap
   ros_distro: rosbags
@@ -25,7 +25,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 1717200000000000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 99
+  - message_count: 101
     topic_metadata:
       name: /adcp/ensemble
       offered_qos_profiles:

@@ -11,10 +11,10 @@ plus a part common to the ensemble, plus rare wide outliers) is returned so test
 
 Missing data, as at sea: no ensembles at the surface, above `descent_gap_depth_m` on the
 descent and `ascent_gap_depth_m` on the ascent, within `bottom_gap_s` of the bottom turn,
-randomly dropped ensembles, and ensembles whose cells would reach more than 10 m above
-the sea surface (unrepresentable depths); NaN cells beyond the usable range (an AR(1)
+and randomly dropped ensembles; NaN cells beyond the usable range (an AR(1)
 series around `usable_range_m`, shrinking with depth: scatterers vary), in the side-lobe zone of the surface
-or sea floor, and random cell dropouts.
+or sea floor, and random cell dropouts. Cells of an up-looking ADCP more than 10 m
+above the sea surface (unrepresentable depths, side-lobe NaN anyway) are left out.
 """
 
 from __future__ import annotations
@@ -73,8 +73,6 @@ def simulate_adcp(s: DiveScenario, rng: np.random.Generator, flight: FlightPath,
     r = s.cell_range_m
     tilt = np.cos(flight.pitch_rad[idx]) * np.cos(flight.roll_rad[idx])
     cell_depth = flight.depth_m[idx, None] + s.looking_sign * r[None, :] * tilt[:, None]
-    representable = cell_depth.min(axis=1) >= MIN_PLAUSIBLE_DEPTH_M
-    idx, cell_depth = idx[representable], cell_depth[representable]
     m, c = cell_depth.shape
     t = flight.time_s[idx]
 
@@ -110,10 +108,14 @@ def simulate_adcp(s: DiveScenario, rng: np.random.Generator, flight: FlightPath,
                       + 0.03 * rng.standard_normal((m, c)), 0.0, 1.0)
     for a in (vel_e, vel_n, vel_u):
         a[~valid] = np.nan
+    # an up-looking ADCP near the surface has far cells above the sea surface; depths
+    # above MIN_PLAUSIBLE_DEPTH_M are not representable, so those (side-lobe, hence NaN)
+    # cells are left out of the ensemble: it ends early, the record pads with NaN
+    n_cells = np.sum(cell_depth >= MIN_PLAUSIBLE_DEPTH_M, axis=1)
     ensembles = tuple(
-        AdcpEnsemble(time_s=float(t[k]), cell_depth_m=cell_depth[k], cell_range_m=r,
-                     velocity_east_m_s=vel_e[k], velocity_north_m_s=vel_n[k],
-                     velocity_up_m_s=vel_u[k], quality=quality[k])
-        for k in range(m))
+        AdcpEnsemble(time_s=float(t[k]), cell_depth_m=cell_depth[k, :j], cell_range_m=r[:j],
+                     velocity_east_m_s=vel_e[k, :j], velocity_north_m_s=vel_n[k, :j],
+                     velocity_up_m_s=vel_u[k, :j], quality=quality[k, :j])
+        for k, j in enumerate(n_cells))
     return SimulatedAdcp(ensembles=ensembles, grid_index=idx, noise_east_m_s=noise[0],
                          noise_north_m_s=noise[1], noise_up_m_s=noise[2], rotation_rad=rot)

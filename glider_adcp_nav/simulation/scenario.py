@@ -192,6 +192,8 @@ class DiveScenario(ConfigBase):
                                           "profiles", "m")
     mission_gap_s: float = setting(0.0, "extra surface time between the records of "
                                    "consecutive mission dives", "s")
+    mission_heading_change_deg: float = setting(0.0, "heading change from one mission dive "
+                                                "to the next (180 = back and forth)", "deg")
 
     def __post_init__(self):
         self.check("name", isinstance(self.name, str) and self.name != "",
@@ -231,7 +233,7 @@ class DiveScenario(ConfigBase):
                      "surface_current_east_m_s", "surface_current_north_m_s",
                      "deep_current_east_m_s", "deep_current_north_m_s", "structure_phase_deg",
                      "oscillation_phase_deg", "oscillation_axis_deg",
-                     "oscillation_ellipticity"):
+                     "oscillation_ellipticity", "mission_heading_change_deg"):
             self.check(name, _is_number(getattr(self, name)), "must be a finite number")
         self._check_physics()
         self._check_sampling()

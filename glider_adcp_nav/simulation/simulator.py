@@ -64,7 +64,8 @@ def iter_mission(scenario: DiveScenario, n_dives: int, seed: int) -> Iterator[Si
 
     Each record starts one truth step (+ `mission_gap_s`) after the previous one ends,
     where the previous glider ended up, drifted by the surface current over the gap; the
-    first dive is `simulate_dive(scenario, seed)`.
+    heading turns by `mission_heading_change_deg` from dive to dive; the first dive is
+    `simulate_dive(scenario, seed)`.
     """
     _check_seed(seed)
     if not isinstance(n_dives, int) or isinstance(n_dives, bool) or n_dives < 1:
@@ -75,7 +76,11 @@ def iter_mission(scenario: DiveScenario, n_dives: int, seed: int) -> Iterator[Si
     start = scenario.record_start_time_s
     datum_of = lambda e0, n0: (scenario.latitude_deg, scenario.longitude_deg)  # noqa: E731
     for k in range(n_dives):
-        dive = _simulate(scenario, children[k], field, start, datum_of, seed=seed,
+        s = scenario
+        if scenario.mission_heading_change_deg:
+            s = scenario.replace(heading_deg=float(np.remainder(
+                scenario.heading_deg + k * scenario.mission_heading_change_deg, 360.0)))
+        dive = _simulate(s, children[k], field, start, datum_of, seed=seed,
                          dive_number=k + 1)
         yield dive
         datum_of, start = _continuation(scenario, dive.truth)
