@@ -129,7 +129,8 @@ class SparseLeastSquares:
                                   "is singular or nearly so: the data do not determine them")
 
     def _solve1(self, b):
-        b = np.asarray(b, dtype=self.dtype)
+        # SuperLU works column by column: Fortran order avoids a transposed copy.
+        b = np.asarray(b, dtype=self.dtype, order="F")
         return self._lu.solve(b)
 
     # --- public ------------------------------------------------------------------------------
@@ -177,7 +178,7 @@ class SparseLeastSquares:
         out = np.empty((self.n_unknowns, idx.size), dtype=self.dtype)
         for start in range(0, idx.size, _CHUNK):
             cols = idx[start:start + _CHUNK]
-            e = np.zeros((self.n_unknowns, cols.size), dtype=self.dtype)
+            e = np.zeros((self.n_unknowns, cols.size), dtype=self.dtype, order="F")
             e[cols, np.arange(cols.size)] = 1.0
             out[:, start:start + cols.size] = self.apply_inverse(e)
         return out
@@ -189,7 +190,7 @@ class SparseLeastSquares:
         var = np.empty(idx.size)
         for start in range(0, idx.size, _CHUNK):
             cols = idx[start:start + _CHUNK]
-            e = np.zeros((self.n_unknowns, cols.size), dtype=self.dtype)
+            e = np.zeros((self.n_unknowns, cols.size), dtype=self.dtype, order="F")
             e[cols, np.arange(cols.size)] = 1.0
             x = self.apply_inverse(e)
             var[start:start + cols.size] = x[cols, np.arange(cols.size)].real
@@ -204,7 +205,8 @@ class SparseLeastSquares:
         var = np.empty(q)
         for start in range(0, q, _CHUNK):
             block = L[start:start + _CHUNK]
-            bt = block.conj().T.toarray() if sparse_in else np.asarray(block).conj().T
+            bt = block.conj().T.toarray(order="F") if sparse_in \
+                else np.asfortranarray(np.asarray(block).conj().T)
             x = self.apply_inverse(bt)
             var[start:start + bt.shape[1]] = np.einsum("ij,ij->j", bt.conj(), x).real
         return var

@@ -1,0 +1,572 @@
+"""Global least-squares inverse of one dive (paper section III), one or two profiles.
+
+Notation: horizontal vectors are complex numbers, east + i north, so east and north are
+solved together and the flight-model correction can rotate as well as scale.
+
+Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles):
+
+    x = [ u_g(t_0) .. u_g(t_{k-1}),            glider over-ground velocity, m/s
+          u_o^1(z_0) .. u_o^1(z_{m-1}),         ocean velocity profile(s), m/s
+          (u_o^2(z_0) .. u_o^2(z_{m-1})),       (two profiles: 1 = descent, 2 = ascent)
+          a,                                     complex TTW scale (if fit_ttw_scale)
+          x_0 ]                                  position at the anchor fix, m (if any fix)
+
+The time nodes t_j are the ADCP ensemble times plus gap-filling nodes at the mean
+ensemble spacing over the whole fix-to-fix span (`grids.time_grid`), including the
+surface intervals between the pre-dive fix and submerging and between surfacing and the
+post-dive fix. The depth nodes z_i are regular at `depth_bin_m` from the surface to the
+deepest cell; a profile is piecewise linear between them, so u_o(z) = (1-w) u_o(z_i) +
+w u_o(z_{i+1}) (`grids.interpolation_matrix`). Which profile a row uses is set by the
+descent/ascent split at the time of maximum depth (`DiveRecord.bottom_time_s`).
+
+Physics: the ADCP measures water relative to the glider, u_a(z, t) = u_o(z) - u_g(t);
+the glider moves with the water at its depth plus its through-the-water velocity,
+u_g(t) = u_o(z_g(t)) + u_p(t), and the true u_p is a * u_p_model (the flight model's
+velocity scaled by |a| and rotated by arg a).
+
+Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
+
+1. ADCP, every valid cell c of ensemble e (time t_e, cell depth z_c):
+       u_o(z_c) - u_g(t_e) = u_a,c                             sigma = adcp_noise_m_s
+2. TTW, every time node j (glider depth z_g(t_j)):
+       u_g(t_j) - u_o(z_g(t_j)) - a u_p_model(t_j) = 0          sigma = ttw_noise_m_s
+   (this is the correct sign; the paper prints u_o - u_g). Linear in (u_g, u_o, a).
+   Without fitting a the row is u_g - u_o(z_g) = u_p_model. At nodes the flight model
+   does not cover (the surface intervals, before/after the TTW samples) u_p_model = 0
+   (a glider at the surface drifts with the water) with sigma = surface_drift_noise_m_s,
+   which also absorbs wind drift and the shear between the surface and the top node.
+   Submerged nodes outside the span of the TTW samples get u_p_model = 0 with
+   sigma = UNCOVERED_TTW_NOISE_M_S (practically no information; it only keeps the
+   system determined). A record without any TTW sample raises EstimationError.
+3. glider smoothness, every interior time node j:
+       h^2 d2u_g/dt2 (t_j) = 0                                  sigma = glider_smoothness_m_s
+   with h the nominal node spacing (a second difference per time step).
+4. ocean smoothness, every interior depth node i of each profile:
+       dz^2 d2u_o/dz2 (z_i) = 0                                 sigma = ocean_smoothness_m_s
+5. two profiles only, every depth node z_i within bottom_match_range_m above the
+   deepest glider depth z_b (the same water, sampled by both within minutes; one node at
+   z_b alone is too weak a tie, as the ADCP rarely sees z_b itself):
+       u_o^1(z_i) - u_o^2(z_i) = 0                              sigma = bottom_match_m_s
+6. TTW-scale prior: a = 1                                        sigma = ttw_scale_prior_std
+   (a model 1.5x too slow needs |a| = 1.5; the prior is wide enough not to resist that:
+   the data - the ADCP cells next to the glider measure -a u_p directly - dominate.)
+7. datum: x_0 = 0, sigma = the anchor fix error (positions are relative to the anchor
+   fix's *reported* position; the true position there differs by the fix error).
+8. level prior, at the depth node nearest the deepest glider depth (descent profile):
+       u_o(z_deep) = 0                                          sigma = deep_current_prior_m_s
+   Rows 1-4 are all *relative* (u_o - u_g, u_g - u_o): a common shift of u_o and u_g
+   changes none of them, so only a GPS displacement fixes the absolute level. This weak
+   prior (deep currents are weak) makes the problem determined without a post-dive fix
+   and gives the honest, large uncertainty then; with both fixes its effect on the
+   level is ~(0.001 m/s / sigma)^2 of the level, negligible.
+9. GPS displacement (one dense row): the other fix, x_0 plus the trapezoid integral of
+   u_g from the anchor node to the other fix's node equals that fix's position relative
+   to the anchor:   x_0 + sum_j w_j u_g(t_j) = X_other            sigma = its fix error.
+
+The track is x(t_j) = x_0 + integral of u_g from the anchor node to t_j (trapezoid). Its
+variance and that of every profile node come from the sparse normal equations
+(`linalg.SparseLeastSquares`: one factorisation, the dense GPS row by Woodbury, covariance
+columns and functionals solved with the factor; no dense inverse).
+
+Honest scaling: with the configured noise levels the a-posteriori variance factor
+s0^2 = chi2 / (2 (rows - unknowns)) should be ~1. When it exceeds 1 the noise levels were
+optimistic and every variance is multiplied by s0^2 (`scale_by_variance_factor`); when it
+is below 1 the configured (physical) levels are kept, so a lucky dive does not shrink its
+own error bars.
+
+Robust option: a Huber loss on the ADCP rows by iteratively reweighted least squares:
+each cell's sigma is divided by sqrt(w), w = huber(|r| / adcp_noise_m_s) of its complex
+residual (the same weight for east and north), re-solving until the weights settle.
+
+Data-quality outcomes (`SolutionStatus`): no post-dive fix -> solved with what exists, the
+absolute level from the TTW rows and the prior on a; no fix at all -> positions relative
+to the first node; fewer than `min_ensembles` ensembles with data -> NaN profile and the
+dead-reckoned track (with the dive-averaged current when both fixes exist).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..config import ConfigBase, setting
+from ..dive import DiveRecord
+from ..errors import ConfigError
+from ..types import CurrentProfile
+from ..errors import EstimationError
+from . import baselines, grids
+from .linalg import SparseLeastSquares, huber_weights
+from .observations import DiveInputs, anchor_index, estimation_time_grid, prepare
+from .result import DiveSolution, SolutionStatus, Track
+
+#: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
+#: cover: larger than any glider speed, so the row carries no real information.
+UNCOVERED_TTW_NOISE_M_S = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class InverseConfig(ConfigBase):
+    """Settings of the global inverse (noise levels are one-sigma, per component)."""
+
+    adcp_noise_m_s: float = setting(0.02, "ADCP cell velocity error per component", "m/s")
+    gps_error_m: float = setting(0.0, "GPS fix error per horizontal component; 0 = use "
+                                 "each fix's horizontal_std_m", "m")
+    ttw_noise_m_s: float = setting(0.02, "flight-model TTW velocity error per component "
+                                   "after the scale correction", "m/s")
+    surface_drift_noise_m_s: float = setting(0.1, "error of 'glider drifts with the top "
+                                             "node' where the flight model does not apply "
+                                             "(surface intervals)", "m/s")
+    ocean_smoothness_m_s: float = setting(0.005, "std of the second difference of the "
+                                          "ocean velocity per depth bin", "m/s")
+    glider_smoothness_m_s: float = setting(0.05, "std of the second difference of the "
+                                           "glider velocity per nominal time step", "m/s")
+    deep_current_prior_m_s: float = setting(0.2, "prior std of the ocean velocity at the "
+                                            "deepest glider depth (sets the absolute level "
+                                            "only without a post-dive fix)", "m/s")
+    depth_bin_m: float = setting(2.0, "depth node spacing of the profile(s)", "m")
+    fit_ttw_scale: bool = setting(True, "estimate the complex TTW scale a (speed factor "
+                                  "and heading offset of the flight model)")
+    ttw_scale_prior_std: float = setting(0.5, "one-sigma width of the prior a ~ 1 (in "
+                                         "speed factor; arg a in rad)", "1")
+    bottom_match_m_s: float = setting(0.005, "two profiles: std of descent minus ascent "
+                                      "velocity near the deepest glider depth", "m/s")
+    bottom_match_range_m: float = setting(20.0, "two profiles: depth range above the "
+                                          "deepest glider depth where they must agree", "m")
+    robust: bool = setting(False, "Huber loss on the ADCP rows (IRLS)")
+    huber_threshold: float = setting(2.5, "Huber threshold on |residual| / adcp_noise_m_s "
+                                     "(2.5 leaves ~95 % of Gaussian cells at full weight)",
+                                     "1")
+    robust_max_iterations: int = setting(10, "IRLS iteration limit")
+    min_ensembles: int = setting(10, "fewer ensembles with valid cells -> status "
+                                 "too_few_ensembles")
+    scale_by_variance_factor: bool = setting(True, "multiply variances by the a-posteriori "
+                                             "variance factor when it exceeds 1")
+    position_std_max_points: int = setting(0, "compute the position std exactly at at most "
+                                           "this many evenly spread nodes and interpolate "
+                                           "between them (0 = every node)")
+
+    def __post_init__(self):
+        self.check_positive("adcp_noise_m_s", "ttw_noise_m_s", "surface_drift_noise_m_s",
+                            "ocean_smoothness_m_s", "glider_smoothness_m_s", "depth_bin_m",
+                            "ttw_scale_prior_std", "bottom_match_m_s", "huber_threshold",
+                            "deep_current_prior_m_s", "bottom_match_range_m")
+        self.check_positive("gps_error_m", allow_zero=True)
+        for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor"):
+            self.check(name, isinstance(getattr(self, name), bool), "must be true or false")
+        for name, low in (("robust_max_iterations", 1), ("min_ensembles", 2),
+                          ("position_std_max_points", 0)):
+            v = getattr(self, name)
+            self.check(name, isinstance(v, int) and not isinstance(v, bool) and v >= low,
+                       f"must be an integer >= {low}")
+        self.check("position_std_max_points", self.position_std_max_points == 0
+                   or self.position_std_max_points >= 2, "must be 0 (all) or >= 2")
+
+
+def solve_inverse(record: DiveRecord, config: InverseConfig | None = None) -> DiveSolution:
+    """One profile for the whole dive (method "inverse")."""
+    return _solve(record, config, two_profiles=False)
+
+
+def solve_two_profile_inverse(record: DiveRecord,
+                              config: InverseConfig | None = None) -> DiveSolution:
+    """Separate descent and ascent profiles that agree at the bottom (method "inverse2")."""
+    return _solve(record, config, two_profiles=True)
+
+
+# --- assembly ---------------------------------------------------------------------------
+
+class _Rows:
+    """COO accumulator of rows with *real* coefficients shared by east and north, and
+    complex data (east + i north)."""
+
+    def __init__(self):
+        self.rows, self.cols, self.vals, self.data, self.sigma = [], [], [], [], []
+        self.n = 0
+
+    def add(self, cols, vals, data, sigma) -> slice:
+        """Add r rows; cols/vals are (r, q) arrays (q entries per row)."""
+        cols = np.asarray(cols)
+        r = cols.shape[0]
+        self.rows.append(np.repeat(np.arange(self.n, self.n + r), cols.shape[1]))
+        self.cols.append(cols.ravel())
+        self.vals.append(np.asarray(vals, dtype=float).ravel())
+        self.data.append(np.broadcast_to(np.asarray(data, dtype=complex), (r,)))
+        self.sigma.append(np.broadcast_to(np.asarray(sigma, dtype=float), (r,)))
+        block = slice(self.n, self.n + r)
+        self.n += r
+        return block
+
+    def build(self, n_unknowns):
+        a = sp.coo_matrix((np.concatenate(self.vals),
+                           (np.concatenate(self.rows), np.concatenate(self.cols))),
+                          shape=(self.n, n_unknowns)).tocsr()
+        return a, np.concatenate(self.data), np.concatenate(self.sigma).copy()
+
+
+def _operator_rows(op: sp.csr_matrix, offset: int):
+    """(cols, vals) arrays of a banded operator with a fixed number of entries per row."""
+    op = op.tocsr()
+    per_row = np.diff(op.indptr)
+    q = int(per_row.max()) if per_row.size else 0
+    if not np.all(per_row == q):
+        raise AssertionError("operator rows must have equal lengths")  # a bug
+    return op.indices.reshape(-1, q) + offset, op.data.reshape(-1, q)
+
+
+def _two_columns(z) -> np.ndarray:
+    """Complex (r,) -> real (r, 2) [east, north]."""
+    z = np.asarray(z)
+    return np.column_stack([z.real, z.imag])
+
+
+class _SharedSolve:
+    """East and north share the real design A (ny unknowns each); the complex TTW scale
+    a = a_r + i a_i couples them through the TTW rows only:
+        east:  ... - (a_r p_e - a_i p_n),    north: ... - (a_i p_e + a_r p_n).
+    With N = A^T W A (+ the dense GPS row, `SparseLeastSquares`) factorised once, a is
+    eliminated by a 2 x 2 Schur complement:
+        y_c = h_c - G_c a,  h_c = N^-1 b_c,  G_c = N^-1 A^T W B_c,
+        S = Q - sum_c (A^T W B_c)^T G_c,   Cov(a) = S^-1,
+        Cov(y_c) = N^-1 + G_c S^-1 G_c^T.
+    """
+
+    def __init__(self, ls: SparseLeastSquares, data, dense_data, ttw_rows, p_model,
+                 prior_std):
+        self.ls = ls
+        d = _two_columns(data)
+        g = None if dense_data is None else _two_columns(dense_data)
+        b = ls.rhs(d, g)
+        self.fit = ttw_rows is not None
+        if not self.fit:
+            h = ls.apply_inverse(b)
+            self.y = h
+            self.a = np.array([1.0, 0.0])
+            self.g = {}
+            self.s_inv = None
+            self._b_cols = None
+            return
+        w = ls.row_weight[ttw_rows]
+        pe, pn = p_model.real, p_model.imag
+        b_e = np.column_stack([-pe, pn])          # (r_T, 2): d(row_e)/d(a_r, a_i)
+        b_n = np.column_stack([-pn, -pe])
+        a_t = ls.design[ttw_rows].T              # A^T restricted to the TTW rows
+        m_e = a_t @ (w[:, None] * b_e)
+        m_n = a_t @ (w[:, None] * b_n)
+        sol = ls.apply_inverse(np.column_stack([b, m_e, m_n]))
+        h, g_e, g_n = sol[:, :2], sol[:, 2:4], sol[:, 4:6]
+        prior_w = 1.0 / prior_std ** 2
+        q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + prior_w * np.eye(2)
+        q_vec = b_e.T @ (w * d[ttw_rows, 0]) + b_n.T @ (w * d[ttw_rows, 1]) \
+            + prior_w * np.array([1.0, 0.0])
+        schur = q_mat - m_e.T @ g_e - m_n.T @ g_n
+        self.s_inv = np.linalg.inv(schur)
+        self.a = self.s_inv @ (q_vec - m_e.T @ h[:, 0] - m_n.T @ h[:, 1])
+        self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
+        self.g = {0: g_e, 1: g_n}
+        self._b_cols = (ttw_rows, b_e, b_n)
+        self._prior = (prior_w, np.array([1.0, 0.0]))
+
+    @property
+    def complex_solution(self) -> np.ndarray:
+        return self.y[:, 0] + 1j * self.y[:, 1]
+
+    def residuals(self, data) -> np.ndarray:
+        """Complex residuals A y + B a - d of every sparse row."""
+        r = self.ls.design @ self.y - _two_columns(data)
+        if self.fit:
+            rows, b_e, b_n = self._b_cols
+            r[rows, 0] += b_e @ self.a
+            r[rows, 1] += b_n @ self.a
+        return r[:, 0] + 1j * r[:, 1]
+
+    def chi2(self, data, dense_data) -> float:
+        total = float(np.sum(self.ls.row_weight * np.abs(self.residuals(data)) ** 2))
+        if self.ls.dense_rows is not None:
+            rd = self.ls.dense_rows @ self.y - _two_columns(dense_data)
+            total += float(np.sum(self.ls.dense_weight[:, None] * rd ** 2))
+        if self.fit:
+            prior_w, a0 = self._prior
+            total += float(prior_w * np.sum((self.a - a0) ** 2))
+        return total
+
+    def variance(self, indices) -> tuple[np.ndarray, np.ndarray]:
+        """(east, north) variances of the unknowns `indices`."""
+        base = self.ls.covariance_diagonal(indices)
+        if not self.fit:
+            return base, base.copy()
+        return tuple(base + np.einsum("ij,jk,ik->i", self.g[c][indices], self.s_inv,
+                                      self.g[c][indices]) for c in (0, 1))
+
+    def functional_variance(self, functionals) -> tuple[np.ndarray, np.ndarray]:
+        """(east, north) variances of the linear functionals (rows of a dense matrix)."""
+        base = self.ls.functional_variance(functionals)
+        if not self.fit:
+            return base, base.copy()
+        out = []
+        for c in (0, 1):
+            lg = functionals @ self.g[c]
+            out.append(base + np.einsum("ij,jk,ik->i", lg, self.s_inv, lg))
+        return tuple(out)
+
+    def scale_variance(self) -> float:
+        """Variance of |a| (first-order: the radial component of Cov(a))."""
+        if not self.fit:
+            return 0.0
+        u = self.a / max(np.hypot(*self.a), 1e-12)
+        return float(u @ self.s_inv @ u)
+
+
+def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
+    started = time.perf_counter()
+    if config is None:
+        config = InverseConfig()
+    if not isinstance(config, InverseConfig):
+        raise ConfigError("config", f"expected an InverseConfig, got {type(config).__name__}")
+    method = "inverse2" if two_profiles else "inverse"
+    inputs = prepare(record)
+    if len(record.ttw) < 2:
+        raise EstimationError(f"{method}: the record has {len(record.ttw)} flight-model TTW "
+                              "sample(s); the inverse needs the TTW velocity along the dive")
+    if inputs.n_ensembles_with_data < config.min_ensembles:
+        return _too_few(inputs, config, method, started, two_profiles)
+
+    grid = estimation_time_grid(inputs, baselines.DEFAULT_SPACING_S)
+    t = grid.time_s
+    k = t.size
+    z_g = record.glider_depth_at(t)
+    depth = grids.depth_grid(0.0, max(float(inputs.cell_depth_m.max()), float(z_g.max())),
+                             config.depth_bin_m)
+    m = depth.size
+    n_prof = 2 if two_profiles else 1
+    bottom = record.bottom_time_s
+
+    # Unknown layout (per component; a is handled by _SharedSolve).
+    ig = 0
+    io = [k + p * m for p in range(n_prof)]
+    n = k + n_prof * m
+    ix0 = None
+    if inputs.anchor is not None:
+        ix0, n = n, n + 1
+
+    def profile_of(times):
+        if not two_profiles:
+            return np.zeros(np.shape(times), dtype=np.int64)
+        return grids.split_descent_ascent(times, bottom).astype(np.int64)
+
+    rows = _Rows()
+    # 1. ADCP cells.
+    cell_node = np.searchsorted(t, inputs.cell_time_s)
+    cp = profile_of(inputs.cell_time_s)
+    ci, cw = grids.interpolation_weights(depth, inputs.cell_depth_m)
+    base = np.asarray(io)[cp] + ci
+    adcp = rows.add(np.column_stack([base, base + 1, ig + cell_node]),
+                    np.column_stack([1.0 - cw, cw, -np.ones_like(cw)]),
+                    inputs.cell_velocity, config.adcp_noise_m_s)
+    # 2. TTW at every node (the a u_p_model term lives in _SharedSolve).
+    p_model, uncovered = inputs.model_ttw(t)
+    gp = profile_of(t)
+    gi, gw = grids.interpolation_weights(depth, z_g)
+    gbase = np.asarray(io)[gp] + gi
+    sub0, sub1 = record.submerged_interval_s
+    at_surface = (t < sub0) | (t > sub1)
+    ttw_sigma = np.where(uncovered, UNCOVERED_TTW_NOISE_M_S, config.ttw_noise_m_s)
+    ttw_sigma[at_surface] = config.surface_drift_noise_m_s
+    ttw = rows.add(np.column_stack([ig + np.arange(k), gbase, gbase + 1]),
+                   np.column_stack([np.ones(k), -(1.0 - gw), -gw]),
+                   0.0 if config.fit_ttw_scale else p_model, ttw_sigma)
+    # 3. glider smoothness (second difference per nominal step).
+    if k >= 3:
+        cols, vals = _operator_rows(grids.second_difference_matrix(t), ig)
+        rows.add(cols, vals * grid.spacing_s ** 2, 0.0, config.glider_smoothness_m_s)
+    # 4. ocean smoothness.
+    d2z = grids.second_difference_matrix(depth)
+    for p in range(n_prof):
+        if m >= 3:
+            cols, vals = _operator_rows(d2z, io[p])
+            rows.add(cols, vals * config.depth_bin_m ** 2, 0.0, config.ocean_smoothness_m_s)
+    # 5. descent and ascent agree at the bottom: every node within bottom_match_range_m
+    # of the deepest glider depth (the same water, seen by both within minutes).
+    if two_profiles:
+        zb = record.max_depth_m
+        nodes = np.flatnonzero((depth >= zb - config.bottom_match_range_m)
+                               & (depth <= zb + config.depth_bin_m))
+        rows.add(np.column_stack([io[0] + nodes, io[1] + nodes]),
+                 np.column_stack([np.ones(nodes.size), -np.ones(nodes.size)]), 0.0,
+                 config.bottom_match_m_s)
+    # 6. (TTW-scale prior: in _SharedSolve.) 8. weak prior on the absolute level.
+    deep = int(np.argmin(np.abs(depth - record.max_depth_m)))
+    rows.add([[io[0] + deep]], [[1.0]], 0.0, config.deep_current_prior_m_s)
+    # 7. datum, 9. displacement to the other fix (dense row).
+    j0 = anchor_index(t, inputs)
+    dense = dense_data = dense_sigma = None
+    if ix0 is not None:
+        rows.add([[ix0]], [[1.0]], 0.0, inputs.fix_std_m(inputs.anchor_fix, config.gps_error_m))
+        if inputs.other_fix is not None:
+            j1 = int(np.argmin(np.abs(t - inputs.other_fix.time_s)))
+            dense = np.zeros((1, n))
+            dense[0, ig + j0:ig + j1 + 1] = grids.trapezoid_weights(t[j0:j1 + 1])
+            dense[0, ix0] = 1.0
+            dense_data = np.array([inputs.other_fix_position])
+            dense_sigma = np.array([inputs.fix_std_m(inputs.other_fix, config.gps_error_m)])
+
+    design, data, sigma = rows.build(n)
+    ttw_rows = np.arange(ttw.start, ttw.stop) if config.fit_ttw_scale else None
+    n_cells = adcp.stop - adcp.start
+    weights = np.ones(n_cells)
+    iterations = 0
+    while True:
+        sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
+        ls = SparseLeastSquares(design, sigma, dense, dense_sigma)
+        sol = _SharedSolve(ls, data, dense_data, ttw_rows, p_model, config.ttw_scale_prior_std)
+        iterations += 1
+        if not config.robust or iterations >= config.robust_max_iterations:
+            break
+        r = sol.residuals(data)[adcp] / config.adcp_noise_m_s
+        new = huber_weights(r, config.huber_threshold)
+        settled = np.max(np.abs(new - weights)) < 1e-3
+        weights = new
+        if settled:
+            break
+    x = sol.complex_solution
+
+    # Real rows and unknowns: each row and unknown above counts once per component.
+    n_rows = 2 * (design.shape[0] + (0 if dense is None else 1)) + (2 if sol.fit else 0)
+    n_real_unknowns = 2 * n + (2 if sol.fit else 0)
+    dof = n_rows - n_real_unknowns
+    chi2 = sol.chi2(data, dense_data)
+    variance_factor = chi2 / dof if dof > 0 else math.nan
+    scale = max(1.0, variance_factor) if (config.scale_by_variance_factor
+                                          and math.isfinite(variance_factor)) else 1.0
+
+    # Profiles with their std.
+    var_e, var_n = sol.variance(np.concatenate([np.arange(o, o + m) for o in io]))
+    std_e = np.sqrt(np.maximum(var_e, 0.0) * scale)
+    std_n = np.sqrt(np.maximum(var_n, 0.0) * scale)
+    nearest = np.clip(np.rint((inputs.cell_depth_m - depth[0]) / config.depth_bin_m), 0,
+                      m - 1).astype(np.int64)
+    labels = ("descent", "ascent") if two_profiles else ("combined",)
+    ens_t = inputs.cell_time_s
+    profiles = []
+    for p in range(n_prof):
+        count = np.bincount(nearest[cp == p], minlength=m)
+        vel = x[io[p]:io[p] + m].copy()
+        se, sn = std_e[p * m:(p + 1) * m].copy(), std_n[p * m:(p + 1) * m].copy()
+        empty = count == 0
+        vel[empty] = complex(math.nan, math.nan)
+        se[empty] = sn[empty] = math.nan
+        sel = ens_t[cp == p]
+        profiles.append(CurrentProfile(
+            time_s=float(sel.max()) if sel.size else float(ens_t.max()), depth_m=depth,
+            velocity_east_m_s=vel.real, velocity_north_m_s=vel.imag, std_east_m_s=se,
+            std_north_m_s=sn, observation_count=count, label=labels[p]))
+
+    # Track: positions from the anchor, their std from the functionals.
+    u_g = x[ig:ig + k]
+    cum = grids.cumulative_trapezoid(u_g, t)
+    x0 = x[ix0] if ix0 is not None else 0.0
+    position = x0 + cum - cum[j0]
+    pos_std_e, pos_std_n = _position_std(sol, t, j0, ig, ix0, n,
+                                         config.position_std_max_points)
+    interp_g = grids.interpolation_matrix(depth, z_g)
+    u_o_g = np.empty(k, dtype=complex)
+    for p in range(n_prof):
+        sel = gp == p
+        u_o_g[sel] = interp_g[sel] @ x[io[p]:io[p] + m]
+    u_p = u_g - u_o_g
+    track = Track(time_s=t, glider_depth_m=z_g, east_m=position.real, north_m=position.imag,
+                  east_std_m=pos_std_e * math.sqrt(scale),
+                  north_std_m=pos_std_n * math.sqrt(scale),
+                  velocity_otg_east_m_s=u_g.real, velocity_otg_north_m_s=u_g.imag,
+                  velocity_ttw_east_m_s=u_p.real, velocity_ttw_north_m_s=u_p.imag)
+
+    residual = sol.residuals(data)[adcp]
+    a = complex(*sol.a)
+    diagnostics = {
+        "variance_factor": float(variance_factor),
+        "variance_scale_applied": float(scale),
+        "robust_iterations": float(iterations),
+        "downweighted_cells": float(np.sum(weights < 1.0)),
+        "n_time_nodes": float(k),
+        "n_depth_nodes": float(m),
+        "n_rows": float(n_rows),
+        "n_unknowns": float(n_real_unknowns),
+    }
+    if sol.fit:
+        diagnostics["ttw_scale_std"] = math.sqrt(sol.scale_variance() * scale)
+    datum_lat = inputs.anchor_fix.latitude_deg if inputs.anchor_fix else math.nan
+    datum_lon = inputs.anchor_fix.longitude_deg if inputs.anchor_fix else math.nan
+    return DiveSolution(
+        method=method, profiles=tuple(profiles), track=track, datum_latitude_deg=datum_lat,
+        datum_longitude_deg=datum_lon, ttw_scale=float(abs(a)),
+        ttw_heading_offset_rad=float(-np.angle(a)),  # model minus true direction, ENU CCW
+        adcp_residual_rms_m_s=float(np.sqrt(np.mean(np.abs(residual) ** 2) / 2)),
+        n_ensembles=len(record.ensembles), n_observations=int(n_cells),
+        solve_seconds=time.perf_counter() - started, status=_status(inputs),
+        settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def _position_std(sol: _SharedSolve, t, j0, ig, ix0, n, max_points):
+    """(east, north) one-sigma position error at every node: the variance of the
+    functional x_0 + integral_{t_j0}^{t_j} u_g (exact at every node, or at `max_points`
+    evenly spread nodes with linear interpolation of the variance in between)."""
+    k = t.size
+    nodes = np.arange(k)
+    if max_points and max_points < k:
+        nodes = np.unique(np.rint(np.linspace(0, k - 1, max_points)).astype(np.int64))
+        nodes = np.union1d(nodes, [j0])
+    c = grids.cumulative_trapezoid_matrix(t, nodes)
+    c -= grids.cumulative_trapezoid_matrix(t, [j0])
+    functionals = np.zeros((nodes.size, n))
+    functionals[:, ig:ig + k] = c
+    if ix0 is not None:
+        functionals[:, ix0] = 1.0
+    out = []
+    for var in sol.functional_variance(functionals):
+        var = np.maximum(var, 0.0)
+        if nodes.size < k:
+            var = np.interp(t, t[nodes], var)
+        out.append(np.sqrt(var))
+    return tuple(out)
+
+
+def _status(inputs: DiveInputs) -> SolutionStatus:
+    if inputs.anchor is None:
+        return SolutionStatus.NO_GPS
+    if inputs.anchor != "pre" or inputs.other_fix is None:
+        return SolutionStatus.NO_POST_DIVE_FIX
+    return SolutionStatus.OK
+
+
+def _too_few(inputs: DiveInputs, config: InverseConfig, method: str, started: float,
+             two_profiles: bool) -> DiveSolution:
+    """NaN profile(s) and the dead-reckoned track when the ADCP data are too few."""
+    record = inputs.record
+    deepest = record.max_depth_m
+    if inputs.cell_depth_m.size:
+        deepest = max(deepest, float(inputs.cell_depth_m.max()))
+    depth = grids.depth_grid(0.0, deepest, config.depth_bin_m)
+    nan = np.full(depth.shape, math.nan)
+    labels = ("descent", "ascent") if two_profiles else ("combined",)
+    profiles = tuple(CurrentProfile(time_s=record.depths[-1].time_s, depth_m=depth,
+                                    velocity_east_m_s=nan, velocity_north_m_s=nan,
+                                    std_east_m_s=nan, std_north_m_s=nan,
+                                    observation_count=np.zeros(depth.size, dtype=int),
+                                    label=label) for label in labels)
+    if inputs.anchor == "pre" and inputs.other_fix is not None:
+        track = baselines.dead_reckon_with_dac(record, *baselines.dive_averaged_current(record))
+    else:
+        track = baselines.dead_reckon_model_only(record)
+    datum_lat = inputs.anchor_fix.latitude_deg if inputs.anchor_fix else math.nan
+    datum_lon = inputs.anchor_fix.longitude_deg if inputs.anchor_fix else math.nan
+    return DiveSolution(
+        method=method, profiles=profiles, track=track, datum_latitude_deg=datum_lat,
+        datum_longitude_deg=datum_lon, ttw_scale=math.nan, ttw_heading_offset_rad=math.nan,
+        adcp_residual_rms_m_s=math.nan, n_ensembles=len(record.ensembles),
+        n_observations=int(inputs.cell_velocity.size),
+        solve_seconds=time.perf_counter() - started,
+        status=SolutionStatus.TOO_FEW_ENSEMBLES, settings=config.to_dict(),
+        diagnostics={"ensembles_with_data": float(inputs.n_ensembles_with_data)})

@@ -1,0 +1,143 @@
+"""What the post-dive estimators take from a `DiveRecord`, prepared once.
+
+- The estimation span: from the pre-dive GPS fix to the post-dive fix (the interval the
+  GPS displacement covers), or the submerged interval where a fix is missing.
+- The anchor (datum): the pre-dive fix, else the post-dive fix, else none. Positions are
+  metres east/north of the anchor fix's reported position in its local tangent plane.
+- Fix positions in that plane and their one-sigma errors.
+- The flight model's TTW velocity at any time, as a complex number east + i north, with
+  a mask of the times it does not cover: outside the submerged interval (the glider drifts
+  at the surface; the model velocity is taken as 0) or outside the span of TTW samples.
+- The valid ADCP cells flattened: ensemble index, time, depth and the relative water
+  velocity as complex numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dive import DiveRecord
+from ..geodesy import LocalTangentPlane
+from ..types import GpsFix
+from . import grids
+
+
+@dataclass(frozen=True, eq=False)
+class DiveInputs:
+    """The arrays an estimator needs (see the module docstring).
+
+    Attributes:
+        record: the source record.
+        start_s, end_s: estimation span, s.
+        anchor: "pre", "post" or None (no GPS fix at all).
+        anchor_fix, other_fix: the datum fix and the fix at the other end (or None).
+        plane: local tangent plane at the anchor fix (None without GPS).
+        other_fix_position: complex ENU position of `other_fix` in `plane`, m.
+        cell_ensemble, cell_time_s, cell_depth_m, cell_velocity: valid cells, the last
+            complex (east + i north, water relative to the glider, m/s).
+    """
+
+    record: DiveRecord
+    start_s: float
+    end_s: float
+    anchor: str | None
+    anchor_fix: GpsFix | None
+    other_fix: GpsFix | None
+    plane: LocalTangentPlane | None
+    other_fix_position: complex
+    cell_ensemble: np.ndarray
+    cell_time_s: np.ndarray
+    cell_depth_m: np.ndarray
+    cell_velocity: np.ndarray
+
+    @property
+    def n_ensembles_with_data(self) -> int:
+        return int(np.unique(self.cell_ensemble).size)
+
+    def fix_std_m(self, fix: GpsFix, override_m: float) -> float:
+        """One-sigma error of each horizontal component of a fix, m: the configured value
+        when > 0, else the fix's own `horizontal_std_m`."""
+        return override_m if override_m > 0 else fix.horizontal_std_m
+
+    def model_ttw(self, time_s) -> tuple[np.ndarray, np.ndarray]:
+        """(complex model TTW velocity m/s, bool "not covered by the model") at `time_s`."""
+        t = np.asarray(time_s, dtype=float)
+        rec = self.record
+        sub0, sub1 = rec.submerged_interval_s
+        uncovered = (t < sub0) | (t > sub1)
+        if len(rec.ttw) >= 2:
+            tt = rec.ttw_time_s
+            uncovered |= (t < tt[0]) | (t > tt[-1])
+            p = (np.interp(t, tt, rec.ttw_velocity_east_m_s)
+                 + 1j * np.interp(t, tt, rec.ttw_velocity_north_m_s))
+        else:
+            uncovered |= True
+            p = np.zeros(t.shape, dtype=complex)
+        p = np.where(uncovered, 0.0, p)
+        return p, uncovered
+
+    def positions_to_geodetic(self, position) -> tuple[np.ndarray, np.ndarray]:
+        """(latitude_deg, longitude_deg) of complex ENU positions; NaN without a datum."""
+        pos = np.asarray(position)
+        if self.plane is None:
+            nan = np.full(pos.shape, math.nan)
+            return nan, nan.copy()
+        return self.plane.to_geodetic(pos.real, pos.imag)
+
+
+def prepare(record: DiveRecord) -> DiveInputs:
+    """Extract the estimation span, anchor fix and valid ADCP cells from `record`."""
+    sub0, sub1 = record.submerged_interval_s
+    pre, post = record.pre_dive_fix, record.post_dive_fix
+    start = pre.time_s if pre is not None else sub0
+    end = post.time_s if post is not None else sub1
+    if pre is not None:
+        anchor, anchor_fix, other_fix = "pre", pre, post
+    elif post is not None:
+        anchor, anchor_fix, other_fix = "post", post, None
+    else:
+        anchor, anchor_fix, other_fix = None, None, None
+    plane = None
+    other_pos = complex(math.nan, math.nan)
+    if anchor_fix is not None:
+        plane = LocalTangentPlane(anchor_fix.latitude_deg, anchor_fix.longitude_deg)
+        if other_fix is not None:
+            e, n = plane.to_enu(other_fix.latitude_deg, other_fix.longitude_deg)
+            other_pos = complex(float(e), float(n))
+    if record.ensembles:
+        vel = record.cell_velocity_east_m_s + 1j * record.cell_velocity_north_m_s
+        depth = record.cell_depth_m
+        valid = np.isfinite(vel) & np.isfinite(depth)
+        ens, _cell = np.nonzero(valid)
+        cell_time = record.ensemble_time_s[ens]
+        cell_depth = depth[valid]
+        cell_vel = vel[valid]
+    else:
+        ens = np.zeros(0, dtype=np.int64)
+        cell_time = cell_depth = np.zeros(0)
+        cell_vel = np.zeros(0, dtype=complex)
+    return DiveInputs(record=record, start_s=float(start), end_s=float(end), anchor=anchor,
+                      anchor_fix=anchor_fix, other_fix=other_fix, plane=plane,
+                      other_fix_position=other_pos, cell_ensemble=ens,
+                      cell_time_s=cell_time, cell_depth_m=cell_depth, cell_velocity=cell_vel)
+
+
+def estimation_time_grid(inputs: DiveInputs, default_spacing_s: float) -> grids.TimeGrid:
+    """The estimator's time nodes: the ensembles with data plus gap filling over the span.
+
+    The spacing is the mean spacing of those ensembles, or `default_spacing_s` when
+    there are fewer than two.
+    """
+    t = np.unique(inputs.cell_time_s)
+    spacing = grids.mean_ensemble_spacing(t) if t.size >= 2 else default_spacing_s
+    return grids.time_grid(t, inputs.start_s, inputs.end_s, spacing_s=spacing)
+
+
+def anchor_index(grid_time_s, inputs: DiveInputs) -> int:
+    """Index of the anchor fix time in the grid (the first node without GPS)."""
+    if inputs.anchor_fix is None:
+        return 0
+    return int(np.argmin(np.abs(np.asarray(grid_time_s) - inputs.anchor_fix.time_s)))
