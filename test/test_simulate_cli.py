@@ -63,3 +63,16 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, extra, message):
     assert main(["simulate", "--output", str(tmp_path)] + extra) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_help_lists_every_named_scenario():
+    import argparse
+
+    from glider_adcp_nav.cli import simulate
+    from glider_adcp_nav.simulation import SCENARIO_NAMES
+
+    parser = argparse.ArgumentParser()
+    simulate.add_arguments(parser)
+    text = " ".join(parser.format_help().split())
+    for name in SCENARIO_NAMES:
+        assert name in text

@@ -36,7 +36,8 @@ def _expected_cells(dive):
 # --- physics ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("changes", [{}, {"adcp_heading_offset_deg": 7.0},
-                                     {"adcp_orientation": "down"}])
+                                     {"adcp_orientation": "down"},
+                                     {"beyond_range_noise_m_s": 0.3}])
 def test_each_adcp_cell_is_ocean_minus_glider_plus_noise(changes):
     dive = simulate_dive(load_scenario("realtime_subset").replace(**changes), seed=2)
     exp_e, exp_n = _expected_cells(dive)
@@ -282,6 +283,22 @@ def test_adcp_noise_usable_range_outliers_and_dropouts(paper):
     assert np.nanmean(q[valid]) > np.nanmean(q[~valid])
 
 
+def test_raw_mode_keeps_noisy_cells_beyond_the_usable_range():
+    s = load_scenario("realtime_subset")
+    clean = simulate_dive(s, 5)
+    raw = simulate_dive(s.replace(beyond_range_noise_m_s=0.3), 5)
+    extra = np.isfinite(raw.record.cell_velocity_east_m_s) & ~np.isfinite(
+        clean.record.cell_velocity_east_m_s)
+    assert extra.mean() > 0.3  # about half the cells lie beyond 10-15 m
+    noise = raw.truth.adcp_noise_east_m_s[extra]
+    assert 0.2 < np.std(noise) < 0.4  # the 0.3 m/s extra noise dominates there
+    q = np.full(extra.shape, np.nan)
+    for k, e in enumerate(raw.record.ensembles):
+        q[k, :e.n_cells] = e.quality
+    assert np.nanmean(q[extra]) < 0.5 < np.nanmean(q[np.isfinite(
+        clean.record.cell_velocity_east_m_s)])
+
+
 def test_data_gaps_at_start_bottom_and_end(paper):
     r, tr = paper.record, paper.truth
     t = r.ensemble_time_s
@@ -354,6 +371,7 @@ def test_ar1_statistics():
     ("ttw_offset_s", 2.5, "multiple of truth_interval_s"),
     ("ensemble_noise_m_s", 0.6, "0.5"),
     ("usable_range_loss_m_per_km", 20.0, "10 m/km"),
+    ("beyond_range_noise_m_s", 1.5, "1 m/s"),
 ])
 def test_scenario_config_errors(field, value, match):
     with pytest.raises(ConfigError, match=match) as info:

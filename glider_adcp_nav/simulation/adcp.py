@@ -7,14 +7,17 @@ velocity relative to the glider is the ocean velocity at the cell minus the glid
 over-the-ground velocity; vertically, the water is still, so the relative up velocity is
 the glider's sink rate. R rotates by `adcp_heading_offset_deg` (an uncorrected
 declination; identity by default). The noise drawn (Gaussian, std growing with range,
-plus a part common to the ensemble, plus rare wide outliers) is returned so tests can check every cell exactly.
+plus a part common to the ensemble, plus rare wide outliers) is returned so tests can
+check every cell exactly.
 
 Missing data, as at sea: no ensembles at the surface, above `descent_gap_depth_m` on the
 descent and `ascent_gap_depth_m` on the ascent, within `bottom_gap_s` of the bottom turn,
-and randomly dropped ensembles; NaN cells beyond the usable range (an AR(1)
-series around `usable_range_m`, shrinking with depth: scatterers vary), in the side-lobe zone of the surface
-or sea floor, and random cell dropouts. Cells of an up-looking ADCP more than 10 m
-above the sea surface (unrepresentable depths, side-lobe NaN anyway) are left out.
+and randomly dropped ensembles; NaN cells in the side-lobe zone of the surface or sea
+floor, random cell dropouts, and cells beyond the usable range (an AR(1) series around
+`usable_range_m`, shrinking with depth: scatterers vary). With `beyond_range_noise_m_s`
+> 0 the cells beyond the usable range stay, noisy and of low quality, as in raw data
+that still needs QC. Cells of an up-looking ADCP more than 10 m above the sea surface
+(unrepresentable depths, side-lobe NaN anyway) are left out.
 """
 
 from __future__ import annotations
@@ -85,19 +88,24 @@ def simulate_adcp(s: DiveScenario, rng: np.random.Generator, flight: FlightPath,
 
     growth = 1.0 + s.cell_noise_range_growth * (np.arange(c) / max(c - 1, 1))
     std = s.cell_noise_m_s * growth[None, :]
+    r_use = usable[idx, None]
+    in_range = r[None, :] <= r_use
     noise = []
     for _ in range(3):
         outlier = rng.random((m, c)) < s.outlier_probability
         e = (std * rng.standard_normal((m, c))
              + s.ensemble_noise_m_s * rng.standard_normal((m, 1))
              + outlier * (s.outlier_std_m_s * rng.standard_normal((m, c))))
+        if s.beyond_range_noise_m_s > 0:  # raw data: weak echoes beyond the usable range
+            e = e + ~in_range * (s.beyond_range_noise_m_s * rng.standard_normal((m, c)))
         noise.append(np.clip(e, -_MAX_NOISE_M_S, _MAX_NOISE_M_S))
     vel_e = cr * rel_e - sr * rel_n + noise[0]
     vel_n = sr * rel_e + cr * rel_n + noise[1]
     vel_u = rel_u + noise[2]
 
-    r_use = usable[idx, None]
-    valid = (r[None, :] <= r_use) & (rng.random((m, c)) >= s.cell_dropout_probability)
+    valid = rng.random((m, c)) >= s.cell_dropout_probability
+    if s.beyond_range_noise_m_s == 0:
+        valid &= in_range
     z_g = flight.depth_m[idx, None]
     if s.adcp_orientation == "up":
         valid &= cell_depth > s.sidelobe_fraction * z_g

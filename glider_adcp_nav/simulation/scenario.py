@@ -31,7 +31,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 #: The bundled named scenarios (files ``scenarios/<name>.yaml``).
 SCENARIO_NAMES = ("paper_like", "realtime_subset", "downlooking_shallow", "strong_shear",
-                  "tidal", "model_slow", "turning")
+                  "tidal", "model_slow", "turning", "raw_realtime")
 
 _ORIENTATIONS = ("up", "down")
 _OSCILLATION_MODES = ("barotropic", "mode1")
@@ -126,6 +126,10 @@ class DiveScenario(ConfigBase):
     usable_range_std_m: float = setting(1.5, "std of the slow usable-range variation", "m")
     usable_range_correlation_s: float = setting(600.0, "correlation time of the usable "
                                                 "range", "s")
+    beyond_range_noise_m_s: float = setting(0.0, "0: cells beyond the usable range are "
+                                            "NaN (a quality-controlled record); > 0: they "
+                                            "are kept with this much extra noise and low "
+                                            "quality (raw data, for testing QC)", "m/s")
     usable_range_loss_m_per_km: float = setting(2.0, "decrease of the usable range with "
                                                 "depth (fewer scatterers)", "m/km")
     cell_noise_m_s: float = setting(0.015, "std of the per-cell noise at the first cell",
@@ -225,6 +229,7 @@ class DiveScenario(ConfigBase):
             "descent_gap_depth_m", "ascent_gap_depth_m", "bottom_gap_s", "sidelobe_fraction",
             "seafloor_depth_m", "structure_amplitude_m_s", "ttw_offset_s",
             "ensemble_offset_s", "usable_range_loss_m_per_km", "ensemble_noise_m_s",
+            "beyond_range_noise_m_s",
             "finestructure_amplitude_m_s",
             "oscillation_amplitude_m_s", "slow_variation_amplitude_m_s", "mission_gap_s",
             allow_zero=True)
@@ -315,7 +320,8 @@ class DiveScenario(ConfigBase):
             self.check(name, getattr(self, name) <= 0.5, "must be <= 0.5 m/s")
         self.check("usable_range_loss_m_per_km", self.usable_range_loss_m_per_km <= 10.0,
                    "must be <= 10 m/km")
-        self.check("outlier_std_m_s", self.outlier_std_m_s <= 1.0, "must be <= 1 m/s")
+        for name in ("outlier_std_m_s", "beyond_range_noise_m_s"):
+            self.check(name, getattr(self, name) <= 1.0, "must be <= 1 m/s")
         self.check("sidelobe_fraction", self.sidelobe_fraction < 1.0, "must be < 1")
         self.check("descent_gap_depth_m", self.descent_gap_depth_m < self.max_depth_m,
                    "must be shallower than max_depth_m")

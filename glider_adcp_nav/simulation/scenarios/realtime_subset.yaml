@@ -6,6 +6,7 @@ ascent_speed_m_s: 0.15            # m/s
 horizontal_ttw_speed_m_s: 0.28    # m/s
 ensemble_interval_s: 60.0         # s
 ttw_scale: 1.25                   # model TTW is 20 % slow
+cell_noise_m_s: 0.02              # m/s: cell-to-cell differences of the SG171 files
 surface_before_s: 720.0           # s
 surface_after_s: 720.0            # s
 gps_fix_interval_s: 240.0         # s
