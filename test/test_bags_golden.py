@@ -74,3 +74,24 @@ def test_regenerated_record_and_truth_are_identical(regenerated, stem):
     for name in DiveTruth.scalar_names():
         assert getattr(truth_a, name) == getattr(truth_b, name), name
     assert truth_a.current_field.to_dict() == truth_b.current_field.to_dict()
+
+
+@pytest.mark.parametrize("stem", _stems())
+def test_header_stamps_equal_bag_times_and_topics_follow_the_contract(stem):
+    from msg_adapters import bag as adapters
+
+    expected_types = {"/adcp/ensemble": "sensor_msgs/msg/PointCloud2",
+                      "/attitude": "sensor_msgs/msg/Imu",
+                      "/pressure": "sensor_msgs/msg/FluidPressure",
+                      "/ttw_velocity": "geometry_msgs/msg/TwistWithCovarianceStamped",
+                      "/gps/fix": "sensor_msgs/msg/NavSatFix"}
+    seen = set()
+    last = {}
+    for topic, msgtype, time_ns, data in iter_bag_raw(BAGS / f"{stem}.mcap-bag"):
+        assert expected_types[topic] == msgtype
+        seen.add(topic)
+        stamp = adapters.deserialize(bytes(data), msgtype).header.stamp
+        assert stamp.sec * 1_000_000_000 + stamp.nanosec == time_ns, topic
+        assert time_ns > last.get(topic, -1), topic  # strictly increasing per topic
+        last[topic] = time_ns
+    assert seen == set(expected_types)
