@@ -43,15 +43,21 @@ def _colour(kit, rgba):
     return kit.make("std_msgs/msg/ColorRGBA", r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
 
 
-def _marker(kit, hdr, ns, marker_id, kind, action, *, scale=(1.0, 1.0, 1.0), rgba=None,
-            points=(), position=(0.0, 0.0, 0.0)):
-    pose = kit.make("geometry_msgs/msg/Pose", position=_point(kit, *position),
+def _pose(kit, position=(0.0, 0.0, 0.0)):
+    return kit.make("geometry_msgs/msg/Pose", position=_point(kit, *position),
                     orientation=kit.make("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
                                          z=0.0, w=1.0))
+
+
+def _scale(kit, scale):
+    return kit.make("geometry_msgs/msg/Vector3", x=scale[0], y=scale[1], z=scale[2])
+
+
+def _marker(kit, hdr, ns, marker_id, kind, action, *, scale, colour, pose, points=()):
+    # `scale`, `colour`, `pose` are messages, shared between the markers of one array
+    # (serialisation only reads them): building them once per array halves the cost.
     return kit.make(MARKER, header=hdr, ns=ns, id=int(marker_id), type=kind, action=action,
-                    pose=pose, scale=kit.make("geometry_msgs/msg/Vector3", x=scale[0],
-                                              y=scale[1], z=scale[2]),
-                    color=_colour(kit, rgba or (1.0, 1.0, 1.0, 1.0)), points=list(points),
+                    pose=pose, scale=scale, color=colour, points=list(points),
                     frame_locked=False)
 
 
@@ -67,16 +73,20 @@ def profile_markers(kit, profile: CurrentProfile, state=None, *, frame_id: str =
     hdr = header(kit, profile.time_s, frame_id)
     ns = f"profile/{profile.label}"
     rgba = LABEL_COLOURS[profile.label]
+    pose, colour = _pose(kit), _colour(kit, rgba)
+    scale = _scale(kit, (arrow_width_m, 2 * arrow_width_m, 0.0))
     markers = []
-    for i, (z, u, v) in enumerate(zip(profile.depth_m, profile.velocity_east_m_s,
-                                      profile.velocity_north_m_s)):
+    for i, (z, u, v) in enumerate(zip(profile.depth_m.tolist(),
+                                      profile.velocity_east_m_s.tolist(),
+                                      profile.velocity_north_m_s.tolist())):
         if not (math.isfinite(u) and math.isfinite(v)):
-            markers.append(_marker(kit, hdr, ns, i, ARROW, DELETE))
+            markers.append(_marker(kit, hdr, ns, i, ARROW, DELETE, scale=scale, colour=colour,
+                                   pose=pose))
             continue
         points = [_point(kit, x0, y0, -z),
                   _point(kit, x0 + u * arrow_scale_s, y0 + v * arrow_scale_s, -z)]
-        markers.append(_marker(kit, hdr, ns, i, ARROW, ADD, rgba=rgba, points=points,
-                               scale=(arrow_width_m, 2 * arrow_width_m, 0.0)))
+        markers.append(_marker(kit, hdr, ns, i, ARROW, ADD, scale=scale, colour=colour,
+                               pose=pose, points=points))
     return kit.make(MARKER_ARRAY, markers=markers)
 
 
@@ -96,12 +106,13 @@ def track_markers(kit, track, datum_latitude_deg: float = math.nan,
     idx = np.flatnonzero(keep)
     hdr = header(kit, float(t[idx[-1]]), frame_id)
     points = [_point(kit, east[i], north[i], -depth[i]) for i in idx]
-    line = _marker(kit, hdr, "track", 0, LINE_STRIP, ADD, rgba=TRACK_COLOUR, points=points,
-                   scale=(line_width_m, 0.0, 0.0))
+    colour = _colour(kit, TRACK_COLOUR)
+    line = _marker(kit, hdr, "track", 0, LINE_STRIP, ADD, colour=colour, points=points,
+                   scale=_scale(kit, (line_width_m, 0.0, 0.0)), pose=_pose(kit))
     last = idx[-1]
-    head = _marker(kit, hdr, "track", 1, SPHERE, ADD, rgba=TRACK_COLOUR,
-                   position=(east[last], north[last], -depth[last]),
-                   scale=(3 * line_width_m,) * 3)
+    head = _marker(kit, hdr, "track", 1, SPHERE, ADD, colour=colour,
+                   pose=_pose(kit, (east[last], north[last], -depth[last])),
+                   scale=_scale(kit, (3 * line_width_m,) * 3))
     return kit.make(MARKER_ARRAY, markers=[line, head])
 
 

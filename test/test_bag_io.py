@@ -241,6 +241,14 @@ def test_recorder_errors(tmp_path):
         write_dive_bag(synthetic_record(n_depth=5), tmp_path / "r")
 
 
+def test_failed_write_leaves_no_partial_bag(tmp_path):
+    late = DepthSample(2**31 + 100.0, 5.0)  # after 2038: no int32 ROS stamp
+    rec = DiveRecord(ensembles=(), depths=(DepthSample(T0, 1.0), late))
+    with pytest.raises(Exception, match="does not fit a ROS stamp"):
+        write_dive_bag(rec, tmp_path / "late")
+    assert not (tmp_path / "late").exists()
+
+
 def test_missing_truncated_and_corrupt_bags(written, tmp_path):
     import shutil
     with pytest.raises(DataFileError, match=r"nothing_here: no such bag"):

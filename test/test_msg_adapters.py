@@ -267,6 +267,56 @@ def test_cdr_interoperability(kind, sample, args, msgtype):
             np.testing.assert_equal(astuple(got), astuple(sample))
 
 
+def _output_messages(m):
+    p = CurrentProfile(T0, [5.0, 10.0], [0.1, np.nan], [0.0, np.nan], [0.01, np.nan],
+                       [0.01, np.nan], [3, 0], "window")
+    s = GliderState(T0, 1, 2, 10, 0.3, -0.2, np.eye(4), True, 47.0, -122.0,
+                    Attitude(T0, 0.2, -0.3, 0.0))
+    track = make_track()
+    return {"profile_cloud": m.profile_to_cloud(p), "table": m.profile_to_table(p),
+            "odometry": m.state_to_odometry(s), "fix": m.state_to_navsatfix(s),
+            "path": m.track_to_path(track), "profile_markers": m.profile_markers(p, s),
+            "track_markers": m.track_markers(track),
+            "diagnostics": m.diagnostics_to_msg("n", 1, "warn", {"a": 1.5}, T0)}
+
+
+@pytest.mark.parametrize("name", ["profile_cloud", "table", "odometry", "fix", "path",
+                                  "profile_markers", "track_markers", "diagnostics"])
+def test_outputs_serialize_and_interoperate(name):
+    """Every output publishes (rclpy CDR) and records (rosbags CDR); each side's bytes
+    decode on the other into the same message (compared decoded, not byte-wise:
+    the two serialisers differ in padding)."""
+    from_ros = _output_messages(ros)[name]
+    from_bag = _output_messages(bag)[name]
+    msgtype = msgtype_of(from_ros)
+    assert msgtype_of(from_bag) == msgtype
+    decoded_by_rosbags = bag.deserialize(serialize_message(from_ros), msgtype)
+    decoded_by_rclpy = deserialize_message(bag.serialize(from_bag), ros.message_class(msgtype))
+    # same serialiser, same bytes: nothing was lost on the way through the other side
+    # (float32 fields such as colours hold float64 values until serialised)
+    assert bag.serialize(decoded_by_rosbags) == bag.serialize(from_bag)
+    assert serialize_message(decoded_by_rclpy) == serialize_message(from_ros)
+    np.testing.assert_equal(_as_tree(decoded_by_rclpy), _as_tree(decoded_by_rosbags))
+
+
+def _as_tree(msg):
+    """A message as nested dicts/lists of plain values, for either message kind."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        names = list(msg.get_fields_and_field_types())
+    elif hasattr(msg, "__msgtype__"):
+        names = [f for f in msg.__dataclass_fields__ if not f.startswith("_")
+                 and f.upper() != f]
+    else:
+        if isinstance(msg, (list, tuple)):
+            return [_as_tree(v) for v in msg]
+        if isinstance(msg, (bytes, bytearray)) and len(msg) == 1:
+            return msg[0]  # rclpy octet
+        if hasattr(msg, "__len__") and not isinstance(msg, str):
+            return np.asarray(msg).tolist()
+        return msg
+    return {n: _as_tree(getattr(msg, n)) for n in names}
+
+
 # --- outputs: property round trips ----------------------------------------------------------
 
 @FRONT_ENDS
@@ -422,6 +472,59 @@ def test_track_to_path(m):
     # re-expressed about another map datum 0.01 deg further north: north shifts by ~1112 m
     moved = m.track_to_path(track, 47.0, -122.0, map_datum_deg=(47.01, -122.0))
     assert moved.poses[0].pose.position.y == pytest.approx(-1111.9, abs=1.0)  # WGS84 at 47N
+
+
+@st.composite
+def tracks(draw):
+    n = draw(st.integers(1, 20))
+    col = lambda s: np.array(draw(st.lists(s, min_size=n, max_size=n)))  # noqa: E731
+    t = draw(times) + np.cumsum(col(st.floats(1.0, 600.0)))
+    pos = st.one_of(st.floats(-1e5, 1e5), st.just(math.nan))
+    return Track(time_s=t, glider_depth_m=col(depths), east_m=col(pos), north_m=col(pos),
+                 east_std_m=col(st.floats(0, 1e3)), north_std_m=col(st.floats(0, 1e3)),
+                 velocity_otg_east_m_s=col(maybe_nan(speeds)),
+                 velocity_otg_north_m_s=col(maybe_nan(speeds)),
+                 velocity_ttw_east_m_s=col(speeds), velocity_ttw_north_m_s=col(speeds))
+
+
+@FRONT_ENDS
+@PROPERTY
+@given(track=tracks())
+def test_path_and_track_markers_properties(m, track):
+    keep = np.flatnonzero(np.isfinite(track.east_m) & np.isfinite(track.north_m))
+    if keep.size == 0:
+        with raises("empty", "no sample with finite time and position"):
+            m.track_to_path(track)
+        return
+    path = m.track_to_path(track)
+    assert len(path.poses) == keep.size
+    for pose, i in zip(path.poses, keep):
+        p = pose.pose.position
+        assert (p.x, p.y, p.z) == (track.east_m[i], track.north_m[i], -track.glider_depth_m[i])
+        assert m.time_s_from_stamp(pose.header.stamp) == track.time_s[i]
+        q = pose.pose.orientation
+        assert math.isclose(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w, 1.0, rel_tol=1e-12)
+    line, head = m.track_markers(track).markers
+    assert len(line.points) == keep.size
+    assert (head.pose.position.x, head.pose.position.y) == \
+        (track.east_m[keep[-1]], track.north_m[keep[-1]])
+
+
+@FRONT_ENDS
+@PROPERTY
+@given(p=profiles())
+def test_profile_markers_properties(m, p):
+    arr = m.profile_markers(p)
+    assert [mk.id for mk in arr.markers] == list(range(p.n_bins))
+    valid = np.isfinite(p.velocity_east_m_s) & np.isfinite(p.velocity_north_m_s)
+    assert [mk.action for mk in arr.markers] == [0 if v else 2 for v in valid]
+    for mk, z, u, v, ok in zip(arr.markers, p.depth_m, p.velocity_east_m_s,
+                               p.velocity_north_m_s, valid):
+        if ok:
+            a, b = mk.points
+            assert (a.z, b.z) == (-z, -z)
+            # 1000 s of arrow per m/s: arrow = velocity * 1000 (float64 rounding only)
+            assert (b.x - a.x, b.y - a.y) == pytest.approx((u * 1000, v * 1000), abs=1e-9)
 
 
 @FRONT_ENDS

@@ -20,6 +20,7 @@ counted by reason in the returned Counter (``"<stream>/<reason>"``, reasons from
 
 from __future__ import annotations
 
+import shutil
 from collections import Counter
 from pathlib import Path
 from typing import Iterator
@@ -83,7 +84,9 @@ def write_dive_bag(record: DiveRecord, path, *, namespace: str = "") -> None:
             writer.write(connections[stream], time_ns_from_time_s(time_s),
                          adapters.serialize(msg))
     except BaseException:
+        # Leave no half-written bag behind (the path did not exist before).
         writer.close()
+        shutil.rmtree(path, ignore_errors=True)
         raise
     writer.close()
 
