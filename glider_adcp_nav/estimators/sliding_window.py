@@ -1,0 +1,584 @@
+"""Sliding-window (fixed-lag) estimator: the state-space model of `statespace`, run causally.
+
+The model -- unknowns, rows, priors and noise levels -- is exactly that of
+`glider_adcp_nav.estimators.statespace` (read its docstring); the row builders are the
+same functions, so the window and the batch solve one problem.
+
+Unknowns held (complex, east + i north):
+    the profile u_o on the fixed depth nodes 0 .. max_depth_m (bounded), the TTW scale a,
+    and the states [p_k, v_k] of the newest `max_window_states` time nodes (at most
+    `window_s` apart from oldest to newest).
+
+Information form. One dense Hermitian information matrix Lambda and vector eta over
+[profile + a | window slots] of fixed size (J + 1 + 2 (max_window_states + 1)): memory
+and work per update do not grow with the dive or the mission. Each accepted sample adds
+its whitened rows H (from the shared builders): Lambda += H^H H, eta += H^H b. A time node
+leaving the window is marginalised *exactly* by the Schur complement
+    Lambda_kk <- Lambda_kk - Lambda_ko Lambda_oo^-1 Lambda_ok,  eta_k <- eta_k - Lambda_ko Lambda_oo^-1 eta_o
+over the unknowns it is coupled to (the next state and the profile + a), which become
+the Gaussian prior of what stays. `estimate()` solves the window with the same
+structured solver as the batch (`statespace.schur_solve`: banded chain of window states,
+dense [oldest state, profile, a] block); since the model is linear, the newest state and
+the profile equal the batch solution given the same data (the filtering estimate), and
+with a window covering the dive the final estimate equals `solve_state_space`.
+
+Dives and priors. `set_prior_profile(profile)` replaces the profile unknowns: the old
+profile is marginalised out (exactly), the new one starts from the given profile,
+interpolated onto the depth nodes, its variance inflated by
+prior_drift_m_s_per_sqrt_h^2 per hour from profile.time_s to the newest node (or, before
+any data, to the first node: as `solve_state_space(record, prior=...)` does).
+`reset_dive()` does the same with the window's own current profile.
+
+Position anchoring. Until a GPS fix is accepted the position is only the first-node
+placeholder prior (0 +- initial_position_std_m): `GliderState.position_anchored` is False
+and the position covariance is that huge placeholder. The datum is the first accepted
+fix unless `set_datum` is called.
+
+Input checks (never an exception): every `add_*` returns an `AddOutcome` with a
+`Rejection` reason when the sample is not used (wrong type, out of order, duplicate time,
+no valid cell, all cells below the depth grid, TTW before any depth, implausible speed,
+implausible depth rate, GPS fix while submerged, implausible GPS jump); `rejections`
+counts them. No clock (times are the samples' own), no logging, no ROS types.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import setting
+from ..dive import SUBMERGED_DEPTH_M
+from ..errors import EstimationError, ValidationError
+from ..geodesy import LocalTangentPlane
+from ..types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, GliderState, GpsFix,
+                     TtwSample)
+from . import grids
+from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
+                         first_node_rows, gps_rows, gps_usable, next_node_times,
+                         prior_profile_moments, process_rows, profile_depth_nodes,
+                         profile_prior_rows, schur_solve, ttw_rows)
+
+#: Depth samples remembered for "the last depth at or before t" (bounded memory).
+_DEPTH_HISTORY = 64
+
+
+@dataclass(frozen=True)
+class SlidingWindowConfig(StateSpaceConfig):
+    """The state-space model settings (inherited: one copy of each default) plus the
+    window and the input plausibility limits."""
+
+    max_depth_m: float = setting(
+        1000.0, "deepest profile node of the window (a fixed, bounded depth grid; cells "
+                "below it are dropped)", "m")
+    window_s: float = setting(
+        300.0, "longest time span of the states kept in the window (older ones are "
+               "marginalised)", "s")
+    max_window_states: int = setting(
+        64, "most time nodes kept in the window (bounds memory and work)")
+    max_ttw_speed_m_s: float = setting(
+        2.0, "TTW samples faster than this are rejected as implausible", "m/s")
+    max_vertical_speed_m_s: float = setting(
+        2.0, "depth samples implying a faster vertical speed are rejected", "m/s")
+    max_gps_speed_m_s: float = setting(
+        5.0, "GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of "
+             "both fixes) are rejected", "m/s")
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.check("max_depth_m", self.max_depth_m > 0,
+                   "the window needs a fixed depth grid: give a depth > 0")
+        self.check_positive("window_s", "max_ttw_speed_m_s", "max_vertical_speed_m_s",
+                            "max_gps_speed_m_s")
+        self.check("max_window_states", isinstance(self.max_window_states, int)
+                   and not isinstance(self.max_window_states, bool)
+                   and self.max_window_states >= 1, "must be an integer >= 1")
+
+
+class Rejection(str, enum.Enum):
+    """Why a sample was not used (the node counts these in diagnostics)."""
+
+    WRONG_TYPE = "wrong_type"
+    OUT_OF_ORDER = "out_of_order"
+    DUPLICATE = "duplicate"
+    NO_VALID_CELLS = "no_valid_cells"
+    BELOW_DEPTH_GRID = "below_depth_grid"
+    NO_DEPTH_YET = "no_depth_yet"
+    IMPLAUSIBLE_SPEED = "implausible_speed"
+    IMPLAUSIBLE_DEPTH_RATE = "implausible_depth_rate"
+    GPS_WHILE_SUBMERGED = "gps_while_submerged"
+    IMPLAUSIBLE_GPS_JUMP = "implausible_gps_jump"
+
+
+@dataclass(frozen=True)
+class AddOutcome:
+    """Result of an `add_*` call: accepted, or the rejection reason with a readable detail."""
+
+    accepted: bool
+    reason: Rejection | None = None
+    detail: str = ""
+    cells_dropped: int = 0
+
+    def __bool__(self) -> bool:
+        return self.accepted
+
+
+_ACCEPTED = AddOutcome(True)
+
+
+@dataclass(frozen=True)
+class InnovationStats:
+    """Innovations of the newest measurements against the previous estimate.
+
+    Attributes:
+        n_adcp: ensembles whose innovation was computed.
+        last_adcp_rms_m_s: RMS per component of (measured - predicted) cell velocities of
+            the last ensemble, m/s.
+        mean_adcp_normalised_sq: running mean of (rms / adcp_cell_noise)^2 (about 1 or
+            less when the noise levels are right).
+        n_gps: fixes whose innovation was computed.
+        last_gps_innovation_m: distance of the last fix from the predicted position, m.
+    """
+
+    n_adcp: int = 0
+    last_adcp_rms_m_s: float = math.nan
+    mean_adcp_normalised_sq: float = math.nan
+    n_gps: int = 0
+    last_gps_innovation_m: float = math.nan
+
+
+@dataclass(frozen=True, eq=False)
+class WindowEstimate:
+    """What `SlidingWindowEstimator.estimate()` returns.
+
+    Attributes:
+        state: the newest state (position, OTG velocity, 4x4 covariance, anchoring).
+        profile: the current profile on the window's depth nodes (label "window"; NaN
+            where neither ADCP cells nor a prior inform a bin).
+        ttw_scale, ttw_heading_offset_rad, ttw_scale_std: |a|, arg(a) and the std of a.
+        innovation_stats: see InnovationStats.
+        n_states: time nodes in the window now.
+        window_time_s, window_east_m, window_north_m: smoothed positions of the window's
+            nodes (oldest first).
+        update_seconds: time spent in this solve (diagnostics only; not a clock input).
+    """
+
+    state: GliderState
+    profile: CurrentProfile
+    ttw_scale: float
+    ttw_heading_offset_rad: float
+    ttw_scale_std: float
+    innovation_stats: InnovationStats
+    n_states: int
+    window_time_s: np.ndarray
+    window_east_m: np.ndarray
+    window_north_m: np.ndarray
+    update_seconds: float
+
+
+class SlidingWindowEstimator:
+    """The causal state-space estimator (module docstring)."""
+
+    def __init__(self, config: SlidingWindowConfig | None = None):
+        config = SlidingWindowConfig() if config is None else config
+        if not isinstance(config, SlidingWindowConfig):
+            raise ValidationError("config", "expected a SlidingWindowConfig, got "
+                                            f"{type(config).__name__}")
+        self.config = config
+        self.depth_nodes = profile_depth_nodes(config)
+        self._nj = self.depth_nodes.size
+        self._np = self._nj + 1                      # profile + a
+        self._n_slots = config.max_window_states + 1
+        n = self._np + 2 * self._n_slots
+        self._info = np.zeros((n, n), complex)
+        self._eta = np.zeros(n, complex)
+        self.rejections: Counter = Counter()
+        self._datum: LocalTangentPlane | None = None
+        self.reset()
+
+    # --- public API ---------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything except the configuration (and a datum set by `set_datum`)."""
+        self._info[:] = 0.0
+        self._eta[:] = 0.0
+        self._slots: deque[tuple[int, float]] = deque()
+        self._free = list(range(self._n_slots - 1, -1, -1))
+        self._started = False
+        self._pending_prior: CurrentProfile | None = None
+        self._prior_has = np.zeros(self._nj, bool)
+        self._counts = np.zeros(self._nj, np.int64)
+        self._depths: deque[tuple[float, float]] = deque(maxlen=_DEPTH_HISTORY)
+        self._last = {"ensemble": None, "ttw": None, "gps": None, "depth": None,
+                      "attitude": None}
+        self._last_fix: GpsFix | None = None
+        self._attitude: Attitude | None = None
+        self._anchored = False
+        self._cache: WindowEstimate | None = None
+        self._cache_x = None                         # (profile complex, a, p, v, t)
+        self._innov = InnovationStats()
+        if not getattr(self, "_datum_fixed", False):
+            self._datum = None
+
+    def set_datum(self, latitude_deg: float, longitude_deg: float) -> None:
+        """Fix the east/north origin (before any GPS fix is added)."""
+        if self._anchored:
+            raise EstimationError("the datum cannot change after GPS fixes were used")
+        self._datum = LocalTangentPlane(float(latitude_deg), float(longitude_deg))
+        self._datum_fixed = True
+
+    @property
+    def n_states(self) -> int:
+        return len(self._slots)
+
+    @property
+    def position_anchored(self) -> bool:
+        return self._anchored
+
+    def add_depth(self, sample: DepthSample) -> AddOutcome:
+        if not isinstance(sample, DepthSample):
+            return self._reject(Rejection.WRONG_TYPE, f"expected DepthSample, got "
+                                                      f"{type(sample).__name__}")
+        bad = self._check_stream("depth", sample.time_s)
+        if bad:
+            return bad
+        if self._depths:
+            t0, z0 = self._depths[-1]
+            rate = abs(sample.depth_m - z0) / (sample.time_s - t0)
+            if rate > self.config.max_vertical_speed_m_s:
+                return self._reject(Rejection.IMPLAUSIBLE_DEPTH_RATE,
+                                    f"depth {sample.depth_m:.1f} m implies {rate:.2f} m/s")
+        self._depths.append((sample.time_s, sample.depth_m))
+        self._last["depth"] = sample.time_s
+        return _ACCEPTED
+
+    def add_attitude(self, sample: Attitude) -> AddOutcome:
+        """Attitude is not used by the model (ADCP and TTW come in ENU); the latest one is
+        reported with the state."""
+        if not isinstance(sample, Attitude):
+            return self._reject(Rejection.WRONG_TYPE, f"expected Attitude, got "
+                                                      f"{type(sample).__name__}")
+        bad = self._check_stream("attitude", sample.time_s)
+        if bad:
+            return bad
+        self._attitude = sample
+        self._last["attitude"] = sample.time_s
+        return _ACCEPTED
+
+    def add_ttw(self, sample: TtwSample) -> AddOutcome:
+        if not isinstance(sample, TtwSample):
+            return self._reject(Rejection.WRONG_TYPE, f"expected TtwSample, got "
+                                                      f"{type(sample).__name__}")
+        bad = self._check_stream("ttw", sample.time_s) or self._check_epoch(sample.time_s)
+        if bad:
+            return bad
+        speed = math.hypot(sample.velocity_east_m_s, sample.velocity_north_m_s)
+        if speed > self.config.max_ttw_speed_m_s:
+            return self._reject(Rejection.IMPLAUSIBLE_SPEED, f"TTW speed {speed:.2f} m/s")
+        z = self._depth_at(sample.time_s)
+        if z is None:
+            return self._reject(Rejection.NO_DEPTH_YET, "no depth sample at or before it")
+        slot = self._node_at(sample.time_s)
+        self._add_rows(ttw_rows(slot, z, complex(sample.velocity_east_m_s,
+                                                 sample.velocity_north_m_s),
+                                self.depth_nodes, self.config.ttw_model_error_m_s))
+        self._last["ttw"] = sample.time_s
+        return _ACCEPTED
+
+    def add_ensemble(self, ensemble: AdcpEnsemble) -> AddOutcome:
+        if not isinstance(ensemble, AdcpEnsemble):
+            return self._reject(Rejection.WRONG_TYPE, f"expected AdcpEnsemble, got "
+                                                      f"{type(ensemble).__name__}")
+        bad = self._check_stream("ensemble", ensemble.time_s) \
+            or self._check_epoch(ensemble.time_s)
+        if bad:
+            return bad
+        valid = ensemble.valid
+        if not valid.any():
+            return self._reject(Rejection.NO_VALID_CELLS, "every cell is NaN")
+        ok = valid & (ensemble.cell_depth_m <= self.depth_nodes[-1])
+        dropped = int(np.sum(valid & ~ok))
+        if not ok.any():
+            return self._reject(Rejection.BELOW_DEPTH_GRID,
+                                f"all cells deeper than {self.depth_nodes[-1]:.0f} m")
+        z = ensemble.cell_depth_m[ok]
+        ua = ensemble.velocity_east_m_s[ok] + 1j * ensemble.velocity_north_m_s[ok]
+        self._innovate_adcp(ensemble.time_s, z, ua)
+        slot = self._node_at(ensemble.time_s)
+        self._add_rows(adcp_rows(np.full(z.size, slot), z, ua, self.depth_nodes,
+                                 self.config.adcp_cell_noise_m_s))
+        self._counts += adcp_bin_counts(self.depth_nodes, z)
+        self._last["ensemble"] = ensemble.time_s
+        return AddOutcome(True, cells_dropped=dropped)
+
+    def add_gps_fix(self, fix: GpsFix) -> AddOutcome:
+        if not isinstance(fix, GpsFix):
+            return self._reject(Rejection.WRONG_TYPE, f"expected GpsFix, got "
+                                                      f"{type(fix).__name__}")
+        bad = self._check_stream("gps", fix.time_s) or self._check_epoch(fix.time_s)
+        if bad:
+            return bad
+        if not gps_usable(self._depth_at(fix.time_s)):
+            return self._reject(Rejection.GPS_WHILE_SUBMERGED,
+                                f"glider deeper than {SUBMERGED_DEPTH_M} m")
+        sigma = self.config.gps_position_std_m or fix.horizontal_std_m
+        plane = self._datum or LocalTangentPlane(fix.latitude_deg, fix.longitude_deg)
+        east, north = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
+        if self._last_fix is not None:
+            pe, pn = plane.to_enu(self._last_fix.latitude_deg, self._last_fix.longitude_deg)
+            prev_sigma = self.config.gps_position_std_m or self._last_fix.horizontal_std_m
+            jump = math.hypot(float(east - pe), float(north - pn))
+            allowed = self.config.max_gps_speed_m_s * (fix.time_s - self._last_fix.time_s) \
+                + 3.0 * (sigma + prev_sigma)
+            if jump > allowed:
+                return self._reject(Rejection.IMPLAUSIBLE_GPS_JUMP,
+                                    f"{jump:.0f} m from the previous fix")
+        self._datum = plane
+        position = complex(float(east), float(north))
+        self._innovate_gps(fix.time_s, position)
+        slot = self._node_at(fix.time_s)
+        self._add_rows(gps_rows([slot], position, sigma))
+        self._anchored = True
+        self._last_fix = fix
+        self._last["gps"] = fix.time_s
+        return _ACCEPTED
+
+    def set_prior_profile(self, profile: CurrentProfile, time_s: float | None = None) -> None:
+        """Start the profile from `profile` (e.g. the previous dive's post-dive profile).
+
+        The current profile unknowns are marginalised out exactly and replaced; the TTW
+        scale and the states keep what they know. The prior's variance is inflated to
+        `time_s` (default: the newest node; before any data: the first node to come).
+        """
+        if not isinstance(profile, CurrentProfile):
+            raise ValidationError("profile", "expected a CurrentProfile, got "
+                                             f"{type(profile).__name__}")
+        if not self._started:
+            self._pending_prior = profile
+            return
+        at = self._slots[-1][1] if time_s is None else float(time_s)
+        self._replace_profile(profile, at)
+
+    def reset_dive(self) -> None:
+        """Start a new dive's profile from the window's current profile (as a prior,
+        inflated with time like any prior). States and TTW scale carry on."""
+        if not self._started:
+            return
+        current = self.estimate().profile
+        prior = CurrentProfile(time_s=current.time_s, depth_m=current.depth_m,
+                               velocity_east_m_s=current.velocity_east_m_s,
+                               velocity_north_m_s=current.velocity_north_m_s,
+                               std_east_m_s=current.std_east_m_s,
+                               std_north_m_s=current.std_north_m_s,
+                               observation_count=current.observation_count, label="prior")
+        self._replace_profile(prior, self._slots[-1][1])
+
+    def estimate(self) -> WindowEstimate:
+        """The newest state, the profile, the TTW scale (solved if anything changed)."""
+        if self._cache is not None:
+            return self._cache
+        if not self._slots:
+            raise EstimationError("no estimate yet: no ADCP ensemble, TTW sample or GPS fix "
+                                  "has been accepted")
+        started = time.perf_counter()
+        order = [s for s, _ in self._slots]
+        sidx = lambda s: [self._np + 2 * s, self._np + 2 * s + 1]  # noqa: E731
+        dense_idx = np.array(sidx(order[0]) + list(range(self._np)))
+        chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
+        info, eta = self._info, self._eta
+        sol = schur_solve(info[np.ix_(chain_idx, chain_idx)], info[np.ix_(chain_idx, dense_idx)],
+                          eta[chain_idx], info[np.ix_(dense_idx, dense_idx)], eta[dense_idx])
+        if chain_idx.size:
+            p, v = sol.x_chain[-2], sol.x_chain[-1]
+            cov = sol.chain_covariance_block([chain_idx.size - 2, chain_idx.size - 1])
+        else:
+            p, v = sol.x_dense[0], sol.x_dense[1]
+            cov = sol.dense_covariance(np.array([0, 1]))
+        var_d = sol.dense_covariance_diagonal()
+        u_o = sol.x_dense[2:2 + self._nj]
+        a = complex(sol.x_dense[2 + self._nj])
+        prof_std = np.sqrt(np.maximum(var_d[2:2 + self._nj], 0.0))
+        known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
+        t_new = self._slots[-1][1]
+        profile = CurrentProfile(time_s=t_new, depth_m=self.depth_nodes,
+                                 velocity_east_m_s=np.clip(u_o.real, -5, 5) * known,
+                                 velocity_north_m_s=np.clip(u_o.imag, -5, 5) * known,
+                                 std_east_m_s=np.minimum(prof_std, 1e3) * known,
+                                 std_north_m_s=np.minimum(prof_std, 1e3) * known,
+                                 observation_count=self._counts.copy(), label="window")
+        z = self._depth_at(t_new)
+        positions = np.concatenate([sol.x_dense[:1], sol.x_chain[0::2]])
+        state = GliderState(
+            time_s=t_new, east_m=p.real, north_m=p.imag, depth_m=0.0 if z is None else z,
+            velocity_east_m_s=float(np.clip(v.real, -5, 5)),
+            velocity_north_m_s=float(np.clip(v.imag, -5, 5)),
+            covariance=_real_covariance(cov), position_anchored=self._anchored,
+            datum_latitude_deg=self._datum.datum_latitude_deg if self._datum else math.nan,
+            datum_longitude_deg=self._datum.datum_longitude_deg if self._datum else math.nan,
+            attitude=self._attitude)
+        self._cache_x = (u_o, a, p, v, t_new)
+        self._cache = WindowEstimate(
+            state=state, profile=profile, ttw_scale=abs(a),
+            ttw_heading_offset_rad=math.atan2(a.imag, a.real),
+            ttw_scale_std=float(math.sqrt(max(var_d[2 + self._nj].real, 0.0))),
+            innovation_stats=self._innov, n_states=len(order),
+            window_time_s=np.array([t for _, t in self._slots]),
+            window_east_m=positions.real.copy(), window_north_m=positions.imag.copy(),
+            update_seconds=time.perf_counter() - started)
+        return self._cache
+
+    # --- internals ------------------------------------------------------------------------
+    def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
+        self.rejections[reason.value] += 1
+        return AddOutcome(False, reason, detail)
+
+    def _check_stream(self, stream: str, t: float) -> AddOutcome | None:
+        last = self._last[stream]
+        if last is not None and t == last:
+            return self._reject(Rejection.DUPLICATE, f"{stream} time {t!r} repeats the last")
+        if last is not None and t < last:
+            return self._reject(Rejection.OUT_OF_ORDER, f"{stream} time {t!r} s is before "
+                                                        f"the last one ({last!r} s)")
+        return None
+
+    def _check_epoch(self, t: float) -> AddOutcome | None:
+        if self._slots and t < self._slots[-1][1]:
+            return self._reject(Rejection.OUT_OF_ORDER, f"time {t!r} s is before the newest "
+                                                        f"state ({self._slots[-1][1]!r} s)")
+        return None
+
+    def _depth_at(self, t: float) -> float | None:
+        for td, z in reversed(self._depths):
+            if td <= t:
+                return z
+        return None
+
+    def _add_rows(self, block: RowBlock) -> None:
+        cols = np.concatenate([self._np + block.s_col, block.p_col])
+        rows = np.concatenate([block.s_row, block.p_row])
+        vals = np.concatenate([block.s_val, block.p_val])
+        uniq, local = np.unique(cols, return_inverse=True)
+        h = np.zeros((block.n_rows, uniq.size), complex)
+        np.add.at(h, (rows, local), vals)
+        hh = h.conj().T
+        self._info[np.ix_(uniq, uniq)] += hh @ h
+        self._eta[uniq] += hh @ block.rhs
+        self._cache = None
+
+    def _start(self) -> None:
+        """First node: the profile prior (pending or default) and the TTW-scale prior."""
+        self._started = True
+        t0 = self._slots[0][1]
+        mean, std, has = prior_profile_moments(self.config, self.depth_nodes,
+                                               self._pending_prior, t0)
+        self._add_rows(profile_prior_rows(self.config, mean, std, with_scale=True))
+        self._prior_has = has
+        self._pending_prior = None
+
+    def _node_at(self, t: float) -> int:
+        """Slot of the node at time t, creating filling nodes and the node as needed."""
+        last = self._slots[-1][1] if self._slots else None
+        for tn in next_node_times(last, t, self.config.time_step_s):
+            if not self._free:
+                self._marginalise_oldest()
+            slot = self._free.pop()
+            if self._slots:
+                prev_slot, prev_t = self._slots[-1]
+                self._slots.append((slot, tn))
+                self._add_rows(process_rows([prev_slot], [slot], [tn - prev_t],
+                                            self.config.acceleration_psd_m2_s3))
+            else:
+                self._slots.append((slot, tn))
+                self._add_rows(first_node_rows(self.config))
+                if not self._started:
+                    self._start()
+            while len(self._slots) > self.config.max_window_states or (
+                    len(self._slots) > 1 and tn - self._slots[0][1] > self.config.window_s):
+                self._marginalise_oldest()
+        return self._slots[-1][0]
+
+    def _marginalise(self, out_idx: np.ndarray, keep_idx: np.ndarray) -> None:
+        """Schur complement of the unknowns `out_idx` into `keep_idx` (all they couple to)."""
+        info, eta = self._info, self._eta
+        l_oo = info[np.ix_(out_idx, out_idx)]
+        l_ko = info[np.ix_(keep_idx, out_idx)]
+        try:
+            c = np.linalg.cholesky(l_oo)
+        except np.linalg.LinAlgError as exc:
+            raise EstimationError("marginalisation of a window state failed: its "
+                                  "information is not positive definite") from exc
+        g = np.linalg.solve(c, l_ko.conj().T)                     # C^-1 L_ok
+        ge = np.linalg.solve(c, eta[out_idx])
+        info[np.ix_(keep_idx, keep_idx)] -= g.conj().T @ g
+        eta[keep_idx] -= g.conj().T @ ge
+        info[out_idx, :] = 0.0
+        info[:, out_idx] = 0.0
+        eta[out_idx] = 0.0
+        self._cache = None
+
+    def _marginalise_oldest(self) -> None:
+        slot, _t = self._slots.popleft()
+        out = np.array([self._np + 2 * slot, self._np + 2 * slot + 1])
+        keep = list(range(self._np))
+        if self._slots:
+            nxt = self._slots[0][0]
+            keep = [self._np + 2 * nxt, self._np + 2 * nxt + 1] + keep
+        self._marginalise(out, np.array(keep))
+        self._free.append(slot)
+
+    def _replace_profile(self, profile: CurrentProfile, at_time_s: float) -> None:
+        prof = np.arange(self._nj)
+        rest = np.array([self._nj] + [self._np + 2 * s + c for s, _ in self._slots
+                                      for c in (0, 1)])
+        self._marginalise(prof, rest)
+        mean, std, has = prior_profile_moments(self.config, self.depth_nodes, profile,
+                                               at_time_s)
+        self._add_rows(profile_prior_rows(self.config, mean, std, with_scale=False))
+        self._prior_has = has
+        self._counts[:] = 0
+
+    def _prediction(self, t: float):
+        if self._cache_x is None:
+            return None
+        u_o, a, p, v, t0 = self._cache_x
+        return u_o, p + v * (t - t0), v
+
+    def _innovate_adcp(self, t: float, z, ua) -> None:
+        pred = self._prediction(t)
+        if pred is None:
+            return
+        u_o, _p, v = pred
+        i, w = grids.interpolation_weights(self.depth_nodes, z)
+        r = ua - ((1 - w) * u_o[i] + w * u_o[i + 1] - v)
+        rms = float(np.sqrt(np.mean(np.abs(r) ** 2) / 2.0))
+        s = self._innov
+        n = s.n_adcp + 1
+        nsq = (rms / self.config.adcp_cell_noise_m_s) ** 2
+        mean = nsq if s.n_adcp == 0 else s.mean_adcp_normalised_sq + (nsq - s.mean_adcp_normalised_sq) / n
+        self._innov = InnovationStats(n, rms, mean, s.n_gps, s.last_gps_innovation_m)
+
+    def _innovate_gps(self, t: float, position: complex) -> None:
+        pred = self._prediction(t)
+        if pred is None:
+            return
+        s = self._innov
+        self._innov = InnovationStats(s.n_adcp, s.last_adcp_rms_m_s, s.mean_adcp_normalised_sq,
+                                      s.n_gps + 1, float(abs(position - pred[1])))
+
+
+def _real_covariance(cov_c: np.ndarray) -> np.ndarray:
+    """4x4 real covariance of [east, north, v_east, v_north] from the 2x2 complex
+    covariance of [p, v] (circular: Cov(Re, Re) = Cov(Im, Im) = Re S, Cov(Re_i, Im_j) =
+    -Im S_ij)."""
+    out = np.empty((4, 4))
+    for i in range(2):
+        for j in range(2):
+            s = cov_c[i, j]
+            out[2 * i, 2 * j] = s.real
+            out[2 * i + 1, 2 * j + 1] = s.real
+            out[2 * i, 2 * j + 1] = -s.imag
+            out[2 * i + 1, 2 * j] = s.imag
+    return 0.5 * (out + out.T)

@@ -1,0 +1,697 @@
+"""State-space joint inversion (paper section IV): track, current profile and TTW scale.
+
+Everything horizontal is written as a complex number east + i north (all noise here is
+circular: east and north errors independent with the same sigma), so one complex
+least-squares problem carries both components and the TTW scale/rotation is linear.
+
+Unknowns (complex):
+    p_k, v_k      glider position (m from the datum) and over-ground velocity (m/s) at
+                  every time node t_k, k = 0..K-1 (the state [east, north, d_east,
+                  d_north] of the paper, two complex numbers per node);
+    u_o[j]        ocean velocity (m/s) at the depth nodes z_j = j * depth_bin_m,
+                  j = 0..J-1 (the profile is piecewise linear between nodes);
+    a             complex TTW scale: a = s exp(i theta) multiplies the flight model's TTW
+                  velocity (s = speed scale, theta = heading offset, counter-clockwise).
+
+Time nodes: every *measurement epoch* -- each ADCP ensemble with at least one usable
+cell, each TTW sample with a depth sample at or before it, each usable GPS fix -- plus
+evenly spaced filling nodes wherever consecutive epochs are more than `time_step_s`
+apart (`next_node_times`; the sliding window builds the same nodes causally).
+
+Measurement model, derived from the physics (u_a = water relative to the glider):
+    u_a(z, t) = u_o(z) - u_g(t) + n_a,   u_g(t) = u_o(z_g(t)) + u_p(t).
+Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth):
+    process     x_{k+1} - F(dt) x_k = w_k,  x = [p, v], F = [[1, dt], [0, 1]],
+                Cov(w_k) = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] (the exact discretisation
+                of white acceleration noise of spectral density q = acceleration_psd),
+                whitened by the Cholesky factor of Cov(w_k)^-1;
+    ADCP        sum_j w_j(z_c) u_o[j] - v_k = u_a(z_c, t_k),      sigma = adcp_cell_noise
+                (each valid cell c of the ensemble at node k);
+    TTW         v_k - sum_j w_j(z_g) u_o[j] - a u_p,model(t_k) = 0,  sigma = ttw_model_error
+                (the correct sign: u_g - u_o(z_g) = u_p; the paper prints this row with
+                the sign of the TTW term flipped). z_g: last depth sample at or before t_k;
+    GPS         p_k = position of the fix in the local tangent plane at the datum,
+                sigma = gps_position_std_m, or the fix's horizontal_std_m when that is 0.
+Priors (also rows; they make the problem well posed without changing it much):
+    first node  p_0 = 0 +- initial_position_std_m (huge: only matters without GPS),
+                v_0 = 0 +- initial_velocity_std_m_s;
+    profile     u_o[j+1] - u_o[j] = 0 +- profile_difference_m_s (first differences, per
+                bin) and u_o[j] = mean_j +- std_j: by default 0 +- profile_prior_std_m_s,
+                or a prior profile (e.g. the previous dive's) interpolated onto the grid,
+                its variance inflated by prior_drift_m_s_per_sqrt_h^2 per hour elapsed
+                between the prior's time and the first node (a random walk);
+    TTW scale   a = 1 +- ttw_scale_prior_std (on each of Re a, Im a): a flight model 1.5x
+                too slow is well inside the prior, and the ADCP cells next to the glider
+                (which see -a u_p) pin a, so the scale error does not leak into u_o.
+Without GPS the level of u_o and u_g (a common constant) and the positions are set by the
+priors only: the solution says so (status NO_GPS, position std ~ initial_position_std_m).
+
+Solve: the rows are assembled once in COO (complex), N = A^H A and A^H d formed sparse.
+Unknowns are ordered [states (chain), profile + a (dense block)]: the state block of N
+is block tridiagonal (banded, bandwidth 3), the profile block is small (J + 1). The
+Schur complement onto the profile block is formed with one banded Cholesky of the state
+block, then one dense Cholesky of the (J+1)-square Schur complement (`schur_solve`).
+Variances come from the same factors: the profile block from the inverse of the Schur
+complement's triangular factor, the track from a block Takahashi recursion on the banded
+factor plus the profile's contribution -- never a dense inverse of the full matrix.
+(The shared `linalg.SparseLeastSquares` gets covariance diagonals by one solve per
+unknown, which for every position of a dive would cost ~K full solves; this module's
+structured solver keeps that to O(K (J+1)^2).)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from ..config import ConfigBase, setting
+from ..dive import SUBMERGED_DEPTH_M, DiveRecord
+from ..errors import EstimationError, ValidationError
+from ..geodesy import LocalTangentPlane
+from ..types import CurrentProfile
+from . import grids
+from .result import DiveSolution, SolutionStatus, Track
+
+
+@dataclass(frozen=True)
+class StateSpaceConfig(ConfigBase):
+    """Noise levels and grids of the state-space model (the only copy of the defaults)."""
+
+    adcp_cell_noise_m_s: float = setting(
+        0.05, "one-sigma noise of an ADCP cell velocity, each horizontal component", "m/s")
+    gps_position_std_m: float = setting(
+        0.0, "one-sigma GPS position error per component; 0 = use each fix's "
+             "horizontal_std_m", "m")
+    acceleration_psd_m2_s3: float = setting(
+        1e-4, "spectral density q of the white acceleration driving the constant-velocity "
+              "model (velocity variance grows by q per second)", "m^2/s^3")
+    ttw_model_error_m_s: float = setting(
+        0.05, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
+    profile_difference_m_s: float = setting(
+        0.05, "one-sigma change of the current between adjacent depth bins", "m/s per bin")
+    profile_prior_std_m_s: float = setting(
+        1.0, "weak prior on every profile bin (0 +- this) when no prior profile is given",
+        "m/s")
+    depth_bin_m: float = setting(5.0, "spacing of the profile's depth nodes", "m")
+    max_depth_m: float = setting(
+        0.0, "deepest profile node; 0 = from the data (deepest cell or glider depth)", "m")
+    time_step_s: float = setting(
+        20.0, "longest interval between time nodes: longer gaps get filling nodes", "s")
+    ttw_scale_prior_std: float = setting(
+        0.5, "prior width of the complex TTW scale a around 1 (each of Re a, Im a)", "")
+    initial_position_std_m: float = setting(
+        1.0e4, "prior on the first node's position (0 +- this): a placeholder that only "
+               "matters when no GPS fix anchors the track", "m")
+    initial_velocity_std_m_s: float = setting(
+        2.0, "prior on the first node's over-ground velocity (0 +- this)", "m/s")
+    prior_drift_m_s_per_sqrt_h: float = setting(
+        0.05, "growth of a prior profile's uncertainty with the time since it was made: "
+              "variance += this^2 per hour (random walk)", "m/s/sqrt(h)")
+
+    def __post_init__(self):
+        self.check_positive("adcp_cell_noise_m_s", "acceleration_psd_m2_s3",
+                            "ttw_model_error_m_s", "profile_difference_m_s",
+                            "profile_prior_std_m_s", "depth_bin_m", "time_step_s",
+                            "ttw_scale_prior_std", "initial_position_std_m",
+                            "initial_velocity_std_m_s")
+        self.check_positive("gps_position_std_m", "max_depth_m", "prior_drift_m_s_per_sqrt_h",
+                            allow_zero=True)
+        if self.max_depth_m:
+            self.check("max_depth_m", self.max_depth_m >= self.depth_bin_m,
+                       "must be 0 (from the data) or at least one depth bin")
+
+
+# --- shared model pieces (the sliding window uses the same functions) ---------------------
+
+def next_node_times(last_time_s: float | None, time_s: float, time_step_s: float) -> list[float]:
+    """Node times to append so that an epoch at `time_s` gets a node after `last_time_s`.
+
+    Returns [] when `time_s` equals the last node (the epoch reuses it), otherwise any
+    filling nodes (evenly spaced, at most `time_step_s` apart) followed by `time_s`.
+    The caller guarantees time_s >= last_time_s.
+    """
+    if last_time_s is None:
+        return [time_s]
+    gap = time_s - last_time_s
+    if gap == 0.0:
+        return []
+    n = int(math.ceil(gap / time_step_s))
+    return [last_time_s + gap * (i / n) for i in range(1, n)] + [time_s]
+
+
+def profile_depth_nodes(config: StateSpaceConfig, deepest_m: float = 0.0) -> np.ndarray:
+    """Depth nodes 0, bin, 2 bin, ... to max_depth_m (or to `deepest_m` when auto)."""
+    top = config.max_depth_m if config.max_depth_m else max(deepest_m, config.depth_bin_m)
+    return grids.depth_grid(0.0, top, config.depth_bin_m)
+
+
+@dataclass
+class RowBlock:
+    """Whitened complex rows: state part (COO over 2*node + {0: p, 1: v}), profile part
+    (COO over j = 0..J-1 for u_o, J for a) and right-hand side."""
+
+    n_rows: int
+    s_row: np.ndarray
+    s_col: np.ndarray
+    s_val: np.ndarray
+    p_row: np.ndarray
+    p_col: np.ndarray
+    p_val: np.ndarray
+    rhs: np.ndarray
+
+
+def _block(n_rows, s=((), (), ()), p=((), (), ()), rhs=None) -> RowBlock:
+    f = lambda x, dt: np.asarray(x, dtype=dt).ravel()  # noqa: E731
+    return RowBlock(n_rows, f(s[0], np.int64), f(s[1], np.int64), f(s[2], complex),
+                    f(p[0], np.int64), f(p[1], np.int64), f(p[2], complex),
+                    np.zeros(n_rows, complex) if rhs is None else f(rhs, complex))
+
+
+def process_rows(node0, node1, dt_s, q: float) -> RowBlock:
+    """Two rows per interval tying node0 to the next node node1, dt_s apart (module
+    docstring, process); arrays with one entry per interval."""
+    node0 = np.atleast_1d(np.asarray(node0, np.int64))
+    node1 = np.atleast_1d(np.asarray(node1, np.int64))
+    dt = np.atleast_1d(np.asarray(dt_s, float))
+    u11 = np.sqrt(12.0 / (q * dt ** 3))
+    u12 = (-6.0 / (q * dt ** 2)) / u11
+    u22 = 1.0 / np.sqrt(q * dt)
+    # U = [[u11, u12], [0, u22]] is the Cholesky factor of Cov(w)^-1 (U^T U = Cov^-1),
+    # in closed form for the 2x2 constant-velocity covariance.
+    n = node0.size
+    r0 = 2 * np.arange(n)
+    p0, v0, p1, v1 = 2 * node0, 2 * node0 + 1, 2 * node1, 2 * node1 + 1
+    rows = np.concatenate([r0, r0, r0, r0, r0 + 1, r0 + 1])
+    cols = np.concatenate([p0, v0, p1, v1, v0, v1])
+    vals = np.concatenate([-u11, -u11 * dt - u12, u11, u12, -u22, u22])
+    return _block(2 * n, s=(rows, cols, vals))
+
+
+def adcp_rows(cell_node, cell_depth_m, cell_velocity, depth_nodes, sigma: float) -> RowBlock:
+    """One row per cell: (w(z_c) . u_o - v_node) / sigma = u_a / sigma."""
+    z = np.atleast_1d(np.asarray(cell_depth_m, dtype=float))
+    node = np.atleast_1d(np.asarray(cell_node, np.int64))
+    i, w = grids.interpolation_weights(depth_nodes, z)
+    n = z.size
+    r = np.arange(n)
+    s = (r, 2 * node + 1, np.full(n, -1.0 / sigma))
+    p = (np.concatenate([r, r]), np.concatenate([i, i + 1]),
+         np.concatenate([(1.0 - w) / sigma, w / sigma]))
+    return _block(n, s=s, p=p, rhs=np.asarray(cell_velocity) / sigma)
+
+
+def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float) -> RowBlock:
+    """(v_node - w(z_g) . u_o - a u_p,model) / sigma = 0, one row per TTW sample."""
+    node = np.atleast_1d(np.asarray(node, np.int64))
+    i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
+    n = node.size
+    r = np.arange(n)
+    scale = np.full(n, depth_nodes.size)  # index of a among the profile unknowns
+    p = (np.concatenate([r, r, r]), np.concatenate([i, i + 1, scale]),
+         np.concatenate([-(1.0 - w) / sigma, -w / sigma,
+                         -np.atleast_1d(np.asarray(ttw_model, complex)) / sigma]))
+    return _block(n, s=(r, 2 * node + 1, np.full(n, 1.0 / sigma)), p=p)
+
+
+def gps_rows(node, position, sigma) -> RowBlock:
+    """p_node / sigma = fix position / sigma, one row per fix."""
+    node = np.atleast_1d(np.asarray(node, np.int64))
+    sig = np.broadcast_to(np.asarray(sigma, float), node.shape)
+    r = np.arange(node.size)
+    return _block(node.size, s=(r, 2 * node, 1.0 / sig),
+                  rhs=np.atleast_1d(np.asarray(position, complex)) / sig)
+
+
+def first_node_rows(config: StateSpaceConfig) -> RowBlock:
+    """Priors on node 0's position and velocity (module docstring)."""
+    return _block(2, s=([0, 1], [0, 1], [1.0 / config.initial_position_std_m,
+                                         1.0 / config.initial_velocity_std_m_s]))
+
+
+def profile_prior_rows(config: StateSpaceConfig, prior_mean, prior_std,
+                       with_scale: bool = True) -> RowBlock:
+    """Per-bin priors, first differences and (optionally) the TTW-scale prior."""
+    mean = np.asarray(prior_mean, complex)
+    std = np.asarray(prior_std, float)
+    nj = mean.size
+    r = np.arange(nj)
+    d = np.arange(nj - 1)
+    sd = config.profile_difference_m_s
+    rows = [r, nj + d, nj + d]
+    cols = [r, d, d + 1]
+    vals = [1.0 / std, np.full(nj - 1, -1.0 / sd), np.full(nj - 1, 1.0 / sd)]
+    rhs = [mean / std, np.zeros(nj - 1)]
+    n = 2 * nj - 1
+    if with_scale:
+        rows.append([n])
+        cols.append([nj])
+        vals.append([1.0 / config.ttw_scale_prior_std])
+        rhs.append([1.0 / config.ttw_scale_prior_std])
+        n += 1
+    return _block(n, p=(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)),
+                  rhs=np.concatenate(rhs))
+
+
+def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentProfile | None,
+                          at_time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean complex, std, has_prior bool) of the per-bin prior on `depth_nodes`.
+
+    A prior profile is interpolated linearly between its finite bins (no extrapolation
+    beyond them: those nodes get the default 0 +- profile_prior_std_m_s). Its per-
+    component variance (mean of east and north) grows by prior_drift^2 per hour from
+    prior.time_s to at_time_s.
+    """
+    nj = depth_nodes.size
+    mean = np.zeros(nj, complex)
+    std = np.full(nj, config.profile_prior_std_m_s)
+    has = np.zeros(nj, bool)
+    if prior is None:
+        return mean, std, has
+    if not isinstance(prior, CurrentProfile):
+        raise ValidationError("prior", f"expected a CurrentProfile, got {type(prior).__name__}")
+    ok = (np.isfinite(prior.velocity_east_m_s) & np.isfinite(prior.velocity_north_m_s)
+          & np.isfinite(prior.std_east_m_s) & np.isfinite(prior.std_north_m_s))
+    if not ok.any():
+        return mean, std, has
+    z = prior.depth_m[ok]
+    inside = (depth_nodes >= z[0]) & (depth_nodes <= z[-1])
+    var = 0.5 * (prior.std_east_m_s[ok] ** 2 + prior.std_north_m_s[ok] ** 2)
+    elapsed_h = max(0.0, at_time_s - prior.time_s) / 3600.0
+    var_nodes = np.interp(depth_nodes[inside], z, var) \
+        + config.prior_drift_m_s_per_sqrt_h ** 2 * elapsed_h
+    # A prior with zero std would be an equality; keep a floor far below any real error.
+    std[inside] = np.sqrt(np.maximum(var_nodes, 1e-8))
+    mean[inside] = (np.interp(depth_nodes[inside], z, prior.velocity_east_m_s[ok])
+                    + 1j * np.interp(depth_nodes[inside], z, prior.velocity_north_m_s[ok]))
+    has[inside] = True
+    return mean, std, has
+
+
+def gps_usable(latest_depth_m: float | None) -> bool:
+    """A fix is used only when the glider is at the surface (last depth <= SUBMERGED)."""
+    return latest_depth_m is None or latest_depth_m <= SUBMERGED_DEPTH_M
+
+
+# --- the structured solver -------------------------------------------------------------
+
+@dataclass
+class SchurSolution:
+    """Solution of [[C, M], [M^H, D]] [x_c; x_d] = [eta_c; eta_d] (see `schur_solve`)."""
+
+    x_chain: np.ndarray
+    x_dense: np.ndarray
+    chain_factor: np.ndarray      # lower band Cholesky factor of C
+    coupled: np.ndarray           # dense indices with nonzero coupling to the chain
+    y: np.ndarray                 # C^-1 M[:, coupled]
+    schur_factor: np.ndarray      # lower Cholesky factor of the Schur complement
+    schur_factor_inv: np.ndarray  # its inverse (lower triangular)
+
+    def dense_covariance_diagonal(self) -> np.ndarray:
+        return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
+
+    def dense_covariance(self, idx) -> np.ndarray:
+        li = self.schur_factor_inv[:, idx]
+        return li.conj().T @ li
+
+    def chain_covariance_block(self, rows) -> np.ndarray:
+        """Covariance of the chain unknowns `rows` (a few): (C^-1 + Y S^-1 Y^H)[rows, rows]."""
+        rows = np.asarray(rows)
+        n = self.chain_factor.shape[1]
+        e = np.zeros((n, rows.size), complex)
+        e[rows, np.arange(rows.size)] = 1.0
+        cinv = sla.cho_solve_banded((self.chain_factor, True), e, check_finite=False)[rows]
+        if self.coupled.size:
+            yk = self.y[rows]
+            sk = self.dense_covariance(self.coupled)
+            cinv = cinv + yk @ sk @ yk.conj().T
+        return cinv
+
+    def chain_covariance_diagonal(self, rows) -> np.ndarray:
+        """Variances of chain unknowns `rows` (any number): block Takahashi recursion on
+        the banded factor for diag(C^-1), plus diag(Y S^-1 Y^H) by a triangular solve."""
+        rows = np.asarray(rows)
+        d = block_chain_inverse_diagonal(self.chain_factor)[rows]
+        if self.coupled.size:
+            # S = L L^H on the coupled block only matters through Y; with Y = C^-1 M_K,
+            # diag(Y Sigma_KK Y^H) = |Y Linv[:, K]^H|^2 summed over the dense index.
+            z = self.y[rows] @ self.schur_factor_inv[:, self.coupled].conj().T
+            d = d + np.sum(np.abs(z) ** 2, axis=1)
+        return d.real
+
+
+def _to_lower_band(c_dense_or_sparse, bandwidth: int) -> np.ndarray:
+    """LAPACK lower band storage ab[i, j] = C[j + i, j] of a Hermitian banded matrix."""
+    if sp.issparse(c_dense_or_sparse):
+        c = c_dense_or_sparse.tocoo()
+        n = c.shape[0]
+        ab = np.zeros((bandwidth + 1, n), complex)
+        keep = (c.row >= c.col) & (c.row - c.col <= bandwidth)
+        np.add.at(ab, (c.row[keep] - c.col[keep], c.col[keep]), c.data[keep])
+        return ab
+    c = np.asarray(c_dense_or_sparse)
+    n = c.shape[0]
+    ab = np.zeros((bandwidth + 1, n), complex)
+    for i in range(min(bandwidth + 1, n)):
+        ab[i, :n - i] = np.diagonal(c, -i)
+    return ab
+
+
+def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3) -> SchurSolution:
+    """Solve the Hermitian positive-definite system [[C, M], [M^H, D]] x = eta.
+
+    C (n_c square) is banded (the state chain; dense or sparse input, `bandwidth`
+    sub-diagonals), M (n_c x n_d, sparse or dense) couples it to the dense block D
+    (n_d square, the profile and TTW scale). Cost O(n_c n_d (bandwidth + |coupled|)
+    + n_d^3): one banded Cholesky of C, one dense Cholesky of S = D - M^H C^-1 M.
+    Raises EstimationError when the system is not positive definite.
+    """
+    n_c = chain.shape[0]
+    dense = np.array(dense, dtype=complex)
+    rhs_d = np.array(eta_dense, dtype=complex)
+    try:
+        if n_c:
+            factor = sla.cholesky_banded(_to_lower_band(chain, bandwidth), lower=True,
+                                         check_finite=False)
+            if sp.issparse(coupling):
+                m = sp.csc_matrix(coupling)
+                m.eliminate_zeros()
+                coupled = np.flatnonzero(np.diff(m.indptr) > 0)
+                mk = m[:, coupled]
+                rhs = np.empty((n_c, coupled.size + 1), complex)
+                rhs[:, :-1] = mk.toarray()
+                mk_h = mk.conj().T.tocsr()  # sparse: M^H Y costs nnz(M) x |coupled|
+            else:
+                m = np.asarray(coupling)
+                coupled = np.flatnonzero(np.any(m != 0, axis=0))
+                rhs = np.empty((n_c, coupled.size + 1), complex)
+                rhs[:, :-1] = m[:, coupled]
+                mk_h = rhs[:, :-1].conj().T
+            rhs[:, -1] = eta_chain
+            sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+            y, y_eta = sol[:, :-1], sol[:, -1]
+            dense[np.ix_(coupled, coupled)] -= mk_h @ y
+            rhs_d[coupled] -= mk_h @ y_eta
+        else:
+            factor = np.zeros((bandwidth + 1, 0), complex)
+            coupled = np.zeros(0, np.int64)
+            y = np.zeros((0, 0), complex)
+            y_eta = np.zeros(0, complex)
+        dense = 0.5 * (dense + dense.conj().T)
+        low = sla.cholesky(dense, lower=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise EstimationError(f"the state-space normal equations are not positive definite "
+                              f"({exc}): a noise level or prior is degenerate") from exc
+    x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
+    x_c = y_eta - y @ x_d[coupled] if n_c else np.zeros(0, complex)
+    inv, info = sla.lapack.ztrtri(low, lower=1)
+    if info != 0:
+        raise EstimationError("singular Schur complement in the state-space solve")
+    return SchurSolution(x_c, x_d, factor, coupled, y, low, np.tril(inv))
+
+
+def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
+    """diag(C^-1) for C = L L^H block tridiagonal (blocks `block` x `block`), given L in
+    lower band storage (`cholesky_banded`). L is block bidiagonal; with Sigma = C^-1,
+    Sigma L = L^-H gives, from the last block up,
+        Sigma_{k+1,k} = -Sigma_{k+1,k+1} L_{k+1,k} L_kk^-1,
+        Sigma_kk = (L_kk^-H - Sigma_{k+1,k}^H L_{k+1,k}) L_kk^-1.
+    """
+    n = factor.shape[1]
+    if n == 0:
+        return np.zeros(0)
+    nb = n // block
+    dense_l = np.zeros((nb, block, block), complex)           # L_kk
+    sub_l = np.zeros((max(nb - 1, 0), block, block), complex)  # L_{k+1,k}
+    for r in range(block):
+        for c in range(block):
+            # Column k*block + c of L is factor[:, c::block][:, k]; row offset r - c
+            # inside the diagonal block, block + r - c into the one below it.
+            if r >= c:
+                dense_l[:, r, c] = factor[r - c, c::block][:nb]
+            if nb > 1:
+                sub_l[:, r, c] = factor[block + r - c, c::block][:nb - 1]
+    inv_l = np.linalg.inv(dense_l)
+    out = np.empty((nb, block), complex)
+    sigma = inv_l[-1].conj().T @ inv_l[-1]
+    out[-1] = np.diagonal(sigma)
+    for k in range(nb - 2, -1, -1):
+        off = -sigma @ sub_l[k] @ inv_l[k]                    # Sigma_{k+1,k}
+        sigma = (inv_l[k].conj().T - off.conj().T @ sub_l[k]) @ inv_l[k]
+        out[k] = np.diagonal(sigma)
+    return out.ravel().real
+
+
+# --- the batch solve --------------------------------------------------------------------
+
+@dataclass
+class _Assembly:
+    node_time_s: np.ndarray
+    depth_nodes: np.ndarray
+    blocks: list
+    adcp_block: int | None     # index of the ADCP rows in `blocks`
+    n_obs_cells: int
+    n_ensembles: int
+    bin_counts: np.ndarray
+    prior_has: np.ndarray
+    plane: LocalTangentPlane | None
+    n_gps: int
+    dropped: dict
+
+
+def adcp_bin_counts(depth_nodes, cell_depth_m) -> np.ndarray:
+    """ADCP cells informing each depth node (a cell counts for both of its nodes)."""
+    i, w = grids.interpolation_weights(depth_nodes, cell_depth_m)
+    counts = np.zeros(depth_nodes.size, np.int64)
+    np.add.at(counts, i, (w < 1.0).astype(np.int64))
+    np.add.at(counts, i + 1, (w > 0.0).astype(np.int64))
+    return counts
+
+
+def _latest_at_or_before(times: np.ndarray, values: np.ndarray, t):
+    i = np.searchsorted(times, t, side="right") - 1
+    return i, np.asarray(values)[np.maximum(i, 0)]
+
+
+def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _Assembly:
+    deepest = record.max_depth_m
+    if record.ensembles and np.isfinite(record.cell_depth_m).any():
+        deepest = max(deepest, float(np.nanmax(record.cell_depth_m)))
+    nodes_z = profile_depth_nodes(config, deepest)
+    dropped = {"cells_below_grid": 0, "ttw_before_first_depth": 0, "gps_while_submerged": 0,
+               "ensembles_without_cells": 0}
+
+    # Datum: the given one, else the pre-dive fix, else the first fix.
+    plane = None
+    if datum is not None:
+        plane = LocalTangentPlane(float(datum[0]), float(datum[1]))
+    elif record.gps_fixes:
+        try:
+            anchor = record.pre_dive_fix
+        except ValidationError:  # never submerged
+            anchor = None
+        anchor = anchor or record.gps_fixes[0]
+        plane = LocalTangentPlane(anchor.latitude_deg, anchor.longitude_deg)
+
+    # Usable epochs of each stream (the same rules as the sliding window).
+    ens_t = record.ensemble_time_s
+    cell_ok = np.isfinite(record.cell_velocity_east_m_s) & np.isfinite(record.cell_velocity_north_m_s)
+    in_grid = cell_ok & (np.nan_to_num(record.cell_depth_m, nan=np.inf) <= nodes_z[-1])
+    dropped["cells_below_grid"] = int(np.sum(cell_ok & ~in_grid))
+    ens_keep = in_grid.any(axis=1) if ens_t.size else np.zeros(0, bool)
+    dropped["ensembles_without_cells"] = int(np.sum(~ens_keep))
+    ttw_t = record.ttw_time_s
+    ttw_depth_idx, ttw_z = _latest_at_or_before(record.depth_time_s, record.depth_m, ttw_t)
+    ttw_keep = ttw_depth_idx >= 0
+    dropped["ttw_before_first_depth"] = int(np.sum(~ttw_keep))
+    gps_t = np.array([f.time_s for f in record.gps_fixes], float)
+    gps_depth_idx, gps_z = _latest_at_or_before(record.depth_time_s, record.depth_m, gps_t)
+    gps_keep = np.array([gps_usable(None if i < 0 else float(z))
+                         for i, z in zip(gps_depth_idx, gps_z)], bool)
+    dropped["gps_while_submerged"] = int(np.sum(~gps_keep))
+
+    epochs = np.unique(np.concatenate([ens_t[ens_keep], ttw_t[ttw_keep], gps_t[gps_keep]]))
+    if epochs.size == 0:
+        raise EstimationError("the record has no usable ADCP ensemble, TTW sample or GPS fix")
+    node_times: list[float] = []
+    for t in epochs.tolist():
+        node_times += next_node_times(node_times[-1] if node_times else None, t,
+                                      config.time_step_s)
+    node_t = np.array(node_times)
+    node_of = lambda t: np.searchsorted(node_t, t)  # noqa: E731  (epochs are nodes)
+
+    blocks = [first_node_rows(config)]
+    if node_t.size > 1:
+        blocks.append(process_rows(np.arange(node_t.size - 1), np.arange(1, node_t.size),
+                                   np.diff(node_t),
+                                   config.acceleration_psd_m2_s3))
+    adcp_block = None
+    counts = np.zeros(nodes_z.size, np.int64)
+    n_cells = 0
+    if ens_keep.any():
+        ens_idx, cell_idx = np.nonzero(in_grid & ens_keep[:, None])
+        z = record.cell_depth_m[ens_idx, cell_idx]
+        ua = record.cell_velocity_east_m_s[ens_idx, cell_idx] \
+            + 1j * record.cell_velocity_north_m_s[ens_idx, cell_idx]
+        adcp_block = len(blocks)
+        blocks.append(adcp_rows(node_of(ens_t[ens_idx]), z, ua, nodes_z,
+                                config.adcp_cell_noise_m_s))
+        counts = adcp_bin_counts(nodes_z, z)
+        n_cells = z.size
+    if ttw_keep.any():
+        up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
+        blocks.append(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep], up[ttw_keep],
+                               nodes_z, config.ttw_model_error_m_s))
+    if gps_keep.any():
+        fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
+        east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
+                                   np.array([f.longitude_deg for f in fixes]))
+        sigma = np.array([config.gps_position_std_m or f.horizontal_std_m for f in fixes])
+        blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma))
+    mean, std, has = prior_profile_moments(config, nodes_z, prior, node_times[0])
+    blocks.append(profile_prior_rows(config, mean, std))
+    return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
+                     counts, has, plane, int(gps_keep.sum()), dropped)
+
+
+def _stack_blocks(blocks, n_states: int, n_profile: int):
+    """COO of all row blocks over [2*n_states state unknowns, n_profile profile unknowns]."""
+    rows, cols, vals, rhs = [], [], [], []
+    offset = 0
+    starts = []
+    for b in blocks:
+        starts.append(offset)
+        rows += [b.s_row + offset, b.p_row + offset]
+        cols += [b.s_col, b.p_col + 2 * n_states]
+        vals += [b.s_val, b.p_val]
+        rhs.append(b.rhs)
+        offset += b.n_rows
+    a = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(offset, 2 * n_states + n_profile)).tocsr()
+    return a, np.concatenate(rhs), np.array(starts)
+
+
+def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None,
+                      prior: CurrentProfile | None = None, *,
+                      datum: tuple[float, float] | None = None) -> DiveSolution:
+    """Joint state-space inversion of one dive (module docstring): method "statespace".
+
+    Args:
+        record: the dive.
+        config: noise levels and grids (defaults: `StateSpaceConfig()`).
+        prior: optional prior profile (e.g. the previous dive's post-dive profile),
+            replacing the weak default prior where it has finite bins.
+        datum: (latitude_deg, longitude_deg) of the east/north origin; default the
+            pre-dive GPS fix, else the first fix.
+
+    Returns a DiveSolution with one "combined" profile, the track at the time nodes
+    (positions, OTG velocity, TTW velocity = u_g - u_o(z_g) from the solution), the TTW
+    scale |a| and heading offset arg(a). Status NO_GPS when no fix anchors the track
+    (positions are relative to the first node), NO_POST_DIVE_FIX when the dive's end is
+    not fixed, TOO_FEW_ENSEMBLES when no ADCP cell was usable (profile NaN).
+    """
+    started = time.perf_counter()
+    config = StateSpaceConfig() if config is None else config
+    if not isinstance(config, StateSpaceConfig):
+        raise ValidationError("config", f"expected a StateSpaceConfig, got {type(config).__name__}")
+    if not isinstance(record, DiveRecord):
+        raise ValidationError("record", f"expected a DiveRecord, got {type(record).__name__}")
+    asm = _assemble(record, config, prior, datum)
+    nodes_z = asm.depth_nodes
+    k = asm.node_time_s.size
+    n_prof = nodes_z.size + 1
+    a, d, starts = _stack_blocks(asm.blocks, k, n_prof)
+    ah = a.conj().T.tocsr()
+    normal = (ah @ a).tocsr()
+    eta = ah @ d
+    ns = 2 * k
+    sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
+                      normal[ns:, ns:].toarray(), eta[ns:])
+    x = np.concatenate([sol.x_chain, sol.x_dense])
+    var_profile = sol.dense_covariance_diagonal()
+    var_pos = sol.chain_covariance_diagonal(np.arange(0, ns, 2))
+
+    pos, vel = sol.x_chain[0::2], sol.x_chain[1::2]
+    u_o, scale = sol.x_dense[:-1], complex(sol.x_dense[-1])
+    glider_z = record.glider_depth_at(asm.node_time_s)
+    ttw = vel - np.interp(glider_z, nodes_z, u_o.real) - 1j * np.interp(glider_z, nodes_z, u_o.imag)
+    pos_std = np.sqrt(np.maximum(var_pos, 0.0))
+    track = Track(time_s=asm.node_time_s, glider_depth_m=glider_z,
+                  east_m=pos.real, north_m=pos.imag, east_std_m=pos_std, north_std_m=pos_std,
+                  velocity_otg_east_m_s=vel.real, velocity_otg_north_m_s=vel.imag,
+                  velocity_ttw_east_m_s=ttw.real, velocity_ttw_north_m_s=ttw.imag)
+
+    constrained = (asm.bin_counts > 0) | asm.prior_has
+    prof_std = np.sqrt(np.maximum(var_profile[:-1], 0.0))
+    nan = np.where(constrained, 1.0, np.nan)
+    profile = CurrentProfile(
+        time_s=float(asm.node_time_s[-1]), depth_m=nodes_z,
+        velocity_east_m_s=u_o.real * nan, velocity_north_m_s=u_o.imag * nan,
+        std_east_m_s=prof_std * nan, std_north_m_s=prof_std * nan,
+        observation_count=asm.bin_counts, label="combined")
+
+    residual = a @ x - d
+    if asm.adcp_block is not None:
+        first = starts[asm.adcp_block]
+        adcp_res = residual[first:first + asm.blocks[asm.adcp_block].n_rows]
+    else:
+        adcp_res = np.zeros(0)
+    adcp_rms = float(np.sqrt(np.mean(np.abs(adcp_res) ** 2) / 2.0)) * config.adcp_cell_noise_m_s \
+        if adcp_res.size else math.nan
+    dof = 2 * (a.shape[0] - a.shape[1])
+    status = SolutionStatus.OK
+    if asm.n_gps == 0:
+        status = SolutionStatus.NO_GPS
+    elif asm.n_obs_cells == 0:
+        status = SolutionStatus.TOO_FEW_ENSEMBLES
+    else:
+        try:
+            if record.post_dive_fix is None:
+                status = SolutionStatus.NO_POST_DIVE_FIX
+        except ValidationError:  # never submerged: nothing to close
+            status = SolutionStatus.NO_POST_DIVE_FIX
+    if asm.n_obs_cells == 0:
+        profile = CurrentProfile(time_s=profile.time_s, depth_m=nodes_z,
+                                 velocity_east_m_s=np.full(nodes_z.size, np.nan),
+                                 velocity_north_m_s=np.full(nodes_z.size, np.nan),
+                                 std_east_m_s=np.full(nodes_z.size, np.nan),
+                                 std_north_m_s=np.full(nodes_z.size, np.nan),
+                                 observation_count=asm.bin_counts, label="combined")
+    diagnostics = {"n_time_nodes": float(k), "n_depth_nodes": float(nodes_z.size),
+                   "n_gps_fixes_used": float(asm.n_gps),
+                   "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) * 2 / max(dof, 1)),
+                   "ttw_scale_std": float(math.sqrt(max(var_profile[-1], 0.0))),
+                   **{k2: float(v) for k2, v in asm.dropped.items()}}
+    return DiveSolution(
+        method="statespace", profiles=(profile,), track=track,
+        datum_latitude_deg=asm.plane.datum_latitude_deg if asm.plane else math.nan,
+        datum_longitude_deg=asm.plane.datum_longitude_deg if asm.plane else math.nan,
+        ttw_scale=abs(scale), ttw_heading_offset_rad=math.atan2(scale.imag, scale.real),
+        adcp_residual_rms_m_s=adcp_rms, n_ensembles=asm.n_ensembles,
+        n_observations=asm.n_obs_cells, solve_seconds=time.perf_counter() - started,
+        status=status, settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def truncate_record(record: DiveRecord, end_time_s: float) -> DiveRecord:
+    """The record with only the samples at or before `end_time_s` (for filtering)."""
+    keep = lambda items: tuple(s for s in items if s.time_s <= end_time_s)  # noqa: E731
+    depths = keep(record.depths)
+    if not depths:
+        raise EstimationError(f"no depth sample at or before {end_time_s!r} s")
+    return DiveRecord(ensembles=keep(record.ensembles), depths=depths,
+                      attitudes=keep(record.attitudes), ttw=keep(record.ttw),
+                      gps_fixes=keep(record.gps_fixes), metadata=record.metadata)
+
+
+def filtering_estimate(record: DiveRecord, end_time_s: float,
+                       config: StateSpaceConfig | None = None,
+                       prior: CurrentProfile | None = None, *,
+                       datum: tuple[float, float] | None = None) -> DiveSolution:
+    """The batch solution given only the data up to `end_time_s`: its last track node is
+    the filtering estimate of the state at the newest epoch (what a causal estimator
+    can know at that time)."""
+    return solve_state_space(truncate_record(record, end_time_s), config, prior, datum=datum)
