@@ -79,3 +79,27 @@ def test_writer_error_names_path(dive, tmp_path):
     with pytest.raises(DataFileError, match="cannot create") as info:
         write_truth_netcdf(dive.truth, tmp_path / "no" / "such" / "dir.nc")
     assert "dir.nc" in info.value.path
+
+
+def test_truth_rejects_inconsistent_shapes(dive):
+    import dataclasses
+
+    from glider_adcp_nav.errors import ValidationError
+
+    with pytest.raises(ValidationError, match="DiveTruth.east_m"):
+        dataclasses.replace(dive.truth, east_m=dive.truth.east_m[:-1])
+    with pytest.raises(ValidationError, match="DiveTruth.ascent_time_s"):
+        dataclasses.replace(dive.truth, ascent_time_s=dive.truth.ascent_time_s[:3])
+    with pytest.raises(ValidationError, match="adcp_noise_up_m_s"):
+        dataclasses.replace(dive.truth, adcp_noise_up_m_s=dive.truth.adcp_noise_up_m_s[1:])
+    with pytest.raises(ValidationError, match="CurrentField"):
+        dataclasses.replace(dive.truth, current_field=None)
+
+
+def test_inconsistent_truth_file_is_a_data_file_error(truth_file):
+    with netCDF4.Dataset(truth_file, "a") as ds:
+        ds.createDimension("other", 3)
+        ds.renameVariable("east_m", "east_m_old")
+        ds.createVariable("east_m", "f8", ("other",))[:] = [1.0, 2.0, 3.0]
+    with pytest.raises(DataFileError, match="inconsistent truth file"):
+        read_truth_netcdf(truth_file)

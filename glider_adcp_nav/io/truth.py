@@ -18,15 +18,15 @@ import numpy as np
 
 from ..errors import DataFileError
 from ..simulation.current_field import CurrentField
-from ..simulation.ground_truth import TRUTH_ARRAYS, DiveTruth
+from ..simulation.ground_truth import (ENSEMBLE_ARRAYS, PROFILE_ARRAYS, TIME_ARRAYS,
+                                         TRUTH_ARRAYS, DiveTruth)
 
 _TIME_UNITS = "seconds since 1970-01-01T00:00:00Z"
 
-_DIMS = {name: ("time",) for name in list(TRUTH_ARRAYS)[:11]}
-_DIMS.update({name: ("profile_depth",) for name in list(TRUTH_ARRAYS)[11:18]})
+_DIMS = {name: ("time",) for name in TIME_ARRAYS}
+_DIMS.update({name: ("profile_depth",) for name in PROFILE_ARRAYS})
 _DIMS["ensemble_time_s"] = ("ensemble",)
-_DIMS.update({name: ("ensemble", "cell") for name in
-              ("adcp_noise_east_m_s", "adcp_noise_north_m_s", "adcp_noise_up_m_s")})
+_DIMS.update({name: ("ensemble", "cell") for name in ENSEMBLE_ARRAYS[1:]})
 
 _STANDARD_NAMES = {
     "time_s": "time", "depth_m": "depth", "profile_depth_m": "depth",

@@ -47,6 +47,12 @@ TRUTH_ARRAYS = {
 }
 
 
+#: the arrays on the truth time grid, on the profile depth grid, and per ensemble (and cell)
+TIME_ARRAYS = tuple(list(TRUTH_ARRAYS)[:11])
+PROFILE_ARRAYS = tuple(list(TRUTH_ARRAYS)[11:18])
+ENSEMBLE_ARRAYS = tuple(list(TRUTH_ARRAYS)[18:])
+
+
 @dataclass(frozen=True, eq=False)
 class DiveTruth:
     """Ground truth of one simulated dive (arrays read-only float64; see TRUTH_ARRAYS).
@@ -99,18 +105,14 @@ class DiveTruth:
             a = np.array(getattr(self, name), dtype=np.float64)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
-        n = self.time_s.shape
-        for name in list(TRUTH_ARRAYS)[1:11]:
-            if getattr(self, name).shape != n:
-                raise ValidationError(f"DiveTruth.{name}",
-                                      f"shape {getattr(self, name).shape} != time_s {n}")
-        p = self.profile_depth_m.shape
-        for name in list(TRUTH_ARRAYS)[12:18]:
-            if getattr(self, name).shape != p:
-                raise ValidationError(f"DiveTruth.{name}",
-                                      f"shape {getattr(self, name).shape} != profile {p}")
+        for names in (TIME_ARRAYS, PROFILE_ARRAYS):
+            shape = getattr(self, names[0]).shape
+            for name in names:
+                if getattr(self, name).shape != shape or len(shape) != 1:
+                    raise ValidationError(f"DiveTruth.{name}", f"shape "
+                                          f"{getattr(self, name).shape} != {names[0]} {shape}")
         m = self.ensemble_time_s.shape[0]
-        for name in ("adcp_noise_east_m_s", "adcp_noise_north_m_s", "adcp_noise_up_m_s"):
+        for name in ENSEMBLE_ARRAYS[1:]:
             a = getattr(self, name)
             if a.ndim != 2 or a.shape[0] != m:
                 raise ValidationError(f"DiveTruth.{name}",
