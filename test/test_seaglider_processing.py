@@ -1,0 +1,129 @@
+"""The 13 real Seaglider dives through every estimator, and the comparison with the
+APL-UW inverse products stored in the SG171 files (figures in docs/seaglider.md,
+regenerated with `bench/bench_seaglider.py --tables`)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.estimators.inverse import solve_inverse, solve_two_profile_inverse
+from glider_adcp_nav.estimators.result import SolutionStatus
+from glider_adcp_nav.estimators.statespace import solve_state_space
+from glider_adcp_nav.io.apl_uw import (apl_uw_inverse_config, profile_rms_difference,
+                                       read_like_apl_uw)
+from glider_adcp_nav.io.seaglider import read_seaglider_dive
+
+METHODS = {"inverse": solve_inverse, "inverse2": solve_two_profile_inverse,
+           "statespace": solve_state_space}
+
+#: Measured RMS |ours - APL-UW| (m/s) of the (descent, ascent) profiles on their grid:
+#: (our defaults, our mimic of their settings); None = the profiles do not overlap.
+#: Measured with bench/bench_seaglider.py --tables (docs/seaglider.md).
+MEASURED_RMS_DIFFERENCE = {
+    "p1710100.nc": ((0.250, 0.263), (0.150, 0.135)),
+    "p1710101.nc": ((0.322, 0.348), (0.278, 0.296)),
+    "p1710102.nc": ((0.419, 0.312), (0.113, 0.165)),
+    "p1710001.nc": ((0.052, None), (0.027, None)),
+    "p1710002.nc": ((0.059, 0.102), (0.102, 0.097)),
+    "p1710003.nc": ((0.032, 0.134), (0.052, 0.070)),
+    "p1710004.nc": ((0.025, 0.162), (0.064, 0.076)),
+    "p1710005.nc": ((0.161, 0.085), (0.100, 0.088)),
+}
+
+
+@pytest.fixture(scope="module")
+def dives(seaglider_data_dir):
+    files = sorted(seaglider_data_dir.glob("*/p*.nc"))
+    assert len(files) == 13
+    return [(f, read_seaglider_dive(f)) for f in files]
+
+
+@pytest.fixture(scope="module")
+def solutions(dives):
+    return {(f.name, name): solve(dive.record)
+            for f, dive in dives for name, solve in METHODS.items()}
+
+
+def test_every_method_processes_every_dive(dives, solutions, record_property):
+    for f, dive in dives:
+        for name in METHODS:
+            sol = solutions[(f.name, name)]
+            assert sol.status is SolutionStatus.OK, (f.name, name, sol.status)
+            assert sol.n_ensembles >= 10 and sol.n_observations >= 80
+            # ADCP residuals: measured 0.013-0.056 m/s on these dives (real-time
+            # single ensembles are noisy, EKAMSAT most); 0.08 flags a broken fit
+            assert 0.0 < sol.adcp_residual_rms_m_s < 0.08, (f.name, name)
+            record_property(f"{f.stem}_{name}_residual_rms_m_s", sol.adcp_residual_rms_m_s)
+            track = sol.track
+            for field in track.__dataclass_fields__:
+                assert np.all(np.isfinite(getattr(track, field))), (f.name, name, field)
+            r = dive.record
+            has_data = {"combined": len(r.ensembles) > 0,
+                        "descent": bool(np.any(r.ensemble_time_s <= r.bottom_time_s)),
+                        "ascent": bool(np.any(r.ensemble_time_s > r.bottom_time_s))}
+            for profile in sol.profiles:
+                observed = profile.observation_count > 0
+                # (the 29 m trim dive p1710001 keeps no ascent ensemble)
+                assert observed.any() == has_data[profile.label], (f.name, name, profile.label)
+                assert np.all(np.isfinite(profile.velocity_east_m_s[observed]))
+                assert np.all(np.isfinite(profile.std_east_m_s[observed]))
+                speed = np.hypot(profile.velocity_east_m_s, profile.velocity_north_m_s)
+                # ocean currents at these sites: < 0.9 m/s measured; 1 m/s is implausible
+                assert not np.any(speed[np.isfinite(speed)] >= 1.0), (f.name, name,
+                                                                     profile.label)
+            # the flight model is 1.5-1.7x too slow on EKAMSAT, within ~30 % elsewhere
+            assert 0.6 < sol.ttw_scale < 2.0, (f.name, name, sol.ttw_scale)
+
+
+def test_glider_speeds_are_plausible(dives, solutions):
+    """Over-ground speed of a Seaglider in these currents stays below 1 m/s."""
+    bad = []
+    for f, dive in dives:
+        t0, t1 = dive.record.submerged_interval_s
+        for name in METHODS:
+            tr = solutions[(f.name, name)].track
+            sub = (tr.time_s >= t0) & (tr.time_s <= t1)
+            otg = np.hypot(tr.velocity_otg_east_m_s, tr.velocity_otg_north_m_s)[sub]
+            ttw = np.hypot(tr.velocity_ttw_east_m_s, tr.velocity_ttw_north_m_s)[sub]
+            if otg.max() >= 1.0 or ttw.max() >= 1.0:
+                bad.append((f.name, name, round(float(otg.max()), 2)))
+    assert not bad, f"implausible glider speeds: {bad}"
+
+
+def test_methods_agree_on_the_dive_averaged_profile(dives, solutions):
+    """The one-profile inverse and the state-space smoother solve the same model."""
+    for f, _dive in dives:
+        a = solutions[(f.name, "inverse")].profile("combined")
+        b = solutions[(f.name, "statespace")].profile("combined")
+        za = a.depth_m[a.observation_count > 0]
+        zb = b.depth_m[b.observation_count > 0]
+        lo, hi = max(za.min(), zb.min()), min(za.max(), zb.max())
+        z = np.linspace(lo, hi, 20)
+        d = np.hypot(np.interp(z, a.depth_m, a.velocity_east_m_s)
+                     - np.interp(z, b.depth_m, b.velocity_east_m_s),
+                     np.interp(z, a.depth_m, a.velocity_north_m_s)
+                     - np.interp(z, b.depth_m, b.velocity_north_m_s))
+        # measured <= 0.17 m/s (different grids, 2 m vs 5 m, and priors); 0.25 m/s,
+        # about the current speed itself, means the two no longer solve the same problem
+        assert np.sqrt(np.mean(d ** 2)) < 0.25, f.name
+
+
+@pytest.mark.parametrize("name", sorted(MEASURED_RMS_DIFFERENCE))
+def test_difference_from_apl_uw_does_not_grow(seaglider_data_dir, name):
+    path = next(seaglider_data_dir.glob(f"*/{name}"))
+    dive = read_seaglider_dive(path)
+    like = read_like_apl_uw(path)
+    ours = solve_two_profile_inverse(dive.record)
+    mimic = solve_two_profile_inverse(like.record, apl_uw_inverse_config(like.record))
+    for (sol, ref), measured in zip(((ours, dive.reference), (mimic, like.reference)),
+                                    MEASURED_RMS_DIFFERENCE[name]):
+        for label, figure in zip(("descent", "ascent"), measured):
+            rms, n = profile_rms_difference(sol.profile(label), ref, label)
+            if figure is None:
+                assert n == 0 and math.isnan(rms)
+                continue
+            assert n >= 5
+            # 25 % of the measured figure plus 0.01 m/s (the ADCP noise averaged over
+            # a profile) absorbs solver refinements; a real regression is larger
+            assert rms <= 1.25 * figure + 0.01, (name, label, rms, figure)
