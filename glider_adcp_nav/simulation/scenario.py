@@ -31,7 +31,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 #: The bundled named scenarios (files ``scenarios/<name>.yaml``).
 SCENARIO_NAMES = ("paper_like", "realtime_subset", "downlooking_shallow", "strong_shear",
-                  "tidal", "model_slow", "turning", "raw_realtime")
+                  "tidal", "model_slow", "turning", "raw_realtime", "declination")
 
 _ORIENTATIONS = ("up", "down")
 _OSCILLATION_MODES = ("barotropic", "mode1")
