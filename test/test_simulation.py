@@ -245,8 +245,9 @@ def test_named_scenarios_are_realistic(dives):
         true_at = np.interp(r.ttw_time_s, tr.time_s, np.hypot(tr.velocity_ttw_east_m_s,
                                                               tr.velocity_ttw_north_m_s))
         sub = true_at > 0.1
-        # model speed = true / ttw_scale with 3 % white noise: median within 2 %
-        assert abs(np.median(model[sub] / true_at[sub]) * s.ttw_scale - 1) < 0.02, name
+        # model speed = true / ttw_scale * (1 + 3 % AR(1) drift of 30 min + 3 % white):
+        # over >= 0.8 h the drift's mean has std <= 3 % / sqrt(1.5); 3 sigma ~ 7 %
+        assert abs(np.median(model[sub] / true_at[sub]) * s.ttw_scale - 1) < 0.07, name
         up = s.adcp_orientation == "up"
         present = np.isfinite(r.cell_depth_m)
         assert np.all((r.cell_depth_m < ens_z[:, None])[present] == up), name
@@ -372,6 +373,8 @@ def test_ar1_statistics():
     ("ensemble_noise_m_s", 0.6, "0.5"),
     ("usable_range_loss_m_per_km", 20.0, "10 m/km"),
     ("beyond_range_noise_m_s", 1.5, "1 m/s"),
+    ("ttw_drift_fraction", 0.4, "0.3"),
+    ("ttw_drift_correlation_s", 0.0, "> 0"),
 ])
 def test_scenario_config_errors(field, value, match):
     with pytest.raises(ConfigError, match=match) as info:

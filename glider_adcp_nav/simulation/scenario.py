@@ -112,6 +112,10 @@ class DiveScenario(ConfigBase):
     ttw_speed_noise_fraction: float = setting(0.03, "relative std of the model speed "
                                               "noise (white)", "1")
     ttw_heading_noise_deg: float = setting(2.0, "std of the model direction noise", "deg")
+    ttw_drift_fraction: float = setting(0.03, "std of a slowly varying relative error of "
+                                        "the model speed (AR(1); ttw_scale is its mean)",
+                                        "1")
+    ttw_drift_correlation_s: float = setting(1800.0, "correlation time of that error", "s")
 
     # --- ADCP ---------------------------------------------------------------------------
     adcp_orientation: str = setting("up", "'up' or 'down' looking ADCP")
@@ -216,7 +220,8 @@ class DiveScenario(ConfigBase):
             "surface_before_s", "surface_after_s", "gps_fix_interval_s",
             "gps_last_fix_lead_s", "gps_first_fix_delay_s", "gps_noise_m",
             "truth_interval_s", "depth_interval_s", "attitude_interval_s", "ttw_interval_s",
-            "ttw_scale", "ensemble_interval_s", "cell_size_m", "usable_range_m",
+            "ttw_scale", "ttw_drift_correlation_s", "ensemble_interval_s", "cell_size_m",
+            "usable_range_m",
             "usable_range_correlation_s", "cell_noise_m_s", "shear_decay_depth_m",
             "structure_wavelength_m", "finestructure_min_wavelength_m",
             "finestructure_max_wavelength_m", "oscillation_period_s",
@@ -225,6 +230,7 @@ class DiveScenario(ConfigBase):
             "flight_speed_noise_fraction", "heading_wobble_deg", "pitch_noise_deg",
             "roll_noise_deg", "surface_depth_m", "depth_noise_m", "attitude_heading_noise_deg",
             "attitude_tilt_noise_deg", "ttw_speed_noise_fraction", "ttw_heading_noise_deg",
+            "ttw_drift_fraction",
             "blanking_m", "usable_range_std_m", "cell_noise_range_growth", "outlier_std_m_s",
             "descent_gap_depth_m", "ascent_gap_depth_m", "bottom_gap_s", "sidelobe_fraction",
             "seafloor_depth_m", "structure_amplitude_m_s", "ttw_offset_s",
@@ -258,7 +264,8 @@ class DiveScenario(ConfigBase):
         for name in ("pitch_noise_deg", "roll_noise_deg", "heading_wobble_deg",
                      "ttw_heading_noise_deg"):
             self.check(name, getattr(self, name) <= 15.0, "must be <= 15 deg")
-        for name in ("flight_speed_noise_fraction", "ttw_speed_noise_fraction"):
+        for name in ("flight_speed_noise_fraction", "ttw_speed_noise_fraction",
+                     "ttw_drift_fraction"):
             self.check(name, getattr(self, name) <= 0.3, "must be <= 0.3")
         self.check("surface_depth_m", self.surface_depth_m < 2.0,
                    "must be shallower than 2 m (the submerged threshold)")

@@ -7,8 +7,9 @@ u_g, at the surface too (the glider drifts with the surface current, u_p = 0).
 The record's streams:
 - depths, attitudes, ttw: every `depth/attitude/ttw_interval_s` over the whole record
   (surface intervals included); depth and attitude with sensor noise; TTW from the
-  hydrodynamic model: speed = true speed / ttw_scale * (1 + noise), direction = true
-  heading + ttw_heading_offset + noise (zero at the surface, as a flight model reports);
+  hydrodynamic model: speed = true speed / ttw_scale * (1 + drift + noise) with a slow
+  AR(1) drift (`ttw_drift_fraction`) and white noise, direction = true heading +
+  ttw_heading_offset + noise (zero at the surface, as a flight model reports);
 - ensembles: adcp.py;
 - gps_fixes: `gps_fixes_before` fixes ending `gps_last_fix_lead_s` before the glider
   leaves the surface (the last is the pre-dive fix and the datum) and `gps_fixes_after`
@@ -34,7 +35,7 @@ from ..geodesy import LocalTangentPlane
 from ..types import Attitude, DepthSample, GpsFix, TtwSample
 from .adcp import simulate_adcp
 from .current_field import CurrentField
-from .flight import FlightPath, _cumtrapz, simulate_flight
+from .flight import FlightPath, _cumtrapz, ar1, simulate_flight
 from .ground_truth import DiveTruth
 from .scenario import DiveScenario
 
@@ -178,8 +179,10 @@ def _flight_model(s: DiveScenario, rng, flight: FlightPath):
     dt = s.truth_interval_s
     ti = np.arange(int(round(s.ttw_offset_s / dt)), flight.time_s.size,
                    int(round(s.ttw_interval_s / dt)))
-    gain = np.maximum(1.0 + s.ttw_speed_noise_fraction * rng.standard_normal(ti.size), 0.0)
-    gain /= s.ttw_scale
+    drift = ar1(rng, flight.time_s.size, s.ttw_drift_fraction, s.ttw_drift_correlation_s,
+                dt)[ti]
+    gain = np.maximum(1.0 + drift + s.ttw_speed_noise_fraction
+                      * rng.standard_normal(ti.size), 0.0) / s.ttw_scale
     direction = (flight.yaw_rad[ti] - math.radians(s.ttw_heading_offset_deg)
                  + math.radians(s.ttw_heading_noise_deg) * rng.standard_normal(ti.size))
     speed = flight.ttw_speed_m_s[ti] * gain
