@@ -127,3 +127,23 @@ def test_difference_from_apl_uw_does_not_grow(seaglider_data_dir, name):
             # 25 % of the measured figure plus 0.01 m/s (the ADCP noise averaged over
             # a profile) absorbs solver refinements; a real regression is larger
             assert rms <= 1.25 * figure + 0.01, (name, label, rms, figure)
+
+
+def test_a_real_dive_without_post_dive_fix_is_processed(dives):
+    """What the reader reports as missing, the estimators work around (status)."""
+    from glider_adcp_nav.dive import DiveRecord
+
+    _f, dive = next((f, d) for f, d in dives if f.name == "p2650003.nc")
+    r = dive.record
+    _t0, t1 = r.submerged_interval_s
+    cut = DiveRecord(ensembles=r.ensembles, depths=r.depths, attitudes=r.attitudes,
+                     ttw=r.ttw, gps_fixes=tuple(g for g in r.gps_fixes if g.time_s < t1),
+                     metadata=r.metadata)
+    assert cut.post_dive_fix is None
+    for name, solve in METHODS.items():
+        sol = solve(cut)
+        assert sol.status is SolutionStatus.NO_POST_DIVE_FIX, name
+        assert np.all(np.isfinite(sol.track.east_m)), name
+        for profile in sol.profiles:
+            speed = np.hypot(profile.velocity_east_m_s, profile.velocity_north_m_s)
+            assert not np.any(speed[np.isfinite(speed)] >= 1.0), name
