@@ -59,8 +59,8 @@ def test_convert_cli_combines_consecutive_dives(seaglider_data_dir, tmp_path, ca
     files = sorted((seaglider_data_dir / "sg265_downward").glob("p*.nc"))[:2]
     out = tmp_path / "bags"
     assert cli_main(["convert", *map(str, files), "--output", str(out), "--combine"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["p2650001-0002"]
-    record, rejected = read_dive_bag(out / "p2650001-0002")
+    assert sorted(p.name for p in out.iterdir()) == ["p2650001-0002.mcap-bag"]
+    record, rejected = read_dive_bag(out / "p2650001-0002.mcap-bag")
     assert not rejected
     dives = [read_seaglider_dive(f) for f in files]
     expect, removed = combine_records([d.record for d in dives])
@@ -82,7 +82,7 @@ def test_convert_cli_skips_unreadable_files_and_says_so(seaglider_data_dir, tmp_
     bad.write_bytes(b"not a netCDF file" * 10)
     out = tmp_path / "bags"
     assert cli_main(["convert", str(good), str(bad), "--output", str(out)]) == 2
-    assert [p.name for p in out.iterdir()] == [good.stem]
+    assert [p.name for p in out.iterdir()] == [good.stem + ".mcap-bag"]
     err = capsys.readouterr().err
     assert "p2659999.nc" in err and "skipped" in err
     # writing again onto an existing bag is refused with one readable line

@@ -1,10 +1,10 @@
 """`glider-adcp-nav convert p*.nc ... --output DIR [--combine]`: Seaglider dives to bags.
 
 Each basestation file becomes one rosbag2 MCAP bag (a directory named after the file,
-``DIR/p1710100``) with the five input topics of docs/topics.md, stamped with the
+``DIR/p1710100.mcap-bag``, the suffix `simulate` uses) with the five input topics of docs/topics.md, stamped with the
 original measurement times, so a real dive replays like a simulated one. With
 ``--combine`` consecutive dives of one glider (dive numbers n, n+1, ...) go into one bag
-per run (``DIR/p1710100-0102``); samples two files share (the GPS fix ending one dive
+per run (``DIR/p1710100-0102.mcap-bag``); samples two files share (the GPS fix ending one dive
 and starting the next) are kept once. A file that cannot be read is reported and
 skipped; the exit status is then 2.
 """
@@ -16,6 +16,9 @@ from collections import Counter
 from pathlib import Path
 
 HELP = "convert Seaglider basestation p*.nc dives into rosbag2 MCAP bags"
+
+#: Suffix of the bag directories (the same as `simulate` writes).
+BAG_SUFFIX = ".mcap-bag"
 
 
 def add_arguments(parser) -> None:
@@ -98,8 +101,8 @@ def combine_records(records):
 def _bag_name(run) -> str:
     first = Path(run[0].path).stem
     if len(run) == 1:
-        return first
-    return f"{first}-{int(run[-1].metadata['dive']):04d}"
+        return first + BAG_SUFFIX
+    return f"{first}-{int(run[-1].metadata['dive']):04d}{BAG_SUFFIX}"
 
 
 def run(args) -> int:
