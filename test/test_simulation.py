@@ -300,6 +300,21 @@ def test_raw_mode_keeps_noisy_cells_beyond_the_usable_range():
         clean.record.cell_velocity_east_m_s)])
 
 
+def test_ensembles_without_a_representable_cell_are_not_recorded():
+    s = load_scenario("realtime_subset").replace(cell_size_m=20.0, n_cells=3,
+                                                 usable_range_m=60.0)
+    dive = simulate_dive(s, 1)
+    r, tr = dive.record, dive.truth
+    z = tr.depth_at(r.ensemble_time_s)
+    # up-looking, the first cell (20.1 m range) is above -10 m when the glider is
+    # shallower than ~10 m / cos(tilt): those ensembles are gone, the others aligned
+    assert z.min() > 9.0
+    assert tr.adcp_noise_east_m_s.shape == (len(r.ensembles), 3)
+    exp_e, _ = _expected_cells(dive)
+    ok = np.isfinite(r.cell_velocity_east_m_s)
+    np.testing.assert_allclose(r.cell_velocity_east_m_s[ok], exp_e[ok], atol=1e-12)
+
+
 def test_data_gaps_at_start_bottom_and_end(paper):
     r, tr = paper.record, paper.truth
     t = r.ensemble_time_s
@@ -358,6 +373,7 @@ def test_ar1_statistics():
     ("adcp_orientation", "sideways", "'up', 'down'"),
     ("n_cells", 0, "integer"),
     ("cell_size_m", 50.0, "20 m"),
+    ("n_cells", 100, "farthest cell"),
     ("outlier_probability", 1.0, "probability"),
     ("cell_dropout_probability", -0.1, "probability"),
     ("ensemble_dropout_probability", 1.2, "probability"),

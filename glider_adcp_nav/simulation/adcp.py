@@ -119,11 +119,15 @@ def simulate_adcp(s: DiveScenario, rng: np.random.Generator, flight: FlightPath,
     # an up-looking ADCP near the surface has far cells above the sea surface; depths
     # above MIN_PLAUSIBLE_DEPTH_M are not representable, so those (side-lobe, hence NaN)
     # cells are left out of the ensemble: it ends early, the record pads with NaN
+    # cell depths grow (down-looking) or shrink (up-looking) with range, so the
+    # representable cells are a prefix; an ensemble without any is not recorded
     n_cells = np.sum(cell_depth >= MIN_PLAUSIBLE_DEPTH_M, axis=1)
+    kept = np.flatnonzero(n_cells > 0)
     ensembles = tuple(
         AdcpEnsemble(time_s=float(t[k]), cell_depth_m=cell_depth[k, :j], cell_range_m=r[:j],
                      velocity_east_m_s=vel_e[k, :j], velocity_north_m_s=vel_n[k, :j],
                      velocity_up_m_s=vel_u[k, :j], quality=quality[k, :j])
-        for k, j in enumerate(n_cells))
-    return SimulatedAdcp(ensembles=ensembles, grid_index=idx, noise_east_m_s=noise[0],
-                         noise_north_m_s=noise[1], noise_up_m_s=noise[2], rotation_rad=rot)
+        for k, j in zip(kept, n_cells[kept]))
+    return SimulatedAdcp(ensembles=ensembles, grid_index=idx[kept],
+                         noise_east_m_s=noise[0][kept], noise_north_m_s=noise[1][kept],
+                         noise_up_m_s=noise[2][kept], rotation_rad=rot)

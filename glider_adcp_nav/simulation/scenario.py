@@ -319,6 +319,8 @@ class DiveScenario(ConfigBase):
         self.check("n_cells", _is_int(self.n_cells) and 1 <= self.n_cells <= 100,
                    "must be an integer in [1, 100]")
         self.check("cell_size_m", self.cell_size_m <= 20.0, "must be <= 20 m")
+        self.check("n_cells", self.n_cells * self.cell_size_m + self.blanking_m <= 200.0,
+                   "n_cells * cell_size_m + blanking_m (the farthest cell) must be <= 200 m")
         for name in ("outlier_probability", "cell_dropout_probability",
                      "ensemble_dropout_probability"):
             self.check(name, _is_number(getattr(self, name)) and 0.0 <= getattr(self, name)
