@@ -106,3 +106,26 @@ def test_back_to_back_dives_share_their_boundary_fix(seaglider_data_dir):
     assert removed == {"duplicate_gps_fixes": 2}
     assert len(combined.gps_fixes) == 7
     assert len(combined.ensembles) == sum(len(r.ensembles) for r in records)
+
+
+def test_convert_cli_options_reach_the_reader(seaglider_data_dir, tmp_path, capsys):
+    good = sorted((seaglider_data_dir / "sg265_downward").glob("p*.nc"))[0]
+    qc = tmp_path / "qc.yaml"
+    qc.write_text("qc:\n  max_tilt_deg: 10.0\n")
+    out = tmp_path / "bags"
+    assert cli_main(["convert", str(good), "--output", str(out), "--qc-config", str(qc),
+                     "--magnetic-variation", "0", "--namespace", "sg265"]) == 0
+    record, _ = read_dive_bag(out / (good.stem + ".mcap-bag"), namespace="sg265")
+    assert record.metadata["magnetic_variation_deg"] == "0"
+    assert "max_tilt_deg=10.0" in record.metadata["qc"]
+    # a 10 deg tilt limit rejects far more than the default 45 deg
+    default = read_seaglider_dive(good)
+    assert len(record.ensembles) < len(default.record.ensembles)
+    capsys.readouterr()
+    assert cli_main(["convert", str(good), "--output", str(tmp_path / "b2"),
+                     "--magnetic-variation", "east"]) == 2
+    assert "--magnetic-variation" in capsys.readouterr().err
+    qc.write_text("qc:\n  max_tilt_deg: 120.0\n")
+    assert cli_main(["convert", str(good), "--output", str(tmp_path / "b3"),
+                     "--qc-config", str(qc)]) == 2
+    assert "max_tilt_deg" in capsys.readouterr().err

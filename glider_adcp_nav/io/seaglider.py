@@ -237,7 +237,8 @@ def _interp_finite(t_new, t, x):
     ok = np.isfinite(t) & np.isfinite(x)
     if not ok.any():
         return np.full(np.shape(t_new), np.nan)
-    return np.interp(t_new, t[ok], x[ok])
+    order = np.argsort(t[ok], kind="stable")
+    return np.interp(t_new, t[ok][order], x[ok][order])
 
 
 # --- netCDF access --------------------------------------------------------------------------
@@ -366,7 +367,8 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     depths = [DepthSample(t, z) for t, z in zip(t_sg[ok], depth[ok])]
     if len(depths) < 2:
         raise DataFileError(path, "fewer than two valid glider depth samples")
-    t_depth, z_depth = t_sg[ok], depth[ok]
+    order = np.argsort(t_sg[ok], kind="stable")  # interpolation needs increasing times
+    t_depth, z_depth = t_sg[ok][order], depth[ok][order]
 
     attitudes = []
     have_head = f.has("eng_head")
@@ -380,7 +382,8 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         attitudes = [Attitude(t, y, p, r) for t, y, p, r in
                      zip(t_sg[good], yaw, np.radians(pitch[good]), np.radians(roll[good]))]
         hgood = np.isfinite(t_sg) & np.isfinite(head)
-        t_head, head_deg = t_sg[hgood], head[hgood]
+        order = np.argsort(t_sg[hgood], kind="stable")
+        t_head, head_deg = t_sg[hgood][order], head[hgood][order]
         if t_head.size < 2:
             have_head = False
     if not have_head:
