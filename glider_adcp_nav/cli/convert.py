@@ -51,6 +51,7 @@ def _magnetic_variation(text: str):
 
 
 def _qc_config(path):
+    """AdcpQcConfig from a YAML mapping (top level or its section ``qc``)."""
     from ..qc import AdcpQcConfig
 
     if path is None:
@@ -63,8 +64,11 @@ def _qc_config(path):
         data = yaml.safe_load(Path(path).read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise DataFileError(path, f"cannot read QC configuration: {exc}") from exc
-    return AdcpQcConfig.from_yaml(path, section="qc" if isinstance(data, dict)
-                                  and "qc" in data else None)
+    if isinstance(data, dict) and "qc" in data:
+        data = data["qc"] or {}
+    if not isinstance(data, dict):
+        raise DataFileError(path, "QC configuration must be a mapping of settings")
+    return AdcpQcConfig.from_mapping(data)
 
 
 def runs_of_consecutive_dives(dives) -> list[list]:
