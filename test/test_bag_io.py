@@ -110,6 +110,24 @@ def test_bag_layout_is_mcap_with_header_stamps_as_bag_time(record, written):
         assert adapters.time_ns_from_stamp(msg.header.stamp) == time_ns
 
 
+def test_bare_mcap_file_reads_and_other_tools_read_our_bags(record, written):
+    """The .mcap file alone reads too (no metadata.yaml: metadata is lost), and the
+    independent mcap + mcap-ros2-support decoder reads every message with its stamp."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    (mcap,) = written.glob("*.mcap")
+    got, rejected = read_dive_bag(mcap, namespace="sg171")
+    assert rejected == {} and got.metadata == {}
+    assert [e.time_s for e in got.ensembles] == [e.time_s for e in record.ensembles]
+    with mcap.open("rb") as f:
+        decoded = [(ch.topic, msg.log_time, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+                   for _s, ch, msg, m in make_reader(
+                       f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    assert len(decoded) == len(list(iter_bag_raw(written)))
+    assert all(log_time == stamp for _t, log_time, stamp in decoded)
+
+
 def test_wrong_namespace_finds_no_dive(written):
     with pytest.raises(DataFileError, match=r"dive7: bag does not hold a dive: .*depth"):
         read_dive_bag(written, namespace="sg999")

@@ -692,6 +692,28 @@ def test_ensemble_malformed():
         bag.ensemble_from_msg(msg)
 
 
+@PROPERTY
+@given(height=st.integers(-2, 4), width=st.integers(-2, 8), point_step=st.integers(-4, 40),
+       row_step=st.integers(-4, 200), big=st.booleans(), nbytes=st.integers(0, 400),
+       offsets=st.lists(st.integers(-4, 40), min_size=6, max_size=6),
+       datatypes=st.lists(st.integers(0, 9), min_size=6, max_size=6),
+       counts=st.lists(st.integers(0, 2), min_size=6, max_size=6), seed=st.integers(0, 2**16))
+def test_fuzzed_cloud_layouts_never_crash(height, width, point_step, row_step, big, nbytes,
+                                          offsets, datatypes, counts, seed):
+    """Any PointCloud2 layout either converts or raises MessageAdapterError."""
+    data = np.random.default_rng(seed).integers(0, 256, nbytes).astype(np.uint8)
+    fields = [bag.KIT.make("sensor_msgs/msg/PointField", name=nm, offset=o, datatype=d,
+                           count=c)
+              for nm, o, d, c in zip(ENSEMBLE_FIELDS, offsets, datatypes, counts)]
+    msg = cloud_with(ens_columns(), height=height, width=width, point_step=point_step,
+                     row_step=row_step, is_bigendian=big, data=data, fields=fields)
+    try:
+        e = bag.ensemble_from_msg(msg)
+    except MessageAdapterError:
+        return
+    assert isinstance(e, AdcpEnsemble) and e.n_cells == height * width
+
+
 def test_ensemble_from_foreign_layout_big_endian_padded_float64():
     """A cloud from another tool: big-endian float64 fields in shuffled order, padding,
     an extra field and two rows: read through offsets/point_step/row_step."""
