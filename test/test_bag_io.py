@@ -128,6 +128,24 @@ def test_bare_mcap_file_reads_and_other_tools_read_our_bags(record, written):
     assert all(log_time == stamp for _t, log_time, stamp in decoded)
 
 
+def test_reads_sqlite3_bags_too(record, written, tmp_path):
+    """`ros2 bag record`'s default storage on older set-ups is sqlite3: same reader."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    path = tmp_path / "sqlite"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conns = {}
+        for topic, msgtype, time_ns, data in iter_bag_raw(written):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype,
+                                                     typestore=adapters.TYPESTORE)
+            writer.write(conns[topic], time_ns, data)
+    got, rejected = read_dive_bag(path, namespace="sg171")
+    assert rejected == {}
+    assert_same_record(got, DiveRecord(**{k: getattr(record, k) for k in (
+        "ensembles", "depths", "attitudes", "ttw", "gps_fixes")}))  # no custom metadata
+
+
 def test_wrong_namespace_finds_no_dive(written):
     with pytest.raises(DataFileError, match=r"dive7: bag does not hold a dive: .*depth"):
         read_dive_bag(written, namespace="sg999")
