@@ -47,8 +47,9 @@ def bench_one(path: Path, repeat: int) -> None:
     print(f"  read (netCDF -> DiveRecord, QC): {t_read * 1e3:8.1f} ms (median of {repeat})")
     for name, solve in METHODS.items():
         t_solve, sol = timed(lambda: solve(dive.record), repeat)
-        print(f"  solve {name:<10}: {t_solve * 1e3:8.1f} ms   total {1e3 * (t_read + t_solve):8.1f} ms"
-              f"   ({sol.n_observations} cells, status {sol.status.value})")
+        print(f"  solve {name:<10}: {t_solve * 1e3:8.1f} ms   "
+              f"total {1e3 * (t_read + t_solve):8.1f} ms   "
+              f"({sol.n_observations} cells, status {sol.status.value})")
 
 
 def comparison_rows(path: Path):

@@ -147,7 +147,8 @@ def qc_cells(config: AdcpQcConfig, *, cell_depth_m, cell_range_m, velocity_east_
     if up_looking and config.beam_angle_deg > 0:
         # vertical distance from the transducer to the cell vs. the clean fraction of
         # the distance to the surface
-        tests["surface_sidelobe"] = (zg - depth) > zg * math.cos(math.radians(config.beam_angle_deg))
+        clean = zg * math.cos(math.radians(config.beam_angle_deg))
+        tests["surface_sidelobe"] = (zg - depth) > clean
     rejected: Counter = Counter()
     keep = np.ones(shape, bool)
     for reason in CELL_REJECTION_REASONS:

@@ -167,8 +167,9 @@ def write_synthetic_dive(path, *, coordinate_system=None, orientation="up", post
         ds.createDimension("sg_data_point", t.size)
         ds.createDimension("ctd_data_point", t.size)
         ds.createDimension("gps_info", 3)
-        for name, data in (("time", t), ("depth", depth), ("eng_head", np.full(t.size, MAG_HEADING)),
-                           ("eng_pitchAng", pitch), ("eng_rollAng", np.full(t.size, roll_deg))):
+        for name, data in (("time", t), ("depth", depth),
+                           ("eng_head", np.full(t.size, MAG_HEADING)), ("eng_pitchAng", pitch),
+                           ("eng_rollAng", np.full(t.size, roll_deg))):
             ds.createVariable(name, "f8", ("sg_data_point",))[:] = data
         horz = np.full(t.size, TTW_SPEED * 100)
         vert = np.where(t - T0 < 1000, -10.0, 10.0)
@@ -275,17 +276,18 @@ def test_instrument_rotation_matches_nortek_matrix_and_simple_cases():
                       [np.sin(pp), np.sin(rr) * np.cos(pp), np.cos(pp) * np.cos(rr)]])
         expect = H @ P @ xyz[:, i, 0]
         np.testing.assert_allclose([e[i, 0], n[i, 0], u[i, 0]], expect, atol=1e-12)
-    one = lambda *a: np.array(a, float).reshape(-1, 1)  # noqa: E731
+    def rotate(xyz, heading, pitch, roll):
+        x, y, z = (np.array([[v]], float) for v in xyz)
+        return np.ravel(instrument_to_earth(x, y, z, [heading], [pitch], [roll]))
+
     # heading north, level: forward is north, port is west
-    np.testing.assert_allclose(np.ravel(instrument_to_earth(one(1), one(0), one(0), [0.0], [0.0], [0.0])),
-                               [0, 1, 0], atol=1e-12)
-    np.testing.assert_allclose(np.ravel(instrument_to_earth(one(0), one(1), one(0), [0.0], [0.0], [0.0])),
-                               [-1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(rotate((1, 0, 0), 0.0, 0.0, 0.0), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(rotate((0, 1, 0), 0.0, 0.0, 0.0), [-1, 0, 0], atol=1e-12)
     # heading east, nose up 30 deg: forward points east and up
-    np.testing.assert_allclose(np.ravel(instrument_to_earth(one(1), one(0), one(0), [90.0], [30.0], [0.0])),
+    np.testing.assert_allclose(rotate((1, 0, 0), 90.0, 30.0, 0.0),
                                [math.cos(math.radians(30)), 0, 0.5], atol=1e-12)
     # roll 30 deg starboard down: the port axis rises
-    np.testing.assert_allclose(np.ravel(instrument_to_earth(one(0), one(1), one(0), [0.0], [0.0], [30.0])),
+    np.testing.assert_allclose(rotate((0, 1, 0), 0.0, 0.0, 30.0),
                                [-math.cos(math.radians(30)), 0, 0.5], atol=1e-12)
 
 

@@ -1,8 +1,8 @@
 """`glider-adcp-nav convert p*.nc ... --output DIR [--combine]`: Seaglider dives to bags.
 
 Each basestation file becomes one rosbag2 MCAP bag (a directory named after the file,
-``DIR/p1710100.mcap-bag``, the suffix `simulate` uses) with the five input topics of docs/topics.md, stamped with the
-original measurement times, so a real dive replays like a simulated one. With
+``DIR/p1710100.mcap-bag``, the suffix `simulate` uses) with the five input topics of
+docs/topics.md, stamped with the original measurement times, so a real dive replays like a simulated one. With
 ``--combine`` consecutive dives of one glider (dive numbers n, n+1, ...) go into one bag
 per run (``DIR/p1710100-0102.mcap-bag``); samples two files share (the GPS fix ending one dive
 and starting the next) are kept once. A file that cannot be read is reported and
