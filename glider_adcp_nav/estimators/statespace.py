@@ -88,8 +88,12 @@ class StateSpaceConfig(ConfigBase):
         0.0, "one-sigma GPS position error per component; 0 = use each fix's "
              "horizontal_std_m", "m")
     acceleration_psd_m2_s3: float = setting(
-        1e-4, "spectral density q of the white acceleration driving the constant-velocity "
-              "model (velocity variance grows by q per second)", "m^2/s^3")
+        1e-2, "spectral density q of the white acceleration driving the constant-velocity "
+              "model (velocity variance grows by q per second). Loose on purpose: the "
+              "glider's velocity jumps by ~0.3 m/s within a minute when it leaves or "
+              "reaches the surface and at the bottom turn, and every node's TTW/ADCP rows "
+              "measure it anyway; a stiff model (1e-4) smooths those jumps and biases the "
+              "TTW scale low by ~3 % on simulated dives", "m^2/s^3")
     ttw_model_error_m_s: float = setting(
         0.05, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
     profile_difference_m_s: float = setting(
@@ -575,6 +579,44 @@ def _stack_blocks(blocks, n_states: int, n_profile: int):
     return a, np.concatenate(rhs), np.array(starts)
 
 
+@dataclass(frozen=True, eq=False)
+class StateSpaceSystem:
+    """The assembled least-squares problem: minimise |design x - data|^2 (rows already
+    whitened), x = [p_0, v_0, ..., p_{K-1}, v_{K-1}, u_o[0..J-1], a] (complex).
+
+    For inspection and tests (e.g. a dense solve of a tiny problem); `solve_state_space`
+    builds it once and solves it without forming anything dense of full size.
+    """
+
+    design: sp.csr_matrix
+    data: np.ndarray
+    node_time_s: np.ndarray
+    depth_nodes: np.ndarray
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.node_time_s.size)
+
+
+def state_space_system(record: DiveRecord, config: StateSpaceConfig | None = None,
+                       prior: CurrentProfile | None = None, *,
+                       datum: tuple[float, float] | None = None) -> StateSpaceSystem:
+    """Assemble the rows of `solve_state_space` (same arguments) without solving."""
+    config = _check_inputs(record, config)
+    asm = _assemble(record, config, prior, datum)
+    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size, asm.depth_nodes.size + 1)
+    return StateSpaceSystem(a, d, asm.node_time_s, asm.depth_nodes)
+
+
+def _check_inputs(record, config) -> StateSpaceConfig:
+    config = StateSpaceConfig() if config is None else config
+    if not isinstance(config, StateSpaceConfig):
+        raise ValidationError("config", f"expected a StateSpaceConfig, got {type(config).__name__}")
+    if not isinstance(record, DiveRecord):
+        raise ValidationError("record", f"expected a DiveRecord, got {type(record).__name__}")
+    return config
+
+
 def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None,
                       prior: CurrentProfile | None = None, *,
                       datum: tuple[float, float] | None = None) -> DiveSolution:
@@ -595,11 +637,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     not fixed, TOO_FEW_ENSEMBLES when no ADCP cell was usable (profile NaN).
     """
     started = time.perf_counter()
-    config = StateSpaceConfig() if config is None else config
-    if not isinstance(config, StateSpaceConfig):
-        raise ValidationError("config", f"expected a StateSpaceConfig, got {type(config).__name__}")
-    if not isinstance(record, DiveRecord):
-        raise ValidationError("record", f"expected a DiveRecord, got {type(record).__name__}")
+    config = _check_inputs(record, config)
     asm = _assemble(record, config, prior, datum)
     nodes_z = asm.depth_nodes
     k = asm.node_time_s.size

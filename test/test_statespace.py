@@ -1,0 +1,300 @@
+"""State-space joint inversion: truth recovery, sparse == dense, configuration errors,
+no-GPS honesty, TTW-scale recovery with a slow flight model, east/north swap invariance."""
+
+import math
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.dive import DiveRecord
+from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
+from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
+from glider_adcp_nav.estimators.result import SolutionStatus
+from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
+                                                   solve_state_space, state_space_system)
+from glider_adcp_nav.geodesy import LocalTangentPlane
+from glider_adcp_nav.simulation import load_scenario, simulate_dive
+from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample
+
+
+def small_scenario(**changes):
+    """A 120 m real-time-subset-like dive (~45 ensembles, ~290 time nodes) with a current
+    constant in time, so the single-profile model is exact up to noise: fast and sharp."""
+    base = dict(max_depth_m=120.0, surface_before_s=300.0, surface_after_s=400.0,
+                gps_fix_interval_s=100.0, ttw_interval_s=10.0, depth_interval_s=10.0,
+                attitude_interval_s=10.0, ensemble_interval_s=30.0, descent_gap_depth_m=10.0,
+                oscillation_amplitude_m_s=0.0, slow_variation_amplitude_m_s=0.0)
+    base.update(changes)
+    return load_scenario("realtime_subset").replace(**base)
+
+
+def truth_profile(truth, depth_m):
+    """Mean of the true descent and ascent currents at `depth_m` (equal here: the current
+    does not vary in time)."""
+    e = 0.5 * (np.interp(depth_m, truth.profile_depth_m, truth.descent_velocity_east_m_s)
+               + np.interp(depth_m, truth.profile_depth_m, truth.ascent_velocity_east_m_s))
+    n = 0.5 * (np.interp(depth_m, truth.profile_depth_m, truth.descent_velocity_north_m_s)
+               + np.interp(depth_m, truth.profile_depth_m, truth.ascent_velocity_north_m_s))
+    return e, n
+
+
+def effective_ttw_scale(sim) -> float:
+    """|least-squares a| of the true TTW on the model TTW over the record: the scale the
+    data define (the simulator's model gain drifts slowly about 1 / ttw_scale)."""
+    r, tr = sim.record, sim.truth
+    model = r.ttw_velocity_east_m_s + 1j * r.ttw_velocity_north_m_s
+    i = np.searchsorted(tr.time_s, r.ttw_time_s)
+    true = tr.velocity_ttw_east_m_s[i] + 1j * tr.velocity_ttw_north_m_s[i]
+    return float(abs(np.vdot(model, true) / np.vdot(model, model)))
+
+
+def profile_rmse(solution, truth):
+    p = solution.profiles[0]
+    ok = np.isfinite(p.velocity_east_m_s)
+    e, n = truth_profile(truth, p.depth_m)
+    return math.sqrt(np.mean(((p.velocity_east_m_s - e) ** 2
+                              + (p.velocity_north_m_s - n) ** 2)[ok] / 2))
+
+
+def position_rmse(track, truth):
+    e, n = truth.position_at(track.time_s)
+    return math.sqrt(np.mean((track.east_m - e) ** 2 + (track.north_m - n) ** 2))
+
+
+@pytest.fixture(scope="module")
+def dive():
+    return simulate_dive(small_scenario(), seed=11)
+
+
+@pytest.fixture(scope="module")
+def solution(dive):
+    return solve_state_space(dive.record)
+
+
+def test_recovers_truth_and_beats_dead_reckoning(dive, solution):
+    sol, truth = solution, dive.truth
+    assert sol.method == "statespace" and sol.status is SolutionStatus.OK
+    p = sol.profiles[0]
+    assert p.label == "combined" and np.isfinite(p.velocity_east_m_s).sum() >= 20
+    rmse = profile_rmse(sol, truth)
+    # Posterior std of the bins is ~0.03-0.05 m/s at the default (conservative) noise
+    # levels; 0.05 m/s is about 1.5 sigma of the mean bin and 1/3 of the surface current.
+    assert rmse < 0.05, rmse
+    mean_std = float(np.nanmean(p.std_east_m_s))
+    assert 0.3 * rmse < mean_std < 3.0 * rmse + 0.02  # honest, neither tiny nor absurd
+    pos = position_rmse(sol.track, truth)
+    dr = position_rmse(dead_reckon_model_only(dive.record), truth)
+    # Dead reckoning with the 25 % slow model and no current drifts by hundreds of m;
+    # the joint solution must be several times better.
+    assert pos < 0.3 * dr, (pos, dr)
+    # The nominal true scale is 1.25 (model 20 % slow), with a slow 3 % drift of the
+    # model's gain on top: compare with the dive's effective scale, within 2.5 sigma of
+    # the posterior std of a (0.1 on this short dive: the scale is the hardest unknown).
+    std = sol.diagnostics["ttw_scale_std"]
+    assert 0.02 < std < 0.2
+    assert abs(sol.ttw_scale - effective_ttw_scale(dive)) < 2.5 * std
+    # Track std: GPS at both ends (5 m fixes) and a random-walk middle.
+    assert 1.0 < float(np.median(sol.track.east_std_m)) < 100.0
+    assert np.all(np.diff(sol.track.time_s) > 0)
+    assert sol.n_observations > 100 and sol.n_ensembles == len(dive.record.ensembles)
+    assert 0.0 < sol.adcp_residual_rms_m_s < 0.05
+
+
+def test_positions_within_their_uncertainty(dive, solution):
+    e, n = dive.truth.position_at(solution.track.time_s)
+    z = (solution.track.east_m - e) / solution.track.east_std_m
+    # 2.6 sigma two-sided excludes ~1 % of independent samples; the track errors are
+    # strongly correlated, so require 90 % of the nodes inside instead of 99 %.
+    assert np.mean(np.abs(z) < 2.6) > 0.9
+
+
+def test_sparse_solution_equals_dense_solution():
+    sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
+    config = StateSpaceConfig()
+    system = state_space_system(sim.record, config)
+    a = system.design.toarray()
+    x = np.linalg.lstsq(a, system.data, rcond=None)[0]
+    cov = np.linalg.inv(a.conj().T @ a)
+    sol = solve_state_space(sim.record, config)
+    k = system.n_nodes
+    # Same unknowns, rows and weights: only rounding differs (cond(N) ~ 1e8 here, so
+    # 1e-6 m and 1e-9 m/s are far above float64 noise and far below any physical scale).
+    np.testing.assert_allclose(sol.track.east_m, x[0:2 * k:2].real, atol=1e-6)
+    np.testing.assert_allclose(sol.track.north_m, x[0:2 * k:2].imag, atol=1e-6)
+    np.testing.assert_allclose(sol.track.velocity_otg_east_m_s, x[1:2 * k:2].real, atol=1e-9)
+    p = sol.profiles[0]
+    ok = np.isfinite(p.velocity_east_m_s)
+    np.testing.assert_allclose(p.velocity_east_m_s[ok], x[2 * k:-1].real[ok], atol=1e-9)
+    np.testing.assert_allclose(p.velocity_north_m_s[ok], x[2 * k:-1].imag[ok], atol=1e-9)
+    var = np.diag(cov).real
+    np.testing.assert_allclose(sol.track.east_std_m, np.sqrt(var[0:2 * k:2]), rtol=1e-7)
+    np.testing.assert_allclose(p.std_east_m_s[ok], np.sqrt(var[2 * k:-1][ok]), rtol=1e-7)
+    a_hat = x[-1]
+    assert sol.ttw_scale == pytest.approx(abs(a_hat), abs=1e-9)
+    assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[-1]), rel=1e-7)
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"adcp_cell_noise_m_s": 0.0}, "adcp_cell_noise_m_s"),
+    ({"ttw_model_error_m_s": -0.1}, "ttw_model_error_m_s"),
+    ({"acceleration_psd_m2_s3": math.nan}, "acceleration_psd_m2_s3"),
+    ({"depth_bin_m": 0.0}, "depth_bin_m"),
+    ({"max_depth_m": 2.0}, "max_depth_m"),
+    ({"gps_position_std_m": -1.0}, "gps_position_std_m"),
+    ({"time_step_s": math.inf}, "time_step_s"),
+    ({"ttw_scale_prior_std": 0.0}, "ttw_scale_prior_std"),
+])
+def test_config_errors_name_the_field(changes, field):
+    with pytest.raises(ConfigError, match=field):
+        StateSpaceConfig(**changes)
+
+
+def test_config_from_mapping_errors():
+    with pytest.raises(ConfigError, match="unknown setting"):
+        StateSpaceConfig.from_mapping({"cell_noise": 0.1})
+    with pytest.raises(ConfigError, match="must be a number"):
+        StateSpaceConfig.from_mapping({"depth_bin_m": "five"})
+    assert StateSpaceConfig.from_mapping({"depth_bin_m": 4}).depth_bin_m == 4.0
+
+
+def test_bad_arguments_raise_the_packages_errors(dive):
+    with pytest.raises(ValidationError, match="DiveRecord"):
+        solve_state_space("not a record")
+    with pytest.raises(ValidationError, match="StateSpaceConfig"):
+        solve_state_space(dive.record, {"depth_bin_m": 5.0})
+    with pytest.raises(ValidationError, match="CurrentProfile"):
+        solve_state_space(dive.record, prior=np.zeros(3))
+    empty = DiveRecord(ensembles=(), depths=dive.record.depths)
+    with pytest.raises(EstimationError, match="no usable"):
+        solve_state_space(empty)
+
+
+def test_without_gps_says_so_and_keeps_the_shear(dive, solution):
+    r = dive.record
+    no_gps = DiveRecord(ensembles=r.ensembles, depths=r.depths, ttw=r.ttw)
+    sol = solve_state_space(no_gps)
+    assert sol.status is SolutionStatus.NO_GPS
+    assert math.isnan(sol.datum_latitude_deg)
+    # Positions are not anchored: their std is the placeholder prior, not metres.
+    assert np.min(sol.track.east_std_m) > 0.5 * StateSpaceConfig().initial_position_std_m
+    # The level of the profile is then set by the weak priors only, but the shear
+    # (profile minus its mean) is still the ADCP's: compare de-meaned profiles with the
+    # de-meaned truth. 0.04 m/s: twice the anchored solution's own profile error here,
+    # well below the ~0.1 m/s of shear in the simulated current over 120 m.
+    p, q = sol.profiles[0], solution.profiles[0]
+    ok = np.isfinite(p.velocity_east_m_s)
+    true_e, _ = truth_profile(dive.truth, p.depth_m)
+    dp = p.velocity_east_m_s[ok] - p.velocity_east_m_s[ok].mean()
+    dt = true_e[ok] - true_e[ok].mean()
+    assert math.sqrt(np.mean((dp - dt) ** 2)) < 0.04
+    # Honest about the level: each bin's std grows well beyond the anchored one.
+    assert np.nanmedian(p.std_east_m_s) > 2 * np.nanmedian(q.std_east_m_s)
+
+
+def test_too_few_ensembles_gives_nan_profile(dive):
+    r = dive.record
+    sol = solve_state_space(DiveRecord(ensembles=(), depths=r.depths, ttw=r.ttw,
+                                       gps_fixes=r.gps_fixes))
+    assert sol.status is SolutionStatus.TOO_FEW_ENSEMBLES
+    assert np.all(np.isnan(sol.profiles[0].velocity_east_m_s))
+    assert np.all(np.isfinite(sol.track.east_m))
+
+
+def test_no_post_dive_fix_status(dive):
+    r = dive.record
+    end = r.submerged_interval_s[1]
+    pre_only = DiveRecord(ensembles=r.ensembles, depths=r.depths, ttw=r.ttw,
+                          gps_fixes=tuple(f for f in r.gps_fixes if f.time_s < end))
+    assert solve_state_space(pre_only).status is SolutionStatus.NO_POST_DIVE_FIX
+
+
+def test_slow_flight_model_is_absorbed_by_the_scale():
+    """A flight model 1.5x too slow: the scale comes out near 1.5 and the profile is as
+    good as with a nearly right model (same seed, so the same noise draws). A 500 m
+    real-time-subset dive: long enough to pin a to ~3 %."""
+    scenario = load_scenario("realtime_subset").replace(
+        oscillation_amplitude_m_s=0.0, slow_variation_amplitude_m_s=0.0)
+    good = simulate_dive(scenario.replace(ttw_scale=1.05), seed=5)
+    slow = simulate_dive(scenario.replace(ttw_scale=1.5), seed=5)
+    s_good, s_slow = solve_state_space(good.record), solve_state_space(slow.record)
+    for sol, sim in ((s_good, good), (s_slow, slow)):
+        std = sol.diagnostics["ttw_scale_std"]
+        assert std < 0.05
+        assert abs(sol.ttw_scale - effective_ttw_scale(sim)) < 3.0 * std
+    # The profile error may not grow by more than 0.01 m/s (a fifth of the bin std).
+    assert profile_rmse(s_slow, slow.truth) < profile_rmse(s_good, good.truth) + 0.01
+    # Without the scale (a pinned at 1 by a tiny prior width) the slow model corrupts
+    # the solution: this is what the scale buys.
+    pinned = solve_state_space(slow.record, StateSpaceConfig(ttw_scale_prior_std=1e-4))
+    assert profile_rmse(pinned, slow.truth) > 1.5 * profile_rmse(s_slow, slow.truth)
+
+
+def _swap_east_north(record: DiveRecord, plane: LocalTangentPlane) -> DiveRecord:
+    ens = tuple(AdcpEnsemble(e.time_s, e.cell_depth_m, e.cell_range_m, e.velocity_north_m_s,
+                             e.velocity_east_m_s, e.velocity_up_m_s, e.quality)
+                for e in record.ensembles)
+    ttw = tuple(TtwSample(s.time_s, s.velocity_north_m_s, s.velocity_east_m_s,
+                          s.velocity_up_m_s) for s in record.ttw)
+    fixes = []
+    for f in record.gps_fixes:
+        east, north = plane.to_enu(f.latitude_deg, f.longitude_deg)
+        lat, lon = plane.to_geodetic(north, east)
+        fixes.append(GpsFix(f.time_s, float(lat), float(lon), f.horizontal_std_m))
+    return DiveRecord(ensembles=ens, depths=record.depths, ttw=ttw, gps_fixes=tuple(fixes))
+
+
+def test_swapping_east_and_north_swaps_the_solution(dive, solution):
+    datum = (solution.datum_latitude_deg, solution.datum_longitude_deg)
+    swapped = _swap_east_north(dive.record, LocalTangentPlane(*datum))
+    sol = solve_state_space(swapped, datum=datum)
+    p, q = sol.profiles[0], solution.profiles[0]
+    # The model is reflection invariant (circular noise): only rounding differs; the
+    # geodetic round trip of the fixes is linear in this plane (exact to ~1e-9 m).
+    np.testing.assert_allclose(p.velocity_east_m_s, q.velocity_north_m_s, atol=1e-8)
+    np.testing.assert_allclose(p.velocity_north_m_s, q.velocity_east_m_s, atol=1e-8)
+    np.testing.assert_allclose(p.std_east_m_s, q.std_north_m_s, rtol=1e-8)
+    np.testing.assert_allclose(sol.track.east_m, solution.track.north_m, atol=1e-5)
+    np.testing.assert_allclose(sol.track.north_m, solution.track.east_m, atol=1e-5)
+    assert sol.ttw_scale == pytest.approx(solution.ttw_scale, abs=1e-9)
+    # A reflection turns a counter-clockwise heading offset into a clockwise one.
+    assert sol.ttw_heading_offset_rad == pytest.approx(-solution.ttw_heading_offset_rad,
+                                                       abs=1e-9)
+
+
+def test_prior_profile_pulls_unobserved_bins_and_inflates_with_age(dive, solution):
+    q = solution.profiles[0]
+    grid = StateSpaceConfig(max_depth_m=200.0)
+    deep = np.arange(0.0, 201.0, 5.0)
+    prior = type(q)(time_s=dive.record.ensembles[0].time_s - 3600.0, depth_m=deep,
+                    velocity_east_m_s=np.full(deep.size, 0.3),
+                    velocity_north_m_s=np.full(deep.size, -0.2),
+                    std_east_m_s=np.full(deep.size, 0.01),
+                    std_north_m_s=np.full(deep.size, 0.01),
+                    observation_count=np.ones(deep.size, int), label="prior")
+    sol = solve_state_space(dive.record, grid, prior=prior)
+    p = sol.profiles[0]
+    below = p.depth_m > 170.0  # deeper than any cell: only the prior informs them
+    assert np.all(np.isfinite(p.velocity_east_m_s[below]))
+    # The prior's level, bent a little towards the data above it by the differences.
+    np.testing.assert_allclose(p.velocity_east_m_s[below], 0.3, atol=0.03)
+    np.testing.assert_allclose(p.velocity_north_m_s[below], -0.2, atol=0.03)
+    # The prior's variance grows by drift^2 per hour of age: the same prior made at the
+    # start of the record leaves the deep bins several times more certain.
+    fresh = type(prior)(time_s=sol.track.time_s[0], depth_m=deep,
+                        velocity_east_m_s=prior.velocity_east_m_s,
+                        velocity_north_m_s=prior.velocity_north_m_s,
+                        std_east_m_s=prior.std_east_m_s, std_north_m_s=prior.std_north_m_s,
+                        observation_count=prior.observation_count, label="prior")
+    p_fresh = solve_state_space(dive.record, grid, prior=fresh).profiles[0]
+    assert np.all(p.std_east_m_s[below] > 2.0 * p_fresh.std_east_m_s[below])
+    # Without a prior those bins are unconstrained: NaN, not an invented value.
+    assert np.all(np.isnan(solve_state_space(dive.record, grid).profiles[0]
+                           .velocity_east_m_s[below]))
+
+
+def test_filtering_estimate_uses_only_past_data(dive):
+    r = dive.record
+    cut = r.ensembles[20].time_s
+    f = filtering_estimate(r, cut)
+    assert f.track.time_s[-1] == cut
+    assert f.status is SolutionStatus.NO_POST_DIVE_FIX
