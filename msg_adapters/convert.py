@@ -74,7 +74,7 @@ def stamp_from_time_s(kit, time_s: float):
 
 def stamp_from_time_ns(kit, time_ns: int):
     sec, nanosec = divmod(int(time_ns), NS_PER_S)
-    if not 0 < time_ns or sec > _INT32_MAX:
+    if time_ns <= 0 or sec > _INT32_MAX:
         raise MessageAdapterError(f"time {time_ns} ns does not fit a ROS stamp "
                                   "(int32 seconds, positive)", reason="bad_stamp")
     return kit.make("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
@@ -162,24 +162,35 @@ def float_array(msgtype: str, name: str, value, size: int) -> np.ndarray:
 
 def adapts(msgtype: str):
     """Decorator of a ``*_from_msg``: core ValidationError -> MessageAdapterError (chained);
-    a message lacking an attribute -> MessageAdapterError("missing_field")."""
+    a message lacking an attribute -> MessageAdapterError("missing_field"); a field of
+    the wrong Python type (rosbags objects accept anything) -> "invalid_value". The
+    explicit checks inside come first; this is the backstop so that a malformed message
+    never escapes as a TypeError/IndexError from deep inside."""
     def wrap(func):
         @functools.wraps(func)
         def inner(msg, *args, **kwargs):
             try:
                 return func(msg, *args, **kwargs)
+            except MessageAdapterError:
+                raise
             except ValidationError as exc:
                 raise MessageAdapterError(f"invalid value: {exc}", reason="invalid_value",
                                           msgtype=msgtype) from exc
             except AttributeError as exc:
                 raise MessageAdapterError(f"missing field ({exc})", reason="missing_field",
                                           msgtype=msgtype) from exc
+            except (TypeError, ValueError, IndexError, OverflowError) as exc:
+                raise MessageAdapterError(f"malformed field ({type(exc).__name__}: {exc})",
+                                          reason="invalid_value", msgtype=msgtype) from exc
         return inner
     return wrap
 
 
 def check_latitude(latitude_deg) -> float:
-    lat = float(latitude_deg)
+    try:
+        lat = float(latitude_deg)
+    except (TypeError, ValueError):
+        lat = math.nan
     if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
         raise MessageAdapterError(f"latitude {latitude_deg!r} deg for the pressure <-> depth "
                                   "conversion must be finite and in [-90, 90]",

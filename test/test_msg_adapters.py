@@ -821,6 +821,25 @@ def test_ttw_malformed():
         ros.ttw_from_msg(ros.ttw_to_msg(TtwSample(T0, 0.2, 0.1), frame_id="base_link"))
 
 
+def test_wrongly_typed_fields_are_adapter_errors():
+    """rosbags message objects accept any Python value: a string where a number belongs
+    is an adapter error, never a TypeError/ValueError from inside."""
+    msg = bag.gps_fix_to_msg(GpsFix(T0, 47.0, -122.0, 5.0))
+    msg.status.status = "fix"
+    with raises("invalid_value", "malformed field"):
+        bag.gps_fix_from_msg(msg)
+    msg = bag.ensemble_to_msg(ensemble())
+    msg.fields = None
+    with raises("invalid_value", "malformed header fields"):
+        bag.ensemble_from_msg(msg)
+    msg = bag.state_to_odometry(GliderState(T0, 0, 0, 0, 0, 0, np.eye(4)))
+    msg.pose.covariance = "none"
+    with raises("invalid_value", "pose.covariance is not numeric"):
+        bag.state_from_odometry(msg)
+    with raises("invalid_value", "latitude None"):
+        bag.depth_from_msg(bag.depth_to_msg(DepthSample(T0, 5.0), 45.0), None)
+
+
 def test_gps_fix_malformed():
     f = GpsFix(T0, 47.0, -122.0, 5.0)
     msg = ros.gps_fix_to_msg(f)
