@@ -39,7 +39,8 @@ def bag_qos(name: str):
         name = TOPICS[name].qos
     spec = QOS_PROFILES[name]
     zero = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, spec.depth,
+    history = {"keep_last": QosHistory.KEEP_LAST, "keep_all": QosHistory.KEEP_ALL}
+    return Qos(history[spec.history], spec.depth,
                {"reliable": QosReliability.RELIABLE,
                 "best_effort": QosReliability.BEST_EFFORT}[spec.reliability],
                {"volatile": QosDurability.VOLATILE,

@@ -25,7 +25,8 @@ def qos_profile(name: str):
         name = TOPICS[name].qos
     spec = QOS_PROFILES[name]
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        history={"keep_last": HistoryPolicy.KEEP_LAST,
+                 "keep_all": HistoryPolicy.KEEP_ALL}[spec.history], depth=spec.depth,
         reliability={"reliable": ReliabilityPolicy.RELIABLE,
                      "best_effort": ReliabilityPolicy.BEST_EFFORT}[spec.reliability],
         durability={"volatile": DurabilityPolicy.VOLATILE,

@@ -20,21 +20,23 @@ class TopicSpec(NamedTuple):
 
 
 class QosSpec(NamedTuple):
-    """A QoS profile by value (history is always KEEP_LAST with `depth`)."""
+    """A QoS profile by value."""
 
     reliability: str  # "reliable" | "best_effort"
     durability: str  # "volatile" | "transient_local"
-    depth: int
+    history: str  # "keep_last" | "keep_all"
+    depth: int  # keep_last depth (0 with keep_all)
 
 
-#: QoS profiles by name. "input": reliable, deep queue so a fast replay loses nothing;
-#: "stream": periodic outputs, only the newest matter; "latched": one-per-dive outputs a
-#: late subscriber (the estimator for `prior_profile`, RViz) must still receive.
+#: QoS profiles by name. "input": reliable keep-all, so a replay flood or a long
+#: post-dive solve never drops a measurement silently; "stream": periodic outputs, a
+#: short history; "latched": once-per-dive outputs a late subscriber (the estimator for
+#: `prior_profile`, RViz) must still receive.
 QOS_PROFILES = {
-    "input": QosSpec("reliable", "volatile", 1000),
-    "stream": QosSpec("reliable", "volatile", 10),
-    "latched": QosSpec("reliable", "transient_local", 1),
-    "diagnostics": QosSpec("reliable", "volatile", 10),
+    "input": QosSpec("reliable", "volatile", "keep_all", 0),
+    "stream": QosSpec("reliable", "volatile", "keep_last", 50),
+    "latched": QosSpec("reliable", "transient_local", "keep_last", 1),
+    "diagnostics": QosSpec("reliable", "volatile", "keep_last", 50),
 }
 
 ADCP_ENSEMBLE = "adcp/ensemble"

@@ -25,8 +25,9 @@ from glider_adcp_nav.types import (MAX_PLAUSIBLE_DEPTH_M, MIN_PLAUSIBLE_DEPTH_M,
                                    MIN_PLAUSIBLE_TIME_S, PROFILE_LABELS, AdcpEnsemble,
                                    Attitude, CurrentProfile, DepthSample, GliderState, GpsFix,
                                    TtwSample)
-from msg_adapters import (ENSEMBLE_FIELDS, TOPICS, MessageAdapterError, bag, msgtype_of, ros,
-                          time_ns_from_time_s, time_s_from_time_ns, topic_name)
+from msg_adapters import (ENSEMBLE_FIELDS, QOS_PROFILES, TOPICS, MessageAdapterError, bag,
+                          msgtype_of, ros, time_ns_from_time_s, time_s_from_time_ns,
+                          topic_name)
 from msg_adapters.navigation import UNANCHORED_POSITION_VARIANCE_M2
 from msg_adapters.profiles import PROFILE_FIELDS, TABLE_COLUMNS
 
@@ -595,8 +596,15 @@ def test_topic_table_matches_docs_and_message_classes():
     assert topic_name("adcp/ensemble", "/sg171/") == "/sg171/adcp/ensemble"
     assert topic_name("adcp/ensemble") == "/adcp/ensemble"
     assert topic_name("/diagnostics", "sg171") == "/diagnostics"
-    from rclpy.qos import DurabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
     assert ros.qos_profile("prior_profile").durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert ros.qos_profile("adcp/ensemble").history == HistoryPolicy.KEEP_ALL
+    for name, spec in QOS_PROFILES.items():
+        q, b = ros.qos_profile(name), bag.bag_qos(name)
+        assert q.reliability == ReliabilityPolicy.RELIABLE == ReliabilityPolicy[b.reliability.name]
+        assert q.durability == DurabilityPolicy[b.durability.name]
+        assert q.history == HistoryPolicy[b.history.name]
+        assert (q.depth, b.depth) == (spec.depth, spec.depth)
 
 
 # --- malformed messages ---------------------------------------------------------------------
