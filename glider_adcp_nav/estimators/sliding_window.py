@@ -23,7 +23,9 @@ the profile equal the batch solution given the same data (the filtering estimate
 with a window covering the dive the final estimate equals `solve_state_space`.
 
 Dives and priors. `set_prior_profile(profile)` replaces the profile unknowns: the old
-profile is marginalised out (exactly), the new one starts from the given profile,
+profile is marginalised out (exactly, after the window is marginalised down to its
+newest state, so that the chain of states stays banded), the new one starts from the
+given profile,
 interpolated onto the depth nodes, its variance inflated by
 prior_drift_m_s_per_sqrt_h^2 per hour from profile.time_s to the newest node (or, before
 any data, to the first node: as `solve_state_space(record, prior=...)` does).
@@ -87,6 +89,12 @@ class SlidingWindowConfig(StateSpaceConfig):
     max_gps_speed_m_s: float = setting(
         5.0, "GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of "
              "both fixes) are rejected", "m/s")
+
+    def model_config(self) -> StateSpaceConfig:
+        """The shared model settings as a StateSpaceConfig (for the batch solve of the
+        same model, e.g. the post-dive smoother on the window's depth grid)."""
+        return StateSpaceConfig(**{f.name: getattr(self, f.name)
+                                   for f in StateSpaceConfig.fields()})
 
     def __post_init__(self):
         super().__post_init__()
@@ -243,7 +251,7 @@ class SlidingWindowEstimator:
             return self._reject(Rejection.WRONG_TYPE, f"expected DepthSample, got "
                                                       f"{type(sample).__name__}")
         bad = self._check_stream("depth", sample.time_s)
-        if bad:
+        if bad is not None:
             return bad
         if self._depths:
             t0, z0 = self._depths[-1]
@@ -262,7 +270,7 @@ class SlidingWindowEstimator:
             return self._reject(Rejection.WRONG_TYPE, f"expected Attitude, got "
                                                       f"{type(sample).__name__}")
         bad = self._check_stream("attitude", sample.time_s)
-        if bad:
+        if bad is not None:
             return bad
         self._attitude = sample
         self._last["attitude"] = sample.time_s
@@ -272,8 +280,8 @@ class SlidingWindowEstimator:
         if not isinstance(sample, TtwSample):
             return self._reject(Rejection.WRONG_TYPE, f"expected TtwSample, got "
                                                       f"{type(sample).__name__}")
-        bad = self._check_stream("ttw", sample.time_s) or self._check_epoch(sample.time_s)
-        if bad:
+        bad = self._check_stream("ttw", sample.time_s, epoch=True)
+        if bad is not None:
             return bad
         speed = math.hypot(sample.velocity_east_m_s, sample.velocity_north_m_s)
         if speed > self.config.max_ttw_speed_m_s:
@@ -292,9 +300,8 @@ class SlidingWindowEstimator:
         if not isinstance(ensemble, AdcpEnsemble):
             return self._reject(Rejection.WRONG_TYPE, f"expected AdcpEnsemble, got "
                                                       f"{type(ensemble).__name__}")
-        bad = self._check_stream("ensemble", ensemble.time_s) \
-            or self._check_epoch(ensemble.time_s)
-        if bad:
+        bad = self._check_stream("ensemble", ensemble.time_s, epoch=True)
+        if bad is not None:
             return bad
         valid = ensemble.valid
         if not valid.any():
@@ -318,8 +325,8 @@ class SlidingWindowEstimator:
         if not isinstance(fix, GpsFix):
             return self._reject(Rejection.WRONG_TYPE, f"expected GpsFix, got "
                                                       f"{type(fix).__name__}")
-        bad = self._check_stream("gps", fix.time_s) or self._check_epoch(fix.time_s)
-        if bad:
+        bad = self._check_stream("gps", fix.time_s, epoch=True)
+        if bad is not None:
             return bad
         if not gps_usable(self._depth_at(fix.time_s)):
             return self._reject(Rejection.GPS_WHILE_SUBMERGED,
@@ -349,8 +356,9 @@ class SlidingWindowEstimator:
     def set_prior_profile(self, profile: CurrentProfile, time_s: float | None = None) -> None:
         """Start the profile from `profile` (e.g. the previous dive's post-dive profile).
 
-        The current profile unknowns are marginalised out exactly and replaced; the TTW
-        scale and the states keep what they know. The prior's variance is inflated to
+        The window is first marginalised down to its newest state, then the current
+        profile unknowns are marginalised out (both exactly) and replaced; the TTW scale
+        and the newest state keep what they know. The prior's variance is inflated to
         `time_s` (default: the newest node; before any data: the first node to come).
         """
         if not isinstance(profile, CurrentProfile):
@@ -435,17 +443,17 @@ class SlidingWindowEstimator:
         self.rejections[reason.value] += 1
         return AddOutcome(False, reason, detail)
 
-    def _check_stream(self, stream: str, t: float) -> AddOutcome | None:
+    def _check_stream(self, stream: str, t: float, epoch: bool = False) -> AddOutcome | None:
+        """A rejection for a repeated or earlier time in `stream`, or (for samples that
+        make rows, `epoch`) a time before the newest state; None when in order.
+        (AddOutcome is falsy when rejected: compare with None, not truthiness.)"""
         last = self._last[stream]
         if last is not None and t == last:
             return self._reject(Rejection.DUPLICATE, f"{stream} time {t!r} repeats the last")
         if last is not None and t < last:
             return self._reject(Rejection.OUT_OF_ORDER, f"{stream} time {t!r} s is before "
                                                         f"the last one ({last!r} s)")
-        return None
-
-    def _check_epoch(self, t: float) -> AddOutcome | None:
-        if self._slots and t < self._slots[-1][1]:
+        if epoch and self._slots and t < self._slots[-1][1]:
             return self._reject(Rejection.OUT_OF_ORDER, f"time {t!r} s is before the newest "
                                                         f"state ({self._slots[-1][1]!r} s)")
         return None
@@ -530,6 +538,11 @@ class SlidingWindowEstimator:
         self._free.append(slot)
 
     def _replace_profile(self, profile: CurrentProfile, at_time_s: float) -> None:
+        # Marginalising the profile couples every state that saw it with every other;
+        # first marginalise the window down to its newest state so the chain stays a
+        # chain (both steps exact; only the smoothed window track is given up).
+        while len(self._slots) > 1:
+            self._marginalise_oldest()
         prof = np.arange(self._nj)
         rest = np.array([self._nj] + [self._np + 2 * s + c for s, _ in self._slots
                                       for c in (0, 1)])

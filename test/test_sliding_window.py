@@ -1,0 +1,276 @@
+"""Sliding-window estimator: exactness against the batch state-space solution (full
+window == batch; short window == batch filtering estimate), bounded memory, rejection
+reasons, honesty without GPS, the previous dive's profile as prior."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.dive import DiveRecord
+from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
+from glider_adcp_nav.estimators.sliding_window import (Rejection, SlidingWindowConfig,
+                                                       SlidingWindowEstimator)
+from glider_adcp_nav.estimators.statespace import filtering_estimate, solve_state_space
+from glider_adcp_nav.simulation import simulate_dive, simulate_mission
+from glider_adcp_nav.types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample,
+                                   GpsFix, TtwSample)
+
+from test_statespace import small_scenario
+
+# Exactness tolerances of the issue: the window and the batch solve the same linear
+# problem, so only rounding differs (the normal equations have cond ~1e9 for the
+# positions, giving ~1e-5 m; velocities are far better conditioned).
+TOL_M_S = 1e-6
+TOL_M = 1e-3
+
+ADD = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
+       "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}
+
+
+def feed(est, record, until=None, on_sample=None):
+    """Replay `record` into `est` in time order (DiveRecord.iter_samples); every sample
+    of a clean simulated record must be accepted."""
+    for t, stream, sample in record.iter_samples():
+        if until is not None and t > until:
+            break
+        outcome = getattr(est, ADD[stream])(sample)
+        assert outcome, (stream, outcome)
+        if on_sample is not None:
+            on_sample(est, t, stream)
+
+
+def window(record, **changes):
+    cfg = SlidingWindowConfig(max_depth_m=150.0, **changes)
+    est = SlidingWindowEstimator(cfg)
+    first = record.gps_fixes[0]
+    est.set_datum(first.latitude_deg, first.longitude_deg)
+    return est, cfg
+
+
+def datum_of(record):
+    return (record.gps_fixes[0].latitude_deg, record.gps_fixes[0].longitude_deg)
+
+
+def assert_state_equals_track_end(estimate, sol):
+    s, tr = estimate.state, sol.track
+    assert s.time_s == tr.time_s[-1]
+    assert abs(s.east_m - tr.east_m[-1]) < TOL_M
+    assert abs(s.north_m - tr.north_m[-1]) < TOL_M
+    assert abs(s.velocity_east_m_s - tr.velocity_otg_east_m_s[-1]) < TOL_M_S
+    assert abs(s.velocity_north_m_s - tr.velocity_otg_north_m_s[-1]) < TOL_M_S
+    assert abs(math.sqrt(s.covariance[0, 0]) - tr.east_std_m[-1]) < TOL_M
+    assert abs(math.sqrt(s.covariance[1, 1]) - tr.north_std_m[-1]) < TOL_M
+
+
+def assert_profiles_equal(p, q):
+    np.testing.assert_array_equal(np.isfinite(p.velocity_east_m_s),
+                                  np.isfinite(q.velocity_east_m_s))
+    ok = np.isfinite(q.velocity_east_m_s)
+    np.testing.assert_allclose(p.velocity_east_m_s[ok], q.velocity_east_m_s[ok], atol=TOL_M_S)
+    np.testing.assert_allclose(p.velocity_north_m_s[ok], q.velocity_north_m_s[ok],
+                               atol=TOL_M_S)
+    np.testing.assert_allclose(p.std_east_m_s[ok], q.std_east_m_s[ok], atol=TOL_M_S)
+    np.testing.assert_array_equal(p.observation_count, q.observation_count)
+
+
+@pytest.fixture(scope="module")
+def dive():
+    return simulate_dive(small_scenario(), seed=21)
+
+
+def test_full_window_final_estimate_equals_batch(dive):
+    record = dive.record
+    est, cfg = window(record, window_s=1e6, max_window_states=400)
+    feed(est, record)
+    e = est.estimate()
+    sol = solve_state_space(record, cfg.model_config(), datum=datum_of(record))
+    assert e.n_states == sol.track.time_s.size  # nothing was marginalised
+    assert_state_equals_track_end(e, sol)
+    assert_profiles_equal(e.profile, sol.profiles[0])
+    assert abs(e.ttw_scale - sol.ttw_scale) < TOL_M_S
+    assert e.profile.label == "window" and e.state.position_anchored
+    # The whole smoothed track of the window is the batch track.
+    np.testing.assert_allclose(e.window_east_m, sol.track.east_m, atol=TOL_M)
+    np.testing.assert_allclose(e.window_time_s, sol.track.time_s, rtol=0, atol=0)
+
+
+def test_short_window_newest_state_equals_filtering_estimate(dive):
+    record = dive.record
+    est, cfg = window(record, window_s=120.0, max_window_states=16)
+    t0, t1 = record.submerged_interval_s
+    cuts = [record.ensembles[10].time_s, record.bottom_time_s + 200.0, t1 + 150.0]
+    estimates = {}
+    samples = list(record.iter_samples())
+    for i, (t, stream, sample) in enumerate(samples):
+        assert getattr(est, ADD[stream])(sample)
+        nxt = samples[i + 1][0] if i + 1 < len(samples) else math.inf
+        for cut in cuts:
+            if t <= cut < nxt:
+                estimates[cut] = est.estimate()
+    assert len(estimates) == 3
+    for cut, e in estimates.items():
+        assert e.n_states <= 16
+        f = filtering_estimate(record, cut, cfg.model_config(), datum=datum_of(record))
+        assert_state_equals_track_end(e, f)
+        assert_profiles_equal(e.profile, f.profiles[0])
+        assert abs(e.ttw_scale - f.ttw_scale) < TOL_M_S
+
+
+def test_window_is_bounded_in_states_and_memory(dive):
+    record = dive.record
+    est, _ = window(record, window_s=60.0, max_window_states=8)
+    shape = est._info.shape
+    spans = []
+
+    def check(e, t, stream):
+        assert e.n_states <= 8
+        if e.n_states:
+            w = e._slots
+            spans.append(w[-1][1] - w[0][1])
+    feed(est, record, on_sample=check)
+    assert est._info.shape == shape  # fixed-size information matrix
+    assert max(spans) <= 60.0 + est.config.time_step_s
+    e = est.estimate()
+    assert e.n_states <= 8 and e.window_time_s.size == e.n_states
+    # Still a sensible estimate at the end of the dive (at the surface, after fixes).
+    sol = solve_state_space(record, est.config.model_config(), datum=datum_of(record))
+    assert_state_equals_track_end(e, sol)
+
+
+def test_rejections_have_reasons_and_never_crash(dive):
+    r = dive.record
+    est, _ = window(r)
+    t = r.ensembles[0].time_s
+    z0 = r.depths[0]
+    assert est.add_ttw(r.ttw[0]).reason is Rejection.NO_DEPTH_YET
+    assert est.add_depth(z0)
+    assert est.add_depth(z0).reason is Rejection.DUPLICATE
+    assert est.add_depth(DepthSample(z0.time_s - 1.0, 0.3)).reason is Rejection.OUT_OF_ORDER
+    jump = est.add_depth(DepthSample(z0.time_s + 1.0, z0.depth_m + 50.0))
+    assert jump.reason is Rejection.IMPLAUSIBLE_DEPTH_RATE and "m/s" in jump.detail
+    assert est.add_ensemble("not an ensemble").reason is Rejection.WRONG_TYPE
+    assert est.add_gps_fix(None).reason is Rejection.WRONG_TYPE
+    e0 = r.ensembles[0]
+    nan = np.full(e0.n_cells, np.nan)
+    empty = replace(e0, velocity_east_m_s=nan, velocity_north_m_s=nan)
+    assert est.add_ensemble(empty).reason is Rejection.NO_VALID_CELLS
+    deep = replace(e0, cell_depth_m=np.full(e0.n_cells, 900.0))
+    assert est.add_ensemble(deep).reason is Rejection.BELOW_DEPTH_GRID
+    fast = TtwSample(z0.time_s + 2.0, 2.5, 0.0)
+    assert est.add_ttw(fast).reason is Rejection.IMPLAUSIBLE_SPEED
+    fix = r.gps_fixes[0]
+    assert est.add_gps_fix(replace(fix, time_s=z0.time_s + 3.0))
+    far = replace(fix, time_s=z0.time_s + 4.0, latitude_deg=fix.latitude_deg + 0.1)
+    assert est.add_gps_fix(far).reason is Rejection.IMPLAUSIBLE_GPS_JUMP
+    assert est.add_ttw(TtwSample(z0.time_s + 2.5, 0.2, 0.0)).reason is Rejection.OUT_OF_ORDER
+    assert est.add_depth(DepthSample(z0.time_s + 30.0, 30.0))
+    sub = replace(fix, time_s=z0.time_s + 31.0)
+    assert est.add_gps_fix(sub).reason is Rejection.GPS_WHILE_SUBMERGED
+    assert est.add_attitude(Attitude(z0.time_s, 0.1, 0.0, 0.0))
+    assert est.add_attitude(Attitude(z0.time_s, 0.1, 0.0, 0.0)).reason is Rejection.DUPLICATE
+    counts = est.rejections
+    assert counts["duplicate"] == 2 and counts["out_of_order"] == 2
+    assert sum(counts.values()) == 13 and len(counts) == 10  # every reason but none lost
+    assert est.estimate().state.position_anchored  # the accepted fix is in
+
+
+def test_without_gps_position_is_not_anchored(dive):
+    r = dive.record
+    no_gps = DiveRecord(ensembles=r.ensembles, depths=r.depths, ttw=r.ttw)
+    est = SlidingWindowEstimator(SlidingWindowConfig(max_depth_m=150.0))
+    feed(est, no_gps, until=r.ensembles[15].time_s)
+    s = est.estimate().state
+    assert not s.position_anchored and math.isnan(s.datum_latitude_deg)
+    big = est.config.initial_position_std_m
+    assert s.position_std_m[0] > 0.5 * big and s.position_std_m[1] > 0.5 * big
+    # The velocity is still estimated from the ADCP and the flight model.
+    assert math.sqrt(s.covariance[2, 2]) < 0.3
+    # Once a fix arrives at the surface the position becomes anchored.
+    est2, _ = window(r)
+    feed(est2, r, until=r.gps_fixes[0].time_s)
+    s2 = est2.estimate().state
+    assert s2.position_anchored and s2.position_std_m[0] < 3 * r.gps_fixes[0].horizontal_std_m
+
+
+def test_previous_dive_profile_as_prior():
+    first, second = simulate_mission(small_scenario(), 2, seed=8)
+    cfg = SlidingWindowConfig(max_depth_m=150.0, window_s=120.0, max_window_states=16)
+    post = solve_state_space(first.record, cfg.model_config()).profiles[0]
+    est = SlidingWindowEstimator(cfg)
+    fix = second.record.gps_fixes[0]
+    est.set_datum(fix.latitude_deg, fix.longitude_deg)
+    est.set_prior_profile(post)
+    feed(est, second.record)
+    e = est.estimate()
+    batch = solve_state_space(second.record, cfg.model_config(), prior=post,
+                              datum=(fix.latitude_deg, fix.longitude_deg))
+    assert_state_equals_track_end(e, batch)
+    assert_profiles_equal(e.profile, batch.profiles[0])
+    # The prior helps: the profile is at least as certain as without it.
+    alone = solve_state_space(second.record, cfg.model_config()).profiles[0]
+    ok = np.isfinite(alone.std_east_m_s)
+    assert np.all(e.profile.std_east_m_s[ok] <= alone.std_east_m_s[ok] + 1e-12)
+
+
+def test_prior_set_later_is_inflated_and_reset_dive_carries_on(dive):
+    r = dive.record
+    est, cfg = window(r)
+    feed(est, r, until=r.ensembles[5].time_s)
+    depth = np.arange(0.0, 151.0, 5.0)
+    prior = CurrentProfile(time_s=r.ensembles[5].time_s - 7200.0, depth_m=depth,
+                           velocity_east_m_s=np.full(depth.size, 0.1),
+                           velocity_north_m_s=np.zeros(depth.size),
+                           std_east_m_s=np.full(depth.size, 0.01),
+                           std_north_m_s=np.full(depth.size, 0.01),
+                           observation_count=np.ones(depth.size, int), label="prior")
+    est.set_prior_profile(prior)
+    p = est.estimate().profile
+    deep = depth > 120.0
+    # Two hours of drift: std >= sqrt(0.01^2 + 2 * 0.05^2) ~ 0.07 before any data, and
+    # the deep bins have none yet, only the first-difference ties between them.
+    assert np.all(p.std_east_m_s[deep] > 0.04)
+    assert np.all(np.abs(p.velocity_east_m_s[deep] - 0.1) < 0.05)
+    assert np.all(p.observation_count == 0)  # counts restart with the new profile
+    est.reset_dive()
+    feed_rest = [(t, s, x) for t, s, x in r.iter_samples() if t > r.ensembles[5].time_s]
+    for _t, stream, sample in feed_rest[:200]:
+        assert getattr(est, ADD[stream])(sample)
+    assert np.isfinite(est.estimate().state.east_m)
+
+
+def test_estimate_needs_data_and_config_errors():
+    est = SlidingWindowEstimator()
+    with pytest.raises(EstimationError, match="no estimate yet"):
+        est.estimate()
+    with pytest.raises(ValidationError, match="SlidingWindowConfig"):
+        SlidingWindowEstimator({"window_s": 10})
+    for changes, name in (({"max_depth_m": 0.0}, "max_depth_m"),
+                          ({"window_s": -1.0}, "window_s"),
+                          ({"max_window_states": 0}, "max_window_states"),
+                          ({"max_window_states": True}, "max_window_states"),
+                          ({"adcp_cell_noise_m_s": 0.0}, "adcp_cell_noise_m_s")):
+        with pytest.raises(ConfigError, match=name):
+            SlidingWindowConfig(**changes)
+    with pytest.raises(ValidationError, match="CurrentProfile"):
+        est.set_prior_profile([0.1, 0.2])
+    # The shared settings are inherited, not copied: one default each.
+    assert SlidingWindowConfig().adcp_cell_noise_m_s == \
+        SlidingWindowConfig().model_config().adcp_cell_noise_m_s
+
+
+def test_innovation_statistics_are_reported(dive):
+    r = dive.record
+    est, _ = window(r)
+    feed(est, r, on_sample=lambda e, t, s: e.estimate() if s == "ensembles" else None)
+    stats = est.estimate().innovation_stats
+    assert stats.n_adcp == len(r.ensembles) - 1  # the first has no prediction
+    # Simulated cells have ~0.02 m/s noise against the assumed 0.05: normalised
+    # innovations well below 1 (plus prediction error), not absurd.
+    assert 0.01 < stats.mean_adcp_normalised_sq < 2.0
+    # The last fix's innovation is the surfacing error of the filter (the level of the
+    # current is only closed by that fix): finite, and smaller than dead reckoning's
+    # ~200 m on this dive.
+    assert stats.n_gps >= 1 and 0.0 < stats.last_gps_innovation_m < 200.0
+    assert est.estimate().update_seconds >= 0.0
