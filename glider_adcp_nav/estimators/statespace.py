@@ -328,7 +328,7 @@ class SchurSolution:
         n = self.chain_factor.shape[1]
         e = np.zeros((n, rows.size), complex)
         e[rows, np.arange(rows.size)] = 1.0
-        cinv = sla.cho_solve_banded((self.chain_factor, True), e, check_finite=False)[rows]
+        cinv = band_solve(self.chain_factor, e)[rows]
         if self.coupled.size:
             yk = self.y[rows]
             sk = self.dense_covariance(self.coupled)
@@ -365,6 +365,21 @@ def _to_lower_band(c_dense_or_sparse, bandwidth: int) -> np.ndarray:
     return ab
 
 
+def band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """C^-1 rhs from the lower band Cholesky factor of C; a real factor with a complex
+    right-hand side solves the real and imaginary parts as real columns."""
+    rhs = np.asarray(rhs)
+    if np.isrealobj(factor) and np.iscomplexobj(rhs):
+        k = rhs.shape[1] if rhs.ndim == 2 else None
+        stacked = np.column_stack([rhs.real, rhs.imag]) if k is not None \
+            else np.column_stack([rhs.real, rhs.imag])
+        x = sla.cho_solve_banded((factor, True), stacked, check_finite=False)
+        if k is None:
+            return x[:, 0] + 1j * x[:, 1]
+        return x[:, :k] + 1j * x[:, k:]
+    return sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+
+
 def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3) -> SchurSolution:
     """Solve the Hermitian positive-definite system [[C, M], [M^H, D]] x = eta.
 
@@ -379,8 +394,12 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     rhs_d = np.array(eta_dense, dtype=complex)
     try:
         if n_c:
-            factor = sla.cholesky_banded(_to_lower_band(chain, bandwidth), lower=True,
-                                         check_finite=False)
+            band = _to_lower_band(chain, bandwidth)
+            if not np.any(band.imag):
+                # The state block is real (every state row has real coefficients): real
+                # arithmetic is ~4x cheaper than complex.
+                band = band.real
+            factor = sla.cholesky_banded(band, lower=True, check_finite=False)
             if sp.issparse(coupling):
                 m = sp.csc_matrix(coupling)
                 m.eliminate_zeros()
@@ -396,7 +415,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 rhs[:, :-1] = m[:, coupled]
                 mk_h = rhs[:, :-1].conj().T
             rhs[:, -1] = eta_chain
-            sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+            sol = band_solve(factor, rhs)
             y, y_eta = sol[:, :-1], sol[:, -1]
             dense[np.ix_(coupled, coupled)] -= mk_h @ y
             rhs_d[coupled] -= mk_h @ y_eta
@@ -421,16 +440,17 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
     """diag(C^-1) for C = L L^H block tridiagonal (blocks `block` x `block`), given L in
     lower band storage (`cholesky_banded`). L is block bidiagonal; with Sigma = C^-1,
-    Sigma L = L^-H gives, from the last block up,
-        Sigma_{k+1,k} = -Sigma_{k+1,k+1} L_{k+1,k} L_kk^-1,
-        Sigma_kk = (L_kk^-H - Sigma_{k+1,k}^H L_{k+1,k}) L_kk^-1.
+    Sigma L = L^-H gives, from the last block up (P_k = L_{k+1,k} L_kk^-1),
+        Sigma_{k+1,k} = -Sigma_{k+1,k+1} P_k,
+        Sigma_kk = L_kk^-H L_kk^-1 + P_k^H Sigma_{k+1,k+1} P_k.
     """
     n = factor.shape[1]
     if n == 0:
         return np.zeros(0)
     nb = n // block
-    dense_l = np.zeros((nb, block, block), complex)           # L_kk
-    sub_l = np.zeros((max(nb - 1, 0), block, block), complex)  # L_{k+1,k}
+    dtype = factor.dtype
+    dense_l = np.zeros((nb, block, block), dtype)            # L_kk
+    sub_l = np.zeros((max(nb - 1, 0), block, block), dtype)  # L_{k+1,k}
     for r in range(block):
         for c in range(block):
             # Column k*block + c of L is factor[:, c::block][:, k]; row offset r - c
@@ -440,14 +460,33 @@ def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarr
             if nb > 1:
                 sub_l[:, r, c] = factor[block + r - c, c::block][:nb - 1]
     inv_l = np.linalg.inv(dense_l)
-    out = np.empty((nb, block), complex)
-    sigma = inv_l[-1].conj().T @ inv_l[-1]
-    out[-1] = np.diagonal(sigma)
+    q = np.conj(np.swapaxes(inv_l, 1, 2)) @ inv_l                # L_kk^-H L_kk^-1
+    p = sub_l @ inv_l[:-1]                                      # P_k
+    out = np.empty((nb, block))
+    if block == 2 and not np.iscomplexobj(factor):
+        # The common case (real 2x2 state blocks) as a scalar loop: numpy's per-call
+        # overhead would dominate 2x2 products.
+        qs, ps = q.tolist(), p.tolist()
+        (s11, s12), (_s21, s22) = qs[-1]
+        out[-1] = (s11, s22)
+        for k in range(nb - 2, -1, -1):
+            (p11, p12), (p21, p22) = ps[k]
+            a11 = s11 * p11 + s12 * p21
+            a12 = s11 * p12 + s12 * p22
+            a21 = s12 * p11 + s22 * p21
+            a22 = s12 * p12 + s22 * p22
+            (q11, q12), (_q21, q22) = qs[k]
+            s11 = q11 + p11 * a11 + p21 * a21
+            s12 = q12 + p11 * a12 + p21 * a22
+            s22 = q22 + p12 * a12 + p22 * a22
+            out[k] = (s11, s22)
+        return out.ravel()
+    sigma = q[-1]
+    out[-1] = np.diagonal(sigma).real
     for k in range(nb - 2, -1, -1):
-        off = -sigma @ sub_l[k] @ inv_l[k]                    # Sigma_{k+1,k}
-        sigma = (inv_l[k].conj().T - off.conj().T @ sub_l[k]) @ inv_l[k]
-        out[k] = np.diagonal(sigma)
-    return out.ravel().real
+        sigma = q[k] + p[k].conj().T @ sigma @ p[k]
+        out[k] = np.diagonal(sigma).real
+    return out.ravel()
 
 
 # --- the batch solve --------------------------------------------------------------------
