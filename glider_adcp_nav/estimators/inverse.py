@@ -43,6 +43,15 @@ Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
    with h the nominal node spacing (a second difference per time step).
 4. ocean smoothness, every interior depth node i of each profile:
        dz^2 d2u_o/dz2 (z_i) = 0                                 sigma = ocean_smoothness_m_s
+5b. two profiles only, the descent-minus-ascent difference d = u_o^1 - u_o^2 changes
+   slowly with depth (descent and ascent see the same water hours apart; they differ
+   by its change, tides and inertial waves of large vertical scale). d is a random
+   walk in depth from the bottom match, reaching profile_difference_m_s (std) over the
+   dive depth H: for every pair of neighbouring nodes
+       d(z_{i+1}) - d(z_i) = 0            sigma = profile_difference_m_s sqrt(dz / H)
+   Without it each leg's shape rests on its own ADCP shear alone, whose integration
+   error grows like a random walk with depth; with it both legs share that work, while
+   a smooth difference of the size the prior allows is still resolved.
 5. two profiles only, every depth node z_i within bottom_match_range_m above the
    deepest glider depth z_b (the same water, sampled by both within minutes; one node at
    z_b alone is too weak a tie, as the ADCP rarely sees z_b itself):
@@ -132,6 +141,16 @@ class InverseConfig(ConfigBase):
                                   "and heading offset of the flight model)")
     ttw_scale_prior_std: float = setting(0.5, "one-sigma width of the prior a ~ 1 (in "
                                          "speed factor; arg a in rad)", "1")
+    profile_difference_m_s: float = setting(0.1, "two profiles: prior std of descent "
+                                            "minus ascent at the top of the dive (a "
+                                            "random walk up from the bottom; 0 = no such "
+                                            "prior)", "m/s")
+    ttw_scale_node_spacing_s: float = setting(1800.0, "the TTW scale a(t) is piecewise "
+                                              "linear on nodes at most this far apart "
+                                              "(longer than the dive = one constant a)",
+                                              "s")
+    ttw_scale_drift_std: float = setting(0.03, "std of the change of a between "
+                                         "neighbouring scale nodes", "1")
     bottom_match_m_s: float = setting(0.005, "two profiles: std of descent minus ascent "
                                       "velocity near the deepest glider depth", "m/s")
     bottom_match_range_m: float = setting(20.0, "two profiles: depth range above the "
@@ -147,14 +166,16 @@ class InverseConfig(ConfigBase):
                                              "variance factor when it exceeds 1")
     position_std_max_points: int = setting(0, "compute the position std exactly at at most "
                                            "this many evenly spread nodes and interpolate "
-                                           "between them (0 = every node)")
+                                           "the std linearly between them (0 = every "
+                                           "node)")
 
     def __post_init__(self):
         self.check_positive("adcp_noise_m_s", "ttw_noise_m_s", "surface_drift_noise_m_s",
                             "ocean_smoothness_m_s", "glider_smoothness_m_s", "depth_bin_m",
                             "ttw_scale_prior_std", "bottom_match_m_s", "huber_threshold",
-                            "deep_current_prior_m_s", "bottom_match_range_m")
-        self.check_positive("gps_error_m", allow_zero=True)
+                            "deep_current_prior_m_s", "bottom_match_range_m",
+                            "ttw_scale_node_spacing_s", "ttw_scale_drift_std")
+        self.check_positive("gps_error_m", "profile_difference_m_s", allow_zero=True)
         for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor"):
             self.check(name, isinstance(getattr(self, name), bool), "must be true or false")
         for name, low in (("robust_max_iterations", 1), ("min_ensembles", 2),
@@ -225,54 +246,68 @@ def _two_columns(z) -> np.ndarray:
 
 class _SharedSolve:
     """East and north share the real design A (ny unknowns each); the complex TTW scale
-    a = a_r + i a_i couples them through the TTW rows only:
-        east:  ... - (a_r p_e - a_i p_n),    north: ... - (a_i p_e + a_r p_n).
-    With N = A^T W A (+ the dense GPS row, `SparseLeastSquares`) factorised once, a is
-    eliminated by a 2 x 2 Schur complement:
+    a(t), piecewise linear on q scale nodes (a_l = ar_l + i ai_l), couples them through
+    the TTW rows only. A TTW row j with scale-node weights W_jl adds -sum_l W_jl a_l p_j:
+        east:  -sum_l W_jl (ar_l p_e - ai_l p_n),  north: -sum_l W_jl (ai_l p_e + ar_l p_n),
+    i.e. columns B_e = [-W p_e, W p_n], B_n = [-W p_n, -W p_e] over (ar, ai).
+    With N = A^T W A (+ the dense GPS row, `SparseLeastSquares`) factorised once, the
+    2q scale unknowns are eliminated by a small Schur complement:
         y_c = h_c - G_c a,  h_c = N^-1 b_c,  G_c = N^-1 A^T W B_c,
-        S = Q - sum_c (A^T W B_c)^T G_c,   Cov(a) = S^-1,
-        Cov(y_c) = N^-1 + G_c S^-1 G_c^T.
+        S = Q + P - sum_c (A^T W B_c)^T G_c,   Cov(a) = S^-1,
+        Cov(y_c) = N^-1 + G_c S^-1 G_c^T,
+    with P the prior precision of a (rows 6) and Q = sum_c B_c^T W B_c.
     """
 
-    def __init__(self, ls: SparseLeastSquares, data, dense_data, ttw_rows, p_model,
-                 prior_std):
+    def __init__(self, ls: SparseLeastSquares, data, dense_data, ttw_rows, coupling,
+                 prior_rows, prior_sigma, prior_mean):
         self.ls = ls
         d = _two_columns(data)
         g = None if dense_data is None else _two_columns(dense_data)
         b = ls.rhs(d, g)
         self.fit = ttw_rows is not None
         if not self.fit:
-            h = ls.apply_inverse(b)
-            self.y = h
-            self.a = np.array([1.0, 0.0])
+            self.y = ls.apply_inverse(b)
+            self.a = np.zeros(0)
             self.g = {}
-            self.s_inv = None
-            self._b_cols = None
+            self.s_inv = np.zeros((0, 0))
             return
         w = ls.row_weight[ttw_rows]
-        pe, pn = p_model.real, p_model.imag
-        b_e = np.column_stack([-pe, pn])          # (r_T, 2): d(row_e)/d(a_r, a_i)
-        b_n = np.column_stack([-pn, -pe])
-        a_t = ls.design[ttw_rows].T              # A^T restricted to the TTW rows
+        c_r, c_i = coupling.real, coupling.imag                 # (r_T, q): -W_jl p_j
+        b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
+        b_n = np.hstack([c_i, c_r])
+        a_t = ls.design[ttw_rows].T
         m_e = a_t @ (w[:, None] * b_e)
         m_n = a_t @ (w[:, None] * b_n)
         sol = ls.apply_inverse(np.column_stack([b, m_e, m_n]))
-        h, g_e, g_n = sol[:, :2], sol[:, 2:4], sol[:, 4:6]
-        prior_w = 1.0 / prior_std ** 2
-        q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + prior_w * np.eye(2)
-        q_vec = b_e.T @ (w * d[ttw_rows, 0]) + b_n.T @ (w * d[ttw_rows, 1]) \
-            + prior_w * np.array([1.0, 0.0])
+        q2 = b_e.shape[1]
+        h, g_e, g_n = sol[:, :2], sol[:, 2:2 + q2], sol[:, 2 + q2:]
+        # Prior rows act on ar and ai alike (real coefficients, complex data).
+        pw = 1.0 / np.asarray(prior_sigma) ** 2
+        r_w = prior_rows * pw[:, None]
+        p_block = prior_rows.T @ r_w
+        zero = np.zeros_like(p_block)
+        prior_precision = np.block([[p_block, zero], [zero, p_block]])
+        pm = np.asarray(prior_mean, dtype=complex)
+        self._prior_rows, self._prior_w, self._prior_mean = prior_rows, pw, pm
+        q_vec_prior = np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
+        q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + prior_precision
+        q_vec = b_e.T @ (w * d[ttw_rows, 0]) + b_n.T @ (w * d[ttw_rows, 1]) + q_vec_prior
         schur = q_mat - m_e.T @ g_e - m_n.T @ g_n
-        self.s_inv = np.linalg.inv(schur)
+        self.s_inv = np.linalg.inv(schur)                     # 2q x 2q only
         self.a = self.s_inv @ (q_vec - m_e.T @ h[:, 0] - m_n.T @ h[:, 1])
         self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
         self.g = {0: g_e, 1: g_n}
         self._b_cols = (ttw_rows, b_e, b_n)
-        self._prior = (prior_w, np.array([1.0, 0.0]))
 
     @property
     def complex_solution(self) -> np.ndarray:
         return self.y[:, 0] + 1j * self.y[:, 1]
+
+    @property
+    def complex_scale(self) -> np.ndarray:
+        """(q,) complex TTW scale at the scale nodes."""
+        q = self.a.size // 2
+        return self.a[:q] + 1j * self.a[q:]
 
     def residuals(self, data) -> np.ndarray:
         """Complex residuals A y + B a - d of every sparse row."""
@@ -289,8 +324,8 @@ class _SharedSolve:
             rd = self.ls.dense_rows @ self.y - _two_columns(dense_data)
             total += float(np.sum(self.ls.dense_weight[:, None] * rd ** 2))
         if self.fit:
-            prior_w, a0 = self._prior
-            total += float(prior_w * np.sum((self.a - a0) ** 2))
+            rp = self._prior_rows @ self.complex_scale - self._prior_mean
+            total += float(np.sum(self._prior_w * np.abs(rp) ** 2))
         return total
 
     def variance(self, indices) -> tuple[np.ndarray, np.ndarray]:
@@ -312,12 +347,15 @@ class _SharedSolve:
             out.append(base + np.einsum("ij,jk,ik->i", lg, self.s_inv, lg))
         return tuple(out)
 
-    def scale_variance(self) -> float:
-        """Variance of |a| (first-order: the radial component of Cov(a))."""
+    def mean_scale(self, weights) -> tuple[complex, float]:
+        """(weighted mean of a over the scale nodes, variance of its modulus)."""
         if not self.fit:
-            return 0.0
-        u = self.a / max(np.hypot(*self.a), 1e-12)
-        return float(u @ self.s_inv @ u)
+            return 1.0 + 0.0j, 0.0
+        wts = np.asarray(weights, dtype=float)
+        mean = complex(wts @ self.complex_scale)
+        u = np.array([mean.real, mean.imag]) / max(abs(mean), 1e-12)
+        grad = np.concatenate([u[0] * wts, u[1] * wts])       # d|mean| / d(ar, ai)
+        return mean, float(grad @ self.s_inv @ grad)
 
 
 def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
@@ -397,6 +435,15 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
         rows.add(np.column_stack([io[0] + nodes, io[1] + nodes]),
                  np.column_stack([np.ones(nodes.size), -np.ones(nodes.size)]), 0.0,
                  config.bottom_match_m_s)
+    # 5b. descent minus ascent d(z) is a random walk in depth up from the bottom match.
+    if two_profiles and config.profile_difference_m_s > 0 and m >= 2:
+        step_sigma = config.profile_difference_m_s * math.sqrt(
+            config.depth_bin_m / max(record.max_depth_m, config.depth_bin_m))
+        nodes = np.arange(m - 1)
+        rows.add(np.column_stack([io[0] + nodes, io[1] + nodes,
+                                  io[0] + nodes + 1, io[1] + nodes + 1]),
+                 np.column_stack([np.ones(m - 1), -np.ones(m - 1),
+                                  -np.ones(m - 1), np.ones(m - 1)]), 0.0, step_sigma)
     # 6. (TTW-scale prior: in _SharedSolve.) 8. weak prior on the absolute level.
     deep = int(np.argmin(np.abs(depth - record.max_depth_m)))
     rows.add([[io[0] + deep]], [[1.0]], 0.0, config.deep_current_prior_m_s)
@@ -414,14 +461,20 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
             dense_sigma = np.array([inputs.fix_std_m(inputs.other_fix, config.gps_error_m)])
 
     design, data, sigma = rows.build(n)
-    ttw_rows = np.arange(ttw.start, ttw.stop) if config.fit_ttw_scale else None
+    ttw_rows = coupling = prior_rows = prior_sigma = prior_mean = None
+    scale_nodes = np.zeros(0)
+    if config.fit_ttw_scale:
+        ttw_rows = np.arange(ttw.start, ttw.stop)
+        scale_nodes, coupling, prior_rows, prior_sigma, prior_mean = _scale_model(
+            t, p_model, sub0, sub1, config)
     n_cells = adcp.stop - adcp.start
     weights = np.ones(n_cells)
     iterations = 0
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
         ls = SparseLeastSquares(design, sigma, dense, dense_sigma)
-        sol = _SharedSolve(ls, data, dense_data, ttw_rows, p_model, config.ttw_scale_prior_std)
+        sol = _SharedSolve(ls, data, dense_data, ttw_rows, coupling, prior_rows,
+                           prior_sigma, prior_mean)
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
@@ -434,8 +487,9 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     x = sol.complex_solution
 
     # Real rows and unknowns: each row and unknown above counts once per component.
-    n_rows = 2 * (design.shape[0] + (0 if dense is None else 1)) + (2 if sol.fit else 0)
-    n_real_unknowns = 2 * n + (2 if sol.fit else 0)
+    n_rows = 2 * (design.shape[0] + (0 if dense is None else 1)
+                  + (prior_rows.shape[0] if sol.fit else 0))
+    n_real_unknowns = 2 * n + sol.a.size
     dof = n_rows - n_real_unknowns
     chi2 = sol.chi2(data, dense_data)
     variance_factor = chi2 / dof if dof > 0 else math.nan
@@ -455,7 +509,12 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
         count = np.bincount(nearest[cp == p], minlength=m)
         vel = x[io[p]:io[p] + m].copy()
         se, sn = std_e[p * m:(p + 1) * m].copy(), std_n[p * m:(p + 1) * m].copy()
-        empty = count == 0
+        # Bins outside the depth span the profile's cells cover are not constrained by
+        # data (only by smoothness): NaN. Gaps inside the span are interpolated.
+        observed = np.flatnonzero(count)
+        empty = np.ones(m, dtype=bool)
+        if observed.size:
+            empty[observed[0]:observed[-1] + 1] = False
         vel[empty] = complex(math.nan, math.nan)
         se[empty] = sn[empty] = math.nan
         sel = ens_t[cp == p]
@@ -484,7 +543,17 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
                   velocity_ttw_east_m_s=u_p.real, velocity_ttw_north_m_s=u_p.imag)
 
     residual = sol.residuals(data)[adcp]
-    a = complex(*sol.a)
+    # The reported scale is a(t) averaged over the submerged nodes (trapezoid in time).
+    submerged = ~at_surface
+    time_weights = np.zeros(k)
+    if submerged.sum() >= 2:
+        time_weights[submerged] = grids.trapezoid_weights(t[submerged])
+    else:
+        time_weights[:] = 1.0
+    time_weights /= time_weights.sum()
+    node_weights = (time_weights @ _scale_interpolation(t, scale_nodes).toarray()
+                    if sol.fit else np.zeros(0))
+    a, a_var = sol.mean_scale(node_weights)
     diagnostics = {
         "variance_factor": float(variance_factor),
         "variance_scale_applied": float(scale),
@@ -496,7 +565,10 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
         "n_unknowns": float(n_real_unknowns),
     }
     if sol.fit:
-        diagnostics["ttw_scale_std"] = math.sqrt(sol.scale_variance() * scale)
+        diagnostics["ttw_scale_std"] = math.sqrt(a_var * scale)
+        diagnostics["ttw_scale_nodes"] = float(scale_nodes.size)
+        diagnostics["ttw_scale_min"] = float(np.abs(sol.complex_scale).min())
+        diagnostics["ttw_scale_max"] = float(np.abs(sol.complex_scale).max())
     datum_lat = inputs.anchor_fix.latitude_deg if inputs.anchor_fix else math.nan
     datum_lon = inputs.anchor_fix.longitude_deg if inputs.anchor_fix else math.nan
     return DiveSolution(
@@ -509,15 +581,49 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
         settings=config.to_dict(), diagnostics=diagnostics)
 
 
+def _scale_interpolation(t, scale_nodes) -> sp.csr_matrix:
+    """(k, q) interpolation from the TTW-scale nodes to the time nodes (a constant
+    scale for a single node)."""
+    if scale_nodes.size == 1:
+        return sp.csr_matrix(np.ones((np.size(t), 1)))
+    return grids.interpolation_matrix(scale_nodes, t)
+
+
+def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
+    """Scale nodes, the TTW-row coupling -W p (k, q) and the prior rows of a(t).
+
+    Nodes are spread evenly over the submerged interval, at most
+    `ttw_scale_node_spacing_s` apart (one node = a constant scale). Prior rows: every
+    node a_l = 1 (sigma ttw_scale_prior_std) and neighbours a_{l+1} - a_l = 0 (sigma
+    ttw_scale_drift_std): a random-walk-like drift of the flight model's error.
+    """
+    span = max(sub1 - sub0, 0.0)
+    q = int(math.ceil(span / config.ttw_scale_node_spacing_s)) + 1 if span > 0 else 1
+    nodes = np.linspace(sub0, sub1, q) if q > 1 else np.array([0.5 * (sub0 + sub1)])
+    weights = _scale_interpolation(t, nodes).toarray()
+    coupling = -weights * p_model[:, None]
+    eye = np.eye(q)
+    rows, sig, mean = [eye], [np.full(q, config.ttw_scale_prior_std)], [np.ones(q, complex)]
+    if q > 1:
+        rows.append(eye[1:] - eye[:-1])
+        sig.append(np.full(q - 1, config.ttw_scale_drift_std))
+        mean.append(np.zeros(q - 1, dtype=complex))
+    return nodes, coupling, np.vstack(rows), np.concatenate(sig), np.concatenate(mean)
+
+
 def _position_std(sol: _SharedSolve, t, j0, ig, ix0, n, max_points):
     """(east, north) one-sigma position error at every node: the variance of the
     functional x_0 + integral_{t_j0}^{t_j} u_g (exact at every node, or at `max_points`
-    evenly spread nodes with linear interpolation of the variance in between)."""
+    evenly spread nodes with linear interpolation of the std in between)."""
     k = t.size
     nodes = np.arange(k)
     if max_points and max_points < k:
-        nodes = np.unique(np.rint(np.linspace(0, k - 1, max_points)).astype(np.int64))
-        nodes = np.union1d(nodes, [j0])
+        # Evenly spread nodes, refined geometrically towards both ends, where the std
+        # rises quickly away from the fixes (~sqrt in time, not linear).
+        ends = 2 ** np.arange(int(math.log2(k)) + 1) - 1
+        nodes = np.rint(np.linspace(0, k - 1, max_points)).astype(np.int64)
+        nodes = np.unique(np.concatenate([nodes, ends, k - 1 - ends, [j0]]))
+        nodes = nodes[(nodes >= 0) & (nodes < k)]
     c = grids.cumulative_trapezoid_matrix(t, nodes)
     c -= grids.cumulative_trapezoid_matrix(t, [j0])
     functionals = np.zeros((nodes.size, n))
@@ -526,10 +632,10 @@ def _position_std(sol: _SharedSolve, t, j0, ig, ix0, n, max_points):
         functionals[:, ix0] = 1.0
     out = []
     for var in sol.functional_variance(functionals):
-        var = np.maximum(var, 0.0)
-        if nodes.size < k:
-            var = np.interp(t, t[nodes], var)
-        out.append(np.sqrt(var))
+        std = np.sqrt(np.maximum(var, 0.0))
+        # Between exact nodes the std is interpolated linearly: a velocity error that
+        # persists makes the position error grow linearly in time.
+        out.append(np.interp(t, t[nodes], std) if nodes.size < k else std)
     return tuple(out)
 
 
