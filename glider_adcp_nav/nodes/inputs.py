@@ -7,6 +7,16 @@ message: received per topic, rejected per ``<topic>:<reason>`` (malformed, late,
 refused by the node's `take` with one of the package's errors), so that
 received = accepted + rejected + held for ordering.
 
+Receiving and processing are decoupled when `worker=True` (estimator_node): the
+executor thread only converts and queues (tens of microseconds a message), so it drains
+every topic's DDS queue promptly and the topics stay in step; a worker thread takes the
+released samples in order and runs the estimator. Were the estimator run in the
+executor thread, a slow update would leave the topics queued, and the executor, taking
+one message per topic per round, would hand them over skewed by far more than any
+reorder window (minutes of measurement time at a fast replay). Anything that must be
+ordered with the samples (the prior profile) goes through the same queue (`submit`).
+An unexpected exception in the worker (a bug) is re-raised in the executor thread.
+
 Pressure becomes depth (UNESCO 1983) at the latitude of the latest GPS fix taken, like
 `io.bag.read_dive_bag` (which uses the bag's first fix; over a dive the difference is
 below 1e-8 relative), or a fallback latitude before any fix.
@@ -14,6 +24,9 @@ below 1e-8 relative), or a fallback latitude before any fix.
 
 from __future__ import annotations
 
+import queue
+import sys
+import threading
 import time
 from collections import Counter
 from typing import Callable
@@ -38,11 +51,20 @@ INPUTS = {
 STREAM_TOPIC = {stream: topic for topic, (_cls, stream) in INPUTS.items()}
 
 
+class SampleRejected(GliderAdcpNavError):
+    """A core estimator refused a sample (its `reason` key is counted)."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
 class OrderedInputs:
     """Subscriptions + conversion + time ordering + accounting for one node."""
 
     def __init__(self, node: Node, take: Callable[[str, object], None], *,
-                 reorder_window_s: float, idle_flush_s: float, fallback_latitude_deg: float):
+                 reorder_window_s: float, idle_flush_s: float, fallback_latitude_deg: float,
+                 worker: bool = False):
         from msg_adapters import ros
 
         self._ros = ros
@@ -68,10 +90,61 @@ class OrderedInputs:
         # when a replay does, and the last inputs must still be taken.
         node.create_timer(idle_flush_s / 2, self.flush_if_idle,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._queue: queue.Queue | None = None
+        self._unfinished = 0  # put but not yet processed (queued or in progress)
+        self._lock = threading.Lock()
+        self._worker_error: BaseException | None = None
+        if worker:
+            # The worker's numpy-heavy updates hold the GIL for up to the switch interval
+            # (5 ms by default) at a time; a shorter one lets the executor thread drain
+            # the topics promptly in between.
+            sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
+            self._queue = queue.Queue()
+            self._thread = threading.Thread(target=self._work, name=f"{node.get_name()}-inputs",
+                                            daemon=True)
+            self._thread.start()
 
     @property
     def held(self) -> int:
-        return len(self._reorder)
+        """Samples not yet taken: in the reorder buffer, queued or being processed."""
+        return len(self._reorder) + self._unfinished
+
+    def submit(self, func: Callable[[], None]) -> None:
+        """Run `func` in order with the samples released so far (worker thread if any)."""
+        if self._queue is None:
+            func()
+        else:
+            self._put(func)
+
+    def _put(self, item) -> None:
+        with self._lock:
+            self._unfinished += 1
+        self._queue.put(item)
+
+    def close(self) -> None:
+        if self._queue is not None:
+            self._queue.put(None)
+            self._thread.join(timeout=5.0)
+            self._queue = None
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                item() if callable(item) else self._release_one(*item)
+            except BaseException as exc:  # a bug: surface it in the executor thread
+                self._worker_error = exc
+                return
+            finally:
+                with self._lock:
+                    self._unfinished -= 1
+
+    def check_worker(self) -> None:
+        """Re-raise, in the calling (executor) thread, an unexpected worker exception."""
+        if self._worker_error is not None:
+            raise RuntimeError("input worker thread failed") from self._worker_error
 
     def reject(self, stream: str, error: GliderAdcpNavError) -> None:
         self.rejections.reject(rejection_reason(STREAM_TOPIC.get(stream, stream), error), error)
@@ -95,23 +168,30 @@ class OrderedInputs:
         self._release(self._reorder.pop_ready())
 
     def flush_if_idle(self) -> None:
-        if self.held and time.monotonic() - self._last_arrival >= self._idle_flush_s:
+        self.check_worker()
+        if len(self._reorder) and time.monotonic() - self._last_arrival >= self._idle_flush_s:
             self.flush()
 
     def flush(self) -> None:
         self._release(self._reorder.flush())
 
     def _release(self, items) -> None:
-        for _time_s, stream, item in items:
-            try:
-                sample = self._converters["depths"](item) if stream == "depths" else item
-                if stream == "gps_fixes":
-                    self.latitude_deg = sample.latitude_deg
-                self._take(stream, sample)
-            except GliderAdcpNavError as exc:
-                self.reject(stream, exc)
-                continue
-            self.accepted[stream] += 1
+        for time_s, stream, item in items:
+            if self._queue is not None:
+                self._put((time_s, stream, item))
+            else:
+                self._release_one(time_s, stream, item)
+
+    def _release_one(self, _time_s, stream, item) -> None:
+        try:
+            sample = self._converters["depths"](item) if stream == "depths" else item
+            if stream == "gps_fixes":
+                self.latitude_deg = sample.latitude_deg
+            self._take(stream, sample)
+        except GliderAdcpNavError as exc:
+            self.reject(stream, exc)
+            return
+        self.accepted[stream] += 1
 
     def diagnostics_values(self) -> dict:
         values = {f"received.{STREAM_TOPIC[s]}": n for s, n in sorted(self.received.items())}

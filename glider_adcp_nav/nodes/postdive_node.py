@@ -133,7 +133,7 @@ class PostDiveNode(Node):
             self.get_logger().error(f"dive {self.dives_submitted} not solved: {exc}")
         else:
             for reason, n in removed.items():
-                self.inputs.rejections.counts[f"dive:{reason}"] += n
+                self.inputs.rejections.add(f"dive:{reason}", n)
             self._solutions.append(self._pool.submit(self._solve, record, fix))
         self.dives_submitted += 1
         # The surfacing fix is the next dive's pre-dive fix.

@@ -164,8 +164,10 @@ class ReplayNode(Node):
         # acknowledgements arrive could lose the tail of a flood.
         from rclpy.duration import Duration
 
-        for pub in self._replay_pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=10.0))
+        unacked = [topic for topic, pub in self._replay_pubs.items()
+                   if not pub.wait_for_all_acked(Duration(seconds=10.0))]
+        if unacked:
+            self.get_logger().warning(f"not acknowledged by every subscriber: {unacked}")
         self.get_logger().info(f"replay finished: {self.published} messages")
 
 

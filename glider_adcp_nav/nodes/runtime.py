@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 from collections import Counter
 from typing import Callable
 
@@ -87,11 +88,18 @@ class RejectionCounter:
         self._logger = node.get_logger()
         self._throttle_s = throttle_s
         self.counts: Counter = Counter()
+        self._lock = threading.Lock()  # the input worker thread counts too
 
     def reject(self, reason: str, error: Exception | str) -> None:
-        self.counts[reason] += 1
-        self._logger.warning(f"rejected ({reason}, {self.counts[reason]} so far): {error}",
+        with self._lock:
+            self.counts[reason] += 1
+            n = self.counts[reason]
+        self._logger.warning(f"rejected ({reason}, {n} so far): {error}",
                              throttle_duration_sec=self._throttle_s)
+
+    def add(self, reason: str, n: int) -> None:
+        with self._lock:
+            self.counts[reason] += n
 
     @property
     def total(self) -> int:

@@ -1,0 +1,195 @@
+"""The onboard estimator: a thin rclpy shell around `SlidingWindowEstimator`.
+
+Subscribes to the input topics of docs/topics.md (ADCP ensemble, attitude, pressure,
+TTW velocity, GPS fix) and the post-dive node's `prior_profile`; publishes the current
+profile (PointCloud2 + readable table), odometry in the local ENU `map` frame, the
+estimated NavSatFix, RViz markers and /diagnostics.
+
+Every callback is: adapter (message -> core type) -> reorder buffer -> core call ->
+adapter (core -> message) -> publish. Only the package's own errors are caught (counted
+by reason in /diagnostics, logged throttled); anything else is a bug and surfaces.
+Output stamps are measurement times, so a replay with ``use_sim_time`` gives the same
+messages as a live run. Parameters: the fields of `SlidingWindowConfig` under
+``estimator.`` and those of `EstimatorNodeConfig` (see config/estimator.yaml).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, deque
+from dataclasses import asdict
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import NavSatFix, PointCloud2
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from ..errors import GliderAdcpNavError
+from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
+from .inputs import OrderedInputs, SampleRejected
+from .runtime import LATCHED_QOS, OUTPUT_QOS, declare_config, spin_node
+from .settings import EstimatorNodeConfig
+
+
+class EstimatorNode(Node):
+    """Sliding-window current profile and navigation estimate, live."""
+
+    def __init__(self, **kwargs):
+        super().__init__("estimator", **kwargs)
+        from msg_adapters import ros
+
+        self._ros = ros
+        self.config = declare_config(self, EstimatorNodeConfig)
+        self.estimator_config = declare_config(self, SlidingWindowConfig, "estimator.")
+        self.estimator = SlidingWindowEstimator(self.estimator_config)
+        datum_set = not math.isnan(self.config.datum_latitude_deg)
+        if datum_set:
+            # Otherwise the estimator's datum is the first GPS fix it accepts.
+            self.estimator.set_datum(self.config.datum_latitude_deg,
+                                     self.config.datum_longitude_deg)
+        self.estimate_failures: Counter = Counter()
+        self.priors_received = 0
+        self.cells_dropped = 0
+        self.update_seconds: deque = deque(maxlen=1000)
+        self.latest = None
+        self._last_publish_s = -math.inf
+
+        self._pub_profile = self.create_publisher(PointCloud2, "current_profile", OUTPUT_QOS)
+        self._pub_table = self.create_publisher(Float64MultiArray, "current_profile/table",
+                                                OUTPUT_QOS)
+        self._pub_odom = self.create_publisher(Odometry, "odometry", OUTPUT_QOS)
+        self._pub_fix = self.create_publisher(NavSatFix, "fix", OUTPUT_QOS)
+        self._pub_markers = self.create_publisher(MarkerArray, "markers", OUTPUT_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
+        self._feeders = {
+            "ensembles": self.estimator.add_ensemble,
+            "attitudes": self.estimator.add_attitude,
+            "depths": self.estimator.add_depth,
+            "ttw": self.estimator.add_ttw,
+            "gps_fixes": self.estimator.add_gps_fix,
+        }
+        fallback = (self.config.datum_latitude_deg if datum_set
+                    else self.config.pressure_latitude_deg)
+        self.inputs = OrderedInputs(self, self._take, reorder_window_s=self.config.reorder_window_s,
+                                    idle_flush_s=self.config.idle_flush_s,
+                                    fallback_latitude_deg=fallback, worker=True)
+        self.create_subscription(PointCloud2, "prior_profile", self._on_prior, LATCHED_QOS)
+        self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics)
+
+    # --- inputs -------------------------------------------------------------------------
+    def _take(self, stream: str, sample) -> None:
+        """One time-ordered sample: core call, then outputs (errors counted by inputs)."""
+        if stream == "gps_fixes":
+            # The estimate made from the data before the fix, published first: what the
+            # glider believed on surfacing (the surfacing error).
+            self._update_outputs(sample.time_s, force=True)
+        started = time.perf_counter()
+        outcome = self._feeders[stream](sample)
+        self.update_seconds.append(time.perf_counter() - started)
+        if not outcome.accepted:
+            raise SampleRejected(outcome.reason.value, outcome.detail)
+        self.cells_dropped += outcome.cells_dropped
+        if stream in ("ensembles", "gps_fixes"):
+            self._update_outputs(sample.time_s, force=stream == "gps_fixes")
+
+    def _on_prior(self, msg) -> None:
+        try:
+            profile = self._ros.profile_from_cloud(msg)
+        except GliderAdcpNavError as exc:
+            self.inputs.reject("prior_profile", exc)
+            return
+        self.inputs.submit(lambda: self._set_prior(profile))
+
+    def _set_prior(self, profile) -> None:
+        """Worker thread, in order with the samples: the next dive starts from it."""
+        try:
+            self.estimator.set_prior_profile(profile)
+        except GliderAdcpNavError as exc:
+            self.inputs.reject("prior_profile", exc)
+            return
+        self.priors_received += 1
+        self.get_logger().info(f"prior profile set ({profile.n_bins} bins, "
+                               f"{profile.time_s:.0f} s)")
+
+    def destroy_node(self):
+        self.inputs.close()
+        return super().destroy_node()
+
+    # --- outputs ------------------------------------------------------------------------
+    def _update_outputs(self, time_s: float, force: bool = False) -> None:
+        if not force and time_s - self._last_publish_s < self.config.publish_period_s:
+            return
+        try:
+            estimate = self.estimator.estimate()
+        except GliderAdcpNavError as exc:
+            self.estimate_failures[type(exc).__name__] += 1
+            self.get_logger().warning(f"no estimate yet: {exc}", throttle_duration_sec=10.0)
+            return
+        if self.latest is not None and estimate.state.time_s == self.latest.state.time_s \
+                and not force:
+            return
+        self.latest = estimate
+        self._last_publish_s = time_s
+        self.publish_estimate(estimate)
+
+    def publish_estimate(self, estimate) -> None:
+        ros = self._ros
+        frame = self.config.map_frame
+        state = estimate.state
+        self._pub_profile.publish(ros.profile_to_cloud(estimate.profile, frame_id=frame))
+        self._pub_table.publish(ros.profile_to_table(estimate.profile))
+        self._pub_odom.publish(ros.state_to_odometry(state, frame_id=frame,
+                                                     child_frame_id=self.config.base_frame))
+        if state.position_anchored:
+            self._pub_fix.publish(ros.state_to_navsatfix(state, frame_id=self.config.base_frame))
+        self._pub_markers.publish(ros.profile_markers(estimate.profile, state, frame_id=frame))
+
+    def diagnostics_values(self) -> dict:
+        values = self.inputs.diagnostics_values()
+        values["priors_received"] = self.priors_received
+        values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})
+        if self.update_seconds:
+            upd = np.array(tuple(self.update_seconds))  # tuple(): one atomic copy
+            values["update_ms.p50"] = float(np.percentile(upd, 50) * 1e3)
+            values["update_ms.p99"] = float(np.percentile(upd, 99) * 1e3)
+            values["update_ms.max"] = float(upd.max() * 1e3)
+        est = self.latest
+        if est is not None:
+            values["estimate.time_s"] = est.state.time_s
+            values["estimate.position_anchored"] = int(est.state.position_anchored)
+            values["estimate.ttw_scale"] = float(est.ttw_scale)
+            values["estimate.update_seconds"] = float(est.update_seconds)
+            values["estimate.ttw_scale_std"] = float(est.ttw_scale_std)
+            values["estimate.window_states"] = est.n_states
+            for key, value in asdict(est.innovation_stats).items():
+                values[f"innovation.{key}"] = value
+        values["adcp_cells_dropped"] = self.cells_dropped
+        return values
+
+    def publish_diagnostics(self) -> None:
+        values = self.diagnostics_values()
+        if self.latest is None:
+            level, message = DiagnosticStatus.WARN, "no estimate yet"
+        elif not self.latest.state.position_anchored:
+            level, message = DiagnosticStatus.WARN, "no GPS fix yet: position not anchored"
+        elif self.inputs.rejections.total:
+            level, message = (DiagnosticStatus.OK,
+                              f"{self.inputs.rejections.total} input(s) rejected")
+        else:
+            level, message = DiagnosticStatus.OK, "ok"
+        stamp_s = self.latest.state.time_s if self.latest is not None else None
+        name = f"{self.get_fully_qualified_name()}: sliding window"
+        self._pub_diag.publish(self._ros.diagnostics_to_msg(name, level, message, values,
+                                                            stamp_s))
+
+
+def main(args=None) -> int:
+    return spin_node(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

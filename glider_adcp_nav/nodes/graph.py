@@ -1,0 +1,234 @@
+"""Run the onboard graph as separate processes on a bag: what the demo and the graph
+regression test do.
+
+estimator_node, postdive_node and recorder_node are started from their console scripts
+(beside the running Python, i.e. .venv/bin), on a private domain id with localhost-only
+discovery; replay_node then publishes the bag at `rate`. A monitor node in this process
+watches /diagnostics until both nodes report every input message of the bag received
+and nothing held back (and the post-dive solve finished); then every process gets
+SIGINT and the recorder closes its bag. Child processes are always cleaned up.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import GliderAdcpNavError
+
+NODE_NAMES = ("estimator", "postdive")
+#: Wall-clock skew between topics the nodes tolerate during a replay (s).
+REORDER_WALL_S = 0.5
+#: Outputs the recorder must be subscribed to before the replay starts.
+RECORDED_OUTPUTS = ("current_profile", "odometry", "dive/profiles", "dive/path",
+                    "prior_profile")
+
+
+class GraphError(GliderAdcpNavError):
+    """The graph did not start or did not finish processing the bag."""
+
+
+@dataclass
+class GraphRun:
+    recorded_bag: Path
+    input_counts: Counter
+    return_codes: dict
+    logs: dict
+    replay_wall_s: float
+    processing_wall_s: float
+    diagnostics: dict = field(default_factory=dict)
+    nodes: tuple = NODE_NAMES
+
+
+def executable(name: str) -> str:
+    """A console script installed beside the running interpreter (pip -e puts them in
+    .venv/bin), else on PATH."""
+    path = Path(sys.executable).parent / name
+    return str(path) if path.exists() else name
+
+
+def bag_input_counts(bag) -> Counter:
+    """Messages per input topic (relative name) of a bag."""
+    from msg_adapters import INPUT_STREAMS
+
+    from ..io.bag import iter_bag_raw
+
+    counts = Counter()
+    for topic, _msgtype, _t, _data in iter_bag_raw(bag):
+        name = topic.rsplit("/", 2)
+        rel = "/".join(name[-2:]) if "/".join(name[-2:]) in INPUT_STREAMS else name[-1]
+        if rel in INPUT_STREAMS:
+            counts[rel] += 1
+    return counts
+
+
+def _ros_args(namespace: str, params: dict | None, params_file=None) -> list[str]:
+    args = ["--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:=/{namespace.strip('/')}"]
+    if params_file:
+        args += ["--params-file", str(params_file)]
+    for key, value in (params or {}).items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            value = "[" + ",".join(f"'{v}'" if isinstance(v, str) else repr(v)
+                                   for v in value) + "]"
+        args += ["-p", f"{key}:={value}"]
+    return args
+
+
+class _Monitor:
+    """In-process node: latest diagnostics per node, and subscriber counts."""
+
+    def __init__(self, domain_id: int, namespace: str):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+
+        from .runtime import OUTPUT_QOS
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        ns = f"/{namespace.strip('/')}" if namespace else None
+        self.node = rclpy.create_node("graph_monitor", context=self.context,
+                                      **({"namespace": ns} if ns else {}))
+        self.status: dict[str, dict] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, OUTPUT_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on_diag(self, msg):
+        from msg_adapters import ros as adapters
+
+        for status in adapters.diagnostics_from_msg(msg):
+            for name in NODE_NAMES:
+                if f"/{name}:" in status["name"] or status["name"].startswith(name + ":"):
+                    self.status[name] = status
+
+    def spin_until(self, condition, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def subscribers(self, topic: str) -> int:
+        return self.node.count_subscribers(self.node.resolve_topic_name(topic))
+
+    def close(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def node_done(status: dict, counts: Counter) -> bool:
+    """True when a node's diagnostics show every input received and none held back."""
+    values = status.get("values", {})
+    if values.get("held_for_ordering") != "0" or values.get("dives_solving", "0") != "0":
+        return False
+    return all(values.get(f"received.{topic}") == str(n) for topic, n in counts.items())
+
+
+def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
+              estimator_params: dict | None = None, postdive_params: dict | None = None,
+              params_dir=None, clock: bool = False, domain_id: int | None = None,
+              start_timeout_s: float = 60.0, finish_timeout_s: float = 120.0,
+              nodes=NODE_NAMES) -> GraphRun:
+    """Replay `bag` through the graph; the outputs are recorded to out_dir/recorded.
+
+    `nodes`: which of estimator/postdive to start (the demo runs what exists).
+    `params_dir`: a folder with estimator.yaml / postdive.yaml passed as --params-file.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recorded = out_dir / "recorded"
+    domain_id = domain_id or random.SystemRandom().randint(1, 101)
+    log_dir = Path(tempfile.mkdtemp(prefix="graph_logs_", dir=out_dir))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(log_dir / "ros"),
+               PYTHONUNBUFFERED="1")
+    os.environ.setdefault("ROS_LOG_DIR", str(log_dir / "ros"))
+    counts = bag_input_counts(bag)
+    node_params = {"estimator": dict(estimator_params or {}),
+                   "postdive": dict(postdive_params or {})}
+    # A replay at rate R turns a wall-clock delay between topics into R times as much
+    # measurement time: hold inputs for 0.5 s of wall time (the scheduling hiccups of a
+    # loaded machine), unless the caller chose a window.
+    for p in node_params.values():
+        p.setdefault("reorder_window_s", max(10.0, REORDER_WALL_S * float(rate)))
+    if clock:
+        for p in node_params.values():
+            p["use_sim_time"] = True
+    procs: dict[str, subprocess.Popen] = {}
+
+    def start(name, argv):
+        with open(log_dir / f"{name}.log", "w") as log:
+            procs[name] = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    monitor = _Monitor(domain_id, namespace)
+    replay_wall = processing_wall = float("nan")
+    try:
+        start("recorder", [executable("recorder_node")] + _ros_args(
+            namespace, {"output": str(recorded), "use_sim_time": clock}))
+        for name in nodes:
+            params_file = Path(params_dir) / f"{name}.yaml" if params_dir else None
+            start(name, [executable(f"{name}_node")] + _ros_args(
+                namespace, node_params[name], params_file))
+        outputs = [t for t in RECORDED_OUTPUTS
+                   if ("estimator" in nodes or not t.startswith(("current", "odometry")))
+                   and ("postdive" in nodes or not t.startswith(("dive", "prior")))]
+        # The recorder subscribes once it sees a publisher; nodes must be up and reporting.
+        ready = monitor.spin_until(
+            lambda: all(n in monitor.status for n in nodes)
+            and all(monitor.subscribers(t) >= 1 for t in outputs)
+            or any(p.poll() is not None for p in procs.values()), start_timeout_s)
+        dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+        if not ready or dead:
+            raise GraphError(f"graph did not start (exited: {dead}); logs in {log_dir}")
+        started = time.monotonic()
+        start("replay", [executable("replay_node")] + _ros_args(
+            namespace, {"bag": str(bag), "rate": float(rate), "clock": clock}))
+        finished = monitor.spin_until(
+            lambda: procs["replay"].poll() is not None
+            and all(node_done(monitor.status.get(n, {}), counts) for n in nodes),
+            finish_timeout_s + sum(counts.values()) / 100.0)
+        processing_wall = time.monotonic() - started
+        replay_wall = processing_wall
+        if not finished:
+            raise GraphError(f"graph did not finish the bag in time; logs in {log_dir}: "
+                             f"{ {n: monitor.status.get(n, {}).get('values') for n in nodes} }")
+        # One more diagnostics period so the recorder has the final counts too.
+        monitor.spin_until(lambda: False, 1.5)
+    finally:
+        codes = _stop(procs)
+        monitor_status = dict(monitor.status)
+        monitor.close()
+    logs = {n: (log_dir / f"{n}.log").read_text() for n in procs}
+    return GraphRun(recorded, counts, codes, logs, replay_wall, processing_wall,
+                    monitor_status, tuple(nodes))
+
+
+def _stop(procs: dict, timeout_s: float = 20.0) -> dict:
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    codes = {}
+    for name, proc in procs.items():
+        try:
+            codes[name] = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            codes[name] = proc.wait()
+    return codes

@@ -1,0 +1,118 @@
+"""ROS parameter files (`config/*.yaml`) written from and read into config dataclasses.
+
+Pure Python (no rclpy), so the offline CLI reads the same files as the nodes. A file is
+in the `--params-file` format (``/**: ros__parameters: ...``); a prefixed section such
+as ``estimator.`` is a nested mapping. `render_params_yaml` writes every key with a
+comment (meaning, units, default) from the dataclass fields, the only copy of the
+defaults; `python -m glider_adcp_nav.nodes.params` regenerates config/*.yaml and the
+tests check the files are current.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from ..config import ConfigBase
+from ..errors import DataFileError
+
+
+def _yaml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ".nan"
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def render_params_yaml(title: str, sections: list[tuple[str, type[ConfigBase]]]) -> str:
+    """A commented parameter file: `sections` = [(prefix or "", config class), ...]."""
+    lines = [f"# {title}", "#",
+             "# Generated from the config dataclasses (the only copy of each default) by",
+             "#   python -m glider_adcp_nav.nodes.params",
+             "# Every value below is the default; edit a copy for a vehicle. Use with",
+             "#   ros2 run glider_adcp_nav <node> --ros-args --params-file <this file>",
+             "/**:", "  ros__parameters:"]
+    for prefix, cls in sections:
+        indent = "    "
+        if prefix:
+            lines.append(f"{indent}# --- {cls.__name__} ---")
+            lines.append(f"{indent}{prefix.rstrip('.')}:")
+            indent += "  "
+        else:
+            lines.append(f"{indent}# --- {cls.__name__} ---")
+        for name, default, units, doc in cls.describe():
+            unit = f" [{units}]" if units else ""
+            lines.append(f"{indent}# {doc}{unit}. Default: {_yaml_value(default)}")
+            if isinstance(default, tuple) and not default:
+                lines.append(f"{indent}# {name}: []   (empty: leave unset)")
+                continue
+            lines.append(f"{indent}{name}: {_yaml_value(default)}")
+    return "\n".join(lines) + "\n"
+
+
+def read_params_yaml(path, prefix: str = "") -> dict:
+    """The ``ros__parameters`` mapping of a params file (merged over node names), or its
+    nested `prefix` section, as {name: value}."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise DataFileError(path, f"cannot read parameters: {exc}") from exc
+    merged: dict = {}
+    if not isinstance(data, dict):
+        raise DataFileError(path, "not a ROS parameter file (expected a mapping)")
+    for node_name, content in data.items():
+        if not isinstance(content, dict) or "ros__parameters" not in content:
+            raise DataFileError(path, f"{node_name!r} has no ros__parameters")
+        merged.update(content["ros__parameters"] or {})
+    for part in [p for p in prefix.split(".") if p]:
+        merged = merged.get(part) or {}
+        if not isinstance(merged, dict):
+            raise DataFileError(path, f"section {prefix!r} is not a mapping")
+    return {k: v for k, v in merged.items() if not isinstance(v, dict)}
+
+
+def config_from_params(path, cls: type[ConfigBase], prefix: str = ""):
+    """Build `cls` from the `prefix` section of a params file (ConfigError on bad keys)."""
+    return cls.from_mapping(read_params_yaml(path, prefix))
+
+
+def node_param_files() -> dict[str, tuple[str, list]]:
+    """{file name: (title, sections)} of every config/*.yaml the package ships."""
+    from ..estimators.sliding_window import SlidingWindowConfig
+    from .settings import EstimatorNodeConfig, PostDiveNodeConfig
+
+    from ..estimators.inverse import InverseConfig
+    from ..estimators.statespace import StateSpaceConfig
+
+    return {
+        "estimator.yaml": ("estimator_node parameters (sliding-window estimator)",
+                           [("", EstimatorNodeConfig), ("estimator.", SlidingWindowConfig)]),
+        "postdive.yaml": ("postdive_node parameters (end-of-dive inverse and smoother)",
+                          [("", PostDiveNodeConfig), ("inverse.", InverseConfig),
+                           ("statespace.", StateSpaceConfig)]),
+    }
+
+
+def write_param_files(config_dir) -> list[Path]:
+    out = []
+    for name, (title, sections) in node_param_files().items():
+        path = Path(config_dir) / name
+        path.write_text(render_params_yaml(title, sections))
+        out.append(path)
+    return out
+
+
+if __name__ == "__main__":
+    root = Path(__file__).resolve().parents[2]
+    for p in write_param_files(root / "config"):
+        print(p.relative_to(root), file=sys.stderr)
