@@ -398,7 +398,7 @@ class SlidingWindowEstimator:
         chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
         info, eta = self._info, self._eta
         sol = schur_solve(info[np.ix_(chain_idx, chain_idx)], info[np.ix_(chain_idx, dense_idx)],
-                          eta[chain_idx], info[np.ix_(dense_idx, dense_idx)], eta[dense_idx])
+                          eta[chain_idx], self._dense_block(order[0]), eta[dense_idx])
         if chain_idx.size:
             p, v = sol.x_chain[-2], sol.x_chain[-1]
             cov = sol.chain_covariance_block([chain_idx.size - 2, chain_idx.size - 1])
@@ -439,6 +439,17 @@ class SlidingWindowEstimator:
         return self._cache
 
     # --- internals ------------------------------------------------------------------------
+    def _dense_block(self, slot: int) -> np.ndarray:
+        """Lambda over [state in `slot`, profile + a], assembled from contiguous slices."""
+        info, n_p = self._info, self._np
+        o = slice(n_p + 2 * slot, n_p + 2 * slot + 2)
+        out = np.empty((n_p + 2, n_p + 2), complex)
+        out[:2, :2] = info[o, o]
+        out[:2, 2:] = info[o, :n_p]
+        out[2:, :2] = info[:n_p, o]
+        out[2:, 2:] = info[:n_p, :n_p]
+        return out
+
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
         self.rejections[reason.value] += 1
         return AddOutcome(False, reason, detail)
@@ -522,20 +533,41 @@ class SlidingWindowEstimator:
         ge = np.linalg.solve(c, eta[out_idx])
         info[np.ix_(keep_idx, keep_idx)] -= g.conj().T @ g
         eta[keep_idx] -= g.conj().T @ ge
-        info[out_idx, :] = 0.0
-        info[:, out_idx] = 0.0
-        eta[out_idx] = 0.0
+        self._clear(out_idx)
+
+    def _clear(self, idx) -> None:
+        self._info[idx, :] = 0.0
+        self._info[:, idx] = 0.0
+        self._eta[idx] = 0.0
         self._cache = None
 
     def _marginalise_oldest(self) -> None:
+        """The oldest state is coupled only to the next state and to [profile, a] (its
+        rows involve one node or two consecutive ones): a rank-2 Schur update of that
+        block, done on contiguous views (the profile block is [0, n_p))."""
         slot, _t = self._slots.popleft()
-        out = np.array([self._np + 2 * slot, self._np + 2 * slot + 1])
-        keep = list(range(self._np))
+        self._free.append(slot)
+        info, eta, n_p = self._info, self._eta, self._np
+        o = slice(n_p + 2 * slot, n_p + 2 * slot + 2)
+        try:
+            c = np.linalg.cholesky(info[o, o])
+        except np.linalg.LinAlgError as exc:
+            raise EstimationError("marginalisation of a window state failed: its "
+                                  "information is not positive definite") from exc
+        g_p = np.linalg.solve(c, info[o, :n_p])                   # C^-1 L_op
+        ge = np.linalg.solve(c, eta[o])
+        info[:n_p, :n_p] -= g_p.conj().T @ g_p
+        eta[:n_p] -= g_p.conj().T @ ge
         if self._slots:
             nxt = self._slots[0][0]
-            keep = [self._np + 2 * nxt, self._np + 2 * nxt + 1] + keep
-        self._marginalise(out, np.array(keep))
-        self._free.append(slot)
+            n = slice(n_p + 2 * nxt, n_p + 2 * nxt + 2)
+            g_n = np.linalg.solve(c, info[o, n])
+            cross = g_p.conj().T @ g_n                            # (n_p, 2)
+            info[:n_p, n] -= cross
+            info[n, :n_p] -= cross.conj().T
+            info[n, n] -= g_n.conj().T @ g_n
+            eta[n] -= g_n.conj().T @ ge
+        self._clear(o)
 
     def _replace_profile(self, profile: CurrentProfile, at_time_s: float) -> None:
         # Marginalising the profile couples every state that saw it with every other;

@@ -424,8 +424,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
             coupled = np.zeros(0, np.int64)
             y = np.zeros((0, 0), complex)
             y_eta = np.zeros(0, complex)
-        dense = 0.5 * (dense + dense.conj().T)
-        low = sla.cholesky(dense, lower=True, check_finite=False)
+        # (LAPACK reads the lower triangle only: no need to symmetrise the update.)
+        low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise EstimationError(f"the state-space normal equations are not positive definite "
                               f"({exc}): a noise level or prior is degenerate") from exc
@@ -434,7 +434,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     inv, info = sla.lapack.ztrtri(low, lower=1)
     if info != 0:
         raise EstimationError("singular Schur complement in the state-space solve")
-    return SchurSolution(x_c, x_d, factor, coupled, y, low, np.tril(inv))
+    # ztrtri leaves the (zero) strict upper triangle of `low` as it is: inv is triangular.
+    return SchurSolution(x_c, x_d, factor, coupled, y, low, inv)
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:

@@ -1,0 +1,152 @@
+#!/usr/bin/env python3
+"""Sliding-window estimator latency over a long simulated mission, and the batch
+state-space solve time.
+
+    .venv/bin/python bench/bench_sliding_window.py [--dives N] [--scenario NAME]
+                                                   [--no-dense]
+
+1. Window: `iter_mission(load_scenario(NAME), N, seed=1)` (default realtime_subset,
+   40 dives of ~2.5 h) replayed sample by sample into one SlidingWindowEstimator
+   (defaults: 300 s window, 1000 m grid at 5 m); at each new dive `reset_dive()` turns
+   the window's profile into the next dive's prior. The *update* timed is what the node
+   does per ADCP ensemble: `add_ensemble` + `estimate()`. Prints p50/p99/max (target
+   p99 <= 5 ms), the p50/p99 in the first vs the last 10 % of the mission (flatness),
+   the per-sample `add_*` cost, and Python memory held by the estimator code
+   (tracemalloc, allocations made in glider_adcp_nav/estimators) after the first dive
+   vs at the end (growth should be ~0).
+2. Batch: `solve_state_space` on a paper-like dive (750 m, 931 ensembles) and on the
+   real-time-subset dive, median of 5 runs, peak Python memory; and (unless --no-dense)
+   the same real-time-subset system solved densely with numpy (normal matrix Cholesky)
+   for the ratio.
+
+OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
+for these sizes (thread wake-ups dominate); the figures print which setting ran.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+import tracemalloc
+
+import numpy as np
+
+from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
+from glider_adcp_nav.estimators.statespace import solve_state_space, state_space_system
+from glider_adcp_nav.simulation import iter_mission, load_scenario, simulate_dive
+
+ADD = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
+       "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}
+
+
+def pct(values, q):
+    return float(np.percentile(np.asarray(values) * 1e3, q))
+
+
+def estimator_memory(snapshot) -> int:
+    stats = snapshot.filter_traces([tracemalloc.Filter(True, "*glider_adcp_nav/estimators/*")])
+    return sum(s.size for s in stats.statistics("filename"))
+
+
+def run_window(scenario_name: str, n_dives: int, trace: bool):
+    scenario = load_scenario(scenario_name)
+    if trace:
+        tracemalloc.start()
+    est = SlidingWindowEstimator(SlidingWindowConfig())
+    updates, adds, rejected = [], [], 0
+    mem_after_first = None
+    for k, dive in enumerate(iter_mission(scenario, n_dives, seed=1)):
+        if k:
+            est.reset_dive()
+        for _t, stream, sample in dive.record.iter_samples():
+            method = getattr(est, ADD[stream])
+            start = time.perf_counter()
+            ok = method(sample)
+            if stream == "ensembles":
+                est.estimate()
+                updates.append(time.perf_counter() - start)
+            else:
+                adds.append(time.perf_counter() - start)
+            rejected += not ok
+        if trace and k == 0:
+            mem_after_first = estimator_memory(tracemalloc.take_snapshot())
+    mem_end = None
+    if trace:
+        mem_end = estimator_memory(tracemalloc.take_snapshot())
+        tracemalloc.stop()
+    return est, updates, adds, rejected, mem_after_first, mem_end
+
+
+def median_time(func, repeat=5):
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def dense_solve(record):
+    system = state_space_system(record)
+    a = system.design
+    normal = (a.conj().T @ a).toarray()
+    rhs = a.conj().T @ system.data
+    start = time.perf_counter()
+    low = np.linalg.cholesky(normal)
+    y = np.linalg.solve(low, rhs)
+    np.linalg.solve(low.conj().T, y)
+    return time.perf_counter() - start, normal.shape[0]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dives", type=int, default=40)
+    parser.add_argument("--scenario", default="realtime_subset")
+    parser.add_argument("--no-dense", action="store_true")
+    args = parser.parse_args()
+    print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+
+    est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
+    n = len(updates)
+    tenth = max(n // 10, 1)
+    e = est.estimate()
+    print(f"window: {args.dives} dives of {args.scenario}, {n} ensemble updates, "
+          f"{len(adds)} other samples, {rejected} rejected; window {e.n_states} states, "
+          f"{est.depth_nodes.size} depth nodes")
+    print(f"  update (add_ensemble + estimate) p50 {pct(updates, 50):.2f} ms  "
+          f"p99 {pct(updates, 99):.2f} ms  max {pct(updates, 100):.2f} ms  (target p99 <= 5)")
+    print(f"  flatness: first 10 % p50 {pct(updates[:tenth], 50):.2f} / p99 "
+          f"{pct(updates[:tenth], 99):.2f} ms, last 10 % p50 {pct(updates[-tenth:], 50):.2f}"
+          f" / p99 {pct(updates[-tenth:], 99):.2f} ms")
+    print(f"  other add_* (depth, attitude, TTW, GPS; a TTW sample makes a time node and "
+          f"marginalises the oldest) p50 {pct(adds, 50) * 1e3:.0f} us  "
+          f"p99 {pct(adds, 99) * 1e3:.0f} us")
+    trace_dives = min(args.dives, 10)
+    _, _, _, _, mem_first, mem_end = run_window(args.scenario, trace_dives, trace=True)
+    print(f"  Python memory held by the estimator code (tracemalloc, {trace_dives} dives): "
+          f"{mem_first / 1e6:.2f} MB after dive 1, {mem_end / 1e6:.2f} MB at the end "
+          f"(growth {(mem_end - mem_first) / 1e3:+.1f} kB)")
+
+    for name in ("paper_like", args.scenario):
+        record = simulate_dive(load_scenario(name), seed=2).record
+        sol = solve_state_space(record)
+        t = median_time(lambda: solve_state_space(record))
+        tracemalloc.start()
+        solve_state_space(record)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        print(f"batch solve_state_space {name}: {len(record.ensembles)} ensembles, "
+              f"{int(sol.diagnostics['n_time_nodes'])} time nodes, "
+              f"{int(sol.diagnostics['n_depth_nodes'])} depth nodes: median {t * 1e3:.1f} ms "
+              f"(target <= 50 ms), peak Python memory {peak / 1e6:.0f} MB")
+        if name == args.scenario and not args.no_dense:
+            td, size = dense_solve(record)
+            print(f"  dense numpy Cholesky of the same {size}-unknown normal matrix "
+                  f"(mean only, no variances): {td * 1e3:.0f} ms = {td / t:.0f}x the "
+                  f"structured solve with variances")
+
+
+if __name__ == "__main__":
+    main()
