@@ -3,7 +3,7 @@
 state-space solve time.
 
     .venv/bin/python bench/bench_sliding_window.py [--dives N] [--scenario NAME]
-                                                   [--no-dense]
+                                                   [--no-dense] [--calibration N]
 
 1. Window: `iter_mission(load_scenario(NAME), N, seed=1)` (default realtime_subset,
    40 dives of ~2.5 h) replayed sample by sample into one SlidingWindowEstimator
@@ -18,6 +18,11 @@ state-space solve time.
    real-time-subset dive, median of 5 runs, peak Python memory; and (unless --no-dense)
    the same real-time-subset system solved densely with numpy (normal matrix Cholesky)
    for the ratio.
+
+3. With --calibration N: the coverage of the batch solution's 95 % intervals (profile
+   bins and track positions, both components) over N seeded dives of each of
+   paper_like and realtime_subset with a current constant in time (the single-profile
+   model's truth is then unambiguous). The issue asks for 90-99 %.
 
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
@@ -100,13 +105,43 @@ def dense_solve(record):
     return time.perf_counter() - start, normal.shape[0]
 
 
+def coverage(scenario_name: str, n: int):
+    scenario = load_scenario(scenario_name).replace(oscillation_amplitude_m_s=0.0,
+                                                    slow_variation_amplitude_m_s=0.0)
+    prof, pos, prof_rmse = [], [], []
+    for seed in range(n):
+        sim = simulate_dive(scenario, seed=1000 + seed)
+        sol, truth = solve_state_space(sim.record), sim.truth
+        p = sol.profiles[0]
+        ok = np.isfinite(p.velocity_east_m_s)
+        for comp, std, descent, ascent in (
+                (p.velocity_east_m_s, p.std_east_m_s, truth.descent_velocity_east_m_s,
+                 truth.ascent_velocity_east_m_s),
+                (p.velocity_north_m_s, p.std_north_m_s, truth.descent_velocity_north_m_s,
+                 truth.ascent_velocity_north_m_s)):
+            true = 0.5 * (np.interp(p.depth_m, truth.profile_depth_m, descent)
+                          + np.interp(p.depth_m, truth.profile_depth_m, ascent))
+            prof.append(np.abs(comp - true)[ok] < 1.96 * std[ok])
+            prof_rmse.append(np.sqrt(np.mean((comp - true)[ok] ** 2)))
+        east, north = truth.position_at(sol.track.time_s)
+        pos.append(np.abs(sol.track.east_m - east) < 1.96 * sol.track.east_std_m)
+        pos.append(np.abs(sol.track.north_m - north) < 1.96 * sol.track.north_std_m)
+    print(f"calibration {scenario_name} ({n} dives, current constant in time): 95 % "
+          f"intervals cover the profile {np.mean(np.concatenate(prof)):.1%}, the positions "
+          f"{np.mean(np.concatenate(pos)):.1%}; profile RMSE {np.mean(prof_rmse):.3f} m/s")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dives", type=int, default=40)
     parser.add_argument("--scenario", default="realtime_subset")
     parser.add_argument("--no-dense", action="store_true")
+    parser.add_argument("--calibration", type=int, default=0, metavar="N")
     args = parser.parse_args()
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+
+    for name in ("paper_like", "realtime_subset") if args.calibration else ():
+        coverage(name, args.calibration)
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
     n = len(updates)

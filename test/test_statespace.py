@@ -77,8 +77,8 @@ def test_recovers_truth_and_beats_dead_reckoning(dive, solution):
     p = sol.profiles[0]
     assert p.label == "combined" and np.isfinite(p.velocity_east_m_s).sum() >= 20
     rmse = profile_rmse(sol, truth)
-    # Posterior std of the bins is ~0.03-0.05 m/s at the default (conservative) noise
-    # levels; 0.05 m/s is about 1.5 sigma of the mean bin and 1/3 of the surface current.
+    # Posterior std of the bins is ~0.04 m/s at the default noise levels; 0.05 m/s is
+    # about 1.3 sigma of the mean bin and 1/3 of the surface current.
     assert rmse < 0.05, rmse
     mean_std = float(np.nanmean(p.std_east_m_s))
     assert 0.3 * rmse < mean_std < 3.0 * rmse + 0.02  # honest, neither tiny nor absurd
@@ -97,7 +97,8 @@ def test_recovers_truth_and_beats_dead_reckoning(dive, solution):
     assert 1.0 < float(np.median(sol.track.east_std_m)) < 100.0
     assert np.all(np.diff(sol.track.time_s) > 0)
     assert sol.n_observations > 100 and sol.n_ensembles == len(dive.record.ensembles)
-    assert 0.0 < sol.adcp_residual_rms_m_s < 0.05
+    # Simulated cells: 0.015-0.023 m/s noise plus rare 0.3 m/s outliers.
+    assert 0.01 < sol.adcp_residual_rms_m_s < 0.04
 
 
 def test_positions_within_their_uncertainty(dive, solution):

@@ -83,7 +83,9 @@ class StateSpaceConfig(ConfigBase):
     """Noise levels and grids of the state-space model (the only copy of the defaults)."""
 
     adcp_cell_noise_m_s: float = setting(
-        0.05, "one-sigma noise of an ADCP cell velocity, each horizontal component", "m/s")
+        0.04, "one-sigma noise of an ADCP cell velocity, each horizontal component "
+              "(with ttw_model_error_m_s: the 95 % intervals cover the simulator's truth "
+              "92-99 % of the time, bench/bench_sliding_window.py --calibration)", "m/s")
     gps_position_std_m: float = setting(
         0.0, "one-sigma GPS position error per component; 0 = use each fix's "
              "horizontal_std_m", "m")
@@ -95,7 +97,7 @@ class StateSpaceConfig(ConfigBase):
               "measure it anyway; a stiff model (1e-4) smooths those jumps and biases the "
               "TTW scale low by ~3 % on simulated dives", "m^2/s^3")
     ttw_model_error_m_s: float = setting(
-        0.05, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
+        0.04, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
     profile_difference_m_s: float = setting(
         0.05, "one-sigma change of the current between adjacent depth bins", "m/s per bin")
     profile_prior_std_m_s: float = setting(
