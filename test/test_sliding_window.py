@@ -214,30 +214,39 @@ def test_previous_dive_profile_as_prior():
     assert np.all(e.profile.std_east_m_s[ok] <= alone.std_east_m_s[ok] + 1e-12)
 
 
+def _flat_prior(time_s, depth):
+    return CurrentProfile(time_s=time_s, depth_m=depth,
+                          velocity_east_m_s=np.full(depth.size, 0.1),
+                          velocity_north_m_s=np.zeros(depth.size),
+                          std_east_m_s=np.full(depth.size, 0.01),
+                          std_north_m_s=np.full(depth.size, 0.01),
+                          observation_count=np.ones(depth.size, int), label="prior")
+
+
 def test_prior_set_later_is_inflated_and_reset_dive_carries_on(dive):
     r = dive.record
-    est, cfg = window(r)
-    feed(est, r, until=r.ensembles[5].time_s)
+    now = r.ensembles[5].time_s
     depth = np.arange(0.0, 151.0, 5.0)
-    prior = CurrentProfile(time_s=r.ensembles[5].time_s - 7200.0, depth_m=depth,
-                           velocity_east_m_s=np.full(depth.size, 0.1),
-                           velocity_north_m_s=np.zeros(depth.size),
-                           std_east_m_s=np.full(depth.size, 0.01),
-                           std_north_m_s=np.full(depth.size, 0.01),
-                           observation_count=np.ones(depth.size, int), label="prior")
-    est.set_prior_profile(prior)
-    p = est.estimate().profile
-    deep = depth > 120.0
-    # Two hours of drift: std >= sqrt(0.01^2 + 2 * 0.05^2) ~ 0.07 before any data, and
-    # the deep bins have none yet, only the first-difference ties between them.
-    assert np.all(p.std_east_m_s[deep] > 0.04)
-    assert np.all(np.abs(p.velocity_east_m_s[deep] - 0.1) < 0.05)
-    assert np.all(p.observation_count == 0)  # counts restart with the new profile
+    profiles = {}
+    for age_s in (0.0, 7200.0):
+        est, _ = window(r)
+        feed(est, r, until=now)
+        est.set_prior_profile(_flat_prior(now - age_s, depth))
+        profiles[age_s] = est.estimate().profile
+    deep = depth > 120.0  # no cell has reached these bins yet
+    fresh, aged = profiles[0.0], profiles[7200.0]
+    # Two hours of drift: per-bin prior std sqrt(0.01^2 + 2 h * 0.05^2/h) ~ 0.07 instead
+    # of 0.01 (the first differences then average neighbouring bins a little).
+    assert np.all(aged.std_east_m_s[deep] > 2.0 * fresh.std_east_m_s[deep])
+    assert np.all(fresh.std_east_m_s[deep] < 0.011)
+    assert np.all(np.abs(aged.velocity_east_m_s[deep] - 0.1) < 0.05)
+    assert np.all(aged.observation_count == 0)  # counts restart with the new profile
     est.reset_dive()
-    feed_rest = [(t, s, x) for t, s, x in r.iter_samples() if t > r.ensembles[5].time_s]
-    for _t, stream, sample in feed_rest[:200]:
+    rest = [(t, s, x) for t, s, x in r.iter_samples() if t > now]
+    for _t, stream, sample in rest[:200]:
         assert getattr(est, ADD[stream])(sample)
-    assert np.isfinite(est.estimate().state.east_m)
+    e = est.estimate()
+    assert np.isfinite(e.state.east_m) and e.n_states > 1
 
 
 def test_estimate_needs_data_and_config_errors():
@@ -250,6 +259,7 @@ def test_estimate_needs_data_and_config_errors():
                           ({"window_s": -1.0}, "window_s"),
                           ({"max_window_states": 0}, "max_window_states"),
                           ({"max_window_states": True}, "max_window_states"),
+                          ({"robust": True}, "robust"),
                           ({"adcp_cell_noise_m_s": 0.0}, "adcp_cell_noise_m_s")):
         with pytest.raises(ConfigError, match=name):
             SlidingWindowConfig(**changes)

@@ -144,6 +144,9 @@ def test_sparse_solution_equals_dense_solution():
     ({"gps_position_std_m": -1.0}, "gps_position_std_m"),
     ({"time_step_s": math.inf}, "time_step_s"),
     ({"ttw_scale_prior_std": 0.0}, "ttw_scale_prior_std"),
+    ({"huber_threshold": 0.0}, "huber_threshold"),
+    ({"robust_max_iterations": 0}, "robust_max_iterations"),
+    ({"robust": 1}, "robust"),
 ])
 def test_config_errors_name_the_field(changes, field):
     with pytest.raises(ConfigError, match=field):
@@ -291,6 +294,30 @@ def test_prior_profile_pulls_unobserved_bins_and_inflates_with_age(dive, solutio
     # Without a prior those bins are unconstrained: NaN, not an invented value.
     assert np.all(np.isnan(solve_state_space(dive.record, grid).profiles[0]
                            .velocity_east_m_s[below]))
+
+
+def test_robust_option_resists_outlier_cells(dive, solution):
+    """Corrupt 3 % of the cells by 0.5 m/s: plain least squares bends the profile, the
+    Huber IRLS option keeps it close to the clean solution."""
+    rng = np.random.default_rng(4)
+    ens = []
+    for e in dive.record.ensembles:
+        bad = rng.random(e.n_cells) < 0.03
+        ens.append(AdcpEnsemble(e.time_s, e.cell_depth_m, e.cell_range_m,
+                                np.where(bad, e.velocity_east_m_s + 0.5, e.velocity_east_m_s),
+                                e.velocity_north_m_s, e.velocity_up_m_s, e.quality))
+    r = dive.record
+    dirty = DiveRecord(ensembles=tuple(ens), depths=r.depths, ttw=r.ttw, gps_fixes=r.gps_fixes)
+    plain = solve_state_space(dirty)
+    robust = solve_state_space(dirty, StateSpaceConfig(robust=True))
+    clean = solution.profiles[0].velocity_east_m_s
+    ok = np.isfinite(clean)
+    err_plain = np.sqrt(np.mean((plain.profiles[0].velocity_east_m_s - clean)[ok] ** 2))
+    err_robust = np.sqrt(np.mean((robust.profiles[0].velocity_east_m_s - clean)[ok] ** 2))
+    # Plain LS moves the profile by ~3 % x 0.5 m/s on average; Huber at least halves it.
+    assert err_robust < 0.5 * err_plain, (err_robust, err_plain)
+    assert robust.diagnostics["robust_iterations"] >= 2
+    assert robust.diagnostics["adcp_cells_downweighted"] > 0
 
 
 def test_filtering_estimate_uses_only_past_data(dive):

@@ -102,6 +102,8 @@ class SlidingWindowConfig(StateSpaceConfig):
                    "the window needs a fixed depth grid: give a depth > 0")
         self.check_positive("window_s", "max_ttw_speed_m_s", "max_vertical_speed_m_s",
                             "max_gps_speed_m_s")
+        self.check("robust", self.robust is False,
+                   "the sliding window is plain least squares (robust is batch only)")
         self.check("max_window_states", isinstance(self.max_window_states, int)
                    and not isinstance(self.max_window_states, bool)
                    and self.max_window_states >= 1, "must be an integer >= 1")

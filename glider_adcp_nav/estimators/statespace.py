@@ -43,6 +43,8 @@ Priors (also rows; they make the problem well posed without changing it much):
     TTW scale   a = 1 +- ttw_scale_prior_std (on each of Re a, Im a): a flight model 1.5x
                 too slow is well inside the prior, and the ADCP cells next to the glider
                 (which see -a u_p) pin a, so the scale error does not leak into u_o.
+Robust option (`robust`): Huber IRLS on the ADCP rows, weights from linalg.huber_weights
+on the whitened complex residual; the other rows keep weight 1.
 Without GPS the level of u_o and u_g (a common constant) and the positions are set by the
 priors only: the solution says so (status NO_GPS, position std ~ initial_position_std_m).
 
@@ -75,6 +77,7 @@ from ..errors import EstimationError, ValidationError
 from ..geodesy import LocalTangentPlane
 from ..types import CurrentProfile
 from . import grids
+from .linalg import huber_weights
 from .result import DiveSolution, SolutionStatus, Track
 
 
@@ -83,9 +86,9 @@ class StateSpaceConfig(ConfigBase):
     """Noise levels and grids of the state-space model (the only copy of the defaults)."""
 
     adcp_cell_noise_m_s: float = setting(
-        0.04, "one-sigma noise of an ADCP cell velocity, each horizontal component "
-              "(with ttw_model_error_m_s: the 95 % intervals cover the simulator's truth "
-              "92-99 % of the time, bench/bench_sliding_window.py --calibration)", "m/s")
+        0.03, "one-sigma noise of an ADCP cell velocity, each horizontal component (the "
+              "noise defaults are calibrated on the simulator: see bench/"
+              "bench_sliding_window.py --calibration)", "m/s")
     gps_position_std_m: float = setting(
         0.0, "one-sigma GPS position error per component; 0 = use each fix's "
              "horizontal_std_m", "m")
@@ -99,7 +102,7 @@ class StateSpaceConfig(ConfigBase):
     ttw_model_error_m_s: float = setting(
         0.04, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
     profile_difference_m_s: float = setting(
-        0.05, "one-sigma change of the current between adjacent depth bins", "m/s per bin")
+        0.02, "one-sigma change of the current between adjacent depth bins", "m/s per bin")
     profile_prior_std_m_s: float = setting(
         1.0, "weak prior on every profile bin (0 +- this) when no prior profile is given",
         "m/s")
@@ -115,6 +118,14 @@ class StateSpaceConfig(ConfigBase):
                "matters when no GPS fix anchors the track", "m")
     initial_velocity_std_m_s: float = setting(
         2.0, "prior on the first node's over-ground velocity (0 +- this)", "m/s")
+    robust: bool = setting(
+        False, "Huber loss on the ADCP rows by iteratively reweighted least squares "
+               "(batch only: the sliding window stays plain least squares, so it equals "
+               "the batch with robust off)")
+    huber_threshold: float = setting(
+        2.5, "Huber threshold on |whitened ADCP residual| (east + i north): beyond it a "
+             "cell's weight falls as threshold / |r|", "")
+    robust_max_iterations: int = setting(10, "IRLS iteration limit (solves per dive)")
     prior_drift_m_s_per_sqrt_h: float = setting(
         0.05, "growth of a prior profile's uncertainty with the time since it was made: "
               "variance += this^2 per hour (random walk)", "m/s/sqrt(h)")
@@ -127,6 +138,11 @@ class StateSpaceConfig(ConfigBase):
                             "initial_velocity_std_m_s")
         self.check_positive("gps_position_std_m", "max_depth_m", "prior_drift_m_s_per_sqrt_h",
                             allow_zero=True)
+        self.check_positive("huber_threshold")
+        self.check("robust", isinstance(self.robust, bool), "must be true or false")
+        self.check("robust_max_iterations", isinstance(self.robust_max_iterations, int)
+                   and not isinstance(self.robust_max_iterations, bool)
+                   and self.robust_max_iterations >= 1, "must be an integer >= 1")
         if self.max_depth_m:
             self.check("max_depth_m", self.max_depth_m >= self.depth_bin_m,
                        "must be 0 (from the data) or at least one depth bin")
@@ -685,13 +701,30 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     k = asm.node_time_s.size
     n_prof = nodes_z.size + 1
     a, d, starts = _stack_blocks(asm.blocks, k, n_prof)
-    ah = a.conj().T.tocsr()
-    normal = (ah @ a).tocsr()
-    eta = ah @ d
     ns = 2 * k
-    sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
-                      normal[ns:, ns:].toarray(), eta[ns:])
-    x = np.concatenate([sol.x_chain, sol.x_dense])
+    adcp_rows_ = slice(0, 0)
+    if asm.adcp_block is not None:
+        first = starts[asm.adcp_block]
+        adcp_rows_ = slice(first, first + asm.blocks[asm.adcp_block].n_rows)
+    row_weight = np.ones(a.shape[0])
+    iterations = 0
+    while True:
+        # Weighted rows (Huber IRLS on the ADCP rows when `robust`; weight 1 otherwise).
+        aw = sp.diags(np.sqrt(row_weight)) @ a
+        awh = aw.conj().T.tocsr()
+        normal = (awh @ aw).tocsr()
+        eta = awh @ (np.sqrt(row_weight) * d)
+        sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
+                          normal[ns:, ns:].toarray(), eta[ns:])
+        x = np.concatenate([sol.x_chain, sol.x_dense])
+        iterations += 1
+        if not config.robust or iterations >= config.robust_max_iterations:
+            break
+        new_w = huber_weights((a @ x - d)[adcp_rows_], config.huber_threshold)
+        change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
+        row_weight[adcp_rows_] = new_w
+        if change < 1e-3:
+            break
     var_profile = sol.dense_covariance_diagonal()
     var_pos = sol.chain_covariance_diagonal(np.arange(0, ns, 2))
 
@@ -715,11 +748,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         observation_count=asm.bin_counts, label="combined")
 
     residual = a @ x - d
-    if asm.adcp_block is not None:
-        first = starts[asm.adcp_block]
-        adcp_res = residual[first:first + asm.blocks[asm.adcp_block].n_rows]
-    else:
-        adcp_res = np.zeros(0)
+    adcp_res = residual[adcp_rows_]
     adcp_rms = float(np.sqrt(np.mean(np.abs(adcp_res) ** 2) / 2.0)) * config.adcp_cell_noise_m_s \
         if adcp_res.size else math.nan
     dof = 2 * (a.shape[0] - a.shape[1])
@@ -745,6 +774,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                    "n_gps_fixes_used": float(asm.n_gps),
                    "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) * 2 / max(dof, 1)),
                    "ttw_scale_std": float(math.sqrt(max(var_profile[-1], 0.0))),
+                   "robust_iterations": float(iterations if config.robust else 0),
+                   "adcp_cells_downweighted": float(np.sum(row_weight[adcp_rows_] < 1.0)),
                    **{k2: float(v) for k2, v in asm.dropped.items()}}
     return DiveSolution(
         method="statespace", profiles=(profile,), track=track,
