@@ -320,6 +320,25 @@ def test_robust_option_resists_outlier_cells(dive, solution):
     assert robust.diagnostics["adcp_cells_downweighted"] > 0
 
 
+def test_agrees_with_the_global_inverse(dive, solution):
+    """The paper finds the two methods' profiles highly correlated; on this dive the RMS
+    difference is ~0.015 m/s and the correlation ~0.96 (seeds 11-13: 0.009-0.015 m/s,
+    0.96-0.98). Margins: 2x the difference, correlation above 0.9."""
+    from glider_adcp_nav.estimators.inverse import solve_inverse
+
+    p = solution.profiles[0]
+    q = solve_inverse(dive.record).profiles[0]
+    qe = np.interp(p.depth_m, q.depth_m, q.velocity_east_m_s)
+    qn = np.interp(p.depth_m, q.depth_m, q.velocity_north_m_s)
+    ok = np.isfinite(p.velocity_east_m_s) & np.isfinite(qe)
+    assert ok.sum() >= 15
+    diff = math.sqrt(np.mean(((p.velocity_east_m_s - qe) ** 2
+                              + (p.velocity_north_m_s - qn) ** 2)[ok] / 2))
+    corr = np.corrcoef(np.r_[p.velocity_east_m_s[ok], p.velocity_north_m_s[ok]],
+                       np.r_[qe[ok], qn[ok]])[0, 1]
+    assert diff < 0.03 and corr > 0.9, (diff, corr)
+
+
 def test_filtering_estimate_uses_only_past_data(dive):
     r = dive.record
     cut = r.ensembles[20].time_s
