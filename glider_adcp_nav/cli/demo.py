@@ -73,6 +73,9 @@ def profile_table(outputs, truth, surfacing_profile, every_m: float = 50.0) -> s
         depths = p.depth_m if depths is None or p.depth_m.size > depths.size else depths
     if depths is None:
         return "(no profile published)"
+    deepest = max((p.depth_m[np.isfinite(p.velocity_east_m_s)].max(initial=0.0)
+                   for _label, p in columns), default=0.0)
+    depths = depths[depths <= deepest]
     step = max(1, int(round(every_m / max(np.median(np.diff(depths)), 1e-6))))
     head = "depth_m " + " ".join(f"{label + ' u,v':>17}" for label, _ in columns)
     if truth is not None:

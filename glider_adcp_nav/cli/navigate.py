@@ -172,16 +172,19 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
 
 def _post_dive_prior(record, method, summary):
     from ..estimators.inverse import solve_two_profile_inverse
-    from ..estimators.statespace import solve_state_space
+    from ..estimators.statespace import solve_state_space, truncate_record
     from ..nodes.prior import prior_from_solutions
 
+    # As postdive_node: the dive up to and including its first post-dive fix.
+    record = truncate_record(record, record.post_dive_fix.time_s)
     try:
         inverse = solve_two_profile_inverse(record)
         statespace = solve_state_space(record)
     except GliderAdcpNavError as exc:
         summary["prior_error"] = str(exc)
         return None
-    return prior_from_solutions(inverse, statespace, method)
+    return prior_from_solutions(inverse, statespace, method,
+                                time_s=record.post_dive_fix.time_s)
 
 
 def run(args) -> int:

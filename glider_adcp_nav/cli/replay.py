@@ -18,6 +18,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--topics", nargs="+", default=None, help="replay only these topics")
     parser.add_argument("--wait-for-subscribers", type=float, default=10.0, metavar="S",
                         help="wait up to S seconds for a subscriber on every topic")
+    parser.add_argument("--min-subscribers", type=int, default=1, metavar="N",
+                        help="wait for N subscribers on every topic (the consuming nodes)")
     parser.add_argument("--namespace", default="", help="namespace to replay into (e.g. sg171)")
 
 
@@ -31,7 +33,8 @@ def ros_arguments(args) -> list[str]:
         raise DataFileError(args.bag, "no such bag directory")
     ros = ["--ros-args", "-p", f"bag:={args.bag}", "-p", f"rate:={float(args.rate)}",
            "-p", f"clock:={'true' if args.clock else 'false'}",
-           "-p", f"wait_for_subscribers_s:={float(args.wait_for_subscribers)}"]
+           "-p", f"wait_for_subscribers_s:={float(args.wait_for_subscribers)}",
+           "-p", f"min_subscribers:={int(args.min_subscribers)}"]
     if args.topics:
         ros += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
     if args.namespace:

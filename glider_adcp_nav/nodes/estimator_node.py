@@ -53,6 +53,7 @@ class EstimatorNode(Node):
                                      self.config.datum_longitude_deg)
         self.estimate_failures: Counter = Counter()
         self.priors_received = 0
+        self.priors_late = 0
         self.cells_dropped = 0
         self.update_seconds: deque = deque(maxlen=1000)
         self.latest = None
@@ -102,7 +103,10 @@ class EstimatorNode(Node):
         except GliderAdcpNavError as exc:
             self.inputs.reject("prior_profile", exc)
             return
-        self.inputs.submit(lambda: self._set_prior(profile))
+        # Applied in measurement-time order: after the surfacing fix the post-dive node
+        # solved for (the prior's time), before anything later.
+        if not self.inputs.submit_at(profile.time_s, lambda: self._set_prior(profile)):
+            self.priors_late += 1
 
     def _set_prior(self, profile) -> None:
         """Worker thread, in order with the samples: the next dive starts from it."""
@@ -151,6 +155,7 @@ class EstimatorNode(Node):
     def diagnostics_values(self) -> dict:
         values = self.inputs.diagnostics_values()
         values["priors_received"] = self.priors_received
+        values["priors_after_later_samples"] = self.priors_late
         values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})
         if self.update_seconds:
             upd = np.array(tuple(self.update_seconds))  # tuple(): one atomic copy

@@ -199,7 +199,8 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
             raise GraphError(f"graph did not start (exited: {dead}); logs in {log_dir}")
         started = time.monotonic()
         start("replay", [executable("replay_node")] + _ros_args(
-            namespace, {"bag": str(bag), "rate": float(rate), "clock": clock}))
+            namespace, {"bag": str(bag), "rate": float(rate), "clock": clock,
+                        "min_subscribers": len(nodes), "wait_for_subscribers_s": 30.0}))
         finished = monitor.spin_until(
             lambda: procs["replay"].poll() is not None
             and all(node_done(monitor.status.get(n, {}), counts) for n in nodes),

@@ -37,7 +37,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, Imu, NavSatFix, PointCloud2
 
 from ..errors import GliderAdcpNavError
-from .reorder import ReorderBuffer
+from .reorder import EVENTS, ReorderBuffer
 from .runtime import INPUT_QOS, RejectionCounter, rejection_reason
 
 #: input topic -> (message class, DiveRecord stream name)
@@ -116,6 +116,16 @@ class OrderedInputs:
         else:
             self._put(func)
 
+    def submit_at(self, time_s: float, func: Callable[[], None]) -> bool:
+        """Run `func` after every sample up to `time_s` (measurement time) is taken, and
+        before later ones. False if samples after `time_s` were already taken: then it
+        runs now, after them."""
+        if self._reorder.push(time_s, EVENTS, func):
+            self._release(self._reorder.pop_ready())
+            return True
+        self.submit(func)
+        return False
+
     def _put(self, item) -> None:
         with self._lock:
             self._unfinished += 1
@@ -183,6 +193,9 @@ class OrderedInputs:
                 self._release_one(time_s, stream, item)
 
     def _release_one(self, _time_s, stream, item) -> None:
+        if stream == EVENTS:
+            item()
+            return
         try:
             sample = self._converters["depths"](item) if stream == "depths" else item
             if stream == "gps_fixes":

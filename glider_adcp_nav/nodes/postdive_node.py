@@ -146,7 +146,8 @@ class PostDiveNode(Node):
         started = time.perf_counter()
         inverse = solve_two_profile_inverse(record, self.inverse_config)
         statespace = solve_state_space(record, self.statespace_config, prior=self._solver_prior)
-        self._solver_prior = prior_from_solutions(inverse, statespace, self.config.prior_method)
+        self._solver_prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
+                                                  time_s=fix.time_s)
         return record, fix, inverse, statespace, self._solver_prior, time.perf_counter() - started
 
     def _publish_solutions(self) -> None:

@@ -6,20 +6,27 @@ offline run hand the sliding window the same prior.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..types import CurrentProfile
 
 
-def prior_from_solutions(inverse, statespace, method: str = "statespace") -> CurrentProfile:
+def prior_from_solutions(inverse, statespace, method: str = "statespace",
+                         time_s: float | None = None) -> CurrentProfile:
     """The profile labelled "prior": the state-space smoother's combined profile, or
     (``method="inverse2"``) the inverse-variance mean of the descent and ascent profiles.
 
     A bin that only one of descent/ascent constrains takes that one's value and std.
+    `time_s` (the surfacing fix that ended the dive) stamps the prior when later than
+    the solution's own time: the estimator node applies the prior after the samples up
+    to its stamp, so it must not precede the fix.
     """
     if method == "statespace":
         source = statespace.profiles[0]
-        return CurrentProfile(source.time_s, source.depth_m, source.velocity_east_m_s,
+        stamp = source.time_s if time_s is None else max(source.time_s, time_s)
+        return CurrentProfile(stamp, source.depth_m, source.velocity_east_m_s,
                               source.velocity_north_m_s, source.std_east_m_s,
                               source.std_north_m_s, source.observation_count, label="prior")
     if method != "inverse2":
@@ -36,6 +43,7 @@ def prior_from_solutions(inverse, statespace, method: str = "statespace") -> Cur
             mean = np.where(total > 0, (w * np.nan_to_num(v)).sum(axis=0) / total, np.nan)
             sigma = np.where(total > 0, 1.0 / np.sqrt(total), np.nan)
         components += [mean, sigma]
-    return CurrentProfile(max(down.time_s, up.time_s), down.depth_m, components[0],
+    stamp = max(down.time_s, up.time_s, -math.inf if time_s is None else time_s)
+    return CurrentProfile(stamp, down.depth_m, components[0],
                           components[2], components[1], components[3],
                           down.observation_count + up.observation_count, label="prior")

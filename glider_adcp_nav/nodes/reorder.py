@@ -20,7 +20,10 @@ from typing import Iterator
 
 from ..dive import STREAMS
 
-_RANK = {name: rank for rank, name in enumerate(STREAMS)}
+#: Besides the input streams, "events": actions ordered in measurement time with the
+#: samples (the next dive's prior profile), after every sample of the same time.
+EVENTS = "events"
+_RANK = {name: rank for rank, name in enumerate(STREAMS + (EVENTS,))}
 
 
 class ReorderBuffer:

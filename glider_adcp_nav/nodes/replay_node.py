@@ -39,10 +39,17 @@ class ReplayConfig(ConfigBase):
     wait_for_subscribers_s: float = setting(
         10.0, "before starting, wait up to this long until every replayed topic has a "
               "subscriber (0 = start at once)", "s")
+    min_subscribers: int = setting(
+        1, "subscribers every replayed topic must have before the replay starts (the "
+           "number of nodes consuming the bag: messages sent before a subscriber is "
+           "matched are lost to it)")
     exit_when_done: bool = setting(True, "exit (status 0) when the bag is finished")
 
     def __post_init__(self):
         self.check_positive("rate", "wait_for_subscribers_s", allow_zero=True)
+        self.check("min_subscribers", isinstance(self.min_subscribers, int)
+                   and not isinstance(self.min_subscribers, bool)
+                   and self.min_subscribers >= 0, "must be an integer >= 0")
 
 
 def message_class(msgtype: str):
@@ -114,8 +121,11 @@ class ReplayNode(Node):
 
     def _subscribers_ready(self) -> bool:
         if time.monotonic() >= self._wait_deadline:
+            self.get_logger().warning("starting although not every topic has "
+                                      f"{self.config.min_subscribers} subscriber(s)")
             return True
-        return all(p.get_subscription_count() > 0 for p in self._replay_pubs.values())
+        n = self.config.min_subscribers
+        return all(p.get_subscription_count() >= n for p in self._replay_pubs.values())
 
     # --- publishing ---------------------------------------------------------------------
     def step(self) -> float | None:

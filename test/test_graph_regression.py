@@ -1,0 +1,202 @@
+"""Regression through the real multi-process graph.
+
+estimator_node and postdive_node run as separate processes from their console scripts
+(.venv/bin, installed by `pip install -e .`), recorder_node records their outputs, and
+replay_node publishes (a) a bundled simulated dive and (b) a real shared Seaglider dive
+converted to a bag. Checked: every process exits 0 on SIGINT; every input message is
+accounted for (received = bag count = accepted + rejected, none rejected for these clean
+bags); the graph's numbers equal the offline `navigate` run and the post-dive solvers
+(`process`) on the same input; and for the simulated dive, the truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.cli.navigate import fix_distance_m, navigate_records
+from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
+from glider_adcp_nav.geodesy import LocalTangentPlane
+from glider_adcp_nav.io.bag import read_dive_bag, write_dive_bag
+from glider_adcp_nav.nodes.graph import run_graph
+from glider_adcp_nav.nodes.recorded import read_graph_outputs, surfacing_estimate
+from conftest import REPO_ROOT
+
+SIMULATED = REPO_ROOT / "bags" / "downlooking_shallow_seed1.mcap-bag"
+SIMULATED_TRUTH = REPO_ROOT / "bags" / "downlooking_shallow_seed1_truth.nc"
+#: A real dive: EKAMSAT SG171 dive 100 (505 m, 1.5 h; flight model ~1.5x too slow).
+REAL_DIVE = ("sg171_ekamsat", "p1710100.nc")
+#: Fast enough to keep the suite short, slow enough for the estimator to keep up on a
+#: loaded 2-core machine (its reorder window follows the rate, see nodes.graph).
+RATE = 300.0
+
+
+class Run:
+    def __init__(self, bag, out):
+        self.bag = bag
+        self.record, self.bag_rejected = read_dive_bag(bag)
+        self.graph = run_graph(bag, out, rate=RATE)
+        first = self.record.gps_fixes[0]
+        self.datum = (first.latitude_deg, first.longitude_deg)
+        self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)
+        self.surfacing = {}
+        self.navigate = navigate_records(
+            [self.record], on_surfacing=lambda k, est: self.surfacing.setdefault(k, est))[0]
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory, monkeypatch_module):
+    return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim"))
+
+
+@pytest.fixture(scope="module")
+def real(tmp_path_factory, seaglider_data_dir, monkeypatch_module):
+    from glider_adcp_nav.io.seaglider import read_seaglider_dive
+
+    folder, name = REAL_DIVE
+    bag = tmp_path_factory.mktemp("real_bag") / name.replace(".nc", "")
+    write_dive_bag(read_seaglider_dive(seaglider_data_dir / folder / name).record, bag)
+    return Run(bag, tmp_path_factory.mktemp("graph_real"))
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ROS_LOG_DIR", str(tmp_path_factory.mktemp("roslog")))
+    mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    yield mp
+    mp.undo()
+
+
+RUNS = ("simulated", "real")
+
+
+@pytest.fixture(params=RUNS)
+def run(request):
+    return request.getfixturevalue(request.param)
+
+
+def test_every_process_exits_zero_on_sigint(run):
+    assert run.graph.return_codes == {"recorder": 0, "estimator": 0, "postdive": 0,
+                                      "replay": 0}, run.graph.logs
+
+
+def test_every_input_message_is_accounted_for(run):
+    for node in ("estimator", "postdive"):
+        values = {k: int(float(v)) for k, v in run.outputs.diagnostics[node]["values"].items()
+                  if k.startswith(("received.", "accepted.", "rejected."))}
+        for topic, sent in run.graph.input_counts.items():
+            received = values.get(f"received.{topic}", 0)
+            rejected = sum(n for k, n in values.items() if k.startswith(f"rejected.{topic}:"))
+            assert received == sent, (node, topic)
+            assert values.get(f"accepted.{topic}", 0) + rejected == received, (node, topic)
+        # Clean bags: nothing malformed, nothing late (a late sample would also change the
+        # numbers compared below).
+        assert values["rejected.total"] == 0, (node, values)
+        assert run.outputs.diagnostics[node]["values"]["held_for_ordering"] == "0"
+
+
+def test_the_surfacing_estimate_equals_navigate(run):
+    fix = run.record.post_dive_fix
+    lat, lon, state = surfacing_estimate(run.outputs.odometry, fix)
+    offline = run.surfacing[0].state
+    # Same samples in the same order into the same estimator: the state is identical;
+    # Odometry carries float64 (the twist goes through the attitude rotation and back,
+    # rounding at 1e-15 relative).
+    assert state.time_s == offline.time_s
+    np.testing.assert_allclose([state.east_m, state.north_m],
+                               [offline.east_m, offline.north_m], atol=1e-6)
+    np.testing.assert_allclose([state.velocity_east_m_s, state.velocity_north_m_s],
+                               [offline.velocity_east_m_s, offline.velocity_north_m_s],
+                               atol=1e-9)
+    assert fix_distance_m(lat, lon, fix) == pytest.approx(run.navigate["surfacing_error_m"],
+                                                          abs=1e-5)
+    # The window's profile on surfacing, through a float32 PointCloud2.
+    profile = [p for p in run.outputs.window_profiles if p.time_s < fix.time_s][-1]
+    np.testing.assert_allclose(profile.velocity_east_m_s,
+                               run.surfacing[0].profile.velocity_east_m_s,
+                               atol=1e-6, equal_nan=True)
+
+
+def test_the_post_dive_outputs_equal_the_batch_solvers(run):
+    record = run.record
+    # The node's dive ends at the first post-dive fix (what it knows on surfacing).
+    dive = truncate_record(record, record.post_dive_fix.time_s)
+    inverse = solve_two_profile_inverse(dive)
+    got = run.outputs.dive_profiles[-1]
+    assert [p.label for p in got] == ["descent", "ascent"]
+    for g, w in zip(got, inverse.profiles):
+        # float32 cloud fields; depths from pressure at the latest fix's latitude vs the
+        # bag's first fix (< 1e-8 relative here): far below 1e-5 m/s.
+        np.testing.assert_allclose(g.velocity_east_m_s, w.velocity_east_m_s, atol=1e-5,
+                                   equal_nan=True)
+        np.testing.assert_allclose(g.velocity_north_m_s, w.velocity_north_m_s, atol=1e-5,
+                                   equal_nan=True)
+    # `process` on the whole bag also uses the surface samples after that fix (drift,
+    # later fixes): close, not equal (5e-4 m/s on these dives; 5e-3 leaves margin while
+    # still catching a wrong dive split, which moves bins by several cm/s).
+    whole = solve_two_profile_inverse(record)
+    for g, w in zip(got, whole.profiles):
+        np.testing.assert_allclose(g.velocity_east_m_s, w.velocity_east_m_s, atol=5e-3,
+                                   equal_nan=True)
+    statespace = solve_state_space(dive)
+    t, east, north = run.outputs.paths[-1]
+    plane = LocalTangentPlane(*run.datum)
+    lat, lon = LocalTangentPlane(statespace.datum_latitude_deg,
+                                 statespace.datum_longitude_deg).to_geodetic(
+        statespace.track.east_m, statespace.track.north_m)
+    want_e, want_n = plane.to_enu(lat, lon)
+    np.testing.assert_allclose(t, statespace.track.time_s, atol=1e-6)
+    # Positions in float64 Path poses; the same depth-latitude caveat: within 1 mm.
+    np.testing.assert_allclose(east, want_e, atol=1e-3)
+    np.testing.assert_allclose(north, want_n, atol=1e-3)
+    prior = run.outputs.priors[-1]
+    assert prior.label == "prior"
+    np.testing.assert_allclose(prior.velocity_east_m_s, statespace.profiles[0].velocity_east_m_s,
+                               atol=1e-5, equal_nan=True)
+
+
+def test_the_onboard_estimate_beats_dead_reckoning(simulated, real):
+    # With the ADCP and the online TTW scale the window surfaces closer to the fix than
+    # the flight model alone. Simulated (TTW 10 % slow, a 0.15 m/s tide): ~70 m vs
+    # ~620 m, so half of it is a safe bound. Real EKAMSAT dive 100 (flight model ~1.5x
+    # slow): ~430 m vs ~490 m at the time of writing, so only "better" is asserted.
+    assert simulated.navigate["surfacing_error_m"] < \
+        0.5 * simulated.navigate["dr_model_only_error_m"]
+    assert real.navigate["surfacing_error_m"] < real.navigate["dr_model_only_error_m"]
+
+
+def test_simulated_outputs_against_truth(simulated):
+    from glider_adcp_nav.io.truth import read_truth_netcdf
+
+    truth = read_truth_netcdf(SIMULATED_TRUTH)
+    descent, ascent = simulated.outputs.dive_profiles[-1]
+    for profile, leg in ((descent, "descent"), (ascent, "ascent")):
+        ok = np.isfinite(profile.velocity_east_m_s)
+        u, v = truth.profile_at(profile.depth_m[ok], leg)
+        err = np.hypot(profile.velocity_east_m_s[ok] - u, profile.velocity_north_m_s[ok] - v)
+        # ADCP noise averaged over ~10 cells per bin plus the profile's absolute level
+        # (set by ~10 m GPS fixes over a 0.84 h dive: ~0.005 m/s): RMS well under 0.05.
+        assert np.sqrt(np.mean(err ** 2)) < 0.05, leg
+    # The smoothed path against the true track (datum = true position at the pre-dive fix).
+    t, east, north = simulated.outputs.paths[-1]
+    plane = LocalTangentPlane(*simulated.datum)
+    tlat, tlon = LocalTangentPlane(truth.datum_latitude_deg, truth.datum_longitude_deg) \
+        .to_geodetic(*truth.position_at(t))
+    te, tn = plane.to_enu(tlat, tlon)
+    inside = (t >= truth.submerge_time_s) & (t <= truth.surface_time_s)
+    rms = math.sqrt(np.mean((east[inside] - te[inside]) ** 2 + (north[inside] - tn[inside]) ** 2))
+    # The smoother is pinned by 10 m fixes at both ends and the ADCP in between; a track
+    # error of a few tens of metres at most mid-dive.
+    assert rms < 50.0
+    # The onboard surfacing estimate against the true position at the fix time.
+    fix = simulated.record.post_dive_fix
+    lat, lon, _state = surfacing_estimate(simulated.outputs.odometry, fix)
+    true_lat, true_lon = LocalTangentPlane(truth.datum_latitude_deg, truth.datum_longitude_deg) \
+        .to_geodetic(*truth.position_at(fix.time_s))
+    dr = simulated.navigate["dr_model_only_error_m"]
+    assert fix_distance_m(lat, lon, type(fix)(fix.time_s, float(true_lat), float(true_lon))) \
+        < 0.5 * dr
