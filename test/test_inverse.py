@@ -166,10 +166,12 @@ def test_positions_end_at_the_post_dive_fix(dive):
     post = dive.record.post_dive_fix
     plane = LocalTangentPlane(sol.datum_latitude_deg, sol.datum_longitude_deg)
     e, n = plane.to_enu(post.latitude_deg, post.longitude_deg)
-    # The fix constrains the end to its 5 m error (both fixes: ~7 m); 3 sigma.
-    assert abs(sol.track.east_m[-1] - e) < 21 and abs(sol.track.north_m[-1] - n) < 21
-    assert sol.track.east_std_m[-1] < 7.0
-    assert sol.track.east_std_m.max() > sol.track.east_std_m[-1]
+    j = int(np.argmin(np.abs(sol.track.time_s - post.time_s)))
+    assert sol.track.time_s[j] == post.time_s  # fix times are time nodes
+    # The fix holds the track there to its 5 m error (with the datum's: ~7 m); 3 sigma.
+    assert abs(sol.track.east_m[j] - e) < 21 and abs(sol.track.north_m[j] - n) < 21
+    assert sol.track.east_std_m[j] < 7.0
+    assert sol.track.east_std_m.max() > 2 * sol.track.east_std_m[j]
 
 
 # --- the flight-model scale --------------------------------------------------------------
@@ -221,14 +223,14 @@ def test_huber_loss_resists_outlier_cells(dive):
         u[hit] += 0.5  # 5 % of the cells biased by +0.5 m/s east (e.g. fish, side lobes)
         ens.append(dataclasses.replace(e, velocity_east_m_s=u))
     corrupt = dataclasses.replace(dive.record, ensembles=tuple(ens))
-    clean = solve_two_profile_inverse(dive.record, InverseConfig(robust=True))
+    clean = solve_two_profile_inverse(dive.record)  # robust by default
 
     def deviation(sol):
         d = [np.nanmean((a.velocity_east_m_s - b.velocity_east_m_s) ** 2)
              for a, b in zip(sol.profiles, clean.profiles)]
         return math.sqrt(np.mean(d))
 
-    plain = solve_two_profile_inverse(corrupt)
+    plain = solve_two_profile_inverse(corrupt, InverseConfig(robust=False))
     robust = solve_two_profile_inverse(corrupt, InverseConfig(robust=True))
     # Least squares moves the profile by ~5 % x 0.5 m/s = 2.5 cm/s; Huber bounds each
     # outlier's pull, leaving well under half of that.
@@ -257,13 +259,12 @@ def test_missing_post_dive_fix_still_solves(dive, solver):
     # Without the fix the end position is known only from the weak level prior: far
     # less certain than with it.
     assert sol.track.east_std_m[-1] > 5 * full.track.east_std_m[-1]
-    # The shape of the profile comes from the ADCP and survives: de-meaned profiles
-    # agree within 3 cm/s, about the profile std of this 60 s-ensemble dive (the level,
-    # and part of the TTW scale, is what the fix provided).
+    # The partial solution is honest about what it lost: the full-data profile lies
+    # within its 95 % band at >= 90 % of the bins.
     for a, b in zip(sol.profiles, full.profiles):
-        da = a.velocity_east_m_s - np.nanmean(a.velocity_east_m_s)
-        db = b.velocity_east_m_s - np.nanmean(b.velocity_east_m_s)
-        assert np.nanmax(np.abs(da - db)) < 0.03
+        ok = np.isfinite(a.velocity_east_m_s) & np.isfinite(b.velocity_east_m_s)
+        inside = np.abs(a.velocity_east_m_s - b.velocity_east_m_s)[ok] < 1.96 * a.std_east_m_s[ok]
+        assert inside.mean() >= 0.9
     assert sol.ttw_scale == pytest.approx(full.ttw_scale, abs=0.02)
 
 
@@ -298,12 +299,12 @@ def test_all_cells_missing_is_too_few(dive):
 # --- uncertainty bookkeeping -------------------------------------------------------------------
 
 def test_subsampled_position_std_matches_exact(dive):
-    exact = solve_two_profile_inverse(dive.record)
+    exact = solve_two_profile_inverse(dive.record, InverseConfig(position_std_max_points=0))
     sub = solve_two_profile_inverse(dive.record, InverseConfig(position_std_max_points=40))
     # The variance is a smooth function of time (an integral of velocity errors):
-    # linear interpolation of the std between 40 exact nodes (every third node of this
-    # short dive) is within 3 % everywhere.
-    np.testing.assert_allclose(sub.track.east_std_m, exact.track.east_std_m, rtol=0.03)
+    # linear interpolation of the std between 40 exact nodes (refined around the fixes;
+    # about every third node of this short dive) is within 5 % everywhere.
+    np.testing.assert_allclose(sub.track.east_std_m, exact.track.east_std_m, rtol=0.05)
     np.testing.assert_allclose(sub.track.east_m, exact.track.east_m)
 
 

@@ -41,9 +41,11 @@ def dive_averaged_current(record: DiveRecord) -> tuple[float, float]:
         raise EstimationError("the dive-averaged current needs a pre- and a post-dive GPS "
                               "fix")
     grid = estimation_time_grid(inputs, DEFAULT_SPACING_S).time_s
+    j0 = anchor_index(grid, inputs)
+    j1 = int(np.argmin(np.abs(grid - inputs.other_fix.time_s)))
     p, _ = inputs.model_ttw(grid)
-    drift = grids.trapezoid_weights(grid) @ p
-    dac = (inputs.other_fix_position - drift) / (grid[-1] - grid[0])
+    drift = grids.trapezoid_weights(grid[j0:j1 + 1]) @ p[j0:j1 + 1]
+    dac = (inputs.other_fix_position - drift) / (grid[j1] - grid[j0])
     return float(dac.real), float(dac.imag)
 
 

@@ -86,13 +86,14 @@ def mean_ensemble_spacing(ensemble_time_s) -> float:
 
 
 def time_grid(ensemble_time_s, start_s: float, end_s: float,
-              spacing_s: float | None = None) -> TimeGrid:
+              spacing_s: float | None = None, extra_times_s=()) -> TimeGrid:
     """Time nodes spanning [start_s, end_s] and every ensemble time.
 
-    Nodes are the ensemble times plus, in every interval (including start -> first
-    ensemble and last ensemble -> end) longer than GAP_FACTOR x the spacing, evenly
-    spaced filling nodes no further apart than the spacing. The spacing is `spacing_s`,
-    or by default the mean ensemble spacing (`mean_ensemble_spacing`).
+    Nodes are the ensemble times and `extra_times_s` (e.g. GPS fix times) plus, in every
+    interval (including start -> first ensemble and last ensemble -> end) longer than
+    GAP_FACTOR x the spacing, evenly spaced filling nodes no further apart than the
+    spacing. The spacing is `spacing_s`, or by default the mean ensemble spacing
+    (`mean_ensemble_spacing`).
     """
     t = np.asarray(ensemble_time_s, dtype=float).ravel()
     if t.size > 1 and not np.all(np.diff(t) > 0):
@@ -105,7 +106,9 @@ def time_grid(ensemble_time_s, start_s: float, end_s: float,
     hi = max(end_s, t[-1]) if t.size else end_s
     if not hi > lo:
         raise ValidationError("time_grid", f"empty time span [{lo!r}, {hi!r}]")
-    anchors = np.unique(np.concatenate([[lo], t, [hi]]))
+    extra = np.asarray(extra_times_s, dtype=float).ravel()
+    extra = extra[(extra > lo) & (extra < hi)]
+    anchors = np.unique(np.concatenate([[lo], t, extra, [hi]]))
     gaps = np.diff(anchors)
     pieces = [anchors[:1]]
     for a, gap in zip(anchors[:-1], gaps):

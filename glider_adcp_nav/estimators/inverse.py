@@ -1,27 +1,34 @@
 """Global least-squares inverse of one dive (paper section III), one or two profiles.
 
-Notation: horizontal vectors are complex numbers, east + i north, so east and north are
-solved together and the flight-model correction can rotate as well as scale.
+Notation: horizontal vectors are complex numbers, east + i north. East and north share
+one real design matrix (factorised once, `linalg.SparseLeastSquares`); they are coupled
+only through the complex flight-model scale a, which can rotate as well as scale.
 
-Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles):
+Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles, q scale nodes):
 
     x = [ u_g(t_0) .. u_g(t_{k-1}),            glider over-ground velocity, m/s
           u_o^1(z_0) .. u_o^1(z_{m-1}),         ocean velocity profile(s), m/s
           (u_o^2(z_0) .. u_o^2(z_{m-1})),       (two profiles: 1 = descent, 2 = ascent)
-          a,                                     complex TTW scale (if fit_ttw_scale)
-          x_0 ]                                  position at the anchor fix, m (if any fix)
+          X(t_0) .. X(t_{k-1}) ]                glider position east/north of the datum, m
+    a(s_0) .. a(s_{q-1})                        complex TTW scale at the scale nodes
+                                                (if fit_ttw_scale; eliminated by a small
+                                                Schur complement, `_SharedSolve`)
 
-The time nodes t_j are the ADCP ensemble times plus gap-filling nodes at the mean
-ensemble spacing over the whole fix-to-fix span (`grids.time_grid`), including the
-surface intervals between the pre-dive fix and submerging and between surfacing and the
-post-dive fix. The depth nodes z_i are regular at `depth_bin_m` from the surface to the
-deepest cell; a profile is piecewise linear between them, so u_o(z) = (1-w) u_o(z_i) +
-w u_o(z_{i+1}) (`grids.interpolation_matrix`). Which profile a row uses is set by the
-descent/ascent split at the time of maximum depth (`DiveRecord.bottom_time_s`).
+The time nodes t_j are the ADCP ensemble times and the GPS fix times plus gap-filling
+nodes at the mean ensemble spacing (`grids.time_grid`) over the span from the first to
+the last fix used: the pre- and post-dive fixes and, with `use_surface_fixes`, the
+other fixes of the surface intervals within `surface_fix_window_s` (they measure the
+surface drift before and after the dive). The depth nodes z_i are regular at
+`depth_bin_m` from the surface to the deepest cell; a profile is piecewise linear between
+them, u_o(z) = (1-w) u_o(z_i) + w u_o(z_{i+1}) (`grids.interpolation_matrix`). Which
+profile a row uses is set by the descent/ascent split at the time of maximum depth
+(`DiveRecord.bottom_time_s`, `grids.split_descent_ascent`). a(t) is piecewise linear on
+q nodes spread over the submerged interval at most `ttw_scale_node_spacing_s` apart
+(q = 1: one constant a).
 
 Physics: the ADCP measures water relative to the glider, u_a(z, t) = u_o(z) - u_g(t);
 the glider moves with the water at its depth plus its through-the-water velocity,
-u_g(t) = u_o(z_g(t)) + u_p(t), and the true u_p is a * u_p_model (the flight model's
+u_g(t) = u_o(z_g(t)) + u_p(t), and the true u_p is a(t) * u_p_model (the flight model's
 velocity scaled by |a| and rotated by arg a).
 
 Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
@@ -29,68 +36,79 @@ Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
 1. ADCP, every valid cell c of ensemble e (time t_e, cell depth z_c):
        u_o(z_c) - u_g(t_e) = u_a,c                             sigma = adcp_noise_m_s
 2. TTW, every time node j (glider depth z_g(t_j)):
-       u_g(t_j) - u_o(z_g(t_j)) - a u_p_model(t_j) = 0          sigma = ttw_noise_m_s
+       u_g(t_j) - u_o(z_g(t_j)) - a(t_j) u_p_model(t_j) = 0     sigma = ttw_noise_m_s
    (this is the correct sign; the paper prints u_o - u_g). Linear in (u_g, u_o, a).
-   Without fitting a the row is u_g - u_o(z_g) = u_p_model. At nodes the flight model
-   does not cover (the surface intervals, before/after the TTW samples) u_p_model = 0
-   (a glider at the surface drifts with the water) with sigma = surface_drift_noise_m_s,
-   which also absorbs wind drift and the shear between the surface and the top node.
-   Submerged nodes outside the span of the TTW samples get u_p_model = 0 with
-   sigma = UNCOVERED_TTW_NOISE_M_S (practically no information; it only keeps the
-   system determined). A record without any TTW sample raises EstimationError.
+   Without fitting a the row is u_g - u_o(z_g) = u_p_model. In the surface intervals
+   (outside the submerged interval) u_p_model = 0 - the glider drifts with the water -
+   with sigma = surface_drift_noise_m_s for windage and the shear between the surface
+   and the top node. Submerged nodes outside the span of the TTW samples get
+   u_p_model = 0 with sigma = UNCOVERED_TTW_NOISE_M_S (practically no information; it
+   only keeps the system determined). A record without TTW samples raises
+   EstimationError.
 3. glider smoothness, every interior time node j:
        h^2 d2u_g/dt2 (t_j) = 0                                  sigma = glider_smoothness_m_s
    with h the nominal node spacing (a second difference per time step).
 4. ocean smoothness, every interior depth node i of each profile:
        dz^2 d2u_o/dz2 (z_i) = 0                                 sigma = ocean_smoothness_m_s
-5b. two profiles only, the descent-minus-ascent difference d = u_o^1 - u_o^2 changes
-   slowly with depth (descent and ascent see the same water hours apart; they differ
-   by its change, tides and inertial waves of large vertical scale). d is a random
-   walk in depth from the bottom match, reaching profile_difference_m_s (std) over the
-   dive depth H: for every pair of neighbouring nodes
-       d(z_{i+1}) - d(z_i) = 0            sigma = profile_difference_m_s sqrt(dz / H)
-   Without it each leg's shape rests on its own ADCP shear alone, whose integration
-   error grows like a random walk with depth; with it both legs share that work, while
-   a smooth difference of the size the prior allows is still resolved.
 5. two profiles only, every depth node z_i within bottom_match_range_m above the
    deepest glider depth z_b (the same water, sampled by both within minutes; one node at
    z_b alone is too weak a tie, as the ADCP rarely sees z_b itself):
        u_o^1(z_i) - u_o^2(z_i) = 0                              sigma = bottom_match_m_s
-6. TTW-scale prior: a = 1                                        sigma = ttw_scale_prior_std
+   and, for every pair of neighbouring nodes, the difference d = u_o^1 - u_o^2 changes
+   slowly with depth (descent and ascent see the same water hours apart; they differ by
+   its change, tides and inertial waves of large vertical scale): d is a random walk in
+   depth from the bottom match reaching profile_difference_m_s (std) over the dive
+   depth H:
+       d(z_{i+1}) - d(z_i) = 0            sigma = profile_difference_m_s sqrt(dz / H)
+   Without it each leg's shape rests on its own ADCP shear alone, whose integration
+   error grows like a random walk with depth; with it both legs share that work, while
+   a smooth difference of the size the prior allows is still resolved.
+6. TTW-scale prior, every scale node l:  a(s_l) = 1           sigma = ttw_scale_prior_std
+   and neighbours a(s_{l+1}) - a(s_l) = 0                     sigma = ttw_scale_drift_std
    (a model 1.5x too slow needs |a| = 1.5; the prior is wide enough not to resist that:
    the data - the ADCP cells next to the glider measure -a u_p directly - dominate.)
-7. datum: x_0 = 0, sigma = the anchor fix error (positions are relative to the anchor
-   fix's *reported* position; the true position there differs by the fix error).
+7. positions, every pair of neighbouring nodes (the trapezoid rule):
+       X(t_j) - X(t_{j-1}) - (t_j - t_{j-1}) (u_g(t_{j-1}) + u_g(t_j)) / 2 = 0
+                                                               sigma = INTEGRATION_ERROR_M
+   Positions as unknowns keep every GPS row sparse (a displacement row of velocities
+   would be dense and, added by Woodbury to a matrix that barely knows the absolute
+   level, loses digits), and their variance is a diagonal entry of the covariance.
 8. level prior, at the depth node nearest the deepest glider depth (descent profile):
        u_o(z_deep) = 0                                          sigma = deep_current_prior_m_s
-   Rows 1-4 are all *relative* (u_o - u_g, u_g - u_o): a common shift of u_o and u_g
-   changes none of them, so only a GPS displacement fixes the absolute level. This weak
-   prior (deep currents are weak) makes the problem determined without a post-dive fix
-   and gives the honest, large uncertainty then; with both fixes its effect on the
-   level is ~(0.001 m/s / sigma)^2 of the level, negligible.
-9. GPS displacement (one dense row): the other fix, x_0 plus the trapezoid integral of
-   u_g from the anchor node to the other fix's node equals that fix's position relative
-   to the anchor:   x_0 + sum_j w_j u_g(t_j) = X_other            sigma = its fix error.
+   Rows 1-5 are all *relative* (u_o - u_g, u_g - u_o): a common shift of u_o and u_g
+   changes none of them, so only GPS fixes the absolute level. This weak prior (deep
+   currents are weak) makes the problem determined without a post-dive fix and gives
+   the honest, large uncertainty then; with both fixes its effect is negligible.
+9. GPS, every fix f used (time node j_f), in the local tangent plane of the datum (the
+   pre-dive fix, else the post-dive fix):
+       X(t_{j_f}) = X_f   (X = 0 for the datum fix)             sigma = the fix's error
+   Positions are relative to the datum fix's *reported* position; the true position
+   there differs by that fix's error, which the std includes. Without any fix,
+   X(t_0) = 0 and positions are relative.
 
-The track is x(t_j) = x_0 + integral of u_g from the anchor node to t_j (trapezoid). Its
-variance and that of every profile node come from the sparse normal equations
-(`linalg.SparseLeastSquares`: one factorisation, the dense GPS row by Woodbury, covariance
-columns and functionals solved with the factor; no dense inverse).
+Uncertainty: the posterior covariance of the unknowns is N^-1 (plus the rank-2q term of
+a); the std of every profile node and of the positions is computed from the one sparse
+factorisation by solving for the needed columns only (`SparseLeastSquares.
+covariance_diagonal`), no dense inverse. Positions are exact at up to
+`position_std_max_points` nodes (refined towards the fixes) and interpolated between.
 
 Honest scaling: with the configured noise levels the a-posteriori variance factor
-s0^2 = chi2 / (2 (rows - unknowns)) should be ~1. When it exceeds 1 the noise levels were
-optimistic and every variance is multiplied by s0^2 (`scale_by_variance_factor`); when it
-is below 1 the configured (physical) levels are kept, so a lucky dive does not shrink its
-own error bars.
+s0^2 = chi2 / (2 rows - 2 unknowns) should be ~1. When it exceeds 1 the noise levels
+were optimistic and every variance is multiplied by s0^2 (`scale_by_variance_factor`);
+when it is below 1 the configured (physical) levels are kept: the prior rows (4-6, 8)
+count as rows but rarely use their sigma, so s0^2 < 1 is the norm, not evidence of
+over-pessimistic noise. The calibration test checks the result on simulated dives.
 
-Robust option: a Huber loss on the ADCP rows by iteratively reweighted least squares:
-each cell's sigma is divided by sqrt(w), w = huber(|r| / adcp_noise_m_s) of its complex
-residual (the same weight for east and north), re-solving until the weights settle.
+Robust option (on by default): a Huber loss on the ADCP rows by iteratively reweighted
+least squares: each cell's sigma is divided by sqrt(w), w = huber(|r| / adcp_noise_m_s)
+of its complex residual (the same weight for east and north), re-solving until the
+weights settle.
 
-Data-quality outcomes (`SolutionStatus`): no post-dive fix -> solved with what exists, the
-absolute level from the TTW rows and the prior on a; no fix at all -> positions relative
-to the first node; fewer than `min_ensembles` ensembles with data -> NaN profile and the
-dead-reckoned track (with the dive-averaged current when both fixes exist).
+Data-quality outcomes (`SolutionStatus`): no post-dive fix -> solved with what exists
+(the level from the pre-dive surface drift if those fixes exist, else from the level
+prior: large position std); no fix at all -> positions relative to the first node;
+fewer than `min_ensembles` ensembles with data -> NaN profile and the dead-reckoned
+track (with the dive-averaged current when both fixes exist).
 """
 
 from __future__ import annotations
@@ -112,6 +130,11 @@ from .linalg import SparseLeastSquares, huber_weights
 from .observations import DiveInputs, anchor_index, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
 
+#: One-sigma error (m) of each node-to-node trapezoid step of the position rows: the
+#: quadrature error of a smooth velocity over one ensemble interval is ~mm; 1 cm keeps
+#: the rows as well conditioned as the data rows and adds < 0.5 m over a dive.
+INTEGRATION_ERROR_M = 0.01
+
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
 UNCOVERED_TTW_NOISE_M_S = 1.0
@@ -126,7 +149,7 @@ class InverseConfig(ConfigBase):
                                  "each fix's horizontal_std_m", "m")
     ttw_noise_m_s: float = setting(0.02, "flight-model TTW velocity error per component "
                                    "after the scale correction", "m/s")
-    surface_drift_noise_m_s: float = setting(0.1, "error of 'glider drifts with the top "
+    surface_drift_noise_m_s: float = setting(0.03, "error of 'glider drifts with the top "
                                              "node' where the flight model does not apply "
                                              "(surface intervals)", "m/s")
     ocean_smoothness_m_s: float = setting(0.005, "std of the second difference of the "
@@ -136,6 +159,10 @@ class InverseConfig(ConfigBase):
     deep_current_prior_m_s: float = setting(0.2, "prior std of the ocean velocity at the "
                                             "deepest glider depth (sets the absolute level "
                                             "only without a post-dive fix)", "m/s")
+    use_surface_fixes: bool = setting(True, "also use the GPS fixes before the pre-dive "
+                                      "fix and after the post-dive fix (surface drift)")
+    surface_fix_window_s: float = setting(1800.0, "surface fixes this long before "
+                                          "submerging / after surfacing are used", "s")
     depth_bin_m: float = setting(2.0, "depth node spacing of the profile(s)", "m")
     fit_ttw_scale: bool = setting(True, "estimate the complex TTW scale a (speed factor "
                                   "and heading offset of the flight model)")
@@ -155,7 +182,8 @@ class InverseConfig(ConfigBase):
                                       "velocity near the deepest glider depth", "m/s")
     bottom_match_range_m: float = setting(20.0, "two profiles: depth range above the "
                                           "deepest glider depth where they must agree", "m")
-    robust: bool = setting(False, "Huber loss on the ADCP rows (IRLS)")
+    robust: bool = setting(True, "Huber loss on the ADCP rows (IRLS); off = plain "
+                           "least squares as in the paper")
     huber_threshold: float = setting(2.5, "Huber threshold on |residual| / adcp_noise_m_s "
                                      "(2.5 leaves ~95 % of Gaussian cells at full weight)",
                                      "1")
@@ -164,7 +192,7 @@ class InverseConfig(ConfigBase):
                                  "too_few_ensembles")
     scale_by_variance_factor: bool = setting(True, "multiply variances by the a-posteriori "
                                              "variance factor when it exceeds 1")
-    position_std_max_points: int = setting(0, "compute the position std exactly at at most "
+    position_std_max_points: int = setting(64, "compute the position std exactly at at most "
                                            "this many evenly spread nodes and interpolate "
                                            "the std linearly between them (0 = every "
                                            "node)")
@@ -174,9 +202,11 @@ class InverseConfig(ConfigBase):
                             "ocean_smoothness_m_s", "glider_smoothness_m_s", "depth_bin_m",
                             "ttw_scale_prior_std", "bottom_match_m_s", "huber_threshold",
                             "deep_current_prior_m_s", "bottom_match_range_m",
-                            "ttw_scale_node_spacing_s", "ttw_scale_drift_std")
+                            "ttw_scale_node_spacing_s", "ttw_scale_drift_std",
+                            "surface_fix_window_s")
         self.check_positive("gps_error_m", "profile_difference_m_s", allow_zero=True)
-        for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor"):
+        for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor",
+                     "use_surface_fixes"):
             self.check(name, isinstance(getattr(self, name), bool), "must be true or false")
         for name, low in (("robust_max_iterations", 1), ("min_ensembles", 2),
                           ("position_std_max_points", 0)):
@@ -250,7 +280,7 @@ class _SharedSolve:
     the TTW rows only. A TTW row j with scale-node weights W_jl adds -sum_l W_jl a_l p_j:
         east:  -sum_l W_jl (ar_l p_e - ai_l p_n),  north: -sum_l W_jl (ai_l p_e + ar_l p_n),
     i.e. columns B_e = [-W p_e, W p_n], B_n = [-W p_n, -W p_e] over (ar, ai).
-    With N = A^T W A (+ the dense GPS row, `SparseLeastSquares`) factorised once, the
+    With N = A^T W A (`SparseLeastSquares`) factorised once, the
     2q scale unknowns are eliminated by a small Schur complement:
         y_c = h_c - G_c a,  h_c = N^-1 b_c,  G_c = N^-1 A^T W B_c,
         S = Q + P - sum_c (A^T W B_c)^T G_c,   Cov(a) = S^-1,
@@ -258,12 +288,11 @@ class _SharedSolve:
     with P the prior precision of a (rows 6) and Q = sum_c B_c^T W B_c.
     """
 
-    def __init__(self, ls: SparseLeastSquares, data, dense_data, ttw_rows, coupling,
-                 prior_rows, prior_sigma, prior_mean):
+    def __init__(self, ls: SparseLeastSquares, data, ttw_rows, coupling, prior_rows,
+                 prior_sigma, prior_mean):
         self.ls = ls
         d = _two_columns(data)
-        g = None if dense_data is None else _two_columns(dense_data)
-        b = ls.rhs(d, g)
+        b = ls.rhs(d)
         self.fit = ttw_rows is not None
         if not self.fit:
             self.y = ls.apply_inverse(b)
@@ -318,11 +347,8 @@ class _SharedSolve:
             r[rows, 1] += b_n @ self.a
         return r[:, 0] + 1j * r[:, 1]
 
-    def chi2(self, data, dense_data) -> float:
+    def chi2(self, data) -> float:
         total = float(np.sum(self.ls.row_weight * np.abs(self.residuals(data)) ** 2))
-        if self.ls.dense_rows is not None:
-            rd = self.ls.dense_rows @ self.y - _two_columns(dense_data)
-            total += float(np.sum(self.ls.dense_weight[:, None] * rd ** 2))
         if self.fit:
             rp = self._prior_rows @ self.complex_scale - self._prior_mean
             total += float(np.sum(self._prior_w * np.abs(rp) ** 2))
@@ -335,17 +361,6 @@ class _SharedSolve:
             return base, base.copy()
         return tuple(base + np.einsum("ij,jk,ik->i", self.g[c][indices], self.s_inv,
                                       self.g[c][indices]) for c in (0, 1))
-
-    def functional_variance(self, functionals) -> tuple[np.ndarray, np.ndarray]:
-        """(east, north) variances of the linear functionals (rows of a dense matrix)."""
-        base = self.ls.functional_variance(functionals)
-        if not self.fit:
-            return base, base.copy()
-        out = []
-        for c in (0, 1):
-            lg = functionals @ self.g[c]
-            out.append(base + np.einsum("ij,jk,ik->i", lg, self.s_inv, lg))
-        return tuple(out)
 
     def mean_scale(self, weights) -> tuple[complex, float]:
         """(weighted mean of a over the scale nodes, variance of its modulus)."""
@@ -365,7 +380,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     if not isinstance(config, InverseConfig):
         raise ConfigError("config", f"expected an InverseConfig, got {type(config).__name__}")
     method = "inverse2" if two_profiles else "inverse"
-    inputs = prepare(record)
+    inputs = prepare(record, config.surface_fix_window_s if config.use_surface_fixes else 0.0)
     if len(record.ttw) < 2:
         raise EstimationError(f"{method}: the record has {len(record.ttw)} flight-model TTW "
                               "sample(s); the inverse needs the TTW velocity along the dive")
@@ -386,9 +401,8 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     ig = 0
     io = [k + p * m for p in range(n_prof)]
     n = k + n_prof * m
-    ix0 = None
-    if inputs.anchor is not None:
-        ix0, n = n, n + 1
+    ix = n          # positions at the time nodes
+    n += k
 
     def profile_of(times):
         if not two_profiles:
@@ -447,18 +461,26 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     # 6. (TTW-scale prior: in _SharedSolve.) 8. weak prior on the absolute level.
     deep = int(np.argmin(np.abs(depth - record.max_depth_m)))
     rows.add([[io[0] + deep]], [[1.0]], 0.0, config.deep_current_prior_m_s)
-    # 7. datum, 9. displacement to the other fix (dense row).
-    j0 = anchor_index(t, inputs)
-    dense = dense_data = dense_sigma = None
-    if ix0 is not None:
-        rows.add([[ix0]], [[1.0]], 0.0, inputs.fix_std_m(inputs.anchor_fix, config.gps_error_m))
+    # 7. positions: the trapezoid integral of u_g, node to node.
+    h = np.diff(t)
+    j = np.arange(1, k)
+    rows.add(np.column_stack([ix + j, ix + j - 1, ig + j - 1, ig + j]),
+             np.column_stack([np.ones(k - 1), -np.ones(k - 1), -h / 2, -h / 2]), 0.0,
+             INTEGRATION_ERROR_M)
+    # 9. GPS fixes: the anchor at 0, the others at their position in its plane.
+    fix_nodes = np.zeros(0, dtype=np.int64)
+    if inputs.anchor is None:
+        rows.add([[ix]], [[1.0]], 0.0, INTEGRATION_ERROR_M)  # relative to the first node
+    else:
+        fixes = [inputs.anchor_fix, *inputs.extra_fixes]
+        positions = [0.0, *inputs.extra_fix_positions]
         if inputs.other_fix is not None:
-            j1 = int(np.argmin(np.abs(t - inputs.other_fix.time_s)))
-            dense = np.zeros((1, n))
-            dense[0, ig + j0:ig + j1 + 1] = grids.trapezoid_weights(t[j0:j1 + 1])
-            dense[0, ix0] = 1.0
-            dense_data = np.array([inputs.other_fix_position])
-            dense_sigma = np.array([inputs.fix_std_m(inputs.other_fix, config.gps_error_m)])
+            fixes.append(inputs.other_fix)
+            positions.append(inputs.other_fix_position)
+        fix_nodes = np.array([int(np.argmin(np.abs(t - f.time_s))) for f in fixes])
+        rows.add((ix + fix_nodes)[:, None], np.ones((fix_nodes.size, 1)),
+                 np.array(positions, dtype=complex),
+                 np.array([inputs.fix_std_m(f, config.gps_error_m) for f in fixes]))
 
     design, data, sigma = rows.build(n)
     ttw_rows = coupling = prior_rows = prior_sigma = prior_mean = None
@@ -472,9 +494,9 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     iterations = 0
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
-        ls = SparseLeastSquares(design, sigma, dense, dense_sigma)
-        sol = _SharedSolve(ls, data, dense_data, ttw_rows, coupling, prior_rows,
-                           prior_sigma, prior_mean)
+        ls = SparseLeastSquares(design, sigma)
+        sol = _SharedSolve(ls, data, ttw_rows, coupling, prior_rows, prior_sigma,
+                           prior_mean)
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
@@ -487,11 +509,11 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     x = sol.complex_solution
 
     # Real rows and unknowns: each row and unknown above counts once per component.
-    n_rows = 2 * (design.shape[0] + (0 if dense is None else 1)
+    n_rows = 2 * (design.shape[0]
                   + (prior_rows.shape[0] if sol.fit else 0))
     n_real_unknowns = 2 * n + sol.a.size
     dof = n_rows - n_real_unknowns
-    chi2 = sol.chi2(data, dense_data)
+    chi2 = sol.chi2(data)
     variance_factor = chi2 / dof if dof > 0 else math.nan
     scale = max(1.0, variance_factor) if (config.scale_by_variance_factor
                                           and math.isfinite(variance_factor)) else 1.0
@@ -525,10 +547,8 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
 
     # Track: positions from the anchor, their std from the functionals.
     u_g = x[ig:ig + k]
-    cum = grids.cumulative_trapezoid(u_g, t)
-    x0 = x[ix0] if ix0 is not None else 0.0
-    position = x0 + cum - cum[j0]
-    pos_std_e, pos_std_n = _position_std(sol, t, j0, ig, ix0, n,
+    position = x[ix:ix + k]
+    pos_std_e, pos_std_n = _position_std(sol, ix, k, fix_nodes,
                                          config.position_std_max_points)
     interp_g = grids.interpolation_matrix(depth, z_g)
     u_o_g = np.empty(k, dtype=complex)
@@ -611,31 +631,27 @@ def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
     return nodes, coupling, np.vstack(rows), np.concatenate(sig), np.concatenate(mean)
 
 
-def _position_std(sol: _SharedSolve, t, j0, ig, ix0, n, max_points):
-    """(east, north) one-sigma position error at every node: the variance of the
-    functional x_0 + integral_{t_j0}^{t_j} u_g (exact at every node, or at `max_points`
-    evenly spread nodes with linear interpolation of the std in between)."""
-    k = t.size
+def _position_std(sol: _SharedSolve, ix, k, fix_nodes, max_points):
+    """(east, north) one-sigma position error at every node: the posterior std of the
+    position unknowns (exact at every node, or at `max_points` evenly spread nodes,
+    refined around the fixes and the ends, with linear interpolation of the std in
+    between)."""
     nodes = np.arange(k)
     if max_points and max_points < k:
-        # Evenly spread nodes, refined geometrically towards both ends, where the std
-        # rises quickly away from the fixes (~sqrt in time, not linear).
-        ends = 2 ** np.arange(int(math.log2(k)) + 1) - 1
+        # Evenly spread nodes, refined geometrically around every fix and both ends,
+        # where the std changes quickly (~sqrt of the time from the fix, not linear).
+        steps = 2 ** np.arange(int(math.log2(k)) + 1) - 1
+        centres = np.concatenate([[0, k - 1], np.asarray(fix_nodes, dtype=np.int64)])
+        near = (centres[:, None] + np.concatenate([steps, -steps])[None, :]).ravel()
         nodes = np.rint(np.linspace(0, k - 1, max_points)).astype(np.int64)
-        nodes = np.unique(np.concatenate([nodes, ends, k - 1 - ends, [j0]]))
+        nodes = np.unique(np.concatenate([nodes, near]))
         nodes = nodes[(nodes >= 0) & (nodes < k)]
-    c = grids.cumulative_trapezoid_matrix(t, nodes)
-    c -= grids.cumulative_trapezoid_matrix(t, [j0])
-    functionals = np.zeros((nodes.size, n))
-    functionals[:, ig:ig + k] = c
-    if ix0 is not None:
-        functionals[:, ix0] = 1.0
     out = []
-    for var in sol.functional_variance(functionals):
+    for var in sol.variance(ix + nodes):
         std = np.sqrt(np.maximum(var, 0.0))
         # Between exact nodes the std is interpolated linearly: a velocity error that
         # persists makes the position error grow linearly in time.
-        out.append(np.interp(t, t[nodes], std) if nodes.size < k else std)
+        out.append(np.interp(np.arange(k), nodes, std) if nodes.size < k else std)
     return tuple(out)
 
 

@@ -42,6 +42,9 @@ from ..errors import EstimationError
 #: Right-hand sides solved at once when computing covariance columns; bounds memory at
 #: n x 256 values per chunk.
 _CHUNK = 256
+#: Iterative refinement of the Woodbury solve: relative residual target and step limit.
+_REFINE_TOL = 1e-12
+_MAX_REFINEMENTS = 4
 
 
 def huber_weights(normalised_residual, threshold: float) -> np.ndarray:
@@ -134,13 +137,38 @@ class SparseLeastSquares:
         return self._lu.solve(b)
 
     # --- public ------------------------------------------------------------------------------
-    def apply_inverse(self, b) -> np.ndarray:
-        """N^-1 b for b of shape (n,) or (n, k), with N including the dense rows."""
-        b = np.asarray(b, dtype=self.dtype)
+    def _woodbury(self, b):
         x = self._solve1(b)
         if self._z is not None:
+            x = x - self._z @ (self._cap @ (self.dense_rows @ x))
+        return x
+
+    def apply_normal(self, x) -> np.ndarray:
+        """N x, with N including the dense rows."""
+        y = self.normal_matrix @ x
+        if self.dense_rows is not None:
             dx = self.dense_rows @ x
-            x = x - self._z @ (self._cap @ dx)
+            w = self.dense_weight if dx.ndim == 1 else self.dense_weight[:, None]
+            y = y + self.dense_rows.conj().T @ (w * dx)
+        return y
+
+    def apply_inverse(self, b) -> np.ndarray:
+        """N^-1 b for b of shape (n,) or (n, k), with N including the dense rows.
+
+        With dense rows the Woodbury update cancels large terms when N1 alone barely
+        determines some direction (e.g. the absolute level before the GPS rows), so
+        the result is refined iteratively (x += N^-1 (b - N x)) to round-off.
+        """
+        b = np.asarray(b, dtype=self.dtype)
+        x = self._woodbury(b)
+        if self._z is None:
+            return x
+        scale = np.linalg.norm(b, axis=0) + 1e-300
+        for _ in range(_MAX_REFINEMENTS):
+            r = b - self.apply_normal(x)
+            if np.all(np.linalg.norm(r, axis=0) <= _REFINE_TOL * scale):
+                break
+            x = x + self._woodbury(r)
         return x
 
     def rhs(self, data, dense_data=None) -> np.ndarray:

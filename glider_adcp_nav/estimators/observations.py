@@ -1,7 +1,9 @@
 """What the post-dive estimators take from a `DiveRecord`, prepared once.
 
 - The estimation span: from the pre-dive GPS fix to the post-dive fix (the interval the
-  GPS displacement covers), or the submerged interval where a fix is missing.
+  GPS displacement covers), or the submerged interval where a fix is missing; widened
+  to the earlier/later surface fixes when `surface_fix_window_s` > 0 (the fixes taken
+  within that time before submerging / after surfacing measure the surface drift).
 - The anchor (datum): the pre-dive fix, else the post-dive fix, else none. Positions are
   metres east/north of the anchor fix's reported position in its local tangent plane.
 - Fix positions in that plane and their one-sigma errors.
@@ -15,7 +17,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +38,8 @@ class DiveInputs:
         anchor_fix, other_fix: the datum fix and the fix at the other end (or None).
         plane: local tangent plane at the anchor fix (None without GPS).
         other_fix_position: complex ENU position of `other_fix` in `plane`, m.
+        extra_fixes: further surface fixes within the window (not anchor/other fix).
+        extra_fix_positions: (n,) their complex ENU positions in `plane`, m.
         cell_ensemble, cell_time_s, cell_depth_m, cell_velocity: valid cells, the last
             complex (east + i north, water relative to the glider, m/s).
     """
@@ -52,6 +56,8 @@ class DiveInputs:
     cell_time_s: np.ndarray
     cell_depth_m: np.ndarray
     cell_velocity: np.ndarray
+    extra_fixes: tuple = ()
+    extra_fix_positions: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
 
     @property
     def n_ensembles_with_data(self) -> int:
@@ -88,12 +94,18 @@ class DiveInputs:
         return self.plane.to_geodetic(pos.real, pos.imag)
 
 
-def prepare(record: DiveRecord) -> DiveInputs:
+def prepare(record: DiveRecord, surface_fix_window_s: float = 0.0) -> DiveInputs:
     """Extract the estimation span, anchor fix and valid ADCP cells from `record`."""
     sub0, sub1 = record.submerged_interval_s
     pre, post = record.pre_dive_fix, record.post_dive_fix
     start = pre.time_s if pre is not None else sub0
     end = post.time_s if post is not None else sub1
+    extra = tuple(f for f in record.gps_fixes if f is not pre and f is not post and (
+        sub0 - surface_fix_window_s <= f.time_s < sub0
+        or sub1 < f.time_s <= sub1 + surface_fix_window_s)) if surface_fix_window_s > 0 else ()
+    if extra:
+        start = min(start, extra[0].time_s)
+        end = max(end, extra[-1].time_s)
     if pre is not None:
         anchor, anchor_fix, other_fix = "pre", pre, post
     elif post is not None:
@@ -102,11 +114,18 @@ def prepare(record: DiveRecord) -> DiveInputs:
         anchor, anchor_fix, other_fix = None, None, None
     plane = None
     other_pos = complex(math.nan, math.nan)
+    extra_pos = np.zeros(0, dtype=complex)
     if anchor_fix is not None:
         plane = LocalTangentPlane(anchor_fix.latitude_deg, anchor_fix.longitude_deg)
         if other_fix is not None:
             e, n = plane.to_enu(other_fix.latitude_deg, other_fix.longitude_deg)
             other_pos = complex(float(e), float(n))
+        if extra:
+            e, n = plane.to_enu(np.array([f.latitude_deg for f in extra]),
+                                np.array([f.longitude_deg for f in extra]))
+            extra_pos = np.asarray(e) + 1j * np.asarray(n)
+    elif extra:
+        extra = ()  # without an anchor there is no frame for them
     if record.ensembles:
         vel = record.cell_velocity_east_m_s + 1j * record.cell_velocity_north_m_s
         depth = record.cell_depth_m
@@ -122,18 +141,23 @@ def prepare(record: DiveRecord) -> DiveInputs:
     return DiveInputs(record=record, start_s=float(start), end_s=float(end), anchor=anchor,
                       anchor_fix=anchor_fix, other_fix=other_fix, plane=plane,
                       other_fix_position=other_pos, cell_ensemble=ens,
-                      cell_time_s=cell_time, cell_depth_m=cell_depth, cell_velocity=cell_vel)
+                      cell_time_s=cell_time, cell_depth_m=cell_depth, cell_velocity=cell_vel,
+                      extra_fixes=extra, extra_fix_positions=extra_pos)
 
 
 def estimation_time_grid(inputs: DiveInputs, default_spacing_s: float) -> grids.TimeGrid:
-    """The estimator's time nodes: the ensembles with data plus gap filling over the span.
+    """The estimator's time nodes: the ensembles with data and the GPS fix times, plus
+    gap filling over the span.
 
     The spacing is the mean spacing of those ensembles, or `default_spacing_s` when
     there are fewer than two.
     """
     t = np.unique(inputs.cell_time_s)
     spacing = grids.mean_ensemble_spacing(t) if t.size >= 2 else default_spacing_s
-    return grids.time_grid(t, inputs.start_s, inputs.end_s, spacing_s=spacing)
+    fixes = [f.time_s for f in (inputs.anchor_fix, inputs.other_fix, *inputs.extra_fixes)
+             if f is not None]
+    return grids.time_grid(t, inputs.start_s, inputs.end_s, spacing_s=spacing,
+                           extra_times_s=fixes)
 
 
 def anchor_index(grid_time_s, inputs: DiveInputs) -> int:

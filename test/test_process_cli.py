@@ -1,0 +1,148 @@
+"""`glider-adcp-nav process`: products from a simulated dive bag; product I/O; loading."""
+
+import json
+
+import netCDF4
+import numpy as np
+import pytest
+
+from glider_adcp_nav.cli import main
+from glider_adcp_nav.errors import DataFileError
+from glider_adcp_nav.estimators.inverse import InverseConfig, solve_two_profile_inverse
+from glider_adcp_nav.io.bag import write_dive_bag
+from glider_adcp_nav.io.load import load_dives
+from glider_adcp_nav.io.products import (read_solution_netcdf, solution_summary,
+                                         write_solution_netcdf)
+from glider_adcp_nav.io.truth import write_truth_netcdf
+from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate_dive(load_scenario("realtime_subset"), 7)
+
+
+@pytest.fixture(scope="module")
+def bag_and_truth(sim, tmp_path_factory):
+    d = tmp_path_factory.mktemp("dive")
+    bag = d / "dive.mcap-bag"
+    write_dive_bag(sim.record, bag)
+    truth = d / "truth.nc"
+    write_truth_netcdf(sim.truth, truth)
+    return bag, truth
+
+
+@pytest.mark.parametrize("method,n_profiles", [("inverse", 1), ("inverse2", 2),
+                                               ("statespace", 1)])
+def test_process_writes_cf_product_summary_and_plot(bag_and_truth, tmp_path, capsys,
+                                                    method, n_profiles):
+    bag, truth = bag_and_truth
+    out, summary, plot = tmp_path / "out.nc", tmp_path / "s.json", tmp_path / "p.png"
+    rc = main(["process", str(bag), "--method", method, "--output", str(out),
+               "--summary-json", str(summary), "--plot", str(plot), "--truth", str(truth)])
+    assert rc == 0
+    assert "profile RMSE" in capsys.readouterr().out
+    with netCDF4.Dataset(out) as ds:
+        assert ds.Conventions == "CF-1.8"
+        assert ds.method == method
+        assert ds.package_version
+        assert ds.dimensions["profile"].size == n_profiles
+        expect = {"depth": ("m", "depth"), "u": ("m s-1", "eastward_sea_water_velocity"),
+                  "v": ("m s-1", "northward_sea_water_velocity"),
+                  "time": ("seconds since 1970-01-01 00:00:00 UTC", "time"),
+                  "latitude": ("degrees_north", "latitude"),
+                  "longitude": ("degrees_east", "longitude"),
+                  "glider_depth": ("m", "depth")}
+        for name, (units, std_name) in expect.items():
+            assert ds[name].units == units and ds[name].standard_name == std_name
+        for name in ("profile", "u_std", "v_std", "east", "north", "east_std", "north_std",
+                     "u_otg", "v_otg", "u_ttw", "v_ttw"):
+            assert name in ds.variables
+            if name != "profile":
+                assert ds[name].units
+        assert ds["u"].dimensions == ("profile", "depth")
+        assert ds["depth"].positive == "down"
+        settings = [a for a in ds.ncattrs() if a.startswith("setting_")]
+        assert len(settings) >= 10  # every estimator setting is recorded
+        assert np.isfinite(ds["east"][:]).all()
+    s = json.loads(summary.read_text())
+    for key in ("method", "n_ensembles", "n_observations", "solve_seconds",
+                "adcp_residual_rms_m_s", "ttw_scale", "profile_rmse_m_s", "position_rmse_m"):
+        assert key in s
+    assert s["method"] == method and s["n_ensembles"] > 50
+    # The estimate is a real one: within 0.2 m/s and 500 m of the truth on this dive
+    # (the DAC baseline is ~60 m; these bounds only catch a broken pipeline).
+    assert s["profile_rmse_m_s"] < 0.2 and s["position_rmse_m"] < 500
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_config_yaml_top_level_and_section(bag_and_truth, tmp_path):
+    bag, _ = bag_and_truth
+    for text in ("depth_bin_m: 5\n", "inverse:\n  depth_bin_m: 5\n"):
+        cfg = tmp_path / "c.yaml"
+        cfg.write_text(text)
+        out = tmp_path / "o.nc"
+        assert main(["process", str(bag), "--method", "inverse2", "--output", str(out),
+                     "--config", str(cfg), "--overwrite"]) == 0
+        with netCDF4.Dataset(out) as ds:
+            assert ds.setting_depth_bin_m == 5.0
+            assert np.allclose(np.diff(ds["depth"][:]), 5.0)
+
+
+def test_errors_are_one_line_exit_2(bag_and_truth, tmp_path, capsys):
+    bag, _ = bag_and_truth
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("adcp_noise_m_s: -1\n")
+    out = tmp_path / "o.nc"
+    assert main(["process", str(bag), "--output", str(out), "--config", str(cfg)]) == 2
+    assert "adcp_noise_m_s" in capsys.readouterr().err
+    assert main(["process", str(tmp_path / "missing"), "--output", str(out)]) == 2
+    assert "no such file" in capsys.readouterr().err
+    out.write_text("x")
+    assert main(["process", str(bag), "--output", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+
+
+def test_product_round_trip(sim, tmp_path):
+    sol = solve_two_profile_inverse(sim.record, InverseConfig(robust=True))
+    path = tmp_path / "p.nc"
+    write_solution_netcdf(sol, path)
+    back = read_solution_netcdf(path)
+    assert back.method == sol.method and back.status == sol.status
+    for a, b in zip(sol.profiles, back.profiles):
+        assert a.label == b.label
+        np.testing.assert_array_equal(a.velocity_east_m_s, b.velocity_east_m_s)
+        np.testing.assert_array_equal(a.std_north_m_s, b.std_north_m_s)
+        np.testing.assert_array_equal(a.observation_count, b.observation_count)
+    np.testing.assert_array_equal(back.track.north_m, sol.track.north_m)
+    np.testing.assert_array_equal(back.track.velocity_ttw_east_m_s,
+                                  sol.track.velocity_ttw_east_m_s)
+    assert back.settings["robust"] == 1 and back.settings["depth_bin_m"] == 2.0
+    assert back.ttw_scale == sol.ttw_scale
+    summary = solution_summary(back, sim.truth)
+    assert summary["profile_rmse_m_s"] == pytest.approx(
+        solution_summary(sol, sim.truth)["profile_rmse_m_s"])
+
+
+def test_reading_a_non_product_raises(tmp_path):
+    path = tmp_path / "x.nc"
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("a", 1)
+    with pytest.raises(DataFileError, match="x.nc"):
+        read_solution_netcdf(path)
+    with pytest.raises(DataFileError, match="cannot open"):
+        read_solution_netcdf(tmp_path / "missing.nc")
+
+
+def test_load_dives_dispatch(bag_and_truth, tmp_path, sim):
+    bag, truth = bag_and_truth
+    (record,) = load_dives(bag)
+    assert len(record.ensembles) == len(sim.record.ensembles)
+    with pytest.raises(DataFileError, match="truth files go to --truth"):
+        load_dives(truth)
+    other = tmp_path / "notes.txt"
+    other.write_text("x")
+    with pytest.raises(DataFileError, match="not a dive input"):
+        load_dives([other])
+    with pytest.raises(DataFileError, match="neither a rosbag2"):
+        load_dives(tmp_path)
