@@ -235,10 +235,10 @@ def test_prior_set_later_is_inflated_and_reset_dive_carries_on(dive):
         profiles[age_s] = est.estimate().profile
     deep = depth > 120.0  # no cell has reached these bins yet
     fresh, aged = profiles[0.0], profiles[7200.0]
-    # Two hours of drift: per-bin prior std sqrt(0.01^2 + 2 h * 0.05^2/h) ~ 0.07 instead
-    # of 0.01 (the first differences then average neighbouring bins a little).
-    assert np.all(aged.std_east_m_s[deep] > 2.0 * fresh.std_east_m_s[deep])
-    assert np.all(fresh.std_east_m_s[deep] < 0.011)
+    # Age 3 h (2 h + the 1 h lead) against 1 h: the coherent drift variance triples,
+    # std sqrt(0.01^2 + 3 * 0.03^2) ~ 0.053 against sqrt(0.01^2 + 0.03^2) ~ 0.032.
+    assert np.all(aged.std_east_m_s[deep] > 1.5 * fresh.std_east_m_s[deep])
+    assert np.all(fresh.std_east_m_s[deep] < 0.035)
     assert np.all(np.abs(aged.velocity_east_m_s[deep] - 0.1) < 0.05)
     assert np.all(aged.observation_count == 0)  # counts restart with the new profile
     est.reset_dive()

@@ -11,7 +11,8 @@ from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
-                                                   solve_state_space, state_space_system)
+                                                   prior_profile_moments, solve_state_space,
+                                                   state_space_system)
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample
@@ -265,32 +266,44 @@ def test_swapping_east_and_north_swaps_the_solution(dive, solution):
                                                        abs=1e-9)
 
 
-def test_prior_profile_pulls_unobserved_bins_and_inflates_with_age(dive, solution):
+def _prior_like(profile, depth, time_s, offset=0.0, std=0.01):
+    """A prior profile on `depth`: `profile` (its finite bins, held constant beyond
+    them) plus `offset` (m/s, east), with the given per-bin std."""
+    ok = np.isfinite(profile.velocity_east_m_s)
+    east = np.interp(depth, profile.depth_m[ok], profile.velocity_east_m_s[ok]) + offset
+    north = np.interp(depth, profile.depth_m[ok], profile.velocity_north_m_s[ok])
+    return type(profile)(time_s=time_s, depth_m=depth, velocity_east_m_s=east,
+                         velocity_north_m_s=north, std_east_m_s=np.full(depth.size, std),
+                         std_north_m_s=np.full(depth.size, std),
+                         observation_count=np.ones(depth.size, int), label="prior")
+
+
+def test_prior_profile_fills_unobserved_bins_and_inflates_with_age(dive, solution):
     q = solution.profiles[0]
     grid = StateSpaceConfig(max_depth_m=200.0)
     deep = np.arange(0.0, 201.0, 5.0)
-    prior = type(q)(time_s=dive.record.ensembles[0].time_s - 3600.0, depth_m=deep,
-                    velocity_east_m_s=np.full(deep.size, 0.3),
-                    velocity_north_m_s=np.full(deep.size, -0.2),
-                    std_east_m_s=np.full(deep.size, 0.01),
-                    std_north_m_s=np.full(deep.size, 0.01),
-                    observation_count=np.ones(deep.size, int), label="prior")
+    t0 = solution.track.time_s[0]
+    prior = _prior_like(q, deep, t0 - 3600.0)
     sol = solve_state_space(dive.record, grid, prior=prior)
     p = sol.profiles[0]
     below = p.depth_m > 170.0  # deeper than any cell: only the prior informs them
     assert np.all(np.isfinite(p.velocity_east_m_s[below]))
-    # The prior's level, bent a little towards the data above it by the differences.
-    np.testing.assert_allclose(p.velocity_east_m_s[below], 0.3, atol=0.03)
-    np.testing.assert_allclose(p.velocity_north_m_s[below], -0.2, atol=0.03)
-    # The prior's variance grows by drift^2 per hour of age: the same prior made at the
-    # start of the record leaves the deep bins several times more certain.
-    fresh = type(prior)(time_s=sol.track.time_s[0], depth_m=deep,
-                        velocity_east_m_s=prior.velocity_east_m_s,
-                        velocity_north_m_s=prior.velocity_north_m_s,
-                        std_east_m_s=prior.std_east_m_s, std_north_m_s=prior.std_north_m_s,
-                        observation_count=prior.observation_count, label="prior")
-    p_fresh = solve_state_space(dive.record, grid, prior=fresh).profiles[0]
-    assert np.all(p.std_east_m_s[below] > 2.0 * p_fresh.std_east_m_s[below])
+    # A prior that agrees with the data above carries its deep values through (0.01 m/s:
+    # a third of the bins' std).
+    np.testing.assert_allclose(p.velocity_east_m_s[below], prior.velocity_east_m_s[below],
+                               atol=0.01)
+    # The age inflation is depth-coherent: a prior 0.1 m/s off everywhere is corrected
+    # by the data above *and* below them (the shift is common), not kept in the deep bins.
+    shifted = solve_state_space(dive.record, grid,
+                                prior=_prior_like(q, deep, t0 - 3600.0, 0.1)).profiles[0]
+    assert np.all(np.abs(shifted.velocity_east_m_s[below]
+                         - prior.velocity_east_m_s[below]) < 0.05)
+    # The age inflation: drift^2 per hour of (age + lead), shared by the prior's bins.
+    moments = prior_profile_moments(grid, p.depth_m, _prior_like(q, deep, t0 - 7200.0), t0)
+    hours = (7200.0 + grid.prior_lead_s) / 3600.0
+    assert moments.common_var == pytest.approx(grid.prior_drift_m_s_per_sqrt_h ** 2 * hours)
+    np.testing.assert_allclose(moments.std, 0.01)
+    assert moments.has.all()
     # Without a prior those bins are unconstrained: NaN, not an invented value.
     assert np.all(np.isnan(solve_state_space(dive.record, grid).profiles[0]
                            .velocity_east_m_s[below]))

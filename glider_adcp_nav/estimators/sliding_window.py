@@ -26,9 +26,10 @@ Dives and priors. `set_prior_profile(profile)` replaces the profile unknowns: th
 profile is marginalised out (exactly, after the window is marginalised down to its
 newest state, so that the chain of states stays banded), the new one starts from the
 given profile,
-interpolated onto the depth nodes, its variance inflated by
-prior_drift_m_s_per_sqrt_h^2 per hour from profile.time_s to the newest node (or, before
-any data, to the first node: as `solve_state_space(record, prior=...)` does).
+interpolated onto the depth nodes, with a depth-coherent variance of
+prior_drift_m_s_per_sqrt_h^2 per hour of age, the age running from profile.time_s to the
+newest node (or, before any data, to the first node: as `solve_state_space(record,
+prior=...)` does) plus prior_lead_s.
 `reset_dive()` does the same with the window's own current profile.
 
 Position anchoring. Until a GPS fix is accepted the position is only the first-node
@@ -142,7 +143,8 @@ _ACCEPTED = AddOutcome(True)
 
 @dataclass(frozen=True)
 class InnovationStats:
-    """Innovations of the newest measurements against the previous estimate.
+    """Innovations of the newest measurements against the previous estimate (computed
+    for an ensemble or fix only when `estimate()` was called since the previous one).
 
     Attributes:
         n_adcp: ensembles whose innovation was computed.
@@ -493,10 +495,9 @@ class SlidingWindowEstimator:
         """First node: the profile prior (pending or default) and the TTW-scale prior."""
         self._started = True
         t0 = self._slots[0][1]
-        mean, std, has = prior_profile_moments(self.config, self.depth_nodes,
-                                               self._pending_prior, t0)
-        self._add_rows(profile_prior_rows(self.config, mean, std, with_scale=True))
-        self._prior_has = has
+        prior = prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0)
+        self._add_rows(profile_prior_rows(self.config, prior, with_scale=True))
+        self._prior_has = prior.has
         self._pending_prior = None
 
     def _node_at(self, t: float) -> int:
@@ -581,16 +582,18 @@ class SlidingWindowEstimator:
         rest = np.array([self._nj] + [self._np + 2 * s + c for s, _ in self._slots
                                       for c in (0, 1)])
         self._marginalise(prof, rest)
-        mean, std, has = prior_profile_moments(self.config, self.depth_nodes, profile,
-                                               at_time_s)
-        self._add_rows(profile_prior_rows(self.config, mean, std, with_scale=False))
-        self._prior_has = has
+        prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s)
+        self._add_rows(profile_prior_rows(self.config, prior, with_scale=False))
+        self._prior_has = prior.has
         self._counts[:] = 0
 
     def _prediction(self, t: float):
+        """The last estimate propagated to t, used once: an innovation is only computed
+        against an estimate made after the previous ensemble or fix (not a stale one)."""
         if self._cache_x is None:
             return None
         u_o, a, p, v, t0 = self._cache_x
+        self._cache_x = None
         return u_o, p + v * (t - t0), v
 
     def _innovate_adcp(self, t: float, z, ua) -> None:

@@ -37,9 +37,10 @@ Priors (also rows; they make the problem well posed without changing it much):
                 v_0 = 0 +- initial_velocity_std_m_s;
     profile     u_o[j+1] - u_o[j] = 0 +- profile_difference_m_s (first differences, per
                 bin) and u_o[j] = mean_j +- std_j: by default 0 +- profile_prior_std_m_s,
-                or a prior profile (e.g. the previous dive's) interpolated onto the grid,
-                its variance inflated by prior_drift_m_s_per_sqrt_h^2 per hour elapsed
-                between the prior's time and the first node (a random walk);
+                or a prior profile (e.g. the previous dive's) interpolated onto the grid
+                with its own per-bin variance plus a depth-coherent variance of
+                prior_drift_m_s_per_sqrt_h^2 per hour of age (prior time to first node,
+                plus prior_lead_s): dense rows over the prior's bins;
     TTW scale   a = 1 +- ttw_scale_prior_std (on each of Re a, Im a): a flight model 1.5x
                 too slow is well inside the prior, and the ADCP cells next to the glider
                 (which see -a u_p) pin a, so the scale error does not leak into u_o.
@@ -127,8 +128,11 @@ class StateSpaceConfig(ConfigBase):
              "cell's weight falls as threshold / |r|", "")
     robust_max_iterations: int = setting(10, "IRLS iteration limit (solves per dive)")
     prior_drift_m_s_per_sqrt_h: float = setting(
-        0.05, "growth of a prior profile's uncertainty with the time since it was made: "
-              "variance += this^2 per hour (random walk)", "m/s/sqrt(h)")
+        0.03, "growth of a prior profile's uncertainty with its age (a depth-coherent "
+              "random walk): variance += this^2 per hour", "m/s/sqrt(h)")
+    prior_lead_s: float = setting(
+        3600.0, "added to a prior profile's age: it must hold over the coming dive, whose "
+                "middle is ~1 h after its start for a 2-4 h dive", "s")
 
     def __post_init__(self):
         self.check_positive("adcp_cell_noise_m_s", "acceleration_psd_m2_s3",
@@ -137,7 +141,7 @@ class StateSpaceConfig(ConfigBase):
                             "ttw_scale_prior_std", "initial_position_std_m",
                             "initial_velocity_std_m_s")
         self.check_positive("gps_position_std_m", "max_depth_m", "prior_drift_m_s_per_sqrt_h",
-                            allow_zero=True)
+                            "prior_lead_s", allow_zero=True)
         self.check_positive("huber_threshold")
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
         self.check("robust_max_iterations", isinstance(self.robust_max_iterations, int)
@@ -255,20 +259,47 @@ def first_node_rows(config: StateSpaceConfig) -> RowBlock:
                                          1.0 / config.initial_velocity_std_m_s]))
 
 
-def profile_prior_rows(config: StateSpaceConfig, prior_mean, prior_std,
+@dataclass(frozen=True, eq=False)
+class ProfilePrior:
+    """Gaussian prior of the profile on the depth nodes (see `prior_profile_moments`):
+    per-node mean (complex) and std, plus a depth-coherent variance `common_var` shared
+    by the nodes where `has` (a prior profile) is True."""
+
+    mean: np.ndarray
+    std: np.ndarray
+    common_var: float
+    has: np.ndarray
+
+
+def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
                        with_scale: bool = True) -> RowBlock:
-    """Per-bin priors, first differences and (optionally) the TTW-scale prior."""
-    mean = np.asarray(prior_mean, complex)
-    std = np.asarray(prior_std, float)
+    """Rows of the profile prior, the first differences and (optionally) the TTW-scale
+    prior. Nodes of a prior profile share the common variance: their covariance is
+    diag(std^2) + common_var 1 1^T, whitened by the inverse of its Cholesky factor
+    (dense rows over those nodes); the other nodes get one row each."""
+    mean, std = prior.mean, prior.std
     nj = mean.size
-    r = np.arange(nj)
     d = np.arange(nj - 1)
     sd = config.profile_difference_m_s
-    rows = [r, nj + d, nj + d]
-    cols = [r, d, d + 1]
-    vals = [1.0 / std, np.full(nj - 1, -1.0 / sd), np.full(nj - 1, 1.0 / sd)]
-    rhs = [mean / std, np.zeros(nj - 1)]
-    n = 2 * nj - 1
+    lone = np.flatnonzero(~prior.has) if prior.common_var > 0 else np.arange(nj)
+    rows, cols, vals, rhs = [np.arange(lone.size)], [lone], [1.0 / std[lone]], \
+        [mean[lone] / std[lone]]
+    n = lone.size
+    if prior.common_var > 0 and prior.has.any():
+        idx = np.flatnonzero(prior.has)
+        cov = np.diag(std[idx] ** 2) + prior.common_var
+        w = sla.solve_triangular(np.linalg.cholesky(cov), np.eye(idx.size), lower=True)
+        r, c = np.tril_indices(idx.size)
+        rows.append(n + r)
+        cols.append(idx[c])
+        vals.append(w[r, c])
+        rhs.append(w @ mean[idx])
+        n += idx.size
+    rows += [n + d, n + d]
+    cols += [d, d + 1]
+    vals += [np.full(nj - 1, -1.0 / sd), np.full(nj - 1, 1.0 / sd)]
+    rhs.append(np.zeros(nj - 1))
+    n += nj - 1
     if with_scale:
         rows.append([n])
         cols.append([nj])
@@ -280,38 +311,39 @@ def profile_prior_rows(config: StateSpaceConfig, prior_mean, prior_std,
 
 
 def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentProfile | None,
-                          at_time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(mean complex, std, has_prior bool) of the per-bin prior on `depth_nodes`.
+                          at_time_s: float) -> ProfilePrior:
+    """The prior on `depth_nodes` from an optional prior profile.
 
     A prior profile is interpolated linearly between its finite bins (no extrapolation
-    beyond them: those nodes get the default 0 +- profile_prior_std_m_s). Its per-
-    component variance (mean of east and north) grows by prior_drift^2 per hour from
-    prior.time_s to at_time_s.
+    beyond them: those nodes get the default 0 +- profile_prior_std_m_s); its own per-
+    component variance (mean of east and north) stays per node. Its age -- from
+    prior.time_s to at_time_s, plus prior_lead_s because it must hold over the coming
+    dive, not just at its start -- adds a depth-coherent variance prior_drift^2 per hour
+    (the current changes between dives mostly as a whole: tides, inertial motions,
+    eddies; independent per-node inflation would let the depth average stay certain).
     """
     nj = depth_nodes.size
     mean = np.zeros(nj, complex)
     std = np.full(nj, config.profile_prior_std_m_s)
     has = np.zeros(nj, bool)
     if prior is None:
-        return mean, std, has
+        return ProfilePrior(mean, std, 0.0, has)
     if not isinstance(prior, CurrentProfile):
         raise ValidationError("prior", f"expected a CurrentProfile, got {type(prior).__name__}")
     ok = (np.isfinite(prior.velocity_east_m_s) & np.isfinite(prior.velocity_north_m_s)
           & np.isfinite(prior.std_east_m_s) & np.isfinite(prior.std_north_m_s))
     if not ok.any():
-        return mean, std, has
+        return ProfilePrior(mean, std, 0.0, has)
     z = prior.depth_m[ok]
     inside = (depth_nodes >= z[0]) & (depth_nodes <= z[-1])
     var = 0.5 * (prior.std_east_m_s[ok] ** 2 + prior.std_north_m_s[ok] ** 2)
-    elapsed_h = max(0.0, at_time_s - prior.time_s) / 3600.0
-    var_nodes = np.interp(depth_nodes[inside], z, var) \
-        + config.prior_drift_m_s_per_sqrt_h ** 2 * elapsed_h
     # A prior with zero std would be an equality; keep a floor far below any real error.
-    std[inside] = np.sqrt(np.maximum(var_nodes, 1e-8))
+    std[inside] = np.sqrt(np.maximum(np.interp(depth_nodes[inside], z, var), 1e-8))
     mean[inside] = (np.interp(depth_nodes[inside], z, prior.velocity_east_m_s[ok])
                     + 1j * np.interp(depth_nodes[inside], z, prior.velocity_north_m_s[ok]))
     has[inside] = True
-    return mean, std, has
+    age_h = (max(0.0, at_time_s - prior.time_s) + config.prior_lead_s) / 3600.0
+    return ProfilePrior(mean, std, config.prior_drift_m_s_per_sqrt_h ** 2 * age_h, has)
 
 
 def gps_usable(latest_depth_m: float | None) -> bool:
@@ -614,10 +646,10 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
                                    np.array([f.longitude_deg for f in fixes]))
         sigma = np.array([config.gps_position_std_m or f.horizontal_std_m for f in fixes])
         blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma))
-    mean, std, has = prior_profile_moments(config, nodes_z, prior, node_times[0])
-    blocks.append(profile_prior_rows(config, mean, std))
+    profile_prior = prior_profile_moments(config, nodes_z, prior, node_times[0])
+    blocks.append(profile_prior_rows(config, profile_prior))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
-                     counts, has, plane, int(gps_keep.sum()), dropped)
+                     counts, profile_prior.has, plane, int(gps_keep.sum()), dropped)
 
 
 def _stack_blocks(blocks, n_states: int, n_profile: int):
