@@ -82,7 +82,8 @@ class SlidingWindowConfig(StateSpaceConfig):
         300.0, "longest time span of the states kept in the window (older ones are "
                "marginalised)", "s")
     max_window_states: int = setting(
-        64, "most time nodes kept in the window (bounds memory and work)")
+        64, "most time nodes kept in the window (bounds memory and work: the information "
+            "matrix holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes)")
     max_ttw_speed_m_s: float = setting(
         2.0, "TTW samples faster than this are rejected as implausible", "m/s")
     max_vertical_speed_m_s: float = setting(
@@ -168,7 +169,8 @@ class WindowEstimate:
     """What `SlidingWindowEstimator.estimate()` returns.
 
     Attributes:
-        state: the newest state (position, OTG velocity, 4x4 covariance, anchoring).
+        state: the newest state (position, OTG velocity, 4x4 covariance, anchoring;
+            depth = the last depth sample at or before it, 0 before the first one).
         profile: the current profile on the window's depth nodes (label "window"; NaN
             where neither ADCP cells nor a prior inform a bin).
         ttw_scale, ttw_heading_offset_rad, ttw_scale_std: |a|, arg(a) and the std of a.
@@ -415,22 +417,26 @@ class SlidingWindowEstimator:
         prof_std = np.sqrt(np.maximum(var_d[2:2 + self._nj], 0.0))
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
         t_new = self._slots[-1][1]
-        profile = CurrentProfile(time_s=t_new, depth_m=self.depth_nodes,
-                                 velocity_east_m_s=np.clip(u_o.real, -5, 5) * known,
-                                 velocity_north_m_s=np.clip(u_o.imag, -5, 5) * known,
-                                 std_east_m_s=np.minimum(prof_std, 1e3) * known,
-                                 std_north_m_s=np.minimum(prof_std, 1e3) * known,
-                                 observation_count=self._counts.copy(), label="window")
         z = self._depth_at(t_new)
         positions = np.concatenate([sol.x_dense[:1], sol.x_chain[0::2]])
-        state = GliderState(
-            time_s=t_new, east_m=p.real, north_m=p.imag, depth_m=0.0 if z is None else z,
-            velocity_east_m_s=float(np.clip(v.real, -5, 5)),
-            velocity_north_m_s=float(np.clip(v.imag, -5, 5)),
-            covariance=_real_covariance(cov), position_anchored=self._anchored,
-            datum_latitude_deg=self._datum.datum_latitude_deg if self._datum else math.nan,
-            datum_longitude_deg=self._datum.datum_longitude_deg if self._datum else math.nan,
-            attitude=self._attitude)
+        try:  # the types validate the values: an absurd estimate is an error, not clipped
+            profile = CurrentProfile(time_s=t_new, depth_m=self.depth_nodes,
+                                     velocity_east_m_s=u_o.real * known,
+                                     velocity_north_m_s=u_o.imag * known,
+                                     std_east_m_s=prof_std * known,
+                                     std_north_m_s=prof_std * known,
+                                     observation_count=self._counts.copy(), label="window")
+            state = GliderState(
+                time_s=t_new, east_m=p.real, north_m=p.imag,
+                depth_m=0.0 if z is None else z,
+                velocity_east_m_s=v.real, velocity_north_m_s=v.imag,
+                covariance=_real_covariance(cov), position_anchored=self._anchored,
+                datum_latitude_deg=self._datum.datum_latitude_deg if self._datum else math.nan,
+                datum_longitude_deg=self._datum.datum_longitude_deg if self._datum else math.nan,
+                attitude=self._attitude)
+        except ValidationError as exc:
+            raise EstimationError(f"the window estimate is not plausible ({exc}): check the "
+                                  "inputs and noise settings") from exc
         self._cache_x = (u_o, a, p, v, t_new)
         self._cache = WindowEstimate(
             state=state, profile=profile, ttw_scale=abs(a),
