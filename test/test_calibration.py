@@ -1,0 +1,49 @@
+"""Calibration of the inverse's uncertainty: over 50 seeded simulated dives the 95 %
+intervals must cover the truth 90-99 % of the time, for profiles and positions.
+
+Real-time-subset dives (60 s ensembles, ~2 h, ~100 ensembles) keep this fast. The
+two-profile inverse is checked on the standard scenario (whose current changes between
+descent and ascent); the one-profile inverse assumes a steady current, so it is checked
+where that holds (the same scenario without tide and slow variation).
+
+Coverage is pooled over all bins/nodes and both components of the 50 dives. Nodes of
+one dive are correlated, so the pooled fraction scatters more than a binomial of that
+size: with ~50 effectively independent dives the scatter is ~2-3 %, which the 90-99 %
+window (around the nominal 95 %) allows.
+"""
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.estimators import skill
+from glider_adcp_nav.estimators.inverse import solve_inverse, solve_two_profile_inverse
+from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+N_DIVES = 50
+
+
+def _coverage(scenario, solver):
+    profile_z, position_z = [], []
+    for seed in range(1000, 1000 + N_DIVES):
+        sim = simulate_dive(scenario, seed)
+        sol = solver(sim.record)
+        profile_z.append(skill.profile_z_scores(sol.profiles, sim.truth))
+        position_z.append(skill.position_z_scores(sol.track, sim.truth,
+                                                  sol.datum_latitude_deg,
+                                                  sol.datum_longitude_deg))
+    return (skill.coverage(np.concatenate(profile_z)),
+            skill.coverage(np.concatenate(position_z)))
+
+
+@pytest.mark.parametrize("case", ["inverse2", "inverse_steady"])
+def test_95_percent_intervals_cover_the_truth(case):
+    scenario = load_scenario("realtime_subset")
+    solver = solve_two_profile_inverse
+    if case == "inverse_steady":
+        scenario = scenario.replace(oscillation_amplitude_m_s=0.0,
+                                    slow_variation_amplitude_m_s=0.0)
+        solver = solve_inverse
+    profile_cov, position_cov = _coverage(scenario, solver)
+    print(f"{case}: profile coverage {profile_cov:.3f}, position coverage {position_cov:.3f}")
+    assert 0.90 <= profile_cov <= 0.99
+    assert 0.90 <= position_cov <= 0.99
