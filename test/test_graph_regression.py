@@ -103,17 +103,17 @@ def test_the_surfacing_estimate_equals_navigate(run):
     fix = run.record.post_dive_fix
     lat, lon, state = surfacing_estimate(run.outputs.odometry, fix)
     offline = run.surfacing[0].state
-    # Same samples in the same order into the same estimator: the state is identical;
-    # Odometry carries float64 (the twist goes through the attitude rotation and back,
-    # rounding at 1e-15 relative).
+    # Same samples in the same order into the same estimator, float64 Odometry: equal but
+    # for the depths of pressure samples before the first GPS fix (fallback latitude in
+    # the node, the first fix's in the bag reader): ~1e-7 m, 1e-5 m allowed.
     assert state.time_s == offline.time_s
     np.testing.assert_allclose([state.east_m, state.north_m],
-                               [offline.east_m, offline.north_m], atol=1e-6)
+                               [offline.east_m, offline.north_m], atol=1e-5)
     np.testing.assert_allclose([state.velocity_east_m_s, state.velocity_north_m_s],
                                [offline.velocity_east_m_s, offline.velocity_north_m_s],
-                               atol=1e-9)
+                               atol=1e-8)
     assert fix_distance_m(lat, lon, fix) == pytest.approx(run.navigate["surfacing_error_m"],
-                                                          abs=1e-5)
+                                                          abs=1e-4)
     # The window's profile on surfacing, through a float32 PointCloud2.
     profile = [p for p in run.outputs.window_profiles if p.time_s < fix.time_s][-1]
     np.testing.assert_allclose(profile.velocity_east_m_s,
@@ -129,8 +129,8 @@ def test_the_post_dive_outputs_equal_the_batch_solvers(run):
     got = run.outputs.dive_profiles[-1]
     assert [p.label for p in got] == ["descent", "ascent"]
     for g, w in zip(got, inverse.profiles):
-        # float32 cloud fields; depths from pressure at the latest fix's latitude vs the
-        # bag's first fix (< 1e-8 relative here): far below 1e-5 m/s.
+        # Same record (depths at the first fix's latitude, as the bag reader): equal to the
+        # float32 precision of the cloud fields (1e-7 relative of ~0.3 m/s).
         np.testing.assert_allclose(g.velocity_east_m_s, w.velocity_east_m_s, atol=1e-5,
                                    equal_nan=True)
         np.testing.assert_allclose(g.velocity_north_m_s, w.velocity_north_m_s, atol=1e-5,
@@ -150,7 +150,7 @@ def test_the_post_dive_outputs_equal_the_batch_solvers(run):
         statespace.track.east_m, statespace.track.north_m)
     want_e, want_n = plane.to_enu(lat, lon)
     np.testing.assert_allclose(t, statespace.track.time_s, atol=1e-6)
-    # Positions in float64 Path poses; the same depth-latitude caveat: within 1 mm.
+    # Positions in float64 Path poses (the only rounding: datum re-expression, ~1e-9 m).
     np.testing.assert_allclose(east, want_e, atol=1e-3)
     np.testing.assert_allclose(north, want_n, atol=1e-3)
     prior = run.outputs.priors[-1]

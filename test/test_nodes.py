@@ -132,24 +132,35 @@ class Listener:
         return {}
 
 
-def _feed_in_lock_step(ros, bag, *consumers):
+def _feed_in_lock_step(ros, bag, *consumers, limit=None, namespace=None, skip=()):
     """Publish a bag's messages raw, in bag order, one at a time: each is published once
-    every consumer has taken the previous one (deterministic order, unlike a timed
-    replay sharing this thread's executor)."""
+    every consumer has received the previous one (deterministic order, unlike a timed
+    replay sharing this thread's executor); then wait until they have taken them all."""
     import rclpy
 
     from glider_adcp_nav.nodes.replay_node import bag_topics, message_class, relative_topic
     from glider_adcp_nav.nodes.runtime import INPUT_QOS
 
-    feeder = ros.add(rclpy.create_node("feeder", context=ros.context))
+    kwargs = {"namespace": namespace} if namespace else {}
+    feeder = ros.add(rclpy.create_node("feeder", context=ros.context, **kwargs))
     pubs = {t: feeder.create_publisher(message_class(m), relative_topic(t), INPUT_QOS)
             for t, m in bag_topics(bag).items()}
     assert ros.spin_until(lambda: all(p.get_subscription_count() >= len(consumers)
                                       for p in pubs.values()), 10)
     total = lambda c: sum(c.inputs.received.values())  # noqa: E731
-    for n, (topic, _msgtype, _time_ns, data) in enumerate(iter_bag_raw(bag), start=1):
+    start = [total(c) for c in consumers]
+    n = 0
+    for topic, _msgtype, _time_ns, data in iter_bag_raw(bag):
+        if limit is not None and n >= limit:
+            break
+        if (topic, _time_ns) in skip:
+            continue
+        n += 1
         pubs[topic].publish(data)
-        assert ros.spin_until(lambda: all(total(c) >= n for c in consumers), 10, step_s=0.01)
+        assert ros.spin_until(lambda: all(total(c) - s0 >= n for c, s0 in zip(consumers, start)),
+                              10, step_s=0.01)
+    # Idle flush (wall clock) then the worker thread: everything taken.
+    assert ros.spin_until(lambda: all(c.inputs.held == 0 for c in consumers), 60)
     return n
 
 
@@ -221,3 +232,220 @@ def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, sho
     counts = _accounted(out.diagnostics("post-dive"))
     sent = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}
     assert counts == {t: (sent[t], sent[t], 0) for t in counts}
+
+
+# --- estimator node -------------------------------------------------------------------------
+
+def _estimator(ros, **params):
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+
+    kwargs = {}
+    namespace = params.pop("namespace", None)
+    if namespace:
+        kwargs["namespace"] = namespace
+    return ros.add(EstimatorNode(context=ros.context, parameter_overrides=_params(**params),
+                                 **kwargs))
+
+
+def _estimator_outputs(ros, prefix=""):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import NavSatFix, PointCloud2
+    from std_msgs.msg import Float64MultiArray
+    from visualization_msgs.msg import MarkerArray
+
+    return Listener(ros, {prefix + "odometry": (Odometry, False),
+                          prefix + "fix": (NavSatFix, False),
+                          prefix + "current_profile": (PointCloud2, False),
+                          prefix + "current_profile/table": (Float64MultiArray, False),
+                          prefix + "markers": (MarkerArray, False),
+                          "/diagnostics": (DiagnosticArray, False)}, name="outputs")
+
+
+def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_bag):
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.cli.navigate import navigate_records
+
+    node = _estimator(ros, diagnostics_period_s=0.2)
+    out = _estimator_outputs(ros)
+    sent = _feed_in_lock_step(ros, short_bag, node)
+    assert ros.spin_until(lambda: "held_for_ordering" in out.diagnostics("sliding window")
+                          .get("values", {}) and out.diagnostics("sliding window")["values"]
+                          ["held_for_ordering"] == "0", 10)
+    from glider_adcp_nav.io.bag import read_dive_bag
+
+    # The bag's record (float32 cloud fields), not the simulator's float64 one.
+    record, _rejected = read_dive_bag(short_bag)
+    fix = record.post_dive_fix
+    surfacing = {}
+    navigate_records([record], prior_method="none",
+                     on_surfacing=lambda k, est: surfacing.setdefault(k, est))
+    offline = surfacing[0]
+    # The odometry published just before the node took the post-dive fix is the offline
+    # estimate at the same point of the same sample sequence (float64 pose). Not bit-equal:
+    # pressure samples before the first GPS fix become depth at the node's fallback
+    # latitude, the bag reader (reading ahead) uses the first fix's (< 1e-3 m of depth
+    # near the surface): ~1e-7 m here, 1e-5 m allowed.
+    odometry = [m for m in out.messages["odometry"]
+                if adapters.time_s_from_stamp(m.header.stamp) < fix.time_s][-1]
+    assert odometry.header.frame_id == "map" and odometry.child_frame_id == "base_link"
+    assert adapters.time_s_from_stamp(odometry.header.stamp) == offline.state.time_s
+    assert odometry.pose.pose.position.x == pytest.approx(offline.state.east_m, abs=1e-5)
+    assert odometry.pose.pose.position.y == pytest.approx(offline.state.north_m, abs=1e-5)
+    assert odometry.pose.pose.position.z == pytest.approx(-offline.state.depth_m, abs=1e-5)
+    # Stamps are measurement times (the dive's), never the wall clock.
+    stamps = [adapters.time_s_from_stamp(m.header.stamp) for m in out.messages["odometry"]]
+    assert record.depths[0].time_s <= min(stamps) and max(stamps) <= record.depths[-1].time_s
+    assert stamps == sorted(stamps)
+    # The estimated fix: anchored, in WGS84 near the real one, with a covariance.
+    est_fix = out.messages["fix"][-1]
+    assert est_fix.status.status == 0 and est_fix.position_covariance[0] > 0
+    assert abs(est_fix.latitude - fix.latitude_deg) < 0.01
+    # The profile and its readable table agree; the table's columns are labelled.
+    cloud = adapters.profile_from_cloud(out.messages["current_profile"][-1])
+    table = out.messages["current_profile/table"][-1]
+    assert "depth_m" in table.layout.dim[1].label
+    assert adapters.profile_from_table(table).depth_m.tolist() == cloud.depth_m.tolist()
+    assert out.messages["markers"][-1].markers
+    values = out.diagnostics("sliding window")["values"]
+    for key in ("update_ms.p50", "update_ms.p99", "innovation.n_adcp", "estimate.ttw_scale",
+                "innovation.last_gps_innovation_m"):
+        assert key in values, key
+    counts = _accounted(out.diagnostics("sliding window"))
+    bag_counts = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}
+    assert sum(bag_counts.values()) == sent
+    assert counts == {t: (bag_counts[t], bag_counts[t], 0) for t in counts}
+
+
+def _message(msgtype, **fields):
+    from msg_adapters import ros as adapters
+
+    return adapters.make_message(msgtype, **fields)
+
+
+def test_estimator_node_counts_rejected_messages_by_reason(ros, short_dive):
+    import rclpy
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+
+    node = _estimator(ros, diagnostics_period_s=0.2, reorder_window_s=0.0)
+    out = _estimator_outputs(ros)
+    pub_node = ros.add(rclpy.create_node("bad_feeder", context=ros.context))
+    record = short_dive.record
+    lat = record.gps_fixes[0].latitude_deg
+    pubs = {}
+
+    def publish(topic, msg):
+        """One at a time: topics are not ordered with each other in transit."""
+        if topic not in pubs:
+            pubs[topic] = pub_node.create_publisher(type(msg), topic, INPUT_QOS)
+            assert ros.spin_until(lambda: pubs[topic].get_subscription_count() >= 1, 10)
+        before = sum(node.inputs.received.values())
+        pubs[topic].publish(msg)
+        assert ros.spin_until(lambda: sum(node.inputs.received.values()) > before, 10)
+
+    depth = record.depths[5]
+    publish("pressure", adapters.depth_to_msg(depth, lat))
+    publish("pressure", adapters.depth_to_msg(depth, lat))          # duplicate time
+    publish("pressure", adapters.depth_to_msg(record.depths[2], lat))  # older: late
+    ensemble = adapters.ensemble_to_msg(record.ensembles[3])
+    ensemble.header.frame_id = "base_link"                             # wrong frame
+    publish("adcp/ensemble", ensemble)
+    attitude = adapters.attitude_to_msg(record.attitudes[7])
+    attitude.header.stamp.sec, attitude.header.stamp.nanosec = 0, 0    # unset stamp
+    publish("attitude", attitude)
+    ttw = adapters.ttw_to_msg(record.ttw[8])
+    ttw.twist.twist.linear.x = 3.5                                     # faster than 2 m/s
+    publish("ttw_velocity", ttw)
+    expected = {"rejected.pressure:duplicate": "1", "rejected.pressure:late": "1",
+                "rejected.adcp/ensemble:wrong_frame_id": "1",
+                "rejected.attitude:bad_stamp": "1",
+                "rejected.ttw_velocity:implausible_speed": "1", "rejected.total": "5",
+                "received.pressure": "3", "accepted.pressure": "1"}
+
+    def counted():
+        values = out.diagnostics("sliding window").get("values", {})
+        return all(values.get(k) == v for k, v in expected.items())
+
+    assert ros.spin_until(counted, 20), out.diagnostics("sliding window")
+    assert node.inputs.rejections.total == 5
+
+
+def test_estimator_node_parameters_come_from_the_config_dataclasses(ros, tmp_path):
+    import rclpy
+
+    from glider_adcp_nav.errors import ConfigError
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+    from glider_adcp_nav.nodes.settings import EstimatorNodeConfig
+    from conftest import REPO_ROOT
+
+    node = _estimator(ros, **{"estimator.window_s": 120, "reorder_window_s": 3.0})
+    assert node.estimator_config == SlidingWindowConfig().replace(window_s=120.0)
+    assert node.config.reorder_window_s == 3.0
+    described = node.describe_parameter("estimator.window_s")
+    assert "[s]" in described.description and "300" in described.description
+    with pytest.raises(ConfigError, match="estimator.window_s"):
+        EstimatorNode(context=ros.context, parameter_overrides=_params(
+            **{"estimator.window_s": -1.0}))
+    with pytest.raises(ConfigError, match="datum_longitude_deg"):
+        EstimatorNode(context=ros.context, parameter_overrides=_params(datum_latitude_deg=47.0))
+    # config/estimator.yaml, through rcl's own parser, gives exactly the defaults.
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros.domain_id, args=[
+        "--ros-args", "--params-file", str(REPO_ROOT / "config" / "estimator.yaml")])
+    try:
+        from_file = EstimatorNode(context=ctx)
+        assert from_file.estimator_config == SlidingWindowConfig()
+        assert math.isnan(from_file.config.datum_latitude_deg)
+        assert from_file.config.replace(datum_latitude_deg=0.0, datum_longitude_deg=0.0) == \
+            EstimatorNodeConfig().replace(datum_latitude_deg=0.0, datum_longitude_deg=0.0)
+        from_file.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_config_files_are_generated_from_the_dataclasses():
+    from conftest import REPO_ROOT
+    from glider_adcp_nav.nodes.params import node_param_files, render_params_yaml
+
+    for name, (title, sections) in node_param_files().items():
+        text = (REPO_ROOT / "config" / name).read_text()
+        # Regenerate with `python -m glider_adcp_nav.nodes.params` after changing a default.
+        assert text == render_params_yaml(title, sections), name
+        for prefix, cls in sections:
+            for field, *_ in cls.describe():
+                assert f"{field}:" in text
+
+
+def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
+    from rclpy.qos import QoSProfile
+    from rosgraph_msgs.msg import Clock
+
+    node = _estimator(ros, namespace="sg171", use_sim_time=True, diagnostics_period_s=0.5)
+    out = _estimator_outputs(ros, prefix="/sg171/")
+    clock_pub = out.node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+    # Under a namespace the node listens on /sg171/...: the same data un-namespaced
+    # reaches nobody.
+    assert node.resolve_topic_name("adcp/ensemble") == "/sg171/adcp/ensemble"
+    _feed_in_lock_step(ros, short_bag, node, limit=300, namespace="sg171")
+    assert out.messages["/sg171/odometry"]
+    # With use_sim_time the diagnostics timer follows /clock: none before a clock...
+    ros.spin_for(1.2)
+    assert not out.diagnostics("sliding window")
+    # ... and it runs once the clock advances (0.5 s period over 2 s of sim time).
+    t0 = 1_717_300_000
+    for k in range(41):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t0 * 10**9 + k * 50_000_000, 10**9)
+        clock_pub.publish(msg)
+        ros.spin_for(0.02)
+    assert ros.spin_until(lambda: out.diagnostics("/sg171/estimator"), 5)
+    assert node.get_clock().now().nanoseconds >= t0 * 10**9
+    # Output stamps are measurement times, not the (simulated) clock.
+    from msg_adapters import ros as adapters
+
+    stamp = adapters.time_s_from_stamp(out.messages["/sg171/odometry"][-1].header.stamp)
+    assert stamp < 1_717_300_000

@@ -148,8 +148,8 @@ class EstimatorNode(Node):
         self._pub_table.publish(ros.profile_to_table(estimate.profile))
         self._pub_odom.publish(ros.state_to_odometry(state, frame_id=frame,
                                                      child_frame_id=self.config.base_frame))
-        if state.position_anchored:
-            self._pub_fix.publish(ros.state_to_navsatfix(state, frame_id=self.config.base_frame))
+        # Before any GPS fix: status NO_FIX, NaN position, unknown covariance (the adapter).
+        self._pub_fix.publish(ros.state_to_navsatfix(state, frame_id=self.config.base_frame))
         self._pub_markers.publish(ros.profile_markers(estimate.profile, state, frame_id=frame))
 
     def diagnostics_values(self) -> dict:

@@ -17,9 +17,10 @@ reorder window (minutes of measurement time at a fast replay). Anything that mus
 ordered with the samples (the prior profile) goes through the same queue (`submit`).
 An unexpected exception in the worker (a bug) is re-raised in the executor thread.
 
-Pressure becomes depth (UNESCO 1983) at the latitude of the latest GPS fix taken, like
-`io.bag.read_dive_bag` (which uses the bag's first fix; over a dive the difference is
-below 1e-8 relative), or a fallback latitude before any fix.
+Pressure becomes depth (UNESCO 1983) at the latitude of the first GPS fix taken, the
+rule of `io.bag.read_dive_bag` (a bag's first fix), so a replayed bag gives the depths
+the offline reader gives; before any fix, at a fallback latitude. (Over a mission the
+latitude moves by well under a degree: < 1e-5 relative change of gravity.)
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ class OrderedInputs:
         self._ros = ros
         self._take = take
         self.latitude_deg = fallback_latitude_deg
+        self._have_fix = False
         self.rejections = RejectionCounter(node)
         self.received: Counter = Counter()
         self.accepted: Counter = Counter()
@@ -198,8 +200,9 @@ class OrderedInputs:
             return
         try:
             sample = self._converters["depths"](item) if stream == "depths" else item
-            if stream == "gps_fixes":
+            if stream == "gps_fixes" and not self._have_fix:
                 self.latitude_deg = sample.latitude_deg
+                self._have_fix = True
             self._take(stream, sample)
         except GliderAdcpNavError as exc:
             self.reject(stream, exc)

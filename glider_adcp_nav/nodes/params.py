@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import sys
+import textwrap
 from pathlib import Path
 
 from ..config import ConfigBase
@@ -50,7 +51,9 @@ def render_params_yaml(title: str, sections: list[tuple[str, type[ConfigBase]]])
             lines.append(f"{indent}# --- {cls.__name__} ---")
         for name, default, units, doc in cls.describe():
             unit = f" [{units}]" if units else ""
-            lines.append(f"{indent}# {doc}{unit}. Default: {_yaml_value(default)}")
+            text = f"{doc}{unit}. Default: {_yaml_value(default)}"
+            lines += [f"{indent}# {line}" for line in
+                      textwrap.wrap(text, width=92 - len(indent), break_on_hyphens=False)]
             if isinstance(default, tuple) and not default:
                 lines.append(f"{indent}# {name}: []   (empty: leave unset)")
                 continue

@@ -33,7 +33,7 @@ class EstimatorNodeConfig(ConfigBase):
         math.nan, "longitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
     pressure_latitude_deg: float = setting(
         45.0, "latitude for pressure -> depth before any GPS fix (and without a datum); "
-              "afterwards the latest fix's latitude is used (45 = io.bag's fallback)", "deg")
+              "afterwards the first fix's latitude is used (45 = io.bag's fallback)", "deg")
     map_frame: str = setting("map", "frame_id of the local ENU frame")
     base_frame: str = setting("base_link", "child_frame_id of odometry (glider body)")
     reorder_window_s: float = setting(
@@ -65,7 +65,7 @@ class PostDiveNodeConfig(ConfigBase):
     end_of_dive_depth_m: float = setting(
         10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m")
     pressure_latitude_deg: float = setting(
-        45.0, "latitude for pressure -> depth before any GPS fix; afterwards the latest "
+        45.0, "latitude for pressure -> depth before any GPS fix; afterwards the first "
               "fix's latitude is used (45 = io.bag's fallback)", "deg")
     map_frame: str = setting("map", "frame_id of dive/profiles and dive/path")
     reorder_window_s: float = setting(

@@ -1,0 +1,97 @@
+# estimator_node parameters (sliding-window estimator)
+#
+# Generated from the config dataclasses (the only copy of each default) by
+#   python -m glider_adcp_nav.nodes.params
+# Every value below is the default; edit a copy for a vehicle. Use with
+#   ros2 run glider_adcp_nav <node> --ros-args --params-file <this file>
+/**:
+  ros__parameters:
+    # --- EstimatorNodeConfig ---
+    # latitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
+    datum_latitude_deg: .nan
+    # longitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
+    datum_longitude_deg: .nan
+    # latitude for pressure -> depth before any GPS fix (and without a datum); afterwards the
+    # first fix's latitude is used (45 = io.bag's fallback) [deg]. Default: 45.0
+    pressure_latitude_deg: 45.0
+    # frame_id of the local ENU frame. Default: "map"
+    map_frame: "map"
+    # child_frame_id of odometry (glider body). Default: "base_link"
+    base_frame: "base_link"
+    # inputs are held this long (measurement time) and fed in time order: the tolerated skew
+    # between topics (a replay at rate R skews by R x the wall delay) [s]. Default: 10.0
+    reorder_window_s: 10.0
+    # feed every held input once no message has arrived for this long (wall) [s]. Default: 0.5
+    idle_flush_s: 0.5
+    # period of /diagnostics (node clock) [s]. Default: 1.0
+    diagnostics_period_s: 1.0
+    # minimum measurement time between output updates (0 = after every ADCP ensemble and GPS
+    # fix) [s]. Default: 0.0
+    publish_period_s: 0.0
+    # --- SlidingWindowConfig ---
+    estimator:
+      # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
+      # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
+      # --calibration) [m/s]. Default: 0.03
+      adcp_cell_noise_m_s: 0.03
+      # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
+      # Default: 0.0
+      gps_position_std_m: 0.0
+      # spectral density q of the white acceleration driving the constant-velocity model
+      # (velocity variance grows by q per second). Loose on purpose: the glider's velocity
+      # jumps by ~0.3 m/s within a minute when it leaves or reaches the surface and at the
+      # bottom turn, and every node's TTW/ADCP rows measure it anyway; a stiff model (1e-4)
+      # smooths those jumps and biases the TTW scale low by ~3 % on simulated dives [m^2/s^3].
+      # Default: 0.01
+      acceleration_psd_m2_s3: 0.01
+      # one-sigma error of the scaled flight-model TTW velocity, per component [m/s]. Default:
+      # 0.04
+      ttw_model_error_m_s: 0.04
+      # one-sigma change of the current between adjacent depth bins [m/s per bin]. Default:
+      # 0.02
+      profile_difference_m_s: 0.02
+      # weak prior on every profile bin (0 +- this) when no prior profile is given [m/s].
+      # Default: 1.0
+      profile_prior_std_m_s: 1.0
+      # spacing of the profile's depth nodes [m]. Default: 5.0
+      depth_bin_m: 5.0
+      # deepest profile node of the window (a fixed, bounded depth grid; cells below it are
+      # dropped) [m]. Default: 1000.0
+      max_depth_m: 1000.0
+      # longest interval between time nodes: longer gaps get filling nodes [s]. Default: 20.0
+      time_step_s: 20.0
+      # prior width of the complex TTW scale a around 1 (each of Re a, Im a). Default: 0.5
+      ttw_scale_prior_std: 0.5
+      # prior on the first node's position (0 +- this): a placeholder that only matters when
+      # no GPS fix anchors the track [m]. Default: 10000.0
+      initial_position_std_m: 10000.0
+      # prior on the first node's over-ground velocity (0 +- this) [m/s]. Default: 2.0
+      initial_velocity_std_m_s: 2.0
+      # Huber loss on the ADCP rows by iteratively reweighted least squares (batch only: the
+      # sliding window stays plain least squares, so it equals the batch with robust off).
+      # Default: false
+      robust: false
+      # Huber threshold on |whitened ADCP residual| (east + i north): beyond it a cell's
+      # weight falls as threshold / |r|. Default: 2.5
+      huber_threshold: 2.5
+      # IRLS iteration limit (solves per dive). Default: 10
+      robust_max_iterations: 10
+      # growth of a prior profile's uncertainty with its age (a depth-coherent random walk):
+      # variance += this^2 per hour [m/s/sqrt(h)]. Default: 0.03
+      prior_drift_m_s_per_sqrt_h: 0.03
+      # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
+      # h after its start for a 2-4 h dive [s]. Default: 3600.0
+      prior_lead_s: 3600.0
+      # longest time span of the states kept in the window (older ones are marginalised) [s].
+      # Default: 300.0
+      window_s: 300.0
+      # most time nodes kept in the window (bounds memory and work: the information matrix
+      # holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes). Default: 64
+      max_window_states: 64
+      # TTW samples faster than this are rejected as implausible [m/s]. Default: 2.0
+      max_ttw_speed_m_s: 2.0
+      # depth samples implying a faster vertical speed are rejected [m/s]. Default: 2.0
+      max_vertical_speed_m_s: 2.0
+      # GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of both fixes)
+      # are rejected [m/s]. Default: 5.0
+      max_gps_speed_m_s: 5.0

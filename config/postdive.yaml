@@ -1,0 +1,152 @@
+# postdive_node parameters (end-of-dive inverse and smoother)
+#
+# Generated from the config dataclasses (the only copy of each default) by
+#   python -m glider_adcp_nav.nodes.params
+# Every value below is the default; edit a copy for a vehicle. Use with
+#   ros2 run glider_adcp_nav <node> --ros-args --params-file <this file>
+/**:
+  ros__parameters:
+    # --- PostDiveNodeConfig ---
+    # latitude of the map-frame origin of dive/path (set it as for estimator_node); NaN = the
+    # first GPS fix seen [deg]. Default: .nan
+    datum_latitude_deg: .nan
+    # longitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
+    datum_longitude_deg: .nan
+    # a dive ends at the first GPS fix after the glider was deeper than this [m]. Default:
+    # 10.0
+    end_of_dive_depth_m: 10.0
+    # latitude for pressure -> depth before any GPS fix; afterwards the first fix's latitude
+    # is used (45 = io.bag's fallback) [deg]. Default: 45.0
+    pressure_latitude_deg: 45.0
+    # frame_id of dive/profiles and dive/path. Default: "map"
+    map_frame: "map"
+    # inputs are held this long (measurement time) and taken in time order: the tolerated skew
+    # between topics (a replay at rate R skews by R x the wall delay) [s]. Default: 10.0
+    reorder_window_s: 10.0
+    # take every held input once no message has arrived for this long (wall) [s]. Default: 0.5
+    idle_flush_s: 0.5
+    # which solution's profile becomes the next dive's prior: statespace (combined profile) or
+    # inverse2 (mean of descent/ascent). Default: "statespace"
+    prior_method: "statespace"
+    # bound on the samples buffered for one dive (memory); more are rejected. Default: 500000
+    max_samples_per_dive: 500000
+    # period of /diagnostics (node clock) [s]. Default: 1.0
+    diagnostics_period_s: 1.0
+    # --- InverseConfig ---
+    inverse:
+      # ADCP cell velocity error per component [m/s]. Default: 0.02
+      adcp_noise_m_s: 0.02
+      # GPS fix error per horizontal component; 0 = use each fix's horizontal_std_m [m].
+      # Default: 0.0
+      gps_error_m: 0.0
+      # flight-model TTW velocity error per component after the scale correction [m/s].
+      # Default: 0.02
+      ttw_noise_m_s: 0.02
+      # error of 'glider drifts with the top node' where the flight model does not apply
+      # (surface intervals) [m/s]. Default: 0.03
+      surface_drift_noise_m_s: 0.03
+      # std of the second difference of the ocean velocity per depth bin [m/s]. Default: 0.005
+      ocean_smoothness_m_s: 0.005
+      # std of the second difference of the glider velocity per nominal time step [m/s].
+      # Default: 0.05
+      glider_smoothness_m_s: 0.05
+      # prior std of the ocean velocity at the deepest glider depth (sets the absolute level
+      # only without a post-dive fix) [m/s]. Default: 0.2
+      deep_current_prior_m_s: 0.2
+      # also use the GPS fixes before the pre-dive fix and after the post-dive fix (surface
+      # drift). Default: true
+      use_surface_fixes: true
+      # surface fixes this long before submerging / after surfacing are used [s]. Default:
+      # 1800.0
+      surface_fix_window_s: 1800.0
+      # depth node spacing of the profile(s) [m]. Default: 2.0
+      depth_bin_m: 2.0
+      # estimate the complex TTW scale a (speed factor and heading offset of the flight
+      # model). Default: true
+      fit_ttw_scale: true
+      # one-sigma width of the prior a ~ 1 (in speed factor; arg a in rad) [1]. Default: 0.5
+      ttw_scale_prior_std: 0.5
+      # two profiles: prior std of descent minus ascent at the top of the dive (a random walk
+      # up from the bottom; 0 = no such prior) [m/s]. Default: 0.1
+      profile_difference_m_s: 0.1
+      # the TTW scale a(t) is piecewise linear on nodes at most this far apart (longer than
+      # the dive = one constant a) [s]. Default: 1800.0
+      ttw_scale_node_spacing_s: 1800.0
+      # std of the change of a between neighbouring scale nodes [1]. Default: 0.03
+      ttw_scale_drift_std: 0.03
+      # two profiles: std of descent minus ascent velocity near the deepest glider depth
+      # [m/s]. Default: 0.005
+      bottom_match_m_s: 0.005
+      # two profiles: depth range above the deepest glider depth where they must agree [m].
+      # Default: 20.0
+      bottom_match_range_m: 20.0
+      # Huber loss on the ADCP rows (IRLS); off = plain least squares as in the paper.
+      # Default: true
+      robust: true
+      # Huber threshold on |residual| / adcp_noise_m_s (2.5 leaves ~95 % of Gaussian cells at
+      # full weight) [1]. Default: 2.5
+      huber_threshold: 2.5
+      # IRLS iteration limit. Default: 10
+      robust_max_iterations: 10
+      # fewer ensembles with valid cells -> status too_few_ensembles. Default: 10
+      min_ensembles: 10
+      # multiply variances by the a-posteriori variance factor when it exceeds 1. Default:
+      # true
+      scale_by_variance_factor: true
+      # compute the position std exactly at at most this many evenly spread nodes and
+      # interpolate the std linearly between them (0 = every node). Default: 64
+      position_std_max_points: 64
+    # --- StateSpaceConfig ---
+    statespace:
+      # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
+      # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
+      # --calibration) [m/s]. Default: 0.03
+      adcp_cell_noise_m_s: 0.03
+      # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
+      # Default: 0.0
+      gps_position_std_m: 0.0
+      # spectral density q of the white acceleration driving the constant-velocity model
+      # (velocity variance grows by q per second). Loose on purpose: the glider's velocity
+      # jumps by ~0.3 m/s within a minute when it leaves or reaches the surface and at the
+      # bottom turn, and every node's TTW/ADCP rows measure it anyway; a stiff model (1e-4)
+      # smooths those jumps and biases the TTW scale low by ~3 % on simulated dives [m^2/s^3].
+      # Default: 0.01
+      acceleration_psd_m2_s3: 0.01
+      # one-sigma error of the scaled flight-model TTW velocity, per component [m/s]. Default:
+      # 0.04
+      ttw_model_error_m_s: 0.04
+      # one-sigma change of the current between adjacent depth bins [m/s per bin]. Default:
+      # 0.02
+      profile_difference_m_s: 0.02
+      # weak prior on every profile bin (0 +- this) when no prior profile is given [m/s].
+      # Default: 1.0
+      profile_prior_std_m_s: 1.0
+      # spacing of the profile's depth nodes [m]. Default: 5.0
+      depth_bin_m: 5.0
+      # deepest profile node; 0 = from the data (deepest cell or glider depth) [m]. Default:
+      # 0.0
+      max_depth_m: 0.0
+      # longest interval between time nodes: longer gaps get filling nodes [s]. Default: 20.0
+      time_step_s: 20.0
+      # prior width of the complex TTW scale a around 1 (each of Re a, Im a). Default: 0.5
+      ttw_scale_prior_std: 0.5
+      # prior on the first node's position (0 +- this): a placeholder that only matters when
+      # no GPS fix anchors the track [m]. Default: 10000.0
+      initial_position_std_m: 10000.0
+      # prior on the first node's over-ground velocity (0 +- this) [m/s]. Default: 2.0
+      initial_velocity_std_m_s: 2.0
+      # Huber loss on the ADCP rows by iteratively reweighted least squares (batch only: the
+      # sliding window stays plain least squares, so it equals the batch with robust off).
+      # Default: false
+      robust: false
+      # Huber threshold on |whitened ADCP residual| (east + i north): beyond it a cell's
+      # weight falls as threshold / |r|. Default: 2.5
+      huber_threshold: 2.5
+      # IRLS iteration limit (solves per dive). Default: 10
+      robust_max_iterations: 10
+      # growth of a prior profile's uncertainty with its age (a depth-coherent random walk):
+      # variance += this^2 per hour [m/s/sqrt(h)]. Default: 0.03
+      prior_drift_m_s_per_sqrt_h: 0.03
+      # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
+      # h after its start for a 2-4 h dive [s]. Default: 3600.0
+      prior_lead_s: 3600.0
