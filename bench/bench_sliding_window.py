@@ -4,6 +4,7 @@ state-space solve time.
 
     .venv/bin/python bench/bench_sliding_window.py [--dives N] [--scenario NAME]
                                                    [--no-dense] [--calibration N]
+                                                   [--skill N]
 
 1. Window: `iter_mission(load_scenario(NAME), N, seed=1)` (default realtime_subset,
    40 dives of ~2.5 h) replayed sample by sample into one SlidingWindowEstimator
@@ -24,6 +25,10 @@ state-space solve time.
    paper_like and realtime_subset with a current constant in time (the single-profile
    model's truth is then unambiguous). The issue asks for 90-99 %.
 
+4. With --skill N: per scenario (its own currents, time-varying where it says so), the
+   mean profile and position RMSE of solve_state_space and the position RMSE of the two
+   dead-reckoning baselines (model TTW only; TTW + dive-averaged current) over N dives.
+
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
 """
@@ -38,9 +43,10 @@ import tracemalloc
 
 import numpy as np
 
+from glider_adcp_nav.estimators import baselines, skill
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from glider_adcp_nav.estimators.statespace import solve_state_space, state_space_system
-from glider_adcp_nav.simulation import iter_mission, load_scenario, simulate_dive
+from glider_adcp_nav.simulation import SCENARIO_NAMES, iter_mission, load_scenario, simulate_dive
 
 ADD = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
        "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}
@@ -106,29 +112,46 @@ def dense_solve(record):
 
 
 def coverage(scenario_name: str, n: int):
+    """Coverage of the 95 % intervals (estimators.skill: the submerged track in the
+    solution's datum, the profile against the mean of the true descent/ascent currents)."""
     scenario = load_scenario(scenario_name).replace(oscillation_amplitude_m_s=0.0,
                                                     slow_variation_amplitude_m_s=0.0)
-    prof, pos, prof_rmse = [], [], []
+    prof_z, pos_z, prof_rmse = [], [], []
     for seed in range(n):
         sim = simulate_dive(scenario, seed=1000 + seed)
-        sol, truth = solve_state_space(sim.record), sim.truth
-        p = sol.profiles[0]
-        ok = np.isfinite(p.velocity_east_m_s)
-        for comp, std, descent, ascent in (
-                (p.velocity_east_m_s, p.std_east_m_s, truth.descent_velocity_east_m_s,
-                 truth.ascent_velocity_east_m_s),
-                (p.velocity_north_m_s, p.std_north_m_s, truth.descent_velocity_north_m_s,
-                 truth.ascent_velocity_north_m_s)):
-            true = 0.5 * (np.interp(p.depth_m, truth.profile_depth_m, descent)
-                          + np.interp(p.depth_m, truth.profile_depth_m, ascent))
-            prof.append(np.abs(comp - true)[ok] < 1.96 * std[ok])
-            prof_rmse.append(np.sqrt(np.mean((comp - true)[ok] ** 2)))
-        east, north = truth.position_at(sol.track.time_s)
-        pos.append(np.abs(sol.track.east_m - east) < 1.96 * sol.track.east_std_m)
-        pos.append(np.abs(sol.track.north_m - north) < 1.96 * sol.track.north_std_m)
+        sol = solve_state_space(sim.record)
+        lat, lon = sol.datum_latitude_deg, sol.datum_longitude_deg
+        prof_z.append(skill.profile_z_scores(sol.profiles, sim.truth))
+        pos_z.append(skill.position_z_scores(sol.track, sim.truth, lat, lon))
+        prof_rmse.append(skill.profile_rmse(sol.profiles, sim.truth))
     print(f"calibration {scenario_name} ({n} dives, current constant in time): 95 % "
-          f"intervals cover the profile {np.mean(np.concatenate(prof)):.1%}, the positions "
-          f"{np.mean(np.concatenate(pos)):.1%}; profile RMSE {np.mean(prof_rmse):.3f} m/s")
+          f"intervals cover the profile {skill.coverage(np.concatenate(prof_z)):.1%}, the "
+          f"positions {skill.coverage(np.concatenate(pos_z)):.1%}; profile RMSE "
+          f"{np.mean(prof_rmse):.3f} m/s (vector)")
+
+
+def skill_table(n: int):
+    """Per scenario (default currents, time-varying where the scenario says so): mean
+    profile/position RMSE of the state-space solution and of the two dead-reckoning
+    baselines over n seeded dives."""
+    print("scenario           profile RMSE  position RMSE  DR model-only  DR + DAC   scale")
+    for name in SCENARIO_NAMES:
+        rows = []
+        for seed in range(n):
+            sim = simulate_dive(load_scenario(name), seed=2000 + seed)
+            sol = solve_state_space(sim.record)
+            lat, lon = sol.datum_latitude_deg, sol.datum_longitude_deg
+            dac = baselines.dive_averaged_current(sim.record)
+            rows.append((skill.profile_rmse(sol.profiles, sim.truth),
+                         skill.position_rmse(sol.track, sim.truth, lat, lon),
+                         skill.position_rmse(baselines.dead_reckon_model_only(sim.record),
+                                             sim.truth, lat, lon),
+                         skill.position_rmse(baselines.dead_reckon_with_dac(sim.record, *dac),
+                                             sim.truth, lat, lon),
+                         sol.ttw_scale / sim.truth.ttw_scale))
+        m = np.mean(rows, axis=0)
+        print(f"{name:18s} {m[0]:8.3f} m/s {m[1]:10.0f} m {m[2]:12.0f} m {m[3]:9.0f} m "
+              f"{m[4]:7.3f} (est/true)")
 
 
 def main():
@@ -137,11 +160,14 @@ def main():
     parser.add_argument("--scenario", default="realtime_subset")
     parser.add_argument("--no-dense", action="store_true")
     parser.add_argument("--calibration", type=int, default=0, metavar="N")
+    parser.add_argument("--skill", type=int, default=0, metavar="N")
     args = parser.parse_args()
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
 
     for name in ("paper_like", "realtime_subset") if args.calibration else ():
         coverage(name, args.calibration)
+    if args.skill:
+        skill_table(args.skill)
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
     n = len(updates)

@@ -8,6 +8,7 @@ import pytest
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
+from glider_adcp_nav.estimators import skill
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
@@ -57,9 +58,10 @@ def profile_rmse(solution, truth):
                               + (p.velocity_north_m_s - n) ** 2)[ok] / 2))
 
 
-def position_rmse(track, truth):
-    e, n = truth.position_at(track.time_s)
-    return math.sqrt(np.mean((track.east_m - e) ** 2 + (track.north_m - n) ** 2))
+def position_rmse(track, truth, solution):
+    """Submerged-track RMSE in the solution's datum (the reported pre-dive fix), m."""
+    return skill.position_rmse(track, truth, solution.datum_latitude_deg,
+                               solution.datum_longitude_deg)
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +85,8 @@ def test_recovers_truth_and_beats_dead_reckoning(dive, solution):
     assert rmse < 0.05, rmse
     mean_std = float(np.nanmean(p.std_east_m_s))
     assert 0.3 * rmse < mean_std < 3.0 * rmse + 0.02  # honest, neither tiny nor absurd
-    pos = position_rmse(sol.track, truth)
-    dr = position_rmse(dead_reckon_model_only(dive.record), truth)
+    pos = position_rmse(sol.track, truth, sol)
+    dr = position_rmse(dead_reckon_model_only(dive.record), truth, sol)
     # Dead reckoning with the 25 % slow model and no current drifts by hundreds of m;
     # the joint solution must be several times better.
     assert pos < 0.3 * dr, (pos, dr)
@@ -103,8 +105,8 @@ def test_recovers_truth_and_beats_dead_reckoning(dive, solution):
 
 
 def test_positions_within_their_uncertainty(dive, solution):
-    e, n = dive.truth.position_at(solution.track.time_s)
-    z = (solution.track.east_m - e) / solution.track.east_std_m
+    z = skill.position_z_scores(solution.track, dive.truth, solution.datum_latitude_deg,
+                                solution.datum_longitude_deg)
     # 2.6 sigma two-sided excludes ~1 % of independent samples; the track errors are
     # strongly correlated, so require 90 % of the nodes inside instead of 99 %.
     assert np.mean(np.abs(z) < 2.6) > 0.9

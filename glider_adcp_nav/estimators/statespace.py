@@ -46,6 +46,14 @@ Priors (also rows; they make the problem well posed without changing it much):
                 (which see -a u_p) pin a, so the scale error does not leak into u_o.
 Robust option (`robust`): Huber IRLS on the ADCP rows, weights from linalg.huber_weights
 on the whitened complex residual; the other rows keep weight 1.
+Input rules (the same in the sliding window): cells deeper than the last depth node are
+dropped (counted), an ensemble without a usable cell makes no node, a TTW sample before
+the first depth sample is skipped, a GPS fix while the last depth is below
+SUBMERGED_DEPTH_M is skipped.
+Output: profile bins informed by neither an ADCP cell nor a prior profile are NaN (they
+are extrapolations of the first differences). Variances are those of the stated noise
+levels, not rescaled by the fit; `diagnostics["chi2_per_dof"]` reports the fit (the
+defaults are calibrated on the simulator: 95 % intervals cover the truth ~90-99 %).
 Without GPS the level of u_o and u_g (a common constant) and the positions are set by the
 priors only: the solution says so (status NO_GPS, position std ~ initial_position_std_m).
 
