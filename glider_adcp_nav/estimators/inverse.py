@@ -116,6 +116,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
@@ -226,6 +227,20 @@ def solve_two_profile_inverse(record: DiveRecord,
                               config: InverseConfig | None = None) -> DiveSolution:
     """Separate descent and ascent profiles that agree at the bottom (method "inverse2")."""
     return _solve(record, config, two_profiles=True)
+
+
+def inverse_system(record: DiveRecord, config: InverseConfig | None = None, *,
+                   two_profiles: bool = True) -> SimpleNamespace:
+    """The assembled rows of the inverse for `record` (for benchmarks and tests):
+    ``design`` (sparse, real, shared by east and north), ``data`` (complex),
+    ``sigma`` (before any robust reweighting), the unknown layout (``ig``, ``io``, ``ix``,
+    ``n``) and the TTW-scale coupling. Raises like `solve_inverse`; a record with too
+    few ensembles raises EstimationError here."""
+    config = InverseConfig() if config is None else config
+    inputs = prepare(record, config.surface_fix_window_s if config.use_surface_fixes else 0.0)
+    if len(record.ttw) < 2 or inputs.n_ensembles_with_data < config.min_ensembles:
+        raise EstimationError("the record has too few TTW samples or ensembles to assemble")
+    return _assemble(record, config, two_profiles, inputs)
 
 
 # --- assembly ---------------------------------------------------------------------------
@@ -373,20 +388,11 @@ class _SharedSolve:
         return mean, float(grad @ self.s_inv @ grad)
 
 
-def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
-    started = time.perf_counter()
-    if config is None:
-        config = InverseConfig()
-    if not isinstance(config, InverseConfig):
-        raise ConfigError("config", f"expected an InverseConfig, got {type(config).__name__}")
-    method = "inverse2" if two_profiles else "inverse"
-    inputs = prepare(record, config.surface_fix_window_s if config.use_surface_fixes else 0.0)
-    if len(record.ttw) < 2:
-        raise EstimationError(f"{method}: the record has {len(record.ttw)} flight-model TTW "
-                              "sample(s); the inverse needs the TTW velocity along the dive")
-    if inputs.n_ensembles_with_data < config.min_ensembles:
-        return _too_few(inputs, config, method, started, two_profiles)
-
+def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
+              inputs: DiveInputs) -> SimpleNamespace:
+    """Every row of the module docstring for `record`: the sparse design (real,
+    shared by east and north), complex data and sigmas, and the layout and TTW-scale
+    coupling `_solve` needs."""
     grid = estimation_time_grid(inputs, baselines.DEFAULT_SPACING_S)
     t = grid.time_s
     k = t.size
@@ -489,6 +495,37 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
         ttw_rows = np.arange(ttw.start, ttw.stop)
         scale_nodes, coupling, prior_rows, prior_sigma, prior_mean = _scale_model(
             t, p_model, sub0, sub1, config)
+    return SimpleNamespace(
+        inputs=inputs, grid=grid, t=t, k=k, z_g=z_g, depth=depth, m=m, n_prof=n_prof,
+        ig=ig, io=io, ix=ix, n=n, cp=cp, adcp=adcp, ttw=ttw, p_model=p_model, gp=gp,
+        sub0=sub0, sub1=sub1, at_surface=at_surface, fix_nodes=fix_nodes, design=design,
+        data=data, sigma=sigma, ttw_rows=ttw_rows, coupling=coupling,
+        prior_rows=prior_rows, prior_sigma=prior_sigma, prior_mean=prior_mean,
+        scale_nodes=scale_nodes)
+
+
+def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
+    started = time.perf_counter()
+    if config is None:
+        config = InverseConfig()
+    if not isinstance(config, InverseConfig):
+        raise ConfigError("config", f"expected an InverseConfig, got {type(config).__name__}")
+    method = "inverse2" if two_profiles else "inverse"
+    inputs = prepare(record, config.surface_fix_window_s if config.use_surface_fixes else 0.0)
+    if len(record.ttw) < 2:
+        raise EstimationError(f"{method}: the record has {len(record.ttw)} flight-model TTW "
+                              "sample(s); the inverse needs the TTW velocity along the dive")
+    if inputs.n_ensembles_with_data < config.min_ensembles:
+        return _too_few(inputs, config, method, started, two_profiles)
+
+    s = _assemble(record, config, two_profiles, inputs)
+    (grid, t, k, z_g, depth, m, n_prof, ig, io, ix, n, cp, adcp, ttw, p_model, gp,
+     at_surface, fix_nodes, design, data, sigma, ttw_rows, coupling, prior_rows,
+     prior_sigma, prior_mean, scale_nodes) = (
+        s.grid, s.t, s.k, s.z_g, s.depth, s.m, s.n_prof, s.ig, s.io, s.ix, s.n, s.cp,
+        s.adcp, s.ttw, s.p_model, s.gp, s.at_surface, s.fix_nodes, s.design, s.data,
+        s.sigma, s.ttw_rows, s.coupling, s.prior_rows, s.prior_sigma, s.prior_mean,
+        s.scale_nodes)
     n_cells = adcp.stop - adcp.start
     weights = np.ones(n_cells)
     iterations = 0
