@@ -101,8 +101,11 @@ def _merged_samples(records):
     from ..dive import STREAMS
 
     rank = {s: r for r, s in enumerate(STREAMS)}
-    iterables = [((t, rank[s], k, i, s, x) for i, (t, s, x) in enumerate(r.iter_samples()))
-                 for k, r in enumerate(records)]
+
+    def keyed(k, record):  # a function, so that each generator keeps its own k
+        return ((t, rank[s], k, i, s, x) for i, (t, s, x) in enumerate(record.iter_samples()))
+
+    iterables = [keyed(k, r) for k, r in enumerate(records)]
     for t, _rank, k, _i, s, x in heapq.merge(*iterables):
         yield t, s, x, k
 
@@ -129,7 +132,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     feed = _feeders(estimator)
     post_fix_times = {k: (r.post_dive_fix.time_s if r.post_dive_fix is not None else None)
                       for k, r in enumerate(records)}
-    summaries = [{"dive": k, "source": r.metadata.get("source", ""),
+    summaries = [{"dive": k, "source": r.metadata.get("source_file")
+                  or r.metadata.get("source", ""),
                   "surfacing_error_m": None, "surfacing_gap_s": None,
                   "rejected": {}} for k, r in enumerate(records)]
     last_time = {}
@@ -198,8 +202,6 @@ def run(args) -> int:
         window_config = config_from_params(args.params, SlidingWindowConfig, "estimator.")
     records = load_dives([Path(p) for p in args.inputs])
     summaries = navigate_records(records, window_config, args.prior)
-    for s, path in zip(summaries, args.inputs):
-        s["input"] = str(path)
     text = json.dumps(summaries, indent=2, allow_nan=False, default=float)
     if args.output:
         Path(args.output).write_text(text + "\n")
