@@ -62,12 +62,14 @@ from ..types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, Glider
                      TtwSample)
 from . import grids
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
-                         first_node_rows, gps_rows, gps_usable, next_node_times,
+                         at_surface, first_node_rows, gps_rows, next_node_times,
                          prior_profile_moments, process_rows, profile_depth_nodes,
-                         profile_prior_rows, schur_solve, ttw_rows)
+                         profile_prior_rows, schur_solve, surface_drift_rows, ttw_rows)
 
-#: Depth samples remembered for "the last depth at or before t" (bounded memory).
-_DEPTH_HISTORY = 64
+#: Depth samples remembered for "the last depth before t" (bounded memory). Samples
+#: older than the one before the newest node are pruned, so this only binds when more
+#: than this many depth samples arrive between two epochs.
+_DEPTH_HISTORY = 4096
 
 
 @dataclass(frozen=True)
@@ -334,7 +336,7 @@ class SlidingWindowEstimator:
         bad = self._check_stream("gps", fix.time_s, epoch=True)
         if bad is not None:
             return bad
-        if not gps_usable(self._depth_at(fix.time_s)):
+        if not at_surface(self._depth_before(fix.time_s)):
             return self._reject(Rejection.GPS_WHILE_SUBMERGED,
                                 f"glider deeper than {SUBMERGED_DEPTH_M} m")
         sigma = self.config.gps_position_std_m or fix.horizontal_std_m
@@ -352,7 +354,7 @@ class SlidingWindowEstimator:
         self._datum = plane
         position = complex(float(east), float(north))
         self._innovate_gps(fix.time_s, position)
-        slot = self._node_at(fix.time_s)
+        slot = self._node_at(fix.time_s, gps=True)
         self._add_rows(gps_rows([slot], position, sigma))
         self._anchored = True
         self._last_fix = fix
@@ -479,6 +481,18 @@ class SlidingWindowEstimator:
                                                         f"state ({self._slots[-1][1]!r} s)")
         return None
 
+    def _depth_before(self, t: float) -> float | None:
+        for td, z in reversed(self._depths):
+            if td < t:
+                return z
+        return None
+
+    def _prune_depths(self, t: float) -> None:
+        """Keep the depth samples from the last one before t on (t: the newest node)."""
+        d = self._depths
+        while len(d) > 1 and d[1][0] < t:
+            d.popleft()
+
     def _depth_at(self, t: float) -> float | None:
         for td, z in reversed(self._depths):
             if td <= t:
@@ -506,10 +520,13 @@ class SlidingWindowEstimator:
         self._prior_has = prior.has
         self._pending_prior = None
 
-    def _node_at(self, t: float) -> int:
-        """Slot of the node at time t, creating filling nodes and the node as needed."""
+    def _node_at(self, t: float, gps: bool = False) -> int:
+        """Slot of the node at time t, creating filling nodes and the node as needed.
+        Filling nodes, and the node of a GPS fix (`gps`), get the surface-drift row when
+        the glider is at the surface (the rule of `solve_state_space`)."""
         last = self._slots[-1][1] if self._slots else None
-        for tn in next_node_times(last, t, self.config.time_step_s):
+        times = next_node_times(last, t, self.config.time_step_s)
+        for n_new, tn in enumerate(times):
             if not self._free:
                 self._marginalise_oldest()
             slot = self._free.pop()
@@ -523,9 +540,15 @@ class SlidingWindowEstimator:
                 self._add_rows(first_node_rows(self.config))
                 if not self._started:
                     self._start()
+            z = self._depth_before(tn)
+            if (n_new < len(times) - 1 or gps) and at_surface(z):
+                self._add_rows(surface_drift_rows([self._slots[-1][0]],
+                                                  0.0 if z is None else z, self.depth_nodes,
+                                                  self.config.surface_drift_noise_m_s))
             while len(self._slots) > self.config.max_window_states or (
                     len(self._slots) > 1 and tn - self._slots[0][1] > self.config.window_s):
                 self._marginalise_oldest()
+        self._prune_depths(self._slots[-1][1])
         return self._slots[-1][0]
 
     def _marginalise(self, out_idx: np.ndarray, keep_idx: np.ndarray) -> None:

@@ -30,6 +30,13 @@ Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth)
     TTW         v_k - sum_j w_j(z_g) u_o[j] - a u_p,model(t_k) = 0,  sigma = ttw_model_error
                 (the correct sign: u_g - u_o(z_g) = u_p; the paper prints this row with
                 the sign of the TTW term flipped). z_g: last depth sample at or before t_k;
+    surface     v_k - sum_j w_j(z_g) u_o[j] = 0,  sigma = surface_drift_noise, at the
+                GPS-fix nodes and the filling nodes while the glider is at the surface
+                (`at_surface`): there the flight model does not apply (Seaglider files
+                have no TTW at the surface), and without this row the surface intervals
+                between the fixes and the dive would absorb the GPS displacement freely.
+                Nodes of TTW samples get the TTW row instead (near the surface the glider
+                may still be flying);
     GPS         p_k = position of the fix in the local tangent plane at the datum,
                 sigma = gps_position_std_m, or the fix's horizontal_std_m when that is 0.
 Priors (also rows; they make the problem well posed without changing it much):
@@ -48,7 +55,7 @@ Robust option (`robust`): Huber IRLS on the ADCP rows, weights from linalg.huber
 on the whitened complex residual; the other rows keep weight 1.
 Input rules (the same in the sliding window): cells deeper than the last depth node are
 dropped (counted), an ensemble without a usable cell makes no node, a TTW sample before
-the first depth sample is skipped, a GPS fix while the last depth is below
+the first depth sample is skipped, a GPS fix while the last depth before it is below
 SUBMERGED_DEPTH_M is skipped.
 Output: profile bins informed by neither an ADCP cell nor a prior profile are NaN (they
 are extrapolations of the first differences). Variances are those of the stated noise
@@ -110,6 +117,10 @@ class StateSpaceConfig(ConfigBase):
               "TTW scale low by ~3 % on simulated dives", "m^2/s^3")
     ttw_model_error_m_s: float = setting(
         0.04, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
+    surface_drift_noise_m_s: float = setting(
+        0.05, "one-sigma error of 'at the surface the glider drifts with the current at "
+              "its depth' (windage, Stokes drift), applied at every time node while the "
+              "glider is at the surface", "m/s")
     profile_difference_m_s: float = setting(
         0.02, "one-sigma change of the current between adjacent depth bins", "m/s per bin")
     profile_prior_std_m_s: float = setting(
@@ -144,6 +155,7 @@ class StateSpaceConfig(ConfigBase):
 
     def __post_init__(self):
         self.check_positive("adcp_cell_noise_m_s", "acceleration_psd_m2_s3",
+                            "surface_drift_noise_m_s",
                             "ttw_model_error_m_s", "profile_difference_m_s",
                             "profile_prior_std_m_s", "depth_bin_m", "time_step_s",
                             "ttw_scale_prior_std", "initial_position_std_m",
@@ -252,6 +264,24 @@ def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float) -> RowB
     return _block(n, s=(r, 2 * node + 1, np.full(n, 1.0 / sigma)), p=p)
 
 
+def surface_drift_rows(node, glider_depth_m, depth_nodes, sigma: float) -> RowBlock:
+    """(v_node - w(z_g) . u_o) / sigma = 0: at the surface the glider drifts with the
+    current (the flight model does not apply there; a TTW sample, if any, adds its row)."""
+    node = np.atleast_1d(np.asarray(node, np.int64))
+    i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
+    r = np.arange(node.size)
+    p = (np.concatenate([r, r]), np.concatenate([i, i + 1]),
+         np.concatenate([-(1.0 - w) / sigma, -w / sigma]))
+    return _block(node.size, s=(r, 2 * node + 1, np.full(node.size, 1.0 / sigma)), p=p)
+
+
+def at_surface(depth_before_m: float | None) -> bool:
+    """The glider is at the surface when the last depth sample *before* the time is at
+    most SUBMERGED_DEPTH_M deep (or there is none yet). Strictly before, because a depth
+    sample stamped with the same time as a GPS fix arrives after it (DiveRecord order)."""
+    return depth_before_m is None or depth_before_m <= SUBMERGED_DEPTH_M
+
+
 def gps_rows(node, position, sigma) -> RowBlock:
     """p_node / sigma = fix position / sigma, one row per fix."""
     node = np.atleast_1d(np.asarray(node, np.int64))
@@ -352,11 +382,6 @@ def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentP
     has[inside] = True
     age_h = (max(0.0, at_time_s - prior.time_s) + config.prior_lead_s) / 3600.0
     return ProfilePrior(mean, std, config.prior_drift_m_s_per_sqrt_h ** 2 * age_h, has)
-
-
-def gps_usable(latest_depth_m: float | None) -> bool:
-    """A fix is used only when the glider is at the surface (last depth <= SUBMERGED)."""
-    return latest_depth_m is None or latest_depth_m <= SUBMERGED_DEPTH_M
 
 
 # --- the structured solver -------------------------------------------------------------
@@ -563,6 +588,7 @@ class _Assembly:
     plane: LocalTangentPlane | None
     n_gps: int
     dropped: dict
+    gps_time_s: np.ndarray
 
 
 def adcp_bin_counts(depth_nodes, cell_depth_m) -> np.ndarray:
@@ -577,6 +603,14 @@ def adcp_bin_counts(depth_nodes, cell_depth_m) -> np.ndarray:
 def _latest_at_or_before(times: np.ndarray, values: np.ndarray, t):
     i = np.searchsorted(times, t, side="right") - 1
     return i, np.asarray(values)[np.maximum(i, 0)]
+
+
+def _surface_mask(record: DiveRecord, t) -> np.ndarray:
+    """`at_surface` at each time of `t` (depth strictly before it)."""
+    t = np.asarray(t, dtype=float)
+    i = np.searchsorted(record.depth_time_s, t, side="left") - 1
+    z = record.depth_m[np.maximum(i, 0)] if record.depth_m.size else np.zeros(t.shape)
+    return (i < 0) | (z <= SUBMERGED_DEPTH_M)
 
 
 def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _Assembly:
@@ -611,9 +645,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     ttw_keep = ttw_depth_idx >= 0
     dropped["ttw_before_first_depth"] = int(np.sum(~ttw_keep))
     gps_t = np.array([f.time_s for f in record.gps_fixes], float)
-    gps_depth_idx, gps_z = _latest_at_or_before(record.depth_time_s, record.depth_m, gps_t)
-    gps_keep = np.array([gps_usable(None if i < 0 else float(z))
-                         for i, z in zip(gps_depth_idx, gps_z)], bool)
+    gps_keep = _surface_mask(record, gps_t)
     dropped["gps_while_submerged"] = int(np.sum(~gps_keep))
 
     epochs = np.unique(np.concatenate([ens_t[ens_keep], ttw_t[ttw_keep], gps_t[gps_keep]]))
@@ -631,6 +663,16 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         blocks.append(process_rows(np.arange(node_t.size - 1), np.arange(1, node_t.size),
                                    np.diff(node_t),
                                    config.acceleration_psd_m2_s3))
+    # Surface-drift rows at the nodes not measured by the flight model: GPS-fix nodes
+    # and filling nodes at the surface (a node of a TTW sample has the TTW row instead,
+    # also while the glider still flies in the top metres).
+    filler = ~np.isin(node_t, epochs)
+    surface = np.flatnonzero(_surface_mask(record, node_t)
+                             & (filler | np.isin(node_t, gps_t[gps_keep])))
+    if surface.size:
+        i = np.searchsorted(record.depth_time_s, node_t[surface], side="left") - 1
+        z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
+        blocks.append(surface_drift_rows(surface, z, nodes_z, config.surface_drift_noise_m_s))
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     n_cells = 0
@@ -657,7 +699,8 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     profile_prior = prior_profile_moments(config, nodes_z, prior, node_times[0])
     blocks.append(profile_prior_rows(config, profile_prior))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
-                     counts, profile_prior.has, plane, int(gps_keep.sum()), dropped)
+                     counts, profile_prior.has, plane, int(gps_keep.sum()), dropped,
+                     gps_t[gps_keep])
 
 
 def _stack_blocks(blocks, n_states: int, n_profile: int):
@@ -798,10 +841,14 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     elif asm.n_obs_cells == 0:
         status = SolutionStatus.TOO_FEW_ENSEMBLES
     else:
+        # The dive is closed only by a fix *used* after the glider surfaced (a fix
+        # while the depth record says submerged is skipped, so it does not count).
         try:
-            if record.post_dive_fix is None:
-                status = SolutionStatus.NO_POST_DIVE_FIX
+            end = record.submerged_interval_s[1]
+            closed = bool(np.any(asm.gps_time_s >= end))
         except ValidationError:  # never submerged: nothing to close
+            closed = False
+        if not closed:
             status = SolutionStatus.NO_POST_DIVE_FIX
     if asm.n_obs_cells == 0:
         profile = CurrentProfile(time_s=profile.time_s, depth_m=nodes_z,
