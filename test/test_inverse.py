@@ -70,17 +70,21 @@ def _complex_track(sol):
 
 # Round-off: the transformed problem is solved with a different (permuted) arithmetic
 # order; the systems are well conditioned enough that the solutions agree to ~1e-9 m/s
-# and ~1e-6 m over a ~2 km track. The bounds leave two orders of magnitude.
+# and ~1e-6 m over a ~2 km track. The bounds leave two orders of magnitude. The
+# invariances are those of the least-squares problem, so plain least squares is used:
+# the IRLS loop (whose weights depend on |r| only, also invariant) stops at a weight
+# tolerance that round-off may cross one iteration earlier or later.
 VEL_TOL = 1e-7
 POS_TOL = 1e-4
+PLAIN = InverseConfig(robust=False)
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("angle_deg", [37.0, 90.0])
 def test_rotating_all_velocities_rotates_the_solution(dive, solver, angle_deg):
     rot = np.exp(1j * math.radians(angle_deg))
-    base = solver(dive.record)
-    turned = solver(_transform(dive.record, lambda z: rot * z))
+    base = solver(dive.record, PLAIN)
+    turned = solver(_transform(dive.record, lambda z: rot * z), PLAIN)
     for p0, p1 in zip(_complex_profiles(base), _complex_profiles(turned)):
         ok = np.isfinite(p0)
         np.testing.assert_allclose(p1[ok], rot * p0[ok], atol=VEL_TOL)
@@ -99,8 +103,8 @@ def test_swapping_east_and_north_swaps_the_solution(dive, solver):
     def swap(z):
         return 1j * np.conj(z)  # (e, n) -> (n, e)
 
-    base = solver(dive.record)
-    swapped = solver(_transform(dive.record, swap))
+    base = solver(dive.record, PLAIN)
+    swapped = solver(_transform(dive.record, swap), PLAIN)
     for a, b in zip(base.profiles, swapped.profiles):
         np.testing.assert_allclose(b.velocity_east_m_s, a.velocity_north_m_s, atol=VEL_TOL)
         np.testing.assert_allclose(b.velocity_north_m_s, a.velocity_east_m_s, atol=VEL_TOL)

@@ -136,6 +136,10 @@ from .result import DiveSolution, SolutionStatus, Track
 #: the rows as well conditioned as the data rows and adds < 0.5 m over a dive.
 INTEGRATION_ERROR_M = 0.01
 
+#: IRLS stops when no Huber weight changes by more than this: a 1 % weight change moves
+#: the solution by far less than its std.
+IRLS_WEIGHT_TOL = 0.01
+
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
 UNCOVERED_TTW_NOISE_M_S = 1.0
@@ -164,7 +168,7 @@ class InverseConfig(ConfigBase):
                                       "fix and after the post-dive fix (surface drift)")
     surface_fix_window_s: float = setting(1800.0, "surface fixes this long before "
                                           "submerging / after surfacing are used", "s")
-    depth_bin_m: float = setting(2.0, "depth node spacing of the profile(s)", "m")
+    depth_bin_m: float = setting(5.0, "depth node spacing of the profile(s)", "m")
     fit_ttw_scale: bool = setting(True, "estimate the complex TTW scale a (speed factor "
                                   "and heading offset of the flight model)")
     ttw_scale_prior_std: float = setting(0.5, "one-sigma width of the prior a ~ 1 (in "
@@ -539,7 +543,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
             break
         r = sol.residuals(data)[adcp] / config.adcp_noise_m_s
         new = huber_weights(r, config.huber_threshold)
-        settled = np.max(np.abs(new - weights)) < 1e-3
+        settled = np.max(np.abs(new - weights)) < IRLS_WEIGHT_TOL
         weights = new
         if settled:
             break
