@@ -8,8 +8,9 @@
    15 s ensembles, ~1000 ensembles) and a real-time-subset dive (60 s ensembles), median
    of N runs (default 7). Each time includes assembly, the robust (Huber IRLS) solve and
    every std (profile nodes, positions). "inverse2 plain" is the paper's setting (no
-   robust loss) and "estimate only" skips nothing but the std (`position_std_max_points`
-   is the default 64 exact nodes; "all std" computes every node exactly).
+   robust loss); "16 std" computes the position std exactly at 16 evenly spread nodes
+   (plus the refinement around the fixes) instead of the default 64; "all std" at every
+   node.
 2. Dense ratio: the inverse's assembled normal matrix (`inverse_system`) solved with
    numpy as a dense matrix - Cholesky, the same right-hand sides, and the covariance
    columns of the same unknowns - against the sparse solve of the same system.
@@ -20,8 +21,9 @@
    baselines over N seeded dives (default 3) of each scenario; and (--calibration N,
    default 50) the pooled coverage over N real-time-subset dives (as test_calibration).
 
-OpenBLAS threads: on a small shared machine OPENBLAS_NUM_THREADS=1 is usually faster
-at these sizes; the figures print which setting ran.
+OpenBLAS threads: on a small shared machine threaded BLAS at these sizes mostly waits
+for busy cores, so this script defaults OPENBLAS_NUM_THREADS to 1 (set it to override);
+the figures print which setting ran.
 """
 
 from __future__ import annotations
@@ -32,15 +34,17 @@ import statistics
 import time
 import tracemalloc
 
-import numpy as np
-import scipy.linalg
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLAS
 
-from glider_adcp_nav.estimators import baselines, skill
-from glider_adcp_nav.estimators.inverse import (InverseConfig, inverse_system,
+import numpy as np  # noqa: E402
+import scipy.linalg  # noqa: E402
+
+from glider_adcp_nav.estimators import baselines, skill  # noqa: E402
+from glider_adcp_nav.estimators.inverse import (InverseConfig, inverse_system,  # noqa: E402
                                                 solve_inverse, solve_two_profile_inverse)
-from glider_adcp_nav.estimators.linalg import SparseLeastSquares
-from glider_adcp_nav.estimators.statespace import solve_state_space
-from glider_adcp_nav.simulation import load_scenario, simulate_dive
+from glider_adcp_nav.estimators.linalg import SparseLeastSquares  # noqa: E402
+from glider_adcp_nav.estimators.statespace import solve_state_space  # noqa: E402
+from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
 
 METHODS = {"inverse": solve_inverse, "inverse2": solve_two_profile_inverse,
            "statespace": solve_state_space}

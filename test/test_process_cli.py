@@ -78,15 +78,15 @@ def test_process_writes_cf_product_summary_and_plot(bag_and_truth, tmp_path, cap
 
 def test_config_yaml_top_level_and_section(bag_and_truth, tmp_path):
     bag, _ = bag_and_truth
-    for text in ("depth_bin_m: 5\n", "inverse:\n  depth_bin_m: 5\n"):
+    for text in ("depth_bin_m: 4\n", "inverse:\n  depth_bin_m: 4\n"):
         cfg = tmp_path / "c.yaml"
         cfg.write_text(text)
         out = tmp_path / "o.nc"
         assert main(["process", str(bag), "--method", "inverse2", "--output", str(out),
                      "--config", str(cfg), "--overwrite"]) == 0
         with netCDF4.Dataset(out) as ds:
-            assert ds.setting_depth_bin_m == 5.0
-            assert np.allclose(np.diff(ds["depth"][:]), 5.0)
+            assert ds.setting_depth_bin_m == 4.0  # not the default
+            assert np.allclose(np.diff(ds["depth"][:]), 4.0)
 
 
 def test_errors_are_one_line_exit_2(bag_and_truth, tmp_path, capsys):
@@ -117,7 +117,8 @@ def test_product_round_trip(sim, tmp_path):
     np.testing.assert_array_equal(back.track.north_m, sol.track.north_m)
     np.testing.assert_array_equal(back.track.velocity_ttw_east_m_s,
                                   sol.track.velocity_ttw_east_m_s)
-    assert back.settings["robust"] == 1 and back.settings["depth_bin_m"] == 2.0
+    assert back.settings["robust"] == 1
+    assert back.settings["depth_bin_m"] == InverseConfig().depth_bin_m
     assert back.ttw_scale == sol.ttw_scale
     summary = solution_summary(back, sim.truth)
     assert summary["profile_rmse_m_s"] == pytest.approx(
@@ -146,3 +147,15 @@ def test_load_dives_dispatch(bag_and_truth, tmp_path, sim):
         load_dives([other])
     with pytest.raises(DataFileError, match="neither a rosbag2"):
         load_dives(tmp_path)
+
+
+def test_process_a_real_seaglider_dive(seaglider_data_dir, tmp_path):
+    path = sorted((seaglider_data_dir / "sg265_downward").glob("p*.nc"))[0]
+    (record,) = load_dives(path)  # dispatched to the Seaglider reader
+    assert len(record.ensembles) > 0
+    out = tmp_path / "real.nc"
+    assert main(["process", str(path), "--method", "inverse2", "--output", str(out)]) == 0
+    with netCDF4.Dataset(out) as ds:
+        assert ds.status in ("ok", "no_post_dive_fix")
+        assert np.isfinite(ds["u"][:]).any()
+        assert np.isfinite(ds["latitude"][:]).all()
