@@ -47,6 +47,10 @@
       # one-sigma error of the scaled flight-model TTW velocity, per component [m/s]. Default:
       # 0.04
       ttw_model_error_m_s: 0.04
+      # one-sigma error of 'at the surface the glider drifts with the current at its depth'
+      # (windage, Stokes drift), applied at every time node while the glider is at the surface
+      # [m/s]. Default: 0.05
+      surface_drift_noise_m_s: 0.05
       # one-sigma change of the current between adjacent depth bins [m/s per bin]. Default:
       # 0.02
       profile_difference_m_s: 0.02

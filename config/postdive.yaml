@@ -59,8 +59,8 @@
       # surface fixes this long before submerging / after surfacing are used [s]. Default:
       # 1800.0
       surface_fix_window_s: 1800.0
-      # depth node spacing of the profile(s) [m]. Default: 2.0
-      depth_bin_m: 2.0
+      # depth node spacing of the profile(s) [m]. Default: 5.0
+      depth_bin_m: 5.0
       # estimate the complex TTW scale a (speed factor and heading offset of the flight
       # model). Default: true
       fit_ttw_scale: true
@@ -115,6 +115,10 @@
       # one-sigma error of the scaled flight-model TTW velocity, per component [m/s]. Default:
       # 0.04
       ttw_model_error_m_s: 0.04
+      # one-sigma error of 'at the surface the glider drifts with the current at its depth'
+      # (windage, Stokes drift), applied at every time node while the glider is at the surface
+      # [m/s]. Default: 0.05
+      surface_drift_noise_m_s: 0.05
       # one-sigma change of the current between adjacent depth bins [m/s per bin]. Default:
       # 0.02
       profile_difference_m_s: 0.02

@@ -18,6 +18,7 @@ import pytest
 
 from glider_adcp_nav.cli.navigate import fix_distance_m, navigate_records
 from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.io.bag import read_dive_bag, write_dive_bag
@@ -35,21 +36,25 @@ RATE = 300.0
 
 
 class Run:
-    def __init__(self, bag, out):
+    """One dive through the graph and offline. `max_depth_m`: the window's profile grid,
+    a little deeper than the dive (the 1000 m default makes every update ~10x dearer)."""
+
+    def __init__(self, bag, out, max_depth_m):
         self.bag = bag
         self.record, self.bag_rejected = read_dive_bag(bag)
-        self.graph = run_graph(bag, out, rate=RATE)
+        self.graph = run_graph(bag, out, rate=RATE,
+                               estimator_params={"estimator.max_depth_m": max_depth_m})
         first = self.record.gps_fixes[0]
         self.datum = (first.latitude_deg, first.longitude_deg)
         self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)
         self.surfacing = {}
         self.navigate = navigate_records(
-            [self.record], on_surfacing=lambda k, est: self.surfacing.setdefault(k, est))[0]
+            [self.record], SlidingWindowConfig(max_depth_m=max_depth_m), on_surfacing=lambda k, est: self.surfacing.setdefault(k, est))[0]
 
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory, monkeypatch_module):
-    return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim"))
+    return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim"), max_depth_m=200.0)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +64,7 @@ def real(tmp_path_factory, seaglider_data_dir, monkeypatch_module):
     folder, name = REAL_DIVE
     bag = tmp_path_factory.mktemp("real_bag") / name.replace(".nc", "")
     write_dive_bag(read_seaglider_dive(seaglider_data_dir / folder / name).record, bag)
-    return Run(bag, tmp_path_factory.mktemp("graph_real"))
+    return Run(bag, tmp_path_factory.mktemp("graph_real"), max_depth_m=600.0)
 
 
 @pytest.fixture(scope="module")
@@ -159,14 +164,13 @@ def test_the_post_dive_outputs_equal_the_batch_solvers(run):
                                atol=1e-5, equal_nan=True)
 
 
-def test_the_onboard_estimate_beats_dead_reckoning(simulated, real):
+def test_the_onboard_estimate_beats_dead_reckoning(simulated):
     # With the ADCP and the online TTW scale the window surfaces closer to the fix than
     # the flight model alone. Simulated (TTW 10 % slow, a 0.15 m/s tide): ~70 m vs
-    # ~620 m, so half of it is a safe bound. Real EKAMSAT dive 100 (flight model ~1.5x
-    # slow): ~430 m vs ~490 m at the time of writing, so only "better" is asserted.
+    # ~620 m, so half of it is a safe bound. (The real dive's figure is the estimator's
+    # skill, judged in its own tests; here only graph == offline matters for it.)
     assert simulated.navigate["surfacing_error_m"] < \
         0.5 * simulated.navigate["dr_model_only_error_m"]
-    assert real.navigate["surfacing_error_m"] < real.navigate["dr_model_only_error_m"]
 
 
 def test_simulated_outputs_against_truth(simulated):

@@ -237,8 +237,11 @@ def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, sho
 # --- estimator node -------------------------------------------------------------------------
 
 def _estimator(ros, **params):
+    """An estimator node; the dives reach 150 m, so a 200 m profile grid (not 1000 m)
+    keeps the window small and the tests fast."""
     from glider_adcp_nav.nodes.estimator_node import EstimatorNode
 
+    params.setdefault("estimator.max_depth_m", 200.0)
     kwargs = {}
     namespace = params.pop("namespace", None)
     if namespace:
@@ -279,7 +282,9 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
     record, _rejected = read_dive_bag(short_bag)
     fix = record.post_dive_fix
     surfacing = {}
-    navigate_records([record], prior_method="none",
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+
+    navigate_records([record], SlidingWindowConfig(max_depth_m=200.0), prior_method="none",
                      on_surfacing=lambda k, est: surfacing.setdefault(k, est))
     offline = surfacing[0]
     # The odometry published just before the node took the post-dive fix is the offline
@@ -383,7 +388,7 @@ def test_estimator_node_parameters_come_from_the_config_dataclasses(ros, tmp_pat
     from conftest import REPO_ROOT
 
     node = _estimator(ros, **{"estimator.window_s": 120, "reorder_window_s": 3.0})
-    assert node.estimator_config == SlidingWindowConfig().replace(window_s=120.0)
+    assert node.estimator_config == SlidingWindowConfig(window_s=120.0, max_depth_m=200.0)
     assert node.config.reorder_window_s == 3.0
     described = node.describe_parameter("estimator.window_s")
     assert "[s]" in described.description and "300" in described.description

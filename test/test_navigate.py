@@ -1,0 +1,90 @@
+"""`glider-adcp-nav navigate`: the sliding window offline over consecutive dives."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from glider_adcp_nav.cli import main
+from glider_adcp_nav.cli.navigate import navigate_records
+from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+from glider_adcp_nav.io.bag import write_dive_bag
+from glider_adcp_nav.simulation import load_scenario, simulate_mission
+
+#: The dives reach 150 m: a 200 m profile grid instead of the default 1000 m keeps the
+#: window small (and the tests fast) without changing the model above 200 m.
+CONFIG = SlidingWindowConfig(max_depth_m=200.0)
+
+
+@pytest.fixture(scope="module")
+def mission():
+    """Two consecutive short simulated dives (0.84 h, 150 m each)."""
+    return simulate_mission(load_scenario("downlooking_shallow"), 2, seed=5)
+
+
+@pytest.fixture(scope="module")
+def summaries(mission):
+    surfacing = {}
+    result = navigate_records([d.record for d in mission], CONFIG,
+                              on_surfacing=lambda k, est: surfacing.setdefault(k, est))
+    without = navigate_records([d.record for d in mission], CONFIG, prior_method="none")
+    return result, surfacing, without
+
+
+def test_each_dive_is_judged_at_its_own_post_dive_fix(mission, summaries):
+    result, surfacing, _ = summaries
+    assert [s["dive"] for s in result] == [0, 1]
+    for k, (dive, s) in enumerate(zip(mission, result)):
+        fix = dive.record.post_dive_fix
+        # The estimate taken just before that fix, from data before it.
+        assert surfacing[k].state.time_s < fix.time_s
+        assert 0 < s["surfacing_gap_s"] < 60.0
+        assert s["rejected"] == {}
+        # The window beats the flight model alone on these dives (TTW 10 % slow, a
+        # 0.15 m/s tide): ~50-100 m against ~600 m.
+        assert s["surfacing_error_m"] < 0.5 * s["dr_model_only_error_m"]
+        # The TTW scale: the simulator's flight model is 1/1.1 too slow; the window
+        # learns it within a few percent over one dive.
+        assert s["ttw_scale"] == pytest.approx(dive.truth.ttw_scale, rel=0.05)
+    assert result[0]["dr_previous_dac_error_m"] is None
+    assert result[1]["dr_previous_dac_error_m"] > 0
+    assert "prior_error" not in result[0]
+
+
+def test_the_prior_changes_the_second_dive_only(summaries):
+    result, _, without = summaries
+    assert without[0]["surfacing_error_m"] == result[0]["surfacing_error_m"]
+    assert without[1]["surfacing_error_m"] != result[1]["surfacing_error_m"]
+
+
+def test_cli_writes_one_summary_per_dive(mission, summaries, tmp_path, capsys):
+    _, _, without = summaries
+    bags = []
+    for k, dive in enumerate(mission):
+        bags.append(tmp_path / f"dive{k}")
+        write_dive_bag(dive.record, bags[-1])
+    params = tmp_path / "params.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    estimator:\n      max_depth_m: 200.0\n")
+    out = tmp_path / "summary.json"
+    assert main(["navigate", *map(str, bags), "--prior", "none", "--params", str(params),
+                 "--output", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert [d["dive"] for d in data] == [0, 1]
+    for got, want in zip(data, without):
+        # Through a bag the ADCP velocities are float32 (1e-8 m/s): centimetres at most.
+        assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=0.05)
+    assert "surfacing error" in capsys.readouterr().err
+
+
+def test_cli_errors_are_one_readable_line(tmp_path, capsys):
+    assert main(["navigate", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err
+    assert "missing" in err and "Traceback" not in err
+    params = tmp_path / "bad.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    estimator:\n      window_s: -5\n")
+    bag = tmp_path / "bag"
+    write_dive_bag(simulate_mission(load_scenario("downlooking_shallow"), 1, seed=1)[0].record,
+                   bag)
+    assert main(["navigate", str(bag), "--params", str(params)]) == 2
+    assert "window_s" in capsys.readouterr().err
