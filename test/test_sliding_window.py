@@ -14,8 +14,7 @@ from glider_adcp_nav.estimators.sliding_window import (Rejection, SlidingWindowC
                                                        SlidingWindowEstimator)
 from glider_adcp_nav.estimators.statespace import filtering_estimate, solve_state_space
 from glider_adcp_nav.simulation import simulate_dive, simulate_mission
-from glider_adcp_nav.types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample,
-                                   GpsFix, TtwSample)
+from glider_adcp_nav.types import Attitude, CurrentProfile, DepthSample, TtwSample
 
 from test_statespace import small_scenario
 

@@ -14,7 +14,8 @@ Information form. One dense Hermitian information matrix Lambda and vector eta o
 and work per update do not grow with the dive or the mission. Each accepted sample adds
 its whitened rows H (from the shared builders): Lambda += H^H H, eta += H^H b. A time node
 leaving the window is marginalised *exactly* by the Schur complement
-    Lambda_kk <- Lambda_kk - Lambda_ko Lambda_oo^-1 Lambda_ok,  eta_k <- eta_k - Lambda_ko Lambda_oo^-1 eta_o
+    Lambda_kk <- Lambda_kk - Lambda_ko Lambda_oo^-1 Lambda_ok,
+    eta_k <- eta_k - Lambda_ko Lambda_oo^-1 eta_o
 over the unknowns it is coupled to (the next state and the profile + a), which become
 the Gaussian prior of what stays. `estimate()` solves the window with the same
 structured solver as the batch (`statespace.schur_solve`: banded chain of window states,
@@ -636,7 +637,8 @@ class SlidingWindowEstimator:
         s = self._innov
         n = s.n_adcp + 1
         nsq = (rms / self.config.adcp_cell_noise_m_s) ** 2
-        mean = nsq if s.n_adcp == 0 else s.mean_adcp_normalised_sq + (nsq - s.mean_adcp_normalised_sq) / n
+        mean = nsq if s.n_adcp == 0 else \
+            s.mean_adcp_normalised_sq + (nsq - s.mean_adcp_normalised_sq) / n
         self._innov = InnovationStats(n, rms, mean, s.n_gps, s.last_gps_innovation_m)
 
     def _innovate_gps(self, t: float, position: complex) -> None:

@@ -635,7 +635,8 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
 
     # Usable epochs of each stream (the same rules as the sliding window).
     ens_t = record.ensemble_time_s
-    cell_ok = np.isfinite(record.cell_velocity_east_m_s) & np.isfinite(record.cell_velocity_north_m_s)
+    cell_ok = (np.isfinite(record.cell_velocity_east_m_s)
+               & np.isfinite(record.cell_velocity_north_m_s))
     in_grid = cell_ok & (np.nan_to_num(record.cell_depth_m, nan=np.inf) <= nodes_z[-1])
     dropped["cells_below_grid"] = int(np.sum(cell_ok & ~in_grid))
     ens_keep = in_grid.any(axis=1) if ens_t.size else np.zeros(0, bool)
