@@ -38,8 +38,9 @@ def depth_grid(min_depth_m: float, max_depth_m: float, bin_m: float) -> np.ndarr
     """Regular depth nodes ``k * bin_m`` covering [min_depth_m, max_depth_m] (m).
 
     The first node is min_depth_m rounded down to a multiple of `bin_m`, the last is
-    max_depth_m rounded up, so every depth in the range lies between two nodes. Negative depths (a glider at the surface
-    reading slightly above 0) are clamped to 0: the profile starts at the sea surface.
+    max_depth_m rounded up, so every depth in the range lies between two nodes.
+    Negative depths (a glider at the surface reading slightly above 0) are clamped to
+    0: the profile starts at the sea surface.
     """
     if not (math.isfinite(bin_m) and bin_m > 0):
         raise ValidationError("depth_grid.bin_m", f"{bin_m!r} must be a finite number > 0")

@@ -128,7 +128,7 @@ from ..types import CurrentProfile
 from ..errors import EstimationError
 from . import baselines, grids
 from .linalg import SparseLeastSquares, huber_weights
-from .observations import DiveInputs, anchor_index, estimation_time_grid, prepare
+from .observations import DiveInputs, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
 
 #: One-sigma error (m) of each node-to-node trapezoid step of the position rows: the
@@ -459,7 +459,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
         rows.add(np.column_stack([io[0] + nodes, io[1] + nodes]),
                  np.column_stack([np.ones(nodes.size), -np.ones(nodes.size)]), 0.0,
                  config.bottom_match_m_s)
-    # 5b. descent minus ascent d(z) is a random walk in depth up from the bottom match.
+    # 5 (cont.). descent minus ascent is a random walk in depth up from the bottom.
     if two_profiles and config.profile_difference_m_s > 0 and m >= 2:
         step_sigma = config.profile_difference_m_s * math.sqrt(
             config.depth_bin_m / max(record.max_depth_m, config.depth_bin_m))
