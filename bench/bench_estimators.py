@@ -184,7 +184,8 @@ def main():
     parser.add_argument("--calibration", type=int, default=50)
     args = parser.parse_args()
     timing(args.repeats)
-    skill_table(args.seeds)
+    if args.seeds:
+        skill_table(args.seeds)
     if args.calibration:
         calibration(args.calibration)
 
