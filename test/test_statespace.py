@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
@@ -12,8 +13,8 @@ from glider_adcp_nav.estimators import skill
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
-                                                   prior_profile_moments, solve_state_space,
-                                                   state_space_system)
+                                                   prior_profile_moments, schur_solve,
+                                                   solve_state_space, state_space_system)
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample
@@ -136,6 +137,39 @@ def test_sparse_solution_equals_dense_solution():
     a_hat = x[-1]
     assert sol.ttw_scale == pytest.approx(abs(a_hat), abs=1e-9)
     assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[-1]), rel=1e-7)
+
+
+@pytest.mark.parametrize("sparse, real_chain, empty", [
+    (True, True, False), (True, True, True), (False, False, False), (True, False, False)])
+def test_structured_solver_equals_dense_inverse(sparse, real_chain, empty):
+    """schur_solve (banded chain + dense block) against numpy on the full matrix: the
+    solution, the chain variances (Takahashi + Schur term), a chain covariance block and
+    the dense-block variances; real or complex chain, sparse or dense coupling, with a
+    complex coupling column (the TTW scale's) or none at all."""
+    rng = np.random.default_rng(7)
+    n, nd = 12, 5
+    near = np.array([[abs(i // 2 - j // 2) <= 1 for j in range(n)] for i in range(n)])
+    c = rng.normal(size=(n, n)) + (0 if real_chain else 1j * rng.normal(size=(n, n)))
+    c = (c @ c.conj().T) * near + 40 * np.eye(n)
+    m = np.zeros((n, nd), complex)
+    if not empty:
+        m[:, :3] = rng.normal(size=(n, 3))
+        m[:, 4] = rng.normal(size=n) + 1j * rng.normal(size=n)
+    d = rng.normal(size=(nd, nd)) + 1j * rng.normal(size=(nd, nd))
+    d = d @ d.conj().T + 50 * np.eye(nd)
+    eta = rng.normal(size=n + nd) + 1j * rng.normal(size=n + nd)
+    full = np.block([[c, m], [m.conj().T, d]])
+    x, inv = np.linalg.solve(full, eta), np.linalg.inv(full)
+    wrap = sp.csr_matrix if sparse else np.asarray
+    sol = schur_solve(wrap(c), wrap(m), eta[:n], d, eta[n:])
+    # Well-conditioned 17x17 system: agreement to ~1e-15; 1e-12 leaves rounding room.
+    np.testing.assert_allclose(np.concatenate([sol.x_chain, sol.x_dense]), x, atol=1e-12)
+    np.testing.assert_allclose(sol.chain_covariance_diagonal(np.arange(n)),
+                               np.diag(inv)[:n].real, atol=1e-12)
+    np.testing.assert_allclose(sol.chain_covariance_block([n - 2, n - 1]),
+                               inv[n - 2:, n - 2:n], atol=1e-12)
+    np.testing.assert_allclose(sol.dense_covariance_diagonal(), np.diag(inv)[n:].real,
+                               atol=1e-12)
 
 
 @pytest.mark.parametrize("changes, field", [

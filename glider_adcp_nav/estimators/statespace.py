@@ -426,8 +426,14 @@ class SchurSolution:
         if self.coupled.size:
             # S = L L^H on the coupled block only matters through Y; with Y = C^-1 M_K,
             # diag(Y Sigma_KK Y^H) = |Y Linv[:, K]^H|^2 summed over the dense index.
-            z = self.y[rows] @ self.schur_factor_inv[:, self.coupled].conj().T
-            d = d + np.sum(np.abs(z) ** 2, axis=1)
+            # Columns of Y that are real (the profile's, when C is real) multiply as
+            # real matrices: half the flops of a complex product.
+            y = self.y[rows]
+            w = self.schur_factor_inv[:, self.coupled].conj().T
+            cplx = np.any(y.imag != 0, axis=0)
+            yr = np.ascontiguousarray(y[:, ~cplx].real)
+            z = (yr @ w[~cplx].real) + 1j * (yr @ w[~cplx].imag) + y[:, cplx] @ w[cplx]
+            d = d + np.sum(z.real ** 2 + z.imag ** 2, axis=1)
         return d.real
 
 
@@ -449,18 +455,31 @@ def _to_lower_band(c_dense_or_sparse, bandwidth: int) -> np.ndarray:
 
 
 def band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """C^-1 rhs from the lower band Cholesky factor of C; a real factor with a complex
-    right-hand side solves the real and imaginary parts as real columns."""
+    """C^-1 rhs from the lower band Cholesky factor of C. A real factor with a complex
+    right-hand side solves the real parts, and the imaginary parts of only the columns
+    that have any, as real columns (the profile columns of the state coupling are real:
+    only the TTW-scale column and the data are complex -- half the work)."""
     rhs = np.asarray(rhs)
-    if np.isrealobj(factor) and np.iscomplexobj(rhs):
-        k = rhs.shape[1] if rhs.ndim == 2 else None
-        stacked = np.column_stack([rhs.real, rhs.imag]) if k is not None \
-            else np.column_stack([rhs.real, rhs.imag])
-        x = sla.cho_solve_banded((factor, True), stacked, check_finite=False)
-        if k is None:
-            return x[:, 0] + 1j * x[:, 1]
-        return x[:, :k] + 1j * x[:, k:]
-    return sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+    if not (np.isrealobj(factor) and np.iscomplexobj(rhs)):
+        return sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+    vector = rhs.ndim == 1
+    r2 = rhs[:, None] if vector else rhs
+    return _band_solve_parts(factor, r2.real, r2.imag,
+                             np.flatnonzero(np.any(r2.imag != 0, axis=0)), vector)
+
+
+def _band_solve_parts(factor, real, imag, cplx, vector=False):
+    """band_solve of real + i imag where only the columns `cplx` have imaginary parts."""
+    k = real.shape[1]
+    stacked = np.empty((real.shape[0], k + cplx.size), order="F")
+    stacked[:, :k] = real
+    stacked[:, k:] = imag[:, cplx]
+    x = sla.cho_solve_banded((factor, True), stacked, check_finite=False,
+                             overwrite_b=True)
+    out = np.zeros((real.shape[0], k), complex)
+    out.real = x[:, :k]
+    out.imag[:, cplx] = x[:, k:]
+    return out[:, 0] if vector else out
 
 
 def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3) -> SchurSolution:
@@ -483,25 +502,50 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 # arithmetic is ~4x cheaper than complex.
                 band = band.real
             factor = sla.cholesky_banded(band, lower=True, check_finite=False)
-            if sp.issparse(coupling):
+            if sp.issparse(coupling) and np.isrealobj(factor):
+                m = sp.csc_matrix(coupling)
+                m.eliminate_zeros()
+                coupled = np.flatnonzero(np.diff(m.indptr) > 0)
+                mk = m[:, coupled]
+                mk_h = mk.conj().T.tocsr()  # sparse: M^H Y costs nnz(M) x |coupled|
+                # Real and imaginary parts as real columns; only the columns with an
+                # imaginary part (the TTW scale's, the data) solve it.
+                nk = coupled.size
+                real = np.empty((n_c, nk + 1), order="F")
+                imag = np.zeros((n_c, nk + 1), order="F")
+                real[:, :nk] = mk.real.toarray()
+                has_imag = np.zeros(0, np.int64) if nk == 0 else np.flatnonzero(
+                    np.add.reduceat(np.abs(mk.data.imag), mk.indptr[:-1]) > 0)
+                if has_imag.size:
+                    imag[:, has_imag] = mk[:, has_imag].imag.toarray()
+                eta_c = np.asarray(eta_chain)
+                real[:, nk] = eta_c.real
+                imag[:, nk] = eta_c.imag
+                sol = _band_solve_parts(factor, real, imag, np.append(has_imag, nk))
+                y, y_eta = sol[:, :-1], sol[:, -1]
+                dense[np.ix_(coupled, coupled)] -= mk_h @ y
+                rhs_d[coupled] -= mk_h @ y_eta
+                rhs = None
+            elif sp.issparse(coupling):
                 m = sp.csc_matrix(coupling)
                 m.eliminate_zeros()
                 coupled = np.flatnonzero(np.diff(m.indptr) > 0)
                 mk = m[:, coupled]
                 rhs = np.empty((n_c, coupled.size + 1), complex)
                 rhs[:, :-1] = mk.toarray()
-                mk_h = mk.conj().T.tocsr()  # sparse: M^H Y costs nnz(M) x |coupled|
+                mk_h = mk.conj().T.tocsr()
             else:
                 m = np.asarray(coupling)
                 coupled = np.flatnonzero(np.any(m != 0, axis=0))
                 rhs = np.empty((n_c, coupled.size + 1), complex)
                 rhs[:, :-1] = m[:, coupled]
                 mk_h = rhs[:, :-1].conj().T
-            rhs[:, -1] = eta_chain
-            sol = band_solve(factor, rhs)
-            y, y_eta = sol[:, :-1], sol[:, -1]
-            dense[np.ix_(coupled, coupled)] -= mk_h @ y
-            rhs_d[coupled] -= mk_h @ y_eta
+            if rhs is not None:
+                rhs[:, -1] = eta_chain
+                sol = band_solve(factor, rhs)
+                y, y_eta = sol[:, :-1], sol[:, -1]
+                dense[np.ix_(coupled, coupled)] -= mk_h @ y
+                rhs_d[coupled] -= mk_h @ y_eta
         else:
             factor = np.zeros((bandwidth + 1, 0), complex)
             coupled = np.zeros(0, np.int64)
