@@ -167,7 +167,7 @@ def test_structured_solver_equals_dense_inverse(sparse, real_chain, empty):
     np.testing.assert_allclose(sol.chain_covariance_diagonal(np.arange(n)),
                                np.diag(inv)[:n].real, atol=1e-12)
     np.testing.assert_allclose(sol.chain_covariance_block([n - 2, n - 1]),
-                               inv[n - 2:, n - 2:n], atol=1e-12)
+                               inv[n - 2:n, n - 2:n], atol=1e-12)
     np.testing.assert_allclose(sol.dense_covariance_diagonal(), np.diag(inv)[n:].real,
                                atol=1e-12)
 
