@@ -136,9 +136,9 @@ from .result import DiveSolution, SolutionStatus, Track
 #: the rows as well conditioned as the data rows and adds < 0.5 m over a dive.
 INTEGRATION_ERROR_M = 0.01
 
-#: IRLS stops when no Huber weight changes by more than this: a 1 % weight change moves
-#: the solution by far less than its std.
-IRLS_WEIGHT_TOL = 0.01
+#: IRLS stops when no Huber weight changes by more than this: the remaining iterations
+#: would move the profile by ~1e-4 m/s on a paper-like dive, < 1 % of its std.
+IRLS_WEIGHT_TOL = 0.05
 
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
