@@ -54,6 +54,7 @@ from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..config import setting
 from ..dive import SUBMERGED_DEPTH_M
@@ -228,6 +229,7 @@ class SlidingWindowEstimator:
         self._pending_prior: CurrentProfile | None = None
         self._prior_has = np.zeros(self._nj, bool)
         self._counts = np.zeros(self._nj, np.int64)
+        self._deepest_bin = -1
         self._depths: deque[tuple[float, float]] = deque(maxlen=_DEPTH_HISTORY)
         self._last = {"ensemble": None, "ttw": None, "gps": None, "depth": None,
                       "attitude": None}
@@ -403,11 +405,22 @@ class SlidingWindowEstimator:
         started = time.perf_counter()
         order = [s for s, _ in self._slots]
         sidx = lambda s: [self._np + 2 * s, self._np + 2 * s + 1]  # noqa: E731
-        dense_idx = np.array(sidx(order[0]) + list(range(self._np)))
-        chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
+        nj = self._nj
         info, eta = self._info, self._eta
+        n_act, tail = self._profile_tail()
+        dense_idx = np.array(sidx(order[0]) + list(range(n_act)) + [nj])
+        chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
+        if tail is None:
+            dense = self._dense_block(order[0])
+            eta_d = eta[dense_idx]
+        else:
+            dense = info[np.ix_(dense_idx, dense_idx)]
+            eta_d = eta[dense_idx].copy()
+            link, col0, y_eta = tail
+            dense[1 + n_act, 1 + n_act] -= abs(link) ** 2 * col0[0].real
+            eta_d[1 + n_act] -= link * y_eta[0]
         sol = schur_solve(info[np.ix_(chain_idx, chain_idx)], info[np.ix_(chain_idx, dense_idx)],
-                          eta[chain_idx], self._dense_block(order[0]), eta[dense_idx])
+                          eta[chain_idx], dense, eta_d)
         if chain_idx.size:
             p, v = sol.x_chain[-2], sol.x_chain[-1]
             cov = sol.chain_covariance_block([chain_idx.size - 2, chain_idx.size - 1])
@@ -415,9 +428,14 @@ class SlidingWindowEstimator:
             p, v = sol.x_dense[0], sol.x_dense[1]
             cov = sol.dense_covariance(np.array([0, 1]))
         var_d = sol.dense_covariance_diagonal()
-        u_o = sol.x_dense[2:2 + self._nj]
-        a = complex(sol.x_dense[2 + self._nj])
-        prof_std = np.sqrt(np.maximum(var_d[2:2 + self._nj], 0.0))
+        u_o = np.empty(nj, complex)
+        u_o[:n_act] = sol.x_dense[2:2 + n_act]
+        prof_std = np.full(nj, np.nan)
+        prof_std[:n_act] = np.sqrt(np.maximum(var_d[2:2 + n_act], 0.0))
+        if tail is not None:  # back-substitute the eliminated bins (for predictions)
+            link, col0, y_eta = tail
+            u_o[n_act:] = y_eta - col0 * np.conj(link) * u_o[n_act - 1]
+        a = complex(sol.x_dense[-1])
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
         t_new = self._slots[-1][1]
         z = self._depth_at(t_new)
@@ -444,7 +462,7 @@ class SlidingWindowEstimator:
         self._cache = WindowEstimate(
             state=state, profile=profile, ttw_scale=abs(a),
             ttw_heading_offset_rad=math.atan2(a.imag, a.real),
-            ttw_scale_std=float(math.sqrt(max(var_d[2 + self._nj].real, 0.0))),
+            ttw_scale_std=float(math.sqrt(max(var_d[-1].real, 0.0))),
             innovation_stats=self._innov, n_states=len(order),
             window_time_s=np.array([t for _, t in self._slots]),
             window_east_m=positions.real.copy(), window_north_m=positions.imag.copy(),
@@ -452,6 +470,34 @@ class SlidingWindowEstimator:
         return self._cache
 
     # --- internals ------------------------------------------------------------------------
+    def _profile_tail(self):
+        """(n_active, tail): the deep profile nodes below every informed one (no cell, no
+        prior) are eliminated exactly before the dense solve, when they couple to the
+        rest only through the first difference to the last active node -- the dense
+        block then shrinks from J to n_active nodes (a shallow dive on a deep grid).
+        tail = (link, first column of Lambda_TT^-1, Lambda_TT^-1 eta_T), or None."""
+        nj, info = self._nj, self._info
+        has = np.flatnonzero(self._prior_has)
+        deepest = max(self._deepest_bin, int(has[-1]) if has.size else -1)
+        n_act = max(deepest + 2, 2)
+        if n_act >= nj - 1:
+            return nj, None
+        t = slice(n_act, nj)
+        rows = info[t]
+        block = rows[:, t]
+        if (np.any(rows[:, :n_act - 1]) or np.any(rows[:, nj:])
+                or np.any(np.triu(block, 2)) or np.any(block.imag)):
+            return nj, None  # coupled to more than the link: solve it all
+        m = nj - n_act
+        ab = np.zeros((2, m))
+        ab[0, 1:] = np.diagonal(block, 1).real
+        ab[1] = np.diagonal(block).real
+        rhs = np.zeros((m, 2), complex)
+        rhs[0, 0] = 1.0
+        rhs[:, 1] = self._eta[t]
+        x = sla.solveh_banded(ab, rhs, check_finite=False)
+        return n_act, (info[n_act - 1, n_act], x[:, 0], x[:, 1])
+
     def _dense_block(self, slot: int) -> np.ndarray:
         """Lambda over [state in `slot`, profile + a], assembled from contiguous slices."""
         info, n_p = self._info, self._np
@@ -500,10 +546,18 @@ class SlidingWindowEstimator:
                 return z
         return None
 
-    def _add_rows(self, block: RowBlock) -> None:
+    def _add_rows(self, block: RowBlock, structural: bool = False) -> None:
+        """Lambda += H^H H, eta += H^H b for the whitened rows of `block` (state columns
+        2 * slot + {0, 1}, profile columns j, a at J). `structural`: the profile prior
+        rows, which touch every node without carrying data."""
         cols = np.concatenate([self._np + block.s_col, block.p_col])
         rows = np.concatenate([block.s_row, block.p_row])
         vals = np.concatenate([block.s_val, block.p_val])
+        if structural is False and block.p_col.size:
+            # Deepest profile node any data row touches (see _profile_tail).
+            bins = block.p_col[block.p_col < self._nj]
+            if bins.size:
+                self._deepest_bin = max(self._deepest_bin, int(bins.max()))
         uniq, local = np.unique(cols, return_inverse=True)
         h = np.zeros((block.n_rows, uniq.size), complex)
         np.add.at(h, (rows, local), vals)
@@ -517,7 +571,8 @@ class SlidingWindowEstimator:
         self._started = True
         t0 = self._slots[0][1]
         prior = prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0)
-        self._add_rows(profile_prior_rows(self.config, prior, with_scale=True))
+        self._add_rows(profile_prior_rows(self.config, prior, with_scale=True),
+                       structural=True)
         self._prior_has = prior.has
         self._pending_prior = None
 
@@ -613,9 +668,13 @@ class SlidingWindowEstimator:
                                       for c in (0, 1)])
         self._marginalise(prof, rest)
         prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s)
-        self._add_rows(profile_prior_rows(self.config, prior, with_scale=False))
+        self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
+                       structural=True)
         self._prior_has = prior.has
         self._counts[:] = 0
+        # The newest state keeps (marginal) couplings to the old profile's nodes only
+        # through a; the new profile nodes are touched by nothing but the prior yet.
+        self._deepest_bin = -1
 
     def _prediction(self, t: float):
         """The last estimate propagated to t, used once: an innovation is only computed
