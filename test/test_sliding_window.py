@@ -83,6 +83,9 @@ def test_full_window_final_estimate_equals_batch(dive):
     record = dive.record
     est, cfg = window(record, window_s=1e6, max_window_states=400)
     feed(est, record)
+    # The dive (120 m) is shallower than the grid (150 m): the estimate eliminates the
+    # untouched deep nodes before the dense solve; this compares that path too.
+    assert est._profile_tail()[1] is not None
     e = est.estimate()
     sol = solve_state_space(record, cfg.model_config(), datum=datum_of(record))
     assert e.n_states == sol.track.time_s.size  # nothing was marginalised
