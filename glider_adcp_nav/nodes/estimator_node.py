@@ -84,18 +84,21 @@ class EstimatorNode(Node):
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
         """One time-ordered sample: core call, then outputs (errors counted by inputs)."""
-        if stream == "gps_fixes":
-            # The estimate made from the data before the fix, published first: what the
-            # glider believed on surfacing (the surfacing error).
-            self._update_outputs(sample.time_s, force=True)
         started = time.perf_counter()
-        outcome = self._feeders[stream](sample)
-        self.update_seconds.append(time.perf_counter() - started)
-        if not outcome.accepted:
-            raise SampleRejected(outcome.reason.value, outcome.detail)
-        self.cells_dropped += outcome.cells_dropped
-        if stream in ("ensembles", "gps_fixes"):
-            self._update_outputs(sample.time_s, force=stream == "gps_fixes")
+        try:
+            if stream == "gps_fixes":
+                # The estimate made from the data before the fix, published first: what
+                # the glider believed on surfacing (the surfacing error).
+                self._update_outputs(sample.time_s, force=True)
+            outcome = self._feeders[stream](sample)
+            if not outcome.accepted:
+                raise SampleRejected(outcome.reason.value, outcome.detail)
+            self.cells_dropped += outcome.cells_dropped
+            if stream in ("ensembles", "gps_fixes"):
+                self._update_outputs(sample.time_s, force=stream == "gps_fixes")
+        finally:
+            # Update time: the core call plus the solve and the outputs it triggers.
+            self.update_seconds.append(time.perf_counter() - started)
 
     def _on_prior(self, msg) -> None:
         try:

@@ -97,6 +97,7 @@ class _Monitor:
         from .runtime import OUTPUT_QOS
 
         self._rclpy = rclpy
+        self.domain_id = domain_id
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         ns = f"/{namespace.strip('/')}" if namespace else None
@@ -133,6 +134,22 @@ class _Monitor:
         self._rclpy.try_shutdown(context=self.context)
 
 
+def _quiet_domain_monitor(domain_id: int | None, namespace: str, tries: int = 10) -> _Monitor:
+    """A monitor on a domain id where no other node is seen within 0.5 s. Random domain
+    ids (1-101, as the tests use) collide now and then on a machine shared by several
+    engineers; a collision would mix two graphs' messages."""
+    rng = random.SystemRandom()
+    for _ in range(tries):
+        monitor = _Monitor(domain_id or rng.randint(1, 101), namespace)
+        monitor.spin_until(lambda: False, 0.5)
+        others = [n for n, _ns in monitor.node.get_node_names_and_namespaces()
+                  if n != "graph_monitor"]
+        if not others or domain_id:
+            return monitor
+        monitor.close()
+    raise GraphError(f"no quiet ROS domain found in {tries} tries")
+
+
 def node_done(status: dict, counts: Counter) -> bool:
     """True when a node's diagnostics show every input received and none held back."""
     values = status.get("values", {})
@@ -154,12 +171,9 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     recorded = out_dir / "recorded"
-    domain_id = domain_id or random.SystemRandom().randint(1, 101)
     log_dir = Path(tempfile.mkdtemp(prefix="graph_logs_", dir=out_dir))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(log_dir / "ros"),
-               PYTHONUNBUFFERED="1")
     os.environ.setdefault("ROS_LOG_DIR", str(log_dir / "ros"))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     counts = bag_input_counts(bag)
     node_params = {"estimator": dict(estimator_params or {}),
                    "postdive": dict(postdive_params or {})}
@@ -177,7 +191,11 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         with open(log_dir / f"{name}.log", "w") as log:
             procs[name] = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
 
-    monitor = _Monitor(domain_id, namespace)
+    monitor = _quiet_domain_monitor(domain_id, namespace)
+    domain_id = monitor.domain_id
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(log_dir / "ros"),
+               PYTHONUNBUFFERED="1")
     replay_wall = processing_wall = float("nan")
     try:
         start("recorder", [executable("recorder_node")] + _ros_args(

@@ -46,7 +46,10 @@ class ReorderBuffer:
         if time_s < self.released_until_s:
             return False
         heapq.heappush(self._heap, (time_s, _RANK[stream], next(self._seq), stream, sample))
-        self._newest_s = max(self._newest_s, time_s)
+        if stream != EVENTS:
+            # Only samples advance the clock: an event stamped far ahead (a prior from
+            # another graph, a wrong stamp) must not release, and so make late, the data.
+            self._newest_s = max(self._newest_s, time_s)
         return True
 
     def pop_ready(self) -> Iterator[tuple[float, str, object]]:
@@ -60,5 +63,6 @@ class ReorderBuffer:
     def _release(self, until_s: float):
         while self._heap and self._heap[0][0] <= until_s:
             time_s, _rank, _seq, stream, sample = heapq.heappop(self._heap)
-            self.released_until_s = max(self.released_until_s, time_s)
+            if stream != EVENTS:
+                self.released_until_s = max(self.released_until_s, time_s)
             yield time_s, stream, sample

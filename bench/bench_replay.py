@@ -1,0 +1,61 @@
+"""Replay throughput through the running graph (target: >= 200x real time, paper-like dive).
+
+A simulated paper-like dive (4.2 h, 750 m, 15 s ensembles: ~11k messages) is written to
+a bag and replayed through estimator_node + postdive_node (separate processes) and the
+recorder, at each requested rate. For each rate it prints the wall time from the first
+message to "both nodes have taken every message", the achieved speed (bag span / that
+time), and the rejected counts (a rate the graph cannot sustain shows up as late inputs
+or as an achieved speed below the requested one).
+
+    .venv/bin/python bench/bench_replay.py [--rates 200 400 800] [--scenario paper_like]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from glider_adcp_nav.io.bag import write_dive_bag  # noqa: E402
+from glider_adcp_nav.nodes.graph import run_graph  # noqa: E402
+from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rates", type=float, nargs="+", default=[200.0, 400.0])
+    parser.add_argument("--scenario", default="paper_like")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
+    os.environ.setdefault("ROS_LOG_DIR", str(work / "roslog"))
+    record = simulate_dive(load_scenario(args.scenario), args.seed).record
+    bag = work / "dive"
+    write_dive_bag(record, bag)
+    span_s = record.depths[-1].time_s - record.depths[0].time_s
+    n = sum(len(getattr(record, s)) for s in ("ensembles", "depths", "attitudes", "ttw",
+                                               "gps_fixes"))
+    print(f"{args.scenario} seed {args.seed}: {record.describe()}; {n} messages over "
+          f"{span_s:.0f} s")
+    print(f"{'rate':>6} {'replay s':>9} {'taken s':>8} {'speed':>8} {'msg/s':>7}  rejected "
+          "(estimator / postdive)")
+    for rate in args.rates:
+        run = run_graph(bag, work / f"rate{rate:g}", rate=rate)
+        rejected = [run.diagnostics[n]["values"].get("rejected.total", "?") for n in run.nodes]
+        speed = span_s / run.processing_wall_s
+        print(f"{rate:6g} {span_s / rate:9.1f} {run.processing_wall_s:8.1f} {speed:7.0f}x "
+              f"{n / run.processing_wall_s:7.0f}  {' / '.join(rejected)}")
+        est = run.diagnostics["estimator"]["values"]
+        print(f"       estimator update p50 {float(est.get('update_ms.p50', 'nan')):.2f} ms, "
+              f"p99 {float(est.get('update_ms.p99', 'nan')):.2f} ms; post-dive solve "
+              f"{float(run.diagnostics['postdive']['values'].get('last_solve_seconds')):.2f} s")
+    print(f"(bags and logs in {work})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
