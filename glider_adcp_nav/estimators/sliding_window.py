@@ -22,12 +22,15 @@ structured solver as the batch (`statespace.schur_solve`: banded chain of window
 dense [oldest state, profile, a] block); since the model is linear, the newest state and
 the profile equal the batch solution given the same data (the filtering estimate), and
 with a window covering the dive the final estimate equals `solve_state_space`.
+Work per update: O(window x J) for the chain plus O(J_a^3) for the dense block, where
+J_a is the number of depth nodes down to the deepest one any data row or prior touched
+(the untouched nodes below are eliminated exactly first: they couple to the rest only
+through one first difference), and O(J^2) per marginalised state.
 
 Dives and priors. `set_prior_profile(profile)` replaces the profile unknowns: the old
 profile is marginalised out (exactly, after the window is marginalised down to its
 newest state, so that the chain of states stays banded), the new one starts from the
-given profile,
-interpolated onto the depth nodes, with a depth-coherent variance of
+given profile, interpolated onto the depth nodes, with a depth-coherent variance of
 prior_drift_m_s_per_sqrt_h^2 per hour of age, the age running from profile.time_s to the
 newest node (or, before any data, to the first node: as `solve_state_space(record,
 prior=...)` does) plus prior_lead_s.
