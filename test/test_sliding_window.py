@@ -278,7 +278,7 @@ def test_innovation_statistics_are_reported(dive):
     feed(est, r, on_sample=lambda e, t, s: e.estimate() if s == "ensembles" else None)
     stats = est.estimate().innovation_stats
     assert stats.n_adcp == len(r.ensembles) - 1  # the first has no prediction
-    # Simulated cells have ~0.02 m/s noise against the assumed 0.04: normalised
+    # Simulated cells have ~0.02 m/s noise against the assumed 0.025: normalised
     # innovations well below 1 (plus prediction error), not absurd.
     assert 0.01 < stats.mean_adcp_normalised_sq < 2.0
     # The last fix's innovation is the surfacing error of the filter (the level of the

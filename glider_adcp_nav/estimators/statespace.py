@@ -102,7 +102,7 @@ class StateSpaceConfig(ConfigBase):
     """Noise levels and grids of the state-space model (the only copy of the defaults)."""
 
     adcp_cell_noise_m_s: float = setting(
-        0.03, "one-sigma noise of an ADCP cell velocity, each horizontal component (the "
+        0.025, "one-sigma noise of an ADCP cell velocity, each horizontal component (the "
               "noise defaults are calibrated on the simulator: see bench/"
               "bench_sliding_window.py --calibration)", "m/s")
     gps_position_std_m: float = setting(
