@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
-from glider_adcp_nav.estimators import skill
+from glider_adcp_nav.estimators import baselines, skill
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
@@ -386,6 +386,23 @@ def test_agrees_with_the_global_inverse(dive, solution):
     corr = np.corrcoef(np.r_[p.velocity_east_m_s[ok], p.velocity_north_m_s[ok]],
                        np.r_[qe[ok], qn[ok]])[0, 1]
     assert diff < 0.03 and corr > 0.9, (diff, corr)
+
+
+@pytest.mark.parametrize("seed", [2000, 2004])
+def test_beats_both_dead_reckoning_baselines_on_the_paper_like_dive(seed):
+    """Paper-like scenario as it is (750 m, mode-1 internal tide: descent and ascent
+    currents differ, which a single profile cannot follow). Over 8 seeds the track RMSE
+    was 0.83-0.92 of TTW + dive-averaged current and ~0.27 of the model alone; require
+    0.95 and 0.5 (margins of a few sigma of the seed-to-seed spread)."""
+    sim = simulate_dive(load_scenario("paper_like"), seed=seed)
+    sol = solve_state_space(sim.record)
+    dac = baselines.dive_averaged_current(sim.record)
+    ours = position_rmse(sol.track, sim.truth, sol)
+    with_dac = position_rmse(baselines.dead_reckon_with_dac(sim.record, *dac), sim.truth, sol)
+    model_only = position_rmse(baselines.dead_reckon_model_only(sim.record), sim.truth, sol)
+    assert ours < 0.95 * with_dac and ours < 0.5 * model_only, (ours, with_dac, model_only)
+    # Profile against the mean of the true descent/ascent currents (vector RMSE).
+    assert skill.profile_rmse(sol.profiles, sim.truth) < 0.06
 
 
 def test_filtering_estimate_uses_only_past_data(dive):
