@@ -32,7 +32,7 @@ SIMULATED_TRUTH = REPO_ROOT / "bags" / "downlooking_shallow_seed1_truth.nc"
 REAL_DIVE = ("sg171_ekamsat", "p1710100.nc")
 #: Fast enough to keep the suite short, slow enough for the estimator to keep up on a
 #: loaded 2-core machine (its reorder window follows the rate, see nodes.graph).
-RATE = 300.0
+RATE = 500.0
 
 
 class Run:

@@ -3,12 +3,13 @@
 Types are discovered from the graph (a topic is subscribed once a publisher of it
 appears), so the recorder needs no list of types. Each message is written with the
 node clock's time at reception: with ``use_sim_time`` and a replay publishing /clock
-that is the replayed measurement time. The bag is closed on shutdown (SIGINT included),
+that is the replayed measurement time (the wall clock until the first /clock). The bag is closed on shutdown (SIGINT included),
 so an interrupted recording is still a readable bag.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 from rclpy.node import Node
@@ -80,7 +81,10 @@ class RecorderNode(Node):
                 raw=True)
 
     def _record(self, topic: str, msgtype: str, data: bytes):
-        self._recorder.write_raw(topic, msgtype, self.get_clock().now().nanoseconds, data)
+        stamp_ns = self.get_clock().now().nanoseconds
+        if stamp_ns <= 0:  # use_sim_time before the first /clock: the wall clock instead
+            stamp_ns = time.time_ns()
+        self._recorder.write_raw(topic, msgtype, stamp_ns, data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def close(self):
