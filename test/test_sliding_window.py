@@ -286,3 +286,38 @@ def test_innovation_statistics_are_reported(dive):
     # ~200 m on this dive.
     assert stats.n_gps >= 1 and 0.0 < stats.last_gps_innovation_m < 200.0
     assert est.estimate().update_seconds >= 0.0
+
+
+def test_mission_of_dives_stays_bounded_and_beats_dead_reckoning():
+    """Three consecutive dives through one estimator, the window's own profile carried
+    to the next dive (reset_dive at each new record). At each surfacing, the estimate
+    made before the first post-dive fix is compared with that fix: it must beat dead
+    reckoning with the flight model alone (which ignores the current and the 25 % slow
+    model: hundreds of metres here), and the memory stays that of the window."""
+    from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
+    from glider_adcp_nav.geodesy import LocalTangentPlane
+
+    est = SlidingWindowEstimator(SlidingWindowConfig(max_depth_m=150.0, window_s=120.0,
+                                                     max_window_states=16))
+    shape = est._info.shape
+    for k, sim in enumerate(simulate_mission(small_scenario(), 3, seed=5)):
+        r = sim.record
+        if k:
+            est.reset_dive()
+        post = r.post_dive_fix
+        surfacing = None
+        for _t, stream, sample in r.iter_samples():
+            if sample is post:
+                surfacing = est.estimate().state
+            assert getattr(est, ADD[stream])(sample)
+            assert est.n_states <= 16
+        assert surfacing is not None and surfacing.position_anchored
+        plane = LocalTangentPlane(surfacing.datum_latitude_deg, surfacing.datum_longitude_deg)
+        fe, fn = plane.to_enu(post.latitude_deg, post.longitude_deg)
+        ours = math.hypot(surfacing.east_m - fe, surfacing.north_m - fn)
+        dr = dead_reckon_model_only(r)
+        pre = r.pre_dive_fix
+        de, dn = plane.to_enu(pre.latitude_deg, pre.longitude_deg)  # DR starts at pre fix
+        dr_err = math.hypot(de + dr.east_m[-1] - fe, dn + dr.north_m[-1] - fn)
+        assert ours < 0.5 * dr_err, (k, ours, dr_err)
+    assert est._info.shape == shape
