@@ -12,9 +12,10 @@ from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
 from glider_adcp_nav.estimators import baselines, skill
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
+from glider_adcp_nav.estimators.chain_solver import schur_solve
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
-                                                   prior_profile_moments, schur_solve,
-                                                   solve_state_space, state_space_system)
+                                                   prior_profile_moments, solve_state_space,
+                                                   state_space_system)
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample

@@ -18,7 +18,7 @@ leaving the window is marginalised *exactly* by the Schur complement
     eta_k <- eta_k - Lambda_ko Lambda_oo^-1 eta_o
 over the unknowns it is coupled to (the next state and the profile + a), which become
 the Gaussian prior of what stays. `estimate()` solves the window with the same
-structured solver as the batch (`statespace.schur_solve`: banded chain of window states,
+structured solver as the batch (`chain_solver.schur_solve`: banded chain of window states,
 dense [oldest state, profile, a] block); since the model is linear, the newest state and
 the profile equal the batch solution given the same data (the filtering estimate), and
 with a window covering the dive the final estimate equals `solve_state_space`.
@@ -69,7 +69,8 @@ from . import grids
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
                          at_surface, first_node_rows, gps_rows, next_node_times,
                          prior_profile_moments, process_rows, profile_depth_nodes,
-                         profile_prior_rows, schur_solve, surface_drift_rows, ttw_rows)
+                         profile_prior_rows, surface_drift_rows, ttw_rows)
+from .chain_solver import schur_solve
 
 #: Depth samples remembered for "the last depth before t" (bounded memory). Samples
 #: older than the one before the newest node are pruned, so this only binds when more

@@ -1,0 +1,260 @@
+"""Solver for a banded chain of states coupled to a small dense block (`schur_solve`).
+
+The normal equations of the state-space model (`statespace`, `sliding_window`) are
+
+    [[C, M], [M^H, D]] [x_c; x_d] = [eta_c; eta_d]
+
+with C the information of the time nodes' states -- block tridiagonal (2 x 2 complex
+blocks [p, v], real in practice), stored as a band of 3 sub-diagonals -- D the small
+dense block of the profile and TTW scale (plus, in the window, the oldest state) and M
+their coupling (few columns per time node). `schur_solve` factorises C once (banded
+Cholesky), forms the Schur complement S = D - M^H C^-1 M and factorises it (dense
+Cholesky), so that:
+- the solution costs O(n_c n_d) banded work plus O(n_d^3);
+- the dense block's covariance is S^-1, read from the inverse of S's triangular factor;
+- chain variances are diag(C^-1) (a block Takahashi recursion on the band factor) plus
+  diag(Y S^-1 Y^H), Y = C^-1 M -- never a dense inverse of the full matrix.
+A real band factor solves complex right-hand sides as real columns (only the columns
+with an imaginary part pay for it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from ..errors import EstimationError
+
+
+@dataclass
+class SchurSolution:
+    """Solution of [[C, M], [M^H, D]] [x_c; x_d] = [eta_c; eta_d] (see `schur_solve`)."""
+
+    x_chain: np.ndarray
+    x_dense: np.ndarray
+    chain_factor: np.ndarray      # lower band Cholesky factor of C
+    coupled: np.ndarray           # dense indices with nonzero coupling to the chain
+    y: np.ndarray                 # C^-1 M[:, coupled]
+    schur_factor: np.ndarray      # lower Cholesky factor of the Schur complement
+    schur_factor_inv: np.ndarray  # its inverse (lower triangular)
+
+    def dense_covariance_diagonal(self) -> np.ndarray:
+        return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
+
+    def dense_covariance(self, idx) -> np.ndarray:
+        li = self.schur_factor_inv[:, idx]
+        return li.conj().T @ li
+
+    def chain_covariance_block(self, rows) -> np.ndarray:
+        """Covariance of the chain unknowns `rows` (a few): (C^-1 + Y S^-1 Y^H)[rows, rows]."""
+        rows = np.asarray(rows)
+        n = self.chain_factor.shape[1]
+        e = np.zeros((n, rows.size), complex)
+        e[rows, np.arange(rows.size)] = 1.0
+        cinv = band_solve(self.chain_factor, e)[rows]
+        if self.coupled.size:
+            yk = self.y[rows]
+            sk = self.dense_covariance(self.coupled)
+            cinv = cinv + yk @ sk @ yk.conj().T
+        return cinv
+
+    def chain_covariance_diagonal(self, rows) -> np.ndarray:
+        """Variances of chain unknowns `rows` (any number): block Takahashi recursion on
+        the banded factor for diag(C^-1), plus diag(Y S^-1 Y^H) by a triangular solve."""
+        rows = np.asarray(rows)
+        d = block_chain_inverse_diagonal(self.chain_factor)[rows]
+        if self.coupled.size:
+            # S = L L^H on the coupled block only matters through Y; with Y = C^-1 M_K,
+            # diag(Y Sigma_KK Y^H) = |Y Linv[:, K]^H|^2 summed over the dense index.
+            # Columns of Y that are real (the profile's, when C is real) multiply as
+            # real matrices: half the flops of a complex product.
+            y = self.y[rows]
+            w = self.schur_factor_inv[:, self.coupled].conj().T
+            cplx = np.any(y.imag != 0, axis=0)
+            yr = np.ascontiguousarray(y[:, ~cplx].real)
+            z = (yr @ w[~cplx].real) + 1j * (yr @ w[~cplx].imag) + y[:, cplx] @ w[cplx]
+            d = d + np.sum(z.real ** 2 + z.imag ** 2, axis=1)
+        return d.real
+
+
+def _to_lower_band(c_dense_or_sparse, bandwidth: int) -> np.ndarray:
+    """LAPACK lower band storage ab[i, j] = C[j + i, j] of a Hermitian banded matrix."""
+    if sp.issparse(c_dense_or_sparse):
+        c = c_dense_or_sparse.tocoo()
+        n = c.shape[0]
+        ab = np.zeros((bandwidth + 1, n), complex)
+        keep = (c.row >= c.col) & (c.row - c.col <= bandwidth)
+        np.add.at(ab, (c.row[keep] - c.col[keep], c.col[keep]), c.data[keep])
+        return ab
+    c = np.asarray(c_dense_or_sparse)
+    n = c.shape[0]
+    ab = np.zeros((bandwidth + 1, n), complex)
+    for i in range(min(bandwidth + 1, n)):
+        ab[i, :n - i] = np.diagonal(c, -i)
+    return ab
+
+
+def band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """C^-1 rhs from the lower band Cholesky factor of C. A real factor with a complex
+    right-hand side solves the real parts, and the imaginary parts of only the columns
+    that have any, as real columns (the profile columns of the state coupling are real:
+    only the TTW-scale column and the data are complex -- half the work)."""
+    rhs = np.asarray(rhs)
+    if not (np.isrealobj(factor) and np.iscomplexobj(rhs)):
+        return sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+    vector = rhs.ndim == 1
+    r2 = rhs[:, None] if vector else rhs
+    return _band_solve_parts(factor, r2.real, r2.imag,
+                             np.flatnonzero(np.any(r2.imag != 0, axis=0)), vector)
+
+
+def _band_solve_parts(factor, real, imag, cplx, vector=False):
+    """band_solve of real + i imag where only the columns `cplx` have imaginary parts."""
+    k = real.shape[1]
+    stacked = np.empty((real.shape[0], k + cplx.size), order="F")
+    stacked[:, :k] = real
+    stacked[:, k:] = imag[:, cplx]
+    x = sla.cho_solve_banded((factor, True), stacked, check_finite=False,
+                             overwrite_b=True)
+    out = np.zeros((real.shape[0], k), complex)
+    out.real = x[:, :k]
+    out.imag[:, cplx] = x[:, k:]
+    return out[:, 0] if vector else out
+
+
+def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3) -> SchurSolution:
+    """Solve the Hermitian positive-definite system [[C, M], [M^H, D]] x = eta.
+
+    C (n_c square) is banded (the state chain; dense or sparse input, `bandwidth`
+    sub-diagonals), M (n_c x n_d, sparse or dense) couples it to the dense block D
+    (n_d square, the profile and TTW scale). Cost O(n_c n_d (bandwidth + |coupled|)
+    + n_d^3): one banded Cholesky of C, one dense Cholesky of S = D - M^H C^-1 M.
+    Raises EstimationError when the system is not positive definite.
+    """
+    n_c = chain.shape[0]
+    dense = np.array(dense, dtype=complex)
+    rhs_d = np.array(eta_dense, dtype=complex)
+    try:
+        if n_c:
+            band = _to_lower_band(chain, bandwidth)
+            if not np.any(band.imag):
+                # The state block is real (every state row has real coefficients): real
+                # arithmetic is ~4x cheaper than complex.
+                band = band.real
+            factor = sla.cholesky_banded(band, lower=True, check_finite=False)
+            if sp.issparse(coupling) and np.isrealobj(factor):
+                m = sp.csc_matrix(coupling)
+                m.eliminate_zeros()
+                coupled = np.flatnonzero(np.diff(m.indptr) > 0)
+                mk = m[:, coupled]
+                mk_h = mk.conj().T.tocsr()  # sparse: M^H Y costs nnz(M) x |coupled|
+                # Real and imaginary parts as real columns; only the columns with an
+                # imaginary part (the TTW scale's, the data) solve it.
+                nk = coupled.size
+                real = np.empty((n_c, nk + 1), order="F")
+                imag = np.zeros((n_c, nk + 1), order="F")
+                real[:, :nk] = mk.real.toarray()
+                has_imag = np.zeros(0, np.int64) if nk == 0 else np.flatnonzero(
+                    np.add.reduceat(np.abs(mk.data.imag), mk.indptr[:-1]) > 0)
+                if has_imag.size:
+                    imag[:, has_imag] = mk[:, has_imag].imag.toarray()
+                eta_c = np.asarray(eta_chain)
+                real[:, nk] = eta_c.real
+                imag[:, nk] = eta_c.imag
+                sol = _band_solve_parts(factor, real, imag, np.append(has_imag, nk))
+                y, y_eta = sol[:, :-1], sol[:, -1]
+                dense[np.ix_(coupled, coupled)] -= mk_h @ y
+                rhs_d[coupled] -= mk_h @ y_eta
+                rhs = None
+            elif sp.issparse(coupling):
+                m = sp.csc_matrix(coupling)
+                m.eliminate_zeros()
+                coupled = np.flatnonzero(np.diff(m.indptr) > 0)
+                mk = m[:, coupled]
+                rhs = np.empty((n_c, coupled.size + 1), complex)
+                rhs[:, :-1] = mk.toarray()
+                mk_h = mk.conj().T.tocsr()
+            else:
+                m = np.asarray(coupling)
+                coupled = np.flatnonzero(np.any(m != 0, axis=0))
+                rhs = np.empty((n_c, coupled.size + 1), complex)
+                rhs[:, :-1] = m[:, coupled]
+                mk_h = rhs[:, :-1].conj().T
+            if rhs is not None:
+                rhs[:, -1] = eta_chain
+                sol = band_solve(factor, rhs)
+                y, y_eta = sol[:, :-1], sol[:, -1]
+                dense[np.ix_(coupled, coupled)] -= mk_h @ y
+                rhs_d[coupled] -= mk_h @ y_eta
+        else:
+            factor = np.zeros((bandwidth + 1, 0), complex)
+            coupled = np.zeros(0, np.int64)
+            y = np.zeros((0, 0), complex)
+            y_eta = np.zeros(0, complex)
+        # (LAPACK reads the lower triangle only: no need to symmetrise the update.)
+        low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise EstimationError(f"the state-space normal equations are not positive definite "
+                              f"({exc}): a noise level or prior is degenerate") from exc
+    x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
+    x_c = y_eta - y @ x_d[coupled] if n_c else np.zeros(0, complex)
+    inv, info = sla.lapack.ztrtri(low, lower=1)
+    if info != 0:
+        raise EstimationError("singular Schur complement in the state-space solve")
+    # ztrtri leaves the (zero) strict upper triangle of `low` as it is: inv is triangular.
+    return SchurSolution(x_c, x_d, factor, coupled, y, low, inv)
+
+
+def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
+    """diag(C^-1) for C = L L^H block tridiagonal (blocks `block` x `block`), given L in
+    lower band storage (`cholesky_banded`). L is block bidiagonal; with Sigma = C^-1,
+    Sigma L = L^-H gives, from the last block up (P_k = L_{k+1,k} L_kk^-1),
+        Sigma_{k+1,k} = -Sigma_{k+1,k+1} P_k,
+        Sigma_kk = L_kk^-H L_kk^-1 + P_k^H Sigma_{k+1,k+1} P_k.
+    """
+    n = factor.shape[1]
+    if n == 0:
+        return np.zeros(0)
+    nb = n // block
+    dtype = factor.dtype
+    dense_l = np.zeros((nb, block, block), dtype)            # L_kk
+    sub_l = np.zeros((max(nb - 1, 0), block, block), dtype)  # L_{k+1,k}
+    for r in range(block):
+        for c in range(block):
+            # Column k*block + c of L is factor[:, c::block][:, k]; row offset r - c
+            # inside the diagonal block, block + r - c into the one below it.
+            if r >= c:
+                dense_l[:, r, c] = factor[r - c, c::block][:nb]
+            if nb > 1:
+                sub_l[:, r, c] = factor[block + r - c, c::block][:nb - 1]
+    inv_l = np.linalg.inv(dense_l)
+    q = np.conj(np.swapaxes(inv_l, 1, 2)) @ inv_l                # L_kk^-H L_kk^-1
+    p = sub_l @ inv_l[:-1]                                      # P_k
+    out = np.empty((nb, block))
+    if block == 2 and not np.iscomplexobj(factor):
+        # The common case (real 2x2 state blocks) as a scalar loop: numpy's per-call
+        # overhead would dominate 2x2 products.
+        qs, ps = q.tolist(), p.tolist()
+        (s11, s12), (_s21, s22) = qs[-1]
+        out[-1] = (s11, s22)
+        for k in range(nb - 2, -1, -1):
+            (p11, p12), (p21, p22) = ps[k]
+            a11 = s11 * p11 + s12 * p21
+            a12 = s11 * p12 + s12 * p22
+            a21 = s12 * p11 + s22 * p21
+            a22 = s12 * p12 + s22 * p22
+            (q11, q12), (_q21, q22) = qs[k]
+            s11 = q11 + p11 * a11 + p21 * a21
+            s12 = q12 + p11 * a12 + p21 * a22
+            s22 = q22 + p12 * a12 + p22 * a22
+            out[k] = (s11, s22)
+        return out.ravel()
+    sigma = q[-1]
+    out[-1] = np.diagonal(sigma).real
+    for k in range(nb - 2, -1, -1):
+        sigma = q[k] + p[k].conj().T @ sigma @ p[k]
+        out[k] = np.diagonal(sigma).real
+    return out.ravel()
