@@ -23,7 +23,7 @@
     reorder_window_s: 10.0
     # feed every held input once no message has arrived for this long (wall) [s]. Default: 0.5
     idle_flush_s: 0.5
-    # period of /diagnostics (node clock) [s]. Default: 1.0
+    # period of /diagnostics (wall clock) [s]. Default: 1.0
     diagnostics_period_s: 1.0
     # minimum measurement time between output updates (0 = after every ADCP ensemble and GPS
     # fix) [s]. Default: 0.0
@@ -32,8 +32,8 @@
     estimator:
       # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
       # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
-      # --calibration) [m/s]. Default: 0.03
-      adcp_cell_noise_m_s: 0.03
+      # --calibration) [m/s]. Default: 0.025
+      adcp_cell_noise_m_s: 0.025
       # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
       # Default: 0.0
       gps_position_std_m: 0.0

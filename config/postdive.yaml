@@ -30,7 +30,7 @@
     prior_method: "statespace"
     # bound on the samples buffered for one dive (memory); more are rejected. Default: 500000
     max_samples_per_dive: 500000
-    # period of /diagnostics (node clock) [s]. Default: 1.0
+    # period of /diagnostics (wall clock) [s]. Default: 1.0
     diagnostics_period_s: 1.0
     # --- InverseConfig ---
     inverse:
@@ -100,8 +100,8 @@
     statespace:
       # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
       # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
-      # --calibration) [m/s]. Default: 0.03
-      adcp_cell_noise_m_s: 0.03
+      # --calibration) [m/s]. Default: 0.025
+      adcp_cell_noise_m_s: 0.025
       # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
       # Default: 0.0
       gps_position_std_m: 0.0

@@ -426,31 +426,27 @@ def test_config_files_are_generated_from_the_dataclasses():
 
 
 def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
+    from msg_adapters import ros as adapters
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
 
-    node = _estimator(ros, namespace="sg171", use_sim_time=True, diagnostics_period_s=0.5)
+    node = _estimator(ros, namespace="sg171", use_sim_time=True, diagnostics_period_s=0.2)
     out = _estimator_outputs(ros, prefix="/sg171/")
     clock_pub = out.node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
-    # Under a namespace the node listens on /sg171/...: the same data un-namespaced
-    # reaches nobody.
+    # Under a namespace the node listens and publishes on /sg171/...; /diagnostics stays
+    # global and names the node with its namespace.
     assert node.resolve_topic_name("adcp/ensemble") == "/sg171/adcp/ensemble"
+    clock_s = 1_800_000_000  # a simulated clock far from the data's times
+    msg = Clock()
+    msg.clock.sec = clock_s
+    assert ros.spin_until(lambda: clock_pub.get_subscription_count() >= 1, 10)
+    clock_pub.publish(msg)
+    assert ros.spin_until(lambda: node.get_clock().now().nanoseconds == clock_s * 10**9, 10)
     _feed_in_lock_step(ros, short_bag, node, limit=300, namespace="sg171")
     assert out.messages["/sg171/odometry"]
-    # With use_sim_time the diagnostics timer follows /clock: none before a clock...
-    ros.spin_for(1.2)
-    assert not out.diagnostics("sliding window")
-    # ... and it runs once the clock advances (0.5 s period over 2 s of sim time).
-    t0 = 1_717_300_000
-    for k in range(41):
-        msg = Clock()
-        msg.clock.sec, msg.clock.nanosec = divmod(t0 * 10**9 + k * 50_000_000, 10**9)
-        clock_pub.publish(msg)
-        ros.spin_for(0.02)
     assert ros.spin_until(lambda: out.diagnostics("/sg171/estimator"), 5)
-    assert node.get_clock().now().nanoseconds >= t0 * 10**9
-    # Output stamps are measurement times, not the (simulated) clock.
-    from msg_adapters import ros as adapters
-
-    stamp = adapters.time_s_from_stamp(out.messages["/sg171/odometry"][-1].header.stamp)
-    assert stamp < 1_717_300_000
+    # Output stamps are measurement times, neither the simulated nor the wall clock.
+    stamps = [adapters.time_s_from_stamp(m.header.stamp)
+              for m in out.messages["/sg171/odometry"]]
+    first, last = [m[2] * 1e-9 for m in list(iter_bag_raw(short_bag))[:300:299]]
+    assert first <= min(stamps) and max(stamps) <= last

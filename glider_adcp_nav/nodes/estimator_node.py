@@ -23,6 +23,7 @@ from dataclasses import asdict
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import NavSatFix, PointCloud2
 from std_msgs.msg import Float64MultiArray
@@ -79,7 +80,10 @@ class EstimatorNode(Node):
                                     idle_flush_s=self.config.idle_flush_s,
                                     fallback_latitude_deg=fallback, worker=True)
         self.create_subscription(PointCloud2, "prior_profile", self._on_prior, LATCHED_QOS)
-        self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics)
+        # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
+        # otherwise publish them R times as often, and stop with the replay.
+        self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:

@@ -108,7 +108,10 @@ class PostDiveNode(Node):
         self.inputs = OrderedInputs(self, self._take, reorder_window_s=self.config.reorder_window_s,
                                     idle_flush_s=self.config.idle_flush_s,
                                     fallback_latitude_deg=self.config.pressure_latitude_deg)
-        self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics)
+        # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
+        # otherwise publish them R times as often, and stop with the replay.
+        self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(0.05, self._publish_solutions,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
@@ -56,7 +57,10 @@ class RecorderNode(Node):
         self._recorder = BagRecorder(self.config.output)
         self._wanted = [self.resolve_topic_name(t) for t in self.config.topics]
         self._discover()
-        self._discovery_timer = self.create_timer(self.config.discovery_period_s, self._discover)
+        # Wall clock: with use_sim_time the ROS clock stands still until a /clock arrives.
+        self._discovery_timer = self.create_timer(
+            self.config.discovery_period_s, self._discover,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(self._wanted)} topics to {self.config.output}")
 
     def _discover(self):

@@ -42,7 +42,7 @@ class EstimatorNodeConfig(ConfigBase):
         "s")
     idle_flush_s: float = setting(
         0.5, "feed every held input once no message has arrived for this long (wall)", "s")
-    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (node clock)", "s")
+    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
     publish_period_s: float = setting(
         0.0, "minimum measurement time between output updates (0 = after every ADCP "
              "ensemble and GPS fix)", "s")
@@ -79,7 +79,7 @@ class PostDiveNodeConfig(ConfigBase):
                       "statespace (combined profile) or inverse2 (mean of descent/ascent)")
     max_samples_per_dive: int = setting(
         500000, "bound on the samples buffered for one dive (memory); more are rejected")
-    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (node clock)", "s")
+    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
 
     def __post_init__(self):
         check_datum(self)
