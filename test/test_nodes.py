@@ -450,3 +450,32 @@ def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
               for m in out.messages["/sg171/odometry"]]
     first, last = [m[2] * 1e-9 for m in list(iter_bag_raw(short_bag))[:300:299]]
     assert first <= min(stamps) and max(stamps) <= last
+
+
+def test_replay_command_publishes_the_bag_and_exits_zero(ros, short_bag, tmp_path):
+    import subprocess
+
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import NavSatFix
+
+    from rosutil import VENV_BIN, child_env
+
+    listener = ros.add(__import__("rclpy").create_node("fix_listener", context=ros.context))
+    fixes = []
+    listener.create_subscription(
+        NavSatFix, "gps/fix", fixes.append,
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    env = child_env(ros.domain_id, tmp_path / "roslog")
+    proc = subprocess.Popen([str(VENV_BIN / "glider-adcp-nav"), "replay", str(short_bag),
+                             "--rate", "0", "--topics", "/gps/fix"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        ros.spin_until(lambda: proc.poll() is not None and len(fixes) >= 6, 60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.wait() == 0, proc.stdout.read()
+    assert len(fixes) == 6
+    bad = subprocess.run([str(VENV_BIN / "glider-adcp-nav"), "replay", str(tmp_path / "none")],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "no such bag" in bad.stderr and "Traceback" not in bad.stderr
