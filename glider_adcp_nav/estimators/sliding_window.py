@@ -67,7 +67,7 @@ from ..types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, Glider
                      TtwSample)
 from . import grids
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
-                         at_surface, first_node_rows, gps_rows, next_node_times,
+                         at_surface, first_node_rows, gps_rows, gps_usable, next_node_times,
                          prior_profile_moments, process_rows, profile_depth_nodes,
                          profile_prior_rows, surface_drift_rows, ttw_rows)
 from .chain_solver import schur_solve
@@ -343,7 +343,8 @@ class SlidingWindowEstimator:
         bad = self._check_stream("gps", fix.time_s, epoch=True)
         if bad is not None:
             return bad
-        if not at_surface(self._depth_before(fix.time_s)):
+        before = self._depth_sample_before(fix.time_s)
+        if before is not None and not gps_usable(before[1], fix.time_s - before[0]):
             return self._reject(Rejection.GPS_WHILE_SUBMERGED,
                                 f"glider deeper than {SUBMERGED_DEPTH_M} m")
         sigma = self.config.gps_position_std_m or fix.horizontal_std_m
@@ -532,11 +533,15 @@ class SlidingWindowEstimator:
                                                         f"state ({self._slots[-1][1]!r} s)")
         return None
 
-    def _depth_before(self, t: float) -> float | None:
+    def _depth_sample_before(self, t: float) -> tuple[float, float] | None:
         for td, z in reversed(self._depths):
             if td < t:
-                return z
+                return td, z
         return None
+
+    def _depth_before(self, t: float) -> float | None:
+        before = self._depth_sample_before(t)
+        return None if before is None else before[1]
 
     def _prune_depths(self, t: float) -> None:
         """Keep the depth samples from the last one before t on (t: the newest node)."""
@@ -583,7 +588,8 @@ class SlidingWindowEstimator:
     def _node_at(self, t: float, gps: bool = False) -> int:
         """Slot of the node at time t, creating filling nodes and the node as needed.
         Filling nodes, and the node of a GPS fix (`gps`), get the surface-drift row when
-        the glider is at the surface (the rule of `solve_state_space`)."""
+        the glider is at the surface, filling nodes under water the weak TTW-gap row
+        (the rules of `solve_state_space`)."""
         last = self._slots[-1][1] if self._slots else None
         times = next_node_times(last, t, self.config.time_step_s)
         for n_new, tn in enumerate(times):
@@ -601,10 +607,14 @@ class SlidingWindowEstimator:
                 if not self._started:
                     self._start()
             z = self._depth_before(tn)
-            if (n_new < len(times) - 1 or gps) and at_surface(z):
+            filler = n_new < len(times) - 1
+            top = at_surface(z)
+            if filler or (gps and top):
+                sigma = self.config.surface_drift_noise_m_s if top \
+                    else self.config.ttw_gap_std_m_s
                 self._add_rows(surface_drift_rows([self._slots[-1][0]],
                                                   0.0 if z is None else z, self.depth_nodes,
-                                                  self.config.surface_drift_noise_m_s))
+                                                  sigma))
             while len(self._slots) > self.config.max_window_states or (
                     len(self._slots) > 1 and tn - self._slots[0][1] > self.config.window_s):
                 self._marginalise_oldest()

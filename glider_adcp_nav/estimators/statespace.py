@@ -36,7 +36,10 @@ Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth)
                 have no TTW at the surface), and without this row the surface intervals
                 between the fixes and the dive would absorb the GPS displacement freely.
                 Nodes of TTW samples get the TTW row instead (near the surface the glider
-                may still be flying);
+                may still be flying). Filling nodes under water (a flight-model gap, e.g.
+                at the bottom turn) get the same row with sigma = ttw_gap_std_m_s (a
+                glider's speed): without it the loose process model would let the velocity
+                wander through a long gap;
     GPS         p_k = position of the fix in the local tangent plane at the datum,
                 sigma = gps_position_std_m, or the fix's horizontal_std_m when that is 0.
 Priors (also rows; they make the problem well posed without changing it much):
@@ -55,8 +58,8 @@ Robust option (`robust`): Huber IRLS on the ADCP rows, weights from linalg.huber
 on the whitened complex residual; the other rows keep weight 1.
 Input rules (the same in the sliding window): cells deeper than the last depth node are
 dropped (counted), an ensemble without a usable cell makes no node, a TTW sample before
-the first depth sample is skipped, a GPS fix while the last depth before it is below
-SUBMERGED_DEPTH_M is skipped.
+the first depth sample is skipped, a GPS fix is skipped while the last depth before it
+(if at most STALE_DEPTH_S old) is below SUBMERGED_DEPTH_M.
 Output: profile bins informed by neither an ADCP cell nor a prior profile are NaN (they
 are extrapolations of the first differences). Variances are those of the stated noise
 levels, not rescaled by the fit; `diagnostics["chi2_per_dof"]` reports the fit (the
@@ -123,6 +126,10 @@ class StateSpaceConfig(ConfigBase):
         0.05, "one-sigma error of 'at the surface the glider drifts with the current at "
               "its depth' (windage, Stokes drift), applied at every time node while the "
               "glider is at the surface", "m/s")
+    ttw_gap_std_m_s: float = setting(
+        0.3, "at filling nodes under water (no TTW sample: a flight-model gap) the glider "
+             "moves through the water by 0 +- this (a glider's horizontal speed), so a "
+             "long gap cannot let the velocity wander off", "m/s")
     profile_difference_m_s: float = setting(
         0.02, "one-sigma change of the current between adjacent depth bins", "m/s per bin")
     profile_prior_std_m_s: float = setting(
@@ -157,7 +164,7 @@ class StateSpaceConfig(ConfigBase):
 
     def __post_init__(self):
         self.check_positive("adcp_cell_noise_m_s", "acceleration_psd_m2_s3",
-                            "surface_drift_noise_m_s",
+                            "surface_drift_noise_m_s", "ttw_gap_std_m_s",
                             "ttw_model_error_m_s", "profile_difference_m_s",
                             "profile_prior_std_m_s", "depth_bin_m", "time_step_s",
                             "ttw_scale_prior_std", "initial_position_std_m",
@@ -282,6 +289,18 @@ def at_surface(depth_before_m: float | None) -> bool:
     most SUBMERGED_DEPTH_M deep (or there is none yet). Strictly before, because a depth
     sample stamped with the same time as a GPS fix arrives after it (DiveRecord order)."""
     return depth_before_m is None or depth_before_m <= SUBMERGED_DEPTH_M
+
+
+#: A depth sample older than this (s) says nothing about whether a GPS fix was taken at
+#: the surface (Seaglider files end their depth record before the post-dive fixes).
+STALE_DEPTH_S = 60.0
+
+
+def gps_usable(depth_before_m: float | None, depth_age_s: float) -> bool:
+    """A fix is used unless the last depth sample before it, taken at most STALE_DEPTH_S
+    earlier, is deeper than SUBMERGED_DEPTH_M (a fix cannot come from under water)."""
+    return depth_before_m is None or depth_age_s > STALE_DEPTH_S \
+        or depth_before_m <= SUBMERGED_DEPTH_M
 
 
 def gps_rows(node, position, sigma) -> RowBlock:
@@ -459,7 +478,10 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     ttw_keep = ttw_depth_idx >= 0
     dropped["ttw_before_first_depth"] = int(np.sum(~ttw_keep))
     gps_t = np.array([f.time_s for f in record.gps_fixes], float)
-    gps_keep = _surface_mask(record, gps_t)
+    i = np.searchsorted(record.depth_time_s, gps_t, side="left") - 1
+    gps_keep = np.array([gps_usable(None if k < 0 else float(record.depth_m[k]),
+                                    0.0 if k < 0 else float(t - record.depth_time_s[k]))
+                         for k, t in zip(i, gps_t)], bool)
     dropped["gps_while_submerged"] = int(np.sum(~gps_keep))
 
     epochs = np.unique(np.concatenate([ens_t[ens_keep], ttw_t[ttw_keep], gps_t[gps_keep]]))
@@ -480,13 +502,17 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     # Surface-drift rows at the nodes not measured by the flight model: GPS-fix nodes
     # and filling nodes at the surface (a node of a TTW sample has the TTW row instead,
     # also while the glider still flies in the top metres).
+    # Filling nodes under water get the weak "flying at a glider's speed" row.
     filler = ~np.isin(node_t, epochs)
-    surface = np.flatnonzero(_surface_mask(record, node_t)
-                             & (filler | np.isin(node_t, gps_t[gps_keep])))
-    if surface.size:
-        i = np.searchsorted(record.depth_time_s, node_t[surface], side="left") - 1
-        z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
-        blocks.append(surface_drift_rows(surface, z, nodes_z, config.surface_drift_noise_m_s))
+    at_top = _surface_mask(record, node_t)
+    surface = np.flatnonzero(at_top & (filler | np.isin(node_t, gps_t[gps_keep])))
+    gap = np.flatnonzero(filler & ~at_top)
+    for nodes, sigma in ((surface, config.surface_drift_noise_m_s),
+                         (gap, config.ttw_gap_std_m_s)):
+        if nodes.size:
+            i = np.searchsorted(record.depth_time_s, node_t[nodes], side="left") - 1
+            z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
+            blocks.append(surface_drift_rows(nodes, z, nodes_z, sigma))
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     n_cells = 0
