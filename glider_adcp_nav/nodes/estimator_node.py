@@ -5,9 +5,14 @@ TTW velocity, GPS fix) and the post-dive node's `prior_profile`; publishes the c
 profile (PointCloud2 + readable table), odometry in the local ENU `map` frame, the
 estimated NavSatFix, RViz markers and /diagnostics.
 
-Every callback is: adapter (message -> core type) -> reorder buffer -> core call ->
-adapter (core -> message) -> publish. Only the package's own errors are caught (counted
-by reason in /diagnostics, logged throttled); anything else is a bug and surfaces.
+Every input goes: adapter (message -> core type) -> reorder buffer (measurement-time
+order across topics, `inputs.OrderedInputs`) -> worker thread: core call -> adapter
+(core -> message) -> publish. Only the package's own errors are caught (counted by
+reason in /diagnostics, logged throttled); anything else is a bug and surfaces. The
+estimate is published after every ADCP ensemble and GPS fix, and once more just before
+each GPS fix is taken (the estimate on surfacing, made from the data before the fix).
+The prior profile from postdive_node is applied in measurement-time order, after the
+fix that ended the dive.
 Output stamps are measurement times, so a replay with ``use_sim_time`` gives the same
 messages as a live run. Parameters: the fields of `SlidingWindowConfig` under
 ``estimator.`` and those of `EstimatorNodeConfig` (see config/estimator.yaml).
