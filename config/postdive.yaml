@@ -119,6 +119,10 @@
       # (windage, Stokes drift), applied at every time node while the glider is at the surface
       # [m/s]. Default: 0.05
       surface_drift_noise_m_s: 0.05
+      # at filling nodes under water (no TTW sample: a flight-model gap) the glider moves
+      # through the water by 0 +- this (a glider's horizontal speed), so a long gap cannot let
+      # the velocity wander off [m/s]. Default: 0.3
+      ttw_gap_std_m_s: 0.3
       # one-sigma change of the current between adjacent depth bins [m/s per bin]. Default:
       # 0.02
       profile_difference_m_s: 0.02

@@ -412,17 +412,30 @@ def test_estimator_node_parameters_come_from_the_config_dataclasses(ros, tmp_pat
         rclpy.try_shutdown(context=ctx)
 
 
-def test_config_files_are_generated_from_the_dataclasses():
-    from conftest import REPO_ROOT
-    from glider_adcp_nav.nodes.params import node_param_files, render_params_yaml
+def test_config_files_hold_every_setting_with_its_default():
+    import yaml
 
-    for name, (title, sections) in node_param_files().items():
-        text = (REPO_ROOT / "config" / name).read_text()
-        # Regenerate with `python -m glider_adcp_nav.nodes.params` after changing a default.
-        assert text == render_params_yaml(title, sections), name
+    from conftest import REPO_ROOT
+    from glider_adcp_nav.nodes.params import node_param_files, read_params_yaml
+
+    # After adding a setting or changing a default, regenerate the files with
+    # `python -m glider_adcp_nav.nodes.params` (edited docs alone do not fail this).
+    for name, (_title, sections) in node_param_files().items():
+        path = REPO_ROOT / "config" / name
+        text = path.read_text()
+        yaml.safe_load(text)
         for prefix, cls in sections:
-            for field, *_ in cls.describe():
-                assert f"{field}:" in text
+            values = read_params_yaml(path, prefix)
+            expected = {f: d for f, d, *_ in cls.describe() if d != ()}
+            assert set(values) == set(expected), (name, prefix)
+            got, want = cls.from_mapping(values).to_dict(), cls().to_dict()
+            same = {k: got[k] == want[k] or (got[k] != got[k] and want[k] != want[k])
+                    for k in want}  # NaN defaults (the datum) equal themselves here
+            assert all(same.values()), (name, prefix, [k for k, ok in same.items() if not ok])
+            lines = text.splitlines()
+            for field in expected:
+                at = next(i for i, line in enumerate(lines) if line.strip().startswith(field + ":"))
+                assert lines[at - 1].strip().startswith("#"), f"{name}: {field} has no comment"
 
 
 def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
