@@ -140,13 +140,15 @@ def test_sparse_solution_equals_dense_solution():
     assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[-1]), rel=1e-7)
 
 
-@pytest.mark.parametrize("sparse, real_chain, empty", [
-    (True, True, False), (True, True, True), (False, False, False), (True, False, False)])
-def test_structured_solver_equals_dense_inverse(sparse, real_chain, empty):
+@pytest.mark.parametrize("sparse, real_chain, empty, all_coupled", [
+    (True, True, False, False), (True, True, True, False), (False, False, False, False),
+    (True, False, False, False), (True, True, False, True)])
+def test_structured_solver_equals_dense_inverse(sparse, real_chain, empty, all_coupled):
     """schur_solve (banded chain + dense block) against numpy on the full matrix: the
     solution, the chain variances (Takahashi + Schur term), a chain covariance block and
     the dense-block variances; real or complex chain, sparse or dense coupling, with a
-    complex coupling column (the TTW scale's) or none at all."""
+    complex coupling column (the TTW scale's) or none at all, or every column coupled
+    (the triangular-product path of the track variances)."""
     rng = np.random.default_rng(7)
     n, nd = 12, 5
     near = np.array([[abs(i // 2 - j // 2) <= 1 for j in range(n)] for i in range(n)])
@@ -156,6 +158,8 @@ def test_structured_solver_equals_dense_inverse(sparse, real_chain, empty):
     if not empty:
         m[:, :3] = rng.normal(size=(n, 3))
         m[:, 4] = rng.normal(size=n) + 1j * rng.normal(size=n)
+    if all_coupled:  # every dense index coupled, the complex one last (the batch's case)
+        m[:, 3] = rng.normal(size=n)
     d = rng.normal(size=(nd, nd)) + 1j * rng.normal(size=(nd, nd))
     d = d @ d.conj().T + 50 * np.eye(nd)
     eta = rng.normal(size=n + nd) + 1j * rng.normal(size=n + nd)

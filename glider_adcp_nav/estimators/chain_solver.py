@@ -74,8 +74,22 @@ class SchurSolution:
             y = self.y[rows]
             w = self.schur_factor_inv[:, self.coupled].conj().T
             cplx = np.any(y.imag != 0, axis=0)
-            yr = np.ascontiguousarray(y[:, ~cplx].real)
-            z = (yr @ w[~cplx].real) + 1j * (yr @ w[~cplx].imag) + y[:, cplx] @ w[cplx]
+            n_real = int(np.sum(~cplx))
+            if self.coupled.size == w.shape[1] and not cplx[:n_real].any():
+                # Every dense index is coupled (the batch): W = Linv^H is upper
+                # triangular and the complex columns trail, so the real block is a
+                # triangular product (half the flops again).
+                yr = np.asfortranarray(y[:, :n_real].real)
+                wr = np.asfortranarray(w[:n_real, :n_real].real)
+                wi = np.asfortranarray(w[:n_real, :n_real].imag)
+                z = np.empty((y.shape[0], w.shape[1]), complex)
+                z[:, :n_real] = sla.blas.dtrmm(1.0, wr, yr, side=1, lower=0)
+                z[:, :n_real] += 1j * sla.blas.dtrmm(1.0, wi, yr, side=1, lower=0)
+                z[:, n_real:] = y[:, :n_real].real @ w[:n_real, n_real:]
+                z += y[:, n_real:] @ w[n_real:]
+            else:
+                yr = np.ascontiguousarray(y[:, ~cplx].real)
+                z = (yr @ w[~cplx].real) + 1j * (yr @ w[~cplx].imag) + y[:, cplx] @ w[cplx]
             d = d + np.sum(z.real ** 2 + z.imag ** 2, axis=1)
         return d.real
 
