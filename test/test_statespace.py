@@ -416,3 +416,17 @@ def test_filtering_estimate_uses_only_past_data(dive):
     f = filtering_estimate(r, cut)
     assert f.track.time_s[-1] == cut
     assert f.status is SolutionStatus.NO_POST_DIVE_FIX
+
+
+def test_heading_offset_has_the_truth_convention_and_agrees_with_the_inverse():
+    """ttw_heading_offset_rad is model minus true direction (result.py, DiveTruth): both
+    batch methods must recover the simulator's offset with its sign. model_slow has a
+    6 deg offset; 2 deg tolerance is ~3x the scatter seen over seeds."""
+    from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+
+    sim = simulate_dive(load_scenario("model_slow"), seed=3)
+    truth = sim.truth.ttw_heading_offset_rad
+    assert abs(truth) > math.radians(4.0)
+    for sol in (solve_state_space(sim.record), solve_two_profile_inverse(sim.record)):
+        assert sol.ttw_heading_offset_rad == pytest.approx(truth, abs=math.radians(2.0)), \
+            sol.method

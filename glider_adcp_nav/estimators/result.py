@@ -65,7 +65,9 @@ class DiveSolution:
         track: the estimated track with uncertainty.
         datum_latitude_deg, datum_longitude_deg: origin of east/north (NaN if none).
         ttw_scale: estimated multiplier of the flight model's TTW speed (1 = trusted).
-        ttw_heading_offset_rad: estimated heading offset of the TTW model (0 if not fit).
+        ttw_heading_offset_rad: estimated heading error of the TTW model: model direction
+            minus true direction of motion through the water, rad, ENU counter-clockwise
+            (-arg(a) for the complex TTW scale a; same convention as DiveTruth).
         adcp_residual_rms_m_s: RMS of the ADCP-row residuals (both components), m/s.
         n_ensembles, n_observations: ADCP ensembles and valid cells used.
         solve_seconds: wall time of assembly + solve.

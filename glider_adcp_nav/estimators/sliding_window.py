@@ -181,7 +181,8 @@ class WindowEstimate:
             depth = the last depth sample at or before it, 0 before the first one).
         profile: the current profile on the window's depth nodes (label "window"; NaN
             where neither ADCP cells nor a prior inform a bin).
-        ttw_scale, ttw_heading_offset_rad, ttw_scale_std: |a|, arg(a) and the std of a.
+        ttw_scale, ttw_heading_offset_rad, ttw_scale_std: |a|, -arg(a) (model minus true
+            direction, as DiveSolution) and the std of a.
         innovation_stats: see InnovationStats.
         n_states: time nodes in the window now.
         window_time_s, window_east_m, window_north_m: smoothed positions of the window's
@@ -466,7 +467,7 @@ class SlidingWindowEstimator:
         self._cache_x = (u_o, a, p, v, t_new)
         self._cache = WindowEstimate(
             state=state, profile=profile, ttw_scale=abs(a),
-            ttw_heading_offset_rad=math.atan2(a.imag, a.real),
+            ttw_heading_offset_rad=-math.atan2(a.imag, a.real),  # model minus true (result.py)
             ttw_scale_std=float(math.sqrt(max(var_d[-1].real, 0.0))),
             innovation_stats=self._innov, n_states=len(order),
             window_time_s=np.array([t for _, t in self._slots]),

@@ -708,7 +708,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         method="statespace", profiles=(profile,), track=track,
         datum_latitude_deg=asm.plane.datum_latitude_deg if asm.plane else math.nan,
         datum_longitude_deg=asm.plane.datum_longitude_deg if asm.plane else math.nan,
-        ttw_scale=abs(scale), ttw_heading_offset_rad=math.atan2(scale.imag, scale.real),
+        ttw_scale=abs(scale), ttw_heading_offset_rad=-math.atan2(scale.imag, scale.real),  # model minus true
         adcp_residual_rms_m_s=adcp_rms, n_ensembles=asm.n_ensembles,
         n_observations=asm.n_obs_cells, solve_seconds=time.perf_counter() - started,
         status=status, settings=config.to_dict(), diagnostics=diagnostics)
