@@ -21,14 +21,14 @@ METHODS = {"inverse": solve_inverse, "inverse2": solve_two_profile_inverse,
 #: (our defaults, our mimic of their settings); None = the profiles do not overlap.
 #: Measured with bench/bench_seaglider.py --tables (docs/seaglider.md).
 MEASURED_RMS_DIFFERENCE = {
-    "p1710100.nc": ((0.250, 0.263), (0.150, 0.135)),
-    "p1710101.nc": ((0.322, 0.348), (0.278, 0.296)),
-    "p1710102.nc": ((0.419, 0.312), (0.113, 0.165)),
-    "p1710001.nc": ((0.052, None), (0.027, None)),
-    "p1710002.nc": ((0.059, 0.102), (0.102, 0.097)),
-    "p1710003.nc": ((0.032, 0.134), (0.052, 0.070)),
-    "p1710004.nc": ((0.025, 0.162), (0.064, 0.076)),
-    "p1710005.nc": ((0.161, 0.085), (0.100, 0.088)),
+    "p1710100.nc": ((0.148, 0.142), (0.092, 0.079)),
+    "p1710101.nc": ((0.067, 0.148), (0.139, 0.167)),
+    "p1710102.nc": ((0.148, 0.201), (0.091, 0.161)),
+    "p1710001.nc": ((0.065, None), (0.042, None)),
+    "p1710002.nc": ((0.040, 0.067), (0.090, 0.087)),
+    "p1710003.nc": ((0.047, 0.104), (0.059, 0.076)),
+    "p1710004.nc": ((0.037, 0.117), (0.076, 0.086)),
+    "p1710005.nc": ((0.077, 0.054), (0.099, 0.090)),
 }
 
 
@@ -76,14 +76,6 @@ def test_every_method_processes_every_dive(dives, solutions, record_property):
             assert 0.6 < sol.ttw_scale < 2.0, (f.name, name, sol.ttw_scale)
 
 
-#: inverse2 with default settings on the EKAMSAT dives: no descent ensemble above
-#: 106-152 m (steep descents fail the tilt test), the descent profile is free there and
-#: the GPS closure puts the misfit into it (1.1-1.2 m/s near the surface). A weak
-#: descent/ascent tie at every depth removes it (docs/seaglider.md). Known defect of the
-#: estimator defaults, tracked by the strict xfail below.
-KNOWN_IMPLAUSIBLE = {("p1710101.nc", "inverse2"), ("p1710102.nc", "inverse2")}
-
-
 def _max_glider_speeds(dive, solution):
     t0, t1 = dive.record.submerged_interval_s
     tr = solution.track
@@ -95,21 +87,11 @@ def _max_glider_speeds(dive, solution):
 
 def test_glider_speeds_are_plausible(dives, solutions):
     """Over-ground and through-water speeds of a Seaglider stay below 1 m/s in these
-    currents (measured <= 0.9 m/s apart from the known cases)."""
+    currents (measured <= 0.9 m/s)."""
     bad = [(f.name, name, _max_glider_speeds(dive, solutions[(f.name, name)]))
            for f, dive in dives for name in METHODS
-           if (f.name, name) not in KNOWN_IMPLAUSIBLE
-           and max(_max_glider_speeds(dive, solutions[(f.name, name)])) >= 1.0]
+           if max(_max_glider_speeds(dive, solutions[(f.name, name)])) >= 1.0]
     assert not bad, f"implausible glider speeds: {bad}"
-
-
-@pytest.mark.xfail(strict=True, reason="inverse2 defaults leave the data-free upper "
-                   "descent unconstrained (KNOWN_IMPLAUSIBLE)")
-def test_glider_speeds_are_plausible_on_ekamsat_inverse2(dives, solutions):
-    for f, dive in dives:
-        for name in METHODS:
-            if (f.name, name) in KNOWN_IMPLAUSIBLE:
-                assert max(_max_glider_speeds(dive, solutions[(f.name, name)])) < 1.0
 
 
 def test_methods_agree_on_the_dive_averaged_profile(dives, solutions):
