@@ -51,13 +51,12 @@ def main() -> int:
 
     from glider_adcp_nav.io.bag import pressure_latitude_deg
     from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+    from glider_adcp_nav.nodes.graph import quiet_domain_id
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
     from glider_adcp_nav.simulation import iter_mission, load_scenario
 
     ctx = rclpy.Context()
-    import random
-
-    rclpy.init(context=ctx, domain_id=random.SystemRandom().randint(1, 101))
+    rclpy.init(context=ctx, domain_id=quiet_domain_id())
     estimator = EstimatorNode(context=ctx, parameter_overrides=[
         Parameter("estimator.max_depth_m", value=args.max_depth)])
     postdive = PostDiveNode(context=ctx)

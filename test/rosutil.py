@@ -1,14 +1,13 @@
 """Test helpers for rclpy: private contexts, spinning until a condition, child processes.
 
-Every test gets its own `Context` on a random domain id (1-101), so tests, and the
-engineers sharing this machine, never see each other's graphs; discovery stays on the
-host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
+Every test gets its own `Context` on a random domain id (1-101) on which no other node
+is seen, so tests, and the engineers sharing this machine, never see each other's
+graphs; discovery stays on the host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
 """
 
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -21,16 +20,15 @@ from rclpy.executors import SingleThreadedExecutor
 VENV_BIN = Path(sys.executable).parent
 
 
-def random_domain_id() -> int:
-    return random.SystemRandom().randint(1, 101)
-
-
 class RosTestContext:
     """A private rclpy Context with one executor; nodes added are destroyed at close."""
 
     def __init__(self, domain_id: int | None = None):
+        from glider_adcp_nav.nodes.graph import quiet_domain_id
+
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        self.domain_id = domain_id or random_domain_id()
+        # Random ids collide now and then on a shared machine: take one nobody uses.
+        self.domain_id = domain_id or quiet_domain_id(wait_s=0.3)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)

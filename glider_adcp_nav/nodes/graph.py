@@ -134,20 +134,30 @@ class _Monitor:
         self._rclpy.try_shutdown(context=self.context)
 
 
-def _quiet_domain_monitor(domain_id: int | None, namespace: str, tries: int = 10) -> _Monitor:
+def _quiet_domain_monitor(domain_id: int | None, namespace: str, tries: int = 10,
+                          wait_s: float = 0.5) -> _Monitor:
     """A monitor on a domain id where no other node is seen within 0.5 s. Random domain
     ids (1-101, as the tests use) collide now and then on a machine shared by several
     engineers; a collision would mix two graphs' messages."""
     rng = random.SystemRandom()
     for _ in range(tries):
         monitor = _Monitor(domain_id or rng.randint(1, 101), namespace)
-        monitor.spin_until(lambda: False, 0.5)
+        monitor.spin_until(lambda: False, wait_s)
         others = [n for n, _ns in monitor.node.get_node_names_and_namespaces()
                   if n != "graph_monitor"]
         if not others or domain_id:
             return monitor
         monitor.close()
     raise GraphError(f"no quiet ROS domain found in {tries} tries")
+
+
+def quiet_domain_id(wait_s: float = 0.5, tries: int = 10) -> int:
+    """A random domain id (1-101) on which no node shows up within `wait_s`: for tests
+    and benches sharing a machine (a collision mixes two graphs' messages)."""
+    monitor = _quiet_domain_monitor(None, "", tries=tries, wait_s=wait_s)
+    domain_id = monitor.domain_id
+    monitor.close()
+    return domain_id
 
 
 def node_done(status: dict, counts: Counter) -> bool:
