@@ -16,11 +16,18 @@ Cholesky), so that:
   diag(Y S^-1 Y^H), Y = C^-1 M -- never a dense inverse of the full matrix.
 A real band factor solves complex right-hand sides as real columns (only the columns
 with an imaginary part pay for it).
+
+The global inverse (`inverse`, via `linalg.ChainLeastSquares`) has the same shape with
+real coefficients: its chain is [u_g, X] per time node (second differences of u_g reach
+two nodes, so C is block tridiagonal in blocks of two nodes, `block=4`), its dense block
+the profile node(s); an all-real system is solved in real arithmetic throughout, for
+several right-hand sides at once, and `SchurSolution.solve` reuses the factors for more.
+The inverse of the Schur factor (for variances) is formed on first use only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -39,7 +46,36 @@ class SchurSolution:
     coupled: np.ndarray           # dense indices with nonzero coupling to the chain
     y: np.ndarray                 # C^-1 M[:, coupled]
     schur_factor: np.ndarray      # lower Cholesky factor of the Schur complement
-    schur_factor_inv: np.ndarray  # its inverse (lower triangular)
+    coupling_h: object = None     # M[:, coupled]^H (sparse or dense), for `solve`
+    block: int = 2                # C is block tridiagonal in blocks of this size
+    _factor_inv: np.ndarray | None = field(default=None, repr=False)
+    _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def schur_factor_inv(self) -> np.ndarray:
+        """Inverse of the Schur complement's factor (lower triangular; computed on first
+        use: an IRLS loop that only needs solutions never pays for it)."""
+        if self._factor_inv is None:
+            low = self.schur_factor
+            trtri = sla.lapack.ztrtri if np.iscomplexobj(low) else sla.lapack.dtrtri
+            inv, info = trtri(low, lower=1)
+            if info != 0:
+                raise EstimationError("singular Schur complement in the structured solve")
+            # trtri leaves the (zero) strict upper triangle as it is: inv is triangular.
+            self._factor_inv = inv
+        return self._factor_inv
+
+    def solve(self, eta_chain, eta_dense):
+        """(x_chain, x_dense) for further right-hand sides ((n_c,) / (n_c, r) and the
+        dense part alike), reusing both factors: O(n_c (bandwidth + |coupled|) r)."""
+        y_eta = band_solve(self.chain_factor, np.asarray(eta_chain))
+        rhs_d = np.array(eta_dense, dtype=np.result_type(eta_dense, self.schur_factor,
+                                                         y_eta))
+        if self.coupled.size:
+            rhs_d[self.coupled] -= self.coupling_h @ y_eta
+        x_d = sla.cho_solve((self.schur_factor, True), rhs_d, check_finite=False)
+        x_c = y_eta - self.y @ x_d[self.coupled] if self.y.shape[0] else y_eta
+        return x_c, x_d
 
     def dense_covariance_diagonal(self) -> np.ndarray:
         return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
@@ -65,7 +101,20 @@ class SchurSolution:
         """Variances of chain unknowns `rows` (any number): block Takahashi recursion on
         the banded factor for diag(C^-1), plus diag(Y S^-1 Y^H) by a triangular solve."""
         rows = np.asarray(rows)
-        d = block_chain_inverse_diagonal(self.chain_factor)[rows]
+        if self._chain_inv_diag is None:
+            self._chain_inv_diag = block_chain_inverse_diagonal(self.chain_factor,
+                                                                self.block)
+        d = self._chain_inv_diag[rows]
+        if self.coupled.size and np.isrealobj(self.y) and np.isrealobj(self.schur_factor):
+            # All real (the inverse's shared east/north system): W = Linv^H is upper
+            # triangular on the coupled block when every dense index is coupled.
+            y = np.asfortranarray(self.y[rows])
+            if self.coupled.size == self.schur_factor.shape[0]:
+                z = sla.blas.dtrmm(1.0, np.asfortranarray(self.schur_factor_inv.T), y,
+                                   side=1, lower=0)
+            else:
+                z = y @ self.schur_factor_inv[:, self.coupled].T
+            return d + np.einsum("ij,ij->i", z, z)
         if self.coupled.size:
             # S = L L^H on the coupled block only matters through Y; with Y = C^-1 M_K,
             # diag(Y Sigma_KK Y^H) = |Y Linv[:, K]^H|^2 summed over the dense index.
@@ -139,21 +188,33 @@ def _band_solve_parts(factor, real, imag, cplx, vector=False):
     return out[:, 0] if vector else out
 
 
-def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3) -> SchurSolution:
+def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3, *,
+                block: int = 2, chain_is_band: bool = False) -> SchurSolution:
     """Solve the Hermitian positive-definite system [[C, M], [M^H, D]] x = eta.
 
     C (n_c square) is banded (the state chain; dense or sparse input, `bandwidth`
-    sub-diagonals), M (n_c x n_d, sparse or dense) couples it to the dense block D
-    (n_d square, the profile and TTW scale). Cost O(n_c n_d (bandwidth + |coupled|)
-    + n_d^3): one banded Cholesky of C, one dense Cholesky of S = D - M^H C^-1 M.
+    sub-diagonals; or, with `chain_is_band`, already in LAPACK lower band storage
+    (bandwidth + 1, n_c)), block tridiagonal in blocks of `block` unknowns (for the
+    chain variances), M (n_c x n_d, sparse or dense) couples it to the dense block D
+    (n_d square, the profile and TTW scale). For a real system eta may have
+    several columns ((n, r)).
+    Cost O(n_c n_d (bandwidth + |coupled|) + n_d^3): one banded Cholesky of C, one
+    dense Cholesky of S = D - M^H C^-1 M. When C, M, D and eta are all real the whole
+    solve is real (4x cheaper than complex).
     Raises EstimationError when the system is not positive definite.
     """
+    all_real = not any(np.iscomplexobj(v.data if sp.issparse(v) else np.asarray(v))
+                       for v in (chain, coupling, eta_chain, dense, eta_dense))
+    if all_real:
+        return _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth,
+                                 block, chain_is_band)
     n_c = chain.shape[0]
     dense = np.array(dense, dtype=complex)
     rhs_d = np.array(eta_dense, dtype=complex)
     try:
         if n_c:
-            band = _to_lower_band(chain, bandwidth)
+            band = np.asarray(chain, complex) if chain_is_band else \
+                _to_lower_band(chain, bandwidth)
             if not np.any(band.imag):
                 # The state block is real (every state row has real coefficients): real
                 # arithmetic is ~4x cheaper than complex.
@@ -208,6 +269,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
             coupled = np.zeros(0, np.int64)
             y = np.zeros((0, 0), complex)
             y_eta = np.zeros(0, complex)
+            mk_h = np.zeros((0, 0), complex)
         # (LAPACK reads the lower triangle only: no need to symmetrise the update.)
         low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -215,11 +277,58 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                               f"({exc}): a noise level or prior is degenerate") from exc
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     x_c = y_eta - y @ x_d[coupled] if n_c else np.zeros(0, complex)
-    inv, info = sla.lapack.ztrtri(low, lower=1)
-    if info != 0:
-        raise EstimationError("singular Schur complement in the state-space solve")
-    # ztrtri leaves the (zero) strict upper triangle of `low` as it is: inv is triangular.
-    return SchurSolution(x_c, x_d, factor, coupled, y, low, inv)
+    return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block)
+
+
+def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, block,
+                      chain_is_band) -> SchurSolution:
+    """`schur_solve` when every input is real: real band and dense Cholesky factors."""
+    n_c = chain.shape[-1] if chain_is_band else chain.shape[0]
+    dense = np.array(dense, dtype=float)
+    eta_c = np.asarray(eta_chain, dtype=float)
+    rhs_d = np.array(eta_dense, dtype=float)
+    try:
+        if n_c:
+            band = np.asarray(chain, float) if chain_is_band else \
+                _to_lower_band(chain, bandwidth).real
+            factor = sla.cholesky_banded(band, lower=True, check_finite=False)
+            if sp.issparse(coupling):
+                m = sp.csc_matrix(coupling)
+                m.eliminate_zeros()
+                coupled = np.flatnonzero(np.diff(m.indptr) > 0)
+                mk = m[:, coupled]
+                mk_h = mk.T.tocsr()   # sparse: M^T Y costs nnz(M) x |coupled|
+                dense_mk = mk.toarray()
+            else:
+                m = np.asarray(coupling, dtype=float)
+                coupled = np.flatnonzero(np.any(m != 0, axis=0))
+                dense_mk = m[:, coupled]
+                mk_h = dense_mk.T
+            nk = coupled.size
+            eta2 = eta_c.reshape(n_c, -1)
+            rhs = np.empty((n_c, nk + eta2.shape[1]), order="F")
+            rhs[:, :nk] = dense_mk
+            rhs[:, nk:] = eta2
+            sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False,
+                                       overwrite_b=True)
+            y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
+            if nk:
+                dense[np.ix_(coupled, coupled)] -= mk_h @ y
+                rhs_d[coupled] -= mk_h @ y_eta
+        else:
+            factor = np.zeros((bandwidth + 1, 0))
+            coupled = np.zeros(0, np.int64)
+            y = np.zeros((0, 0))
+            y_eta = np.zeros(eta_c.shape)
+            mk_h = np.zeros((0, 0))
+        low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise EstimationError(f"the normal equations are not positive definite ({exc}): "
+                              "a noise level or prior is degenerate, or the data do not "
+                              "determine every unknown") from exc
+    x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
+    x_c = y_eta - y @ x_d[coupled] if n_c else y_eta
+    return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block)
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
@@ -232,6 +341,14 @@ def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarr
     n = factor.shape[1]
     if n == 0:
         return np.zeros(0)
+    if n % block or factor.shape[0] < 2 * block:
+        # A trailing identity block and zero rows below the band change nothing: L has
+        # no entries outside its band, and the padding is uncoupled.
+        pad = (-n) % block
+        padded = np.zeros((max(factor.shape[0], 2 * block), n + pad), factor.dtype)
+        padded[:factor.shape[0], :n] = factor
+        padded[0, n:] = 1.0
+        return block_chain_inverse_diagonal(padded, block)[:n]
     nb = n // block
     dtype = factor.dtype
     dense_l = np.zeros((nb, block, block), dtype)            # L_kk
