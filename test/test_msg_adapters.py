@@ -293,10 +293,14 @@ def test_outputs_serialize_and_interoperate(name):
     assert msgtype_of(from_bag) == msgtype
     decoded_by_rosbags = bag.deserialize(serialize_message(from_ros), msgtype)
     decoded_by_rclpy = deserialize_message(bag.serialize(from_bag), ros.message_class(msgtype))
-    # same serialiser, same bytes: nothing was lost on the way through the other side
-    # (float32 fields such as colours hold float64 values until serialised)
-    assert bag.serialize(decoded_by_rosbags) == bag.serialize(from_bag)
-    assert serialize_message(decoded_by_rclpy) == serialize_message(from_ros)
+    # nothing was lost on the way through the other side: compare with each side's own
+    # round trip (float32 fields such as colours hold float64 values until serialised).
+    # Decoded, not byte-wise: rclpy's CDR padding bytes are not deterministic (a Marker
+    # once serialised differently from an equal one in the full suite).
+    own_bag = bag.deserialize(bag.serialize(from_bag), msgtype)
+    own_ros = deserialize_message(serialize_message(from_ros), ros.message_class(msgtype))
+    np.testing.assert_equal(_as_tree(decoded_by_rosbags), _as_tree(own_bag))
+    np.testing.assert_equal(_as_tree(decoded_by_rclpy), _as_tree(own_ros))
     np.testing.assert_equal(_as_tree(decoded_by_rclpy), _as_tree(decoded_by_rosbags))
 
 
