@@ -8,8 +8,10 @@
        u_dac = (x_post - x_pre - integral of u_p_model dt) / (t_post - t_pre),
    so the DAC-corrected track ends exactly at the post-dive fix.
 
-Both integrate with the trapezoid rule from the anchor fix on the same time nodes as the
-inverse (the ensemble times plus gap filling over the fix-to-fix span); at the surface
+Both integrate with the trapezoid rule from the anchor fix on the inverse's time nodes
+without the extra surface fixes (the ensemble times plus gap filling over the
+pre-to-post-dive fix span; the inverse's default `use_surface_fixes` widens its own span
+to further surface fixes); at the surface
 (outside the submerged interval) the model velocity is 0. They carry no uncertainty
 model, so their position std is NaN.
 """

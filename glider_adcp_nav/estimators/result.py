@@ -19,7 +19,9 @@ class SolutionStatus(str, enum.Enum):
     """Data-quality outcome of a solve (not an error: the estimate may still be usable)."""
 
     OK = "ok"
-    #: No post-dive GPS fix: the absolute velocity level is set by the TTW model alone.
+    #: No post-dive GPS fix (or only one anchoring fix): the ADCP and TTW rows are
+    #: relative, so the absolute current level rests on the surface drift before the dive
+    #: and the weak deep-current / profile prior; position std says how little is known.
     NO_POST_DIVE_FIX = "no_post_dive_fix"
     #: No GPS fix at all: positions are relative to the first sample, not anchored.
     NO_GPS = "no_gps"
