@@ -7,7 +7,7 @@ message to "both nodes have taken every message", the achieved speed (bag span /
 time), and the rejected counts (a rate the graph cannot sustain shows up as late inputs
 or as an achieved speed below the requested one).
 
-    .venv/bin/python bench/bench_replay.py [--rates 200 400 800] [--scenario paper_like]
+    .venv/bin/python bench/bench_replay.py [--rates 200 400 0] [--scenario paper_like]
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E40
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rates", type=float, nargs="+", default=[200.0, 400.0])
+    parser.add_argument("--rates", type=float, nargs="+", default=[200.0, 400.0, 0.0],
+                        help="replay rates (0 = as fast as the subscribers keep up)")
     parser.add_argument("--scenario", default="paper_like")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
@@ -47,7 +48,8 @@ def main() -> int:
         run = run_graph(bag, work / f"rate{rate:g}", rate=rate)
         rejected = [run.diagnostics[n]["values"].get("rejected.total", "?") for n in run.nodes]
         speed = span_s / run.processing_wall_s
-        print(f"{rate:6g} {span_s / rate:9.1f} {run.processing_wall_s:8.1f} {speed:7.0f}x "
+        replay_s = span_s / rate if rate else float("nan")
+        print(f"{rate or 'max':>6} {replay_s:9.1f} {run.processing_wall_s:8.1f} {speed:7.0f}x "
               f"{n / run.processing_wall_s:7.0f}  {' / '.join(rejected)}")
         est = run.diagnostics["estimator"]["values"]
         print(f"       estimator update p50 {float(est.get('update_ms.p50', 'nan')):.2f} ms, "

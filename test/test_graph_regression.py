@@ -30,20 +30,26 @@ SIMULATED = REPO_ROOT / "bags" / "downlooking_shallow_seed1.mcap-bag"
 SIMULATED_TRUTH = REPO_ROOT / "bags" / "downlooking_shallow_seed1_truth.nc"
 #: A real dive: EKAMSAT SG171 dive 100 (505 m, 1.5 h; flight model ~1.5x too slow).
 REAL_DIVE = ("sg171_ekamsat", "p1710100.nc")
-#: Fast enough to keep the suite short, slow enough for the estimator to keep up on a
-#: loaded 2-core machine (its reorder window follows the rate, see nodes.graph).
-RATE = 500.0
+#: The simulated dive is replayed as fast as the subscribers keep up (rate 0: a flood
+#: into keep-all queues, put back in order by the nodes' watermark), the real one at
+#: 500x real time (timed replay; the reorder window follows the rate, see nodes.graph).
+#: idle_flush_s 2 s: a topic counts as silent after 2 s without a message, so a
+#: process starved of CPU for a second on a loaded machine does not release early.
+RATES = {"simulated": 0.0, "real": 500.0}
+IDLE_S = 2.0
 
 
 class Run:
     """One dive through the graph and offline. `max_depth_m`: the window's profile grid,
     a little deeper than the dive (the 1000 m default makes every update ~10x dearer)."""
 
-    def __init__(self, bag, out, max_depth_m):
+    def __init__(self, bag, out, max_depth_m, rate):
         self.bag = bag
         self.record, self.bag_rejected = read_dive_bag(bag)
-        self.graph = run_graph(bag, out, rate=RATE,
-                               estimator_params={"estimator.max_depth_m": max_depth_m})
+        self.graph = run_graph(bag, out, rate=rate,
+                               estimator_params={"estimator.max_depth_m": max_depth_m,
+                                                 "idle_flush_s": IDLE_S},
+                               postdive_params={"idle_flush_s": IDLE_S})
         first = self.record.gps_fixes[0]
         self.datum = (first.latitude_deg, first.longitude_deg)
         self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)
@@ -54,7 +60,8 @@ class Run:
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory, monkeypatch_module):
-    return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim"), max_depth_m=200.0)
+    return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim"), max_depth_m=200.0,
+               rate=RATES["simulated"])
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +71,8 @@ def real(tmp_path_factory, seaglider_data_dir, monkeypatch_module):
     folder, name = REAL_DIVE
     bag = tmp_path_factory.mktemp("real_bag") / name.replace(".nc", "")
     write_dive_bag(read_seaglider_dive(seaglider_data_dir / folder / name).record, bag)
-    return Run(bag, tmp_path_factory.mktemp("graph_real"), max_depth_m=600.0)
+    return Run(bag, tmp_path_factory.mktemp("graph_real"), max_depth_m=600.0,
+               rate=RATES["real"])
 
 
 @pytest.fixture(scope="module")

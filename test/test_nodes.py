@@ -353,6 +353,8 @@ def test_estimator_node_counts_rejected_messages_by_reason(ros, short_dive):
 
     depth = record.depths[5]
     publish("pressure", adapters.depth_to_msg(depth, lat))
+    # Taken once the other (silent) topics stop holding it back (idle_flush_s).
+    assert ros.spin_until(lambda: node.inputs.accepted["depths"] == 1, 10)
     publish("pressure", adapters.depth_to_msg(depth, lat))          # duplicate time
     publish("pressure", adapters.depth_to_msg(record.depths[2], lat))  # older: late
     ensemble = adapters.ensemble_to_msg(record.ensembles[3])

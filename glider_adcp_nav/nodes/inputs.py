@@ -1,8 +1,9 @@
 """The input side shared by estimator_node and postdive_node.
 
 `OrderedInputs` subscribes to the five input topics (docs/topics.md), converts each
-message with `msg_adapters.ros`, holds the samples in a `ReorderBuffer` and hands them
-to the node's `take(stream, sample)` in measurement-time order. It counts every
+message with `msg_adapters.ros`, holds the samples in a `ReorderBuffer` (watermark over
+the active topics plus a measurement-time window) and hands them to the node's
+`take(stream, sample)` in measurement-time order. It counts every
 message: received per topic, rejected per ``<topic>:<reason>`` (malformed, late, or
 refused by the node's `take` with one of the package's errors), so that
 received = accepted + rejected + held for ordering.
@@ -76,7 +77,7 @@ class OrderedInputs:
         self.received: Counter = Counter()
         self.accepted: Counter = Counter()
         self._idle_flush_s = idle_flush_s
-        self._reorder = ReorderBuffer(reorder_window_s)
+        self._reorder = ReorderBuffer(reorder_window_s, idle_s=idle_flush_s)
         self._last_arrival = time.monotonic()
         self._converters = {
             "ensembles": ros.ensemble_from_msg,
@@ -180,9 +181,15 @@ class OrderedInputs:
         self._release(self._reorder.pop_ready())
 
     def flush_if_idle(self) -> None:
+        """Timer: everything once the input is idle; else what a stream falling silent
+        (so no longer holding the watermark) has freed."""
         self.check_worker()
-        if len(self._reorder) and time.monotonic() - self._last_arrival >= self._idle_flush_s:
+        if not len(self._reorder):
+            return
+        if time.monotonic() - self._last_arrival >= self._idle_flush_s:
             self.flush()
+        else:
+            self._release(self._reorder.pop_ready())
 
     def flush(self) -> None:
         self._release(self._reorder.flush())

@@ -1,8 +1,10 @@
 """Replays a bag's recorded messages *raw* (serialized CDR, never deserialised).
 
 Timing: message i is published at wall time ``start + (t_i - t_0) / rate``; ``rate: 0``
-publishes as fast as the subscribers keep up (inputs are reliable keep-all, so the DDS
-history holds what a subscriber has not yet taken and nothing is dropped). With
+publishes as fast as the subscribers keep up: inputs are reliable keep-all, so the DDS
+history holds what a subscriber has not yet taken and nothing is dropped, and the
+nodes put the topics back in time order (`nodes.reorder`); the pace is capped at
+``max_messages_per_s`` so that the transport is not flooded. With
 ``clock: true`` it also publishes /clock with the bag time, for ``use_sim_time`` graphs.
 
 Topic names from the bag are published relative (leading ``/`` removed) so the node's
@@ -33,7 +35,11 @@ GLOBAL_TOPICS = ("/clock", "/diagnostics", "/tf", "/tf_static", "/rosout")
 class ReplayConfig(ConfigBase):
     bag: str = setting("", "bag directory (rosbag2, MCAP) to replay; empty = idle")
     rate: float = setting(1.0, "replay speed as a multiple of real time; 0 = as fast as "
-                               "the subscribers keep up")
+                               "the subscribers keep up (paced by max_messages_per_s)")
+    max_messages_per_s: float = setting(
+        2000.0, "with rate 0, publish at most this many messages per second: the "
+                "subscribers queue everything (keep-all), but a burst far beyond this "
+                "overflows the DDS transport, whose repair delays a topic by seconds", "1/s")
     clock: bool = setting(False, "publish /clock with the bag time (for use_sim_time)")
     topics: tuple = setting((), "topics to replay (as named in the bag); empty = all")
     wait_for_subscribers_s: float = setting(
@@ -47,6 +53,7 @@ class ReplayConfig(ConfigBase):
 
     def __post_init__(self):
         self.check_positive("rate", "wait_for_subscribers_s", allow_zero=True)
+        self.check_positive("max_messages_per_s")
         self.check("min_subscribers", isinstance(self.min_subscribers, int)
                    and not isinstance(self.min_subscribers, bool)
                    and self.min_subscribers >= 0, "must be an integer >= 0")
@@ -150,10 +157,12 @@ class ReplayNode(Node):
                 self._t0_ns = time_ns
             if rate > 0:
                 due = self._start_wall + (time_ns - self._t0_ns) * 1e-9 / rate
-                wait = due - time.monotonic()
-                if wait > 0:
-                    return wait
-            elif time.monotonic() > budget_end:
+            else:
+                due = self._start_wall + self.published / self.config.max_messages_per_s
+            wait = due - time.monotonic()
+            if wait > 0:
+                return wait
+            if time.monotonic() > budget_end:
                 return 0.0
             self._publish(topic, time_ns, data)
             self._pending = None
