@@ -155,6 +155,15 @@
       # growth of a prior profile's uncertainty with its age (a depth-coherent random walk):
       # variance += this^2 per hour [m/s/sqrt(h)]. Default: 0.03
       prior_drift_m_s_per_sqrt_h: 0.03
+      # stationary std of the depth-uniform current anomaly b(t) (per component): the time
+      # variation of the current during a dive that a single profile u_o(z) cannot hold
+      # (internal tides, inertial motions: 5-10 cm/s). 0 = off (a current constant in time,
+      # the paper's model). Calibrated on the simulator: bench/bench_sliding_window.py
+      # --calibration [m/s]. Default: 0.02
+      current_anomaly_std_m_s: 0.02
+      # correlation time tau of b(t) (first-order Gauss-Markov: b_{k+1} = exp(-dt/tau) b_k +
+      # w) [s]. Default: 3600.0
+      current_anomaly_time_s: 3600.0
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0

@@ -79,9 +79,15 @@ def dive():
     return simulate_dive(small_scenario(), seed=21)
 
 
-def test_full_window_final_estimate_equals_batch(dive):
+# Exactness with the current anomaly b off (2 unknowns per node) and on (3).
+ANOMALY_STD = [0.0, 0.05]
+
+
+@pytest.mark.parametrize("anomaly_std", ANOMALY_STD)
+def test_full_window_final_estimate_equals_batch(dive, anomaly_std):
     record = dive.record
-    est, cfg = window(record, window_s=1e6, max_window_states=400)
+    est, cfg = window(record, window_s=1e6, max_window_states=400,
+                      current_anomaly_std_m_s=anomaly_std)
     feed(est, record)
     # The dive (120 m) is shallower than the grid (150 m): the estimate eliminates the
     # untouched deep nodes before the dense solve; this compares that path too.
@@ -98,9 +104,11 @@ def test_full_window_final_estimate_equals_batch(dive):
     np.testing.assert_allclose(e.window_time_s, sol.track.time_s, rtol=0, atol=0)
 
 
-def test_short_window_newest_state_equals_filtering_estimate(dive):
+@pytest.mark.parametrize("anomaly_std", ANOMALY_STD)
+def test_short_window_newest_state_equals_filtering_estimate(dive, anomaly_std):
     record = dive.record
-    est, cfg = window(record, window_s=120.0, max_window_states=16)
+    est, cfg = window(record, window_s=120.0, max_window_states=16,
+                      current_anomaly_std_m_s=anomaly_std)
     t0, t1 = record.submerged_interval_s
     cuts = [record.ensembles[10].time_s, record.bottom_time_s + 200.0, t1 + 150.0]
     estimates = {}

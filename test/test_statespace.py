@@ -15,7 +15,7 @@ from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.chain_solver import schur_solve
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
                                                    prior_profile_moments, solve_state_space,
-                                                   state_space_system)
+                                                   state_size, state_space_system)
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample
@@ -114,9 +114,12 @@ def test_positions_within_their_uncertainty(dive, solution):
     assert np.mean(np.abs(z) < 2.6) > 0.9
 
 
-def test_sparse_solution_equals_dense_solution():
+@pytest.mark.parametrize("anomaly_std", [0.0, 0.05])
+def test_sparse_solution_equals_dense_solution(anomaly_std):
+    # With and without the current anomaly b (3 or 2 complex unknowns per time node).
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
-    config = StateSpaceConfig()
+    config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std)
+    ns = state_size(config)
     system = state_space_system(sim.record, config)
     a = system.design.toarray()
     x = np.linalg.lstsq(a, system.data, rcond=None)[0]
@@ -125,16 +128,16 @@ def test_sparse_solution_equals_dense_solution():
     k = system.n_nodes
     # Same unknowns, rows and weights: only rounding differs (cond(N) ~ 1e8 here, so
     # 1e-6 m and 1e-9 m/s are far above float64 noise and far below any physical scale).
-    np.testing.assert_allclose(sol.track.east_m, x[0:2 * k:2].real, atol=1e-6)
-    np.testing.assert_allclose(sol.track.north_m, x[0:2 * k:2].imag, atol=1e-6)
-    np.testing.assert_allclose(sol.track.velocity_otg_east_m_s, x[1:2 * k:2].real, atol=1e-9)
+    np.testing.assert_allclose(sol.track.east_m, x[0:ns * k:ns].real, atol=1e-6)
+    np.testing.assert_allclose(sol.track.north_m, x[0:ns * k:ns].imag, atol=1e-6)
+    np.testing.assert_allclose(sol.track.velocity_otg_east_m_s, x[1:ns * k:ns].real, atol=1e-9)
     p = sol.profiles[0]
     ok = np.isfinite(p.velocity_east_m_s)
-    np.testing.assert_allclose(p.velocity_east_m_s[ok], x[2 * k:-1].real[ok], atol=1e-9)
-    np.testing.assert_allclose(p.velocity_north_m_s[ok], x[2 * k:-1].imag[ok], atol=1e-9)
+    np.testing.assert_allclose(p.velocity_east_m_s[ok], x[ns * k:-1].real[ok], atol=1e-9)
+    np.testing.assert_allclose(p.velocity_north_m_s[ok], x[ns * k:-1].imag[ok], atol=1e-9)
     var = np.diag(cov).real
-    np.testing.assert_allclose(sol.track.east_std_m, np.sqrt(var[0:2 * k:2]), rtol=1e-7)
-    np.testing.assert_allclose(p.std_east_m_s[ok], np.sqrt(var[2 * k:-1][ok]), rtol=1e-7)
+    np.testing.assert_allclose(sol.track.east_std_m, np.sqrt(var[0:ns * k:ns]), rtol=1e-7)
+    np.testing.assert_allclose(p.std_east_m_s[ok], np.sqrt(var[ns * k:-1][ok]), rtol=1e-7)
     a_hat = x[-1]
     assert sol.ttw_scale == pytest.approx(abs(a_hat), abs=1e-9)
     assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[-1]), rel=1e-7)

@@ -6,11 +6,15 @@ same functions, so the window and the batch solve one problem.
 
 Unknowns held (complex, east + i north):
     the profile u_o on the fixed depth nodes 0 .. max_depth_m (bounded), the TTW scale a,
-    and the states [p_k, v_k] of the newest `max_window_states` time nodes (at most
-    `window_s` apart from oldest to newest).
+    and the states [p_k, v_k] -- plus the current anomaly b_k when
+    current_anomaly_std_m_s > 0 -- of the newest `max_window_states` time nodes (at most
+    `window_s` apart from oldest to newest). b is marginalised with its node like p and
+    v (its Gauss-Markov rows tie consecutive nodes only), so the exactness below holds
+    with it too.
 
 Information form. One dense Hermitian information matrix Lambda and vector eta over
-[profile + a | window slots] of fixed size (J + 1 + 2 (max_window_states + 1)): memory
+[profile + a | window slots] of fixed size (J + 1 + ns (max_window_states + 1)), ns = 2
+or 3 unknowns per node: memory
 and work per update do not grow with the dive or the mission. Each accepted sample adds
 its whitened rows H (from the shared builders): Lambda += H^H H, eta += H^H b. A time node
 leaving the window is marginalised *exactly* by the Schur complement
@@ -67,9 +71,10 @@ from ..types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, Glider
                      TtwSample)
 from . import grids
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
-                         at_surface, first_node_rows, gps_rows, gps_usable, next_node_times,
-                         prior_profile_moments, process_rows, profile_depth_nodes,
-                         profile_prior_rows, surface_drift_rows, ttw_rows)
+                         anomaly_process, at_surface, first_node_rows, gps_rows, gps_usable,
+                         next_node_times, prior_profile_moments, process_rows,
+                         profile_depth_nodes, profile_prior_rows, state_size,
+                         surface_drift_rows, ttw_rows)
 from .chain_solver import schur_solve
 
 #: Depth samples remembered for "the last depth before t" (bounded memory). Samples
@@ -216,7 +221,9 @@ class SlidingWindowEstimator:
         self._nj = self.depth_nodes.size
         self._np = self._nj + 1                      # profile + a
         self._n_slots = config.max_window_states + 1
-        n = self._np + 2 * self._n_slots
+        self._ns = state_size(config)                # [p, v] or [p, v, b] per node
+        self._anomaly = anomaly_process(config)
+        n = self._np + self._ns * self._n_slots
         self._info = np.zeros((n, n), complex)
         self._eta = np.zeros(n, complex)
         self.rejections: Counter = Counter()
@@ -308,7 +315,7 @@ class SlidingWindowEstimator:
         slot = self._node_at(sample.time_s)
         self._add_rows(ttw_rows(slot, z, complex(sample.velocity_east_m_s,
                                                  sample.velocity_north_m_s),
-                                self.depth_nodes, self.config.ttw_model_error_m_s))
+                                self.depth_nodes, self.config.ttw_model_error_m_s, self._ns))
         self._last["ttw"] = sample.time_s
         return _ACCEPTED
 
@@ -332,7 +339,7 @@ class SlidingWindowEstimator:
         self._innovate_adcp(ensemble.time_s, z, ua)
         slot = self._node_at(ensemble.time_s)
         self._add_rows(adcp_rows(np.full(z.size, slot), z, ua, self.depth_nodes,
-                                 self.config.adcp_cell_noise_m_s))
+                                 self.config.adcp_cell_noise_m_s, self._ns))
         self._counts += adcp_bin_counts(self.depth_nodes, z)
         self._last["ensemble"] = ensemble.time_s
         return AddOutcome(True, cells_dropped=dropped)
@@ -364,7 +371,7 @@ class SlidingWindowEstimator:
         position = complex(float(east), float(north))
         self._innovate_gps(fix.time_s, position)
         slot = self._node_at(fix.time_s, gps=True)
-        self._add_rows(gps_rows([slot], position, sigma))
+        self._add_rows(gps_rows([slot], position, sigma, self._ns))
         self._anchored = True
         self._last_fix = fix
         self._last["gps"] = fix.time_s
@@ -410,7 +417,8 @@ class SlidingWindowEstimator:
                                   "has been accepted")
         started = time.perf_counter()
         order = [s for s, _ in self._slots]
-        sidx = lambda s: [self._np + 2 * s, self._np + 2 * s + 1]  # noqa: E731
+        ns = self._ns
+        sidx = lambda s: [self._np + ns * s + c for c in range(ns)]  # noqa: E731
         nj = self._nj
         info, eta = self._info, self._eta
         n_act, tail = self._profile_tail()
@@ -423,21 +431,24 @@ class SlidingWindowEstimator:
             dense = info[np.ix_(dense_idx, dense_idx)]
             eta_d = eta[dense_idx].copy()
             link, col0, y_eta = tail
-            dense[1 + n_act, 1 + n_act] -= abs(link) ** 2 * col0[0].real
-            eta_d[1 + n_act] -= link * y_eta[0]
+            dense[ns - 1 + n_act, ns - 1 + n_act] -= abs(link) ** 2 * col0[0].real
+            eta_d[ns - 1 + n_act] -= link * y_eta[0]
         sol = schur_solve(info[np.ix_(chain_idx, chain_idx)], info[np.ix_(chain_idx, dense_idx)],
-                          eta[chain_idx], dense, eta_d)
+                          eta[chain_idx], dense, eta_d, 2 * ns - 1, block=ns)
         if chain_idx.size:
-            p, v = sol.x_chain[-2], sol.x_chain[-1]
-            cov = sol.chain_covariance_block([chain_idx.size - 2, chain_idx.size - 1])
+            n_c = chain_idx.size
+            p, v = sol.x_chain[n_c - ns], sol.x_chain[n_c - ns + 1]
+            b = sol.x_chain[n_c - 1] if ns == 3 else 0j
+            cov = sol.chain_covariance_block([n_c - ns, n_c - ns + 1])
         else:
             p, v = sol.x_dense[0], sol.x_dense[1]
+            b = sol.x_dense[2] if ns == 3 else 0j
             cov = sol.dense_covariance(np.array([0, 1]))
         var_d = sol.dense_covariance_diagonal()
         u_o = np.empty(nj, complex)
-        u_o[:n_act] = sol.x_dense[2:2 + n_act]
+        u_o[:n_act] = sol.x_dense[ns:ns + n_act]
         prof_std = np.full(nj, np.nan)
-        prof_std[:n_act] = np.sqrt(np.maximum(var_d[2:2 + n_act], 0.0))
+        prof_std[:n_act] = np.sqrt(np.maximum(var_d[ns:ns + n_act], 0.0))
         if tail is not None:  # back-substitute the eliminated bins (for predictions)
             link, col0, y_eta = tail
             u_o[n_act:] = y_eta - col0 * np.conj(link) * u_o[n_act - 1]
@@ -445,7 +456,7 @@ class SlidingWindowEstimator:
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
         t_new = self._slots[-1][1]
         z = self._depth_at(t_new)
-        positions = np.concatenate([sol.x_dense[:1], sol.x_chain[0::2]])
+        positions = np.concatenate([sol.x_dense[:1], sol.x_chain[0::ns]])
         try:  # the types validate the values: an absurd estimate is an error, not clipped
             profile = CurrentProfile(time_s=t_new, depth_m=self.depth_nodes,
                                      velocity_east_m_s=u_o.real * known,
@@ -464,7 +475,7 @@ class SlidingWindowEstimator:
         except ValidationError as exc:
             raise EstimationError(f"the window estimate is not plausible ({exc}): check the "
                                   "inputs and noise settings") from exc
-        self._cache_x = (u_o, a, p, v, t_new)
+        self._cache_x = (u_o, a, p, v, b, t_new)
         self._cache = WindowEstimate(
             state=state, profile=profile, ttw_scale=abs(a),
             ttw_heading_offset_rad=-math.atan2(a.imag, a.real),  # model minus true (result.py)
@@ -506,13 +517,13 @@ class SlidingWindowEstimator:
 
     def _dense_block(self, slot: int) -> np.ndarray:
         """Lambda over [state in `slot`, profile + a], assembled from contiguous slices."""
-        info, n_p = self._info, self._np
-        o = slice(n_p + 2 * slot, n_p + 2 * slot + 2)
-        out = np.empty((n_p + 2, n_p + 2), complex)
-        out[:2, :2] = info[o, o]
-        out[:2, 2:] = info[o, :n_p]
-        out[2:, :2] = info[:n_p, o]
-        out[2:, 2:] = info[:n_p, :n_p]
+        info, n_p, ns = self._info, self._np, self._ns
+        o = slice(n_p + ns * slot, n_p + ns * slot + ns)
+        out = np.empty((n_p + ns, n_p + ns), complex)
+        out[:ns, :ns] = info[o, o]
+        out[:ns, ns:] = info[o, :n_p]
+        out[ns:, :ns] = info[:n_p, o]
+        out[ns:, ns:] = info[:n_p, :n_p]
         return out
 
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
@@ -558,7 +569,7 @@ class SlidingWindowEstimator:
 
     def _add_rows(self, block: RowBlock, structural: bool = False) -> None:
         """Lambda += H^H H, eta += H^H b for the whitened rows of `block` (state columns
-        2 * slot + {0, 1}, profile columns j, a at J). `structural`: the profile prior
+        ns * slot + {0: p, 1: v, 2: b}, profile columns j, a at J). `structural`: the profile prior
         rows, which touch every node without carrying data."""
         cols = np.concatenate([self._np + block.s_col, block.p_col])
         rows = np.concatenate([block.s_row, block.p_row])
@@ -601,10 +612,11 @@ class SlidingWindowEstimator:
                 prev_slot, prev_t = self._slots[-1]
                 self._slots.append((slot, tn))
                 self._add_rows(process_rows([prev_slot], [slot], [tn - prev_t],
-                                            self.config.acceleration_psd_m2_s3))
+                                            self.config.acceleration_psd_m2_s3, self._ns,
+                                            self._anomaly))
             else:
                 self._slots.append((slot, tn))
-                self._add_rows(first_node_rows(self.config))
+                self._add_rows(first_node_rows(self.config, slot))
                 if not self._started:
                     self._start()
             z = self._depth_before(tn)
@@ -615,7 +627,7 @@ class SlidingWindowEstimator:
                     else self.config.ttw_gap_std_m_s
                 self._add_rows(surface_drift_rows([self._slots[-1][0]],
                                                   0.0 if z is None else z, self.depth_nodes,
-                                                  sigma))
+                                                  sigma, self._ns))
             while len(self._slots) > self.config.max_window_states or (
                     len(self._slots) > 1 and tn - self._slots[0][1] > self.config.window_s):
                 self._marginalise_oldest()
@@ -646,12 +658,12 @@ class SlidingWindowEstimator:
 
     def _marginalise_oldest(self) -> None:
         """The oldest state is coupled only to the next state and to [profile, a] (its
-        rows involve one node or two consecutive ones): a rank-2 Schur update of that
+        rows involve one node or two consecutive ones): a rank-ns Schur update of that
         block, done on contiguous views (the profile block is [0, n_p))."""
         slot, _t = self._slots.popleft()
         self._free.append(slot)
-        info, eta, n_p = self._info, self._eta, self._np
-        o = slice(n_p + 2 * slot, n_p + 2 * slot + 2)
+        info, eta, n_p, ns = self._info, self._eta, self._np, self._ns
+        o = slice(n_p + ns * slot, n_p + ns * slot + ns)
         try:
             c = np.linalg.cholesky(info[o, o])
         except np.linalg.LinAlgError as exc:
@@ -663,9 +675,9 @@ class SlidingWindowEstimator:
         eta[:n_p] -= g_p.conj().T @ ge
         if self._slots:
             nxt = self._slots[0][0]
-            n = slice(n_p + 2 * nxt, n_p + 2 * nxt + 2)
+            n = slice(n_p + ns * nxt, n_p + ns * nxt + ns)
             g_n = np.linalg.solve(c, info[o, n])
-            cross = g_p.conj().T @ g_n                            # (n_p, 2)
+            cross = g_p.conj().T @ g_n                            # (n_p, ns)
             info[:n_p, n] -= cross
             info[n, :n_p] -= cross.conj().T
             info[n, n] -= g_n.conj().T @ g_n
@@ -679,8 +691,8 @@ class SlidingWindowEstimator:
         while len(self._slots) > 1:
             self._marginalise_oldest()
         prof = np.arange(self._nj)
-        rest = np.array([self._nj] + [self._np + 2 * s + c for s, _ in self._slots
-                                      for c in (0, 1)])
+        rest = np.array([self._nj] + [self._np + self._ns * s + c for s, _ in self._slots
+                                      for c in range(self._ns)])
         self._marginalise(prof, rest)
         prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
@@ -696,17 +708,19 @@ class SlidingWindowEstimator:
         against an estimate made after the previous ensemble or fix (not a stale one)."""
         if self._cache_x is None:
             return None
-        u_o, a, p, v, t0 = self._cache_x
+        u_o, a, p, v, b, t0 = self._cache_x
         self._cache_x = None
-        return u_o, p + v * (t - t0), v
+        if self._anomaly is not None:
+            b = b * math.exp(-(t - t0) / self._anomaly[1])  # the anomaly's expected decay
+        return u_o, p + v * (t - t0), v, b
 
     def _innovate_adcp(self, t: float, z, ua) -> None:
         pred = self._prediction(t)
         if pred is None:
             return
-        u_o, _p, v = pred
+        u_o, _p, v, b = pred
         i, w = grids.interpolation_weights(self.depth_nodes, z)
-        r = ua - ((1 - w) * u_o[i] + w * u_o[i + 1] - v)
+        r = ua - ((1 - w) * u_o[i] + w * u_o[i + 1] + b - v)
         rms = float(np.sqrt(np.mean(np.abs(r) ** 2) / 2.0))
         s = self._innov
         n = s.n_adcp + 1

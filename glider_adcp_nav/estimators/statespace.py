@@ -8,6 +8,12 @@ Unknowns (complex):
     p_k, v_k      glider position (m from the datum) and over-ground velocity (m/s) at
                   every time node t_k, k = 0..K-1 (the state [east, north, d_east,
                   d_north] of the paper, two complex numbers per node);
+    b_k           (when current_anomaly_std_m_s > 0) the depth-uniform current anomaly
+                  (m/s) at t_k: the time variation of the current during the dive
+                  (internal tides, inertial motions) that one profile u_o(z) cannot hold.
+                  Near the glider (the ADCP cells reach ~30 m) a depth-varying anomaly
+                  is locally depth-uniform, so b_k is "the current anomaly around the
+                  glider at t_k"; a third complex number per node, in the chain;
     u_o[j]        ocean velocity (m/s) at the depth nodes z_j = j * depth_bin_m,
                   j = 0..J-1 (the profile is piecewise linear between nodes);
     a             complex TTW scale: a = s exp(i theta) multiplies the flight model's TTW
@@ -18,19 +24,30 @@ cell, each TTW sample with a depth sample at or before it, each usable GPS fix -
 evenly spaced filling nodes wherever consecutive epochs are more than `time_step_s`
 apart (`next_node_times`; the sliding window builds the same nodes causally).
 
-Measurement model, derived from the physics (u_a = water relative to the glider):
-    u_a(z, t) = u_o(z) - u_g(t) + n_a,   u_g(t) = u_o(z_g(t)) + u_p(t).
+Measurement model, derived from the physics (u_a = water relative to the glider), with
+the ocean velocity u_o(z) + b(t) at depth z and time t:
+    u_a(z, t) = u_o(z) + b(t) - u_g(t) + n_a,   u_g(t) = u_o(z_g(t)) + b(t) + u_p(t).
+The ADCP and TTW rows see b only through v - b (the velocity relative to the water), so
+b is constrained by the positions (GPS) and its own process only: between fixes the
+position uncertainty grows honestly with the unmodelled current variation. Without b
+(sigma_b = 0) the estimator takes the current as perfectly known in time, and its
+position std is far too small on dives with a tide (95 % coverage ~0.45 on paper_like).
 Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth):
     process     x_{k+1} - F(dt) x_k = w_k,  x = [p, v], F = [[1, dt], [0, 1]],
                 Cov(w_k) = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] (the exact discretisation
                 of white acceleration noise of spectral density q = acceleration_psd),
                 whitened by the Cholesky factor of Cov(w_k)^-1;
-    ADCP        sum_j w_j(z_c) u_o[j] - v_k = u_a(z_c, t_k),      sigma = adcp_cell_noise
+    anomaly     (b_{k+1} - phi b_k) / (sigma_b sqrt(1 - phi^2)) = 0, phi = exp(-dt / tau):
+                the exact discretisation of a first-order Gauss-Markov (Ornstein-
+                Uhlenbeck) process of stationary std sigma_b = current_anomaly_std_m_s
+                and correlation time tau = current_anomaly_time_s;
+    ADCP        sum_j w_j(z_c) u_o[j] + b_k - v_k = u_a(z_c, t_k), sigma = adcp_cell_noise
                 (each valid cell c of the ensemble at node k);
-    TTW         v_k - sum_j w_j(z_g) u_o[j] - a u_p,model(t_k) = 0,  sigma = ttw_model_error
+    TTW         v_k - sum_j w_j(z_g) u_o[j] - b_k - a u_p,model(t_k) = 0,
+                sigma = ttw_model_error
                 (the correct sign: u_g - u_o(z_g) = u_p; the paper prints this row with
                 the sign of the TTW term flipped). z_g: last depth sample at or before t_k;
-    surface     v_k - sum_j w_j(z_g) u_o[j] = 0,  sigma = surface_drift_noise, at the
+    surface     v_k - sum_j w_j(z_g) u_o[j] - b_k = 0,  sigma = surface_drift_noise, at the
                 GPS-fix nodes and the filling nodes while the glider is at the surface
                 (`at_surface`): there the flight model does not apply (Seaglider files
                 have no TTW at the surface), and without this row the surface intervals
@@ -44,7 +61,7 @@ Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth)
                 sigma = gps_position_std_m, or the fix's horizontal_std_m when that is 0.
 Priors (also rows; they make the problem well posed without changing it much):
     first node  p_0 = 0 +- initial_position_std_m (huge: only matters without GPS),
-                v_0 = 0 +- initial_velocity_std_m_s;
+                v_0 = 0 +- initial_velocity_std_m_s, b_0 = 0 +- sigma_b (stationary);
     profile     u_o[j+1] - u_o[j] = 0 +- profile_difference_m_s (first differences, per
                 bin) and u_o[j] = mean_j +- std_j: by default 0 +- profile_prior_std_m_s,
                 or a prior profile (e.g. the previous dive's) interpolated onto the grid
@@ -63,13 +80,17 @@ the first depth sample is skipped, a GPS fix is skipped while the last depth bef
 Output: profile bins informed by neither an ADCP cell nor a prior profile are NaN (they
 are extrapolations of the first differences). Variances are those of the stated noise
 levels, not rescaled by the fit; `diagnostics["chi2_per_dof"]` reports the fit (the
-defaults are calibrated on the simulator: 95 % intervals cover the truth ~90-99 %).
+defaults are calibrated on the simulator: 95 % intervals cover the truth ~90-99 %, with
+the scenarios' own time-varying currents; sigma_b = 0.02 m/s, tau = 1 h: bench/
+bench_sliding_window.py --calibration). The output track's TTW velocity is
+v - u_o(z_g) - b; the profile is u_o (the part of the current constant over the dive).
 Without GPS the level of u_o and u_g (a common constant) and the positions are set by the
 priors only: the solution says so (status NO_GPS, position std ~ initial_position_std_m).
 
 Solve: the rows are assembled once in COO (complex), N = A^H A and A^H d formed sparse.
 Unknowns are ordered [states (chain), profile + a (dense block)]: the state block of N
-is block tridiagonal (banded, bandwidth 3), the profile block is small (J + 1). The
+is block tridiagonal in blocks of ns = 2 ([p, v]) or 3 ([p, v, b]) (banded, bandwidth
+2 ns - 1), the profile block is small (J + 1). The
 Schur complement onto the profile block is formed with one banded Cholesky of the state
 block, then one dense Cholesky of the (J+1)-square Schur complement
 (`chain_solver.schur_solve`).
@@ -158,6 +179,15 @@ class StateSpaceConfig(ConfigBase):
     prior_drift_m_s_per_sqrt_h: float = setting(
         0.03, "growth of a prior profile's uncertainty with its age (a depth-coherent "
               "random walk): variance += this^2 per hour", "m/s/sqrt(h)")
+    current_anomaly_std_m_s: float = setting(
+        0.02, "stationary std of the depth-uniform current anomaly b(t) (per component): "
+              "the time variation of the current during a dive that a single profile "
+              "u_o(z) cannot hold (internal tides, inertial motions: 5-10 cm/s). 0 = off "
+              "(a current constant in time, the paper's model). Calibrated on the "
+              "simulator: bench/bench_sliding_window.py --calibration", "m/s")
+    current_anomaly_time_s: float = setting(
+        3600.0, "correlation time tau of b(t) (first-order Gauss-Markov: b_{k+1} = "
+                "exp(-dt/tau) b_k + w)", "s")
     prior_lead_s: float = setting(
         3600.0, "added to a prior profile's age: it must hold over the coming dive, whose "
                 "middle is ~1 h after its start for a 2-4 h dive", "s")
@@ -168,9 +198,9 @@ class StateSpaceConfig(ConfigBase):
                             "ttw_model_error_m_s", "profile_difference_m_s",
                             "profile_prior_std_m_s", "depth_bin_m", "time_step_s",
                             "ttw_scale_prior_std", "initial_position_std_m",
-                            "initial_velocity_std_m_s")
+                            "initial_velocity_std_m_s", "current_anomaly_time_s")
         self.check_positive("gps_position_std_m", "max_depth_m", "prior_drift_m_s_per_sqrt_h",
-                            "prior_lead_s", allow_zero=True)
+                            "prior_lead_s", "current_anomaly_std_m_s", allow_zero=True)
         self.check_positive("huber_threshold")
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
         self.check("robust_max_iterations", isinstance(self.robust_max_iterations, int)
@@ -182,6 +212,11 @@ class StateSpaceConfig(ConfigBase):
 
 
 # --- shared model pieces (the sliding window uses the same functions) ---------------------
+
+def state_size(config: StateSpaceConfig) -> int:
+    """Complex unknowns per time node: [p, v] (2), plus b with the current anomaly on (3)."""
+    return 3 if config.current_anomaly_std_m_s > 0 else 2
+
 
 def next_node_times(last_time_s: float | None, time_s: float, time_step_s: float) -> list[float]:
     """Node times to append so that an epoch at `time_s` gets a node after `last_time_s`.
@@ -207,7 +242,8 @@ def profile_depth_nodes(config: StateSpaceConfig, deepest_m: float = 0.0) -> np.
 
 @dataclass
 class RowBlock:
-    """Whitened complex rows: state part (COO over 2*node + {0: p, 1: v}), profile part
+    """Whitened complex rows: state part (COO over ns*node + {0: p, 1: v, 2: b}, ns =
+    `state_size`), profile part
     (COO over j = 0..J-1 for u_o, J for a) and right-hand side."""
 
     n_rows: int
@@ -227,9 +263,11 @@ def _block(n_rows, s=((), (), ()), p=((), (), ()), rhs=None) -> RowBlock:
                     np.zeros(n_rows, complex) if rhs is None else f(rhs, complex))
 
 
-def process_rows(node0, node1, dt_s, q: float) -> RowBlock:
+def process_rows(node0, node1, dt_s, q: float, ns: int = 2,
+                 anomaly: tuple[float, float] | None = None) -> RowBlock:
     """Two rows per interval tying node0 to the next node node1, dt_s apart (module
-    docstring, process); arrays with one entry per interval."""
+    docstring, process); arrays with one entry per interval. With ns = 3 and
+    `anomaly` = (sigma_b, tau) a third row per interval: the Gauss-Markov step of b."""
     node0 = np.atleast_1d(np.asarray(node0, np.int64))
     node1 = np.atleast_1d(np.asarray(node1, np.int64))
     dt = np.atleast_1d(np.asarray(dt_s, float))
@@ -239,29 +277,53 @@ def process_rows(node0, node1, dt_s, q: float) -> RowBlock:
     # U = [[u11, u12], [0, u22]] is the Cholesky factor of Cov(w)^-1 (U^T U = Cov^-1),
     # in closed form for the 2x2 constant-velocity covariance.
     n = node0.size
-    r0 = 2 * np.arange(n)
-    p0, v0, p1, v1 = 2 * node0, 2 * node0 + 1, 2 * node1, 2 * node1 + 1
-    rows = np.concatenate([r0, r0, r0, r0, r0 + 1, r0 + 1])
-    cols = np.concatenate([p0, v0, p1, v1, v0, v1])
-    vals = np.concatenate([-u11, -u11 * dt - u12, u11, u12, -u22, u22])
-    return _block(2 * n, s=(rows, cols, vals))
+    m = 3 if anomaly is not None else 2          # rows per interval
+    r0 = m * np.arange(n)
+    p0, v0, p1, v1 = ns * node0, ns * node0 + 1, ns * node1, ns * node1 + 1
+    rows = [r0, r0, r0, r0, r0 + 1, r0 + 1]
+    cols = [p0, v0, p1, v1, v0, v1]
+    vals = [-u11, -u11 * dt - u12, u11, u12, -u22, u22]
+    if anomaly is not None:
+        # OU exact discretisation: b1 = phi b0 + w, Var(w) = sigma_b^2 (1 - phi^2).
+        sigma_b, tau = anomaly
+        phi = np.exp(-dt / tau)
+        sw = sigma_b * np.sqrt(-np.expm1(-2.0 * dt / tau))
+        rows += [r0 + 2, r0 + 2]
+        cols += [ns * node0 + 2, ns * node1 + 2]
+        vals += [-phi / sw, 1.0 / sw]
+    return _block(m * n, s=(np.concatenate(rows), np.concatenate(cols),
+                            np.concatenate(vals)))
 
 
-def adcp_rows(cell_node, cell_depth_m, cell_velocity, depth_nodes, sigma: float) -> RowBlock:
-    """One row per cell: (w(z_c) . u_o - v_node) / sigma = u_a / sigma."""
+def _velocity_cols(node, ns: int, sign_v: float, sigma) -> tuple:
+    """State part of a row in v_node (coefficient sign_v / sigma) and, with ns = 3, in
+    b_node (-sign_v / sigma): the rows see the glider's velocity relative to the local
+    water, v - b, or its negative."""
+    r = np.arange(node.size)
+    c = np.full(node.size, sign_v / sigma)
+    if ns == 2:
+        return r, ns * node + 1, c
+    return (np.concatenate([r, r]), np.concatenate([ns * node + 1, ns * node + 2]),
+            np.concatenate([c, -c]))
+
+
+def adcp_rows(cell_node, cell_depth_m, cell_velocity, depth_nodes, sigma: float,
+              ns: int = 2) -> RowBlock:
+    """One row per cell: (w(z_c) . u_o + b_node - v_node) / sigma = u_a / sigma."""
     z = np.atleast_1d(np.asarray(cell_depth_m, dtype=float))
     node = np.atleast_1d(np.asarray(cell_node, np.int64))
     i, w = grids.interpolation_weights(depth_nodes, z)
     n = z.size
     r = np.arange(n)
-    s = (r, 2 * node + 1, np.full(n, -1.0 / sigma))
+    s = _velocity_cols(node, ns, -1.0, sigma)
     p = (np.concatenate([r, r]), np.concatenate([i, i + 1]),
          np.concatenate([(1.0 - w) / sigma, w / sigma]))
     return _block(n, s=s, p=p, rhs=np.asarray(cell_velocity) / sigma)
 
 
-def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float) -> RowBlock:
-    """(v_node - w(z_g) . u_o - a u_p,model) / sigma = 0, one row per TTW sample."""
+def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float,
+             ns: int = 2) -> RowBlock:
+    """(v_node - w(z_g) . u_o - b_node - a u_p,model) / sigma = 0, one row per TTW sample."""
     node = np.atleast_1d(np.asarray(node, np.int64))
     i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
     n = node.size
@@ -270,18 +332,19 @@ def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float) -> RowB
     p = (np.concatenate([r, r, r]), np.concatenate([i, i + 1, scale]),
          np.concatenate([-(1.0 - w) / sigma, -w / sigma,
                          -np.atleast_1d(np.asarray(ttw_model, complex)) / sigma]))
-    return _block(n, s=(r, 2 * node + 1, np.full(n, 1.0 / sigma)), p=p)
+    return _block(n, s=_velocity_cols(node, ns, 1.0, sigma), p=p)
 
 
-def surface_drift_rows(node, glider_depth_m, depth_nodes, sigma: float) -> RowBlock:
-    """(v_node - w(z_g) . u_o) / sigma = 0: at the surface the glider drifts with the
+def surface_drift_rows(node, glider_depth_m, depth_nodes, sigma: float,
+                       ns: int = 2) -> RowBlock:
+    """(v_node - w(z_g) . u_o - b_node) / sigma = 0: at the surface the glider drifts with the
     current (the flight model does not apply there; a TTW sample, if any, adds its row)."""
     node = np.atleast_1d(np.asarray(node, np.int64))
     i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
     r = np.arange(node.size)
     p = (np.concatenate([r, r]), np.concatenate([i, i + 1]),
          np.concatenate([-(1.0 - w) / sigma, -w / sigma]))
-    return _block(node.size, s=(r, 2 * node + 1, np.full(node.size, 1.0 / sigma)), p=p)
+    return _block(node.size, s=_velocity_cols(node, ns, 1.0, sigma), p=p)
 
 
 def at_surface(depth_before_m: float | None) -> bool:
@@ -303,19 +366,23 @@ def gps_usable(depth_before_m: float | None, depth_age_s: float) -> bool:
         or depth_before_m <= SUBMERGED_DEPTH_M
 
 
-def gps_rows(node, position, sigma) -> RowBlock:
+def gps_rows(node, position, sigma, ns: int = 2) -> RowBlock:
     """p_node / sigma = fix position / sigma, one row per fix."""
     node = np.atleast_1d(np.asarray(node, np.int64))
     sig = np.broadcast_to(np.asarray(sigma, float), node.shape)
     r = np.arange(node.size)
-    return _block(node.size, s=(r, 2 * node, 1.0 / sig),
+    return _block(node.size, s=(r, ns * node, 1.0 / sig),
                   rhs=np.atleast_1d(np.asarray(position, complex)) / sig)
 
 
-def first_node_rows(config: StateSpaceConfig) -> RowBlock:
-    """Priors on node 0's position and velocity (module docstring)."""
-    return _block(2, s=([0, 1], [0, 1], [1.0 / config.initial_position_std_m,
-                                         1.0 / config.initial_velocity_std_m_s]))
+def first_node_rows(config: StateSpaceConfig, node: int = 0) -> RowBlock:
+    """Priors on the first node's position, velocity and (when on) current anomaly, the
+    latter its stationary distribution 0 +- sigma_b (module docstring)."""
+    ns = state_size(config)
+    sig = [config.initial_position_std_m, config.initial_velocity_std_m_s,
+           config.current_anomaly_std_m_s][:ns]
+    return _block(ns, s=(range(ns), [ns * node + c for c in range(ns)],
+                         [1.0 / s for s in sig]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -494,11 +561,12 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     node_t = np.array(node_times)
     node_of = lambda t: np.searchsorted(node_t, t)  # noqa: E731  (epochs are nodes)
 
+    ns = state_size(config)
     blocks = [first_node_rows(config)]
     if node_t.size > 1:
         blocks.append(process_rows(np.arange(node_t.size - 1), np.arange(1, node_t.size),
-                                   np.diff(node_t),
-                                   config.acceleration_psd_m2_s3))
+                                   np.diff(node_t), config.acceleration_psd_m2_s3, ns,
+                                   anomaly_process(config)))
     # Surface-drift rows at the nodes not measured by the flight model: GPS-fix nodes
     # and filling nodes at the surface (a node of a TTW sample has the TTW row instead,
     # also while the glider still flies in the top metres).
@@ -512,7 +580,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         if nodes.size:
             i = np.searchsorted(record.depth_time_s, node_t[nodes], side="left") - 1
             z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
-            blocks.append(surface_drift_rows(nodes, z, nodes_z, sigma))
+            blocks.append(surface_drift_rows(nodes, z, nodes_z, sigma, ns))
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     n_cells = 0
@@ -523,19 +591,19 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
             + 1j * record.cell_velocity_north_m_s[ens_idx, cell_idx]
         adcp_block = len(blocks)
         blocks.append(adcp_rows(node_of(ens_t[ens_idx]), z, ua, nodes_z,
-                                config.adcp_cell_noise_m_s))
+                                config.adcp_cell_noise_m_s, ns))
         counts = adcp_bin_counts(nodes_z, z)
         n_cells = z.size
     if ttw_keep.any():
         up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
         blocks.append(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep], up[ttw_keep],
-                               nodes_z, config.ttw_model_error_m_s))
+                               nodes_z, config.ttw_model_error_m_s, ns))
     if gps_keep.any():
         fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
         east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
                                    np.array([f.longitude_deg for f in fixes]))
         sigma = np.array([config.gps_position_std_m or f.horizontal_std_m for f in fixes])
-        blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma))
+        blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma, ns))
     profile_prior = prior_profile_moments(config, nodes_z, prior, node_times[0])
     blocks.append(profile_prior_rows(config, profile_prior))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
@@ -543,20 +611,20 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
                      gps_t[gps_keep])
 
 
-def _stack_blocks(blocks, n_states: int, n_profile: int):
-    """COO of all row blocks over [2*n_states state unknowns, n_profile profile unknowns]."""
+def _stack_blocks(blocks, n_states: int, n_profile: int, ns: int = 2):
+    """COO of all row blocks over [ns*n_states state unknowns, n_profile profile unknowns]."""
     rows, cols, vals, rhs = [], [], [], []
     offset = 0
     starts = []
     for b in blocks:
         starts.append(offset)
         rows += [b.s_row + offset, b.p_row + offset]
-        cols += [b.s_col, b.p_col + 2 * n_states]
+        cols += [b.s_col, b.p_col + ns * n_states]
         vals += [b.s_val, b.p_val]
         rhs.append(b.rhs)
         offset += b.n_rows
     a = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(offset, 2 * n_states + n_profile)).tocsr()
+                      shape=(offset, ns * n_states + n_profile)).tocsr()
     return a, np.concatenate(rhs), np.array(starts)
 
 
@@ -585,8 +653,16 @@ def state_space_system(record: DiveRecord, config: StateSpaceConfig | None = Non
     """Assemble the rows of `solve_state_space` (same arguments) without solving."""
     config = _check_inputs(record, config)
     asm = _assemble(record, config, prior, datum)
-    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size, asm.depth_nodes.size + 1)
+    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size, asm.depth_nodes.size + 1,
+                            state_size(config))
     return StateSpaceSystem(a, d, asm.node_time_s, asm.depth_nodes)
+
+
+def anomaly_process(config: StateSpaceConfig) -> tuple[float, float] | None:
+    """(sigma_b, tau) of the current anomaly's Gauss-Markov process, None when off."""
+    if state_size(config) == 2:
+        return None
+    return config.current_anomaly_std_m_s, config.current_anomaly_time_s
 
 
 def _check_inputs(record, config) -> StateSpaceConfig:
@@ -623,8 +699,9 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     nodes_z = asm.depth_nodes
     k = asm.node_time_s.size
     n_prof = nodes_z.size + 1
-    a, d, starts = _stack_blocks(asm.blocks, k, n_prof)
-    ns = 2 * k
+    n_per = state_size(config)
+    a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
+    ns = n_per * k
     adcp_rows_ = slice(0, 0)
     if asm.adcp_block is not None:
         first = starts[asm.adcp_block]
@@ -637,8 +714,10 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         awh = aw.conj().T.tocsr()
         normal = (awh @ aw).tocsr()
         eta = awh @ (np.sqrt(row_weight) * d)
+        # Block tridiagonal in blocks of n_per: 2 n_per - 1 sub-diagonals.
         sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
-                          normal[ns:, ns:].toarray(), eta[ns:])
+                          normal[ns:, ns:].toarray(), eta[ns:], 2 * n_per - 1,
+                          block=n_per)
         x = np.concatenate([sol.x_chain, sol.x_dense])
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
@@ -649,12 +728,15 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         if change < 1e-3:
             break
     var_profile = sol.dense_covariance_diagonal()
-    var_pos = sol.chain_covariance_diagonal(np.arange(0, ns, 2))
+    var_pos = sol.chain_covariance_diagonal(np.arange(0, ns, n_per))
 
-    pos, vel = sol.x_chain[0::2], sol.x_chain[1::2]
+    pos, vel = sol.x_chain[0::n_per], sol.x_chain[1::n_per]
+    # The water the glider flies through moves at u_o(z_g) + b: TTW = v - u_o(z_g) - b.
+    anomaly = sol.x_chain[2::n_per] if n_per == 3 else np.zeros(k, complex)
     u_o, scale = sol.x_dense[:-1], complex(sol.x_dense[-1])
     glider_z = record.glider_depth_at(asm.node_time_s)
-    ttw = vel - np.interp(glider_z, nodes_z, u_o.real) - 1j * np.interp(glider_z, nodes_z, u_o.imag)
+    ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
+        - 1j * np.interp(glider_z, nodes_z, u_o.imag)
     pos_std = np.sqrt(np.maximum(var_pos, 0.0))
     track = Track(time_s=asm.node_time_s, glider_depth_m=glider_z,
                   east_m=pos.real, north_m=pos.imag, east_std_m=pos_std, north_std_m=pos_std,
