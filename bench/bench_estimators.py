@@ -13,7 +13,9 @@
    node.
 2. Dense ratio: the inverse's assembled normal matrix (`inverse_system`) solved with
    numpy as a dense matrix - Cholesky, the same right-hand sides, and the covariance
-   columns of the same unknowns - against the sparse solve of the same system.
+   columns of the same unknowns - against the structured sparse solve of the same
+   system (banded chain + dense profile block, `ChainLeastSquares`, as the inverse
+   uses); the general sparse LU (`SparseLeastSquares`) is printed alongside.
 3. Peak memory: tracemalloc peak of Python allocations during one solve of each method
    (numpy buffers are traced; SuperLU's internal buffers are not, they are ~nnz(L)).
    Targets (issue 4): inverse2 <= 20 ms, statespace <= 50 ms, peak memory < 200 MB.
@@ -42,7 +44,8 @@ import scipy.linalg  # noqa: E402
 from glider_adcp_nav.estimators import baselines, skill  # noqa: E402
 from glider_adcp_nav.estimators.inverse import (InverseConfig, inverse_system,  # noqa: E402
                                                 solve_inverse, solve_two_profile_inverse)
-from glider_adcp_nav.estimators.linalg import SparseLeastSquares  # noqa: E402
+from glider_adcp_nav.estimators.inverse import chain_layout  # noqa: E402
+from glider_adcp_nav.estimators.linalg import ChainLeastSquares, SparseLeastSquares  # noqa: E402
 from glider_adcp_nav.estimators.statespace import solve_state_space  # noqa: E402
 from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
 
@@ -70,13 +73,21 @@ def peak_mb(func) -> float:
 
 
 def sparse_vs_dense(record, two_profiles: bool, repeats: int):
-    """(sparse s, dense s, unknowns) for factor + 2q+2 RHS + the profile/position std
-    columns of the inverse's normal matrix."""
+    """(structured s, sparse-LU s, dense s, unknowns) for factor + 2q+2 RHS + the
+    profile/position std of the inverse's normal matrix: the structured chain + dense
+    block solve the inverse uses (`ChainLeastSquares`), the general sparse LU
+    (`SparseLeastSquares`, one solve per std) and dense numpy Cholesky."""
     sys_ = inverse_system(record, two_profiles=two_profiles)
     wanted = np.concatenate([np.arange(o, o + sys_.m) for o in sys_.io]
                             + [sys_.ix + np.arange(0, sys_.k, max(1, sys_.k // 64))])
     q2 = 2 * (sys_.coupling.shape[1] if sys_.coupling is not None else 0)
     rhs = np.random.default_rng(0).normal(size=(sys_.n, 2 + q2))
+    layout = chain_layout(sys_)
+
+    def structured():
+        ls = ChainLeastSquares(layout, sys_.sigma)
+        ls.apply_inverse(rhs)
+        ls.covariance_diagonal(wanted)
 
     def sparse():
         ls = SparseLeastSquares(sys_.design, sys_.sigma)
@@ -93,8 +104,8 @@ def sparse_vs_dense(record, two_profiles: bool, repeats: int):
         cols = scipy.linalg.cho_solve(factor, e)
         return cols[wanted, np.arange(wanted.size)]
 
-    return median_seconds(sparse, repeats), median_seconds(dense, max(1, repeats // 2)), \
-        sys_.n
+    return median_seconds(structured, repeats), median_seconds(sparse, repeats), \
+        median_seconds(dense, max(1, repeats // 2)), sys_.n
 
 
 def timing(repeats: int):
@@ -119,10 +130,10 @@ def timing(repeats: int):
             print(f"{name:16s} {label:22s} {len(rec.ensembles):9d} {ms:9.1f} {flag:>7s} "
                   f"{peak_mb(func):8.1f}")
         for two in (False, True):
-            ts, td, n = sparse_vs_dense(rec, two, repeats)
+            tc, ts, td, n = sparse_vs_dense(rec, two, repeats)
             print(f"{name:16s} {'inverse2' if two else 'inverse':9s} system of {n} unknowns: "
-                  f"sparse {ts * 1e3:.1f} ms, dense numpy {td * 1e3:.1f} ms "
-                  f"(dense / sparse = {td / ts:.1f})")
+                  f"structured sparse {tc * 1e3:.1f} ms (sparse LU {ts * 1e3:.1f} ms), "
+                  f"dense numpy {td * 1e3:.1f} ms (dense / sparse = {td / tc:.1f})")
 
 
 def skill_table(n_seeds: int):

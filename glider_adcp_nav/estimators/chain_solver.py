@@ -50,6 +50,7 @@ class SchurSolution:
     block: int = 2                # C is block tridiagonal in blocks of this size
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
+    _band_solver: object = field(default=None, repr=False)
 
     @property
     def schur_factor_inv(self) -> np.ndarray:
@@ -67,15 +68,31 @@ class SchurSolution:
 
     def solve(self, eta_chain, eta_dense):
         """(x_chain, x_dense) for further right-hand sides ((n_c,) / (n_c, r) and the
-        dense part alike), reusing both factors: O(n_c (bandwidth + |coupled|) r)."""
-        y_eta = band_solve(self.chain_factor, np.asarray(eta_chain))
+        dense part alike), reusing both factors. The chain part is C^-1 (eta_c - M x_d),
+        a second band solve: O(n_c bandwidth r), cheaper than the product Y x_d
+        (O(n_c n_d r)) when the dense block has hundreds of unknowns."""
+        eta_chain = np.asarray(eta_chain)
+        y_eta = self._chain_solve(eta_chain)
         rhs_d = np.array(eta_dense, dtype=np.result_type(eta_dense, self.schur_factor,
                                                          y_eta))
         if self.coupled.size:
             rhs_d[self.coupled] -= self.coupling_h @ y_eta
         x_d = sla.cho_solve((self.schur_factor, True), rhs_d, check_finite=False)
-        x_c = y_eta - self.y @ x_d[self.coupled] if self.y.shape[0] else y_eta
+        if not (self.y.shape[0] and self.coupled.size):
+            return y_eta, x_d
+        if self.y.shape[1] <= 2 * self.chain_factor.shape[0]:
+            return y_eta - self.y @ x_d[self.coupled], x_d
+        x_c = self._chain_solve(eta_chain - self.coupling_h.T.conj() @ x_d[self.coupled])
         return x_c, x_d
+
+    def _chain_solve(self, rhs):
+        if np.isrealobj(self.chain_factor) and np.isrealobj(rhs) and \
+                self.chain_factor.shape[1] and rhs.ndim == 2 and \
+                rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+            if self._band_solver is None:
+                self._band_solver = BlockedBandSolver(self.chain_factor)
+            return self._band_solver.solve(rhs)
+        return band_solve(self.chain_factor, rhs)
 
     def dense_covariance_diagonal(self) -> np.ndarray:
         return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
@@ -172,6 +189,86 @@ def band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     r2 = rhs[:, None] if vector else rhs
     return _band_solve_parts(factor, r2.real, r2.imag,
                              np.flatnonzero(np.any(r2.imag != 0, axis=0)), vector)
+
+
+class BlockedBandSolver:
+    """C^-1 B for many real right-hand sides from C's real lower band Cholesky factor L.
+
+    LAPACK's banded solve (dpbtrs) runs one column at a time through a strictly
+    sequential recurrence. Here L is cut into diagonal blocks of `block` rows (>= the
+    bandwidth w): it is block bidiagonal, and the block below the diagonal is nonzero
+    only in its top-right w x w corner. The forward solve L z = b is then
+        z_b = L_bb^-1 b_b - G_b t_{b-1},   G_b = L_bb^-1[:, :w] corner_b,
+    with t_{b-1} the last w rows of z_{b-1}: the block inverses apply to every block
+    at once (one batched product), and only the w-row tails t_b recur (a short loop of
+    w x w products over all columns together); the backward solve L^T x = z likewise
+    with the first w rows. Same arithmetic as the banded solve up to rounding, several
+    times faster for hundreds of columns (the loops' fixed cost, ~0.5 ms for a
+    thousand time nodes, makes LAPACK faster below `MIN_COLUMNS` columns).
+    """
+
+    MIN_COLUMNS = 16
+    CHUNK = 64
+
+    def __init__(self, factor: np.ndarray, block: int = 16):
+        factor = np.asarray(factor, dtype=float)
+        w = factor.shape[0] - 1
+        n = factor.shape[1]
+        bs = max(block, w, 1)
+        nb = -(-n // bs)
+        padded = np.zeros((w + 1, nb * bs))
+        for i in range(w + 1):        # (band storage past the matrix end is unused)
+            padded[i, :max(n - i, 0)] = factor[i, :max(n - i, 0)]
+        padded[0, n:] = 1.0           # identity padding, uncoupled
+        diag = np.zeros((nb, bs, bs))
+        corner = np.zeros((max(nb - 1, 0), w, w))
+        for r in range(bs):
+            for c in range(max(0, r - w), r + 1):
+                diag[:, r, c] = padded[r - c, c::bs]
+        for r in range(w):
+            for c in range(r, w):     # L[b*bs + r, b*bs - w + c], offset r + w - c <= w
+                corner[:, r, c] = padded[r + w - c, bs - w + c::bs][:nb - 1]
+        inv = np.linalg.inv(diag)
+        self.n, self.w, self.bs, self.nb = n, w, bs, nb
+        self.inv = inv
+        self.inv_t = np.ascontiguousarray(np.swapaxes(inv, 1, 2))
+        self.g = inv[1:, :, :w] @ corner                              # forward coupling
+        self.h = self.inv_t[:-1, :, bs - w:] @ np.swapaxes(corner, 1, 2)  # backward
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        rhs = np.asarray(rhs, dtype=float)
+        vector = rhs.ndim == 1
+        b2 = rhs[:, None] if vector else rhs
+        if b2.shape[1] > self.CHUNK:
+            # Bounded working set: a thousand-node chain times a few hundred columns
+            # leaves the cache, which costs more than the extra loop passes.
+            return np.column_stack([self._solve(b2[:, i:i + self.CHUNK])
+                                    for i in range(0, b2.shape[1], self.CHUNK)])
+        out = self._solve(b2)
+        return out[:, 0] if vector else out
+
+    def _solve(self, b2: np.ndarray) -> np.ndarray:
+        n, w, bs, nb = self.n, self.w, self.bs, self.nb
+        r = b2.shape[1]
+        x = np.zeros((nb * bs, r))
+        x[:n] = b2
+        z = self.inv @ x.reshape(nb, bs, r)
+        if w and nb > 1:
+            tails = np.empty((nb, w, r))
+            tails[0] = z[0, bs - w:]
+            g_tail = self.g[:, bs - w:]
+            for b in range(1, nb):
+                tails[b] = z[b, bs - w:] - g_tail[b - 1] @ tails[b - 1]
+            z[1:] -= self.g @ tails[:-1]
+        y = self.inv_t @ z
+        if w and nb > 1:
+            heads = np.empty((nb, w, r))
+            heads[-1] = y[-1, :w]
+            h_head = self.h[:, :w]
+            for b in range(nb - 2, -1, -1):
+                heads[b] = y[b, :w] - h_head[b] @ heads[b + 1]
+            y[:-1] -= self.h @ heads[1:]
+        return y.reshape(nb * bs, r)[:n]
 
 
 def _band_solve_parts(factor, real, imag, cplx, vector=False):
@@ -306,11 +403,15 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 mk_h = dense_mk.T
             nk = coupled.size
             eta2 = eta_c.reshape(n_c, -1)
-            rhs = np.empty((n_c, nk + eta2.shape[1]), order="F")
+            rhs = np.empty((n_c, nk + eta2.shape[1]))
             rhs[:, :nk] = dense_mk
             rhs[:, nk:] = eta2
-            sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False,
-                                       overwrite_b=True)
+            if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+                band_solver = BlockedBandSolver(factor)
+                sol = band_solver.solve(rhs)
+            else:
+                band_solver = None
+                sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
             y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
             if nk:
                 dense[np.ix_(coupled, coupled)] -= mk_h @ y
@@ -321,6 +422,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             y = np.zeros((0, 0))
             y_eta = np.zeros(eta_c.shape)
             mk_h = np.zeros((0, 0))
+            band_solver = None
         low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise EstimationError(f"the normal equations are not positive definite ({exc}): "
@@ -328,7 +430,8 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                               "determine every unknown") from exc
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     x_c = y_eta - y @ x_d[coupled] if n_c else y_eta
-    return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block)
+    return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
+                         _band_solver=band_solver)
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
@@ -346,7 +449,8 @@ def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarr
         # no entries outside its band, and the padding is uncoupled.
         pad = (-n) % block
         padded = np.zeros((max(factor.shape[0], 2 * block), n + pad), factor.dtype)
-        padded[:factor.shape[0], :n] = factor
+        for i in range(factor.shape[0]):  # (band storage past the matrix end is unused)
+            padded[i, :max(n - i, 0)] = factor[i, :max(n - i, 0)]
         padded[0, n:] = 1.0
         return block_chain_inverse_diagonal(padded, block)[:n]
     nb = n // block

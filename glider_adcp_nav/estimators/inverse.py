@@ -1,8 +1,9 @@
 """Global least-squares inverse of one dive (paper section III), one or two profiles.
 
 Notation: horizontal vectors are complex numbers, east + i north. East and north share
-one real design matrix (factorised once, `linalg.SparseLeastSquares`); they are coupled
-only through the complex flight-model scale a, which can rotate as well as scale.
+one real design matrix (its normal matrix factorised once, `linalg.ChainLeastSquares`);
+they are coupled only through the complex flight-model scale a, which can rotate as well
+as scale.
 
 Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles, q scale nodes):
 
@@ -86,11 +87,22 @@ Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
    there differs by that fix's error, which the std includes. Without any fix,
    X(t_0) = 0 and positions are relative.
 
+Solver: the normal matrix N = A^T W A has the shape of the state-space one. Ordered as
+the chain (u_g(t_j), X(t_j)) per time node -- rows 2, 3, 7, 9 link nodes at most two
+apart, a band of 4 -- and the dense block of the profile node(s), N = [[C, M], [M^T, D]]
+is solved by `chain_solver.schur_solve` (banded Cholesky of C, dense Cholesky of the
+Schur complement S = D - M^T C^-1 M; `linalg.ChainLayout` assembles C, M, D from the
+rows with one weighted sum). IRLS changes only the weights of the down-weighted ADCP
+cells: later iterations keep the first factorisation and add the change as a low-rank
+(Woodbury) term (`ChainLeastSquares.reweighted`).
+
 Uncertainty: the posterior covariance of the unknowns is N^-1 (plus the rank-2q term of
-a); the std of every profile node and of the positions is computed from the one sparse
-factorisation by solving for the needed columns only (`SparseLeastSquares.
-covariance_diagonal`), no dense inverse. Positions are exact at up to
-`position_std_max_points` nodes (refined towards the fixes) and interpolated between.
+a), computed once, after the last IRLS iteration, from the factors, no dense inverse:
+profile variances are diag(S^-1) (from the inverse of S's triangular factor), position
+variances diag(C^-1) (a block Takahashi recursion on the band factor) plus
+diag(Y S^-1 Y^T), Y = C^-1 M (`ChainLeastSquares.covariance_diagonal`). Positions are
+exact at up to `position_std_max_points` nodes (refined towards the fixes) and
+interpolated between.
 
 Honest scaling: with the configured noise levels the a-posteriori variance factor
 s0^2 = chi2 / (2 rows - 2 unknowns) should be ~1. When it exceeds 1 the noise levels
@@ -127,7 +139,7 @@ from ..errors import ConfigError
 from ..types import CurrentProfile
 from ..errors import EstimationError
 from . import baselines, grids
-from .linalg import SparseLeastSquares, huber_weights
+from .linalg import ChainLayout, ChainLeastSquares, huber_weights
 from .observations import DiveInputs, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
 
@@ -299,7 +311,7 @@ class _SharedSolve:
     the TTW rows only. A TTW row j with scale-node weights W_jl adds -sum_l W_jl a_l p_j:
         east:  -sum_l W_jl (ar_l p_e - ai_l p_n),  north: -sum_l W_jl (ai_l p_e + ar_l p_n),
     i.e. columns B_e = [-W p_e, W p_n], B_n = [-W p_n, -W p_e] over (ar, ai).
-    With N = A^T W A (`SparseLeastSquares`) factorised once, the
+    With N = A^T W A (`ChainLeastSquares`) factorised once, the
     2q scale unknowns are eliminated by a small Schur complement:
         y_c = h_c - G_c a,  h_c = N^-1 b_c,  G_c = N^-1 A^T W B_c,
         S = Q + P - sum_c (A^T W B_c)^T G_c,   Cov(a) = S^-1,
@@ -307,14 +319,13 @@ class _SharedSolve:
     with P the prior precision of a (rows 6) and Q = sum_c B_c^T W B_c.
     """
 
-    def __init__(self, ls: SparseLeastSquares, data, ttw_rows, coupling, prior_rows,
+    def __init__(self, ls: ChainLeastSquares, data, ttw_rows, coupling, prior_rows,
                  prior_sigma, prior_mean):
         self.ls = ls
         d = _two_columns(data)
-        b = ls.rhs(d)
         self.fit = ttw_rows is not None
         if not self.fit:
-            self.y = ls.apply_inverse(b)
+            self.y = ls.solve_with(d, np.zeros((ls.n_unknowns, 0)))
             self.a = np.zeros(0)
             self.g = {}
             self.s_inv = np.zeros((0, 0))
@@ -326,7 +337,7 @@ class _SharedSolve:
         a_t = ls.design[ttw_rows].T
         m_e = a_t @ (w[:, None] * b_e)
         m_n = a_t @ (w[:, None] * b_n)
-        sol = ls.apply_inverse(np.column_stack([b, m_e, m_n]))
+        sol = ls.solve_with(d, np.column_stack([m_e, m_n]))
         q2 = b_e.shape[1]
         h, g_e, g_n = sol[:, :2], sol[:, 2:2 + q2], sol[:, 2 + q2:]
         # Prior rows act on ar and ai alike (real coefficients, complex data).
@@ -508,7 +519,18 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
         scale_nodes=scale_nodes)
 
 
-def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
+def _chain_least_squares(layout: ChainLayout, sigma, previous):
+    """The factorised problem of one IRLS iteration: the structured solve, reusing the
+    previous iteration's factorisation when few weights changed."""
+    return ChainLeastSquares(layout, sigma) if previous is None else \
+        previous.reweighted(sigma)
+
+
+def _solve(record: DiveRecord, config, two_profiles: bool,
+           least_squares=_chain_least_squares) -> DiveSolution:
+    """The inverse; `least_squares(layout, sigma, previous)` is the factorised problem
+    of an IRLS iteration (`_chain_least_squares`; a test passes the general sparse LU,
+    `SparseLeastSquares`, to compare)."""
     started = time.perf_counter()
     if config is None:
         config = InverseConfig()
@@ -533,9 +555,11 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
     n_cells = adcp.stop - adcp.start
     weights = np.ones(n_cells)
     iterations = 0
+    layout = chain_layout(s)  # the structure, built once for every IRLS iteration
+    ls = None
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
-        ls = SparseLeastSquares(design, sigma)
+        ls = least_squares(layout, sigma, ls)
         sol = _SharedSolve(ls, data, ttw_rows, coupling, prior_rows, prior_sigma,
                            prior_mean)
         iterations += 1
@@ -640,6 +664,18 @@ def _solve(record: DiveRecord, config, two_profiles: bool) -> DiveSolution:
         n_ensembles=len(record.ensembles), n_observations=int(n_cells),
         solve_seconds=time.perf_counter() - started, status=_status(inputs),
         settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def chain_layout(system) -> ChainLayout:
+    """The inverse's unknowns as a banded chain and a dense block: per time node j the
+    pair (u_g(t_j), X(t_j)) -- smoothness, trapezoid and GPS rows only link nodes up to
+    two apart, a band of 4 -- and the profile node(s) u_o, coupled to the chain through
+    the ADCP and TTW rows. `system` is `inverse_system`'s result (public for the
+    bench)."""
+    j = np.arange(system.k)
+    chain = np.column_stack([system.ig + j, system.ix + j]).ravel()
+    dense = np.arange(system.io[0], system.io[0] + system.n_prof * system.m)
+    return ChainLayout(system.design, chain, dense)
 
 
 def _scale_interpolation(t, scale_nodes) -> sp.csr_matrix:

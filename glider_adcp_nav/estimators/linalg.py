@@ -28,6 +28,11 @@ For complex unknowns with circular noise (independent east and north noise of eq
 variance sigma^2, i.e. E|n|^2 = 2 sigma^2 per row written with weight 1/sigma^2), the
 returned variances are the variance of *each* real component.
 
+`ChainLeastSquares` (with `ChainLayout`) solves the same kind of problem (real design,
+no dense rows) when the unknowns split into a banded chain and a small dense block, as
+the global inverse's do: through `chain_solver.schur_solve`, with every variance from the
+factors, and with low-rank (Woodbury) reweighting for IRLS.
+
 `huber_weights` gives the IRLS weights of a Huber loss.
 """
 
@@ -38,6 +43,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import EstimationError
+from .chain_solver import schur_solve
 
 #: Right-hand sides solved at once when computing covariance columns; bounds memory at
 #: n x 256 values per chunk.
@@ -187,6 +193,13 @@ class SparseLeastSquares:
         """Least-squares solution(s) for data (r,) or (r, k) (and dense data (q,) / (q, k))."""
         return self.apply_inverse(self.rhs(data, dense_data))
 
+    def solve_with(self, data, extra) -> np.ndarray:
+        """N^-1 [A^H W data, extra] (as `ChainLeastSquares.solve_with`)."""
+        d = np.asarray(data)
+        d2 = d[:, None] if d.ndim == 1 else d
+        extra = np.asarray(extra).reshape(self.n_unknowns, -1)
+        return self.apply_inverse(np.column_stack([self.rhs(d2), extra]))
+
     def residuals(self, x, data) -> np.ndarray:
         """A x - d for the sparse rows."""
         return self.design @ x - np.asarray(data)
@@ -237,4 +250,260 @@ class SparseLeastSquares:
                 else np.asfortranarray(np.asarray(block).conj().T)
             x = self.apply_inverse(bt)
             var[start:start + bt.shape[1]] = np.einsum("ij,ij->j", bt.conj(), x).real
+        return var
+
+
+class ChainLayout:
+    """The fixed structure of a least-squares problem whose normal matrix is a banded
+    chain coupled to a small dense block (`ChainLeastSquares`), built once per design.
+
+    Args:
+        design: sparse real (r, n) matrix A.
+        chain_order: indices of the chain unknowns in chain order (neighbours in time
+            next to each other, so that A^T W A restricted to them is banded).
+        dense_index: the other unknowns (few; they may couple to any chain unknown).
+
+    Every row's entries pair up into the normal matrix; for each pair the layout keeps
+    the product of the two coefficients, the row and where it lands (the lower band of
+    the chain block C, the chain-dense coupling M, the dense block D). A new set of row
+    weights then assembles C, M and D with one weighted bincount -- no sparse product.
+    """
+
+    def __init__(self, design, chain_order, dense_index):
+        a = sp.csr_matrix(design)
+        if np.iscomplexobj(a.data):
+            raise EstimationError("ChainLayout needs a real design")
+        a.sum_duplicates()
+        self.design = a
+        self.design_t = a.T.tocsr()
+        self.n_unknowns = a.shape[1]
+        chain = np.asarray(chain_order, dtype=np.int64).ravel()
+        dense = np.asarray(dense_index, dtype=np.int64).ravel()
+        perm = np.concatenate([chain, dense])
+        if np.sort(perm).tolist() != list(range(self.n_unknowns)):
+            raise EstimationError("chain and dense indices must split the unknowns exactly")
+        self.chain, self.dense, self.perm = chain, dense, perm
+        self.position = np.empty(self.n_unknowns, dtype=np.int64)  # old -> new index
+        self.position[perm] = np.arange(self.n_unknowns)
+        nc, nd = chain.size, dense.size
+        self.n_chain, self.n_dense = nc, nd
+
+        # Every ordered pair (e, f) of entries of the same row.
+        counts = np.diff(a.indptr)
+        row_of = np.repeat(np.arange(a.shape[0]), counts)
+        first = np.repeat(np.arange(a.nnz), counts[row_of])
+        start = a.indptr[row_of[first]]
+        # offset of each partner within its row: 0..count-1 for every entry
+        run = np.arange(first.size) - np.repeat(np.cumsum(counts[row_of]) - counts[row_of],
+                                                counts[row_of])
+        second = start + run
+        i = self.position[a.indices[first]]
+        j = self.position[a.indices[second]]
+        val = a.data[first] * a.data[second]
+        row = row_of[first]
+        band_pair = (i < nc) & (j < nc) & (i >= j)
+        self.bandwidth = int((i - j)[band_pair].max(initial=0))
+        bw1 = self.bandwidth + 1
+        coupling_pair = (i < nc) & (j >= nc)
+        dense_pair = (i >= nc) & (j >= nc)
+        # Coupling pattern in CSC order (column = dense index, sorted rows inside).
+        keys = (j[coupling_pair] - nc) * nc + i[coupling_pair]
+        unique_keys, coupling_slot = np.unique(keys, return_inverse=True)
+        self._m_rows = unique_keys % nc
+        self._m_indptr = np.searchsorted(unique_keys // nc, np.arange(nd + 1))
+        n_band = bw1 * nc
+        target = np.empty(i.size, dtype=np.int64)
+        target[band_pair] = (i - j)[band_pair] * nc + j[band_pair]
+        target[coupling_pair] = n_band + coupling_slot
+        target[dense_pair] = n_band + unique_keys.size + (i - nc)[dense_pair] * nd \
+            + (j - nc)[dense_pair]
+        keep = band_pair | coupling_pair | dense_pair
+        self._target, self._row, self._val = target[keep], row[keep], val[keep]
+        self._sizes = (n_band, unique_keys.size, nd * nd)
+
+    def blocks(self, row_weight):
+        """(C in lower band storage, M sparse (n_chain, n_dense), D dense) of A^T W A."""
+        n_band, n_m, n_d = self._sizes
+        buf = np.bincount(self._target, weights=row_weight[self._row] * self._val,
+                          minlength=n_band + n_m + n_d)
+        band = buf[:n_band].reshape(self.bandwidth + 1, self.n_chain)
+        m = sp.csc_matrix((buf[n_band:n_band + n_m], self._m_rows, self._m_indptr),
+                          shape=(self.n_chain, self.n_dense))
+        d = buf[n_band + n_m:].reshape(self.n_dense, self.n_dense)
+        return band, m, d
+
+
+class ChainLeastSquares:
+    """Weighted least squares (real design, real or complex data) solved through the
+    chain + dense-block structure of its normal matrix (`chain_solver.schur_solve`):
+    the same interface as `SparseLeastSquares` without dense rows, the same solution,
+    but the variances come from the banded and the small dense factors (a Takahashi
+    recursion on the chain, the Schur complement's triangular inverse for the dense
+    block) instead of one sparse solve per wanted unknown.
+
+    `reweighted(sigma)` is the same problem with new row sigmas (IRLS). When few rows
+    change (the Huber weights of the outlier cells), it keeps this factorisation N0 and
+    adds the change as a low-rank term (Woodbury):
+        N = N0 + A_c^T Delta A_c,   N^-1 = N0^-1 - U K^-1 U^T,
+        U = N0^-1 A_c^T,   K = Delta^-1 + A_c U,
+    Delta = diag of the weight changes of the rows c (negative for down-weighted rows;
+    K is then negative definite and well conditioned as long as no row carries most
+    of an unknown's information). U's columns are kept for later iterations, and
+    `solve_with` reuses the base's solutions. (No iterative refinement: the inverse's
+    normal matrix has a scaled condition number ~1e9-1e10 -- absolute positions known
+    to metres, their steps to centimetres -- so any two factorisations agree only to
+    ~1e-7 relative, and a refinement step does not change that.) With more changed rows
+    than dense unknowns a fresh factorisation is cheaper and is made instead.
+
+    Args:
+        layout: `ChainLayout` of the design (reused while only the weights change).
+        sigma: (r,) one-sigma error of each row (> 0).
+    """
+
+    def __init__(self, layout: ChainLayout, sigma, _base: "ChainLeastSquares | None" = None):
+        sigma = np.asarray(sigma, dtype=float).ravel()
+        a = layout.design
+        if sigma.shape != (a.shape[0],) or not np.all(sigma > 0) or not np.all(np.isfinite(sigma)):
+            raise EstimationError(f"row sigmas must be {a.shape[0]} finite values > 0")
+        self.layout = layout
+        self.design = a
+        self.n_unknowns = layout.n_unknowns
+        self.row_weight = 1.0 / sigma ** 2
+        if _base is not None:
+            self._base = _base
+            self._low_rank(_base)
+            return
+        self._base = self
+        self._changed = np.zeros(0, dtype=np.int64)
+        self._u_cache: dict[int, np.ndarray] = {}
+        band, m, d = layout.blocks(self.row_weight)
+        nc = layout.n_chain
+        scale = max(float(band[0].max(initial=0.0)), float(np.diag(d).max(initial=0.0)))
+        self._solution = schur_solve(band, m, np.zeros(nc), d, np.zeros(layout.n_dense),
+                                     layout.bandwidth, block=max(layout.bandwidth, 1),
+                                     chain_is_band=True)
+        # Cholesky without pivoting succeeds on a numerically singular matrix with tiny
+        # pivots: the same test as SparseLeastSquares.
+        pivots = np.concatenate([self._solution.chain_factor[0] if nc else np.zeros(0),
+                                 np.diag(self._solution.schur_factor)]) ** 2
+        if scale == 0 or not np.all(np.isfinite(pivots)) or pivots.min() < 1e-13 * scale:
+            raise EstimationError(f"the least-squares system of {self.n_unknowns} unknowns "
+                                  "is singular or nearly so: the data do not determine them")
+
+    def reweighted(self, sigma) -> "ChainLeastSquares":
+        """The same design with new row sigmas, reusing this factorisation when few rows
+        change (class docstring)."""
+        base = self._base
+        w = 1.0 / np.asarray(sigma, dtype=float).ravel() ** 2
+        changed = np.count_nonzero(w != base.row_weight) if w.shape == base.row_weight.shape \
+            else w.size
+        if changed > max(64, self.layout.n_dense):
+            return ChainLeastSquares(self.layout, sigma)
+        return ChainLeastSquares(self.layout, sigma, _base=base)
+
+    # --- low-rank reweighting ----------------------------------------------------------
+    def _low_rank(self, base: "ChainLeastSquares"):
+        self._solution = base._solution
+        c = np.flatnonzero(self.row_weight != base.row_weight)
+        self._changed = c
+        if not c.size:
+            return
+        missing = [int(i) for i in c if int(i) not in base._u_cache]
+        if missing:
+            at = self.design[missing].T.toarray()   # (row slices of the CSR design)
+            u_new = base._base_inverse(at)
+            for col, i in enumerate(missing):
+                base._u_cache[i] = u_new[:, col]
+        self._u = np.column_stack([base._u_cache[int(i)] for i in c])
+        self._a_c = self.design[c]
+        delta = self.row_weight[c] - base.row_weight[c]
+        k = np.diag(1.0 / delta) + self._a_c @ self._u
+        try:
+            self._k_inv = np.linalg.inv(k)
+        except np.linalg.LinAlgError as exc:
+            raise EstimationError("the reweighted least-squares system is singular: the "
+                                  "down-weighted rows carried all the information on some "
+                                  "unknown") from exc
+
+    def _base_inverse(self, b) -> np.ndarray:
+        """N0^-1 b with the factorisation of this (base) problem; b real."""
+        bp = b[self.layout.perm]
+        nc = self.layout.n_chain
+        x_c, x_d = self._solution.solve(bp[:nc], bp[nc:])
+        x = np.empty(b.shape)
+        x[self.layout.chain] = x_c
+        x[self.layout.dense] = x_d
+        return x
+
+    def _woodbury(self, b) -> np.ndarray:
+        x = self._base._base_inverse(b)
+        if self._changed.size:
+            x = x - self._u @ (self._k_inv @ (self._u.T @ b))
+        return x
+
+    def apply_normal(self, x) -> np.ndarray:
+        """N x = A^T W A x (with the current weights)."""
+        ax = self.design @ x
+        w = self.row_weight if ax.ndim == 1 else self.row_weight[:, None]
+        return self.layout.design_t @ (w * ax)
+
+    # --- public ------------------------------------------------------------------------
+    def rhs(self, data) -> np.ndarray:
+        """A^T W d: the normal-equation right-hand side(s)."""
+        d = np.asarray(data)
+        w = self.row_weight if d.ndim == 1 else self.row_weight[:, None]
+        return self.layout.design_t @ (w * d)
+
+    def apply_inverse(self, b) -> np.ndarray:
+        """N^-1 b for b of shape (n,) or (n, k) (real; complex as two real solves)."""
+        b = np.asarray(b)
+        if np.iscomplexobj(b):
+            return self.apply_inverse(b.real) + 1j * self.apply_inverse(b.imag)
+        return self._woodbury(b)
+
+    def solve_with(self, data, extra) -> np.ndarray:
+        """N^-1 [A^T W data, extra]: least-squares solutions for real data (r,) or (r, p)
+        and extra right-hand sides (n, q) that do not depend on the reweighted rows'
+        weights (the TTW-scale coupling in the inverse). A reweighting of the base
+        problem reuses the base's solutions: with X0 = N0^-1 [A^T W0 d, extra],
+            N0^-1 A^T W d = X0_d + U Delta d_c,   N^-1 b = x0 - U K^-1 A_c x0,
+        so an IRLS iteration needs band solves only for the columns of U of newly
+        changed rows."""
+        d = np.asarray(data, dtype=float)
+        d2 = d[:, None] if d.ndim == 1 else d
+        extra = np.asarray(extra, dtype=float).reshape(self.n_unknowns, -1)
+        base = self._base
+        cached = getattr(base, "_solved", None)
+        if cached is None or cached[0].shape != d2.shape or cached[1].shape != extra.shape \
+                or not np.array_equal(cached[0], d2) or not np.array_equal(cached[1], extra):
+            x0 = base._base_inverse(np.column_stack([base.rhs(d2), extra]))
+            base._solved = cached = (d2.copy(), extra.copy(), x0)
+        x0 = cached[2].copy()
+        c = self._changed
+        if c.size:
+            delta = self.row_weight[c] - base.row_weight[c]
+            x0[:, :d2.shape[1]] += self._u @ (delta[:, None] * d2[c])
+            x0 -= self._u @ (self._k_inv @ (self._a_c @ x0))
+        return x0[:, 0] if d.ndim == 1 and extra.shape[1] == 0 else x0
+
+    def solve(self, data) -> np.ndarray:
+        return self.apply_inverse(self.rhs(data))
+
+    def covariance_diagonal(self, indices=None) -> np.ndarray:
+        """Posterior variances of the unknowns `indices` (default all): chain unknowns
+        from diag(C^-1) + diag(Y S^-1 Y^T), dense ones from diag(S^-1), less the
+        low-rank term diag(U K^-1 U^T) of a reweighting."""
+        idx = np.arange(self.n_unknowns) if indices is None else \
+            np.asarray(indices, dtype=np.int64).ravel()
+        pos = self.layout.position[idx]
+        nc = self.layout.n_chain
+        var = np.empty(idx.size)
+        in_chain = pos < nc
+        if in_chain.any():
+            var[in_chain] = self._solution.chain_covariance_diagonal(pos[in_chain])
+        if (~in_chain).any():
+            var[~in_chain] = self._solution.dense_covariance_diagonal()[pos[~in_chain] - nc]
+        if self._changed.size:
+            u = self._u[idx]
+            var -= np.einsum("ij,jk,ik->i", u, self._k_inv, u)
         return var
