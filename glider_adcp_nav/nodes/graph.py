@@ -172,7 +172,7 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
               estimator_params: dict | None = None, postdive_params: dict | None = None,
               params_dir=None, clock: bool = False, domain_id: int | None = None,
               start_timeout_s: float = 60.0, finish_timeout_s: float = 120.0,
-              nodes=NODE_NAMES) -> GraphRun:
+              nodes=NODE_NAMES, replay_params: dict | None = None) -> GraphRun:
     """Replay `bag` through the graph; the outputs are recorded to out_dir/recorded.
 
     `nodes`: which of estimator/postdive to start (the demo runs what exists).
@@ -228,7 +228,8 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         started = time.monotonic()
         start("replay", [executable("replay_node")] + _ros_args(
             namespace, {"bag": str(bag), "rate": float(rate), "clock": clock,
-                        "min_subscribers": len(nodes), "wait_for_subscribers_s": 30.0}))
+                        "min_subscribers": len(nodes), "wait_for_subscribers_s": 30.0,
+                        **(replay_params or {})}))
         finished = monitor.spin_until(
             lambda: procs["replay"].poll() is not None
             and all(node_done(monitor.status.get(n, {}), counts) for n in nodes),

@@ -37,9 +37,11 @@ class ReplayConfig(ConfigBase):
     rate: float = setting(1.0, "replay speed as a multiple of real time; 0 = as fast as "
                                "the subscribers keep up (paced by max_messages_per_s)")
     max_messages_per_s: float = setting(
-        2000.0, "with rate 0, publish at most this many messages per second: the "
-                "subscribers queue everything (keep-all), but a burst far beyond this "
-                "overflows the DDS transport, whose repair delays a topic by seconds", "1/s")
+        300.0, "with rate 0, publish at most this many messages per second: about what "
+               "estimator_node takes on a paper-like dive (~140/s, ~210x real time). The "
+               "subscribers queue everything (keep-all, nothing lost), but a much faster "
+               "flood overflows the DDS transport (whose repair delays a topic by "
+               "seconds) and long queues slow the estimator down (2000/s: ~105x)", "1/s")
     clock: bool = setting(False, "publish /clock with the bag time (for use_sim_time)")
     topics: tuple = setting((), "topics to replay (as named in the bag); empty = all")
     wait_for_subscribers_s: float = setting(
