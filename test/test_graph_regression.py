@@ -30,8 +30,9 @@ SIMULATED = REPO_ROOT / "bags" / "downlooking_shallow_seed1.mcap-bag"
 SIMULATED_TRUTH = REPO_ROOT / "bags" / "downlooking_shallow_seed1_truth.nc"
 #: A real dive: EKAMSAT SG171 dive 100 (505 m, 1.5 h; flight model ~1.5x too slow).
 REAL_DIVE = ("sg171_ekamsat", "p1710100.nc")
-#: The simulated dive is replayed as fast as the subscribers keep up (rate 0: a flood
-#: into keep-all queues, put back in order by the nodes' watermark), the real one at
+#: The simulated dive is replayed as fast as the subscribers keep up (rate 0, at up to
+#: 1000 messages/s into keep-all queues, put back in order by the nodes' watermark; a
+#: 150 m dive with a 200 m profile grid is cheap for the window), the real one at
 #: 500x real time (timed replay; the reorder window follows the rate, see nodes.graph).
 #: idle_flush_s 2 s: a topic counts as silent after 2 s without a message, so a
 #: process starved of CPU for a second on a loaded machine does not release early.
@@ -49,7 +50,8 @@ class Run:
         self.graph = run_graph(bag, out, rate=rate,
                                estimator_params={"estimator.max_depth_m": max_depth_m,
                                                  "idle_flush_s": IDLE_S},
-                               postdive_params={"idle_flush_s": IDLE_S})
+                               postdive_params={"idle_flush_s": IDLE_S},
+                               replay_params={"max_messages_per_s": 1000.0})
         first = self.record.gps_fixes[0]
         self.datum = (first.latitude_deg, first.longitude_deg)
         self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)

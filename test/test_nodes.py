@@ -54,7 +54,7 @@ def test_replay_and_recorder_pass_every_message_byte_for_byte(ros, short_bag, tm
     recorder = ros.add(RecorderNode(context=ros.context, parameter_overrides=_params(
         output=str(out), topics=[t.lstrip("/") for t in INPUT_TOPICS])))
     replay = ros.add(ReplayNode(context=ros.context, parameter_overrides=_params(
-        bag=str(short_bag), rate=0.0)))
+        bag=str(short_bag), rate=0.0, max_messages_per_s=3000.0)))
     assert ros.spin_until(lambda: replay.step() is None, 60)
     expected = list(iter_bag_raw(short_bag))
     assert ros.spin_until(lambda: sum(recorder.counts.values()) >= len(expected), 30)
