@@ -200,11 +200,12 @@ class BlockedBandSolver:
     only in its top-right w x w corner. The forward solve L z = b is then
         z_b = L_bb^-1 b_b - G_b t_{b-1},   G_b = L_bb^-1[:, :w] corner_b,
     with t_{b-1} the last w rows of z_{b-1}: the block inverses apply to every block
-    at once (one batched product), and only the w-row tails t_b recur (a short loop of
-    w x w products over all columns together); the backward solve L^T x = z likewise
-    with the first w rows. Same arithmetic as the banded solve up to rounding, several
-    times faster for hundreds of columns (the loops' fixed cost, ~0.5 ms for a
-    thousand time nodes, makes LAPACK faster below `MIN_COLUMNS` columns).
+    at once (one batched product), and only the w-row tails t_b recur; the backward
+    solve L^T x = z likewise with the first w rows. Each recurrence is itself a unit
+    triangular banded system of nb * w unknowns, solved by LAPACK (dtbtrs). The result
+    equals the banded solve up to rounding (the diagonal blocks are inverted explicitly:
+    triangular, of a Cholesky factor), and it is several times faster for tens to
+    hundreds of columns (LAPACK's dpbtrs is faster below `MIN_COLUMNS` columns).
     """
 
     MIN_COLUMNS = 16
@@ -234,6 +235,23 @@ class BlockedBandSolver:
         self.inv_t = np.ascontiguousarray(np.swapaxes(inv, 1, 2))
         self.g = inv[1:, :, :w] @ corner                              # forward coupling
         self.h = self.inv_t[:-1, :, bs - w:] @ np.swapaxes(corner, 1, 2)  # backward
+        # The w-row recurrences t_b + G_b t_{b-1} = a_b (forward, G_b the last w rows
+        # of g) and h_b + H_b h_{b+1} = c_b (backward, H_b the first w rows of h) are
+        # unit triangular banded systems of nb * w unknowns (bandwidth 2w - 1): one
+        # LAPACK call each (dtbtrs) instead of a Python loop over the blocks.
+        if w and nb > 1:
+            kd = 2 * w - 1
+            fwd = np.zeros((kd + 1, nb * w))
+            bwd = np.zeros((kd + 1, nb * w))
+            fwd[0] = bwd[kd] = 1.0
+            g_tail, h_head = self.g[:, bs - w:], self.h[:, :w]
+            for i in range(w):
+                for j in range(w):
+                    # forward: row b*w + i, column (b-1)*w + j, lower storage ab[r-c, c]
+                    fwd[w + i - j, j:(nb - 1) * w:w] = g_tail[:, i, j]
+                    # backward: row b*w + i, column (b+1)*w + j, upper ab[kd+r-c, c]
+                    bwd[kd - (w + j - i), w + j::w] = h_head[:, i, j]
+            self._fwd, self._bwd = fwd, bwd
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         rhs = np.asarray(rhs, dtype=float)
@@ -254,20 +272,14 @@ class BlockedBandSolver:
         x[:n] = b2
         z = self.inv @ x.reshape(nb, bs, r)
         if w and nb > 1:
-            tails = np.empty((nb, w, r))
-            tails[0] = z[0, bs - w:]
-            g_tail = self.g[:, bs - w:]
-            for b in range(1, nb):
-                tails[b] = z[b, bs - w:] - g_tail[b - 1] @ tails[b - 1]
-            z[1:] -= self.g @ tails[:-1]
+            tails = sla.lapack.dtbtrs(self._fwd, z[:, bs - w:].reshape(nb * w, r),
+                                      uplo="L", diag="U")[0]
+            z[1:] -= self.g @ tails.reshape(nb, w, r)[:-1]
         y = self.inv_t @ z
         if w and nb > 1:
-            heads = np.empty((nb, w, r))
-            heads[-1] = y[-1, :w]
-            h_head = self.h[:, :w]
-            for b in range(nb - 2, -1, -1):
-                heads[b] = y[b, :w] - h_head[b] @ heads[b + 1]
-            y[:-1] -= self.h @ heads[1:]
+            heads = sla.lapack.dtbtrs(self._bwd, y[:, :w].reshape(nb * w, r),
+                                      uplo="U", diag="U")[0]
+            y[:-1] -= self.h @ heads.reshape(nb, w, r)[1:]
         return y.reshape(nb * bs, r)[:n]
 
 
