@@ -4,7 +4,7 @@ state-space solve time.
 
     .venv/bin/python bench/bench_sliding_window.py [--dives N] [--scenario NAME]
                                                    [--no-dense] [--calibration N]
-                                                   [--skill N]
+                                                   [--skill N] [--surfacing N]
 
 1. Window: `iter_mission(load_scenario(NAME), N, seed=1)` (default realtime_subset,
    40 dives of ~2.5 h) replayed sample by sample into one SlidingWindowEstimator
@@ -22,12 +22,19 @@ state-space solve time.
 
 3. With --calibration N: the coverage of the batch solution's 95 % intervals (profile
    bins and track positions, both components) over N seeded dives of each of
-   paper_like and realtime_subset with a current constant in time (the single-profile
-   model's truth is then unambiguous). The issue asks for 90-99 %.
+   paper_like, realtime_subset and tidal, each as it is (its time-varying current) and
+   with a current constant in time, with the default current anomaly (sigma_b) and
+   with it off. The issue asks for 90-99 %.
 
 4. With --skill N: per scenario (its own currents, time-varying where it says so), the
    mean profile and position RMSE of solve_state_space and the position RMSE of the two
    dead-reckoning baselines (model TTW only; TTW + dive-averaged current) over N dives.
+
+5. With --surfacing N: the window over an N-dive mission of --scenario (navigate_records,
+   the statespace prior handed between dives), with the default current anomaly and
+   with it off: the fraction of surfacing errors (the newest state carried to the
+   post-dive fix, minus the fix; east and north) within 1.96 sigma (state covariance
+   carried to the fix time plus the fix's own variance). The window is skipped.
 
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
@@ -41,11 +48,16 @@ import statistics
 import time
 import tracemalloc
 
+import math
+
 import numpy as np
 
+from glider_adcp_nav.cli.navigate import navigate_records
 from glider_adcp_nav.estimators import baselines, skill
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
-from glider_adcp_nav.estimators.statespace import solve_state_space, state_space_system
+from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, solve_state_space,
+                                                   state_space_system)
+from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import SCENARIO_NAMES, iter_mission, load_scenario, simulate_dive
 
 ADD = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
@@ -111,23 +123,64 @@ def dense_solve(record):
     return time.perf_counter() - start, normal.shape[0]
 
 
-def coverage(scenario_name: str, n: int):
+def coverage(scenario_name: str, n: int, steady: bool, anomaly: bool):
     """Coverage of the 95 % intervals (estimators.skill: the submerged track in the
-    solution's datum, the profile against the mean of the true descent/ascent currents)."""
-    scenario = load_scenario(scenario_name).replace(oscillation_amplitude_m_s=0.0,
-                                                    slow_variation_amplitude_m_s=0.0)
-    prof_z, pos_z, prof_rmse = [], [], []
+    solution's datum, the profile against the mean of the true descent/ascent currents).
+    `steady`: the scenario's current made constant in time; `anomaly`: the default
+    current anomaly (else sigma_b = 0, the model without it)."""
+    scenario = load_scenario(scenario_name)
+    if steady:
+        scenario = scenario.replace(oscillation_amplitude_m_s=0.0,
+                                    slow_variation_amplitude_m_s=0.0)
+    config = StateSpaceConfig() if anomaly else StateSpaceConfig(current_anomaly_std_m_s=0.0)
+    prof_z, pos_z, prof_rmse, pos_rmse = [], [], [], []
     for seed in range(n):
         sim = simulate_dive(scenario, seed=1000 + seed)
-        sol = solve_state_space(sim.record)
+        sol = solve_state_space(sim.record, config)
         lat, lon = sol.datum_latitude_deg, sol.datum_longitude_deg
         prof_z.append(skill.profile_z_scores(sol.profiles, sim.truth))
         pos_z.append(skill.position_z_scores(sol.track, sim.truth, lat, lon))
         prof_rmse.append(skill.profile_rmse(sol.profiles, sim.truth))
-    print(f"calibration {scenario_name} ({n} dives, current constant in time): 95 % "
-          f"intervals cover the profile {skill.coverage(np.concatenate(prof_z)):.1%}, the "
-          f"positions {skill.coverage(np.concatenate(pos_z)):.1%}; profile RMSE "
-          f"{np.mean(prof_rmse):.3f} m/s (vector)")
+        pos_rmse.append(skill.position_rmse(sol.track, sim.truth, lat, lon))
+    print(f"{scenario_name:16s} {'steady' if steady else 'as is':7s} "
+          f"{config.current_anomaly_std_m_s:5.3f} {n:5d} "
+          f"{skill.coverage(np.concatenate(prof_z)):8.1%} "
+          f"{skill.coverage(np.concatenate(pos_z)):8.1%} {np.mean(prof_rmse):9.4f} "
+          f"{np.mean(pos_rmse):8.1f}")
+
+
+def surfacing_z_scores(records, config: SlidingWindowConfig) -> np.ndarray:
+    """East and north z-scores of the window's surfacing error at each post-dive fix
+    (see the module docstring, 5)."""
+    z = []
+
+    def on_surfacing(k, estimate):
+        if estimate is None or not estimate.state.position_anchored:
+            return
+        state, fix = estimate.state, records[k].post_dive_fix
+        dt = fix.time_s - state.time_s
+        plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
+        fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
+        pos = (state.east_m, state.north_m)
+        vel = (state.velocity_east_m_s, state.velocity_north_m_s)
+        c = state.covariance  # [east, north, v_east, v_north]
+        for i in (0, 1):
+            var = c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2] \
+                + fix.horizontal_std_m ** 2
+            z.append((pos[i] + vel[i] * dt - float(fix_en[i])) / math.sqrt(var))
+
+    navigate_records(records, config, on_surfacing=on_surfacing)
+    return np.array(z)
+
+
+def surfacing_table(scenario_name: str, n: int):
+    records = [d.record for d in iter_mission(load_scenario(scenario_name), n, seed=1)]
+    for config in (SlidingWindowConfig(), SlidingWindowConfig(current_anomaly_std_m_s=0.0)):
+        z = surfacing_z_scores(records, config)
+        print(f"window surfacing, {scenario_name} mission of {n} dives, sigma_b "
+              f"{config.current_anomaly_std_m_s:.3f} m/s: error within 1.96 sigma "
+              f"{skill.coverage(z):.1%} ({z.size} components), rms z "
+              f"{float(np.sqrt(np.mean(z ** 2))):.2f}")
 
 
 def skill_table(n: int):
@@ -161,13 +214,22 @@ def main():
     parser.add_argument("--no-dense", action="store_true")
     parser.add_argument("--calibration", type=int, default=0, metavar="N")
     parser.add_argument("--skill", type=int, default=0, metavar="N")
+    parser.add_argument("--surfacing", type=int, default=0, metavar="N")
     args = parser.parse_args()
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
 
-    for name in ("paper_like", "realtime_subset") if args.calibration else ():
-        coverage(name, args.calibration)
+    if args.calibration:
+        print("batch 95 % coverage     sigma_b dives  profile position  prof RMSE  pos RMSE")
+        print("scenario         current  (m/s)          bins     nodes      (m/s)       (m)")
+    for name in ("paper_like", "realtime_subset", "tidal") if args.calibration else ():
+        for steady in (False, True):
+            for anomaly in (True, False):
+                coverage(name, args.calibration, steady, anomaly)
     if args.skill:
         skill_table(args.skill)
+    if args.surfacing:
+        surfacing_table(args.scenario, args.surfacing)
+        return
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
     n = len(updates)

@@ -433,3 +433,52 @@ def test_heading_offset_has_the_truth_convention_and_agrees_with_the_inverse():
     for sol in (solve_state_space(sim.record), solve_two_profile_inverse(sim.record)):
         assert sol.ttw_heading_offset_rad == pytest.approx(truth, abs=math.radians(2.0)), \
             sol.method
+
+
+def _coverage_and_rmse(scenario, seeds, config):
+    pos_z, prof_z, pos_rmse = [], [], []
+    for seed in seeds:
+        sim = simulate_dive(scenario, seed=seed)
+        sol = solve_state_space(sim.record, config)
+        lat, lon = sol.datum_latitude_deg, sol.datum_longitude_deg
+        pos_z.append(skill.position_z_scores(sol.track, sim.truth, lat, lon))
+        prof_z.append(skill.profile_z_scores(sol.profiles, sim.truth))
+        pos_rmse.append(skill.position_rmse(sol.track, sim.truth, lat, lon))
+    return (skill.coverage(np.concatenate(prof_z)), skill.coverage(np.concatenate(pos_z)),
+            float(np.mean(pos_rmse)))
+
+
+def test_calibrated_with_a_time_varying_current():
+    # Issue 4 item 6 with the scenarios' own currents (a 6 cm/s mode-1 internal tide),
+    # on shortened dives to stay fast: the default current anomaly b(t) keeps the 95 %
+    # intervals honest. Seeds 3000+ are not those the defaults were chosen on (bench:
+    # 1000+, full-depth dives). 20 dives give ~1300 profile and ~4000 strongly correlated
+    # position z-scores: measured 0.988 / 0.980, inside the issue's 0.90-0.99 band.
+    prof, pos, _ = _coverage_and_rmse(load_scenario("realtime_subset").replace(
+        max_depth_m=250.0), range(3000, 3020), StateSpaceConfig())
+    assert 0.90 < prof < 0.99 and 0.90 < pos < 0.99, (prof, pos)
+    # Without it (sigma_b = 0, the current perfectly known in time) the paper-like dive's
+    # positions are over-confident (coverage measured 0.63 over these seeds, 0.98 with
+    # b) and less accurate (RMSE 37 m vs 25 m); 0.8 and 0.9 sit between them.
+    paper = load_scenario("paper_like").replace(max_depth_m=300.0)
+    _, pos_on, rmse_on = _coverage_and_rmse(paper, range(3000, 3006), StateSpaceConfig())
+    _, pos_off, rmse_off = _coverage_and_rmse(paper, range(3000, 3006),
+                                              StateSpaceConfig(current_anomaly_std_m_s=0.0))
+    assert pos_off < 0.8 and pos_on > 0.9, (pos_off, pos_on)
+    assert rmse_on < 0.9 * rmse_off, (rmse_on, rmse_off)
+
+
+def test_tiny_current_anomaly_tends_to_the_model_without_it():
+    # sigma_b -> 0 pins b to 0: the 3-unknown-per-node solve must approach the
+    # 2-unknown one (which is the previous model, bit for bit: same rows, same order).
+    sim = simulate_dive(small_scenario(), seed=5)
+    off = solve_state_space(sim.record, StateSpaceConfig(current_anomaly_std_m_s=0.0))
+    tiny = solve_state_space(sim.record, StateSpaceConfig(current_anomaly_std_m_s=1e-7))
+    assert state_size(StateSpaceConfig(current_anomaly_std_m_s=0.0)) == 2
+    # b ~ 1e-7 m/s over ~2000 s moves positions by < 1e-3 m; the stds likewise.
+    np.testing.assert_allclose(tiny.track.east_m, off.track.east_m, atol=1e-3)
+    np.testing.assert_allclose(tiny.track.east_std_m, off.track.east_std_m, atol=1e-3)
+    p, q = tiny.profiles[0], off.profiles[0]
+    ok = np.isfinite(q.velocity_east_m_s)
+    np.testing.assert_allclose(p.velocity_east_m_s[ok], q.velocity_east_m_s[ok], atol=1e-6)
+    np.testing.assert_allclose(p.std_east_m_s[ok], q.std_east_m_s[ok], atol=1e-6)
