@@ -32,6 +32,9 @@ b is constrained by the positions (GPS) and its own process only: between fixes 
 position uncertainty grows honestly with the unmodelled current variation. Without b
 (sigma_b = 0) the estimator takes the current as perfectly known in time, and its
 position std is far too small on dives with a tide (95 % coverage ~0.45 on paper_like).
+A constant added to every b_k and taken from every u_o[j] changes no data row: the
+zero-mean prior of b sets that split, so the profile (the part of the current constant
+over the dive) carries up to ~sigma_b of level uncertainty that the GPS cannot remove.
 Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth):
     process     x_{k+1} - F(dt) x_k = w_k,  x = [p, v], F = [[1, dt], [0, 1]],
                 Cov(w_k) = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] (the exact discretisation
