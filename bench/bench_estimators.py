@@ -23,6 +23,10 @@
    baselines over N seeded dives (default 3) of each scenario; and (--calibration N,
    default 50) the pooled coverage over N real-time-subset dives (as test_calibration).
 
+"ms" is the wall-clock median (the target's measure); "cpu ms" the median process CPU
+time, which on a busy shared machine is close to what an idle machine's wall clock would
+show with single-threaded BLAS (time spent waiting for a core is not counted).
+
 OpenBLAS threads: on a small shared machine threaded BLAS at these sizes mostly waits
 for busy cores, so this script defaults OPENBLAS_NUM_THREADS to 1 (set it to override);
 the figures print which setting ran.
@@ -54,13 +58,13 @@ METHODS = {"inverse": solve_inverse, "inverse2": solve_two_profile_inverse,
 TARGET_MS = {"inverse2": 20.0, "statespace": 50.0}
 
 
-def median_seconds(func, repeats: int) -> float:
+def median_seconds(func, repeats: int, clock=time.perf_counter) -> float:
     func()  # warm-up (imports, caches)
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         func()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return statistics.median(times)
 
 
@@ -114,7 +118,7 @@ def timing(repeats: int):
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
           f"{os.cpu_count()} CPUs, median of {repeats} runs")
     print(f"{'dive':16s} {'method':22s} {'ensembles':>9s} {'ms':>9s} {'target':>7s} "
-          f"{'peak MB':>8s}")
+          f"{'peak MB':>8s} {'cpu ms':>7s}")
     plain = InverseConfig(robust=False)
     fast = InverseConfig(robust=False, position_std_max_points=16)
     every = InverseConfig(position_std_max_points=0)
@@ -127,8 +131,9 @@ def timing(repeats: int):
             ms = median_seconds(func, repeats) * 1e3
             target = TARGET_MS.get(label)
             flag = "" if target is None else (f"{target:5.0f}{' ok' if ms <= target else ' !!'}")
+            cpu_ms = median_seconds(func, repeats, time.process_time) * 1e3
             print(f"{name:16s} {label:22s} {len(rec.ensembles):9d} {ms:9.1f} {flag:>7s} "
-                  f"{peak_mb(func):8.1f}")
+                  f"{peak_mb(func):8.1f} {cpu_ms:7.1f}")
         for two in (False, True):
             tc, ts, td, n = sparse_vs_dense(rec, two, repeats)
             print(f"{name:16s} {'inverse2' if two else 'inverse':9s} system of {n} unknowns: "

@@ -209,9 +209,9 @@ class BlockedBandSolver:
     """
 
     MIN_COLUMNS = 16
-    CHUNK = 64
+    CHUNK = 128
 
-    def __init__(self, factor: np.ndarray, block: int = 16):
+    def __init__(self, factor: np.ndarray, block: int = 32):
         factor = np.asarray(factor, dtype=float)
         w = factor.shape[0] - 1
         n = factor.shape[1]
