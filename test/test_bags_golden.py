@@ -37,7 +37,7 @@ def regenerated(tmp_path_factory):
 
 
 def _stems():
-    return [f"{name}_seed{seed}" for name, seed in REGEN.GOLDEN]
+    return REGEN.stems()
 
 
 def test_every_golden_bag_is_committed_and_documented():

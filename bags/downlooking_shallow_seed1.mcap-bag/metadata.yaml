@@ -33,9 +33,9 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 1000
+        depth: 0
         durability: volatile
-        history: keep_last
+        history: keep_all
         lifespan:
           nsec: 0
           sec: 0
@@ -56,9 +56,9 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 1000
+        depth: 0
         durability: volatile
-        history: keep_last
+        history: keep_all
         lifespan:
           nsec: 0
           sec: 0
@@ -79,9 +79,9 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 1000
+        depth: 0
         durability: volatile
-        history: keep_last
+        history: keep_all
         lifespan:
           nsec: 0
           sec: 0
@@ -102,9 +102,9 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 1000
+        depth: 0
         durability: volatile
-        history: keep_last
+        history: keep_all
         lifespan:
           nsec: 0
           sec: 0
@@ -125,9 +125,9 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 1000
+        depth: 0
         durability: volatile
-        history: keep_last
+        history: keep_all
         lifespan:
           nsec: 0
           sec: 0

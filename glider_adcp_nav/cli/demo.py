@@ -18,7 +18,10 @@ from pathlib import Path
 HELP = "replay a bundled dive through the ROS graph; print the profile and surfacing error"
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_BAG = REPO_ROOT / "bags" / "realtime_subset_seed1.mcap-bag"
+#: The demo dive and the dive before it (bags/README.md): the previous dive gives the
+#: "TTW + previous dive's DAC" baseline, as a pilot would dead-reckon.
+DEFAULT_BAG = REPO_ROOT / "bags" / "realtime_subset_seed1_dive002.mcap-bag"
+DEFAULT_PREVIOUS = REPO_ROOT / "bags" / "realtime_subset_seed1.mcap-bag"
 
 
 def add_arguments(parser) -> None:
@@ -29,7 +32,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--output", default="out/demo",
                         help="folder for the recorded outputs and the plot (default out/demo)")
     parser.add_argument("--previous", default=None, metavar="BAG",
-                        help="the previous dive's bag, for the previous-DAC baseline")
+                        help="the previous dive's bag, for the previous-DAC baseline "
+                             "(default: the bundled dive before the default --bag; "
+                             "'none' for no previous dive)")
 
 
 def available_nodes() -> tuple[tuple[str, ...], list[str]]:
@@ -141,9 +146,14 @@ def run(args) -> int:
     print("\nocean current profile (m/s, east,north):")
     print(profile_table(outputs, truth, surfacing_profile))
 
+    previous_bag = args.previous
+    if previous_bag is None and bag.resolve() == DEFAULT_BAG.resolve():
+        previous_bag = DEFAULT_PREVIOUS
+    if previous_bag is not None and str(previous_bag).lower() == "none":
+        previous_bag = None
     previous = None
-    if args.previous:
-        previous, _ = read_dive_bag(Path(args.previous))
+    if previous_bag is not None:
+        previous, _ = read_dive_bag(Path(previous_bag))
     baselines = _baseline_errors(record, previous)
     print("\nsurfacing error (distance from the post-dive GPS fix, m):")
     print(f"  onboard sliding-window estimate      {_fmt(error, 8, 1)}"
@@ -151,7 +161,7 @@ def run(args) -> int:
     print(f"  dead reckoning, flight model only    {_fmt(baselines['dr_model_only_error_m'], 8, 1)}")
     prev = baselines["dr_previous_dac_error_m"]
     print(f"  dead reckoning + previous dive's DAC {_fmt(prev, 8, 1)}"
-          + ("" if args.previous else "   (no previous dive: pass --previous BAG)"))
+          + ("" if previous is not None else "   (no previous dive: pass --previous BAG)"))
     if outputs.paths:
         print(f"  post-dive smoothed path: {outputs.paths[-1][0].size} poses")
     plot = out_dir / "demo.png"
