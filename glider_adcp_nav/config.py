@@ -67,18 +67,24 @@ class ConfigBase:
         return cls(**values)
 
     @classmethod
-    def from_yaml(cls, path, section: str | None = None):
-        """Build from a YAML file (optionally one top-level section of it)."""
+    def from_yaml(cls, path, section: str | None = None, *, section_required: bool = True):
+        """Build from a YAML file, or from one top-level `section` of it.
+
+        With ``section_required=False`` a file without that section is read whole (a
+        file of just these settings, or one with a section per tool)."""
         import yaml  # a soft dependency of the core: only config files need it
 
         try:
             data = yaml.safe_load(Path(path).read_text()) or {}
         except (OSError, yaml.YAMLError) as exc:
             raise DataFileError(path, f"cannot read configuration: {exc}") from exc
+        if not isinstance(data, dict):
+            raise DataFileError(path, "configuration must be a mapping of settings")
         if section is not None:
-            if section not in data:
+            if section in data:
+                data = data[section] or {}
+            elif section_required:
                 raise DataFileError(path, f"no section {section!r}")
-            data = data[section] or {}
         if not isinstance(data, dict):
             raise DataFileError(path, "configuration must be a mapping of settings")
         return cls.from_mapping(data)

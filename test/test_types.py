@@ -128,3 +128,27 @@ def test_geodesy_and_seawater_round_trips():
     p = seawater.pressure_from_depth(z, 30.0)
     np.testing.assert_allclose(seawater.depth_from_pressure(p, 30.0), z, atol=1e-6)
     assert p[3] == pytest.approx(1010.0, rel=0.01)  # ~1 dbar per metre
+
+
+def test_config_from_yaml_sections(tmp_path):
+    """from_yaml reads one section, or the whole file when the section is optional and
+    absent; unknown keys and bad files raise errors naming the field or path."""
+    from glider_adcp_nav import ConfigError, DataFileError
+    from glider_adcp_nav.qc import AdcpQcConfig
+
+    whole = tmp_path / "qc.yaml"
+    whole.write_text("max_tilt_deg: 30\n")
+    sectioned = tmp_path / "all.yaml"
+    sectioned.write_text("qc:\n  max_tilt_deg: 20\nother: {}\n")
+    assert AdcpQcConfig.from_yaml(whole, "qc", section_required=False).max_tilt_deg == 30.0
+    assert AdcpQcConfig.from_yaml(sectioned, "qc").max_tilt_deg == 20.0
+    with pytest.raises(DataFileError, match="no section 'qc'"):
+        AdcpQcConfig.from_yaml(whole, "qc")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("qc: [1, 2\n")
+    with pytest.raises(DataFileError, match="bad.yaml: cannot read"):
+        AdcpQcConfig.from_yaml(bad, "qc")
+    unknown = tmp_path / "unknown.yaml"
+    unknown.write_text("max_tilt: 3\n")
+    with pytest.raises(ConfigError, match="AdcpQcConfig.max_tilt"):
+        AdcpQcConfig.from_yaml(unknown)

@@ -56,19 +56,7 @@ def _qc_config(path):
 
     if path is None:
         return AdcpQcConfig()
-    import yaml
-
-    from ..errors import DataFileError
-
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise DataFileError(path, f"cannot read QC configuration: {exc}") from exc
-    if isinstance(data, dict) and "qc" in data:
-        data = data["qc"] or {}
-    if not isinstance(data, dict):
-        raise DataFileError(path, "QC configuration must be a mapping of settings")
-    return AdcpQcConfig.from_mapping(data)
+    return AdcpQcConfig.from_yaml(path, "qc", section_required=False)
 
 
 def runs_of_consecutive_dives(dives) -> list[list]:

@@ -44,19 +44,7 @@ def load_config(method: str, path):
         section = "inverse"
     if path is None:
         return cls()
-    import yaml
-
-    from ..errors import DataFileError
-
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise DataFileError(path, f"cannot read the configuration: {exc}") from exc
-    if not isinstance(data, dict):
-        raise DataFileError(path, "the configuration must be a mapping of settings")
-    if section in data:
-        data = data[section] or {}
-    return cls.from_mapping(data)
+    return cls.from_yaml(path, section, section_required=False)
 
 
 def solve(method: str, record, config):
