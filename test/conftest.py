@@ -4,6 +4,14 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Property-based tests draw the same examples on every run (reproducible CI, like every
+# other seeded generator in the suite); exploring new examples is a local choice:
+# `pytest --hypothesis-profile=explore`.
+settings.register_profile("deterministic", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("deterministic")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

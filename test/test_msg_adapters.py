@@ -45,7 +45,9 @@ def maybe_nan(strategy):
 
 
 speeds = st.floats(-5.0, 5.0)
-depths = st.floats(MIN_PLAUSIBLE_DEPTH_M, MAX_PLAUSIBLE_DEPTH_M)
+# Pressure <-> depth is not exact to the last bit (~1e-15 relative): a depth exactly on
+# a plausibility limit may come back a hair outside it and be rejected, rightly.
+depths = st.floats(MIN_PLAUSIBLE_DEPTH_M + 1e-6, MAX_PLAUSIBLE_DEPTH_M - 1e-6)
 
 
 @st.composite
