@@ -270,10 +270,7 @@ class SlidingWindowEstimator:
         return self._anchored
 
     def add_depth(self, sample: DepthSample) -> AddOutcome:
-        if not isinstance(sample, DepthSample):
-            return self._reject(Rejection.WRONG_TYPE, f"expected DepthSample, got "
-                                                      f"{type(sample).__name__}")
-        bad = self._check_stream("depth", sample.time_s)
+        bad = self._check_stream("depth", sample, DepthSample)
         if bad is not None:
             return bad
         if self._depths:
@@ -289,10 +286,7 @@ class SlidingWindowEstimator:
     def add_attitude(self, sample: Attitude) -> AddOutcome:
         """Attitude is not used by the model (ADCP and TTW come in ENU); the latest one is
         reported with the state."""
-        if not isinstance(sample, Attitude):
-            return self._reject(Rejection.WRONG_TYPE, f"expected Attitude, got "
-                                                      f"{type(sample).__name__}")
-        bad = self._check_stream("attitude", sample.time_s)
+        bad = self._check_stream("attitude", sample, Attitude)
         if bad is not None:
             return bad
         self._attitude = sample
@@ -300,10 +294,7 @@ class SlidingWindowEstimator:
         return _ACCEPTED
 
     def add_ttw(self, sample: TtwSample) -> AddOutcome:
-        if not isinstance(sample, TtwSample):
-            return self._reject(Rejection.WRONG_TYPE, f"expected TtwSample, got "
-                                                      f"{type(sample).__name__}")
-        bad = self._check_stream("ttw", sample.time_s, epoch=True)
+        bad = self._check_stream("ttw", sample, TtwSample, epoch=True)
         if bad is not None:
             return bad
         speed = math.hypot(sample.velocity_east_m_s, sample.velocity_north_m_s)
@@ -320,10 +311,7 @@ class SlidingWindowEstimator:
         return _ACCEPTED
 
     def add_ensemble(self, ensemble: AdcpEnsemble) -> AddOutcome:
-        if not isinstance(ensemble, AdcpEnsemble):
-            return self._reject(Rejection.WRONG_TYPE, f"expected AdcpEnsemble, got "
-                                                      f"{type(ensemble).__name__}")
-        bad = self._check_stream("ensemble", ensemble.time_s, epoch=True)
+        bad = self._check_stream("ensemble", ensemble, AdcpEnsemble, epoch=True)
         if bad is not None:
             return bad
         valid = ensemble.valid
@@ -345,10 +333,7 @@ class SlidingWindowEstimator:
         return AddOutcome(True, cells_dropped=dropped)
 
     def add_gps_fix(self, fix: GpsFix) -> AddOutcome:
-        if not isinstance(fix, GpsFix):
-            return self._reject(Rejection.WRONG_TYPE, f"expected GpsFix, got "
-                                                      f"{type(fix).__name__}")
-        bad = self._check_stream("gps", fix.time_s, epoch=True)
+        bad = self._check_stream("gps", fix, GpsFix, epoch=True)
         if bad is not None:
             return bad
         before = self._depth_sample_before(fix.time_s)
@@ -530,10 +515,16 @@ class SlidingWindowEstimator:
         self.rejections[reason.value] += 1
         return AddOutcome(False, reason, detail)
 
-    def _check_stream(self, stream: str, t: float, epoch: bool = False) -> AddOutcome | None:
-        """A rejection for a repeated or earlier time in `stream`, or (for samples that
-        make rows, `epoch`) a time before the newest state; None when in order.
+    def _check_stream(self, stream: str, sample, kind: type,
+                      epoch: bool = False) -> AddOutcome | None:
+        """The rejection every add_* shares: `sample` not of `kind`, a repeated or earlier
+        time in `stream`, or (for samples that make rows, `epoch`) a time before the
+        newest state; None when the sample may be used.
         (AddOutcome is falsy when rejected: compare with None, not truthiness.)"""
+        if not isinstance(sample, kind):
+            return self._reject(Rejection.WRONG_TYPE, f"expected {kind.__name__}, got "
+                                                      f"{type(sample).__name__}")
+        t = sample.time_s
         last = self._last[stream]
         if last is not None and t == last:
             return self._reject(Rejection.DUPLICATE, f"{stream} time {t!r} repeats the last")
