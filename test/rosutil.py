@@ -8,7 +8,6 @@ graphs; discovery stays on the host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -89,14 +88,6 @@ class ChildProcesses:
         return (self.log_dir / f"{name}.log").read_text()
 
     def stop(self, timeout_s: float = 20.0) -> dict[str, int]:
-        codes = {}
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for name, proc in self.procs.items():
-            try:
-                codes[name] = proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                codes[name] = proc.wait()
-        return codes
+        from glider_adcp_nav.nodes.graph import stop_processes
+
+        return stop_processes(self.procs, timeout_s)

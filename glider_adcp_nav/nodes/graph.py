@@ -242,7 +242,7 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         # One more diagnostics period so the recorder has the final counts too.
         monitor.spin_until(lambda: False, 1.5)
     finally:
-        codes = _stop(procs)
+        codes = stop_processes(procs)
         monitor_status = dict(monitor.status)
         monitor.close()
     logs = {n: (log_dir / f"{n}.log").read_text() for n in procs}
@@ -250,7 +250,9 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
                     monitor_status, tuple(nodes))
 
 
-def _stop(procs: dict, timeout_s: float = 20.0) -> dict:
+def stop_processes(procs: dict, timeout_s: float = 20.0) -> dict:
+    """SIGINT every running process of `procs` (name -> Popen), wait up to `timeout_s`
+    for each, kill what does not exit; name -> exit code."""
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
