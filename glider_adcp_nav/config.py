@@ -72,14 +72,7 @@ class ConfigBase:
 
         With ``section_required=False`` a file without that section is read whole (a
         file of just these settings, or one with a section per tool)."""
-        import yaml  # a soft dependency of the core: only config files need it
-
-        try:
-            data = yaml.safe_load(Path(path).read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise DataFileError(path, f"cannot read configuration: {exc}") from exc
-        if not isinstance(data, dict):
-            raise DataFileError(path, "configuration must be a mapping of settings")
+        data = read_yaml_mapping(path)
         if section is not None:
             if section in data:
                 data = data[section] or {}
@@ -94,6 +87,19 @@ class ConfigBase:
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
+
+
+def read_yaml_mapping(path, what: str = "configuration") -> dict:
+    """The top-level mapping of a YAML file; DataFileError naming `path` otherwise."""
+    import yaml  # a soft dependency of the core: only config files need it
+
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise DataFileError(path, f"cannot read {what}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise DataFileError(path, f"{what} must be a mapping of settings")
+    return data
 
 
 def _coerce(cls_name: str, name: str, value, default):

@@ -23,7 +23,7 @@ import dataclasses
 import math
 from pathlib import Path
 
-from ..config import ConfigBase, setting
+from ..config import ConfigBase, read_yaml_mapping, setting
 from ..errors import ConfigError
 from ..types import MIN_PLAUSIBLE_TIME_S
 
@@ -381,16 +381,7 @@ def load_scenario(name_or_path) -> DiveScenario:
 
 
 def _load_file(path: Path, *, default_name: str) -> DiveScenario:
-    import yaml  # only scenario files need it
-
-    from ..errors import DataFileError
-
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise DataFileError(path, f"cannot read scenario: {exc}") from exc
-    if not isinstance(data, dict):
-        raise DataFileError(path, "a scenario file must be a mapping of DiveScenario fields")
+    data = read_yaml_mapping(path, "scenario")
     base = data.pop("base", None)
     values = {}
     if base is not None:
