@@ -265,14 +265,19 @@ def attitude_from_msg(msg, frame_id: str | None = BASE_FRAME) -> Attitude:
     if cov[0] == NOT_MEASURED:
         raise MessageAdapterError("orientation_covariance[0] = -1: the Imu carries no "
                                   "orientation", reason="no_data", msgtype=IMU)
-    q = msg.orientation
-    xyzw = [finite(IMU, f"orientation.{c}", getattr(q, c)) for c in "xyzw"]
+    return attitude_from_quaternion_msg(IMU, t, msg.orientation)
+
+
+def attitude_from_quaternion_msg(msgtype: str, time_s: float, q) -> Attitude:
+    """Attitude from a geometry_msgs/Quaternion field of a `msgtype` message; a
+    non-finite or non-unit quaternion raises MessageAdapterError."""
+    xyzw = [finite(msgtype, f"orientation.{c}", getattr(q, c)) for c in "xyzw"]
     try:
         yaw, pitch, roll = frames.attitude_from_quaternion(*xyzw)
     except ValueError as exc:
         raise MessageAdapterError(f"orientation: {exc}", reason="invalid_value",
-                                  msgtype=IMU) from exc
-    return Attitude(time_s=t, yaw_rad=yaw, pitch_rad=pitch, roll_rad=roll)
+                                  msgtype=msgtype) from exc
+    return Attitude(time_s=time_s, yaw_rad=yaw, pitch_rad=pitch, roll_rad=roll)
 
 
 # --- depth: sensor_msgs/FluidPressure -----------------------------------------------------

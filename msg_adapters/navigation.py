@@ -32,7 +32,8 @@ from glider_adcp_nav.types import Attitude, GliderState
 
 from .convert import (COVARIANCE_TYPE_KNOWN, COVARIANCE_TYPE_UNKNOWN, NAVSATFIX,
                       NOT_MEASURED, SERVICE_UNKNOWN, STATUS_FIX, STATUS_NO_FIX, adapts,
-                      expect_type, finite, float_array, header, header_time_s, navsat_status)
+                      attitude_from_quaternion_msg, expect_type, finite, float_array, header,
+                      header_time_s, navsat_status)
 from .errors import MessageAdapterError
 from .topics import BASE_FRAME, MAP_FRAME
 
@@ -120,14 +121,7 @@ def state_from_odometry(msg, frame_id: str | None = MAP_FRAME,
     if pose_cov[3, 3] == NOT_MEASURED:
         attitude = None
     else:
-        q = msg.pose.pose.orientation
-        xyzw = [finite(ODOMETRY, f"orientation.{c}", getattr(q, c)) for c in "xyzw"]
-        try:
-            yaw, pitch, roll = frames.attitude_from_quaternion(*xyzw)
-        except ValueError as exc:
-            raise MessageAdapterError(f"orientation: {exc}", reason="invalid_value",
-                                      msgtype=ODOMETRY) from exc
-        attitude = Attitude(time_s=t, yaw_rad=yaw, pitch_rad=pitch, roll_rad=roll)
+        attitude = attitude_from_quaternion_msg(ODOMETRY, t, msg.pose.pose.orientation)
     r = _rotation(attitude)
     lin = msg.twist.twist.linear
     v_body = np.array([finite(ODOMETRY, f"twist.linear.{c}", getattr(lin, c)) for c in "xyz"])
