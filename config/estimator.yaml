@@ -14,15 +14,15 @@
     # latitude for pressure -> depth before any GPS fix (and without a datum); afterwards the
     # first fix's latitude is used (45 = io.bag's fallback) [deg]. Default: 45.0
     pressure_latitude_deg: 45.0
+    # inputs are held this long (measurement time) and taken in time order: the tolerated skew
+    # between topics (a replay at rate R skews by R x the wall delay) [s]. Default: 10.0
+    reorder_window_s: 10.0
+    # take every held input once no message has arrived for this long (wall) [s]. Default: 0.5
+    idle_flush_s: 0.5
     # frame_id of the local ENU frame. Default: "map"
     map_frame: "map"
     # child_frame_id of odometry (glider body). Default: "base_link"
     base_frame: "base_link"
-    # inputs are held this long (measurement time) and fed in time order: the tolerated skew
-    # between topics (a replay at rate R skews by R x the wall delay) [s]. Default: 10.0
-    reorder_window_s: 10.0
-    # feed every held input once no message has arrived for this long (wall) [s]. Default: 0.5
-    idle_flush_s: 0.5
     # period of /diagnostics (wall clock) [s]. Default: 1.0
     diagnostics_period_s: 1.0
     # minimum measurement time between output updates (0 = after every ADCP ensemble and GPS

@@ -7,24 +7,23 @@
 /**:
   ros__parameters:
     # --- PostDiveNodeConfig ---
-    # latitude of the map-frame origin of dive/path (set it as for estimator_node); NaN = the
-    # first GPS fix seen [deg]. Default: .nan
+    # latitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
     datum_latitude_deg: .nan
     # longitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
     datum_longitude_deg: .nan
-    # a dive ends at the first GPS fix after the glider was deeper than this [m]. Default:
-    # 10.0
-    end_of_dive_depth_m: 10.0
-    # latitude for pressure -> depth before any GPS fix; afterwards the first fix's latitude
-    # is used (45 = io.bag's fallback) [deg]. Default: 45.0
+    # latitude for pressure -> depth before any GPS fix (and without a datum); afterwards the
+    # first fix's latitude is used (45 = io.bag's fallback) [deg]. Default: 45.0
     pressure_latitude_deg: 45.0
-    # frame_id of dive/profiles and dive/path. Default: "map"
-    map_frame: "map"
     # inputs are held this long (measurement time) and taken in time order: the tolerated skew
     # between topics (a replay at rate R skews by R x the wall delay) [s]. Default: 10.0
     reorder_window_s: 10.0
     # take every held input once no message has arrived for this long (wall) [s]. Default: 0.5
     idle_flush_s: 0.5
+    # a dive ends at the first GPS fix after the glider was deeper than this [m]. Default:
+    # 10.0
+    end_of_dive_depth_m: 10.0
+    # frame_id of dive/profiles and dive/path. Default: "map"
+    map_frame: "map"
     # which solution's profile becomes the next dive's prior: statespace (combined profile) or
     # inverse2 (mean of descent/ascent). Default: "statespace"
     prior_method: "statespace"

@@ -26,7 +26,10 @@ def check_datum(config: ConfigBase) -> None:
 
 
 @dataclass(frozen=True)
-class EstimatorNodeConfig(ConfigBase):
+class NodeInputConfig(ConfigBase):
+    """What every node that takes the input topics needs: the map datum, the latitude of
+    the pressure -> depth conversion, and the time-ordering of inputs across topics."""
+
     datum_latitude_deg: float = setting(
         math.nan, "latitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
     datum_longitude_deg: float = setting(
@@ -34,46 +37,41 @@ class EstimatorNodeConfig(ConfigBase):
     pressure_latitude_deg: float = setting(
         45.0, "latitude for pressure -> depth before any GPS fix (and without a datum); "
               "afterwards the first fix's latitude is used (45 = io.bag's fallback)", "deg")
-    map_frame: str = setting("map", "frame_id of the local ENU frame")
-    base_frame: str = setting("base_link", "child_frame_id of odometry (glider body)")
-    reorder_window_s: float = setting(
-        10.0, "inputs are held this long (measurement time) and fed in time order: the "
-              "tolerated skew between topics (a replay at rate R skews by R x the wall delay)",
-        "s")
-    idle_flush_s: float = setting(
-        0.5, "feed every held input once no message has arrived for this long (wall)", "s")
-    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
-    publish_period_s: float = setting(
-        0.0, "minimum measurement time between output updates (0 = after every ADCP "
-             "ensemble and GPS fix)", "s")
-
-    def __post_init__(self):
-        check_datum(self)
-        self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
-                   "must be in [-90, 90]")
-        self.check_positive("reorder_window_s", "publish_period_s", allow_zero=True)
-        self.check_positive("idle_flush_s", "diagnostics_period_s")
-
-
-@dataclass(frozen=True)
-class PostDiveNodeConfig(ConfigBase):
-    datum_latitude_deg: float = setting(
-        math.nan, "latitude of the map-frame origin of dive/path (set it as for "
-                  "estimator_node); NaN = the first GPS fix seen", "deg")
-    datum_longitude_deg: float = setting(
-        math.nan, "longitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
-    end_of_dive_depth_m: float = setting(
-        10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m")
-    pressure_latitude_deg: float = setting(
-        45.0, "latitude for pressure -> depth before any GPS fix; afterwards the first "
-              "fix's latitude is used (45 = io.bag's fallback)", "deg")
-    map_frame: str = setting("map", "frame_id of dive/profiles and dive/path")
     reorder_window_s: float = setting(
         10.0, "inputs are held this long (measurement time) and taken in time order: the "
               "tolerated skew between topics (a replay at rate R skews by R x the wall delay)",
         "s")
     idle_flush_s: float = setting(
         0.5, "take every held input once no message has arrived for this long (wall)", "s")
+
+    def __post_init__(self):
+        check_datum(self)
+        self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
+                   "must be in [-90, 90]")
+        self.check_positive("reorder_window_s", allow_zero=True)
+        self.check_positive("idle_flush_s")
+
+
+@dataclass(frozen=True)
+class EstimatorNodeConfig(NodeInputConfig):
+    map_frame: str = setting("map", "frame_id of the local ENU frame")
+    base_frame: str = setting("base_link", "child_frame_id of odometry (glider body)")
+    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
+    publish_period_s: float = setting(
+        0.0, "minimum measurement time between output updates (0 = after every ADCP "
+             "ensemble and GPS fix)", "s")
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.check_positive("publish_period_s", allow_zero=True)
+        self.check_positive("diagnostics_period_s")
+
+
+@dataclass(frozen=True)
+class PostDiveNodeConfig(NodeInputConfig):
+    end_of_dive_depth_m: float = setting(
+        10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m")
+    map_frame: str = setting("map", "frame_id of dive/profiles and dive/path")
     prior_method: str = setting(
         "statespace", "which solution's profile becomes the next dive's prior: "
                       "statespace (combined profile) or inverse2 (mean of descent/ascent)")
@@ -82,11 +80,8 @@ class PostDiveNodeConfig(ConfigBase):
     diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
 
     def __post_init__(self):
-        check_datum(self)
-        self.check_positive("end_of_dive_depth_m", "idle_flush_s", "diagnostics_period_s")
-        self.check_positive("reorder_window_s", allow_zero=True)
-        self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
-                   "must be in [-90, 90]")
+        super().__post_init__()
+        self.check_positive("end_of_dive_depth_m", "diagnostics_period_s")
         self.check("prior_method", self.prior_method in ("statespace", "inverse2"),
                    "must be statespace or inverse2")
         self.check("max_samples_per_dive", isinstance(self.max_samples_per_dive, int)
