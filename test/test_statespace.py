@@ -14,6 +14,7 @@ from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.chain_solver import schur_solve
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
+                                                   next_node_times, node_times,
                                                    prior_profile_moments, solve_state_space,
                                                    state_size, state_space_system)
 from glider_adcp_nav.geodesy import LocalTangentPlane
@@ -482,3 +483,19 @@ def test_tiny_current_anomaly_tends_to_the_model_without_it():
     ok = np.isfinite(q.velocity_east_m_s)
     np.testing.assert_allclose(p.velocity_east_m_s[ok], q.velocity_east_m_s[ok], atol=1e-6)
     np.testing.assert_allclose(p.std_east_m_s[ok], q.std_east_m_s[ok], atol=1e-6)
+
+
+def test_batch_node_times_equal_the_causal_rule():
+    """The batch's vectorised node grid is bit-identical to what the sliding window
+    appends epoch by epoch (`next_node_times`): same filling nodes, same floats."""
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        mean_gap = rng.choice([3.0, 15.0, 60.0, 300.0])
+        epochs = np.unique(1.7e9 + np.cumsum(rng.exponential(mean_gap,
+                                                             rng.integers(1, 80))))
+        causal: list[float] = []
+        for t in epochs.tolist():
+            causal += next_node_times(causal[-1] if causal else None, t, 20.0)
+        batch = node_times(epochs, 20.0)
+        assert np.array_equal(batch, np.array(causal))
+        assert np.all(np.diff(batch) <= 20.0 + 1e-9) and np.isin(epochs, batch).all()

@@ -44,10 +44,15 @@ class SchurSolution:
     x_dense: np.ndarray
     chain_factor: np.ndarray      # lower band Cholesky factor of C
     coupled: np.ndarray           # dense indices with nonzero coupling to the chain
-    y: np.ndarray                 # C^-1 M[:, coupled]
+    y: np.ndarray                 # Y = C^-1 M[:, coupled], or Re Y (see y_imag_cols)
     schur_factor: np.ndarray      # lower Cholesky factor of the Schur complement
     coupling_h: object = None     # M[:, coupled]^H (sparse or dense), for `solve`
     block: int = 2                # C is block tridiagonal in blocks of this size
+    # With a real chain factor, Y is real except in the few columns whose coupling has
+    # an imaginary part (the state-space TTW scale's): then `y` holds Re Y (real, C
+    # order), `y_imag` the imaginary parts of the columns `y_imag_cols` only.
+    y_imag_cols: np.ndarray | None = None
+    y_imag: np.ndarray | None = None
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
     _band_solver: object = field(default=None, repr=False)
@@ -81,9 +86,28 @@ class SchurSolution:
         if not (self.y.shape[0] and self.coupled.size):
             return y_eta, x_d
         if self.y.shape[1] <= 2 * self.chain_factor.shape[0]:
-            return y_eta - self.y @ x_d[self.coupled], x_d
+            return y_eta - self._y_times(x_d[self.coupled]), x_d
         x_c = self._chain_solve(eta_chain - self.coupling_h.T.conj() @ x_d[self.coupled])
         return x_c, x_d
+
+    def _y_times(self, v):
+        """Y v."""
+        if self.y_imag_cols is None:
+            return self.y @ v
+        v = np.asarray(v)
+        # (a real Y times a complex v as two real products: no complex copy of Y)
+        out = self.y @ v.real + 1j * (self.y @ v.imag) if np.iscomplexobj(v) else self.y @ v
+        if self.y_imag_cols.size:
+            out = out + 1j * (self.y_imag @ v[self.y_imag_cols])
+        return out
+
+    def _y_rows(self, rows) -> np.ndarray:
+        """Y[rows] (complex when Y is stored in parts)."""
+        if self.y_imag_cols is None:
+            return self.y[rows]
+        out = self.y[rows].astype(complex)
+        out[:, self.y_imag_cols] += 1j * self.y_imag[rows]
+        return out
 
     def _chain_solve(self, rhs):
         if np.isrealobj(self.chain_factor) and np.isrealobj(rhs) and \
@@ -109,7 +133,7 @@ class SchurSolution:
         e[rows, np.arange(rows.size)] = 1.0
         cinv = band_solve(self.chain_factor, e)[rows]
         if self.coupled.size:
-            yk = self.y[rows]
+            yk = self._y_rows(rows)
             sk = self.dense_covariance(self.coupled)
             cinv = cinv + yk @ sk @ yk.conj().T
         return cinv
@@ -122,6 +146,8 @@ class SchurSolution:
             self._chain_inv_diag = block_chain_inverse_diagonal(self.chain_factor,
                                                                 self.block)
         d = self._chain_inv_diag[rows]
+        if self.coupled.size and self.y_imag_cols is not None:
+            return d + self._parts_quadratic_diagonal(rows)
         if self.coupled.size and np.isrealobj(self.y) and np.isrealobj(self.schur_factor):
             # All real (the inverse's shared east/north system): W = Linv^H is upper
             # triangular on the coupled block when every dense index is coupled.
@@ -158,6 +184,32 @@ class SchurSolution:
                 z = (yr @ w[~cplx].real) + 1j * (yr @ w[~cplx].imag) + y[:, cplx] @ w[cplx]
             d = d + np.sum(z.real ** 2 + z.imag ** 2, axis=1)
         return d.real
+
+
+    def _parts_quadratic_diagonal(self, rows) -> np.ndarray:
+        """diag(Y S^-1 Y^H)[rows] with Y in parts (Re Y, Im Y on the columns H):
+        |Y W|^2 summed over columns, W = Linv[:, coupled]^H. W's imaginary part lives in
+        few columns (S is real but for the rows/columns of the TTW scale, so Linv is
+        complex only in those rows): real products carry almost everything, and W is
+        upper triangular when every dense index is coupled (a triangular product)."""
+        w = self.schur_factor_inv[:, self.coupled].conj().T
+        yr = np.asfortranarray(self.y[rows])
+        wr = np.asfortranarray(w.real)
+        if self.coupled.size == w.shape[1]:
+            zr = sla.blas.dtrmm(1.0, wr, yr, side=1, lower=0)
+        else:
+            zr = yr @ wr
+        zi = np.zeros_like(zr)
+        ci = np.flatnonzero(np.any(w.imag != 0, axis=0))
+        if ci.size:
+            zi[:, ci] = yr @ w.imag[:, ci]
+        h = self.y_imag_cols
+        if h.size:
+            # i Im(Y)_H W[H] = -Im(Y)_H Im W[H] + i Im(Y)_H Re W[H]
+            yi = self.y_imag[rows]
+            zr -= yi @ w.imag[h]
+            zi += yi @ w.real[h]
+        return np.einsum("ij,ij->i", zr, zr) + np.einsum("ij,ij->i", zi, zi)
 
 
 def _to_lower_band(c_dense_or_sparse, bandwidth: int) -> np.ndarray:
@@ -320,6 +372,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     n_c = chain.shape[0]
     dense = np.array(dense, dtype=complex)
     rhs_d = np.array(eta_dense, dtype=complex)
+    band_solver = None
+    y_parts = (None, None)
     try:
         if n_c:
             band = np.asarray(chain, complex) if chain_is_band else \
@@ -336,22 +390,41 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 mk = m[:, coupled]
                 mk_h = mk.conj().T.tocsr()  # sparse: M^H Y costs nnz(M) x |coupled|
                 # Real and imaginary parts as real columns; only the columns with an
-                # imaginary part (the TTW scale's, the data) solve it.
+                # imaginary part (the TTW scale's, the data) solve it. One real solve
+                # of [Re M_K, Re eta, Im M_K[:, H], Im eta] (H: columns with an
+                # imaginary part), blocked when there are many columns.
                 nk = coupled.size
-                real = np.empty((n_c, nk + 1), order="F")
-                imag = np.zeros((n_c, nk + 1), order="F")
-                real[:, :nk] = mk.real.toarray()
                 has_imag = np.zeros(0, np.int64) if nk == 0 else np.flatnonzero(
                     np.add.reduceat(np.abs(mk.data.imag), mk.indptr[:-1]) > 0)
-                if has_imag.size:
-                    imag[:, has_imag] = mk[:, has_imag].imag.toarray()
+                nh = has_imag.size
                 eta_c = np.asarray(eta_chain)
-                real[:, nk] = eta_c.real
-                imag[:, nk] = eta_c.imag
-                sol = _band_solve_parts(factor, real, imag, np.append(has_imag, nk))
-                y, y_eta = sol[:, :-1], sol[:, -1]
-                dense[np.ix_(coupled, coupled)] -= mk_h @ y
-                rhs_d[coupled] -= mk_h @ y_eta
+                stacked = np.empty((n_c, nk + nh + 2))
+                stacked[:, :nk] = mk.real.toarray()
+                stacked[:, nk] = eta_c.real
+                stacked[:, nk + 1:nk + 1 + nh] = mk[:, has_imag].imag.toarray()
+                stacked[:, -1] = eta_c.imag
+                if stacked.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+                    band_solver = BlockedBandSolver(factor)
+                    sol = band_solver.solve(stacked)          # C order
+                else:
+                    sol = np.ascontiguousarray(sla.cho_solve_banded(
+                        (factor, True), stacked, check_finite=False))
+                y = sol[:, :nk]                               # Re Y
+                y_parts = (has_imag, np.ascontiguousarray(sol[:, nk + 1:nk + 1 + nh]))
+                y_eta = sol[:, nk] + 1j * sol[:, -1]
+                # M_K^H [Y, y_eta] from real sparse products on the contiguous real
+                # solution (half the work of a complex product, no copies):
+                # (Mr - i Mi)^T (Xr + i Xi), Mi nonzero only in the columns H.
+                pr = mk.real.T.tocsr() @ sol                  # Mr^T X
+                qi = mk[:, has_imag].imag.T.tocsr() @ sol     # Mi[:, H]^T X
+                mhy = pr[:, :nk].astype(complex)
+                mhy[:, has_imag] += 1j * pr[:, nk + 1:nk + 1 + nh]
+                mhy[has_imag] -= 1j * qi[:, :nk]
+                mhy[np.ix_(has_imag, has_imag)] += qi[:, nk + 1:nk + 1 + nh]
+                mhe = pr[:, nk] + 1j * pr[:, -1]
+                mhe[has_imag] += qi[:, -1] - 1j * qi[:, nk]
+                dense[np.ix_(coupled, coupled)] -= mhy
+                rhs_d[coupled] -= mhe
                 rhs = None
             elif sp.issparse(coupling):
                 m = sp.csc_matrix(coupling)
@@ -385,8 +458,12 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
         raise EstimationError(f"the state-space normal equations are not positive definite "
                               f"({exc}): a noise level or prior is degenerate") from exc
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
-    x_c = y_eta - y @ x_d[coupled] if n_c else np.zeros(0, complex)
-    return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block)
+    out = SchurSolution(np.zeros(0, complex), x_d, factor, coupled, y, low, coupling_h=mk_h,
+                        block=block, y_imag_cols=y_parts[0], y_imag=y_parts[1],
+                        _band_solver=band_solver)
+    if n_c:
+        out.x_chain = y_eta - out._y_times(x_d[coupled])
+    return out
 
 
 def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, block,
@@ -480,28 +557,21 @@ def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarr
     inv_l = np.linalg.inv(dense_l)
     q = np.conj(np.swapaxes(inv_l, 1, 2)) @ inv_l                # L_kk^-H L_kk^-1
     p = sub_l @ inv_l[:-1]                                      # P_k
-    out = np.empty((nb, block))
-    if block == 2 and not np.iscomplexobj(factor):
-        # The common case (real 2x2 state blocks) as a scalar loop: numpy's per-call
-        # overhead would dominate 2x2 products.
-        qs, ps = q.tolist(), p.tolist()
-        (s11, s12), (_s21, s22) = qs[-1]
-        out[-1] = (s11, s22)
-        for k in range(nb - 2, -1, -1):
-            (p11, p12), (p21, p22) = ps[k]
-            a11 = s11 * p11 + s12 * p21
-            a12 = s11 * p12 + s12 * p22
-            a21 = s12 * p11 + s22 * p21
-            a22 = s12 * p12 + s22 * p22
-            (q11, q12), (_q21, q22) = qs[k]
-            s11 = q11 + p11 * a11 + p21 * a21
-            s12 = q12 + p11 * a12 + p21 * a22
-            s22 = q22 + p12 * a12 + p22 * a22
-            out[k] = (s11, s22)
-        return out.ravel()
-    sigma = q[-1]
-    out[-1] = np.diagonal(sigma).real
-    for k in range(nb - 2, -1, -1):
-        sigma = q[k] + p[k].conj().T @ sigma @ p[k]
-        out[k] = np.diagonal(sigma).real
-    return out.ravel()
+    # Sigma_kk = Q_k + P_k^H Sigma_{k+1,k+1} P_k is a linear recurrence run backwards;
+    # instead of nb sequential steps (a Python loop over tiny matrices), compose the
+    # maps by recursive doubling: after the step of span h, (Q_k, P_k) maps
+    # Sigma_{k+h} to Sigma_k, and composing with the map at k + h doubles the span:
+    #     Q_k <- Q_k + P_k^H Q_{k+h} P_k,   P_k <- P_{k+h} P_k.
+    # Maps reaching the last block need no more steps (Sigma_last = Q_last). Each of
+    # the log2(nb) steps is a few batched small products; the P's are products of
+    # contractions of a positive-definite chain, so the composition is stable.
+    sigma = q.copy()
+    maps = np.concatenate([p, np.zeros((1, block, block), dtype)])
+    span = 1
+    while span < nb:
+        head = nb - span               # blocks k with k + span <= nb - 1
+        pk = maps[:head]
+        sigma[:head] = sigma[:head] + np.conj(np.swapaxes(pk, 1, 2)) @ sigma[span:] @ pk
+        maps[:head] = maps[span:] @ pk
+        span *= 2
+    return np.real(np.diagonal(sigma, axis1=1, axis2=2)).ravel()

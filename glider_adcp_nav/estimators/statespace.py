@@ -237,6 +237,23 @@ def next_node_times(last_time_s: float | None, time_s: float, time_step_s: float
     return [last_time_s + gap * (i / n) for i in range(1, n)] + [time_s]
 
 
+def node_times(epochs_s: np.ndarray, time_step_s: float) -> np.ndarray:
+    """All node times of sorted unique `epochs_s`: what `next_node_times` appends epoch by
+    epoch, in one vectorised pass (the same floating-point operations, so the batch and
+    the sliding window get identical nodes)."""
+    e = np.asarray(epochs_s, dtype=float)
+    if e.size < 2:
+        return e.copy()
+    gap = np.diff(e)
+    n = np.ceil(gap / time_step_s).astype(np.int64)
+    interval = np.repeat(np.arange(gap.size), n)          # interval of each later node
+    j = np.arange(interval.size) - np.repeat(np.cumsum(n) - n, n) + 1   # 1..n_i
+    t = e[interval] + gap[interval] * (j / n[interval])
+    last = j == n[interval]
+    t[last] = e[1:]                                       # the epoch itself, exactly
+    return np.concatenate([e[:1], t])
+
+
 def profile_depth_nodes(config: StateSpaceConfig, deepest_m: float = 0.0) -> np.ndarray:
     """Depth nodes 0, bin, 2 bin, ... to max_depth_m (or to `deepest_m` when auto)."""
     top = config.max_depth_m if config.max_depth_m else max(deepest_m, config.depth_bin_m)
@@ -557,11 +574,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     epochs = np.unique(np.concatenate([ens_t[ens_keep], ttw_t[ttw_keep], gps_t[gps_keep]]))
     if epochs.size == 0:
         raise EstimationError("the record has no usable ADCP ensemble, TTW sample or GPS fix")
-    node_times: list[float] = []
-    for t in epochs.tolist():
-        node_times += next_node_times(node_times[-1] if node_times else None, t,
-                                      config.time_step_s)
-    node_t = np.array(node_times)
+    node_t = node_times(epochs, config.time_step_s)
     node_of = lambda t: np.searchsorted(node_t, t)  # noqa: E731  (epochs are nodes)
 
     ns = state_size(config)
@@ -607,7 +620,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
                                    np.array([f.longitude_deg for f in fixes]))
         sigma = np.array([config.gps_position_std_m or f.horizontal_std_m for f in fixes])
         blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma, ns))
-    profile_prior = prior_profile_moments(config, nodes_z, prior, node_times[0])
+    profile_prior = prior_profile_moments(config, nodes_z, prior, float(node_t[0]))
     blocks.append(profile_prior_rows(config, profile_prior))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
                      counts, profile_prior.has, plane, int(gps_keep.sum()), dropped,
