@@ -565,13 +565,24 @@ def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarr
     # Maps reaching the last block need no more steps (Sigma_last = Q_last). Each of
     # the log2(nb) steps is a few batched small products; the P's are products of
     # contractions of a positive-definite chain, so the composition is stable.
-    sigma = q.copy()
-    maps = np.concatenate([p, np.zeros((1, block, block), dtype)])
+    # Blocks are kept "structure of arrays", (block, block, nb): a product of two stacks
+    # of tiny matrices is then one broadcast multiply and a sum over the inner index,
+    # several times faster than numpy's matmul loop over a stack of 2x2 or 3x3.
+    sigma = np.ascontiguousarray(q.transpose(1, 2, 0))
+    maps = np.zeros((block, block, nb), dtype)
+    maps[:, :, :-1] = p.transpose(1, 2, 0)
     span = 1
     while span < nb:
         head = nb - span               # blocks k with k + span <= nb - 1
-        pk = maps[:head]
-        sigma[:head] = sigma[:head] + np.conj(np.swapaxes(pk, 1, 2)) @ sigma[span:] @ pk
-        maps[:head] = maps[span:] @ pk
+        pk = maps[:, :, :head]
+        sigma[:, :, :head] += _soa_matmul(np.conj(pk.transpose(1, 0, 2)),
+                                          _soa_matmul(sigma[:, :, span:], pk))
+        maps[:, :, :head] = _soa_matmul(maps[:, :, span:], pk)
         span *= 2
-    return np.real(np.diagonal(sigma, axis1=1, axis2=2)).ravel()
+    return np.real(np.diagonal(sigma)).ravel()        # (nb, block), node-major
+
+
+def _soa_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Stacks of small matrices in (rows, cols, stack) layout: out[:, :, k] = a[:, :, k]
+    @ b[:, :, k]."""
+    return (a[:, :, None] * b[None]).sum(axis=1)
