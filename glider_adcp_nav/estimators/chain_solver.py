@@ -312,8 +312,10 @@ class BlockedBandSolver:
         if b2.shape[1] > self.CHUNK:
             # Bounded working set: a thousand-node chain times a few hundred columns
             # leaves the cache, which costs more than the extra loop passes.
-            return np.column_stack([self._solve(b2[:, i:i + self.CHUNK])
-                                    for i in range(0, b2.shape[1], self.CHUNK)])
+            out = np.empty(b2.shape)
+            for i in range(0, b2.shape[1], self.CHUNK):
+                out[:, i:i + self.CHUNK] = self._solve(b2[:, i:i + self.CHUNK])
+            return out
         out = self._solve(b2)
         return out[:, 0] if vector else out
 
@@ -503,8 +505,9 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
             y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
             if nk:
-                dense[np.ix_(coupled, coupled)] -= mk_h @ y
-                rhs_d[coupled] -= mk_h @ y_eta
+                mh_sol = mk_h @ sol         # (one product on the contiguous solution)
+                dense[np.ix_(coupled, coupled)] -= mh_sol[:, :nk]
+                rhs_d[coupled] -= mh_sol[:, nk:].reshape(rhs_d[coupled].shape)
         else:
             factor = np.zeros((bandwidth + 1, 0))
             coupled = np.zeros(0, np.int64)
