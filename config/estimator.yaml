@@ -96,6 +96,10 @@
       # correlation time tau of b(t) (first-order Gauss-Markov: b_{k+1} = exp(-dt/tau) b_k +
       # w) [s]. Default: 3600.0
       current_anomaly_time_s: 3600.0
+      # compute the position std exactly at at most this many evenly spread nodes (refined
+      # around the GPS fixes) and interpolate it linearly between them (0 = every node).
+      # Default: 64
+      position_std_max_points: 64
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0

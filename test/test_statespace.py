@@ -118,8 +118,9 @@ def test_positions_within_their_uncertainty(dive, solution):
 @pytest.mark.parametrize("anomaly_std", [0.0, 0.05])
 def test_sparse_solution_equals_dense_solution(anomaly_std):
     # With and without the current anomaly b (3 or 2 complex unknowns per time node).
+    # Every position std exact (position_std_max_points=0) to compare with the dense inverse.
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
-    config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std)
+    config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0)
     ns = state_size(config)
     system = state_space_system(sim.record, config)
     a = system.design.toarray()
@@ -499,3 +500,15 @@ def test_batch_node_times_equal_the_causal_rule():
         batch = node_times(epochs, 20.0)
         assert np.array_equal(batch, np.array(causal))
         assert np.all(np.diff(batch) <= 20.0 + 1e-9) and np.isin(epochs, batch).all()
+
+
+def test_interpolated_position_std_is_close_to_the_exact_one():
+    # The default computes the std exactly at <= 64 nodes (refined around the fixes)
+    # and interpolates in time between them: on a full paper-like dive (~3400 nodes) it
+    # stays within 3 % of the exact std at every node (measured 0.5 %).
+    sim = simulate_dive(load_scenario("paper_like"), seed=2)
+    exact = solve_state_space(sim.record, StateSpaceConfig(position_std_max_points=0))
+    fast = solve_state_space(sim.record)
+    assert fast.track.east_m.size > 1000
+    np.testing.assert_allclose(fast.track.east_m, exact.track.east_m, atol=1e-9)
+    np.testing.assert_allclose(fast.track.east_std_m, exact.track.east_std_m, rtol=0.03)

@@ -14,6 +14,8 @@
 - `split_descent_ascent`: the descent/ascent split. A sample belongs to the *descent* if
   its time is at or before `DiveRecord.bottom_time_s` (the time of the deepest depth
   sample), to the *ascent* if after it.
+- `exact_std_nodes`, `interpolate_std`: where a track's position std is computed
+  exactly (evenly spread, refined around the GPS fixes) and the std in between.
 
 Every matrix is returned in CSR format; only tests call ``.toarray()``.
 """
@@ -230,3 +232,28 @@ def split_descent_ascent(time_s, bottom_time_s: float) -> np.ndarray:
     at the bottom itself is counted in the descent.
     """
     return np.asarray(time_s, dtype=float) > bottom_time_s
+
+
+def exact_std_nodes(k: int, anchors, max_points: int) -> np.ndarray:
+    """Indices of the track nodes (of k) where a position std is computed exactly: every
+    node when `max_points` is 0 or >= k, else `max_points` evenly spread ones refined
+    geometrically (1, 3, 7, ... nodes away) around every anchor (GPS-fix node) and both
+    ends, where the std changes quickly (~sqrt of the time from a fix, not linear).
+    Between them the std is interpolated linearly (`interpolate_std`)."""
+    if not max_points or max_points >= k:
+        return np.arange(k)
+    steps = 2 ** np.arange(int(math.log2(k)) + 1) - 1
+    centres = np.concatenate([[0, k - 1], np.asarray(anchors, dtype=np.int64)])
+    near = (centres[:, None] + np.concatenate([steps, -steps])[None, :]).ravel()
+    nodes = np.rint(np.linspace(0, k - 1, max_points)).astype(np.int64)
+    nodes = np.unique(np.concatenate([nodes, near]))
+    return nodes[(nodes >= 0) & (nodes < k)]
+
+
+def interpolate_std(x, nodes, std_at_nodes) -> np.ndarray:
+    """The std at every point of `x` from its exact values at `x[nodes]` (linear: a
+    velocity error that persists makes the position error grow linearly in time)."""
+    x = np.asarray(x, dtype=float)
+    if nodes.size == x.size:
+        return np.asarray(std_at_nodes, dtype=float)
+    return np.interp(x, x[nodes], std_at_nodes)

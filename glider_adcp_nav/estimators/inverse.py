@@ -710,26 +710,10 @@ def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
 
 def _position_std(sol: _SharedSolve, ix, k, fix_nodes, max_points):
     """(east, north) one-sigma position error at every node: the posterior std of the
-    position unknowns (exact at every node, or at `max_points` evenly spread nodes,
-    refined around the fixes and the ends, with linear interpolation of the std in
-    between)."""
-    nodes = np.arange(k)
-    if max_points and max_points < k:
-        # Evenly spread nodes, refined geometrically around every fix and both ends,
-        # where the std changes quickly (~sqrt of the time from the fix, not linear).
-        steps = 2 ** np.arange(int(math.log2(k)) + 1) - 1
-        centres = np.concatenate([[0, k - 1], np.asarray(fix_nodes, dtype=np.int64)])
-        near = (centres[:, None] + np.concatenate([steps, -steps])[None, :]).ravel()
-        nodes = np.rint(np.linspace(0, k - 1, max_points)).astype(np.int64)
-        nodes = np.unique(np.concatenate([nodes, near]))
-        nodes = nodes[(nodes >= 0) & (nodes < k)]
-    out = []
-    for var in sol.variance(ix + nodes):
-        std = np.sqrt(np.maximum(var, 0.0))
-        # Between exact nodes the std is interpolated linearly: a velocity error that
-        # persists makes the position error grow linearly in time.
-        out.append(np.interp(np.arange(k), nodes, std) if nodes.size < k else std)
-    return tuple(out)
+    position unknowns, exact at `grids.exact_std_nodes` and interpolated between."""
+    nodes = grids.exact_std_nodes(k, fix_nodes, max_points)
+    return tuple(grids.interpolate_std(np.arange(k), nodes, np.sqrt(np.maximum(var, 0.0)))
+                 for var in sol.variance(ix + nodes))
 
 
 def _status(inputs: DiveInputs) -> SolutionStatus:

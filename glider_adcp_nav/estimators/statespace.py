@@ -99,8 +99,9 @@ block, then one dense Cholesky of the (J+1)-square Schur complement
 (`chain_solver.schur_solve`).
 Variances come from the same factors: the profile block from the inverse of the Schur
 complement's triangular factor, the track from a block Takahashi recursion on the banded
-factor plus the profile's contribution -- never a dense inverse of the full matrix.
-(The shared `linalg.SparseLeastSquares` gets covariance diagonals by one solve per
+factor plus the profile's contribution -- never a dense inverse of the full matrix --
+exact at up to `position_std_max_points` nodes (refined around the fixes) and
+interpolated in time between them, as the global inverse does. (The shared `linalg.SparseLeastSquares` gets covariance diagonals by one solve per
 unknown, which for every position of a dive would cost ~K full solves; this module's
 structured solver keeps that to O(K (J+1)^2).)
 """
@@ -191,6 +192,10 @@ class StateSpaceConfig(ConfigBase):
     current_anomaly_time_s: float = setting(
         3600.0, "correlation time tau of b(t) (first-order Gauss-Markov: b_{k+1} = "
                 "exp(-dt/tau) b_k + w)", "s")
+    position_std_max_points: int = setting(
+        64, "compute the position std exactly at at most this many evenly spread nodes "
+            "(refined around the GPS fixes) and interpolate it linearly between them "
+            "(0 = every node)")
     prior_lead_s: float = setting(
         3600.0, "added to a prior profile's age: it must hold over the coming dive, whose "
                 "middle is ~1 h after its start for a 2-4 h dive", "s")
@@ -206,6 +211,9 @@ class StateSpaceConfig(ConfigBase):
                             "prior_lead_s", "current_anomaly_std_m_s", allow_zero=True)
         self.check_positive("huber_threshold")
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
+        self.check("position_std_max_points", isinstance(self.position_std_max_points, int)
+                   and not isinstance(self.position_std_max_points, bool)
+                   and self.position_std_max_points >= 0, "must be an integer >= 0")
         self.check("robust_max_iterations", isinstance(self.robust_max_iterations, int)
                    and not isinstance(self.robust_max_iterations, bool)
                    and self.robust_max_iterations >= 1, "must be an integer >= 1")
@@ -744,7 +752,10 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         if change < 1e-3:
             break
     var_profile = sol.dense_covariance_diagonal()
-    var_pos = sol.chain_covariance_diagonal(np.arange(0, ns, n_per))
+    exact = grids.exact_std_nodes(k, np.searchsorted(asm.node_time_s, asm.gps_time_s),
+                                  config.position_std_max_points)
+    pos_std = grids.interpolate_std(asm.node_time_s, exact, np.sqrt(np.maximum(
+        sol.chain_covariance_diagonal(n_per * exact), 0.0)))
 
     pos, vel = sol.x_chain[0::n_per], sol.x_chain[1::n_per]
     # The water the glider flies through moves at u_o(z_g) + b: TTW = v - u_o(z_g) - b.
@@ -753,7 +764,6 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     glider_z = record.glider_depth_at(asm.node_time_s)
     ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
         - 1j * np.interp(glider_z, nodes_z, u_o.imag)
-    pos_std = np.sqrt(np.maximum(var_pos, 0.0))
     track = Track(time_s=asm.node_time_s, glider_depth_m=glider_z,
                   east_m=pos.real, north_m=pos.imag, east_std_m=pos_std, north_std_m=pos_std,
                   velocity_otg_east_m_s=vel.real, velocity_otg_north_m_s=vel.imag,
