@@ -151,8 +151,46 @@ def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust):
     eig = np.linalg.eigvalsh(normal * d[:, None] * d[None, :])
     rel = 2.0 * eig[-1] / eig[0] * EPS
     assert rel < 1e-5  # the premise of the tolerance: not a degenerate system
+    if two_profiles:  # the bottom separator splits the chain: the split path is tested
+        from glider_adcp_nav.estimators.chain_solver import chain_segments
+        layout = inverse.chain_layout(s)
+        assert len(chain_segments(layout.blocks(1.0 / s.sigma ** 2)[0])) == 2
     a_f, b_f = _fields(new), _fields(old)
     for key in a_f:
         scale = np.nanmax(np.abs(b_f[key]))
         np.testing.assert_allclose(a_f[key], b_f[key], atol=rel * scale, rtol=0,
                                    err_msg=key)
+
+
+@pytest.mark.parametrize("m", [6, 24])   # 24 profile nodes: the blocked band solve per part
+def test_split_chain_schur_solve_equals_dense(m):
+    """Two nodes moved from the chain to the dense block (the two-profile inverse's
+    bottom separator) split the chain in two independent parts (`chain_segments`);
+    solution, chain and dense variances still equal the dense inverse."""
+    from glider_adcp_nav.estimators.chain_solver import chain_segments
+    k = 37
+    design, sigma, _, _, rng = _chain_problem(k=k, m=m)
+    sep = np.array([17, 18])
+    nodes = np.setdiff1d(np.arange(k), sep)
+    chain = np.column_stack([nodes, k + m + nodes]).ravel()
+    dense = np.concatenate([np.arange(k, k + m), sep, k + m + sep])
+    a = design.toarray() / sigma[:, None]
+    perm = np.concatenate([chain, dense])
+    p = (a.T @ a)[np.ix_(perm, perm)]
+    nc = chain.size
+    layout = ChainLayout(design, chain, dense)
+    band, _, _ = layout.blocks(1.0 / sigma ** 2)
+    assert chain_segments(band) == [(0, 34), (34, nc)]
+    eta = rng.normal(size=(p.shape[0], 2))
+    sol = schur_solve(band, sp.csr_matrix(p[:nc, nc:]), eta[:nc], p[nc:, nc:], eta[nc:],
+                      bandwidth=layout.bandwidth, block=4, chain_is_band=True)
+    assert sol.segments is not None and len(sol.segments) == 2
+    inv, x = np.linalg.inv(p), np.linalg.solve(p, eta)
+    # As above: cond(p) ~ 1e4, 1e-9 relative is far above rounding, far below any error.
+    scale = np.abs(x).max()
+    np.testing.assert_allclose(np.concatenate([sol.x_chain, sol.x_dense]), x,
+                               atol=1e-9 * scale)
+    v = np.diag(inv)
+    np.testing.assert_allclose(sol.chain_covariance_diagonal(np.arange(nc)), v[:nc],
+                               rtol=1e-9)
+    np.testing.assert_allclose(sol.dense_covariance_diagonal(), v[nc:], rtol=1e-9)

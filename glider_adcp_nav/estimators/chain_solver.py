@@ -53,6 +53,9 @@ class SchurSolution:
     # order), `y_imag` the imaginary parts of the columns `y_imag_cols` only.
     y_imag_cols: np.ndarray | None = None
     y_imag: np.ndarray | None = None
+    # With a block-diagonal chain (`chain_segments`): [(start, stop, columns of Y that
+    # are nonzero in those rows)]; Y is zero outside these blocks.
+    segments: list | None = None
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
     _band_solver: object = field(default=None, repr=False)
@@ -148,6 +151,8 @@ class SchurSolution:
         d = self._chain_inv_diag[rows]
         if self.coupled.size and self.y_imag_cols is not None:
             return d + self._parts_quadratic_diagonal(rows)
+        if self.coupled.size and self.segments is not None:
+            return d + self._segmented_quadratic_diagonal(rows)
         if self.coupled.size and np.isrealobj(self.y) and np.isrealobj(self.schur_factor):
             # All real (the inverse's shared east/north system): W = Linv^H is upper
             # triangular on the coupled block when every dense index is coupled.
@@ -185,6 +190,23 @@ class SchurSolution:
             d = d + np.sum(z.real ** 2 + z.imag ** 2, axis=1)
         return d.real
 
+
+    def _segmented_quadratic_diagonal(self, rows) -> np.ndarray:
+        """diag(Y S^-1 Y^T)[rows] for a block-diagonal chain: the rows of each part see
+        only its columns J of Y, so only the covariance block Sigma_JJ enters, through
+        its Cholesky factor (a quarter of the work of the full product for two halves)."""
+        rows = np.asarray(rows)
+        out = np.zeros(rows.size)
+        li = self.schur_factor_inv[:, self.coupled]
+        for s0, s1, cols in self.segments:
+            sel = np.flatnonzero((rows >= s0) & (rows < s1))
+            if not (sel.size and cols.size):
+                continue
+            lj = li[:, cols]
+            factor = np.linalg.cholesky(lj.T @ lj)        # Sigma_JJ = F F^T
+            z = self.y[np.ix_(rows[sel], cols)] @ factor
+            out[sel] = np.einsum("ij,ij->i", z, z)
+        return out
 
     def _parts_quadratic_diagonal(self, rows) -> np.ndarray:
         """diag(Y S^-1 Y^H)[rows] with Y in parts (Re Y, Im Y on the columns H):
@@ -494,20 +516,30 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 mk_h = dense_mk.T
             nk = coupled.size
             eta2 = eta_c.reshape(n_c, -1)
-            rhs = np.empty((n_c, nk + eta2.shape[1]))
-            rhs[:, :nk] = dense_mk
-            rhs[:, nk:] = eta2
-            if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
-                band_solver = BlockedBandSolver(factor)
-                sol = band_solver.solve(rhs)
-            else:
+            segments = chain_segments(band)
+            if len(segments) > 1 and nk:
+                y, y_eta2, update, segment_cols = _segmented_solve(
+                    factor, segments, sp.csr_matrix(dense_mk), eta2)
                 band_solver = None
-                sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
-            y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
-            if nk:
-                mh_sol = mk_h @ sol         # (one product on the contiguous solution)
-                dense[np.ix_(coupled, coupled)] -= mh_sol[:, :nk]
-                rhs_d[coupled] -= mh_sol[:, nk:].reshape(rhs_d[coupled].shape)
+                y_eta = y_eta2.reshape(eta_c.shape)
+                dense[np.ix_(coupled, coupled)] -= update[:, :nk]
+                rhs_d[coupled] -= update[:, nk:].reshape(rhs_d[coupled].shape)
+            else:
+                segment_cols = None
+                rhs = np.empty((n_c, nk + eta2.shape[1]))
+                rhs[:, :nk] = dense_mk
+                rhs[:, nk:] = eta2
+                if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+                    band_solver = BlockedBandSolver(factor)
+                    sol = band_solver.solve(rhs)
+                else:
+                    band_solver = None
+                    sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
+                y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
+                if nk:
+                    mh_sol = mk_h @ sol         # (one product on the contiguous solution)
+                    dense[np.ix_(coupled, coupled)] -= mh_sol[:, :nk]
+                    rhs_d[coupled] -= mh_sol[:, nk:].reshape(rhs_d[coupled].shape)
         else:
             factor = np.zeros((bandwidth + 1, 0))
             coupled = np.zeros(0, np.int64)
@@ -515,6 +547,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             y_eta = np.zeros(eta_c.shape)
             mk_h = np.zeros((0, 0))
             band_solver = None
+            segment_cols = None
         low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise EstimationError(f"the normal equations are not positive definite ({exc}): "
@@ -523,7 +556,55 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     x_c = y_eta - y @ x_d[coupled] if n_c else y_eta
     return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
-                         _band_solver=band_solver)
+                         segments=segment_cols, _band_solver=band_solver)
+
+
+def chain_segments(band: np.ndarray) -> list[tuple[int, int]]:
+    """[(start, stop)) of the independent parts of a banded matrix in lower band storage:
+    C is block diagonal with these blocks (no entry links row >= stop to column < stop).
+    A chain split by moving a separator's unknowns to the dense block (the two-profile
+    inverse at the bottom of the dive) has two."""
+    n = band.shape[1]
+    if n == 0:
+        return []
+    cover = np.zeros(n + 1, np.int64)   # difference array of the links across i-1 | i
+    for r in range(1, band.shape[0]):
+        c = np.flatnonzero(band[r, :max(n - r, 0)] != 0)
+        np.add.at(cover, c + 1, 1)
+        np.add.at(cover, c + r + 1, -1)
+    starts = np.flatnonzero(np.cumsum(cover[:n])[1:] == 0) + 1
+    edges = np.concatenate([[0], starts, [n]])
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def _segmented_solve(factor, segments, mk_csr, eta2):
+    """Y = C^-1 M_K, C^-1 eta and the Schur update M_K^T [Y, C^-1 eta] when C is block
+    diagonal (`chain_segments`): each part solves only the columns of M_K it touches --
+    Y is zero elsewhere -- so the two halves of a split dive cost half the full solve.
+    Returns (Y, C^-1 eta, update (nk, nk + r), [(start, stop, columns)])."""
+    n_c, nk = mk_csr.shape
+    r = eta2.shape[1]
+    y = np.zeros((n_c, nk))
+    y_eta = np.empty((n_c, r))
+    update = np.zeros((nk, nk + r))
+    segment_cols = []
+    for s0, s1 in segments:
+        part = mk_csr[s0:s1]
+        cols = np.unique(part.indices)
+        rhs = np.empty((s1 - s0, cols.size + r))
+        rhs[:, :cols.size] = part[:, cols].toarray()
+        rhs[:, cols.size:] = eta2[s0:s1]
+        f = factor[:, s0:s1]
+        sol = BlockedBandSolver(f).solve(rhs) if rhs.shape[1] >= \
+            BlockedBandSolver.MIN_COLUMNS else \
+            sla.cho_solve_banded((f, True), rhs, check_finite=False)
+        y[s0:s1, cols] = sol[:, :cols.size]
+        y_eta[s0:s1] = sol[:, cols.size:]
+        prod = part[:, cols].T.tocsr() @ sol
+        update[np.ix_(cols, cols)] += prod[:, :cols.size]
+        update[cols, nk:] += prod[:, cols.size:]
+        segment_cols.append((s0, s1, cols))
+    return y, y_eta, update, segment_cols
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:

@@ -670,11 +670,21 @@ def chain_layout(system) -> ChainLayout:
     """The inverse's unknowns as a banded chain and a dense block: per time node j the
     pair (u_g(t_j), X(t_j)) -- smoothness, trapezoid and GPS rows only link nodes up to
     two apart, a band of 4 -- and the profile node(s) u_o, coupled to the chain through
-    the ADCP and TTW rows. `system` is `inverse_system`'s result (public for the
-    bench)."""
+    the ADCP and TTW rows. With two profiles the two nodes at the bottom (the last
+    descent node and the next) join the dense block as a separator: no row links the
+    nodes before them to those after, so the chain splits into the descent part (coupled
+    only to the descent profile) and the ascent part, and the structured solver solves
+    each part for its own profile's columns only (`chain_solver.chain_segments`) -- half
+    the work of the whole chain against both profiles. `system` is `inverse_system`'s
+    result (public for the bench)."""
     j = np.arange(system.k)
-    chain = np.column_stack([system.ig + j, system.ix + j]).ravel()
     dense = np.arange(system.io[0], system.io[0] + system.n_prof * system.m)
+    descent = np.flatnonzero(system.gp == 0)
+    if system.n_prof == 2 and descent.size >= 2 and descent[-1] + 2 < system.k:
+        sep = descent[-1] + np.arange(2)
+        j = np.setdiff1d(j, sep)
+        dense = np.concatenate([dense, system.ig + sep, system.ix + sep])
+    chain = np.column_stack([system.ig + j, system.ix + j]).ravel()
     return ChainLayout(system.design, chain, dense)
 
 
