@@ -22,7 +22,10 @@ real coefficients: its chain is [u_g, X] per time node (second differences of u_
 two nodes, so C is block tridiagonal in blocks of two nodes, `block=4`), its dense block
 the profile node(s); an all-real system is solved in real arithmetic throughout, for
 several right-hand sides at once, and `SchurSolution.solve` reuses the factors for more.
-The inverse of the Schur factor (for variances) is formed on first use only.
+The inverse of the Schur factor (for variances) is formed on first use only. A chain
+that falls apart into independent parts (`chain_segments`: the two-profile inverse with
+its bottom nodes in the dense block) is solved part by part, each against the dense
+columns it touches only.
 """
 
 from __future__ import annotations

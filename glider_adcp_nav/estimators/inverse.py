@@ -92,7 +92,9 @@ the chain (u_g(t_j), X(t_j)) per time node -- rows 2, 3, 7, 9 link nodes at most
 apart, a band of 4 -- and the dense block of the profile node(s), N = [[C, M], [M^T, D]]
 is solved by `chain_solver.schur_solve` (banded Cholesky of C, dense Cholesky of the
 Schur complement S = D - M^T C^-1 M; `linalg.ChainLayout` assembles C, M, D from the
-rows with one weighted sum). IRLS changes only the weights of the down-weighted ADCP
+rows with one weighted sum). With two profiles the two time nodes at the bottom join
+the dense block: the chain then splits into a descent and an ascent part, each solved
+against its own profile only (`chain_layout`). IRLS changes only the weights of the down-weighted ADCP
 cells: later iterations keep the first factorisation and add the change as a low-rank
 (Woodbury) term (`ChainLeastSquares.reweighted`).
 
