@@ -511,18 +511,17 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 coupled = np.flatnonzero(np.diff(m.indptr) > 0)
                 mk = m[:, coupled]
                 mk_h = mk.T.tocsr()   # sparse: M^T Y costs nnz(M) x |coupled|
-                dense_mk = mk.toarray()
             else:
                 m = np.asarray(coupling, dtype=float)
                 coupled = np.flatnonzero(np.any(m != 0, axis=0))
-                dense_mk = m[:, coupled]
-                mk_h = dense_mk.T
+                mk = m[:, coupled]
+                mk_h = mk.T
             nk = coupled.size
             eta2 = eta_c.reshape(n_c, -1)
             segments = chain_segments(band)
             if len(segments) > 1 and nk:
                 y, y_eta2, update, segment_cols = _segmented_solve(
-                    factor, segments, sp.csr_matrix(dense_mk), eta2)
+                    factor, segments, sp.csr_matrix(mk), eta2)
                 band_solver = None
                 y_eta = y_eta2.reshape(eta_c.shape)
                 dense[np.ix_(coupled, coupled)] -= update[:, :nk]
@@ -530,7 +529,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             else:
                 segment_cols = None
                 rhs = np.empty((n_c, nk + eta2.shape[1]))
-                rhs[:, :nk] = dense_mk
+                rhs[:, :nk] = mk.toarray() if sp.issparse(mk) else mk
                 rhs[:, nk:] = eta2
                 if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
                     band_solver = BlockedBandSolver(factor)
