@@ -288,37 +288,43 @@ class ChainLayout:
         nc, nd = chain.size, dense.size
         self.n_chain, self.n_dense = nc, nd
 
-        # Every ordered pair (e, f) of entries of the same row.
+        # Every unordered pair {e, f} of entries of the same row (e = f included): for
+        # the rows of each length c, the c (c + 1) / 2 index pairs of triu(c) at once.
         counts = np.diff(a.indptr)
-        row_of = np.repeat(np.arange(a.shape[0]), counts)
-        first = np.repeat(np.arange(a.nnz), counts[row_of])
-        start = a.indptr[row_of[first]]
-        # offset of each partner within its row: 0..count-1 for every entry
-        run = np.arange(first.size) - np.repeat(np.cumsum(counts[row_of]) - counts[row_of],
-                                                counts[row_of])
-        second = start + run
-        i = self.position[a.indices[first]]
-        j = self.position[a.indices[second]]
+        first, second, row = [], [], []
+        for c in np.unique(counts[counts > 0]).tolist():
+            rows_c = np.flatnonzero(counts == c)
+            p, q = np.triu_indices(c)
+            base = a.indptr[rows_c][:, None]
+            first.append((base + p[None, :]).ravel())
+            second.append((base + q[None, :]).ravel())
+            row.append(np.repeat(rows_c, p.size))
+        cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64)  # noqa: E731
+        first, second, row = cat(first), cat(second), cat(row)
+        pe, pf = self.position[a.indices[first]], self.position[a.indices[second]]
+        i, j = np.maximum(pe, pf), np.minimum(pe, pf)          # i >= j
         val = a.data[first] * a.data[second]
-        row = row_of[first]
-        band_pair = (i < nc) & (j < nc) & (i >= j)
+        band_pair = i < nc
         self.bandwidth = int((i - j)[band_pair].max(initial=0))
         bw1 = self.bandwidth + 1
-        coupling_pair = (i < nc) & (j >= nc)
-        dense_pair = (i >= nc) & (j >= nc)
+        coupling_pair = (j < nc) & (i >= nc)
+        dense_pair = j >= nc
         # Coupling pattern in CSC order (column = dense index, sorted rows inside).
-        keys = (j[coupling_pair] - nc) * nc + i[coupling_pair]
+        keys = (i[coupling_pair] - nc) * nc + j[coupling_pair]
         unique_keys, coupling_slot = np.unique(keys, return_inverse=True)
         self._m_rows = unique_keys % nc
         self._m_indptr = np.searchsorted(unique_keys // nc, np.arange(nd + 1))
         n_band = bw1 * nc
+        d0 = n_band + unique_keys.size
         target = np.empty(i.size, dtype=np.int64)
         target[band_pair] = (i - j)[band_pair] * nc + j[band_pair]
         target[coupling_pair] = n_band + coupling_slot
-        target[dense_pair] = n_band + unique_keys.size + (i - nc)[dense_pair] * nd \
-            + (j - nc)[dense_pair]
-        keep = band_pair | coupling_pair | dense_pair
-        self._target, self._row, self._val = target[keep], row[keep], val[keep]
+        target[dense_pair] = d0 + (i - nc)[dense_pair] * nd + (j - nc)[dense_pair]
+        # The dense block is stored whole: an off-diagonal pair lands on both sides.
+        mirror = np.flatnonzero(dense_pair & (i != j))
+        self._target = np.concatenate([target, d0 + (j[mirror] - nc) * nd + (i[mirror] - nc)])
+        self._row = np.concatenate([row, row[mirror]])
+        self._val = np.concatenate([val, val[mirror]])
         self._sizes = (n_band, unique_keys.size, nd * nd)
 
     def blocks(self, row_weight):
