@@ -15,7 +15,7 @@ from glider_adcp_nav.simulation import load_scenario, simulate_dive
 EPS = np.finfo(float).eps
 
 
-def _sparse_lu(layout, sigma, previous):
+def _sparse_lu(layout, sigma, previous, prime=None):
     return SparseLeastSquares(layout.design, sigma)
 
 

@@ -321,26 +321,43 @@ class _SharedSolve:
     with P the prior precision of a (rows 6) and Q = sum_c B_c^T W B_c.
     """
 
-    def __init__(self, ls: ChainLeastSquares, data, ttw_rows, coupling, prior_rows,
+    @staticmethod
+    def scale_columns(design, sigma, ttw_rows, coupling):
+        """(B_e, B_n, [A^T W B_e, A^T W B_n]) of the TTW-scale unknowns (class docstring),
+        or None without a scale fit. Only the TTW rows enter, whose weights IRLS never
+        changes: computed once per dive, and the extra right-hand sides of every solve."""
+        if ttw_rows is None:
+            return None
+        w = 1.0 / np.asarray(sigma, dtype=float)[ttw_rows] ** 2
+        c_r, c_i = coupling.real, coupling.imag                 # (r_T, q): -W_jl p_j
+        b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
+        b_n = np.hstack([c_i, c_r])
+        a_t = design[ttw_rows].T
+        return b_e, b_n, np.column_stack([a_t @ (w[:, None] * b_e), a_t @ (w[:, None] * b_n)])
+
+    @staticmethod
+    def rhs_columns(data, columns, n_unknowns):
+        """(data as [east, north], extra right-hand sides) of `ChainLeastSquares.solve_with`
+        (also its `prime`)."""
+        extra = np.zeros((n_unknowns, 0)) if columns is None else columns[2]
+        return _two_columns(data), extra
+
+    def __init__(self, ls: ChainLeastSquares, data, ttw_rows, columns, prior_rows,
                  prior_sigma, prior_mean):
         self.ls = ls
-        d = _two_columns(data)
-        self.fit = ttw_rows is not None
+        d, extra = self.rhs_columns(data, columns, ls.n_unknowns)
+        self.fit = columns is not None
         if not self.fit:
-            self.y = ls.solve_with(d, np.zeros((ls.n_unknowns, 0)))
+            self.y = ls.solve_with(d, extra)
             self.a = np.zeros(0)
             self.g = {}
             self.s_inv = np.zeros((0, 0))
             return
         w = ls.row_weight[ttw_rows]
-        c_r, c_i = coupling.real, coupling.imag                 # (r_T, q): -W_jl p_j
-        b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
-        b_n = np.hstack([c_i, c_r])
-        a_t = ls.design[ttw_rows].T
-        m_e = a_t @ (w[:, None] * b_e)
-        m_n = a_t @ (w[:, None] * b_n)
-        sol = ls.solve_with(d, np.column_stack([m_e, m_n]))
+        b_e, b_n, extra = columns
         q2 = b_e.shape[1]
+        m_e, m_n = extra[:, :q2], extra[:, q2:]
+        sol = ls.solve_with(d, extra)
         h, g_e, g_n = sol[:, :2], sol[:, 2:2 + q2], sol[:, 2 + q2:]
         # Prior rows act on ar and ai alike (real coefficients, complex data).
         pw = 1.0 / np.asarray(prior_sigma) ** 2
@@ -521,16 +538,17 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
         scale_nodes=scale_nodes)
 
 
-def _chain_least_squares(layout: ChainLayout, sigma, previous):
+def _chain_least_squares(layout: ChainLayout, sigma, previous, prime=None):
     """The factorised problem of one IRLS iteration: the structured solve, reusing the
-    previous iteration's factorisation when few weights changed."""
-    return ChainLeastSquares(layout, sigma) if previous is None else \
-        previous.reweighted(sigma)
+    previous iteration's factorisation when few weights changed; a new factorisation
+    also solves the `prime` right-hand sides (`ChainLeastSquares`)."""
+    return ChainLeastSquares(layout, sigma, prime=prime) if previous is None else \
+        previous.reweighted(sigma, prime)
 
 
 def _solve(record: DiveRecord, config, two_profiles: bool,
            least_squares=_chain_least_squares) -> DiveSolution:
-    """The inverse; `least_squares(layout, sigma, previous)` is the factorised problem
+    """The inverse; `least_squares(layout, sigma, previous, prime)` is the factorised problem
     of an IRLS iteration (`_chain_least_squares`; a test passes the general sparse LU,
     `SparseLeastSquares`, to compare)."""
     started = time.perf_counter()
@@ -558,11 +576,13 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     weights = np.ones(n_cells)
     iterations = 0
     layout = chain_layout(s)  # the structure, built once for every IRLS iteration
+    columns = _SharedSolve.scale_columns(design, sigma, ttw_rows, coupling)
+    prime = _SharedSolve.rhs_columns(data, columns, layout.n_unknowns)
     ls = None
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
-        ls = least_squares(layout, sigma, ls)
-        sol = _SharedSolve(ls, data, ttw_rows, coupling, prior_rows, prior_sigma,
+        ls = least_squares(layout, sigma, ls, prime)
+        sol = _SharedSolve(ls, data, ttw_rows, columns, prior_rows, prior_sigma,
                            prior_mean)
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:

@@ -366,7 +366,8 @@ class ChainLeastSquares:
         sigma: (r,) one-sigma error of each row (> 0).
     """
 
-    def __init__(self, layout: ChainLayout, sigma, _base: "ChainLeastSquares | None" = None):
+    def __init__(self, layout: ChainLayout, sigma, _base: "ChainLeastSquares | None" = None,
+                 prime=None):
         sigma = np.asarray(sigma, dtype=float).ravel()
         a = layout.design
         if sigma.shape != (a.shape[0],) or not np.all(sigma > 0) or not np.all(np.isfinite(sigma)):
@@ -385,9 +386,23 @@ class ChainLeastSquares:
         band, m, d = layout.blocks(self.row_weight)
         nc = layout.n_chain
         scale = max(float(band[0].max(initial=0.0)), float(np.diag(d).max(initial=0.0)))
-        self._solution = schur_solve(band, m, np.zeros(nc), d, np.zeros(layout.n_dense),
+        # `prime` = (data, extra): the first `solve_with` right-hand sides, solved with the
+        # factorisation itself (one band pass shared with the Schur complement's columns)
+        # and kept for `solve_with`.
+        if prime is not None:
+            d2, extra = self._rhs_columns(*prime)
+            b = np.column_stack([self.rhs(d2), extra])[layout.perm]
+            eta_c, eta_d = b[:nc], b[nc:]
+        else:
+            eta_c, eta_d = np.zeros(nc), np.zeros(layout.n_dense)
+        self._solution = schur_solve(band, m, eta_c, d, eta_d,
                                      layout.bandwidth, block=max(layout.bandwidth, 1),
                                      chain_is_band=True)
+        if prime is not None:
+            x0 = np.empty((self.n_unknowns, b.shape[1]))
+            x0[layout.chain] = self._solution.x_chain
+            x0[layout.dense] = self._solution.x_dense
+            self._solved = (d2.copy(), extra.copy(), x0)
         # Cholesky without pivoting succeeds on a numerically singular matrix with tiny
         # pivots: the same test as SparseLeastSquares.
         pivots = np.concatenate([self._solution.chain_factor[0] if nc else np.zeros(0),
@@ -396,15 +411,15 @@ class ChainLeastSquares:
             raise EstimationError(f"the least-squares system of {self.n_unknowns} unknowns "
                                   "is singular or nearly so: the data do not determine them")
 
-    def reweighted(self, sigma) -> "ChainLeastSquares":
+    def reweighted(self, sigma, prime=None) -> "ChainLeastSquares":
         """The same design with new row sigmas, reusing this factorisation when few rows
-        change (class docstring)."""
+        change (class docstring); `prime` as in the constructor, for a new one."""
         base = self._base
         w = 1.0 / np.asarray(sigma, dtype=float).ravel() ** 2
         changed = np.count_nonzero(w != base.row_weight) if w.shape == base.row_weight.shape \
             else w.size
         if changed > max(64, self.layout.n_dense):
-            return ChainLeastSquares(self.layout, sigma)
+            return ChainLeastSquares(self.layout, sigma, prime=prime)
         return ChainLeastSquares(self.layout, sigma, _base=base)
 
     # --- low-rank reweighting ----------------------------------------------------------
@@ -476,8 +491,7 @@ class ChainLeastSquares:
         so an IRLS iteration needs band solves only for the columns of U of newly
         changed rows."""
         d = np.asarray(data, dtype=float)
-        d2 = d[:, None] if d.ndim == 1 else d
-        extra = np.asarray(extra, dtype=float).reshape(self.n_unknowns, -1)
+        d2, extra = self._rhs_columns(data, extra)
         base = self._base
         cached = getattr(base, "_solved", None)
         if cached is None or cached[0].shape != d2.shape or cached[1].shape != extra.shape \
@@ -494,6 +508,11 @@ class ChainLeastSquares:
 
     def solve(self, data) -> np.ndarray:
         return self.apply_inverse(self.rhs(data))
+
+    def _rhs_columns(self, data, extra):
+        d = np.asarray(data, dtype=float)
+        return (d[:, None] if d.ndim == 1 else d,
+                np.asarray(extra, dtype=float).reshape(self.n_unknowns, -1))
 
     def covariance_diagonal(self, indices=None) -> np.ndarray:
         """Posterior variances of the unknowns `indices` (default all): chain unknowns
