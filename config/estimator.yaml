@@ -58,9 +58,10 @@
       # one-sigma change of the current between adjacent depth bins [m/s per bin]. Default:
       # 0.02
       profile_difference_m_s: 0.02
-      # weak prior on every profile bin (0 +- this) when no prior profile is given [m/s].
-      # Default: 1.0
-      profile_prior_std_m_s: 1.0
+      # prior on every profile bin (0 +- this) when no prior profile is given; with the first
+      # differences it is a current of ~0.08 m/s std correlated over ~150 m, which keeps the
+      # first dive's level from following the surface drift alone [m/s]. Default: 0.3
+      profile_prior_std_m_s: 0.3
       # spacing of the profile's depth nodes [m]. Default: 5.0
       depth_bin_m: 5.0
       # deepest profile node of the window (a fixed, bounded depth grid; cells below it are
@@ -84,9 +85,11 @@
       huber_threshold: 2.5
       # IRLS iteration limit (solves per dive). Default: 10
       robust_max_iterations: 10
-      # growth of a prior profile's uncertainty with its age (a depth-coherent random walk):
-      # variance += this^2 per hour [m/s/sqrt(h)]. Default: 0.03
-      prior_drift_m_s_per_sqrt_h: 0.03
+      # growth of a prior profile's (the previous dive's) uncertainty with its age,
+      # depth-coherent: variance += this^2 per hour. Onboard the previous dive's GPS-anchored
+      # profile is a better guide to the level under water than the surface drift, so it is
+      # trusted more than in the batch [m/s/sqrt(h)]. Default: 0.01
+      prior_drift_m_s_per_sqrt_h: 0.01
       # stationary std of the depth-uniform current anomaly b(t) (per component): the time
       # variation of the current during a dive that a single profile u_o(z) cannot hold
       # (internal tides, inertial motions: 5-10 cm/s). 0 = off (a current constant in time,

@@ -239,7 +239,7 @@ def test_prior_set_later_is_inflated_and_reset_dive_carries_on(dive):
     depth = np.arange(0.0, 151.0, 5.0)
     profiles = {}
     for age_s in (0.0, 7200.0):
-        est, _ = window(r)
+        est, _ = window(r, prior_drift_m_s_per_sqrt_h=0.03)   # (the figures below use it)
         feed(est, r, until=now)
         est.set_prior_profile(_flat_prior(now - age_s, depth))
         profiles[age_s] = est.estimate().profile

@@ -91,6 +91,21 @@ class SlidingWindowConfig(StateSpaceConfig):
     max_depth_m: float = setting(
         1000.0, "deepest profile node of the window (a fixed, bounded depth grid; cells "
                 "below it are dropped)", "m")
+    # Two priors matter more onboard than after the dive: under water no GPS fixes the
+    # level of the current, only the prior and the pre-dive surface drift (which carries
+    # windage and a surface layer the deep water does not share) do. Both defaults were
+    # chosen on surfacing errors over simulated missions and the shared real dives
+    # (docs/method.md, "Onboard priors"); the batch keeps its own, GPS-anchored ones.
+    profile_prior_std_m_s: float = setting(
+        0.3, "prior on every profile bin (0 +- this) when no prior profile is given; with "
+             "the first differences it is a current of ~0.08 m/s std correlated over "
+             "~150 m, which keeps the first dive's level from following the surface drift "
+             "alone", "m/s")
+    prior_drift_m_s_per_sqrt_h: float = setting(
+        0.01, "growth of a prior profile's (the previous dive's) uncertainty with its age, "
+              "depth-coherent: variance += this^2 per hour. Onboard the previous dive's "
+              "GPS-anchored profile is a better guide to the level under water than the "
+              "surface drift, so it is trusted more than in the batch", "m/s/sqrt(h)")
     window_s: float = setting(
         300.0, "longest time span of the states kept in the window (older ones are "
                "marginalised)", "s")
