@@ -5,6 +5,7 @@ state-space solve time.
     .venv/bin/python bench/bench_sliding_window.py [--dives N] [--scenario NAME]
                                                    [--no-dense] [--calibration N]
                                                    [--skill N] [--surfacing N]
+                                                   [--missions N]
 
 1. Window: `iter_mission(load_scenario(NAME), N, seed=1)` (default realtime_subset,
    40 dives of ~2.5 h) replayed sample by sample into one SlidingWindowEstimator
@@ -36,6 +37,16 @@ state-space solve time.
    post-dive fix, minus the fix; east and north) within 1.96 sigma (state covariance
    carried to the fix time plus the fix's own variance). The window is skipped.
 
+6. With --missions N: the window's surfacing error against both dead-reckoning
+   baselines over N-dive missions (seeds 1 and 2) of six scenarios and over the shared
+   real Seaglider missions (when present: GLIDER_ADCP_NAV_SEAGLIDER_DATA or
+   ../shared/data/seaglider), for the default window and for the previous onboard
+   priors (profile prior 1.0 m/s per bin, prior drift 0.03 m/s/sqrt(h)): per mission
+   every dive's window / model-only / previous-DAC error (m), and the medians of
+   window / model-only (all dives and first dives), window / previous-DAC (later dives),
+   how often the window beats the previous-DAC baseline and both, and the surfacing z
+   coverage as in 5. The window is skipped.
+
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
 """
@@ -49,6 +60,7 @@ import time
 import tracemalloc
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -183,6 +195,80 @@ def surfacing_table(scenario_name: str, n: int):
               f"{float(np.sqrt(np.mean(z ** 2))):.2f}")
 
 
+MISSION_SCENARIOS = ("paper_like", "realtime_subset", "strong_shear", "turning", "model_slow",
+                     "tidal")
+REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
+
+
+def _surfacing_outcomes(records, config):
+    """Per dive (window error m, model-only error m, previous-DAC error m or None,
+    east/north z-scores or None)."""
+    z = {}
+
+    def on_surfacing(k, estimate):
+        if estimate is None or not estimate.state.position_anchored:
+            return
+        state, fix = estimate.state, records[k].post_dive_fix
+        dt = fix.time_s - state.time_s
+        plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
+        fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
+        pos = (state.east_m, state.north_m)
+        vel = (state.velocity_east_m_s, state.velocity_north_m_s)
+        c = state.covariance
+        z[k] = [(pos[i] + vel[i] * dt - float(fix_en[i])) / math.sqrt(
+            c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
+            + fix.horizontal_std_m ** 2) for i in (0, 1)]
+
+    out = navigate_records(records, config, on_surfacing=on_surfacing)
+    return [(o["surfacing_error_m"], o["dr_model_only_error_m"],
+             o.get("dr_previous_dac_error_m"), z.get(k)) for k, o in enumerate(out)]
+
+
+def _mission_summary(results) -> str:
+    dives = [v for r in results for v in r if v[0] is not None]
+    first = [r[0] for r in results if r and r[0][0] is not None]
+    later = [v for r in results for v in r[1:] if v[0] is not None and v[2] is not None]
+    zs = np.array([x for v in dives if v[3] for x in v[3]])
+    med = lambda pairs: float(np.median([a / b for a, b in pairs])) if pairs else math.nan  # noqa: E731
+    return (f"window/model-only {med([(v[0], v[1]) for v in dives]):.2f} (first dives "
+            f"{med([(v[0], v[1]) for v in first]):.2f}), later dives window/previous-DAC "
+            f"{med([(v[0], v[2]) for v in later]):.2f}, beats previous-DAC "
+            f"{np.mean([v[0] < v[2] for v in later]) if later else math.nan:.0%}, beats both "
+            f"{np.mean([v[0] < min(v[1], v[2]) for v in later]) if later else math.nan:.0%}; "
+            f"mean error {np.mean([v[0] for v in dives]):.0f} m; z within 1.96: "
+            f"{skill.coverage(zs) if zs.size else math.nan:.0%}")
+
+
+def missions_table(n_dives: int):
+    from glider_adcp_nav.io.load import load_dives
+    from glider_adcp_nav.simulation import simulate_mission
+
+    missions = {f"{name}/{seed}": [d.record for d in simulate_mission(load_scenario(name),
+                                                                      n_dives, seed)]
+                for name in MISSION_SCENARIOS for seed in (1, 2)}
+    root = Path(os.environ.get("GLIDER_ADCP_NAV_SEAGLIDER_DATA",
+                               Path(__file__).resolve().parents[1] / "../shared/data/seaglider"))
+    for folder in REAL_MISSIONS:
+        files = sorted((root / folder).glob("p*.nc"))
+        if files:
+            missions[folder] = load_dives(files)
+    configs = {"default window": SlidingWindowConfig(),
+               "previous onboard priors (1.0 m/s, 0.03 m/s/sqrt(h))":
+                   SlidingWindowConfig(profile_prior_std_m_s=1.0,
+                                       prior_drift_m_s_per_sqrt_h=0.03)}
+    for label, config in configs.items():
+        results = {name: _surfacing_outcomes(recs, config) for name, recs in missions.items()}
+        print(f"{label}: per mission, each dive window / model-only / previous-DAC error (m)")
+        for name, r in results.items():
+            cells = " ".join(f"{v[0]:.0f}/{v[1]:.0f}/" + ("-" if v[2] is None else f"{v[2]:.0f}")
+                             for v in r if v[0] is not None)
+            print(f"  {name:18s} {cells}")
+        for kind, names in (("simulated", [n for n in results if "/" in n]),
+                            ("real", [n for n in results if "/" not in n])):
+            if names:
+                print(f"  {kind}: {_mission_summary([results[n] for n in names])}")
+
+
 def skill_table(n: int):
     """Per scenario (default currents, time-varying where the scenario says so): mean
     profile/position RMSE of the state-space solution and of the two dead-reckoning
@@ -215,6 +301,7 @@ def main():
     parser.add_argument("--calibration", type=int, default=0, metavar="N")
     parser.add_argument("--skill", type=int, default=0, metavar="N")
     parser.add_argument("--surfacing", type=int, default=0, metavar="N")
+    parser.add_argument("--missions", type=int, default=0, metavar="N")
     args = parser.parse_args()
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
 
@@ -229,6 +316,9 @@ def main():
         skill_table(args.skill)
     if args.surfacing:
         surfacing_table(args.scenario, args.surfacing)
+        return
+    if args.missions:
+        missions_table(args.missions)
         return
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
