@@ -512,3 +512,16 @@ def test_interpolated_position_std_is_close_to_the_exact_one():
     assert fast.track.east_m.size > 1000
     np.testing.assert_allclose(fast.track.east_m, exact.track.east_m, atol=1e-9)
     np.testing.assert_allclose(fast.track.east_std_m, exact.track.east_std_m, rtol=0.03)
+
+
+def test_chi2_per_dof_counts_real_components_like_the_inverse():
+    # chi2 over the whitened rows' real components / (2 rows - 2 unknowns): a pure-noise
+    # fit gives ~1, and the same definition as the inverse's variance_factor.
+    sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
+    system = state_space_system(sim.record)
+    sol = solve_state_space(sim.record)
+    x = np.linalg.lstsq(system.design.toarray(), system.data, rcond=None)[0]
+    r = system.design @ x - system.data
+    dof = 2 * (system.design.shape[0] - system.design.shape[1])
+    assert sol.diagnostics["chi2_per_dof"] == pytest.approx(np.sum(np.abs(r) ** 2) / dof,
+                                                            rel=1e-6)

@@ -82,7 +82,8 @@ the first depth sample is skipped, a GPS fix is skipped while the last depth bef
 (if at most STALE_DEPTH_S old) is below SUBMERGED_DEPTH_M.
 Output: profile bins informed by neither an ADCP cell nor a prior profile are NaN (they
 are extrapolations of the first differences). Variances are those of the stated noise
-levels, not rescaled by the fit; `diagnostics["chi2_per_dof"]` reports the fit (the
+levels, not rescaled by the fit; `diagnostics["chi2_per_dof"]` reports the fit, chi2 /
+(2 rows - 2 unknowns) over real components like the inverse's variance factor (the
 defaults are calibrated on the simulator: 95 % intervals cover the truth ~90-99 %, with
 the scenarios' own time-varying currents; sigma_b = 0.02 m/s, tau = 1 h: bench/
 bench_sliding_window.py --calibration). The output track's TTW velocity is
@@ -807,7 +808,9 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                                  observation_count=asm.bin_counts, label="combined")
     diagnostics = {"n_time_nodes": float(k), "n_depth_nodes": float(nodes_z.size),
                    "n_gps_fixes_used": float(asm.n_gps),
-                   "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) * 2 / max(dof, 1)),
+                   # (real components: a whitened complex row has E|r|^2 = 2, as the
+                   # inverse's variance_factor counts them)
+                   "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) / max(dof, 1)),
                    "ttw_scale_std": float(math.sqrt(max(var_profile[-1], 0.0))),
                    "robust_iterations": float(iterations if config.robust else 0),
                    "adcp_cells_downweighted": float(np.sum(row_weight[adcp_rows_] < 1.0)),
