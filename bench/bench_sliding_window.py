@@ -161,25 +161,31 @@ def coverage(scenario_name: str, n: int, steady: bool, anomaly: bool):
           f"{np.mean(pos_rmse):8.1f}")
 
 
+def surfacing_z(estimate, fix) -> list[float] | None:
+    """East and north z-scores of the window's surfacing error against `fix`: the newest
+    state carried to the fix time (position + velocity dt, covariance propagated the
+    same way) plus the fix's own variance (module docstring, 5). None when the estimate
+    is missing or not anchored."""
+    if estimate is None or not estimate.state.position_anchored:
+        return None
+    state = estimate.state
+    dt = fix.time_s - state.time_s
+    plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
+    fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
+    pos = (state.east_m, state.north_m)
+    vel = (state.velocity_east_m_s, state.velocity_north_m_s)
+    c = state.covariance  # [east, north, v_east, v_north]
+    return [(pos[i] + vel[i] * dt - float(fix_en[i])) / math.sqrt(
+        c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
+        + fix.horizontal_std_m ** 2) for i in (0, 1)]
+
+
 def surfacing_z_scores(records, config: SlidingWindowConfig) -> np.ndarray:
-    """East and north z-scores of the window's surfacing error at each post-dive fix
-    (see the module docstring, 5)."""
+    """East and north z-scores of the window's surfacing error at each post-dive fix."""
     z = []
 
     def on_surfacing(k, estimate):
-        if estimate is None or not estimate.state.position_anchored:
-            return
-        state, fix = estimate.state, records[k].post_dive_fix
-        dt = fix.time_s - state.time_s
-        plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
-        fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
-        pos = (state.east_m, state.north_m)
-        vel = (state.velocity_east_m_s, state.velocity_north_m_s)
-        c = state.covariance  # [east, north, v_east, v_north]
-        for i in (0, 1):
-            var = c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2] \
-                + fix.horizontal_std_m ** 2
-            z.append((pos[i] + vel[i] * dt - float(fix_en[i])) / math.sqrt(var))
+        z.extend(surfacing_z(estimate, records[k].post_dive_fix) or [])
 
     navigate_records(records, config, on_surfacing=on_surfacing)
     return np.array(z)
@@ -206,18 +212,7 @@ def _surfacing_outcomes(records, config):
     z = {}
 
     def on_surfacing(k, estimate):
-        if estimate is None or not estimate.state.position_anchored:
-            return
-        state, fix = estimate.state, records[k].post_dive_fix
-        dt = fix.time_s - state.time_s
-        plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
-        fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
-        pos = (state.east_m, state.north_m)
-        vel = (state.velocity_east_m_s, state.velocity_north_m_s)
-        c = state.covariance
-        z[k] = [(pos[i] + vel[i] * dt - float(fix_en[i])) / math.sqrt(
-            c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
-            + fix.horizontal_std_m ** 2) for i in (0, 1)]
+        z[k] = surfacing_z(estimate, records[k].post_dive_fix)
 
     out = navigate_records(records, config, on_surfacing=on_surfacing)
     return [(o["surfacing_error_m"], o["dr_model_only_error_m"],
