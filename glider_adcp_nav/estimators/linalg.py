@@ -364,6 +364,8 @@ class ChainLeastSquares:
     Args:
         layout: `ChainLayout` of the design (reused while only the weights change).
         sigma: (r,) one-sigma error of each row (> 0).
+        prime: optional (data, extra), the first `solve_with` arguments: solved with the
+            factorisation itself, sharing its band pass (and kept for `solve_with`).
     """
 
     def __init__(self, layout: ChainLayout, sigma, _base: "ChainLeastSquares | None" = None,
