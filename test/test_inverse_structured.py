@@ -194,3 +194,11 @@ def test_split_chain_schur_solve_equals_dense(m):
     np.testing.assert_allclose(sol.chain_covariance_diagonal(np.arange(nc)), v[:nc],
                                rtol=1e-9)
     np.testing.assert_allclose(sol.dense_covariance_diagonal(), v[nc:], rtol=1e-9)
+    # Later solves part by part: unit vectors in one part only (as the IRLS update's
+    # columns), many of them (the blocked path), and dense right-hand sides.
+    e = np.zeros((p.shape[0], 20))
+    e[rng.choice(nc, 20, replace=False), np.arange(20)] = 1.0
+    for b in (e, eta[:, :1], np.column_stack([e, eta])):
+        x_c, x_d = sol.solve(b[:nc], b[nc:])
+        np.testing.assert_allclose(np.concatenate([x_c, x_d]), np.linalg.solve(p, b),
+                                   atol=1e-9 * np.abs(inv).max())

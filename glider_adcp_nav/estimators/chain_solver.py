@@ -62,6 +62,7 @@ class SchurSolution:
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
     _band_solver: object = field(default=None, repr=False)
+    _band_solvers: dict | None = field(default=None, repr=False)
 
     @property
     def schur_factor_inv(self) -> np.ndarray:
@@ -116,13 +117,31 @@ class SchurSolution:
         return out
 
     def _chain_solve(self, rhs):
-        if np.isrealobj(self.chain_factor) and np.isrealobj(rhs) and \
-                self.chain_factor.shape[1] and rhs.ndim == 2 and \
-                rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
-            if self._band_solver is None:
-                self._band_solver = BlockedBandSolver(self.chain_factor)
-            return self._band_solver.solve(rhs)
-        return band_solve(self.chain_factor, rhs)
+        """C^-1 rhs. With a block-diagonal chain (`segments`) each part solves only the
+        columns that are nonzero on it (a unit vector at one node, as the low-rank IRLS
+        update's columns are, touches one part only)."""
+        if self.segments is not None and np.isrealobj(rhs) and rhs.ndim == 2:
+            out = np.zeros(rhs.shape)
+            for k, (s0, s1, _cols) in enumerate(self.segments):
+                part = rhs[s0:s1]
+                nz = np.flatnonzero(np.any(part != 0, axis=0))
+                if nz.size:
+                    out[s0:s1, nz] = self._band_solve_rows(part[:, nz], k, s0, s1)
+            return out
+        return self._band_solve_rows(rhs, None, 0, self.chain_factor.shape[1])
+
+    def _band_solve_rows(self, rhs, key, s0, s1):
+        """C[s0:s1, s0:s1]^-1 rhs (a whole part of the chain: its factor is the slice),
+        blocked for many real columns; the blocked solvers are kept by part (`key`)."""
+        factor = self.chain_factor[:, s0:s1]
+        if np.isrealobj(factor) and np.isrealobj(rhs) and factor.shape[1] and \
+                rhs.ndim == 2 and rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+            if self._band_solvers is None:
+                self._band_solvers = {None: self._band_solver} if self._band_solver else {}
+            if key not in self._band_solvers:
+                self._band_solvers[key] = BlockedBandSolver(factor)
+            return self._band_solvers[key].solve(rhs)
+        return band_solve(factor, rhs)
 
     def dense_covariance_diagonal(self) -> np.ndarray:
         return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
@@ -520,14 +539,14 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             eta2 = eta_c.reshape(n_c, -1)
             segments = chain_segments(band)
             if len(segments) > 1 and nk:
-                y, y_eta2, update, segment_cols = _segmented_solve(
+                y, y_eta2, update, segment_cols, part_solvers = _segmented_solve(
                     factor, segments, sp.csr_matrix(mk), eta2)
                 band_solver = None
                 y_eta = y_eta2.reshape(eta_c.shape)
                 dense[np.ix_(coupled, coupled)] -= update[:, :nk]
                 rhs_d[coupled] -= update[:, nk:].reshape(rhs_d[coupled].shape)
             else:
-                segment_cols = None
+                segment_cols, part_solvers = None, None
                 rhs = np.empty((n_c, nk + eta2.shape[1]))
                 rhs[:, :nk] = mk.toarray() if sp.issparse(mk) else mk
                 rhs[:, nk:] = eta2
@@ -549,7 +568,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             y_eta = np.zeros(eta_c.shape)
             mk_h = np.zeros((0, 0))
             band_solver = None
-            segment_cols = None
+            segment_cols, part_solvers = None, None
         low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise EstimationError(f"the normal equations are not positive definite ({exc}): "
@@ -558,7 +577,8 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     x_c = y_eta - y @ x_d[coupled] if n_c else y_eta
     return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
-                         segments=segment_cols, _band_solver=band_solver)
+                         segments=segment_cols, _band_solver=band_solver,
+                         _band_solvers=part_solvers)
 
 
 def chain_segments(band: np.ndarray) -> list[tuple[int, int]]:
@@ -583,30 +603,33 @@ def _segmented_solve(factor, segments, mk_csr, eta2):
     """Y = C^-1 M_K, C^-1 eta and the Schur update M_K^T [Y, C^-1 eta] when C is block
     diagonal (`chain_segments`): each part solves only the columns of M_K it touches --
     Y is zero elsewhere -- so the two halves of a split dive cost half the full solve.
-    Returns (Y, C^-1 eta, update (nk, nk + r), [(start, stop, columns)])."""
+    Returns (Y, C^-1 eta, update (nk, nk + r), [(start, stop, columns)], the parts'
+    blocked solvers by part index, for later solves)."""
     n_c, nk = mk_csr.shape
     r = eta2.shape[1]
     y = np.zeros((n_c, nk))
     y_eta = np.empty((n_c, r))
     update = np.zeros((nk, nk + r))
-    segment_cols = []
-    for s0, s1 in segments:
+    segment_cols, solvers = [], {}
+    for k, (s0, s1) in enumerate(segments):
         part = mk_csr[s0:s1]
         cols = np.unique(part.indices)
         rhs = np.empty((s1 - s0, cols.size + r))
         rhs[:, :cols.size] = part[:, cols].toarray()
         rhs[:, cols.size:] = eta2[s0:s1]
         f = factor[:, s0:s1]
-        sol = BlockedBandSolver(f).solve(rhs) if rhs.shape[1] >= \
-            BlockedBandSolver.MIN_COLUMNS else \
-            sla.cho_solve_banded((f, True), rhs, check_finite=False)
+        if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+            solvers[k] = BlockedBandSolver(f)
+            sol = solvers[k].solve(rhs)
+        else:
+            sol = sla.cho_solve_banded((f, True), rhs, check_finite=False)
         y[s0:s1, cols] = sol[:, :cols.size]
         y_eta[s0:s1] = sol[:, cols.size:]
         prod = part[:, cols].T.tocsr() @ sol
         update[np.ix_(cols, cols)] += prod[:, :cols.size]
         update[cols, nk:] += prod[:, cols.size:]
         segment_cols.append((s0, s1, cols))
-    return y, y_eta, update, segment_cols
+    return y, y_eta, update, segment_cols, solvers
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
