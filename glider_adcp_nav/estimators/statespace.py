@@ -735,10 +735,11 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     iterations = 0
     while True:
         # Weighted rows (Huber IRLS on the ADCP rows when `robust`; weight 1 otherwise).
-        aw = sp.diags(np.sqrt(row_weight)) @ a
+        sqrt_w = np.sqrt(row_weight)
+        aw = a if iterations == 0 else sp.diags(sqrt_w) @ a   # (weights start at 1)
         awh = aw.conj().T.tocsr()
         normal = (awh @ aw).tocsr()
-        eta = awh @ (np.sqrt(row_weight) * d)
+        eta = awh @ (d if iterations == 0 else sqrt_w * d)
         # Block tridiagonal in blocks of n_per: 2 n_per - 1 sub-diagonals.
         sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
                           normal[ns:, ns:].toarray(), eta[ns:], 2 * n_per - 1,
