@@ -305,7 +305,7 @@ class BlockedBandSolver:
     """
 
     MIN_COLUMNS = 16
-    CHUNK = 128
+    CHUNK = 192   # one pass for the state space's ~160 columns: 48.8 -> 41.4 ms (A/B)
 
     def __init__(self, factor: np.ndarray, block: int = 32):
         factor = np.asarray(factor, dtype=float)
