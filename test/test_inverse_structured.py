@@ -53,7 +53,7 @@ def _chain_problem(seed=3, k=37, m=6):
 
 def test_blocked_band_solver_equals_lapack():
     rng = np.random.default_rng(0)
-    for n, w, r in [(203, 4, 70), (13, 4, 3), (9, 0, 2), (50, 9, 130)]:
+    for n, w, r in [(203, 4, 70), (13, 4, 3), (9, 0, 2), (50, 9, 130), (60, 5, 400)]:
         ab = rng.normal(size=(w + 1, n)) * 0.3
         ab[0] = 5.0
         factor = sla.cholesky_banded(ab, lower=True)
