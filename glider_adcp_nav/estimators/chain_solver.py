@@ -61,8 +61,8 @@ class SchurSolution:
     segments: list | None = None
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
-    _band_solver: object = field(default=None, repr=False)
-    _band_solvers: dict | None = field(default=None, repr=False)
+    # Blocked solvers of the chain's factor, by part index (None: the whole chain).
+    _band_solvers: dict = field(default_factory=dict, repr=False)
 
     @property
     def schur_factor_inv(self) -> np.ndarray:
@@ -136,8 +136,6 @@ class SchurSolution:
         factor = self.chain_factor[:, s0:s1]
         if np.isrealobj(factor) and np.isrealobj(rhs) and factor.shape[1] and \
                 rhs.ndim == 2 and rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
-            if self._band_solvers is None:
-                self._band_solvers = {None: self._band_solver} if self._band_solver else {}
             if key not in self._band_solvers:
                 self._band_solvers[key] = BlockedBandSolver(factor)
             return self._band_solvers[key].solve(rhs)
@@ -506,7 +504,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     out = SchurSolution(np.zeros(0, complex), x_d, factor, coupled, y, low, coupling_h=mk_h,
                         block=block, y_imag_cols=y_parts[0], y_imag=y_parts[1],
-                        _band_solver=band_solver)
+                        _band_solvers={None: band_solver} if band_solver else {})
     if n_c:
         out.x_chain = y_eta - out._y_times(x_d[coupled])
     return out
@@ -577,8 +575,9 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     x_c = y_eta - y @ x_d[coupled] if n_c else y_eta
     return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
-                         segments=segment_cols, _band_solver=band_solver,
-                         _band_solvers=part_solvers)
+                         segments=segment_cols,
+                         _band_solvers=part_solvers or ({None: band_solver} if band_solver
+                                                        else {}))
 
 
 def chain_segments(band: np.ndarray) -> list[tuple[int, int]]:
