@@ -34,6 +34,13 @@ class ConfigBase:
             raise ConfigError(f"{type(self).__name__}.{name}",
                               f"{getattr(self, name)!r} is invalid: {requirement}")
 
+    def check_integer(self, *names: str, minimum: int = 0) -> None:
+        """Each field an int (not a bool) of at least `minimum`."""
+        for name in names:
+            v = getattr(self, name)
+            self.check(name, isinstance(v, int) and not isinstance(v, bool) and v >= minimum,
+                       f"must be an integer >= {minimum}")
+
     def check_positive(self, *names: str, allow_zero: bool = False) -> None:
         for name in names:
             v = getattr(self, name)

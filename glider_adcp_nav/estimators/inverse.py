@@ -227,11 +227,9 @@ class InverseConfig(ConfigBase):
         for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor",
                      "use_surface_fixes"):
             self.check(name, isinstance(getattr(self, name), bool), "must be true or false")
-        for name, low in (("robust_max_iterations", 1), ("min_ensembles", 2),
-                          ("position_std_max_points", 0)):
-            v = getattr(self, name)
-            self.check(name, isinstance(v, int) and not isinstance(v, bool) and v >= low,
-                       f"must be an integer >= {low}")
+        self.check_integer("robust_max_iterations", minimum=1)
+        self.check_integer("min_ensembles", minimum=2)
+        self.check_integer("position_std_max_points")
         self.check("position_std_max_points", self.position_std_max_points == 0
                    or self.position_std_max_points >= 2, "must be 0 (all) or >= 2")
 

@@ -134,9 +134,7 @@ class SlidingWindowConfig(StateSpaceConfig):
                             "max_gps_speed_m_s")
         self.check("robust", self.robust is False,
                    "the sliding window is plain least squares (robust is batch only)")
-        self.check("max_window_states", isinstance(self.max_window_states, int)
-                   and not isinstance(self.max_window_states, bool)
-                   and self.max_window_states >= 1, "must be an integer >= 1")
+        self.check_integer("max_window_states", minimum=1)
 
 
 class Rejection(str, enum.Enum):

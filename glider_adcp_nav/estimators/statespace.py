@@ -212,12 +212,8 @@ class StateSpaceConfig(ConfigBase):
                             "prior_lead_s", "current_anomaly_std_m_s", allow_zero=True)
         self.check_positive("huber_threshold")
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
-        self.check("position_std_max_points", isinstance(self.position_std_max_points, int)
-                   and not isinstance(self.position_std_max_points, bool)
-                   and self.position_std_max_points >= 0, "must be an integer >= 0")
-        self.check("robust_max_iterations", isinstance(self.robust_max_iterations, int)
-                   and not isinstance(self.robust_max_iterations, bool)
-                   and self.robust_max_iterations >= 1, "must be an integer >= 1")
+        self.check_integer("position_std_max_points")
+        self.check_integer("robust_max_iterations", minimum=1)
         if self.max_depth_m:
             self.check("max_depth_m", self.max_depth_m >= self.depth_bin_m,
                        "must be 0 (from the data) or at least one depth bin")

@@ -56,9 +56,7 @@ class ReplayConfig(ConfigBase):
     def __post_init__(self):
         self.check_positive("rate", "wait_for_subscribers_s", allow_zero=True)
         self.check_positive("max_messages_per_s")
-        self.check("min_subscribers", isinstance(self.min_subscribers, int)
-                   and not isinstance(self.min_subscribers, bool)
-                   and self.min_subscribers >= 0, "must be an integer >= 0")
+        self.check_integer("min_subscribers")
 
 
 def message_class(msgtype: str):

@@ -84,5 +84,4 @@ class PostDiveNodeConfig(NodeInputConfig):
         self.check_positive("end_of_dive_depth_m", "diagnostics_period_s")
         self.check("prior_method", self.prior_method in ("statespace", "inverse2"),
                    "must be statespace or inverse2")
-        self.check("max_samples_per_dive", isinstance(self.max_samples_per_dive, int)
-                   and self.max_samples_per_dive > 0, "must be a positive integer")
+        self.check_integer("max_samples_per_dive", minimum=1)
