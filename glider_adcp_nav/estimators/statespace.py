@@ -235,11 +235,11 @@ def next_node_times(last_time_s: float | None, time_s: float, time_step_s: float
     """
     if last_time_s is None:
         return [time_s]
-    gap = time_s - last_time_s
-    if gap == 0.0:
+    if time_s == last_time_s:
         return []
-    n = int(math.ceil(gap / time_step_s))
-    return [last_time_s + gap * (i / n) for i in range(1, n)] + [time_s]
+    # The batch's rule (`node_times`) on the two epochs: one implementation, so the
+    # window and the batch get the same nodes by construction.
+    return node_times(np.array([last_time_s, time_s]), time_step_s)[1:].tolist()
 
 
 def node_times(epochs_s: np.ndarray, time_step_s: float) -> np.ndarray:
