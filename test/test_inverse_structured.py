@@ -128,11 +128,17 @@ def _fields(sol):
     return out
 
 
-@pytest.mark.parametrize("two_profiles, robust", [(True, True), (True, False), (False, True)])
-def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust):
+@pytest.mark.parametrize("two_profiles, robust, part_nodes", [
+    (True, True, None), (True, False, None), (False, True, None), (True, True, 12),
+    (False, False, 12)])
+def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust, part_nodes,
+                                                     monkeypatch):
     """The whole inverse (values and std of profiles and track) through the structured
     solve with low-rank IRLS equals the previous sparse-LU solve (one factorisation per
-    IRLS iteration) on a small dive."""
+    IRLS iteration) on a small dive; also with the chain cut into pieces of 12 nodes
+    (separators in the dense block, `chain_layout`)."""
+    if part_nodes is not None:
+        monkeypatch.setattr(inverse, "PART_NODES", part_nodes)
     record = simulate_dive(load_scenario("realtime_subset"), 4).record
     config = inverse.InverseConfig(robust=robust)
     new = inverse._solve(record, config, two_profiles)
@@ -151,10 +157,12 @@ def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust):
     eig = np.linalg.eigvalsh(normal * d[:, None] * d[None, :])
     rel = 2.0 * eig[-1] / eig[0] * EPS
     assert rel < 1e-5  # the premise of the tolerance: not a degenerate system
-    if two_profiles:  # the bottom separator splits the chain: the split path is tested
-        from glider_adcp_nav.estimators.chain_solver import chain_segments
-        layout = inverse.chain_layout(s)
-        assert len(chain_segments(layout.blocks(1.0 / s.sigma ** 2)[0])) == 2
+    # The bottom separator (and the pieces' separators) split the chain: the split path
+    # is the one tested.
+    from glider_adcp_nav.estimators.chain_solver import chain_segments
+    layout = inverse.chain_layout(s)
+    pieces = len(chain_segments(layout.blocks(1.0 / s.sigma ** 2)[0]))
+    assert pieces == (int(two_profiles) + 1 if part_nodes is None else s.k // part_nodes)
     a_f, b_f = _fields(new), _fields(old)
     for key in a_f:
         scale = np.nanmax(np.abs(b_f[key]))
@@ -202,3 +210,11 @@ def test_split_chain_schur_solve_equals_dense(m):
         x_c, x_d = sol.solve(b[:nc], b[nc:])
         np.testing.assert_allclose(np.concatenate([x_c, x_d]), np.linalg.solve(p, b),
                                    atol=1e-9 * np.abs(inv).max())
+
+
+def test_separator_blocks_cut_even_parts():
+    from glider_adcp_nav.estimators.chain_solver import separator_blocks
+    assert separator_blocks(10, 4).tolist() == [5]            # round(10 / 4) = 2 parts
+    assert separator_blocks(12, 4).tolist() == [4, 8]
+    assert separator_blocks(5, 4).size == 0                   # one part: nothing to cut
+    assert separator_blocks(0, 4).size == 0

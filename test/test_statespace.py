@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
-from glider_adcp_nav.estimators import baselines, skill
+from glider_adcp_nav.estimators import baselines, skill, statespace
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.chain_solver import schur_solve
@@ -115,10 +115,13 @@ def test_positions_within_their_uncertainty(dive, solution):
     assert np.mean(np.abs(z) < 2.6) > 0.9
 
 
-@pytest.mark.parametrize("anomaly_std", [0.0, 0.05])
-def test_sparse_solution_equals_dense_solution(anomaly_std):
-    # With and without the current anomaly b (3 or 2 complex unknowns per time node).
+@pytest.mark.parametrize("anomaly_std, part_nodes", [(0.0, None), (0.05, None), (0.05, 25)])
+def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, monkeypatch):
+    # With and without the current anomaly b (3 or 2 complex unknowns per time node), and
+    # with the chain cut into parts of 25 nodes (separators in the dense block).
     # Every position std exact (position_std_max_points=0) to compare with the dense inverse.
+    if part_nodes is not None:
+        monkeypatch.setattr(statespace, "PART_NODES", part_nodes)
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
     config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0)
     ns = state_size(config)
@@ -525,3 +528,24 @@ def test_chi2_per_dof_counts_real_components_like_the_inverse():
     dof = 2 * (system.design.shape[0] - system.design.shape[1])
     assert sol.diagnostics["chi2_per_dof"] == pytest.approx(np.sum(np.abs(r) ** 2) / dof,
                                                             rel=1e-6)
+
+
+def test_parts_of_the_chain_are_solved_apart(monkeypatch):
+    # The separators really cut the chain (a bug that left it whole would still pass
+    # the equality test above): the solution records one part per piece.
+    import glider_adcp_nav.estimators.chain_solver as chain_solver
+    seen = []
+    original = chain_solver.schur_solve
+
+    def spy(*args, **kwargs):
+        sol = original(*args, **kwargs)
+        seen.append(sol.segments)
+        return sol
+
+    monkeypatch.setattr(statespace, "PART_NODES", 25)
+    monkeypatch.setattr(statespace, "schur_solve", spy)
+    sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
+    sol = solve_state_space(sim.record)
+    k = int(sol.diagnostics["n_time_nodes"])
+    assert seen and seen[-1] is not None
+    assert len(seen[-1]) == round(k / 25)

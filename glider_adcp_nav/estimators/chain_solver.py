@@ -305,7 +305,7 @@ class BlockedBandSolver:
     MIN_COLUMNS = 16
     CHUNK = 192   # one pass for the state space's ~160 columns: 48.8 -> 41.4 ms (A/B)
 
-    def __init__(self, factor: np.ndarray, block: int = 32):
+    def __init__(self, factor: np.ndarray, block: int = 24):
         factor = np.asarray(factor, dtype=float)
         w = factor.shape[0] - 1
         n = factor.shape[1]
@@ -315,14 +315,13 @@ class BlockedBandSolver:
         for i in range(w + 1):        # (band storage past the matrix end is unused)
             padded[i, :max(n - i, 0)] = factor[i, :max(n - i, 0)]
         padded[0, n:] = 1.0           # identity padding, uncoupled
+        blocks = bs * np.arange(nb)[:, None]
         diag = np.zeros((nb, bs, bs))
+        r, c = _band_pattern(bs, w)                     # L[b*bs + r, b*bs + c]
+        diag[:, r, c] = padded[r - c, blocks + c]
         corner = np.zeros((max(nb - 1, 0), w, w))
-        for r in range(bs):
-            for c in range(max(0, r - w), r + 1):
-                diag[:, r, c] = padded[r - c, c::bs]
-        for r in range(w):
-            for c in range(r, w):     # L[b*bs + r, b*bs - w + c], offset r + w - c <= w
-                corner[:, r, c] = padded[r + w - c, bs - w + c::bs][:nb - 1]
+        r, c = np.triu_indices(w)     # L[b*bs + r, b*bs - w + c], offset r + w - c <= w
+        corner[:, r, c] = padded[r + w - c, blocks[1:] - w + c]
         inv = np.linalg.inv(diag)
         self.n, self.w, self.bs, self.nb = n, w, bs, nb
         self.inv = inv
@@ -339,12 +338,12 @@ class BlockedBandSolver:
             bwd = np.zeros((kd + 1, nb * w))
             fwd[0] = bwd[kd] = 1.0
             g_tail, h_head = self.g[:, bs - w:], self.h[:, :w]
-            for i in range(w):
-                for j in range(w):
-                    # forward: row b*w + i, column (b-1)*w + j, lower storage ab[r-c, c]
-                    fwd[w + i - j, j:(nb - 1) * w:w] = g_tail[:, i, j]
-                    # backward: row b*w + i, column (b+1)*w + j, upper ab[kd+r-c, c]
-                    bwd[kd - (w + j - i), w + j::w] = h_head[:, i, j]
+            i, j = (a.ravel() for a in np.indices((w, w)))
+            col = w * np.arange(nb - 1)[:, None] + j
+            # forward: row b*w + i, column (b-1)*w + j, lower storage ab[r-c, c]
+            fwd[w + i - j, col] = g_tail[:, i, j]
+            # backward: row b*w + i, column (b+1)*w + j, upper ab[kd+r-c, c]
+            bwd[kd - (w + j - i), col + w] = h_head[:, i, j]
             self._fwd, self._bwd = fwd, bwd
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
@@ -377,6 +376,13 @@ class BlockedBandSolver:
                                       uplo="U", diag="U")[0]
             y[:-1] -= self.h @ heads.reshape(nb, w, r)[1:]
         return y.reshape(nb * bs, r)[:n]
+
+
+def _band_pattern(bs: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of the lower band of width w inside a bs x bs block."""
+    r, c = np.tril_indices(bs)
+    keep = r - c <= w
+    return r[keep], c[keep]
 
 
 def _band_solve_parts(factor, real, imag, cplx, vector=False):
@@ -417,6 +423,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     dense = np.array(dense, dtype=complex)
     rhs_d = np.array(eta_dense, dtype=complex)
     band_solver = None
+    part_solvers, segment_cols = {}, None
     y_parts = (None, None)
     try:
         if n_c:
@@ -442,12 +449,24 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                     np.add.reduceat(np.abs(mk.data.imag), mk.indptr[:-1]) > 0)
                 nh = has_imag.size
                 eta_c = np.asarray(eta_chain)
-                stacked = np.empty((n_c, nk + nh + 2))
-                stacked[:, :nk] = mk.real.toarray()
-                stacked[:, nk] = eta_c.real
-                stacked[:, nk + 1:nk + 1 + nh] = mk[:, has_imag].imag.toarray()
-                stacked[:, -1] = eta_c.imag
-                if stacked.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+                segments = chain_segments(band)
+                parts = None
+                if len(segments) > 1:
+                    # (sparse: each part densifies only its own nonzero columns)
+                    stacked = sp.hstack([mk.real, sp.csc_matrix(eta_c.real[:, None]),
+                                         mk[:, has_imag].imag,
+                                         sp.csc_matrix(eta_c.imag[:, None])]).tocsr()
+                    sol, part_solvers, parts = _solve_by_parts(factor, segments, stacked)
+                    segment_cols = [(s0, s1, c[c < nk]) for s0, s1, c in parts]
+                else:
+                    stacked = np.empty((n_c, nk + nh + 2))
+                    stacked[:, :nk] = mk.real.toarray()
+                    stacked[:, nk] = eta_c.real
+                    stacked[:, nk + 1:nk + 1 + nh] = mk[:, has_imag].imag.toarray()
+                    stacked[:, -1] = eta_c.imag
+                if parts is not None:
+                    pass
+                elif stacked.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
                     band_solver = BlockedBandSolver(factor)
                     sol = band_solver.solve(stacked)          # C order
                 else:
@@ -459,8 +478,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 # M_K^H [Y, y_eta] from real sparse products on the contiguous real
                 # solution (half the work of a complex product, no copies):
                 # (Mr - i Mi)^T (Xr + i Xi), Mi nonzero only in the columns H.
-                pr = mk.real.T.tocsr() @ sol                  # Mr^T X
-                qi = mk[:, has_imag].imag.T.tocsr() @ sol     # Mi[:, H]^T X
+                pr = _transposed_product(mk.real, sol, parts)              # Mr^T X
+                qi = _transposed_product(mk[:, has_imag].imag, sol, parts)  # Mi[:, H]^T X
                 mhy = pr[:, :nk].astype(complex)
                 mhy[:, has_imag] += 1j * pr[:, nk + 1:nk + 1 + nh]
                 mhy[has_imag] -= 1j * qi[:, :nk]
@@ -504,7 +523,9 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     out = SchurSolution(np.zeros(0, complex), x_d, factor, coupled, y, low, coupling_h=mk_h,
                         block=block, y_imag_cols=y_parts[0], y_imag=y_parts[1],
-                        _band_solvers={None: band_solver} if band_solver else {})
+                        segments=segment_cols,
+                        _band_solvers=part_solvers or ({None: band_solver} if band_solver
+                                                       else {}))
     if n_c:
         out.x_chain = y_eta - out._y_times(x_d[coupled])
     return out
@@ -598,6 +619,59 @@ def chain_segments(band: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
 
 
+def separator_blocks(n_blocks: int, part_blocks: int) -> np.ndarray:
+    """Indices of the blocks that cut a block-tridiagonal chain of `n_blocks` blocks into
+    parts of about `part_blocks` blocks each (none below two parts). Moved to the dense
+    block, each one splits the chain (`chain_segments`), and every part is solved only
+    against the dense unknowns coupled to it."""
+    n_parts = int(round(n_blocks / max(part_blocks, 1)))
+    if n_parts < 2:
+        return np.zeros(0, np.int64)
+    return np.unique(np.linspace(0, n_blocks, n_parts + 1)[1:-1].astype(np.int64))
+
+
+def _solve_by_parts(factor, segments, rhs):
+    """C^-1 rhs (real, (n_c, r), dense or sparse CSR) for a block-diagonal chain
+    (`chain_segments`): each part solves only the columns that are nonzero on it (the
+    solution is zero there for the others). Returns (solution, the parts' blocked solvers
+    by part index, [(start, stop, columns)])."""
+    out = np.zeros(rhs.shape)
+    solvers, segment_cols = {}, []
+    for k, (s0, s1) in enumerate(segments):
+        part = rhs[s0:s1]
+        if sp.issparse(part):
+            part.eliminate_zeros()
+            cols = np.unique(part.indices)
+            block = part[:, cols].toarray()
+        else:
+            cols = np.flatnonzero(np.any(part != 0, axis=0))
+            block = part[:, cols]
+        segment_cols.append((s0, s1, cols))
+        if not cols.size:
+            continue
+        f = factor[:, s0:s1]
+        if cols.size >= BlockedBandSolver.MIN_COLUMNS:
+            solvers[k] = BlockedBandSolver(f)
+            out[s0:s1, cols] = solvers[k].solve(block)
+        else:
+            out[s0:s1, cols] = sla.cho_solve_banded((f, True), block, check_finite=False)
+    return out, solvers, segment_cols
+
+
+def _transposed_product(m, x, parts=None) -> np.ndarray:
+    """M^T X for sparse M (n_c, p) and dense X (n_c, r); with `parts` ([(start, stop,
+    columns)] of `_solve_by_parts`, X zero outside them) part by part, each against its
+    own columns only."""
+    if parts is None:
+        return m.T.tocsr() @ x
+    m = sp.csr_matrix(m)
+    out = np.zeros((m.shape[1], x.shape[1]))
+    for s0, s1, cols in parts:
+        if cols.size:
+            out[:, cols] += m[s0:s1].T.tocsr() @ x[s0:s1, cols]
+    return out
+
+
 def _segmented_solve(factor, segments, mk_csr, eta2):
     """Y = C^-1 M_K, C^-1 eta and the Schur update M_K^T [Y, C^-1 eta] when C is block
     diagonal (`chain_segments`): each part solves only the columns of M_K it touches --
@@ -613,9 +687,11 @@ def _segmented_solve(factor, segments, mk_csr, eta2):
     for k, (s0, s1) in enumerate(segments):
         part = mk_csr[s0:s1]
         cols = np.unique(part.indices)
-        rhs = np.empty((s1 - s0, cols.size + r))
+        eta_p = eta2[s0:s1]
+        live = np.flatnonzero(np.any(eta_p != 0, axis=0))
+        rhs = np.empty((s1 - s0, cols.size + live.size))
         rhs[:, :cols.size] = part[:, cols].toarray()
-        rhs[:, cols.size:] = eta2[s0:s1]
+        rhs[:, cols.size:] = eta_p[:, live]
         f = factor[:, s0:s1]
         if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
             solvers[k] = BlockedBandSolver(f)
@@ -623,10 +699,11 @@ def _segmented_solve(factor, segments, mk_csr, eta2):
         else:
             sol = sla.cho_solve_banded((f, True), rhs, check_finite=False)
         y[s0:s1, cols] = sol[:, :cols.size]
-        y_eta[s0:s1] = sol[:, cols.size:]
+        y_eta[s0:s1] = 0.0
+        y_eta[s0:s1, live] = sol[:, cols.size:]
         prod = part[:, cols].T.tocsr() @ sol
         update[np.ix_(cols, cols)] += prod[:, :cols.size]
-        update[cols, nk:] += prod[:, cols.size:]
+        update[np.ix_(cols, nk + live)] += prod[:, cols.size:]
         segment_cols.append((s0, s1, cols))
     return y, y_eta, update, segment_cols, solvers
 

@@ -141,6 +141,7 @@ from ..errors import ConfigError
 from ..types import CurrentProfile
 from ..errors import EstimationError
 from . import baselines, grids
+from .chain_solver import separator_blocks
 from .linalg import ChainLayout, ChainLeastSquares, huber_weights
 from .observations import DiveInputs, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
@@ -153,6 +154,10 @@ INTEGRATION_ERROR_M = 0.01
 #: IRLS stops when no Huber weight changes by more than this: the remaining iterations
 #: would move the profile by ~1e-4 m/s on a paper-like dive, < 1 % of its std.
 IRLS_WEIGHT_TOL = 0.05
+
+#: Time nodes per independent piece of the chain (`chain_layout`): a paper-like dive
+#: (1080 nodes) solves ~2 ms faster in pieces of 192-256 nodes than in one per profile.
+PART_NODES = 256
 
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
@@ -700,8 +705,16 @@ def chain_layout(system) -> ChainLayout:
     j = np.arange(system.k)
     dense = np.arange(system.io[0], system.io[0] + system.n_prof * system.m)
     descent = np.flatnonzero(system.gp == 0)
+    starts = []
     if system.n_prof == 2 and descent.size >= 2 and descent[-1] + 2 < system.k:
-        sep = descent[-1] + np.arange(2)
+        starts.append(int(descent[-1]))
+    # More separators cut each profile's part of the chain into pieces of ~PART_NODES
+    # nodes: a piece sees only the profile nodes of its depth span.
+    bounds = [0, *starts, system.k]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        starts.extend((a + separator_blocks(b - a - 1, PART_NODES)).tolist())
+    if starts:
+        sep = np.unique((np.array(starts)[:, None] + np.arange(2)).ravel())
         j = np.setdiff1d(j, sep)
         dense = np.concatenate([dense, system.ig + sep, system.ix + sep])
     chain = np.column_stack([system.ig + j, system.ix + j]).ravel()

@@ -123,7 +123,7 @@ from ..errors import EstimationError, ValidationError
 from ..geodesy import LocalTangentPlane
 from ..types import CurrentProfile
 from . import grids
-from .chain_solver import schur_solve
+from .chain_solver import schur_solve, separator_blocks
 from .linalg import huber_weights
 from .result import DiveSolution, SolutionStatus, Track
 
@@ -220,6 +220,11 @@ class StateSpaceConfig(ConfigBase):
 
 
 # --- shared model pieces (the sliding window uses the same functions) ---------------------
+
+#: Nodes per independent part of the chain (`solve_state_space`): a paper-like dive of
+#: 3373 nodes solves in 28 ms with parts of 256-400 nodes, 47 ms as one chain (A/B runs).
+PART_NODES = 320
+
 
 def state_size(config: StateSpaceConfig) -> int:
     """Complex unknowns per time node: [p, v] (2), plus b with the current anomaly on (3)."""
@@ -722,7 +727,18 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     n_prof = nodes_z.size + 1
     n_per = state_size(config)
     a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
-    ns = n_per * k
+    # Separator nodes join the dense block (after the profile and scale): the chain
+    # falls apart into parts of a few hundred nodes, each coupled to the profile nodes
+    # its depths see only, and each is solved against those columns only (a few tens
+    # instead of the whole profile: `chain_solver.separator_blocks`).
+    sep = separator_blocks(k, PART_NODES)
+    sep_cols = (n_per * sep[:, None] + np.arange(n_per)).ravel()
+    keep = np.setdiff1d(np.arange(n_per * k), sep_cols)
+    perm = np.concatenate([keep, n_per * k + np.arange(n_prof), sep_cols])
+    position = np.empty(perm.size, np.int64)
+    position[perm] = np.arange(perm.size)
+    a = a.tocsc()[:, perm].tocsr()
+    ns = keep.size
     adcp_rows_ = slice(0, 0)
     if asm.adcp_block is not None:
         first = starts[asm.adcp_block]
@@ -740,25 +756,32 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
                           normal[ns:, ns:].toarray(), eta[ns:], 2 * n_per - 1,
                           block=n_per)
-        x = np.concatenate([sol.x_chain, sol.x_dense])
+        x = np.concatenate([sol.x_chain, sol.x_dense])[position]
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
-        new_w = huber_weights((a @ x - d)[adcp_rows_], config.huber_threshold)
+        new_w = huber_weights((a @ x[perm] - d)[adcp_rows_], config.huber_threshold)
         change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
         row_weight[adcp_rows_] = new_w
         if change < 1e-3:
             break
-    var_profile = sol.dense_covariance_diagonal()
+    var_dense = sol.dense_covariance_diagonal()
+    var_profile = var_dense[:n_prof]
     exact = grids.exact_std_nodes(k, np.searchsorted(asm.node_time_s, asm.gps_time_s),
                                   config.position_std_max_points)
-    pos_std = grids.interpolate_std(asm.node_time_s, exact, np.sqrt(np.maximum(
-        sol.chain_covariance_diagonal(n_per * exact), 0.0)))
+    at = position[n_per * exact]            # where each position unknown went
+    in_chain = at < ns
+    var_pos = np.empty(exact.size)
+    var_pos[in_chain] = sol.chain_covariance_diagonal(at[in_chain])
+    var_pos[~in_chain] = var_dense[at[~in_chain] - ns]
+    pos_std = grids.interpolate_std(asm.node_time_s, exact, np.sqrt(np.maximum(var_pos,
+                                                                               0.0)))
 
-    pos, vel = sol.x_chain[0::n_per], sol.x_chain[1::n_per]
+    x_states = x[:n_per * k]
+    pos, vel = x_states[0::n_per], x_states[1::n_per]
     # The water the glider flies through moves at u_o(z_g) + b: TTW = v - u_o(z_g) - b.
-    anomaly = sol.x_chain[2::n_per] if n_per == 3 else np.zeros(k, complex)
-    u_o, scale = sol.x_dense[:-1], complex(sol.x_dense[-1])
+    anomaly = x_states[2::n_per] if n_per == 3 else np.zeros(k, complex)
+    u_o, scale = x[n_per * k:-1], complex(x[-1])
     glider_z = record.glider_depth_at(asm.node_time_s)
     ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
         - 1j * np.interp(glider_z, nodes_z, u_o.imag)
@@ -776,7 +799,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         std_east_m_s=prof_std * nan, std_north_m_s=prof_std * nan,
         observation_count=asm.bin_counts, label="combined")
 
-    residual = a @ x - d
+    residual = a @ x[perm] - d
     adcp_res = residual[adcp_rows_]
     adcp_rms = float(np.sqrt(np.mean(np.abs(adcp_res) ** 2) / 2.0)) * config.adcp_cell_noise_m_s \
         if adcp_res.size else math.nan
