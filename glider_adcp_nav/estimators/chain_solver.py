@@ -92,7 +92,7 @@ class SchurSolution:
         x_d = sla.cho_solve((self.schur_factor, True), rhs_d, check_finite=False)
         if not (self.y.shape[0] and self.coupled.size):
             return y_eta, x_d
-        if self.y.shape[1] <= 2 * self.chain_factor.shape[0]:
+        if self.segments is not None or self.y.shape[1] <= 2 * self.chain_factor.shape[0]:
             return y_eta - self._y_times(x_d[self.coupled]), x_d
         x_c = self._chain_solve(eta_chain - self.coupling_h.T.conj() @ x_d[self.coupled])
         return x_c, x_d
@@ -100,12 +100,25 @@ class SchurSolution:
     def _y_times(self, v):
         """Y v."""
         if self.y_imag_cols is None:
-            return self.y @ v
+            return self._real_y_times(v)
         v = np.asarray(v)
         # (a real Y times a complex v as two real products: no complex copy of Y)
-        out = self.y @ v.real + 1j * (self.y @ v.imag) if np.iscomplexobj(v) else self.y @ v
+        out = self._real_y_times(v.real) + 1j * self._real_y_times(v.imag) \
+            if np.iscomplexobj(v) else self._real_y_times(v)
         if self.y_imag_cols.size:
             out = out + 1j * (self.y_imag @ v[self.y_imag_cols])
+        return out
+
+    def _real_y_times(self, v):
+        """(Re) Y v; with a chain in parts, each part's rows times its own columns only
+        (Y is zero elsewhere)."""
+        if self.segments is None:
+            return self.y @ v
+        v = np.asarray(v)
+        out = np.zeros((self.y.shape[0],) + v.shape[1:], np.result_type(self.y, v))
+        for s0, s1, cols in self.segments:
+            if cols.size:
+                out[s0:s1] = self.y[s0:s1, cols] @ v[cols]
         return out
 
     def _y_rows(self, rows) -> np.ndarray:
@@ -594,11 +607,13 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                               "a noise level or prior is degenerate, or the data do not "
                               "determine every unknown") from exc
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
-    x_c = y_eta - y @ x_d[coupled] if n_c else y_eta
-    return SchurSolution(x_c, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
-                         segments=segment_cols,
-                         _band_solvers=part_solvers or ({None: band_solver} if band_solver
-                                                        else {}))
+    out = SchurSolution(y_eta, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
+                        segments=segment_cols,
+                        _band_solvers=part_solvers or ({None: band_solver} if band_solver
+                                                       else {}))
+    if n_c and coupled.size:
+        out.x_chain = y_eta - out._y_times(x_d[coupled])
+    return out
 
 
 def chain_segments(band: np.ndarray) -> list[tuple[int, int]]:
