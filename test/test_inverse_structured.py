@@ -201,6 +201,13 @@ def test_split_chain_schur_solve_equals_dense(m):
     v = np.diag(inv)
     np.testing.assert_allclose(sol.chain_covariance_diagonal(np.arange(nc)), v[:nc],
                                rtol=1e-9)
+    # Both ways to diag(C^-1): forward solves of a few unit vectors (part by part, from
+    # the first wanted row) and the Takahashi recursion over the whole chain.
+    from glider_adcp_nav.estimators.chain_solver import block_chain_inverse_diagonal
+    few = np.array([nc - 1, 3, 40, 35, 0])
+    np.testing.assert_allclose(sol._chain_inverse_diagonal_at(few),
+                               block_chain_inverse_diagonal(sol.chain_factor, 4)[few],
+                               rtol=1e-12)
     np.testing.assert_allclose(sol.dense_covariance_diagonal(), v[nc:], rtol=1e-9)
     # Later solves part by part: unit vectors in one part only (as the IRLS update's
     # columns), many of them (the blocked path), and dense right-hand sides.

@@ -61,6 +61,7 @@ class SchurSolution:
     segments: list | None = None
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
+    _y_blocks: list | None = field(default=None, repr=False)
     # Blocked solvers of the chain's factor, by part index (None: the whole chain).
     _band_solvers: dict = field(default_factory=dict, repr=False)
 
@@ -115,10 +116,13 @@ class SchurSolution:
         if self.segments is None:
             return self.y @ v
         v = np.asarray(v)
+        if self._y_blocks is None:    # each part's block of Y, contiguous (made once)
+            self._y_blocks = [np.ascontiguousarray(self.y[s0:s1, cols])
+                              for s0, s1, cols in self.segments]
         out = np.zeros((self.y.shape[0],) + v.shape[1:], np.result_type(self.y, v))
-        for s0, s1, cols in self.segments:
+        for (s0, s1, cols), block in zip(self.segments, self._y_blocks):
             if cols.size:
-                out[s0:s1] = self.y[s0:s1, cols] @ v[cols]
+                out[s0:s1] = block @ v[cols]
         return out
 
     def _y_rows(self, rows) -> np.ndarray:
@@ -154,6 +158,30 @@ class SchurSolution:
             return self._band_solvers[key].solve(rhs)
         return band_solve(factor, rhs)
 
+    #: Up to this many chain variances come from forward solves of their unit vectors
+    #: (diag(C^-1)_r = |L^-1 e_r|^2, part by part); more, from the Takahashi recursion
+    #: over the whole chain (~2-4 ms on a full dive, ~0.3 ms for 70 rows this way).
+    FEW_ROWS = 128
+
+    def _chain_inverse_diagonal_at(self, rows) -> np.ndarray:
+        factor = self.chain_factor
+        parts = self.segments or [(0, factor.shape[1], None)]
+        trsv = sla.lapack.ztbtrs if np.iscomplexobj(factor) else sla.lapack.dtbtrs
+        out = np.zeros(rows.size)
+        for s0, s1, _cols in parts:
+            sel = np.flatnonzero((rows >= s0) & (rows < s1))
+            if not sel.size:
+                continue
+            # L^-1 e_r is zero above r: solve from the part's first wanted row on.
+            first = int(rows[sel].min())
+            e = np.zeros((s1 - first, sel.size), factor.dtype)
+            e[rows[sel] - first, np.arange(sel.size)] = 1.0
+            z, info = trsv(factor[:, first:s1], e, uplo="L")
+            if info != 0:
+                raise EstimationError("singular chain factor in the structured solve")
+            out[sel] = np.sum(np.abs(z) ** 2, axis=0)
+        return out
+
     def dense_covariance_diagonal(self) -> np.ndarray:
         return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
 
@@ -178,10 +206,13 @@ class SchurSolution:
         """Variances of chain unknowns `rows` (any number): block Takahashi recursion on
         the banded factor for diag(C^-1), plus diag(Y S^-1 Y^H) by a triangular solve."""
         rows = np.asarray(rows)
-        if self._chain_inv_diag is None:
-            self._chain_inv_diag = block_chain_inverse_diagonal(self.chain_factor,
-                                                                self.block)
-        d = self._chain_inv_diag[rows]
+        if self._chain_inv_diag is None and rows.size <= self.FEW_ROWS:
+            d = self._chain_inverse_diagonal_at(rows)
+        else:
+            if self._chain_inv_diag is None:
+                self._chain_inv_diag = block_chain_inverse_diagonal(self.chain_factor,
+                                                                    self.block)
+            d = self._chain_inv_diag[rows]
         if self.coupled.size and self.y_imag_cols is not None:
             return d + self._parts_quadratic_diagonal(rows)
         if self.coupled.size and self.segments is not None:
