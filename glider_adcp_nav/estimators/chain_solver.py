@@ -12,8 +12,9 @@ Cholesky), forms the Schur complement S = D - M^H C^-1 M and factorises it (dens
 Cholesky), so that:
 - the solution costs O(n_c n_d) banded work plus O(n_d^3);
 - the dense block's covariance is S^-1, read from the inverse of S's triangular factor;
-- chain variances are diag(C^-1) (a block Takahashi recursion on the band factor) plus
-  diag(Y S^-1 Y^H), Y = C^-1 M -- never a dense inverse of the full matrix.
+- chain variances are diag(C^-1) plus diag(Y S^-1 Y^H), Y = C^-1 M -- never a dense
+  inverse of the full matrix. diag(C^-1) comes from forward solves of unit vectors for
+  a few rows, or from a block Takahashi recursion on the band factor for many.
 A real band factor solves complex right-hand sides as real columns (only the columns
 with an imaginary part pay for it).
 
@@ -23,9 +24,10 @@ two nodes, so C is block tridiagonal in blocks of two nodes, `block=4`), its den
 the profile node(s); an all-real system is solved in real arithmetic throughout, for
 several right-hand sides at once, and `SchurSolution.solve` reuses the factors for more.
 The inverse of the Schur factor (for variances) is formed on first use only. A chain
-that falls apart into independent parts (`chain_segments`: the two-profile inverse with
-its bottom nodes in the dense block) is solved part by part, each against the dense
-columns it touches only.
+that falls apart into independent parts (`chain_segments`) is solved part by part, each
+against the dense columns it touches only. The callers make such parts on purpose
+(`separator_blocks`): a separator node every few hundred nodes joins the dense block, and
+each part then meets only the profile nodes of its own depths (one-way dissection).
 """
 
 from __future__ import annotations
@@ -203,8 +205,9 @@ class SchurSolution:
         return cinv
 
     def chain_covariance_diagonal(self, rows) -> np.ndarray:
-        """Variances of chain unknowns `rows` (any number): block Takahashi recursion on
-        the banded factor for diag(C^-1), plus diag(Y S^-1 Y^H) by a triangular solve."""
+        """Variances of chain unknowns `rows` (any number): diag(C^-1) from forward
+        solves (up to `FEW_ROWS` rows) or the block Takahashi recursion on the banded
+        factor, plus diag(Y S^-1 Y^H) by a triangular solve."""
         rows = np.asarray(rows)
         if self._chain_inv_diag is None and rows.size <= self.FEW_ROWS:
             d = self._chain_inverse_diagonal_at(rows)

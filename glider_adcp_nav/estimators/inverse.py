@@ -94,14 +94,15 @@ is solved by `chain_solver.schur_solve` (banded Cholesky of C, dense Cholesky of
 Schur complement S = D - M^T C^-1 M; `linalg.ChainLayout` assembles C, M, D from the
 rows with one weighted sum). With two profiles the two time nodes at the bottom join
 the dense block: the chain then splits into a descent and an ascent part, each solved
-against its own profile only (`chain_layout`). IRLS changes only the weights of the down-weighted ADCP
+against its own profile only. Further separator pairs every PART_NODES nodes cut each
+part into pieces that see only the profile nodes of their depths (`chain_layout`). IRLS changes only the weights of the down-weighted ADCP
 cells: later iterations keep the first factorisation and add the change as a low-rank
 (Woodbury) term (`ChainLeastSquares.reweighted`).
 
 Uncertainty: the posterior covariance of the unknowns is N^-1 (plus the rank-2q term of
 a), computed once, after the last IRLS iteration, from the factors, no dense inverse:
 profile variances are diag(S^-1) (from the inverse of S's triangular factor), position
-variances diag(C^-1) (a block Takahashi recursion on the band factor) plus
+variances diag(C^-1) (forward solves at the wanted nodes, `SchurSolution`) plus
 diag(Y S^-1 Y^T), Y = C^-1 M (`ChainLeastSquares.covariance_diagonal`). Positions are
 exact at up to `position_std_max_points` nodes (refined towards the fixes) and
 interpolated between.
@@ -700,8 +701,10 @@ def chain_layout(system) -> ChainLayout:
     nodes before them to those after, so the chain splits into the descent part (coupled
     only to the descent profile) and the ascent part, and the structured solver solves
     each part for its own profile's columns only (`chain_solver.chain_segments`) -- half
-    the work of the whole chain against both profiles. `system` is `inverse_system`'s
-    result (public for the bench)."""
+    the work of the whole chain against both profiles. Separator pairs every
+    PART_NODES nodes cut each part again (`chain_solver.separator_blocks`): a piece
+    spans ~1/4 of the dive's depth, so it meets ~1/4 of its profile's nodes. `system` is
+    `inverse_system`'s result (public for the bench)."""
     j = np.arange(system.k)
     dense = np.arange(system.io[0], system.io[0] + system.n_prof * system.m)
     descent = np.flatnonzero(system.gp == 0)

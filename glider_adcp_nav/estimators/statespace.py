@@ -97,10 +97,13 @@ is block tridiagonal in blocks of ns = 2 ([p, v]) or 3 ([p, v, b]) (banded, band
 2 ns - 1), the profile block is small (J + 1). The
 Schur complement onto the profile block is formed with one banded Cholesky of the state
 block, then one dense Cholesky of the (J+1)-square Schur complement
-(`chain_solver.schur_solve`).
+(`chain_solver.schur_solve`). One node every PART_NODES joins the dense block as a
+separator (after the profile and a): the chain falls apart into parts, each solved only
+against the profile nodes of its own depths.
 Variances come from the same factors: the profile block from the inverse of the Schur
-complement's triangular factor, the track from a block Takahashi recursion on the banded
-factor plus the profile's contribution -- never a dense inverse of the full matrix --
+complement's triangular factor, the track from diag(C^-1) of the banded factor (forward
+solves at the wanted nodes) plus the profile's contribution -- never a dense inverse of
+the full matrix --
 exact at up to `position_std_max_points` nodes (refined around the fixes) and
 interpolated in time between them, as the global inverse does. (The shared `linalg.SparseLeastSquares` gets covariance diagonals by one solve per
 unknown, which for every position of a dive would cost ~K full solves; this module's
