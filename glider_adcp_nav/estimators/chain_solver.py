@@ -166,6 +166,7 @@ class SchurSolution:
     FEW_ROWS = 128
 
     def _chain_inverse_diagonal_at(self, rows) -> np.ndarray:
+        """diag(C^-1)[rows] as |L^-1 e_r|^2 (C = L L^H), each part of the chain alone."""
         factor = self.chain_factor
         parts = self.segments or [(0, factor.shape[1], None)]
         trsv = sla.lapack.ztbtrs if np.iscomplexobj(factor) else sla.lapack.dtbtrs
@@ -511,14 +512,12 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                     stacked[:, nk] = eta_c.real
                     stacked[:, nk + 1:nk + 1 + nh] = mk[:, has_imag].imag.toarray()
                     stacked[:, -1] = eta_c.imag
-                if parts is not None:
-                    pass
-                elif stacked.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
-                    band_solver = BlockedBandSolver(factor)
-                    sol = band_solver.solve(stacked)          # C order
-                else:
-                    sol = np.ascontiguousarray(sla.cho_solve_banded(
-                        (factor, True), stacked, check_finite=False))
+                    if stacked.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
+                        band_solver = BlockedBandSolver(factor)
+                        sol = band_solver.solve(stacked)          # C order
+                    else:
+                        sol = np.ascontiguousarray(sla.cho_solve_banded(
+                            (factor, True), stacked, check_finite=False))
                 y = sol[:, :nk]                               # Re Y
                 y_parts = (has_imag, np.ascontiguousarray(sol[:, nk + 1:nk + 1 + nh]))
                 y_eta = sol[:, nk] + 1j * sol[:, -1]
@@ -730,7 +729,7 @@ def _segmented_solve(factor, segments, mk_csr, eta2):
     n_c, nk = mk_csr.shape
     r = eta2.shape[1]
     y = np.zeros((n_c, nk))
-    y_eta = np.empty((n_c, r))
+    y_eta = np.zeros((n_c, r))
     update = np.zeros((nk, nk + r))
     segment_cols, solvers = [], {}
     for k, (s0, s1) in enumerate(segments):
@@ -748,8 +747,7 @@ def _segmented_solve(factor, segments, mk_csr, eta2):
         else:
             sol = sla.cho_solve_banded((f, True), rhs, check_finite=False)
         y[s0:s1, cols] = sol[:, :cols.size]
-        y_eta[s0:s1] = 0.0
-        y_eta[s0:s1, live] = sol[:, cols.size:]
+        y_eta[s0:s1, live] = sol[:, cols.size:]   # (zero for the columns zero here)
         prod = part[:, cols].T.tocsr() @ sol
         update[np.ix_(cols, cols)] += prod[:, :cols.size]
         update[np.ix_(cols, nk + live)] += prod[:, cols.size:]

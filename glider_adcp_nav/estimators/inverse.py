@@ -95,9 +95,10 @@ Schur complement S = D - M^T C^-1 M; `linalg.ChainLayout` assembles C, M, D from
 rows with one weighted sum). With two profiles the two time nodes at the bottom join
 the dense block: the chain then splits into a descent and an ascent part, each solved
 against its own profile only. Further separator pairs every PART_NODES nodes cut each
-part into pieces that see only the profile nodes of their depths (`chain_layout`). IRLS changes only the weights of the down-weighted ADCP
-cells: later iterations keep the first factorisation and add the change as a low-rank
-(Woodbury) term (`ChainLeastSquares.reweighted`).
+part into pieces that see only the profile nodes of their depths (`chain_layout`).
+IRLS changes only the weights of the down-weighted ADCP cells: later iterations keep
+the first factorisation and add the change as a low-rank (Woodbury) term
+(`ChainLeastSquares.reweighted`).
 
 Uncertainty: the posterior covariance of the unknowns is N^-1 (plus the rank-2q term of
 a), computed once, after the last IRLS iteration, from the factors, no dense inverse:
