@@ -504,7 +504,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                     stacked = sp.hstack([mk.real, sp.csc_matrix(eta_c.real[:, None]),
                                          mk[:, has_imag].imag,
                                          sp.csc_matrix(eta_c.imag[:, None])]).tocsr()
-                    sol, part_solvers, parts = _solve_by_parts(factor, segments, stacked)
+                    sol, gram, part_solvers, parts = _solve_by_parts(factor, segments,
+                                                                     stacked)
                     segment_cols = [(s0, s1, c[c < nk]) for s0, s1, c in parts]
                 else:
                     stacked = np.empty((n_c, nk + nh + 2))
@@ -524,8 +525,11 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 # M_K^H [Y, y_eta] from real sparse products on the contiguous real
                 # solution (half the work of a complex product, no copies):
                 # (Mr - i Mi)^T (Xr + i Xi), Mi nonzero only in the columns H.
-                pr = _transposed_product(mk.real, sol, parts)              # Mr^T X
-                qi = _transposed_product(mk[:, has_imag].imag, sol, parts)  # Mi[:, H]^T X
+                if parts is None:
+                    pr = mk.real.T.tocsr() @ sol                  # Mr^T X
+                    qi = mk[:, has_imag].imag.T.tocsr() @ sol     # Mi[:, H]^T X
+                else:   # the rows of S^T X, S = stacked = [Mr, Re eta, Mi[:, H], Im eta]
+                    pr, qi = gram[:nk], gram[nk + 1:nk + 1 + nh]
                 mhy = pr[:, :nk].astype(complex)
                 mhy[:, has_imag] += 1j * pr[:, nk + 1:nk + 1 + nh]
                 mhy[has_imag] -= 1j * qi[:, :nk]
@@ -604,10 +608,12 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             eta2 = eta_c.reshape(n_c, -1)
             segments = chain_segments(band)
             if len(segments) > 1 and nk:
-                y, y_eta2, update, segment_cols, part_solvers = _segmented_solve(
-                    factor, segments, sp.csr_matrix(mk), eta2)
+                sol, gram, part_solvers, parts = _solve_by_parts(factor, segments,
+                                                                 sp.csr_matrix(mk), eta2)
+                segment_cols = [(s0, s1, c[c < nk]) for s0, s1, c in parts]
                 band_solver = None
-                y_eta = y_eta2.reshape(eta_c.shape)
+                y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
+                update = gram[:nk]                          # M_K^T [Y, C^-1 eta]
                 dense[np.ix_(coupled, coupled)] -= update[:, :nk]
                 rhs_d[coupled] -= update[:, nk:].reshape(rhs_d[coupled].shape)
             else:
@@ -678,81 +684,41 @@ def separator_blocks(n_blocks: int, part_blocks: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_blocks, n_parts + 1)[1:-1].astype(np.int64))
 
 
-def _solve_by_parts(factor, segments, rhs):
-    """C^-1 rhs (real, (n_c, r), dense or sparse CSR) for a block-diagonal chain
-    (`chain_segments`): each part solves only the columns that are nonzero on it (the
-    solution is zero there for the others). Returns (solution, the parts' blocked solvers
-    by part index, [(start, stop, columns)])."""
-    out = np.zeros(rhs.shape)
+def _solve_by_parts(factor, segments, rhs, dense_rhs=None):
+    """X = C^-1 R and S^T X for R = [S, dense_rhs] and a block-diagonal chain
+    (`chain_segments`): S = rhs sparse CSR (n_c, p), then the optional dense columns
+    dense_rhs (n_c, r). Each part solves only the columns that are nonzero on it (X is
+    zero there for the others), and S^T X (the Schur complement's update when S holds the
+    coupling) sums each part's sparse product S_part^T X_part.
+    Returns (X (n_c, p + r), S^T X (p, p + r), the parts' blocked solvers by part index,
+    [(start, stop, columns)])."""
+    p = rhs.shape[1]
+    r = 0 if dense_rhs is None else dense_rhs.shape[1]
+    out = np.zeros((rhs.shape[0], p + r))
+    gram = np.zeros((p, p + r))
     solvers, segment_cols = {}, []
     for k, (s0, s1) in enumerate(segments):
         part = rhs[s0:s1]
-        if sp.issparse(part):
-            part.eliminate_zeros()
-            cols = np.unique(part.indices)
-            block = part[:, cols].toarray()
-        else:
-            cols = np.flatnonzero(np.any(part != 0, axis=0))
-            block = part[:, cols]
+        part.eliminate_zeros()
+        touched = np.unique(part.indices)
+        part = part[:, touched]
+        live = np.flatnonzero(np.any(dense_rhs[s0:s1] != 0, axis=0)) if r else touched[:0]
+        block = np.empty((s1 - s0, touched.size + live.size))
+        block[:, :touched.size] = part.toarray()
+        block[:, touched.size:] = dense_rhs[s0:s1, live] if r else 0.0
+        cols = np.concatenate([touched, p + live])
         segment_cols.append((s0, s1, cols))
         if not cols.size:
             continue
         f = factor[:, s0:s1]
         if cols.size >= BlockedBandSolver.MIN_COLUMNS:
             solvers[k] = BlockedBandSolver(f)
-            out[s0:s1, cols] = solvers[k].solve(block)
+            x = solvers[k].solve(block)
         else:
-            out[s0:s1, cols] = sla.cho_solve_banded((f, True), block, check_finite=False)
-    return out, solvers, segment_cols
-
-
-def _transposed_product(m, x, parts=None) -> np.ndarray:
-    """M^T X for sparse M (n_c, p) and dense X (n_c, r); with `parts` ([(start, stop,
-    columns)] of `_solve_by_parts`, X zero outside them) part by part, each against its
-    own columns only."""
-    if parts is None:
-        return m.T.tocsr() @ x
-    m = sp.csr_matrix(m)
-    out = np.zeros((m.shape[1], x.shape[1]))
-    for s0, s1, cols in parts:
-        if cols.size:
-            out[:, cols] += m[s0:s1].T.tocsr() @ x[s0:s1, cols]
-    return out
-
-
-def _segmented_solve(factor, segments, mk_csr, eta2):
-    """Y = C^-1 M_K, C^-1 eta and the Schur update M_K^T [Y, C^-1 eta] when C is block
-    diagonal (`chain_segments`): each part solves only the columns of M_K it touches --
-    Y is zero elsewhere -- so the two halves of a split dive cost half the full solve.
-    Returns (Y, C^-1 eta, update (nk, nk + r), [(start, stop, columns)], the parts'
-    blocked solvers by part index, for later solves)."""
-    n_c, nk = mk_csr.shape
-    r = eta2.shape[1]
-    y = np.zeros((n_c, nk))
-    y_eta = np.zeros((n_c, r))
-    update = np.zeros((nk, nk + r))
-    segment_cols, solvers = [], {}
-    for k, (s0, s1) in enumerate(segments):
-        part = mk_csr[s0:s1]
-        cols = np.unique(part.indices)
-        eta_p = eta2[s0:s1]
-        live = np.flatnonzero(np.any(eta_p != 0, axis=0))
-        rhs = np.empty((s1 - s0, cols.size + live.size))
-        rhs[:, :cols.size] = part[:, cols].toarray()
-        rhs[:, cols.size:] = eta_p[:, live]
-        f = factor[:, s0:s1]
-        if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
-            solvers[k] = BlockedBandSolver(f)
-            sol = solvers[k].solve(rhs)
-        else:
-            sol = sla.cho_solve_banded((f, True), rhs, check_finite=False)
-        y[s0:s1, cols] = sol[:, :cols.size]
-        y_eta[s0:s1, live] = sol[:, cols.size:]   # (zero for the columns zero here)
-        prod = part[:, cols].T.tocsr() @ sol
-        update[np.ix_(cols, cols)] += prod[:, :cols.size]
-        update[np.ix_(cols, nk + live)] += prod[:, cols.size:]
-        segment_cols.append((s0, s1, cols))
-    return y, y_eta, update, segment_cols, solvers
+            x = sla.cho_solve_banded((f, True), block, check_finite=False)
+        out[s0:s1, cols] = x
+        gram[np.ix_(touched, cols)] += part.T.tocsr() @ x
+    return out, gram, solvers, segment_cols
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:
