@@ -362,8 +362,13 @@ class _SharedSolve:
         b_e, b_n, extra = columns
         q2 = b_e.shape[1]
         m_e, m_n = extra[:, :q2], extra[:, q2:]
-        sol = ls.solve_with(d, extra)
-        h, g_e, g_n = sol[:, :2], sol[:, 2:2 + q2], sol[:, 2 + q2:]
+        # solve_with = X - U Z (a reweighting's low-rank term, `solve_with_low_rank`):
+        # every product below takes X and Z apart, so the n x c x (2 + 2q) product U Z is
+        # never formed -- the extra columns' products with U are m^T U = (A_c X_m)^T.
+        x, z, a_c_x = ls.solve_with_low_rank(d, extra)
+        h, g_e, g_n = x[:, :2], x[:, 2:2 + q2], x[:, 2 + q2:]
+        z_h, z_e, z_n = z[:, :2], z[:, 2:2 + q2], z[:, 2 + q2:]
+        mu_e, mu_n = a_c_x[:, 2:2 + q2].T, a_c_x[:, 2 + q2:].T
         # Prior rows act on ar and ai alike (real coefficients, complex data).
         pw = 1.0 / np.asarray(prior_sigma) ** 2
         r_w = prior_rows * pw[:, None]
@@ -375,11 +380,15 @@ class _SharedSolve:
         q_vec_prior = np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
         q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + prior_precision
         q_vec = b_e.T @ (w * d[ttw_rows, 0]) + b_n.T @ (w * d[ttw_rows, 1]) + q_vec_prior
-        schur = q_mat - m_e.T @ g_e - m_n.T @ g_n
+        schur = q_mat - (m_e.T @ g_e - mu_e @ z_e) - (m_n.T @ g_n - mu_n @ z_n)
         self.s_inv = np.linalg.inv(schur)                     # 2q x 2q only
-        self.a = self.s_inv @ (q_vec - m_e.T @ h[:, 0] - m_n.T @ h[:, 1])
+        self.a = self.s_inv @ (q_vec - (m_e.T @ h[:, 0] - mu_e @ z_h[:, 0])
+                               - (m_n.T @ h[:, 1] - mu_n @ z_h[:, 1]))
         self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
-        self.g = {0: g_e, 1: g_n}
+        if z.shape[0]:
+            self.y -= ls.low_rank_rows() @ np.column_stack([z_h[:, 0] - z_e @ self.a,
+                                                            z_h[:, 1] - z_n @ self.a])
+        self.g, self._z_g = {0: g_e, 1: g_n}, {0: z_e, 1: z_n}   # G = g - U z_g
         self._b_cols = (ttw_rows, b_e, b_n)
 
     @property
@@ -413,8 +422,12 @@ class _SharedSolve:
         base = self.ls.covariance_diagonal(indices)
         if not self.fit:
             return base, base.copy()
-        return tuple(base + np.einsum("ij,jk,ik->i", self.g[c][indices], self.s_inv,
-                                      self.g[c][indices]) for c in (0, 1))
+        u = self.ls.low_rank_rows(indices)
+        out = []
+        for c in (0, 1):
+            g = self.g[c][indices] - u @ self._z_g[c]
+            out.append(base + np.einsum("ij,jk,ik->i", g, self.s_inv, g))
+        return tuple(out)
 
     def mean_scale(self, weights) -> tuple[complex, float]:
         """(weighted mean of a over the scale nodes, variance of its modulus)."""

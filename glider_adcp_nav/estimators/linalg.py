@@ -200,6 +200,17 @@ class SparseLeastSquares:
         extra = np.asarray(extra).reshape(self.n_unknowns, -1)
         return self.apply_inverse(np.column_stack([self.rhs(d2), extra]))
 
+    def solve_with_low_rank(self, data, extra):
+        """`ChainLeastSquares.solve_with_low_rank`'s form of `solve_with`: this solver
+        has no low-rank term (U has no columns)."""
+        x = self.solve_with(data, extra)
+        x = x[:, None] if x.ndim == 1 else x
+        none = np.zeros((0, x.shape[1]))
+        return x, none, none
+
+    def low_rank_rows(self, indices=None) -> np.ndarray:
+        return np.zeros((self.n_unknowns if indices is None else np.size(indices), 0))
+
     def residuals(self, x, data) -> np.ndarray:
         """A x - d for the sparse rows."""
         return self.design @ x - np.asarray(data)
@@ -493,6 +504,17 @@ class ChainLeastSquares:
         so an IRLS iteration needs band solves only for the columns of U of newly
         changed rows."""
         d = np.asarray(data, dtype=float)
+        x, z, _ = self.solve_with_low_rank(data, extra)
+        x = x - self._u @ z if z.shape[0] else x.copy()   # (x may be the kept solution)
+        return x[:, 0] if d.ndim == 1 and x.shape[1] == 1 else x
+
+    def solve_with_low_rank(self, data, extra):
+        """`solve_with` as (X, Z, A_c X) with solve_with = X - U Z: U = N0^-1 A_c^T are
+        the low-rank term's columns (their rows: `low_rank_rows`), Z = K^-1 A_c X (c rows,
+        one per reweighted row). A caller that needs few rows of the solution, or only
+        its products with the extra columns, skips the n x c x k product U Z: for the
+        extra columns E, E^T U = (A_c N0^-1 E)^T is the extra part of A_c X. X may be
+        the kept base solution: read it, do not write it."""
         d2, extra = self._rhs_columns(data, extra)
         base = self._base
         cached = getattr(base, "_solved", None)
@@ -500,13 +522,23 @@ class ChainLeastSquares:
                 or not np.array_equal(cached[0], d2) or not np.array_equal(cached[1], extra):
             x0 = base._base_inverse(np.column_stack([base.rhs(d2), extra]))
             base._solved = cached = (d2.copy(), extra.copy(), x0)
-        x0 = cached[2].copy()
+        x0 = cached[2]
         c = self._changed
-        if c.size:
-            delta = self.row_weight[c] - base.row_weight[c]
-            x0[:, :d2.shape[1]] += self._u @ (delta[:, None] * d2[c])
-            x0 -= self._u @ (self._k_inv @ (self._a_c @ x0))
-        return x0[:, 0] if d.ndim == 1 and extra.shape[1] == 0 else x0
+        if not c.size:
+            none = np.zeros((0, x0.shape[1]))
+            return x0, none, none
+        x0 = x0.copy()
+        delta = self.row_weight[c] - base.row_weight[c]
+        x0[:, :d2.shape[1]] += self._u @ (delta[:, None] * d2[c])
+        a_c_x = self._a_c @ x0
+        return x0, self._k_inv @ a_c_x, a_c_x
+
+    def low_rank_rows(self, indices=None) -> np.ndarray:
+        """U[indices] (default every row) of `solve_with_low_rank`; no columns without a
+        low-rank term."""
+        if not self._changed.size:
+            return np.zeros((self.n_unknowns if indices is None else np.size(indices), 0))
+        return self._u if indices is None else self._u[indices]
 
     def solve(self, data) -> np.ndarray:
         return self.apply_inverse(self.rhs(data))
