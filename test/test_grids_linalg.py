@@ -40,6 +40,22 @@ def test_time_grid_is_superset_with_gap_filling():
     assert g.size == 6
 
 
+def test_time_grid_keeps_every_ensemble_time_near_time_zero():
+    # Relative times around 0 (a record whose clock starts at the dive): a + (b - a)
+    # is not always b there, and an interval end one ulp below an ensemble time once
+    # hid it from the node lookup (AssertionError in about half of these grids).
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        t = np.cumsum(rng.exponential(15.0, size=int(rng.integers(2, 400))))
+        t = t + np.cumsum((rng.random(t.size) < 0.02) * rng.uniform(50.0, 900.0, t.size))
+        g = grids.time_grid(t, t[0] - rng.uniform(0.0, 600.0), t[-1] + rng.uniform(0.0, 600.0),
+                            extra_times_s=rng.uniform(t[0], t[-1], 3))
+        np.testing.assert_array_equal(g.time_s[g.ensemble_index], t)
+        assert np.all(np.diff(g.time_s) > 0)
+        # (intervals up to GAP_FACTOR spacings stay whole; longer ones are filled)
+        assert np.diff(g.time_s).max() <= grids.GAP_FACTOR * g.spacing_s * (1 + 1e-12)
+
+
 def test_interpolation_matrix_is_linear_and_clamped():
     nodes = np.array([0.0, 2.0, 5.0])
     m = grids.interpolation_matrix(nodes, [-1.0, 1.0, 3.5, 5.0, 9.0]).toarray()

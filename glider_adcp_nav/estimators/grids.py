@@ -113,16 +113,15 @@ def time_grid(ensemble_time_s, start_s: float, end_s: float,
     extra = extra[(extra > lo) & (extra < hi)]
     anchors = np.unique(np.concatenate([[lo], t, extra, [hi]]))
     gaps = np.diff(anchors)
-    pieces = [anchors[:1]]
-    for a, gap in zip(anchors[:-1], gaps):
-        if gap > GAP_FACTOR * spacing_s:
-            n = int(math.ceil(gap / spacing_s))
-            pieces.append(a + gap * np.arange(1, n + 1) / n)
-        else:
-            pieces.append(np.array([a + gap]))
-    nodes = np.concatenate(pieces)
-    # Recompute the end points exactly (the a + gap sums may be off by an ulp).
-    nodes[-1] = hi
+    # n nodes per interval (1: its end), at a + gap * k / n, k = 1..n.
+    n = np.where(gaps > GAP_FACTOR * spacing_s, np.ceil(gaps / spacing_s), 1.0).astype(np.int64)
+    ends = np.cumsum(n)
+    k = np.arange(1, ends[-1] + 1) - np.repeat(ends - n, n) if n.size else np.zeros(0)
+    nodes = np.concatenate([anchors[:1], np.repeat(anchors[:-1], n)
+                            + np.repeat(gaps, n) * k / np.repeat(n, n)])
+    # Every interval ends exactly on its anchor (a + gap may be off by an ulp, and one
+    # below an ensemble time would hide it from the lookup below).
+    nodes[ends] = anchors[1:]
     index = np.searchsorted(nodes, t)
     index = np.clip(index, 0, nodes.size - 1)
     if t.size and not np.allclose(nodes[index], t, rtol=0, atol=1e-6):
