@@ -426,7 +426,7 @@ class _SharedSolve:
         out = []
         for c in (0, 1):
             g = self.g[c][indices] - u @ self._z_g[c]
-            out.append(base + np.einsum("ij,jk,ik->i", g, self.s_inv, g))
+            out.append(base + np.sum((g @ self.s_inv) * g, axis=1))   # diag(G S^-1 G^T)
         return tuple(out)
 
     def mean_scale(self, weights) -> tuple[complex, float]:

@@ -396,6 +396,7 @@ class ChainLeastSquares:
         self._base = self
         self._changed = np.zeros(0, dtype=np.int64)
         self._u_cache: dict[int, np.ndarray] = {}
+        self._last_u = None
         band, m, d = layout.blocks(self.row_weight)
         nc = layout.n_chain
         scale = max(float(band[0].max(initial=0.0)), float(np.diag(d).max(initial=0.0)))
@@ -448,7 +449,11 @@ class ChainLeastSquares:
             u_new = base._base_inverse(at)
             for col, i in enumerate(missing):
                 base._u_cache[i] = u_new[:, col]
-        self._u = np.column_stack([base._u_cache[int(i)] for i in c])
+        # (the same rows as the last reweighting -- IRLS near convergence -- reuse its U)
+        last = base._last_u
+        self._u = last[1] if last is not None and np.array_equal(last[0], c) else \
+            np.column_stack([base._u_cache[int(i)] for i in c])
+        base._last_u = (c, self._u)
         self._a_c = self.design[c]
         delta = self.row_weight[c] - base.row_weight[c]
         k = np.diag(1.0 / delta) + self._a_c @ self._u
@@ -564,5 +569,5 @@ class ChainLeastSquares:
             var[~in_chain] = self._solution.dense_covariance_diagonal()[pos[~in_chain] - nc]
         if self._changed.size:
             u = self._u[idx]
-            var -= np.einsum("ij,jk,ik->i", u, self._k_inv, u)
+            var -= np.sum((u @ self._k_inv) * u, axis=1)     # diag(U K^-1 U^T)
         return var
