@@ -390,10 +390,10 @@ class ChainLeastSquares:
         self.n_unknowns = layout.n_unknowns
         self.row_weight = 1.0 / sigma ** 2
         if _base is not None:
-            self._base = _base
+            self._base_ls = _base
             self._low_rank(_base)
             return
-        self._base = self
+        self._base_ls = None        # (not self: no reference cycle holding the factors)
         self._changed = np.zeros(0, dtype=np.int64)
         self._u_cache: dict[int, np.ndarray] = {}
         self._last_u = None
@@ -424,6 +424,11 @@ class ChainLeastSquares:
         if scale == 0 or not np.all(np.isfinite(pivots)) or pivots.min() < 1e-13 * scale:
             raise EstimationError(f"the least-squares system of {self.n_unknowns} unknowns "
                                   "is singular or nearly so: the data do not determine them")
+
+    @property
+    def _base(self) -> "ChainLeastSquares":
+        """The factorised problem a reweighting builds on (itself for a factorisation)."""
+        return self if self._base_ls is None else self._base_ls
 
     def reweighted(self, sigma, prime=None) -> "ChainLeastSquares":
         """The same design with new row sigmas, reusing this factorisation when few rows
