@@ -261,8 +261,10 @@ class SchurSolution:
 
     def _segmented_quadratic_diagonal(self, rows) -> np.ndarray:
         """diag(Y S^-1 Y^T)[rows] for a block-diagonal chain: the rows of each part see
-        only its columns J of Y, so only the covariance block Sigma_JJ enters, through
-        its Cholesky factor (a quarter of the work of the full product for two halves)."""
+        only its columns J of Y, so only the covariance block Sigma_JJ = Linv_J^T Linv_J
+        enters (Linv_J: those columns of the Schur factor's inverse). For a few rows,
+        |Linv_J y_r|^2 directly; for many, through Sigma_JJ's Cholesky factor F
+        (|y_r F|^2: |J|^2 per row instead of n_dense |J|)."""
         rows = np.asarray(rows)
         out = np.zeros(rows.size)
         li = self.schur_factor_inv[:, self.coupled]
@@ -271,8 +273,11 @@ class SchurSolution:
             if not (sel.size and cols.size):
                 continue
             lj = li[:, cols]
-            factor = np.linalg.cholesky(lj.T @ lj)        # Sigma_JJ = F F^T
-            z = self.y[np.ix_(rows[sel], cols)] @ factor
+            y = self.y[np.ix_(rows[sel], cols)]
+            if sel.size * li.shape[0] < cols.size * (li.shape[0] + cols.size):
+                z = y @ lj.T
+            else:
+                z = y @ np.linalg.cholesky(lj.T @ lj)     # Sigma_JJ = F F^T
             out[sel] = np.einsum("ij,ij->i", z, z)
         return out
 

@@ -153,8 +153,10 @@ from .result import DiveSolution, SolutionStatus, Track
 #: the rows as well conditioned as the data rows and adds < 0.5 m over a dive.
 INTEGRATION_ERROR_M = 0.01
 
-#: IRLS stops when no Huber weight changes by more than this: the remaining iterations
-#: would move the profile by ~1e-4 m/s on a paper-like dive, < 1 % of its std.
+#: IRLS stops when no Huber weight changes by more than this. Against the IRLS run to
+#: 1e-9: within 0.005 std (profile and position) on simulated dives, within 0.15 std on
+#: the real Seaglider dives (some of which never settle: weights keep flipping). 0.1
+#: would save one iteration (~1.3 ms) but moves real profiles by up to 0.27 std.
 IRLS_WEIGHT_TOL = 0.05
 
 #: Time nodes per independent piece of the chain (`chain_layout`): a paper-like dive
