@@ -454,10 +454,15 @@ class ChainLeastSquares:
             u_new = base._base_inverse(at)
             for col, i in enumerate(missing):
                 base._u_cache[i] = u_new[:, col]
-        # (the same rows as the last reweighting -- IRLS near convergence -- reuse its U)
+        # U without a copy when its columns were all just solved (the first reweighting)
+        # or are the last reweighting's (IRLS near convergence); else from the cache.
         last = base._last_u
-        self._u = last[1] if last is not None and np.array_equal(last[0], c) else \
-            np.column_stack([base._u_cache[int(i)] for i in c])
+        if len(missing) == c.size:
+            self._u = u_new
+        elif last is not None and np.array_equal(last[0], c):
+            self._u = last[1]
+        else:
+            self._u = np.column_stack([base._u_cache[int(i)] for i in c])
         base._last_u = (c, self._u)
         self._a_c = self.design[c]
         delta = self.row_weight[c] - base.row_weight[c]
