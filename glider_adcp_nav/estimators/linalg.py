@@ -291,7 +291,7 @@ class ChainLayout:
         chain = np.asarray(chain_order, dtype=np.int64).ravel()
         dense = np.asarray(dense_index, dtype=np.int64).ravel()
         perm = np.concatenate([chain, dense])
-        if np.sort(perm).tolist() != list(range(self.n_unknowns)):
+        if not np.array_equal(np.sort(perm), np.arange(self.n_unknowns)):
             raise EstimationError("chain and dense indices must split the unknowns exactly")
         self.chain, self.dense, self.perm = chain, dense, perm
         self.position = np.empty(self.n_unknowns, dtype=np.int64)  # old -> new index
