@@ -225,3 +225,15 @@ def test_separator_blocks_cut_even_parts():
     assert separator_blocks(12, 4).tolist() == [4, 8]
     assert separator_blocks(5, 4).size == 0                   # one part: nothing to cut
     assert separator_blocks(0, 4).size == 0
+
+
+def test_chain_layout_needs_an_exact_split_of_the_unknowns():
+    from glider_adcp_nav.errors import EstimationError
+    k, m = 37, 6
+    design, _, _, _, _ = _chain_problem(k=k, m=m)
+    chain = np.column_stack([np.arange(k), k + m + np.arange(k)]).ravel()
+    dense = np.arange(k, k + m)
+    ChainLayout(design, chain, dense)                        # the exact split is fine
+    for bad_dense in (dense[:-1], np.append(dense, 0)):      # one missing, one twice
+        with pytest.raises(EstimationError, match="split the unknowns exactly"):
+            ChainLayout(design, chain, bad_dense)
