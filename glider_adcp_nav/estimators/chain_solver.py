@@ -59,12 +59,15 @@ class SchurSolution:
     y_imag_cols: np.ndarray | None = None
     y_imag: np.ndarray | None = None
     # With a block-diagonal chain (`chain_segments`): [(start, stop, columns of Y that
-    # are nonzero in those rows)]; Y is zero outside these blocks.
+    # are nonzero in those rows)]; Y is zero outside these blocks, and `y` holds them
+    # *packed* (`_solve_by_parts`): rows start:stop, the part's columns in its first
+    # len(columns) columns (`y_imag` is not packed: few columns).
     segments: list | None = None
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
-    _y_blocks: list | None = field(default=None, repr=False)
-    # Blocked solvers of the chain's factor, by part index (None: the whole chain).
+    # Runs of consecutive parts solved together (`part_groups`), [(first row, stop)).
+    groups: list | None = None
+    # Blocked solvers of the chain's factor, by group index (None: the whole chain).
     _band_solvers: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -118,40 +121,54 @@ class SchurSolution:
         if self.segments is None:
             return self.y @ v
         v = np.asarray(v)
-        if self._y_blocks is None:    # each part's block of Y, contiguous (made once)
-            self._y_blocks = [np.ascontiguousarray(self.y[s0:s1, cols])
-                              for s0, s1, cols in self.segments]
         out = np.zeros((self.y.shape[0],) + v.shape[1:], np.result_type(self.y, v))
-        for (s0, s1, cols), block in zip(self.segments, self._y_blocks):
+        for s0, s1, cols in self.segments:
             if cols.size:
-                out[s0:s1] = block @ v[cols]
+                out[s0:s1] = self.y[s0:s1, :cols.size] @ v[cols]
+        return out
+
+    def _real_y_rows(self, rows) -> np.ndarray:
+        """(Re) Y[rows], every coupled column (unpacked)."""
+        rows = np.asarray(rows)
+        if self.segments is None:
+            return self.y[rows]
+        out = np.zeros((rows.size, self.coupled.size), self.y.dtype)
+        for s0, s1, cols in self.segments:
+            sel = np.flatnonzero((rows >= s0) & (rows < s1))
+            if sel.size and cols.size:
+                out[np.ix_(sel, cols)] = self.y[rows[sel], :cols.size]
         return out
 
     def _y_rows(self, rows) -> np.ndarray:
         """Y[rows] (complex when Y is stored in parts)."""
+        y = self._real_y_rows(rows)
         if self.y_imag_cols is None:
-            return self.y[rows]
-        out = self.y[rows].astype(complex)
+            return y
+        out = y.astype(complex)
         out[:, self.y_imag_cols] += 1j * self.y_imag[rows]
         return out
 
     def _chain_solve(self, rhs):
         """C^-1 rhs. With a block-diagonal chain (`segments`) each part solves only the
         columns that are nonzero on it (a unit vector at one node, as the low-rank IRLS
-        update's columns are, touches one part only)."""
+        update's columns are, touches one part only), packed (`_solve_packed`)."""
         if self.segments is not None and np.isrealobj(rhs) and rhs.ndim == 2:
-            out = np.zeros(rhs.shape)
-            for k, (s0, s1, _cols) in enumerate(self.segments):
-                part = rhs[s0:s1]
-                nz = np.flatnonzero(np.any(part != 0, axis=0))
-                if nz.size:
-                    out[s0:s1, nz] = self._band_solve_rows(part[:, nz], k, s0, s1)
-            return out
+            starts = np.array([s0 for s0, _s1, _c in self.segments])
+            live = np.logical_or.reduceat(rhs != 0, starts, axis=0) if rhs.size else \
+                np.zeros((starts.size, rhs.shape[1]), bool)
+            parts = [(s0, s1, np.flatnonzero(row))
+                     for (s0, s1, _c), row in zip(self.segments, live)]
+            packed = np.zeros((rhs.shape[0], int(live.sum(axis=1).max(initial=0))))
+            for s0, s1, cols in parts:
+                packed[s0:s1, :cols.size] = rhs[s0:s1, cols]
+            x = _solve_packed(self.chain_factor, packed, parts, self.groups,
+                              self._band_solvers)
+            return _packed_columns(x, parts, 0, rhs.shape[1])
         return self._band_solve_rows(rhs, None, 0, self.chain_factor.shape[1])
 
     def _band_solve_rows(self, rhs, key, s0, s1):
         """C[s0:s1, s0:s1]^-1 rhs (a whole part of the chain: its factor is the slice),
-        blocked for many real columns; the blocked solvers are kept by part (`key`)."""
+        blocked for many real columns; the blocked solvers are kept by `key`."""
         factor = self.chain_factor[:, s0:s1]
         if np.isrealobj(factor) and np.isrealobj(rhs) and factor.shape[1] and \
                 rhs.ndim == 2 and rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
@@ -273,7 +290,7 @@ class SchurSolution:
             if not (sel.size and cols.size):
                 continue
             lj = li[:, cols]
-            y = self.y[np.ix_(rows[sel], cols)]
+            y = self.y[rows[sel], :cols.size]             # (packed)
             if sel.size * li.shape[0] < cols.size * (li.shape[0] + cols.size):
                 z = y @ lj.T
             else:
@@ -288,7 +305,7 @@ class SchurSolution:
         complex only in those rows): real products carry almost everything, and W is
         upper triangular when every dense index is coupled (a triangular product)."""
         w = self.schur_factor_inv[:, self.coupled].conj().T
-        yr = np.asfortranarray(self.y[rows])
+        yr = np.asfortranarray(self._real_y_rows(rows))
         wr = np.asfortranarray(w.real)
         if self.coupled.size == w.shape[1]:
             zr = sla.blas.dtrmm(1.0, wr, yr, side=1, lower=0)
@@ -476,7 +493,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     dense = np.array(dense, dtype=complex)
     rhs_d = np.array(eta_dense, dtype=complex)
     band_solver = None
-    part_solvers, segment_cols = {}, None
+    segment_cols = None
+    grouped = (None, {})
     y_parts = (None, None)
     try:
         if n_c:
@@ -509,9 +527,14 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                     stacked = sp.hstack([mk.real, sp.csc_matrix(eta_c.real[:, None]),
                                          mk[:, has_imag].imag,
                                          sp.csc_matrix(eta_c.imag[:, None])]).tocsr()
-                    sol, gram, part_solvers, parts = _solve_by_parts(factor, segments,
-                                                                     stacked)
+                    sol, gram, grouped, parts = _solve_by_parts(factor, segments,
+                                                                stacked)
                     segment_cols = [(s0, s1, c[c < nk]) for s0, s1, c in parts]
+                    # Y packed (each part's coupled columns lead); the rest unpacked
+                    y = sol
+                    y_parts = (has_imag, _packed_columns(sol, parts, nk + 1, nk + 1 + nh))
+                    eta_parts = _packed_columns(sol, parts, nk, nk + nh + 2)
+                    y_eta = eta_parts[:, 0] + 1j * eta_parts[:, -1]
                 else:
                     stacked = np.empty((n_c, nk + nh + 2))
                     stacked[:, :nk] = mk.real.toarray()
@@ -524,9 +547,9 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                     else:
                         sol = np.ascontiguousarray(sla.cho_solve_banded(
                             (factor, True), stacked, check_finite=False))
-                y = sol[:, :nk]                               # Re Y
-                y_parts = (has_imag, np.ascontiguousarray(sol[:, nk + 1:nk + 1 + nh]))
-                y_eta = sol[:, nk] + 1j * sol[:, -1]
+                    y = sol[:, :nk]                               # Re Y
+                    y_parts = (has_imag, np.ascontiguousarray(sol[:, nk + 1:nk + 1 + nh]))
+                    y_eta = sol[:, nk] + 1j * sol[:, -1]
                 # M_K^H [Y, y_eta] from real sparse products on the contiguous real
                 # solution (half the work of a complex product, no copies):
                 # (Mr - i Mi)^T (Xr + i Xi), Mi nonzero only in the columns H.
@@ -578,9 +601,9 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     out = SchurSolution(np.zeros(0, complex), x_d, factor, coupled, y, low, coupling_h=mk_h,
                         block=block, y_imag_cols=y_parts[0], y_imag=y_parts[1],
-                        segments=segment_cols,
-                        _band_solvers=part_solvers or ({None: band_solver} if band_solver
-                                                       else {}))
+                        segments=segment_cols, groups=grouped[0],
+                        _band_solvers=grouped[1] if grouped[0] else
+                        ({None: band_solver} if band_solver else {}))
     if n_c:
         out.x_chain = y_eta - out._y_times(x_d[coupled])
     return out
@@ -593,6 +616,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
     dense = np.array(dense, dtype=float)
     eta_c = np.asarray(eta_chain, dtype=float)
     rhs_d = np.array(eta_dense, dtype=float)
+    grouped = (None, {})
     try:
         if n_c:
             band = np.asarray(chain, float) if chain_is_band else \
@@ -613,16 +637,15 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             eta2 = eta_c.reshape(n_c, -1)
             segments = chain_segments(band)
             if len(segments) > 1 and nk:
-                sol, gram, part_solvers, parts = _solve_by_parts(factor, segments,
-                                                                 sp.csr_matrix(mk), eta2)
+                y, gram, grouped, parts = _solve_by_parts(factor, segments, mk, eta2)
                 segment_cols = [(s0, s1, c[c < nk]) for s0, s1, c in parts]
-                band_solver = None
-                y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
+                # (Y packed: each part's coupled columns lead, C^-1 eta follows)
+                y_eta = _packed_columns(y, parts, nk, nk + eta2.shape[1]).reshape(eta_c.shape)
                 update = gram[:nk]                          # M_K^T [Y, C^-1 eta]
                 dense[np.ix_(coupled, coupled)] -= update[:, :nk]
                 rhs_d[coupled] -= update[:, nk:].reshape(rhs_d[coupled].shape)
             else:
-                segment_cols, part_solvers = None, None
+                segment_cols = None
                 rhs = np.empty((n_c, nk + eta2.shape[1]))
                 rhs[:, :nk] = mk.toarray() if sp.issparse(mk) else mk
                 rhs[:, nk:] = eta2
@@ -644,7 +667,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             y_eta = np.zeros(eta_c.shape)
             mk_h = np.zeros((0, 0))
             band_solver = None
-            segment_cols, part_solvers = None, None
+            segment_cols = None
         low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise EstimationError(f"the normal equations are not positive definite ({exc}): "
@@ -652,9 +675,9 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                               "determine every unknown") from exc
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     out = SchurSolution(y_eta, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
-                        segments=segment_cols,
-                        _band_solvers=part_solvers or ({None: band_solver} if band_solver
-                                                       else {}))
+                        segments=segment_cols, groups=grouped[0],
+                        _band_solvers=grouped[1] if grouped[0] else
+                        ({None: band_solver} if band_solver else {}))
     if n_c and coupled.size:
         out.x_chain = y_eta - out._y_times(x_d[coupled])
     return out
@@ -689,41 +712,111 @@ def separator_blocks(n_blocks: int, part_blocks: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_blocks, n_parts + 1)[1:-1].astype(np.int64))
 
 
+def _packed_columns(packed, parts, lo, hi) -> np.ndarray:
+    """Columns lo..hi-1 of R, unpacked, from `_solve_by_parts`'s packed X and parts."""
+    out = np.zeros((packed.shape[0], hi - lo))
+    for s0, s1, c in parts:
+        at = np.flatnonzero((c >= lo) & (c < hi))
+        if at.size:
+            out[s0:s1, c[at] - lo] = packed[s0:s1, at]
+    return out
+
+
+#: Consecutive parts of a chain are solved together up to this many rows: packing
+#: their columns side by side saves calls, but a working set beyond ~600 rows x ~100
+#: columns leaves the core's cache (the whole 2000-row chain at once is slower than
+#: part by part; groups of ~600 rows are fastest, measured on the inverse).
+GROUP_ROWS = 600
+
+
+def part_groups(segments, group_rows: int = GROUP_ROWS) -> list[tuple[int, int]]:
+    """[(first row, stop)) of runs of consecutive parts (`chain_segments`) of at most
+    `group_rows` rows each (a longer part alone)."""
+    groups, first = [], None
+    for s0, s1 in segments:
+        if first is not None and s1 - first > group_rows:
+            groups.append((first, s0))
+            first = None
+        first = s0 if first is None else first
+    if first is not None:
+        groups.append((first, segments[-1][1]))
+    return groups
+
+
+def _solve_packed(factor, packed, parts, groups, solvers) -> np.ndarray:
+    """C^-1 applied part by part to packed columns: `packed` (n_c, width) holds in rows
+    s0:s1 of each part (s0, s1, cols) its len(cols) columns first (zero beyond). The
+    parts do not interact, so a run of parts (`groups`) is one solve of as many columns
+    as its busiest part has. `solvers` caches the blocked solvers by group index."""
+    x = np.zeros(packed.shape)
+    widths = [0] * len(groups)
+    g = 0
+    for s0, _s1, cols in parts:
+        while s0 >= groups[g][1]:
+            g += 1
+        widths[g] = max(widths[g], cols.size)
+    for g, ((r0, r1), w) in enumerate(zip(groups, widths)):
+        if not w:
+            continue
+        f = factor[:, r0:r1]
+        if w >= BlockedBandSolver.MIN_COLUMNS:
+            if g not in solvers:
+                solvers[g] = BlockedBandSolver(f)
+            x[r0:r1, :w] = solvers[g].solve(packed[r0:r1, :w])
+        else:
+            x[r0:r1, :w] = sla.cho_solve_banded((f, True), packed[r0:r1, :w],
+                                                check_finite=False)
+    return x
+
+
 def _solve_by_parts(factor, segments, rhs, dense_rhs=None):
     """X = C^-1 R and S^T X for R = [S, dense_rhs] and a block-diagonal chain
-    (`chain_segments`): S = rhs sparse CSR (n_c, p), then the optional dense columns
-    dense_rhs (n_c, r). Each part solves only the columns that are nonzero on it (X is
-    zero there for the others), and S^T X (the Schur complement's update when S holds the
-    coupling) sums each part's sparse product S_part^T X_part.
-    Returns (X (n_c, p + r), S^T X (p, p + r), the parts' blocked solvers by part index,
-    [(start, stop, columns)])."""
-    p = rhs.shape[1]
+    (`chain_segments`): S = rhs sparse (n_c, p), then the optional dense columns
+    dense_rhs (n_c, r). Each part needs only the columns that are nonzero on it (X is
+    zero there for the others), so the parts' columns are packed side by side and
+    solved together (`_solve_packed`): as many columns as the busiest part has, not
+    the sum. S^T X sums each part's sparse product S_part^T X_part, all in one sparse
+    product. Returns (X packed (n_c, width), S^T X (p, p + r), (groups, their blocked
+    solvers), [(start, stop, columns of R in the part's packed order)]); in each part
+    the columns of S come first (ascending), then those of dense_rhs."""
+    n_c, p = rhs.shape
     r = 0 if dense_rhs is None else dense_rhs.shape[1]
-    out = np.zeros((rhs.shape[0], p + r))
-    gram = np.zeros((p, p + r))
-    solvers, segment_cols = {}, []
+    starts = np.array([s0 for s0, _s1 in segments])
+    coo = sp.coo_matrix(rhs)
+    keep = coo.data != 0
+    row, col, val = coo.row[keep], coo.col[keep], coo.data[keep]
+    part = np.searchsorted(starts, row, side="right") - 1
+    live = np.zeros((starts.size, p + r), bool)
+    live[part, col] = True
+    if r:
+        live[:, p:] = np.logical_or.reduceat(np.asarray(dense_rhs) != 0, starts, axis=0)
+    local = np.cumsum(live, axis=1) - 1          # packed position of each part's column
+    width = int(live.sum(axis=1).max(initial=0))
+    packed = np.zeros((n_c, width))
+    packed[row, local[part, col]] = val
+    segment_cols = []
     for k, (s0, s1) in enumerate(segments):
-        part = rhs[s0:s1]
-        part.eliminate_zeros()
-        touched = np.unique(part.indices)
-        part = part[:, touched]
-        live = np.flatnonzero(np.any(dense_rhs[s0:s1] != 0, axis=0)) if r else touched[:0]
-        block = np.empty((s1 - s0, touched.size + live.size))
-        block[:, :touched.size] = part.toarray()
-        block[:, touched.size:] = dense_rhs[s0:s1, live] if r else 0.0
-        cols = np.concatenate([touched, p + live])
+        cols = np.flatnonzero(live[k])
         segment_cols.append((s0, s1, cols))
-        if not cols.size:
-            continue
-        f = factor[:, s0:s1]
-        if cols.size >= BlockedBandSolver.MIN_COLUMNS:
-            solvers[k] = BlockedBandSolver(f)
-            x = solvers[k].solve(block)
-        else:
-            x = sla.cho_solve_banded((f, True), block, check_finite=False)
-        out[s0:s1, cols] = x
-        gram[np.ix_(touched, cols)] += part.T.tocsr() @ x
-    return out, gram, solvers, segment_cols
+        n_dense = int(np.count_nonzero(cols >= p))
+        if n_dense:
+            packed[s0:s1, cols.size - n_dense:cols.size] = dense_rhs[s0:s1, cols[-n_dense:] - p]
+    groups = part_groups(segments)
+    solvers: dict = {}
+    x = _solve_packed(factor, packed, segment_cols, groups, solvers)
+    # S_part^T X_part of every part in one product: S^T with its rows renumbered
+    # (part, touched column) -- a block-diagonal stack of the parts' S^T.
+    touched = live[:, :p].sum(axis=1)
+    offset = np.concatenate([[0], np.cumsum(touched)])
+    st = sp.csr_matrix((val, (offset[part] + local[part, col], row)),
+                       shape=(int(offset[-1]), n_c))
+    products = st @ x
+    gram = np.zeros((p, p + r))
+    for k, (_s0, _s1, cols) in enumerate(segment_cols):
+        t = cols[:touched[k]]
+        if t.size:
+            gram[np.ix_(t, cols)] += products[offset[k]:offset[k + 1], :cols.size]
+    return x, gram, (groups, solvers), segment_cols
 
 
 def block_chain_inverse_diagonal(factor: np.ndarray, block: int = 2) -> np.ndarray:

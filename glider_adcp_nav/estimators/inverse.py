@@ -161,7 +161,7 @@ IRLS_WEIGHT_TOL = 0.05
 
 #: Time nodes per independent piece of the chain (`chain_layout`): a paper-like dive
 #: (1080 nodes) solves ~2 ms faster in pieces of 192-256 nodes than in one per profile.
-PART_NODES = 256
+PART_NODES = 128
 
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
@@ -329,10 +329,12 @@ class _SharedSolve:
     """
 
     @staticmethod
-    def scale_columns(design, sigma, ttw_rows, coupling):
-        """(B_e, B_n, [A^T W B_e, A^T W B_n]) of the TTW-scale unknowns (class docstring),
-        or None without a scale fit. Only the TTW rows enter, whose weights IRLS never
-        changes: computed once per dive, and the extra right-hand sides of every solve."""
+    def scale_columns(design, sigma, ttw_rows, coupling, data, prior_rows, prior_sigma,
+                      prior_mean):
+        """The TTW-scale terms of the class docstring that IRLS never changes (only the
+        TTW rows and the prior enter, whose weights it leaves alone): B_e, B_n, the extra
+        right-hand sides [A^T W B_e, A^T W B_n] of every solve, and Q + P with its
+        right-hand side; None without a scale fit. Computed once per dive."""
         if ttw_rows is None:
             return None
         w = 1.0 / np.asarray(sigma, dtype=float)[ttw_rows] ** 2
@@ -340,19 +342,32 @@ class _SharedSolve:
         b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
         b_n = np.hstack([c_i, c_r])
         a_t = design[ttw_rows].T
-        return b_e, b_n, np.column_stack([a_t @ (w[:, None] * b_e), a_t @ (w[:, None] * b_n)])
+        extra = np.column_stack([a_t @ (w[:, None] * b_e), a_t @ (w[:, None] * b_n)])
+        # Prior rows act on ar and ai alike (real coefficients, complex data).
+        pw = 1.0 / np.asarray(prior_sigma) ** 2
+        r_w = prior_rows * pw[:, None]
+        p_block = prior_rows.T @ r_w
+        zero = np.zeros_like(p_block)
+        pm = np.asarray(prior_mean, dtype=complex)
+        d = _two_columns(np.asarray(data)[ttw_rows])
+        q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + \
+            np.block([[p_block, zero], [zero, p_block]])
+        q_vec = b_e.T @ (w * d[:, 0]) + b_n.T @ (w * d[:, 1]) + \
+            np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
+        return SimpleNamespace(ttw_rows=ttw_rows, b_e=b_e, b_n=b_n, extra=extra,
+                               q_mat=q_mat, q_vec=q_vec, prior_rows=prior_rows,
+                               prior_w=pw, prior_mean=pm)
 
     @staticmethod
     def rhs_columns(data, columns, n_unknowns):
         """(data as [east, north], extra right-hand sides) of `ChainLeastSquares.solve_with`
         (also its `prime`)."""
-        extra = np.zeros((n_unknowns, 0)) if columns is None else columns[2]
+        extra = np.zeros((n_unknowns, 0)) if columns is None else columns.extra
         return _two_columns(data), extra
 
-    def __init__(self, ls: ChainLeastSquares, data, ttw_rows, columns, prior_rows,
-                 prior_sigma, prior_mean):
+    def __init__(self, ls: ChainLeastSquares, data, columns, prime=None):
         self.ls = ls
-        d, extra = self.rhs_columns(data, columns, ls.n_unknowns)
+        d, extra = self.rhs_columns(data, columns, ls.n_unknowns) if prime is None else prime
         self.fit = columns is not None
         if not self.fit:
             self.y = ls.solve_with(d, extra)
@@ -360,9 +375,7 @@ class _SharedSolve:
             self.g = {}
             self.s_inv = np.zeros((0, 0))
             return
-        w = ls.row_weight[ttw_rows]
-        b_e, b_n, extra = columns
-        q2 = b_e.shape[1]
+        q2 = columns.b_e.shape[1]
         m_e, m_n = extra[:, :q2], extra[:, q2:]
         # solve_with = X - U Z (a reweighting's low-rank term, `solve_with_low_rank`):
         # every product below takes X and Z apart, so the n x c x (2 + 2q) product U Z is
@@ -371,27 +384,18 @@ class _SharedSolve:
         h, g_e, g_n = x[:, :2], x[:, 2:2 + q2], x[:, 2 + q2:]
         z_h, z_e, z_n = z[:, :2], z[:, 2:2 + q2], z[:, 2 + q2:]
         mu_e, mu_n = a_c_x[:, 2:2 + q2].T, a_c_x[:, 2 + q2:].T
-        # Prior rows act on ar and ai alike (real coefficients, complex data).
-        pw = 1.0 / np.asarray(prior_sigma) ** 2
-        r_w = prior_rows * pw[:, None]
-        p_block = prior_rows.T @ r_w
-        zero = np.zeros_like(p_block)
-        prior_precision = np.block([[p_block, zero], [zero, p_block]])
-        pm = np.asarray(prior_mean, dtype=complex)
-        self._prior_rows, self._prior_w, self._prior_mean = prior_rows, pw, pm
-        q_vec_prior = np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
-        q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + prior_precision
-        q_vec = b_e.T @ (w * d[ttw_rows, 0]) + b_n.T @ (w * d[ttw_rows, 1]) + q_vec_prior
-        schur = q_mat - (m_e.T @ g_e - mu_e @ z_e) - (m_n.T @ g_n - mu_n @ z_n)
+        self._prior_rows, self._prior_w = columns.prior_rows, columns.prior_w
+        self._prior_mean = columns.prior_mean
+        schur = columns.q_mat - (m_e.T @ g_e - mu_e @ z_e) - (m_n.T @ g_n - mu_n @ z_n)
         self.s_inv = np.linalg.inv(schur)                     # 2q x 2q only
-        self.a = self.s_inv @ (q_vec - (m_e.T @ h[:, 0] - mu_e @ z_h[:, 0])
+        self.a = self.s_inv @ (columns.q_vec - (m_e.T @ h[:, 0] - mu_e @ z_h[:, 0])
                                - (m_n.T @ h[:, 1] - mu_n @ z_h[:, 1]))
         self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
         if z.shape[0]:
             self.y -= ls.low_rank_rows() @ np.column_stack([z_h[:, 0] - z_e @ self.a,
                                                             z_h[:, 1] - z_n @ self.a])
         self.g, self._z_g = {0: g_e, 1: g_n}, {0: z_e, 1: z_n}   # G = g - U z_g
-        self._b_cols = (ttw_rows, b_e, b_n)
+        self._b_cols = (columns.ttw_rows, columns.b_e, columns.b_n)
 
     @property
     def complex_solution(self) -> np.ndarray:
@@ -596,14 +600,14 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     weights = np.ones(n_cells)
     iterations = 0
     layout = chain_layout(s)  # the structure, built once for every IRLS iteration
-    columns = _SharedSolve.scale_columns(design, sigma, ttw_rows, coupling)
+    columns = _SharedSolve.scale_columns(design, sigma, ttw_rows, coupling, data,
+                                         prior_rows, prior_sigma, prior_mean)
     prime = _SharedSolve.rhs_columns(data, columns, layout.n_unknowns)
     ls = None
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
         ls = least_squares(layout, sigma, ls, prime)
-        sol = _SharedSolve(ls, data, ttw_rows, columns, prior_rows, prior_sigma,
-                           prior_mean)
+        sol = _SharedSolve(ls, data, columns, prime)
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break

@@ -264,6 +264,22 @@ class SparseLeastSquares:
         return var
 
 
+def _csr_entries(a: sp.csr_matrix, rows) -> tuple[np.ndarray, np.ndarray]:
+    """(positions in a.indices / a.data of the entries of `rows`, in row order; the
+    number of entries of each row)."""
+    start = a.indptr[rows]
+    counts = a.indptr[np.asarray(rows) + 1] - start
+    first = np.cumsum(counts) - counts             # each row's first output position
+    return np.repeat(start - first, counts) + np.arange(int(counts.sum())), counts
+
+
+def _csr_rows(a: sp.csr_matrix, rows) -> sp.csr_matrix:
+    """a[rows] for a CSR matrix, from its arrays (scipy's row indexing costs more)."""
+    idx, counts = _csr_entries(a, rows)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    return sp.csr_matrix((a.data[idx], a.indices[idx], indptr), shape=(len(rows), a.shape[1]))
+
+
 class ChainLayout:
     """The fixed structure of a least-squares problem whose normal matrix is a banded
     chain coupled to a small dense block (`ChainLeastSquares`), built once per design.
@@ -450,8 +466,7 @@ class ChainLeastSquares:
             return
         missing = [int(i) for i in c if int(i) not in base._u_cache]
         if missing:
-            at = self.design[missing].T.toarray()   # (row slices of the CSR design)
-            u_new = base._base_inverse(at)
+            u_new = base._base_inverse_of_rows(np.array(missing, dtype=np.int64))
             for col, i in enumerate(missing):
                 base._u_cache[i] = u_new[:, col]
         # U without a copy when its columns were all just solved (the first reweighting)
@@ -464,7 +479,7 @@ class ChainLeastSquares:
         else:
             self._u = np.column_stack([base._u_cache[int(i)] for i in c])
         base._last_u = (c, self._u)
-        self._a_c = self.design[c]
+        self._a_c = _csr_rows(self.design, c)
         delta = self.row_weight[c] - base.row_weight[c]
         k = np.diag(1.0 / delta) + self._a_c @ self._u
         try:
@@ -482,6 +497,21 @@ class ChainLeastSquares:
         x = np.empty(b.shape)
         x[self.layout.chain] = x_c
         x[self.layout.dense] = x_d
+        return x
+
+    def _base_inverse_of_rows(self, rows) -> np.ndarray:
+        """N0^-1 A[rows]^T (new columns of U): the right-hand sides are written in the
+        solver's order straight from the CSR rows (no dense transpose to permute)."""
+        a, layout = self.design, self.layout
+        idx, counts = _csr_entries(a, rows)
+        bp = np.zeros((self.n_unknowns, rows.size))
+        bp[layout.position[a.indices[idx]], np.repeat(np.arange(rows.size), counts)] = \
+            a.data[idx]
+        nc = layout.n_chain
+        x_c, x_d = self._solution.solve(bp[:nc], bp[nc:])
+        x = np.empty(bp.shape)
+        x[layout.chain] = x_c
+        x[layout.dense] = x_d
         return x
 
     def _woodbury(self, b) -> np.ndarray:
