@@ -148,11 +148,16 @@ class SchurSolution:
         out[:, self.y_imag_cols] += 1j * self.y_imag[rows]
         return out
 
+    #: Up to this many columns a chain solve is one banded solve of the whole chain
+    #: (LAPACK, column by column): packing them by part would cost more than it saves.
+    FEW_COLUMNS = 4
+
     def _chain_solve(self, rhs):
         """C^-1 rhs. With a block-diagonal chain (`segments`) each part solves only the
         columns that are nonzero on it (a unit vector at one node, as the low-rank IRLS
         update's columns are, touches one part only), packed (`_solve_packed`)."""
-        if self.segments is not None and np.isrealobj(rhs) and rhs.ndim == 2:
+        if self.segments is not None and np.isrealobj(rhs) and rhs.ndim == 2 and \
+                rhs.shape[1] > self.FEW_COLUMNS:
             starts = np.array([s0 for s0, _s1, _c in self.segments])
             live = np.logical_or.reduceat(rhs != 0, starts, axis=0) if rhs.size else \
                 np.zeros((starts.size, rhs.shape[1]), bool)
@@ -165,6 +170,30 @@ class SchurSolution:
                               self._band_solvers)
             return _packed_columns(x, parts, 0, rhs.shape[1])
         return self._band_solve_rows(rhs, None, 0, self.chain_factor.shape[1])
+
+    def chain_solve_entries(self, rows, cols, vals, n_cols):
+        """C^-1 B for a real B (n_c, n_cols) of few entries: `vals` at (`rows`, `cols`).
+        Returns (X packed, [(start, stop, columns)]) as `_solve_by_parts`: in each part
+        of the chain (the whole chain when it has none) its columns of X, those with an
+        entry there, lead in that order (X is zero elsewhere)."""
+        rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+        n = self.chain_factor.shape[1]
+        bounds = [(0, n)] if self.segments is None else \
+            [(s0, s1) for s0, s1, _c in self.segments]
+        starts = np.array([s0 for s0, _s1 in bounds])
+        part = np.searchsorted(starts, rows, side="right") - 1
+        live = np.zeros((starts.size, n_cols), bool)
+        live[part, cols] = True
+        local = np.cumsum(live, axis=1) - 1
+        packed = np.zeros((n, int(live.sum(axis=1).max(initial=0))))
+        np.add.at(packed, (rows, local[part, cols]), vals)
+        parts = [(s0, s1, np.flatnonzero(row)) for (s0, s1), row in zip(bounds, live)]
+        if not packed.shape[1]:
+            return packed, parts
+        if self.segments is None:
+            return self._band_solve_rows(packed, None, 0, n), parts
+        return _solve_packed(self.chain_factor, packed, parts, self.groups,
+                             self._band_solvers), parts
 
     def _band_solve_rows(self, rhs, key, s0, s1):
         """C[s0:s1, s0:s1]^-1 rhs (a whole part of the chain: its factor is the slice),
@@ -759,7 +788,8 @@ def _solve_packed(factor, packed, parts, groups, solvers) -> np.ndarray:
         if not w:
             continue
         f = factor[:, r0:r1]
-        if w >= BlockedBandSolver.MIN_COLUMNS:
+        # (a blocked solver made for the factorisation's many columns serves a few, too)
+        if w >= BlockedBandSolver.MIN_COLUMNS or (g in solvers and w > 2):
             if g not in solvers:
                 solvers[g] = BlockedBandSolver(f)
             x[r0:r1, :w] = solvers[g].solve(packed[r0:r1, :w])

@@ -392,8 +392,8 @@ class _SharedSolve:
                                - (m_n.T @ h[:, 1] - mu_n @ z_h[:, 1]))
         self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
         if z.shape[0]:
-            self.y -= ls.low_rank_rows() @ np.column_stack([z_h[:, 0] - z_e @ self.a,
-                                                            z_h[:, 1] - z_n @ self.a])
+            self.y -= ls.low_rank_apply(np.column_stack([z_h[:, 0] - z_e @ self.a,
+                                                         z_h[:, 1] - z_n @ self.a]))
         self.g, self._z_g = {0: g_e, 1: g_n}, {0: z_e, 1: z_n}   # G = g - U z_g
         self._b_cols = (columns.ttw_rows, columns.b_e, columns.b_n)
 

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from ..errors import EstimationError
@@ -208,8 +209,11 @@ class SparseLeastSquares:
         none = np.zeros((0, x.shape[1]))
         return x, none, none
 
-    def low_rank_rows(self, indices=None) -> np.ndarray:
-        return np.zeros((self.n_unknowns if indices is None else np.size(indices), 0))
+    def low_rank_rows(self, indices) -> np.ndarray:
+        return np.zeros((np.size(indices), 0))
+
+    def low_rank_apply(self, w) -> np.ndarray:
+        return np.zeros((self.n_unknowns,) + np.shape(w)[1:])
 
     def residuals(self, x, data) -> np.ndarray:
         """A x - d for the sparse rows."""
@@ -366,6 +370,93 @@ class ChainLayout:
         return band, m, d
 
 
+class _LowRankColumns:
+    """U = N0^-1 A_c^T for the rows c of a reweighting (`ChainLeastSquares`), kept
+    implicit: n x c would be the largest array of every IRLS step, and U is needed only
+    through A_c U, a few of its rows and products U w. With B = A_c^T = [B_c; B_d] in the
+    solver's order (chain / dense), C = L L^T the chain block, Y = C^-1 M, S the Schur
+    complement:
+        U_d = S^-1 V,  V = B_d - Y^T B_c,      U_c = P - Y U_d,  P = C^-1 B_c,
+        A_c U = B^T U = B_c^T P + V^T S^-1 V.
+    B_c has one entry per down-weighted cell (its u_g node), so P is a few packed
+    columns per part of the chain, and Y^T B_c takes rows of Y only."""
+
+    def __init__(self, base: "ChainLeastSquares", rows):
+        layout, sol, a = base.layout, base._solution, base.design
+        self._layout, self._sol = layout, sol
+        self.changed = np.asarray(rows, dtype=np.int64)
+        c = self.changed.size
+        idx, counts = _csr_entries(a, self.changed)
+        pos = layout.position[a.indices[idx]]
+        col = np.repeat(np.arange(c), counts)
+        val = a.data[idx]
+        nc = layout.n_chain
+        chain = pos < nc
+        self._entries = (pos, col, val)
+        r_e, j_e, v_e = pos[chain], col[chain], val[chain]
+        self.p, self.parts = sol.chain_solve_entries(r_e, j_e, v_e, c)
+        v = np.zeros((layout.n_dense, c))
+        np.add.at(v, (pos[~chain] - nc, col[~chain]), val[~chain])
+        coupled = sol.coupled
+        if coupled.size and r_e.size:
+            yb = np.zeros((c, coupled.size))
+            np.add.at(yb, j_e, sol._real_y_rows(r_e) * v_e[:, None])
+            v[coupled] -= yb.T
+        # V^T S^-1 V = W^T W, W = F^-1 V (S = F F^T): one triangular solve; U_d = F^-T W
+        # only when rows of U are asked for (the last IRLS iteration's variances).
+        self._w = sla.solve_triangular(sol.schur_factor, v, lower=True, check_finite=False)
+        self._u_dense = None
+        btu = self._w.T @ self._w
+        for s0, s1, cols in self.parts:
+            e = np.flatnonzero((r_e >= s0) & (r_e < s1))
+            if e.size:
+                np.add.at(btu, (j_e[e][:, None], cols[None, :]),
+                          v_e[e][:, None] * self.p[r_e[e], :cols.size])
+        self.btu = btu
+
+    @property
+    def u_dense(self) -> np.ndarray:
+        """U_d = S^-1 V (n_dense, c)."""
+        if self._u_dense is None:
+            self._u_dense = sla.solve_triangular(self._sol.schur_factor, self._w, lower=True,
+                                                 trans="T", check_finite=False)
+        return self._u_dense
+
+    def rows(self, positions) -> np.ndarray:
+        """U at the solver positions `positions` (chain rows, then dense indices)."""
+        positions = np.asarray(positions, dtype=np.int64)
+        nc = self._layout.n_chain
+        out = np.empty((positions.size, self.changed.size))
+        dense = positions >= nc
+        out[dense] = self.u_dense[positions[dense] - nc]
+        at = np.flatnonzero(~dense)
+        if at.size:
+            r = positions[at]
+            chain = np.zeros((at.size, self.changed.size))
+            for s0, s1, cols in self.parts:
+                sel = np.flatnonzero((r >= s0) & (r < s1))
+                if sel.size and cols.size:
+                    chain[np.ix_(sel, cols)] = self.p[r[sel], :cols.size]
+            coupled = self._sol.coupled
+            if coupled.size:
+                chain -= self._sol._real_y_rows(r) @ self.u_dense[coupled]
+            out[at] = chain
+        return out
+
+    def apply(self, w) -> np.ndarray:
+        """U w = N0^-1 (B w) for w (c, k), in the unknowns' order."""
+        pos, col, val = self._entries
+        layout = self._layout
+        b = np.zeros((layout.n_unknowns,) + w.shape[1:])
+        np.add.at(b, pos, val.reshape((-1,) + (1,) * (w.ndim - 1)) * w[col])
+        nc = layout.n_chain
+        x_c, x_d = self._sol.solve(b[:nc], b[nc:])
+        x = np.empty(b.shape)
+        x[layout.chain] = x_c
+        x[layout.dense] = x_d
+        return x
+
+
 class ChainLeastSquares:
     """Weighted least squares (real design, real or complex data) solved through the
     chain + dense-block structure of its normal matrix (`chain_solver.schur_solve`):
@@ -411,8 +502,7 @@ class ChainLeastSquares:
             return
         self._base_ls = None        # (not self: no reference cycle holding the factors)
         self._changed = np.zeros(0, dtype=np.int64)
-        self._u_cache: dict[int, np.ndarray] = {}
-        self._last_u = None
+        self._last_low_rank = None
         band, m, d = layout.blocks(self.row_weight)
         nc = layout.n_chain
         scale = max(float(band[0].max(initial=0.0)), float(np.diag(d).max(initial=0.0)))
@@ -464,24 +554,14 @@ class ChainLeastSquares:
         self._changed = c
         if not c.size:
             return
-        missing = [int(i) for i in c if int(i) not in base._u_cache]
-        if missing:
-            u_new = base._base_inverse_of_rows(np.array(missing, dtype=np.int64))
-            for col, i in enumerate(missing):
-                base._u_cache[i] = u_new[:, col]
-        # U without a copy when its columns were all just solved (the first reweighting)
-        # or are the last reweighting's (IRLS near convergence); else from the cache.
-        last = base._last_u
-        if len(missing) == c.size:
-            self._u = u_new
-        elif last is not None and np.array_equal(last[0], c):
-            self._u = last[1]
-        else:
-            self._u = np.column_stack([base._u_cache[int(i)] for i in c])
-        base._last_u = (c, self._u)
+        # The same rows as the last reweighting (IRLS near convergence): its U.
+        last = base._last_low_rank
+        self._lr = last if last is not None and np.array_equal(last.changed, c) else \
+            _LowRankColumns(base, c)
+        base._last_low_rank = self._lr
         self._a_c = _csr_rows(self.design, c)
         delta = self.row_weight[c] - base.row_weight[c]
-        k = np.diag(1.0 / delta) + self._a_c @ self._u
+        k = np.diag(1.0 / delta) + self._lr.btu
         try:
             self._k_inv = np.linalg.inv(k)
         except np.linalg.LinAlgError as exc:
@@ -499,25 +579,10 @@ class ChainLeastSquares:
         x[self.layout.dense] = x_d
         return x
 
-    def _base_inverse_of_rows(self, rows) -> np.ndarray:
-        """N0^-1 A[rows]^T (new columns of U): the right-hand sides are written in the
-        solver's order straight from the CSR rows (no dense transpose to permute)."""
-        a, layout = self.design, self.layout
-        idx, counts = _csr_entries(a, rows)
-        bp = np.zeros((self.n_unknowns, rows.size))
-        bp[layout.position[a.indices[idx]], np.repeat(np.arange(rows.size), counts)] = \
-            a.data[idx]
-        nc = layout.n_chain
-        x_c, x_d = self._solution.solve(bp[:nc], bp[nc:])
-        x = np.empty(bp.shape)
-        x[layout.chain] = x_c
-        x[layout.dense] = x_d
-        return x
-
     def _woodbury(self, b) -> np.ndarray:
         x = self._base._base_inverse(b)
-        if self._changed.size:
-            x = x - self._u @ (self._k_inv @ (self._u.T @ b))
+        if self._changed.size:      # U K^-1 U^T b, U^T b = A_c N0^-1 b
+            x = x - self.low_rank_apply(self._k_inv @ (self._a_c @ x))
         return x
 
     def apply_normal(self, x) -> np.ndarray:
@@ -544,22 +609,24 @@ class ChainLeastSquares:
         """N^-1 [A^T W data, extra]: least-squares solutions for real data (r,) or (r, p)
         and extra right-hand sides (n, q) that do not depend on the reweighted rows'
         weights (the TTW-scale coupling in the inverse). A reweighting of the base
-        problem reuses the base's solutions: with X0 = N0^-1 [A^T W0 d, extra],
-            N0^-1 A^T W d = X0_d + U Delta d_c,   N^-1 b = x0 - U K^-1 A_c x0,
-        so an IRLS iteration needs band solves only for the columns of U of newly
-        changed rows."""
+        problem reuses the base's solutions X0 = N0^-1 [A^T W0 d, extra]: with
+        A^T W d = A^T W0 d + A_c^T Delta d_c,
+            N^-1 [A^T W d, extra] = X0 - U K^-1 (A_c X0 - [d_c, 0])
+        (`solve_with_low_rank`), so an IRLS iteration needs no band solve of its own
+        but the one that applies U."""
         d = np.asarray(data, dtype=float)
         x, z, _ = self.solve_with_low_rank(data, extra)
-        x = x - self._u @ z if z.shape[0] else x.copy()   # (x may be the kept solution)
+        x = x - self.low_rank_apply(z) if z.shape[0] else x.copy()   # (x may be kept)
         return x[:, 0] if d.ndim == 1 and x.shape[1] == 1 else x
 
     def solve_with_low_rank(self, data, extra):
-        """`solve_with` as (X, Z, A_c X) with solve_with = X - U Z: U = N0^-1 A_c^T are
-        the low-rank term's columns (their rows: `low_rank_rows`), Z = K^-1 A_c X (c rows,
-        one per reweighted row). A caller that needs few rows of the solution, or only
-        its products with the extra columns, skips the n x c x k product U Z: for the
-        extra columns E, E^T U = (A_c N0^-1 E)^T is the extra part of A_c X. X may be
-        the kept base solution: read it, do not write it."""
+        """`solve_with` as (X, Z, A_c X) with solve_with = X - U Z: X the base problem's
+        solution, U = N0^-1 A_c^T the low-rank term's columns (never formed: their
+        products `low_rank_apply`, their rows `low_rank_rows`), Z = K^-1 (A_c X -
+        [d_c, 0]) (c rows, one per reweighted row). A caller that needs only the
+        products of the solution with the extra columns E needs no U at all:
+        E^T U = (A_c N0^-1 E)^T is the extra part of A_c X. X is the kept base
+        solution: read it, do not write it."""
         d2, extra = self._rhs_columns(data, extra)
         base = self._base
         cached = getattr(base, "_solved", None)
@@ -572,18 +639,25 @@ class ChainLeastSquares:
         if not c.size:
             none = np.zeros((0, x0.shape[1]))
             return x0, none, none
-        x0 = x0.copy()
-        delta = self.row_weight[c] - base.row_weight[c]
-        x0[:, :d2.shape[1]] += self._u @ (delta[:, None] * d2[c])
         a_c_x = self._a_c @ x0
-        return x0, self._k_inv @ a_c_x, a_c_x
+        misfit = a_c_x.copy()
+        misfit[:, :d2.shape[1]] -= d2[c]
+        return x0, self._k_inv @ misfit, a_c_x
 
-    def low_rank_rows(self, indices=None) -> np.ndarray:
-        """U[indices] (default every row) of `solve_with_low_rank`; no columns without a
+    def low_rank_apply(self, w) -> np.ndarray:
+        """U w for w (c, k) (U of `solve_with_low_rank`): N0^-1 (A_c^T w), one solve of
+        k columns; zeros without a low-rank term."""
+        w = np.asarray(w, dtype=float)
+        if not self._changed.size:
+            return np.zeros((self.n_unknowns,) + w.shape[1:])
+        return self._lr.apply(w)
+
+    def low_rank_rows(self, indices) -> np.ndarray:
+        """U[indices] of `solve_with_low_rank` (len(indices), c); no columns without a
         low-rank term."""
         if not self._changed.size:
-            return np.zeros((self.n_unknowns if indices is None else np.size(indices), 0))
-        return self._u if indices is None else self._u[indices]
+            return np.zeros((np.size(indices), 0))
+        return self._lr.rows(self.layout.position[np.asarray(indices, dtype=np.int64)])
 
     def solve(self, data) -> np.ndarray:
         return self.apply_inverse(self.rhs(data))
@@ -608,6 +682,6 @@ class ChainLeastSquares:
         if (~in_chain).any():
             var[~in_chain] = self._solution.dense_covariance_diagonal()[pos[~in_chain] - nc]
         if self._changed.size:
-            u = self._u[idx]
+            u = self.low_rank_rows(idx)
             var -= np.sum((u @ self._k_inv) * u, axis=1)     # diag(U K^-1 U^T)
         return var
