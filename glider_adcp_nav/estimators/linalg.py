@@ -306,7 +306,6 @@ class ChainLayout:
             raise EstimationError("ChainLayout needs a real design")
         a.sum_duplicates()
         self.design = a
-        self.design_t = a.T.tocsr()
         self.n_unknowns = a.shape[1]
         chain = np.asarray(chain_order, dtype=np.int64).ravel()
         dense = np.asarray(dense_index, dtype=np.int64).ravel()
@@ -339,23 +338,25 @@ class ChainLayout:
         self.bandwidth = int((i - j)[band_pair].max(initial=0))
         bw1 = self.bandwidth + 1
         coupling_pair = (j < nc) & (i >= nc)
-        dense_pair = j >= nc
-        # Coupling pattern in CSC order (column = dense index, sorted rows inside).
+        # Coupling pattern in CSC order (column = dense index, sorted rows inside): the
+        # distinct keys by marking them in the (dense x chain) key space (a few hundred
+        # thousand flags, cheaper than sorting the pairs).
         keys = (i[coupling_pair] - nc) * nc + j[coupling_pair]
-        unique_keys, coupling_slot = np.unique(keys, return_inverse=True)
+        mark = np.zeros(nd * nc, dtype=bool)
+        mark[keys] = True
+        unique_keys = np.flatnonzero(mark)
+        slot = np.empty(nd * nc, dtype=np.int64)    # (only the marked entries are read)
+        slot[unique_keys] = np.arange(unique_keys.size)
+        coupling_slot = slot[keys]
         self._m_rows = unique_keys % nc
         self._m_indptr = np.searchsorted(unique_keys // nc, np.arange(nd + 1))
         n_band = bw1 * nc
         d0 = n_band + unique_keys.size
-        target = np.empty(i.size, dtype=np.int64)
-        target[band_pair] = (i - j)[band_pair] * nc + j[band_pair]
+        # Band pairs land at (i - j) * nc + j, dense ones in D's lower triangle (mirrored
+        # in `blocks`).
+        target = np.where(band_pair, (i - j) * nc + j, d0 + (i - nc) * nd + (j - nc))
         target[coupling_pair] = n_band + coupling_slot
-        target[dense_pair] = d0 + (i - nc)[dense_pair] * nd + (j - nc)[dense_pair]
-        # The dense block is stored whole: an off-diagonal pair lands on both sides.
-        mirror = np.flatnonzero(dense_pair & (i != j))
-        self._target = np.concatenate([target, d0 + (j[mirror] - nc) * nd + (i[mirror] - nc)])
-        self._row = np.concatenate([row, row[mirror]])
-        self._val = np.concatenate([val, val[mirror]])
+        self._target, self._row, self._val = target, row, val
         self._sizes = (n_band, unique_keys.size, nd * nd)
 
     def blocks(self, row_weight):
@@ -366,7 +367,8 @@ class ChainLayout:
         band = buf[:n_band].reshape(self.bandwidth + 1, self.n_chain)
         m = sp.csc_matrix((buf[n_band:n_band + n_m], self._m_rows, self._m_indptr),
                           shape=(self.n_chain, self.n_dense))
-        d = buf[n_band + n_m:].reshape(self.n_dense, self.n_dense)
+        low = buf[n_band + n_m:].reshape(self.n_dense, self.n_dense)
+        d = low + np.tril(low, -1).T              # (the pairs filled the lower triangle)
         return band, m, d
 
 
@@ -589,14 +591,14 @@ class ChainLeastSquares:
         """N x = A^T W A x (with the current weights)."""
         ax = self.design @ x
         w = self.row_weight if ax.ndim == 1 else self.row_weight[:, None]
-        return self.layout.design_t @ (w * ax)
+        return self.design.T @ (w * ax)
 
     # --- public ------------------------------------------------------------------------
     def rhs(self, data) -> np.ndarray:
         """A^T W d: the normal-equation right-hand side(s)."""
         d = np.asarray(data)
         w = self.row_weight if d.ndim == 1 else self.row_weight[:, None]
-        return self.layout.design_t @ (w * d)
+        return self.design.T @ (w * d)
 
     def apply_inverse(self, b) -> np.ndarray:
         """N^-1 b for b of shape (n,) or (n, k) (real; complex as two real solves)."""
