@@ -65,6 +65,7 @@ class SchurSolution:
     segments: list | None = None
     _factor_inv: np.ndarray | None = field(default=None, repr=False)
     _chain_inv_diag: np.ndarray | None = field(default=None, repr=False)
+    _dense_var: np.ndarray | None = field(default=None, repr=False)
     # Runs of consecutive parts solved together (`part_groups`), [(first row, stop)).
     groups: list | None = None
     # Blocked solvers of the chain's factor, by group index (None: the whole chain).
@@ -232,7 +233,11 @@ class SchurSolution:
         return out
 
     def dense_covariance_diagonal(self) -> np.ndarray:
-        return np.sum(np.abs(self.schur_factor_inv) ** 2, axis=0)
+        """diag(S^-1) (computed once)."""
+        if self._dense_var is None:
+            li = self.schur_factor_inv
+            self._dense_var = np.einsum("ij,ij->j", li.conj(), li).real
+        return self._dense_var
 
     def dense_covariance(self, idx) -> np.ndarray:
         li = self.schur_factor_inv[:, idx]

@@ -558,6 +558,7 @@ class ChainLeastSquares:
             return
         # The same rows as the last reweighting (IRLS near convergence): its U.
         last = base._last_low_rank
+        self._lr_rows = None
         self._lr = last if last is not None and np.array_equal(last.changed, c) else \
             _LowRankColumns(base, c)
         base._last_low_rank = self._lr
@@ -655,11 +656,16 @@ class ChainLeastSquares:
         return self._lr.apply(w)
 
     def low_rank_rows(self, indices) -> np.ndarray:
-        """U[indices] of `solve_with_low_rank` (len(indices), c); no columns without a
-        low-rank term."""
+        """U[indices] of `solve_with_low_rank` (len(indices), c; read-only: the last
+        rows asked for are kept); no columns without a low-rank term."""
         if not self._changed.size:
             return np.zeros((np.size(indices), 0))
-        return self._lr.rows(self.layout.position[np.asarray(indices, dtype=np.int64)])
+        indices = np.asarray(indices, dtype=np.int64)
+        last = self._lr_rows
+        if last is None or not np.array_equal(last[0], indices):   # (asked for twice:
+            last = self._lr_rows = (indices.copy(),                 # variance and scale)
+                                    self._lr.rows(self.layout.position[indices]))
+        return last[1]
 
     def solve(self, data) -> np.ndarray:
         return self.apply_inverse(self.rhs(data))
