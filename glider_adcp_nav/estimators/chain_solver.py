@@ -32,6 +32,7 @@ each part then meets only the profile nodes of its own depths (one-way dissectio
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -489,11 +490,22 @@ class BlockedBandSolver:
         return y.reshape(nb * bs, r)[:n]
 
 
+@functools.lru_cache(maxsize=16)
 def _band_pattern(bs: int, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """(rows, columns) of the lower band of width w inside a bs x bs block."""
+    """(rows, columns) of the lower band of width w inside a bs x bs block (cached:
+    read-only)."""
     r, c = np.tril_indices(bs)
     keep = r - c <= w
     return r[keep], c[keep]
+
+
+def _subtract_coupled(dense, coupled, update):
+    """dense[coupled, coupled] -= update, without the fancy indexing when every dense
+    index is coupled (the inverse's profile nodes all are)."""
+    if coupled.size == dense.shape[0]:      # (coupled is sorted and unique: arange)
+        dense -= update
+    else:
+        dense[np.ix_(coupled, coupled)] -= update
 
 
 def _band_solve_parts(factor, real, imag, cplx, vector=False):
@@ -605,7 +617,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 mhy[np.ix_(has_imag, has_imag)] += qi[:, nk + 1:nk + 1 + nh]
                 mhe = pr[:, nk] + 1j * pr[:, -1]
                 mhe[has_imag] += qi[:, -1] - 1j * qi[:, nk]
-                dense[np.ix_(coupled, coupled)] -= mhy
+                _subtract_coupled(dense, coupled, mhy)
                 rhs_d[coupled] -= mhe
                 rhs = None
             elif sp.issparse(coupling):
@@ -626,7 +638,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                 rhs[:, -1] = eta_chain
                 sol = band_solve(factor, rhs)
                 y, y_eta = sol[:, :-1], sol[:, -1]
-                dense[np.ix_(coupled, coupled)] -= mk_h @ y
+                _subtract_coupled(dense, coupled, mk_h @ y)
                 rhs_d[coupled] -= mk_h @ y_eta
         else:
             factor = np.zeros((bandwidth + 1, 0), complex)
@@ -683,7 +695,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 # (Y packed: each part's coupled columns lead, C^-1 eta follows)
                 y_eta = _packed_columns(y, parts, nk, nk + eta2.shape[1]).reshape(eta_c.shape)
                 update = gram[:nk]                          # M_K^T [Y, C^-1 eta]
-                dense[np.ix_(coupled, coupled)] -= update[:, :nk]
+                _subtract_coupled(dense, coupled, update[:, :nk])
                 rhs_d[coupled] -= update[:, nk:].reshape(rhs_d[coupled].shape)
             else:
                 segment_cols = None
@@ -699,7 +711,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
                 if nk:
                     mh_sol = mk_h @ sol         # (one product on the contiguous solution)
-                    dense[np.ix_(coupled, coupled)] -= mh_sol[:, :nk]
+                    _subtract_coupled(dense, coupled, mh_sol[:, :nk])
                     rhs_d[coupled] -= mh_sol[:, nk:].reshape(rhs_d[coupled].shape)
         else:
             factor = np.zeros((bandwidth + 1, 0))
