@@ -556,15 +556,21 @@ class ChainLeastSquares:
         self._changed = c
         if not c.size:
             return
-        # The same rows as the last reweighting (IRLS near convergence): its U.
+        # U's columns for any superset of the rows serve (its columns `_lr_cols`): IRLS's
+        # later row sets are nearly always subsets of the first (cells settle back to
+        # weight 1), so one set of columns serves every iteration. New rows extend it.
         last = base._last_low_rank
+        if last is None or not np.isin(c, last.changed).all():
+            rows = c if last is None else np.union1d(c, last.changed)
+            if rows.size > max(64, self.layout.n_dense):
+                rows = c
+            last = base._last_low_rank = _LowRankColumns(base, rows)
+        self._lr = last
+        self._lr_cols = np.searchsorted(last.changed, c)
         self._lr_rows = None
-        self._lr = last if last is not None and np.array_equal(last.changed, c) else \
-            _LowRankColumns(base, c)
-        base._last_low_rank = self._lr
         self._a_c = _csr_rows(self.design, c)
         delta = self.row_weight[c] - base.row_weight[c]
-        k = np.diag(1.0 / delta) + self._lr.btu
+        k = np.diag(1.0 / delta) + last.btu[np.ix_(self._lr_cols, self._lr_cols)]
         try:
             self._k_inv = np.linalg.inv(k)
         except np.linalg.LinAlgError as exc:
@@ -653,7 +659,9 @@ class ChainLeastSquares:
         w = np.asarray(w, dtype=float)
         if not self._changed.size:
             return np.zeros((self.n_unknowns,) + w.shape[1:])
-        return self._lr.apply(w)
+        full = np.zeros((self._lr.changed.size,) + w.shape[1:])
+        full[self._lr_cols] = w
+        return self._lr.apply(full)
 
     def low_rank_rows(self, indices) -> np.ndarray:
         """U[indices] of `solve_with_low_rank` (len(indices), c; read-only: the last
@@ -664,7 +672,8 @@ class ChainLeastSquares:
         last = self._lr_rows
         if last is None or not np.array_equal(last[0], indices):   # (asked for twice:
             last = self._lr_rows = (indices.copy(),                 # variance and scale)
-                                    self._lr.rows(self.layout.position[indices]))
+                                    self._lr.rows(self.layout.position[indices])
+                                    [:, self._lr_cols])
         return last[1]
 
     def solve(self, data) -> np.ndarray:
