@@ -356,7 +356,7 @@ class _SharedSolve:
             np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
         return SimpleNamespace(ttw_rows=ttw_rows, b_e=b_e, b_n=b_n, extra=extra,
                                q_mat=q_mat, q_vec=q_vec, prior_rows=prior_rows,
-                               prior_w=pw, prior_mean=pm)
+                               prior_w=pw, prior_mean=pm, base_products=None)
 
     @staticmethod
     def rhs_columns(data, columns, n_unknowns):
@@ -386,10 +386,14 @@ class _SharedSolve:
         mu_e, mu_n = a_c_x[:, 2:2 + q2].T, a_c_x[:, 2 + q2:].T
         self._prior_rows, self._prior_w = columns.prior_rows, columns.prior_w
         self._prior_mean = columns.prior_mean
-        schur = columns.q_mat - (m_e.T @ g_e - mu_e @ z_e) - (m_n.T @ g_n - mu_n @ z_n)
+        # m^T X of the base solution X is the same in every IRLS iteration: kept.
+        if columns.base_products is None or columns.base_products[0] is not x:
+            columns.base_products = (x, m_e.T @ g_e + m_n.T @ g_n,
+                                     m_e.T @ h[:, 0] + m_n.T @ h[:, 1])
+        _x, m_g, m_h = columns.base_products
+        schur = columns.q_mat - m_g + mu_e @ z_e + mu_n @ z_n
         self.s_inv = np.linalg.inv(schur)                     # 2q x 2q only
-        self.a = self.s_inv @ (columns.q_vec - (m_e.T @ h[:, 0] - mu_e @ z_h[:, 0])
-                               - (m_n.T @ h[:, 1] - mu_n @ z_h[:, 1]))
+        self.a = self.s_inv @ (columns.q_vec - m_h + mu_e @ z_h[:, 0] + mu_n @ z_h[:, 1])
         self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
         if z.shape[0]:
             self.y -= ls.low_rank_apply(np.column_stack([z_h[:, 0] - z_e @ self.a,
@@ -604,6 +608,8 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
                                          prior_rows, prior_sigma, prior_mean)
     prime = _SharedSolve.rhs_columns(data, columns, layout.n_unknowns)
     ls = None
+    # (the ADCP rows have no TTW-scale term: their residuals are A_adcp y - d_adcp)
+    adcp_design, adcp_data = design[adcp], _two_columns(data[adcp])
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
         ls = least_squares(layout, sigma, ls, prime)
@@ -611,7 +617,8 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
-        r = sol.residuals(data)[adcp] / config.adcp_noise_m_s
+        r2 = adcp_design @ sol.y - adcp_data
+        r = (r2[:, 0] + 1j * r2[:, 1]) / config.adcp_noise_m_s
         new = huber_weights(r, config.huber_threshold)
         settled = np.max(np.abs(new - weights)) < IRLS_WEIGHT_TOL
         weights = new
