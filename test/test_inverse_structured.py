@@ -91,17 +91,29 @@ def test_real_schur_solve_several_columns_and_block_variances():
     np.testing.assert_allclose(sol.dense_covariance_diagonal(), v[nc:], rtol=1e-9)
 
 
-def test_chain_least_squares_and_reweighting_equal_sparse_lu():
+@pytest.mark.parametrize("split", [False, True])
+def test_chain_least_squares_and_reweighting_equal_sparse_lu(split):
     design, sigma, chain, dense, rng = _chain_problem()
+    if split:
+        # Two pairs of nodes (u, X) join the dense block: the chain falls apart into three
+        # parts, solved packed (`chain_solver._solve_by_parts`).
+        sep = np.isin(chain, [11, 12, 25, 26, 37 + 6 + 11, 37 + 6 + 12, 37 + 6 + 25,
+                              37 + 6 + 26])
+        chain, dense = chain[~sep], np.concatenate([dense, chain[sep]])
     layout = ChainLayout(design, chain, dense)
     assert layout.bandwidth == 4
     data = rng.normal(size=(design.shape[0], 2))
     extra = rng.normal(size=(design.shape[1], 3))
     base = ChainLeastSquares(layout, sigma)
-    # IRLS-like: a few rows down-weighted, then a different set (cache reuse), then so
-    # many that a fresh factorisation is made.
-    for changed in (rng.choice(60, 5, replace=False), rng.choice(60, 9, replace=False),
-                    np.arange(design.shape[0])):
+    if split:
+        assert len(base._solution.segments) == 3
+    # IRLS-like: a few rows down-weighted, then a set with new rows (U's columns
+    # extended), then a subset of it (columns of the kept U), then so many that a fresh
+    # factorisation is made.
+    first = rng.choice(60, 5, replace=False)
+    second = np.union1d(first[:3], rng.choice(60, 6, replace=False))
+    kept = []
+    for changed in (first, second, second[::2], np.arange(design.shape[0])):
         s2 = sigma.copy()
         s2[changed] /= np.sqrt(rng.uniform(0.05, 0.95, changed.size))
         ref = SparseLeastSquares(design, s2)
@@ -115,6 +127,11 @@ def test_chain_least_squares_and_reweighting_equal_sparse_lu():
                                        rtol=1e-9)
             np.testing.assert_allclose(ls.apply_inverse(extra), ref.apply_inverse(extra),
                                        atol=1e-9 * np.abs(want).max())
+        kept.append(base._last_low_rank)
+    # The second set extended the first's U columns to their union; the third (a
+    # subset) reused them.
+    np.testing.assert_array_equal(kept[1].changed, np.union1d(first, second))
+    assert kept[2] is kept[1]
 
 
 def _fields(sol):
@@ -225,6 +242,15 @@ def test_separator_blocks_cut_even_parts():
     assert separator_blocks(12, 4).tolist() == [4, 8]
     assert separator_blocks(5, 4).size == 0                   # one part: nothing to cut
     assert separator_blocks(0, 4).size == 0
+
+
+def test_part_groups_run_consecutive_parts_up_to_the_row_limit():
+    from glider_adcp_nav.estimators.chain_solver import part_groups
+    parts = [(0, 300), (300, 550), (550, 1400), (1400, 1600), (1600, 1700)]
+    assert part_groups(parts, 600) == [(0, 550), (550, 1400), (1400, 1700)]
+    assert part_groups(parts[:1], 600) == [(0, 300)]
+    assert part_groups(parts, 10) == parts                    # every part alone
+    assert part_groups(parts, 10_000) == [(0, 1700)]
 
 
 def test_chain_layout_needs_an_exact_split_of_the_unknowns():
