@@ -341,8 +341,11 @@ class _SharedSolve:
         c_r, c_i = coupling.real, coupling.imag                 # (r_T, q): -W_jl p_j
         b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
         b_n = np.hstack([c_i, c_r])
-        a_t = design[ttw_rows].T
-        extra = np.column_stack([a_t @ (w[:, None] * b_e), a_t @ (w[:, None] * b_n)])
+        rows = ttw_rows
+        if rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size)):
+            rows = slice(int(rows[0]), int(rows[0]) + rows.size)  # (CSR row slice: cheap)
+        a_t = design[rows].T
+        extra = a_t @ np.hstack([w[:, None] * b_e, w[:, None] * b_n])
         # Prior rows act on ar and ai alike (real coefficients, complex data).
         pw = 1.0 / np.asarray(prior_sigma) ** 2
         r_w = prior_rows * pw[:, None]
@@ -420,8 +423,11 @@ class _SharedSolve:
             r[rows, 1] += b_n @ self.a
         return r[:, 0] + 1j * r[:, 1]
 
-    def chi2(self, data) -> float:
-        total = float(np.sum(self.ls.row_weight * np.abs(self.residuals(data)) ** 2))
+    def chi2(self, data, residuals=None) -> float:
+        """Weighted sum of squares of every row (`residuals`: of the sparse rows, if
+        already computed)."""
+        r = self.residuals(data) if residuals is None else residuals
+        total = float(np.sum(self.ls.row_weight * (r.real ** 2 + r.imag ** 2)))
         if self.fit:
             rp = self._prior_rows @ self.complex_scale - self._prior_mean
             total += float(np.sum(self._prior_w * np.abs(rp) ** 2))
@@ -552,18 +558,18 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
 
     design, data, sigma = rows.build(n)
     ttw_rows = coupling = prior_rows = prior_sigma = prior_mean = None
-    scale_nodes = np.zeros(0)
+    scale_nodes, scale_weights = np.zeros(0), np.zeros((k, 0))
     if config.fit_ttw_scale:
         ttw_rows = np.arange(ttw.start, ttw.stop)
-        scale_nodes, coupling, prior_rows, prior_sigma, prior_mean = _scale_model(
-            t, p_model, sub0, sub1, config)
+        scale_nodes, scale_weights, coupling, prior_rows, prior_sigma, prior_mean = \
+            _scale_model(t, p_model, sub0, sub1, config)
     return SimpleNamespace(
         inputs=inputs, grid=grid, t=t, k=k, z_g=z_g, depth=depth, m=m, n_prof=n_prof,
         ig=ig, io=io, ix=ix, n=n, cp=cp, adcp=adcp, ttw=ttw, p_model=p_model, gp=gp,
         sub0=sub0, sub1=sub1, at_surface=at_surface, fix_nodes=fix_nodes, design=design,
         data=data, sigma=sigma, ttw_rows=ttw_rows, coupling=coupling,
         prior_rows=prior_rows, prior_sigma=prior_sigma, prior_mean=prior_mean,
-        scale_nodes=scale_nodes)
+        scale_nodes=scale_nodes, scale_weights=scale_weights, ttw_base=gbase, ttw_w=gw)
 
 
 def _chain_least_squares(layout: ChainLayout, sigma, previous, prime=None):
@@ -631,7 +637,8 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
                   + (prior_rows.shape[0] if sol.fit else 0))
     n_real_unknowns = 2 * n + sol.a.size
     dof = n_rows - n_real_unknowns
-    chi2 = sol.chi2(data)
+    residuals = sol.residuals(data)
+    chi2 = sol.chi2(data, residuals)
     variance_factor = chi2 / dof if dof > 0 else math.nan
     scale = max(1.0, variance_factor) if (config.scale_by_variance_factor
                                           and math.isfinite(variance_factor)) else 1.0
@@ -668,11 +675,8 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     position = x[ix:ix + k]
     pos_std_e, pos_std_n = _position_std(sol, ix, k, fix_nodes,
                                          config.position_std_max_points)
-    interp_g = grids.interpolation_matrix(depth, z_g)
-    u_o_g = np.empty(k, dtype=complex)
-    for p in range(n_prof):
-        sel = gp == p
-        u_o_g[sel] = interp_g[sel] @ x[io[p]:io[p] + m]
+    # the ocean velocity at the glider (the TTW rows' interpolation)
+    u_o_g = (1.0 - s.ttw_w) * x[s.ttw_base] + s.ttw_w * x[s.ttw_base + 1]
     u_p = u_g - u_o_g
     track = Track(time_s=t, glider_depth_m=z_g, east_m=position.real, north_m=position.imag,
                   east_std_m=pos_std_e * math.sqrt(scale),
@@ -680,7 +684,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
                   velocity_otg_east_m_s=u_g.real, velocity_otg_north_m_s=u_g.imag,
                   velocity_ttw_east_m_s=u_p.real, velocity_ttw_north_m_s=u_p.imag)
 
-    residual = sol.residuals(data)[adcp]
+    residual = residuals[adcp]
     # The reported scale is a(t) averaged over the submerged nodes (trapezoid in time).
     submerged = ~at_surface
     time_weights = np.zeros(k)
@@ -689,8 +693,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     else:
         time_weights[:] = 1.0
     time_weights /= time_weights.sum()
-    node_weights = (time_weights @ _scale_interpolation(t, scale_nodes).toarray()
-                    if sol.fit else np.zeros(0))
+    node_weights = time_weights @ s.scale_weights if sol.fit else np.zeros(0)
     a, a_var = sol.mean_scale(node_weights)
     diagnostics = {
         "variance_factor": float(variance_factor),
@@ -760,7 +763,8 @@ def _scale_interpolation(t, scale_nodes) -> sp.csr_matrix:
 
 
 def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
-    """Scale nodes, the TTW-row coupling -W p (k, q) and the prior rows of a(t).
+    """Scale nodes, their interpolation weights W (k, q) at the time nodes, the TTW-row
+    coupling -W p (k, q) and the prior rows of a(t).
 
     Nodes are spread evenly over the submerged interval, at most
     `ttw_scale_node_spacing_s` apart (one node = a constant scale). Prior rows: every
@@ -778,7 +782,8 @@ def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
         rows.append(eye[1:] - eye[:-1])
         sig.append(np.full(q - 1, config.ttw_scale_drift_std))
         mean.append(np.zeros(q - 1, dtype=complex))
-    return nodes, coupling, np.vstack(rows), np.concatenate(sig), np.concatenate(mean)
+    return (nodes, weights, coupling, np.vstack(rows), np.concatenate(sig),
+            np.concatenate(mean))
 
 
 def _position_std(sol: _SharedSolve, ix, k, fix_nodes, max_points):

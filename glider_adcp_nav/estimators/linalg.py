@@ -310,7 +310,9 @@ class ChainLayout:
         chain = np.asarray(chain_order, dtype=np.int64).ravel()
         dense = np.asarray(dense_index, dtype=np.int64).ravel()
         perm = np.concatenate([chain, dense])
-        if not np.array_equal(np.sort(perm), np.arange(self.n_unknowns)):
+        if perm.size != self.n_unknowns or perm.size and (
+                perm.min() < 0 or perm.max() >= self.n_unknowns
+                or np.bincount(perm, minlength=self.n_unknowns).max() != 1):
             raise EstimationError("chain and dense indices must split the unknowns exactly")
         self.chain, self.dense, self.perm = chain, dense, perm
         self.position = np.empty(self.n_unknowns, dtype=np.int64)  # old -> new index
