@@ -159,8 +159,9 @@ INTEGRATION_ERROR_M = 0.01
 #: would save one iteration (~1.3 ms) but moves real profiles by up to 0.27 std.
 IRLS_WEIGHT_TOL = 0.05
 
-#: Time nodes per independent piece of the chain (`chain_layout`): a paper-like dive
-#: (1080 nodes) solves ~2 ms faster in pieces of 192-256 nodes than in one per profile.
+#: Time nodes per independent piece of the chain (`chain_layout`). With the pieces packed
+#: into runs (`chain_solver.part_groups`), 128 is ~5 % faster than 256 on a paper-like
+#: dive (1080 nodes), and 96-176 are all within 2 % of it.
 PART_NODES = 128
 
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not

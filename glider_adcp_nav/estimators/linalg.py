@@ -476,8 +476,9 @@ class ChainLeastSquares:
         U = N0^-1 A_c^T,   K = Delta^-1 + A_c U,
     Delta = diag of the weight changes of the rows c (negative for down-weighted rows;
     K is then negative definite and well conditioned as long as no row carries most
-    of an unknown's information). U's columns are kept for later iterations, and
-    `solve_with` reuses the base's solutions. (No iterative refinement: the inverse's
+    of an unknown's information). U is kept implicit (`_LowRankColumns`), its columns
+    for a superset of the rows serve later iterations, and `solve_with` reuses the
+    base's solutions. (No iterative refinement: the inverse's
     normal matrix has a scaled condition number ~1e9-1e10 -- absolute positions known
     to metres, their steps to centimetres -- so any two factorisations agree only to
     ~1e-7 relative, and a refinement step does not change that.) With more changed rows
