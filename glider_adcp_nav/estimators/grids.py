@@ -7,7 +7,7 @@
   through ADCP gaps and over the surface intervals as well.
 - `interpolation_matrix`: sparse linear interpolation from nodes to arbitrary points
   (depth cells, TTW sample times), clamped at the ends.
-- `first_difference_matrix`, `second_difference_matrix`: sparse derivative operators on
+- `first_difference_matrix`, `second_difference_matrix` (`second_difference_rows`): sparse derivative operators on
   (possibly non-uniform) nodes, for smoothness rows.
 - `trapezoid_weights`, `cumulative_trapezoid`: integrals of a piecewise-linear velocity
   (positions are sums of velocities).
@@ -174,16 +174,25 @@ def second_difference_matrix(nodes) -> sp.csr_matrix:
     Row i approximates f'' at node i+1: 2 [f0/(h0 (h0+h1)) - f1/(h0 h1) + f2/(h1 (h0+h1))].
     On uniform nodes of spacing h this is (f0 - 2 f1 + f2) / h^2.
     """
-    x = np.asarray(nodes, dtype=float)
-    n = x.size
+    n = np.size(nodes)
     if n < 3:
         return sp.csr_matrix((0, n))
+    cols, vals = second_difference_rows(nodes)
+    return sp.csr_matrix((vals.ravel(), cols.ravel(), np.arange(0, 3 * n - 5, 3)),
+                         shape=(n - 2, n))
+
+
+def second_difference_rows(nodes) -> tuple[np.ndarray, np.ndarray]:
+    """`second_difference_matrix` as its (n-2, 3) column indices and coefficients (the
+    rows the estimators add; no sparse matrix to build)."""
+    x = np.asarray(nodes, dtype=float)
+    if x.size < 3:
+        return np.zeros((0, 3), np.int64), np.zeros((0, 3))
     h0 = x[1:-1] - x[:-2]
     h1 = x[2:] - x[1:-1]
-    r = np.arange(n - 2)
-    data = np.concatenate([2.0 / (h0 * (h0 + h1)), -2.0 / (h0 * h1), 2.0 / (h1 * (h0 + h1))])
-    cols = np.concatenate([r, r + 1, r + 2])
-    return sp.csr_matrix((data, (np.concatenate([r, r, r]), cols)), shape=(n - 2, n))
+    cols = np.arange(x.size - 2)[:, None] + np.arange(3)
+    vals = np.column_stack([2.0 / (h0 * (h0 + h1)), -2.0 / (h0 * h1), 2.0 / (h1 * (h0 + h1))])
+    return cols, vals
 
 
 def trapezoid_weights(nodes) -> np.ndarray:

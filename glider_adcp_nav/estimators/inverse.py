@@ -299,16 +299,6 @@ class _Rows:
         return a, np.concatenate(self.data), np.concatenate(self.sigma).copy()
 
 
-def _operator_rows(op: sp.csr_matrix, offset: int):
-    """(cols, vals) arrays of a banded operator with a fixed number of entries per row."""
-    op = op.tocsr()
-    per_row = np.diff(op.indptr)
-    q = int(per_row.max()) if per_row.size else 0
-    if not np.all(per_row == q):
-        raise AssertionError("operator rows must have equal lengths")  # a bug
-    return op.indices.reshape(-1, q) + offset, op.data.reshape(-1, q)
-
-
 def _two_columns(z) -> np.ndarray:
     """Complex (r,) -> real (r, 2) [east, north]."""
     z = np.asarray(z)
@@ -507,14 +497,15 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
                    0.0 if config.fit_ttw_scale else p_model, ttw_sigma)
     # 3. glider smoothness (second difference per nominal step).
     if k >= 3:
-        cols, vals = _operator_rows(grids.second_difference_matrix(t), ig)
+        cols, vals = grids.second_difference_rows(t)
+        cols = cols + ig
         rows.add(cols, vals * grid.spacing_s ** 2, 0.0, config.glider_smoothness_m_s)
     # 4. ocean smoothness.
-    d2z = grids.second_difference_matrix(depth)
+    d2z_cols, d2z_vals = grids.second_difference_rows(depth)
     for p in range(n_prof):
         if m >= 3:
-            cols, vals = _operator_rows(d2z, io[p])
-            rows.add(cols, vals * config.depth_bin_m ** 2, 0.0, config.ocean_smoothness_m_s)
+            rows.add(d2z_cols + io[p], d2z_vals * config.depth_bin_m ** 2, 0.0,
+                     config.ocean_smoothness_m_s)
     # 5. descent and ascent agree at the bottom: every node within bottom_match_range_m
     # of the deepest glider depth (the same water, seen by both within minutes).
     if two_profiles:
@@ -755,12 +746,18 @@ def chain_layout(system) -> ChainLayout:
     return ChainLayout(system.design, chain, dense)
 
 
-def _scale_interpolation(t, scale_nodes) -> sp.csr_matrix:
-    """(k, q) interpolation from the TTW-scale nodes to the time nodes (a constant
+def _scale_interpolation(t, scale_nodes) -> np.ndarray:
+    """(k, q) dense interpolation from the TTW-scale nodes to the time nodes (a constant
     scale for a single node)."""
+    k = np.size(t)
     if scale_nodes.size == 1:
-        return sp.csr_matrix(np.ones((np.size(t), 1)))
-    return grids.interpolation_matrix(scale_nodes, t)
+        return np.ones((k, 1))
+    i, w = grids.interpolation_weights(scale_nodes, t)
+    out = np.zeros((k, scale_nodes.size))
+    rows = np.arange(k)
+    out[rows, i] = 1.0 - w
+    out[rows, i + 1] += w
+    return out
 
 
 def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
@@ -775,7 +772,7 @@ def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
     span = max(sub1 - sub0, 0.0)
     q = int(math.ceil(span / config.ttw_scale_node_spacing_s)) + 1 if span > 0 else 1
     nodes = np.linspace(sub0, sub1, q) if q > 1 else np.array([0.5 * (sub0 + sub1)])
-    weights = _scale_interpolation(t, nodes).toarray()
+    weights = _scale_interpolation(t, nodes)
     coupling = -weights * p_model[:, None]
     eye = np.eye(q)
     rows, sig, mean = [eye], [np.full(q, config.ttw_scale_prior_std)], [np.ones(q, complex)]
