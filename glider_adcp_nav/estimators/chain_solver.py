@@ -157,24 +157,17 @@ class SchurSolution:
     def _chain_solve(self, rhs):
         """C^-1 rhs. With a block-diagonal chain (`segments`) each part solves only the
         columns that are nonzero on it (a unit vector at one node, as the low-rank IRLS
-        update's columns are, touches one part only), packed (`_solve_packed`)."""
+        update's columns are, touches one part only), packed (`chain_solve_entries`)."""
         if self.segments is not None and np.isrealobj(rhs) and rhs.ndim == 2 and \
                 rhs.shape[1] > self.FEW_COLUMNS:
-            starts = np.array([s0 for s0, _s1, _c in self.segments])
-            live = np.logical_or.reduceat(rhs != 0, starts, axis=0) if rhs.size else \
-                np.zeros((starts.size, rhs.shape[1]), bool)
-            parts = [(s0, s1, np.flatnonzero(row))
-                     for (s0, s1, _c), row in zip(self.segments, live)]
-            packed = np.zeros((rhs.shape[0], int(live.sum(axis=1).max(initial=0))))
-            for s0, s1, cols in parts:
-                packed[s0:s1, :cols.size] = rhs[s0:s1, cols]
-            x = _solve_packed(self.chain_factor, packed, parts, self.groups,
-                              self._band_solvers)
+            rows, cols = np.nonzero(rhs)
+            x, parts = self.chain_solve_entries(rows, cols, rhs[rows, cols], rhs.shape[1])
             return _packed_columns(x, parts, 0, rhs.shape[1])
         return self._band_solve_rows(rhs, None, 0, self.chain_factor.shape[1])
 
     def chain_solve_entries(self, rows, cols, vals, n_cols):
-        """C^-1 B for a real B (n_c, n_cols) of few entries: `vals` at (`rows`, `cols`).
+        """C^-1 B for a real B (n_c, n_cols) of few entries: `vals` at (`rows`, `cols`),
+        no position twice.
         Returns (X packed, [(start, stop, columns)]) as `_solve_by_parts`: in each part
         of the chain (the whole chain when it has none) its columns of X, those with an
         entry there, lead in that order (X is zero elsewhere)."""
@@ -182,14 +175,7 @@ class SchurSolution:
         n = self.chain_factor.shape[1]
         bounds = [(0, n)] if self.segments is None else \
             [(s0, s1) for s0, s1, _c in self.segments]
-        starts = np.array([s0 for s0, _s1 in bounds])
-        part = np.searchsorted(starts, rows, side="right") - 1
-        live = np.zeros((starts.size, n_cols), bool)
-        live[part, cols] = True
-        local = np.cumsum(live, axis=1) - 1
-        packed = np.zeros((n, int(live.sum(axis=1).max(initial=0))))
-        np.add.at(packed, (rows, local[part, cols]), vals)
-        parts = [(s0, s1, np.flatnonzero(row)) for (s0, s1), row in zip(bounds, live)]
+        packed, parts, _part, _local = _pack_entries(bounds, rows, cols, vals, n_cols)
         if not packed.shape[1]:
             return packed, parts
         if self.segments is None:
@@ -775,6 +761,33 @@ def _packed_columns(packed, parts, lo, hi) -> np.ndarray:
     return out
 
 
+def _pack_entries(bounds, rows, cols, vals, n_cols, dense=None):
+    """Pack the columns of a matrix part by part (bounds = [(start, stop)] of the
+    parts): its n_cols sparse columns given by their distinct nonzero entries (`vals`
+    at (`rows`, `cols`)), then the optional dense columns `dense` (n, r), numbered
+    n_cols + j. In each part, the columns that are nonzero there take its first packed
+    columns, in ascending order. Returns (packed (n, width), [(start, stop, columns)],
+    each entry's part and packed column)."""
+    starts = np.array([s0 for s0, _s1 in bounds])
+    r = 0 if dense is None else dense.shape[1]
+    part = np.searchsorted(starts, rows, side="right") - 1
+    live = np.zeros((starts.size, n_cols + r), bool)
+    live[part, cols] = True
+    if r:
+        live[:, n_cols:] = np.logical_or.reduceat(dense != 0, starts, axis=0)
+    local = (np.cumsum(live, axis=1) - 1)[part, cols]
+    packed = np.zeros((bounds[-1][1] if bounds else 0,
+                       int(live.sum(axis=1).max(initial=0))))
+    packed[rows, local] = vals
+    parts = [(s0, s1, np.flatnonzero(row)) for (s0, s1), row in zip(bounds, live)]
+    if r:
+        for s0, s1, c in parts:
+            n_dense = int(np.count_nonzero(c >= n_cols))
+            if n_dense:
+                packed[s0:s1, c.size - n_dense:c.size] = dense[s0:s1, c[-n_dense:] - n_cols]
+    return packed, parts, part, local
+
+
 #: Consecutive parts of a chain are solved together up to this many rows: packing
 #: their columns side by side saves calls, but a working set beyond ~600 rows x ~100
 #: columns leaves the core's cache (the whole 2000-row chain at once is slower than
@@ -835,35 +848,19 @@ def _solve_by_parts(factor, segments, rhs, dense_rhs=None):
     the columns of S come first (ascending), then those of dense_rhs."""
     n_c, p = rhs.shape
     r = 0 if dense_rhs is None else dense_rhs.shape[1]
-    starts = np.array([s0 for s0, _s1 in segments])
     coo = sp.coo_matrix(rhs)
     keep = coo.data != 0
     row, col, val = coo.row[keep], coo.col[keep], coo.data[keep]
-    part = np.searchsorted(starts, row, side="right") - 1
-    live = np.zeros((starts.size, p + r), bool)
-    live[part, col] = True
-    if r:
-        live[:, p:] = np.logical_or.reduceat(np.asarray(dense_rhs) != 0, starts, axis=0)
-    local = np.cumsum(live, axis=1) - 1          # packed position of each part's column
-    width = int(live.sum(axis=1).max(initial=0))
-    packed = np.zeros((n_c, width))
-    packed[row, local[part, col]] = val
-    segment_cols = []
-    for k, (s0, s1) in enumerate(segments):
-        cols = np.flatnonzero(live[k])
-        segment_cols.append((s0, s1, cols))
-        n_dense = int(np.count_nonzero(cols >= p))
-        if n_dense:
-            packed[s0:s1, cols.size - n_dense:cols.size] = dense_rhs[s0:s1, cols[-n_dense:] - p]
+    packed, segment_cols, part, local = _pack_entries(
+        segments, row, col, val, p, None if dense_rhs is None else np.asarray(dense_rhs))
     groups = part_groups(segments)
     solvers: dict = {}
     x = _solve_packed(factor, packed, segment_cols, groups, solvers)
     # S_part^T X_part of every part in one product: S^T with its rows renumbered
     # (part, touched column) -- a block-diagonal stack of the parts' S^T.
-    touched = live[:, :p].sum(axis=1)
+    touched = np.array([np.count_nonzero(cols < p) for _s0, _s1, cols in segment_cols])
     offset = np.concatenate([[0], np.cumsum(touched)])
-    st = sp.csr_matrix((val, (offset[part] + local[part, col], row)),
-                       shape=(int(offset[-1]), n_c))
+    st = sp.csr_matrix((val, (offset[part] + local, row)), shape=(int(offset[-1]), n_c))
     products = st @ x
     gram = np.zeros((p, p + r))
     for k, (_s0, _s1, cols) in enumerate(segment_cols):
