@@ -348,6 +348,8 @@ class _SharedSolve:
             np.block([[p_block, zero], [zero, p_block]])
         q_vec = b_e.T @ (w * d[:, 0]) + b_n.T @ (w * d[:, 1]) + \
             np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
+        # base_products: (X, m^T G, m^T h) of the base solution X, filled by the first
+        # `_SharedSolve` on it and reused by the IRLS iterations that keep X.
         return SimpleNamespace(ttw_rows=ttw_rows, b_e=b_e, b_n=b_n, extra=extra,
                                q_mat=q_mat, q_vec=q_vec, prior_rows=prior_rows,
                                prior_w=pw, prior_mean=pm, base_products=None)
