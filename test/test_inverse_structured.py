@@ -107,9 +107,9 @@ def test_chain_least_squares_and_reweighting_equal_sparse_lu(split):
     base = ChainLeastSquares(layout, sigma)
     if split:
         assert len(base._solution.segments) == 3
-    # IRLS-like: a few rows down-weighted, then a set with new rows (U's columns
-    # extended), then a subset of it (columns of the kept U), then so many that a fresh
-    # factorisation is made.
+    # IRLS-like: a few rows down-weighted, then a set with new rows (new U columns), then
+    # a subset of it (columns of the kept U), then so many that a fresh factorisation is
+    # made.
     first = rng.choice(60, 5, replace=False)
     second = np.union1d(first[:3], rng.choice(60, 6, replace=False))
     kept = []
@@ -128,9 +128,9 @@ def test_chain_least_squares_and_reweighting_equal_sparse_lu(split):
             np.testing.assert_allclose(ls.apply_inverse(extra), ref.apply_inverse(extra),
                                        atol=1e-9 * np.abs(want).max())
         kept.append(base._last_low_rank)
-    # The second set extended the first's U columns to their union; the third (a
-    # subset) reused them.
-    np.testing.assert_array_equal(kept[1].changed, np.union1d(first, second))
+    # The second set (new rows) got U columns of its own; the third (a subset) reused
+    # them.
+    np.testing.assert_array_equal(kept[1].changed, second)
     assert kept[2] is kept[1]
 
 

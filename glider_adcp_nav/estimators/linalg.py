@@ -560,14 +560,13 @@ class ChainLeastSquares:
         if not c.size:
             return
         # U's columns for any superset of the rows serve (its columns `_lr_cols`): IRLS's
-        # later row sets are nearly always subsets of the first (cells settle back to
-        # weight 1), so one set of columns serves every iteration. New rows extend it.
+        # later row sets are nearly always subsets of the last (cells settle back to
+        # weight 1), so one set of columns serves the iterations that follow. A set with
+        # new rows gets columns of its own (not of the union: the sets shrink, and the
+        # columns cost in proportion to their number).
         last = base._last_low_rank
         if last is None or not np.isin(c, last.changed).all():
-            rows = c if last is None else np.union1d(c, last.changed)
-            if rows.size > max(64, self.layout.n_dense):
-                rows = c
-            last = base._last_low_rank = _LowRankColumns(base, rows)
+            last = base._last_low_rank = _LowRankColumns(base, c)
         self._lr = last
         self._lr_cols = np.searchsorted(last.changed, c)
         self._lr_rows = None
