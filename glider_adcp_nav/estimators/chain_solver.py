@@ -789,10 +789,10 @@ def _pack_entries(bounds, rows, cols, vals, n_cols, dense=None):
 
 
 #: Consecutive parts of a chain are solved together up to this many rows: packing
-#: their columns side by side saves calls, but a working set beyond ~600 rows x ~100
-#: columns leaves the core's cache (the whole 2000-row chain at once is slower than
-#: part by part; groups of ~600 rows are fastest, measured on the inverse).
-GROUP_ROWS = 600
+#: their columns side by side saves calls, but too large a working set leaves the
+#: core's cache. On the paper-like inverse (2148 chain rows, parts of ~256 rows and ~70
+#: columns) runs of <= 1100 rows are 3-4 % faster than of 600 or of the whole chain.
+GROUP_ROWS = 1100
 
 
 def part_groups(segments, group_rows: int = GROUP_ROWS) -> list[tuple[int, int]]:
