@@ -332,10 +332,7 @@ class _SharedSolve:
         c_r, c_i = coupling.real, coupling.imag                 # (r_T, q): -W_jl p_j
         b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
         b_n = np.hstack([c_i, c_r])
-        rows = ttw_rows
-        if rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size)):
-            rows = slice(int(rows[0]), int(rows[0]) + rows.size)  # (CSR row slice: cheap)
-        a_t = design[rows].T
+        a_t = design[ttw_rows].T
         extra = a_t @ np.hstack([w[:, None] * b_e, w[:, None] * b_n])
         # Prior rows act on ar and ai alike (real coefficients, complex data).
         pw = 1.0 / np.asarray(prior_sigma) ** 2
@@ -554,7 +551,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     ttw_rows = coupling = prior_rows = prior_sigma = prior_mean = None
     scale_nodes, scale_weights = np.zeros(0), np.zeros((k, 0))
     if config.fit_ttw_scale:
-        ttw_rows = np.arange(ttw.start, ttw.stop)
+        ttw_rows = ttw               # (the TTW block of rows, a slice)
         scale_nodes, scale_weights, coupling, prior_rows, prior_sigma, prior_mean = \
             _scale_model(t, p_model, sub0, sub1, config)
     return SimpleNamespace(
