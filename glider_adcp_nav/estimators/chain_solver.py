@@ -163,7 +163,7 @@ class SchurSolution:
             rows, cols = np.nonzero(rhs)
             x, parts = self.chain_solve_entries(rows, cols, rhs[rows, cols], rhs.shape[1])
             return _packed_columns(x, parts, 0, rhs.shape[1])
-        return self._band_solve_rows(rhs, None, 0, self.chain_factor.shape[1])
+        return self._band_solve(rhs)
 
     def chain_solve_entries(self, rows, cols, vals, n_cols):
         """C^-1 B for a real B (n_c, n_cols) of few entries: `vals` at (`rows`, `cols`),
@@ -179,19 +179,19 @@ class SchurSolution:
         if not packed.shape[1]:
             return packed, parts
         if self.segments is None:
-            return self._band_solve_rows(packed, None, 0, n), parts
+            return self._band_solve(packed), parts
         return _solve_packed(self.chain_factor, packed, parts, self.groups,
                              self._band_solvers), parts
 
-    def _band_solve_rows(self, rhs, key, s0, s1):
-        """C[s0:s1, s0:s1]^-1 rhs (a whole part of the chain: its factor is the slice),
-        blocked for many real columns; the blocked solvers are kept by `key`."""
-        factor = self.chain_factor[:, s0:s1]
+    def _band_solve(self, rhs):
+        """C^-1 rhs over the whole chain, blocked for many real columns (the blocked
+        solver of the whole chain is kept under the key None)."""
+        factor = self.chain_factor
         if np.isrealobj(factor) and np.isrealobj(rhs) and factor.shape[1] and \
                 rhs.ndim == 2 and rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
-            if key not in self._band_solvers:
-                self._band_solvers[key] = BlockedBandSolver(factor)
-            return self._band_solvers[key].solve(rhs)
+            if None not in self._band_solvers:
+                self._band_solvers[None] = BlockedBandSolver(factor)
+            return self._band_solvers[None].solve(rhs)
         return band_solve(factor, rhs)
 
     #: Up to this many chain variances come from forward solves of their unit vectors
@@ -531,9 +531,8 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     n_c = chain.shape[0]
     dense = np.array(dense, dtype=complex)
     rhs_d = np.array(eta_dense, dtype=complex)
-    band_solver = None
     segment_cols = None
-    grouped = (None, {})
+    grouped = (None, {})      # (part groups, blocked solvers by group; None: whole chain)
     y_parts = (None, None)
     try:
         if n_c:
@@ -582,6 +581,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
                     stacked[:, -1] = eta_c.imag
                     if stacked.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
                         band_solver = BlockedBandSolver(factor)
+                        grouped = (None, {None: band_solver})
                         sol = band_solver.solve(stacked)          # C order
                     else:
                         sol = np.ascontiguousarray(sla.cho_solve_banded(
@@ -641,8 +641,7 @@ def schur_solve(chain, coupling, eta_chain, dense, eta_dense, bandwidth: int = 3
     out = SchurSolution(np.zeros(0, complex), x_d, factor, coupled, y, low, coupling_h=mk_h,
                         block=block, y_imag_cols=y_parts[0], y_imag=y_parts[1],
                         segments=segment_cols, groups=grouped[0],
-                        _band_solvers=grouped[1] if grouped[0] else
-                        ({None: band_solver} if band_solver else {}))
+                        _band_solvers=grouped[1])
     if n_c:
         out.x_chain = y_eta - out._y_times(x_d[coupled])
     return out
@@ -655,7 +654,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
     dense = np.array(dense, dtype=float)
     eta_c = np.asarray(eta_chain, dtype=float)
     rhs_d = np.array(eta_dense, dtype=float)
-    grouped = (None, {})
+    grouped = (None, {})      # (part groups, blocked solvers by group; None: whole chain)
     try:
         if n_c:
             band = np.asarray(chain, float) if chain_is_band else \
@@ -690,9 +689,9 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
                 rhs[:, nk:] = eta2
                 if rhs.shape[1] >= BlockedBandSolver.MIN_COLUMNS:
                     band_solver = BlockedBandSolver(factor)
+                    grouped = (None, {None: band_solver})
                     sol = band_solver.solve(rhs)
                 else:
-                    band_solver = None
                     sol = sla.cho_solve_banded((factor, True), rhs, check_finite=False)
                 y, y_eta = sol[:, :nk], sol[:, nk:].reshape(eta_c.shape)
                 if nk:
@@ -705,7 +704,6 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
             y = np.zeros((0, 0))
             y_eta = np.zeros(eta_c.shape)
             mk_h = np.zeros((0, 0))
-            band_solver = None
             segment_cols = None
         low = sla.cholesky(dense, lower=True, check_finite=False, overwrite_a=True)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -715,8 +713,7 @@ def _schur_solve_real(chain, coupling, eta_chain, dense, eta_dense, bandwidth, b
     x_d = sla.cho_solve((low, True), rhs_d, check_finite=False)
     out = SchurSolution(y_eta, x_d, factor, coupled, y, low, coupling_h=mk_h, block=block,
                         segments=segment_cols, groups=grouped[0],
-                        _band_solvers=grouped[1] if grouped[0] else
-                        ({None: band_solver} if band_solver else {}))
+                        _band_solvers=grouped[1])
     if n_c and coupled.size:
         out.x_chain = y_eta - out._y_times(x_d[coupled])
     return out
