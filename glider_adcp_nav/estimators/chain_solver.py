@@ -134,12 +134,7 @@ class SchurSolution:
         rows = np.asarray(rows)
         if self.segments is None:
             return self.y[rows]
-        out = np.zeros((rows.size, self.coupled.size), self.y.dtype)
-        for s0, s1, cols in self.segments:
-            sel = np.flatnonzero((rows >= s0) & (rows < s1))
-            if sel.size and cols.size:
-                out[np.ix_(sel, cols)] = self.y[rows[sel], :cols.size]
-        return out
+        return packed_rows(self.y, self.segments, rows, self.coupled.size)
 
     def _y_rows(self, rows) -> np.ndarray:
         """Y[rows] (complex when Y is stored in parts)."""
@@ -205,10 +200,7 @@ class SchurSolution:
         parts = self.segments or [(0, factor.shape[1], None)]
         trsv = sla.lapack.ztbtrs if np.iscomplexobj(factor) else sla.lapack.dtbtrs
         out = np.zeros(rows.size)
-        for s0, s1, _cols in parts:
-            sel = np.flatnonzero((rows >= s0) & (rows < s1))
-            if not sel.size:
-                continue
+        for (_s0, s1, _cols), sel in rows_by_part(rows, parts):
             # L^-1 e_r is zero above r: solve from the part's first wanted row on.
             first = int(rows[sel].min())
             e = np.zeros((s1 - first, sel.size), factor.dtype)
@@ -306,9 +298,8 @@ class SchurSolution:
         rows = np.asarray(rows)
         out = np.zeros(rows.size)
         li = self.schur_factor_inv[:, self.coupled]
-        for s0, s1, cols in self.segments:
-            sel = np.flatnonzero((rows >= s0) & (rows < s1))
-            if not (sel.size and cols.size):
+        for (_s0, _s1, cols), sel in rows_by_part(rows, self.segments):
+            if not cols.size:
                 continue
             lj = li[:, cols]
             y = self.y[rows[sel], :cols.size]             # (packed)
@@ -746,6 +737,26 @@ def separator_blocks(n_blocks: int, part_blocks: int) -> np.ndarray:
     if n_parts < 2:
         return np.zeros(0, np.int64)
     return np.unique(np.linspace(0, n_blocks, n_parts + 1)[1:-1].astype(np.int64))
+
+
+def rows_by_part(rows, parts):
+    """(part, indices into `rows`) of each part (start, stop, ...) of the chain that
+    holds some of the chain rows `rows`."""
+    for part in parts:
+        sel = np.flatnonzero((rows >= part[0]) & (rows < part[1]))
+        if sel.size:
+            yield part, sel
+
+
+def packed_rows(packed, parts, rows, n_cols) -> np.ndarray:
+    """Rows `rows` of a matrix of n_cols columns held packed by part (`_solve_by_parts`:
+    each part's columns lead in its rows), unpacked."""
+    rows = np.asarray(rows)
+    out = np.zeros((rows.size, n_cols), packed.dtype)
+    for (_s0, _s1, cols), sel in rows_by_part(rows, parts):
+        if cols.size:
+            out[np.ix_(sel, cols)] = packed[rows[sel], :cols.size]
+    return out
 
 
 def _packed_columns(packed, parts, lo, hi) -> np.ndarray:

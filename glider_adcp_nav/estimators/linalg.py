@@ -44,7 +44,7 @@ import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from ..errors import EstimationError
-from .chain_solver import schur_solve
+from .chain_solver import packed_rows, rows_by_part, schur_solve
 
 #: Right-hand sides solved at once when computing covariance columns; bounds memory at
 #: n x 256 values per chunk.
@@ -411,11 +411,9 @@ class _LowRankColumns:
         self._w = sla.solve_triangular(sol.schur_factor, v, lower=True, check_finite=False)
         self._u_dense = None
         btu = self._w.T @ self._w
-        for s0, s1, cols in self.parts:
-            e = np.flatnonzero((r_e >= s0) & (r_e < s1))
-            if e.size:
-                np.add.at(btu, (j_e[e][:, None], cols[None, :]),
-                          v_e[e][:, None] * self.p[r_e[e], :cols.size])
+        for (_s0, _s1, cols), e in rows_by_part(r_e, self.parts):
+            np.add.at(btu, (j_e[e][:, None], cols[None, :]),
+                      v_e[e][:, None] * self.p[r_e[e], :cols.size])
         self.btu = btu
 
     @property
@@ -436,11 +434,7 @@ class _LowRankColumns:
         at = np.flatnonzero(~dense)
         if at.size:
             r = positions[at]
-            chain = np.zeros((at.size, self.changed.size))
-            for s0, s1, cols in self.parts:
-                sel = np.flatnonzero((r >= s0) & (r < s1))
-                if sel.size and cols.size:
-                    chain[np.ix_(sel, cols)] = self.p[r[sel], :cols.size]
+            chain = packed_rows(self.p, self.parts, r, self.changed.size)
             coupled = self._sol.coupled
             if coupled.size:
                 chain -= self._sol._real_y_rows(r) @ self.u_dense[coupled]
