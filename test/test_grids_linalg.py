@@ -62,6 +62,8 @@ def test_interpolation_matrix_is_linear_and_clamped():
     f = np.array([1.0, 3.0, -3.0])
     np.testing.assert_allclose(m @ f, [1.0, 2.0, 0.0, -3.0, -3.0])
     np.testing.assert_allclose(m.sum(axis=1), 1.0)
+    dense = grids.interpolation_matrix(nodes, [-1.0, 1.0, 3.5, 5.0, 9.0], dense=True)
+    np.testing.assert_array_equal(dense, m)
 
 
 def test_difference_operators_are_exact_for_polynomials():

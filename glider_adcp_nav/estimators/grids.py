@@ -144,12 +144,18 @@ def interpolation_weights(nodes, x) -> tuple[np.ndarray, np.ndarray]:
     return i, np.clip(w, 0.0, 1.0)
 
 
-def interpolation_matrix(nodes, x) -> sp.csr_matrix:
-    """(len(x), len(nodes)) sparse matrix of linear interpolation, clamped at the ends."""
+def interpolation_matrix(nodes, x, dense: bool = False):
+    """(len(x), len(nodes)) matrix of linear interpolation, clamped at the ends: sparse
+    CSR, or a numpy array with `dense` (for few nodes)."""
     nodes = np.asarray(nodes, dtype=float)
     x = np.asarray(x, dtype=float).ravel()
     i, w = interpolation_weights(nodes, x)
     rows = np.arange(x.size)
+    if dense:
+        out = np.zeros((x.size, nodes.size))
+        out[rows, i] = 1.0 - w
+        out[rows, i + 1] += w
+        return out
     data = np.concatenate([1.0 - w, w])
     return sp.csr_matrix((data, (np.concatenate([rows, rows]), np.concatenate([i, i + 1]))),
                          shape=(x.size, nodes.size))

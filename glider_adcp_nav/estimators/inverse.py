@@ -748,15 +748,9 @@ def chain_layout(system) -> ChainLayout:
 def _scale_interpolation(t, scale_nodes) -> np.ndarray:
     """(k, q) dense interpolation from the TTW-scale nodes to the time nodes (a constant
     scale for a single node)."""
-    k = np.size(t)
     if scale_nodes.size == 1:
-        return np.ones((k, 1))
-    i, w = grids.interpolation_weights(scale_nodes, t)
-    out = np.zeros((k, scale_nodes.size))
-    rows = np.arange(k)
-    out[rows, i] = 1.0 - w
-    out[rows, i + 1] += w
-    return out
+        return np.ones((np.size(t), 1))
+    return grids.interpolation_matrix(scale_nodes, t, dense=True)
 
 
 def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
