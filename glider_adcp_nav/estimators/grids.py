@@ -5,6 +5,9 @@
 - `time_grid`: the estimator's time nodes, a superset of the ADCP ensemble times with
   gap-filling nodes at the mean ensemble spacing, so the glider velocity is represented
   through ADCP gaps and over the surface intervals as well.
+- `merge_close_times`: stamps within `CLOSE_STAMP_S` of the previous one share its time
+  node (batch and sliding window alike), so near-duplicate samples never make a
+  near-singular pair of nodes.
 - `interpolation_matrix`: sparse linear interpolation from nodes to arbitrary points
   (depth cells, TTW sample times), clamped at the ends.
 - `first_difference_matrix`, `second_difference_matrix` (`second_difference_rows`): sparse derivative operators on
@@ -34,6 +37,12 @@ from ..errors import EstimationError, ValidationError
 #: gets gap-filling nodes. 1.5 keeps ordinary jitter in the ensemble times (a few
 #: percent) from adding nodes while any missing ensemble is filled.
 GAP_FACTOR = 1.5
+
+#: Samples stamped within this (s) after the previous time node share that node. Two
+#: nodes microseconds (window) or milliseconds (inverse) apart make the normal equations
+#: singular in double precision (a velocity jump over ~0 s); 0.1 s is well clear of both
+#: and moves a sample by < 0.1 s x ~0.5 m/s = 5 cm, far below any GPS or ADCP error.
+CLOSE_STAMP_S = 0.1
 
 
 def depth_grid(min_depth_m: float, max_depth_m: float, bin_m: float) -> np.ndarray:
@@ -88,11 +97,38 @@ def mean_ensemble_spacing(ensemble_time_s) -> float:
     return float(np.mean(ordinary))
 
 
+def merge_close_times(times_s, tolerance_s: float = CLOSE_STAMP_S) -> np.ndarray:
+    """Sorted times with each one within `tolerance_s` after the previous *kept* time
+    replaced by that time (a causal rule: the sliding window applies it sample by sample
+    with `merged_node_time`, the batch to the whole array, with the same result)."""
+    t = np.asarray(times_s, dtype=float).ravel()
+    if t.size < 2 or np.all(np.diff(t) > tolerance_s):
+        return t.copy()
+    out = t.copy()
+    kept = out[0]
+    for i in range(1, out.size):
+        if out[i] - kept <= tolerance_s:
+            out[i] = kept
+        else:
+            kept = out[i]
+    return out
+
+
+def merged_node_time(last_node_s: float | None, time_s: float,
+                     tolerance_s: float = CLOSE_STAMP_S) -> float:
+    """The node time of a sample at `time_s` given the newest node (`merge_close_times`
+    one step at a time)."""
+    if last_node_s is not None and 0.0 <= time_s - last_node_s <= tolerance_s:
+        return last_node_s
+    return time_s
+
+
 def time_grid(ensemble_time_s, start_s: float, end_s: float,
               spacing_s: float | None = None, extra_times_s=()) -> TimeGrid:
     """Time nodes spanning [start_s, end_s] and every ensemble time.
 
-    Nodes are the ensemble times and `extra_times_s` (e.g. GPS fix times) plus, in every
+    Nodes are the ensemble times and `extra_times_s` (e.g. GPS fix times), close ones
+    merged (`merge_close_times`: several ensembles may share a node), plus, in every
     interval (including start -> first ensemble and last ensemble -> end) longer than
     GAP_FACTOR x the spacing, evenly spaced filling nodes no further apart than the
     spacing. The spacing is `spacing_s`, or by default the mean ensemble spacing
@@ -111,7 +147,11 @@ def time_grid(ensemble_time_s, start_s: float, end_s: float,
         raise ValidationError("time_grid", f"empty time span [{lo!r}, {hi!r}]")
     extra = np.asarray(extra_times_s, dtype=float).ravel()
     extra = extra[(extra > lo) & (extra < hi)]
-    anchors = np.unique(np.concatenate([[lo], t, extra, [hi]]))
+    anchors = np.unique(merge_close_times(np.unique(np.concatenate([[lo], t, extra, [hi]]))))
+    if anchors.size < 2:
+        raise ValidationError("time_grid", f"time span [{lo!r}, {hi!r}] shorter than "
+                                           f"{CLOSE_STAMP_S} s")
+    t = anchors[np.searchsorted(anchors, t, side="right") - 1]  # the node each one shares
     gaps = np.diff(anchors)
     # n nodes per interval (1: its end), at a + gap * k / n, k = 1..n.
     n = np.where(gaps > GAP_FACTOR * spacing_s, np.ceil(gaps / spacing_s), 1.0).astype(np.int64)

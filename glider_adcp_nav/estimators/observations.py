@@ -10,8 +10,9 @@
 - The flight model's TTW velocity at any time, as a complex number east + i north, with
   a mask of the times it does not cover: outside the submerged interval (the glider drifts
   at the surface; the model velocity is taken as 0) or outside the span of TTW samples.
-- The valid ADCP cells flattened: ensemble index, time, depth and the relative water
-  velocity as complex numbers.
+- The valid ADCP cells flattened: ensemble index, time (of its time node: close stamps
+  merged, `grids.merge_close_times`), depth and the relative water velocity as complex
+  numbers.
 """
 
 from __future__ import annotations
@@ -131,7 +132,9 @@ def prepare(record: DiveRecord, surface_fix_window_s: float = 0.0) -> DiveInputs
         depth = record.cell_depth_m
         valid = np.isfinite(vel) & np.isfinite(depth)
         ens, _cell = np.nonzero(valid)
-        cell_time = record.ensemble_time_s[ens]
+        # Ensembles stamped within grids.CLOSE_STAMP_S of the previous share its time
+        # node: their cells carry that node's time (the grid holds no node between).
+        cell_time = grids.merge_close_times(record.ensemble_time_s)[ens]
         cell_depth = depth[valid]
         cell_vel = vel[valid]
     else:

@@ -47,14 +47,21 @@ fix unless `set_datum` is called.
 
 Input checks (never an exception): every `add_*` returns an `AddOutcome` with a
 `Rejection` reason when the sample is not used (wrong type, out of order, duplicate time,
-no valid cell, all cells below the depth grid, TTW before any depth, implausible speed,
-implausible depth rate, GPS fix while submerged, implausible GPS jump); `rejections`
-counts them. No clock (times are the samples' own), no logging, no ROS types.
+no valid cell, all cells below the depth grid, TTW before any depth, and the shared
+plausibility rules of `glider_adcp_nav.input_checks`); `rejections` counts them.
+Samples within `grids.CLOSE_STAMP_S` after the newest node share it (as in the batch).
+A sample whose rows make a marginalisation fail is undone (the window rolls back to
+before it, `solve_failed`); a failed `estimate()` rolls the window back to the state of
+the last good estimate (`rollbacks` counts both). A gap between epochs longer than
+`max_gap_s` (or fixes overruling the datum, `input_checks`) restarts the state from the
+current profile as a prior (`restarts`). `state_arrays()` / `from_state_arrays()` give
+the whole state as plain arrays (checkpoints). No clock (times are the samples' own),
+no logging, no ROS types.
 """
 
 from __future__ import annotations
 
-import enum
+import json
 import math
 import time
 from collections import Counter, deque
@@ -64,29 +71,39 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..config import setting
-from ..dive import SUBMERGED_DEPTH_M
-from ..errors import EstimationError, ValidationError
+from ..errors import DataFileError, EstimationError, GliderAdcpNavError, ValidationError
 from ..geodesy import LocalTangentPlane
+from ..input_checks import (InputCheckConfig, InputGate, Rejection, Verdict, check_prior,
+                            fix_std_m)
 from ..types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, GliderState, GpsFix,
                      TtwSample)
-from . import grids
+from . import grids, window_state
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
-                         anomaly_process, at_surface, first_node_rows, gps_rows, gps_usable,
+                         anomaly_process, at_surface, first_node_rows, gps_rows,
                          next_node_times, prior_profile_moments, process_rows,
                          profile_depth_nodes, profile_prior_rows, state_size,
                          surface_drift_rows, ttw_rows)
 from .chain_solver import schur_solve
 
+__all__ = ["AddOutcome", "Rejection", "SlidingWindowConfig", "SlidingWindowEstimator",
+           "WindowEstimate"]
+
 #: Depth samples remembered for "the last depth before t" (bounded memory). Samples
 #: older than the one before the newest node are pruned, so this only binds when more
 #: than this many depth samples arrive between two epochs.
 _DEPTH_HISTORY = 4096
+#: Accepted fix times remembered (a prior must be stamped at one) and accepted priors
+#: (the recent post-dive history a new prior must agree with).
+_FIX_HISTORY = 64
+_PRIOR_HISTORY = 3
+
+window_state.register(InputGate)
 
 
 @dataclass(frozen=True)
-class SlidingWindowConfig(StateSpaceConfig):
-    """The state-space model settings (inherited: one copy of each default) plus the
-    window and the input plausibility limits."""
+class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
+    """The state-space model settings and the input plausibility limits (inherited: one
+    copy of each default) plus the window."""
 
     max_depth_m: float = setting(
         1000.0, "deepest profile node of the window (a fixed, bounded depth grid; cells "
@@ -112,13 +129,11 @@ class SlidingWindowConfig(StateSpaceConfig):
     max_window_states: int = setting(
         64, "most time nodes kept in the window (bounds memory and work: the information "
             "matrix holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes)")
-    max_ttw_speed_m_s: float = setting(
-        2.0, "TTW samples faster than this are rejected as implausible", "m/s")
-    max_vertical_speed_m_s: float = setting(
-        2.0, "depth samples implying a faster vertical speed are rejected", "m/s")
-    max_gps_speed_m_s: float = setting(
-        5.0, "GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of "
-             "both fixes) are rejected", "m/s")
+    max_gap_s: float = setting(
+        43200.0, "a gap between samples longer than this (longer than any dive) restarts "
+                 "the state, the profile kept as a prior, instead of filling it with "
+                 "nodes: it bounds the filling nodes of one gap to max_gap_s / "
+                 "time_step_s", "s")
 
     def model_config(self) -> StateSpaceConfig:
         """The shared model settings as a StateSpaceConfig (for the batch solve of the
@@ -130,26 +145,11 @@ class SlidingWindowConfig(StateSpaceConfig):
         super().__post_init__()
         self.check("max_depth_m", self.max_depth_m > 0,
                    "the window needs a fixed depth grid: give a depth > 0")
-        self.check_positive("window_s", "max_ttw_speed_m_s", "max_vertical_speed_m_s",
-                            "max_gps_speed_m_s")
+        self.check_limits()
+        self.check_positive("window_s", "max_gap_s")
         self.check("robust", self.robust is False,
                    "the sliding window is plain least squares (robust is batch only)")
         self.check_integer("max_window_states", minimum=1)
-
-
-class Rejection(str, enum.Enum):
-    """Why a sample was not used (the node counts these in diagnostics)."""
-
-    WRONG_TYPE = "wrong_type"
-    OUT_OF_ORDER = "out_of_order"
-    DUPLICATE = "duplicate"
-    NO_VALID_CELLS = "no_valid_cells"
-    BELOW_DEPTH_GRID = "below_depth_grid"
-    NO_DEPTH_YET = "no_depth_yet"
-    IMPLAUSIBLE_SPEED = "implausible_speed"
-    IMPLAUSIBLE_DEPTH_RATE = "implausible_depth_rate"
-    GPS_WHILE_SUBMERGED = "gps_while_submerged"
-    IMPLAUSIBLE_GPS_JUMP = "implausible_gps_jump"
 
 
 @dataclass(frozen=True)
@@ -224,6 +224,12 @@ class WindowEstimate:
 class SlidingWindowEstimator:
     """The causal state-space estimator (module docstring)."""
 
+    #: Attributes that are configuration or grids, not state (neither rolled back nor
+    #: checkpointed); every other attribute is (window_state.snapshot).
+    _CONSTANT = frozenset({"config", "depth_nodes", "_nj", "_np", "_n_slots", "_ns",
+                           "_anomaly", "rejections", "rollbacks", "restarts", "_backup",
+                           "_last_good"})
+
     def __init__(self, config: SlidingWindowConfig | None = None):
         config = SlidingWindowConfig() if config is None else config
         if not isinstance(config, SlidingWindowConfig):
@@ -240,12 +246,24 @@ class SlidingWindowEstimator:
         self._info = np.zeros((n, n), complex)
         self._eta = np.zeros(n, complex)
         self.rejections: Counter = Counter()
+        self.rollbacks: Counter = Counter()          # by what failed: "sample", "estimate"
+        self.restarts: Counter = Counter()           # by why: "gap", "reanchor"
         self._datum: LocalTangentPlane | None = None
+        self._datum_fixed = False
+        self._gate = InputGate(config, config.gps_position_std_m)
+        self._backup: dict | None = None             # before the sample being added
+        self._last_good: dict | None = None          # at the last good estimate
         self.reset()
 
     # --- public API ---------------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything except the configuration (and a datum set by `set_datum`)."""
+        self._clear_state()
+        self._gate.reset()
+        self._last_good = None
+
+    def _clear_state(self) -> None:
+        """The estimation state from scratch (the input gate's order is kept)."""
         self._info[:] = 0.0
         self._eta[:] = 0.0
         self._slots: deque[tuple[int, float]] = deque()
@@ -256,23 +274,24 @@ class SlidingWindowEstimator:
         self._counts = np.zeros(self._nj, np.int64)
         self._deepest_bin = -1
         self._depths: deque[tuple[float, float]] = deque(maxlen=_DEPTH_HISTORY)
-        self._last = {"ensemble": None, "ttw": None, "gps": None, "depth": None,
-                      "attitude": None}
-        self._last_fix: GpsFix | None = None
+        self._fix_times: deque[float] = deque(maxlen=_FIX_HISTORY)
+        self._priors: deque[CurrentProfile] = deque(maxlen=_PRIOR_HISTORY)
         self._attitude: Attitude | None = None
         self._anchored = False
         self._cache: WindowEstimate | None = None
-        self._cache_x = None                         # (profile complex, a, p, v, t)
+        self._cache_x = None                         # (profile complex, a, p, v, b, t)
         self._innov = InnovationStats()
-        if not getattr(self, "_datum_fixed", False):
+        if not self._datum_fixed:
             self._datum = None
 
     def set_datum(self, latitude_deg: float, longitude_deg: float) -> None:
-        """Fix the east/north origin (before any GPS fix is added)."""
+        """Fix the east/north origin (before any GPS fix is added). Fixes farther than
+        max_datum_distance_m from it are then rejected (`far_from_datum`)."""
         if self._anchored:
             raise EstimationError("the datum cannot change after GPS fixes were used")
         self._datum = LocalTangentPlane(float(latitude_deg), float(longitude_deg))
         self._datum_fixed = True
+        self._gate.datum = (float(latitude_deg), float(longitude_deg))
 
     @property
     def n_states(self) -> int:
@@ -283,50 +302,43 @@ class SlidingWindowEstimator:
         return self._anchored
 
     def add_depth(self, sample: DepthSample) -> AddOutcome:
-        bad = self._check_stream("depth", sample, DepthSample)
-        if bad is not None:
-            return bad
-        if self._depths:
-            t0, z0 = self._depths[-1]
-            rate = abs(sample.depth_m - z0) / (sample.time_s - t0)
-            if rate > self.config.max_vertical_speed_m_s:
-                return self._reject(Rejection.IMPLAUSIBLE_DEPTH_RATE,
-                                    f"depth {sample.depth_m:.1f} m implies {rate:.2f} m/s")
+        verdict = self._check_stream("depths", sample, DepthSample)
+        if verdict is not None:
+            return verdict
         self._depths.append((sample.time_s, sample.depth_m))
-        self._last["depth"] = sample.time_s
+        self._gate.accept("depths", sample)
         return _ACCEPTED
 
     def add_attitude(self, sample: Attitude) -> AddOutcome:
         """Attitude is not used by the model (ADCP and TTW come in ENU); the latest one is
         reported with the state."""
-        bad = self._check_stream("attitude", sample, Attitude)
-        if bad is not None:
-            return bad
+        verdict = self._check_stream("attitudes", sample, Attitude)
+        if verdict is not None:
+            return verdict
         self._attitude = sample
-        self._last["attitude"] = sample.time_s
+        self._gate.accept("attitudes", sample)
         return _ACCEPTED
 
     def add_ttw(self, sample: TtwSample) -> AddOutcome:
-        bad = self._check_stream("ttw", sample, TtwSample, epoch=True)
-        if bad is not None:
-            return bad
-        speed = math.hypot(sample.velocity_east_m_s, sample.velocity_north_m_s)
-        if speed > self.config.max_ttw_speed_m_s:
-            return self._reject(Rejection.IMPLAUSIBLE_SPEED, f"TTW speed {speed:.2f} m/s")
+        verdict = self._check_stream("ttw", sample, TtwSample, epoch=True)
+        if verdict is not None:
+            return verdict
         z = self._depth_at(sample.time_s)
         if z is None:
             return self._reject(Rejection.NO_DEPTH_YET, "no depth sample at or before it")
-        slot = self._node_at(sample.time_s)
-        self._add_rows(ttw_rows(slot, z, complex(sample.velocity_east_m_s,
-                                                 sample.velocity_north_m_s),
-                                self.depth_nodes, self.config.ttw_model_error_m_s, self._ns))
-        self._last["ttw"] = sample.time_s
-        return _ACCEPTED
+
+        def rows():
+            slot = self._node_at(sample.time_s)
+            self._add_rows(ttw_rows(slot, z, complex(sample.velocity_east_m_s,
+                                                     sample.velocity_north_m_s),
+                                    self.depth_nodes, self.config.ttw_model_error_m_s,
+                                    self._ns))
+        return self._apply("ttw", sample, rows)
 
     def add_ensemble(self, ensemble: AdcpEnsemble) -> AddOutcome:
-        bad = self._check_stream("ensemble", ensemble, AdcpEnsemble, epoch=True)
-        if bad is not None:
-            return bad
+        verdict = self._check_stream("ensembles", ensemble, AdcpEnsemble, epoch=True)
+        if verdict is not None:
+            return verdict
         valid = ensemble.valid
         if not valid.any():
             return self._reject(Rejection.NO_VALID_CELLS, "every cell is NaN")
@@ -337,43 +349,56 @@ class SlidingWindowEstimator:
                                 f"all cells deeper than {self.depth_nodes[-1]:.0f} m")
         z = ensemble.cell_depth_m[ok]
         ua = ensemble.velocity_east_m_s[ok] + 1j * ensemble.velocity_north_m_s[ok]
-        self._innovate_adcp(ensemble.time_s, z, ua)
-        slot = self._node_at(ensemble.time_s)
-        self._add_rows(adcp_rows(np.full(z.size, slot), z, ua, self.depth_nodes,
-                                 self.config.adcp_cell_noise_m_s, self._ns))
-        self._counts += adcp_bin_counts(self.depth_nodes, z)
-        self._last["ensemble"] = ensemble.time_s
-        return AddOutcome(True, cells_dropped=dropped)
+
+        def rows():
+            self._innovate_adcp(ensemble.time_s, z, ua)
+            slot = self._node_at(ensemble.time_s)
+            self._add_rows(adcp_rows(np.full(z.size, slot), z, ua, self.depth_nodes,
+                                     self.config.adcp_cell_noise_m_s, self._ns))
+            self._counts += adcp_bin_counts(self.depth_nodes, z)
+        outcome = self._apply("ensembles", ensemble, rows)
+        return AddOutcome(True, cells_dropped=dropped) if outcome else outcome
 
     def add_gps_fix(self, fix: GpsFix) -> AddOutcome:
-        bad = self._check_stream("gps", fix, GpsFix, epoch=True)
-        if bad is not None:
-            return bad
-        before = self._depth_sample_before(fix.time_s)
-        if before is not None and not gps_usable(before[1], fix.time_s - before[0]):
-            return self._reject(Rejection.GPS_WHILE_SUBMERGED,
-                                f"glider deeper than {SUBMERGED_DEPTH_M} m")
-        sigma = self.config.gps_position_std_m or fix.horizontal_std_m
+        if not isinstance(fix, GpsFix):
+            return self._check_stream("gps_fixes", fix, GpsFix)
+        if self._slots and fix.time_s < self._slots[-1][1]:
+            return self._check_stream("gps_fixes", fix, GpsFix, epoch=True)
+        verdict = self._gate.check("gps_fixes", fix)
+        if verdict.reason is not None:
+            return self._reject(verdict.reason, verdict.detail)
+        if verdict.reanchor:
+            # The fixes that followed overrule the datum / reference fix: the positions
+            # so far hang on a wrong fix, so start them again from this one.
+            self._restart("reanchor", drop_datum=True)
+        sigma = fix_std_m(fix, self.config.gps_position_std_m)
         plane = self._datum or LocalTangentPlane(fix.latitude_deg, fix.longitude_deg)
         east, north = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
-        if self._last_fix is not None:
-            pe, pn = plane.to_enu(self._last_fix.latitude_deg, self._last_fix.longitude_deg)
-            prev_sigma = self.config.gps_position_std_m or self._last_fix.horizontal_std_m
-            jump = math.hypot(float(east - pe), float(north - pn))
-            allowed = self.config.max_gps_speed_m_s * (fix.time_s - self._last_fix.time_s) \
-                + 3.0 * (sigma + prev_sigma)
-            if jump > allowed:
-                return self._reject(Rejection.IMPLAUSIBLE_GPS_JUMP,
-                                    f"{jump:.0f} m from the previous fix")
-        self._datum = plane
         position = complex(float(east), float(north))
-        self._innovate_gps(fix.time_s, position)
-        slot = self._node_at(fix.time_s, gps=True)
-        self._add_rows(gps_rows([slot], position, sigma, self._ns))
-        self._anchored = True
-        self._last_fix = fix
-        self._last["gps"] = fix.time_s
-        return _ACCEPTED
+
+        def rows():
+            self._datum = plane
+            self._innovate_gps(fix.time_s, position)
+            slot = self._node_at(fix.time_s, gps=True)
+            self._add_rows(gps_rows([slot], position, sigma, self._ns))
+            self._anchored = True
+            self._fix_times.append(fix.time_s)
+        return self._apply("gps_fixes", fix, rows, verdict)
+
+    def check_prior_profile(self, profile: CurrentProfile) -> Verdict:
+        """`input_checks.check_prior` of `profile` against this window: stamped at one of
+        its accepted fixes, agreeing with the recent accepted priors (else with the
+        window's own profile)."""
+        if not isinstance(profile, CurrentProfile):
+            return Verdict(Rejection.WRONG_TYPE, f"expected a CurrentProfile, got "
+                                                 f"{type(profile).__name__}")
+        refs = list(self._priors)
+        if not refs and self._slots:
+            try:
+                refs = [self.estimate().profile]
+            except EstimationError:
+                refs = []
+        return check_prior(self.config, profile, self._fix_times, refs)
 
     def set_prior_profile(self, profile: CurrentProfile, time_s: float | None = None) -> None:
         """Start the profile from `profile` (e.g. the previous dive's post-dive profile).
@@ -382,37 +407,95 @@ class SlidingWindowEstimator:
         profile unknowns are marginalised out (both exactly) and replaced; the TTW scale
         and the newest state keep what they know. The prior's variance is inflated to
         `time_s` (default: the newest node; before any data: the first node to come).
+        Unchecked: a node taking priors from the graph calls `check_prior_profile` first.
+        Raises EstimationError (the window rolled back) if the replacement fails.
         """
         if not isinstance(profile, CurrentProfile):
             raise ValidationError("profile", "expected a CurrentProfile, got "
                                              f"{type(profile).__name__}")
+        self._priors.append(profile)
         if not self._started:
             self._pending_prior = profile
             return
         at = self._slots[-1][1] if time_s is None else float(time_s)
-        self._replace_profile(profile, at)
+        self._guarded(lambda: self._replace_profile(profile, at))
 
     def reset_dive(self) -> None:
         """Start a new dive's profile from the window's current profile (as a prior,
         inflated with time like any prior). States and TTW scale carry on."""
         if not self._started:
             return
+        prior = self._profile_as_prior()
+        self._guarded(lambda: self._replace_profile(prior, self._slots[-1][1]))
+
+    def _profile_as_prior(self) -> CurrentProfile:
         current = self.estimate().profile
-        prior = CurrentProfile(time_s=current.time_s, depth_m=current.depth_m,
-                               velocity_east_m_s=current.velocity_east_m_s,
-                               velocity_north_m_s=current.velocity_north_m_s,
-                               std_east_m_s=current.std_east_m_s,
-                               std_north_m_s=current.std_north_m_s,
-                               observation_count=current.observation_count, label="prior")
-        self._replace_profile(prior, self._slots[-1][1])
+        return CurrentProfile(time_s=current.time_s, depth_m=current.depth_m,
+                              velocity_east_m_s=current.velocity_east_m_s,
+                              velocity_north_m_s=current.velocity_north_m_s,
+                              std_east_m_s=current.std_east_m_s,
+                              std_north_m_s=current.std_north_m_s,
+                              observation_count=current.observation_count, label="prior")
+
+    # --- state as values ----------------------------------------------------------------
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """The whole state (information matrix and vector, node times and slots, prior,
+        input-gate state, counters) as plain arrays, for a checkpoint
+        (`window_state.to_arrays`); `from_state_arrays` rebuilds the estimator."""
+        state = window_state.snapshot(self, self._CONSTANT - {"rejections", "rollbacks",
+                                                              "restarts"})
+        state["_cache"] = None  # recomputed by estimate()
+        arrays = window_state.to_arrays(state)
+        arrays["__config_json__"] = np.array(json.dumps(self.config.to_dict()))
+        return arrays
+
+    @classmethod
+    def from_state_arrays(cls, arrays, config: SlidingWindowConfig | None = None):
+        """The estimator `state_arrays` saved. `config` must equal the saved one (the
+        arrays' shapes depend on it); default: the saved one. Raises DataFileError on a
+        foreign or mismatched state."""
+        try:
+            saved = SlidingWindowConfig.from_mapping(json.loads(str(arrays["__config_json__"][()])))
+        except (KeyError, ValueError, TypeError, GliderAdcpNavError) as exc:
+            raise DataFileError("<window state>", f"no usable configuration: {exc}") from exc
+        if config is not None and config != saved:
+            raise DataFileError("<window state>", "saved with another configuration")
+        est = cls(saved if config is None else config)
+        state = window_state.from_arrays(arrays)
+        for name in ("_info", "_eta"):
+            if state.get(name, np.zeros(0)).shape != getattr(est, name).shape:
+                raise DataFileError("<window state>", f"{name} has the wrong shape")
+        window_state.restore(est, state)
+        est._gate.config = est.config
+        est._last_good = None
+        return est
 
     def estimate(self) -> WindowEstimate:
-        """The newest state, the profile, the TTW scale (solved if anything changed)."""
+        """The newest state, the profile, the TTW scale (solved if anything changed).
+
+        If the solve fails the window rolls back to the state of the last good estimate
+        (the samples since are given up, counted in `rollbacks["estimate"]`) and
+        EstimationError is raised; the next samples build on that state."""
         if self._cache is not None:
             return self._cache
         if not self._slots:
             raise EstimationError("no estimate yet: no ADCP ensemble, TTW sample or GPS fix "
                                   "has been accepted")
+        try:
+            estimate = self._solve()
+        except (EstimationError, np.linalg.LinAlgError) as exc:
+            self.rollbacks["estimate"] += 1
+            if self._last_good is not None:
+                window_state.restore(self, self._last_good)
+                when = f"rolled back to {self._slots[-1][1]:.3f} s"
+            else:
+                self._clear_state()
+                when = "restarted"
+            raise EstimationError(f"the window solve failed ({exc}); {when}") from exc
+        self._last_good = window_state.snapshot(self, self._CONSTANT, self._last_good)
+        return estimate
+
+    def _solve(self) -> WindowEstimate:
         started = time.perf_counter()
         order = [s for s, _ in self._slots]
         ns = self._ns
@@ -530,24 +613,58 @@ class SlidingWindowEstimator:
 
     def _check_stream(self, stream: str, sample, kind: type,
                       epoch: bool = False) -> AddOutcome | None:
-        """The rejection every add_* shares: `sample` not of `kind`, a repeated or earlier
-        time in `stream`, or (for samples that make rows, `epoch`) a time before the
-        newest state; None when the sample may be used.
+        """The rejection every add_* shares: `sample` not of `kind`, a time before the
+        newest state (samples that make rows, `epoch`), and the shared rules of
+        `InputGate` (order, duplicates, plausibility); None when the sample may be used.
         (AddOutcome is falsy when rejected: compare with None, not truthiness.)"""
         if not isinstance(sample, kind):
             return self._reject(Rejection.WRONG_TYPE, f"expected {kind.__name__}, got "
                                                       f"{type(sample).__name__}")
         t = sample.time_s
-        last = self._last[stream]
-        if last is not None and t == last:
-            return self._reject(Rejection.DUPLICATE, f"{stream} time {t!r} repeats the last")
-        if last is not None and t < last:
-            return self._reject(Rejection.OUT_OF_ORDER, f"{stream} time {t!r} s is before "
-                                                        f"the last one ({last!r} s)")
         if epoch and self._slots and t < self._slots[-1][1]:
             return self._reject(Rejection.OUT_OF_ORDER, f"time {t!r} s is before the newest "
                                                         f"state ({self._slots[-1][1]!r} s)")
+        verdict = self._gate.check(stream, sample)
+        if verdict.reason is not None:
+            return self._reject(verdict.reason, verdict.detail)
         return None
+
+    def _apply(self, stream: str, sample, rows, verdict: Verdict | None = None) -> AddOutcome:
+        """Run `rows()` (the sample's node and rows); if that fails numerically, undo it
+        and reject the sample (`solve_failed`) -- the window stays as it was."""
+        try:
+            self._guarded(rows)
+        except EstimationError as exc:
+            return self._reject(Rejection.SOLVE_FAILED, f"{exc}; the sample was undone")
+        self._gate.accept(stream, sample, verdict or Verdict())
+        return _ACCEPTED
+
+    def _guarded(self, change) -> None:
+        """Run `change()`; on a numerical failure restore the state before it, count it
+        (`rollbacks["sample"]`) and raise EstimationError."""
+        self._backup = window_state.snapshot(self, self._CONSTANT, self._backup)
+        try:
+            change()
+        except (EstimationError, np.linalg.LinAlgError) as exc:
+            window_state.restore(self, self._backup)
+            self.rollbacks["sample"] += 1
+            raise EstimationError(f"window update failed: {exc}") from exc
+
+    def _restart(self, why: str, drop_datum: bool = False) -> None:
+        """Start the state again (counted in `restarts[why]`): the profile so far becomes
+        the prior (inflated with the time to the next node), positions start unanchored;
+        the datum is kept unless `drop_datum` (and it was not set by `set_datum`)."""
+        try:
+            prior = self._profile_as_prior() if self._slots else self._pending_prior
+        except EstimationError:
+            prior = None
+        datum = self._datum
+        self._clear_state()
+        if not drop_datum and datum is not None:
+            self._datum = datum
+        self._pending_prior = prior
+        self._last_good = None
+        self.restarts[why] += 1
 
     def _depth_sample_before(self, t: float) -> tuple[float, float] | None:
         for td, z in reversed(self._depths):
@@ -607,6 +724,11 @@ class SlidingWindowEstimator:
         the glider is at the surface, filling nodes under water the weak TTW-gap row
         (the rules of `solve_state_space`)."""
         last = self._slots[-1][1] if self._slots else None
+        if last is not None and t - last > self.config.max_gap_s:
+            self._restart("gap")   # bounds the filling nodes (max_gap_s / time_step_s)
+            last = None
+        if grids.merged_node_time(last, t) == last:
+            return self._slots[-1][0]   # a close stamp shares the newest node
         times = next_node_times(last, t, self.config.time_step_s)
         for n_new, tn in enumerate(times):
             if not self._free:
@@ -664,15 +786,16 @@ class SlidingWindowEstimator:
         """The oldest state is coupled only to the next state and to [profile, a] (its
         rows involve one node or two consecutive ones): a rank-ns Schur update of that
         block, done on contiguous views (the profile block is [0, n_p))."""
-        slot, _t = self._slots.popleft()
-        self._free.append(slot)
+        slot = self._slots[0][0]
         info, eta, n_p, ns = self._info, self._eta, self._np, self._ns
         o = slice(n_p + ns * slot, n_p + ns * slot + ns)
-        try:
+        try:  # before the slot is released: a failure leaves the window as it was
             c = np.linalg.cholesky(info[o, o])
         except np.linalg.LinAlgError as exc:
             raise EstimationError("marginalisation of a window state failed: its "
                                   "information is not positive definite") from exc
+        self._slots.popleft()
+        self._free.append(slot)
         g_p = np.linalg.solve(c, info[o, :n_p])                   # C^-1 L_op
         ge = np.linalg.solve(c, eta[o])
         info[:n_p, :n_p] -= g_p.conj().T @ g_p

@@ -587,8 +587,9 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     epochs = np.unique(np.concatenate([ens_t[ens_keep], ttw_t[ttw_keep], gps_t[gps_keep]]))
     if epochs.size == 0:
         raise EstimationError("the record has no usable ADCP ensemble, TTW sample or GPS fix")
+    epochs = np.unique(grids.merge_close_times(epochs))  # close stamps share a node
     node_t = node_times(epochs, config.time_step_s)
-    node_of = lambda t: np.searchsorted(node_t, t)  # noqa: E731  (epochs are nodes)
+    node_of = lambda t: np.searchsorted(node_t, t, side="right") - 1  # noqa: E731
 
     ns = state_size(config)
     blocks = [first_node_rows(config)]
@@ -602,7 +603,9 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     # Filling nodes under water get the weak "flying at a glider's speed" row.
     filler = ~np.isin(node_t, epochs)
     at_top = _surface_mask(record, node_t)
-    surface = np.flatnonzero(at_top & (filler | np.isin(node_t, gps_t[gps_keep])))
+    gps_node = np.zeros(node_t.size, bool)
+    gps_node[node_of(gps_t[gps_keep])] = True
+    surface = np.flatnonzero(at_top & (filler | gps_node))
     gap = np.flatnonzero(filler & ~at_top)
     for nodes, sigma in ((surface, config.surface_drift_noise_m_s),
                          (gap, config.ttw_gap_std_m_s)):
@@ -770,8 +773,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
             break
     var_dense = sol.dense_covariance_diagonal()
     var_profile = var_dense[:n_prof]
-    exact = grids.exact_std_nodes(k, np.searchsorted(asm.node_time_s, asm.gps_time_s),
-                                  config.position_std_max_points)
+    fix_nodes = np.searchsorted(asm.node_time_s, asm.gps_time_s, "right") - 1
+    exact = grids.exact_std_nodes(k, fix_nodes, config.position_std_max_points)
     at = position[n_per * exact]            # where each position unknown went
     in_chain = at < ns
     var_pos = np.empty(exact.size)

@@ -1,0 +1,247 @@
+"""Plausibility checks on input samples, shared by the sliding window and the post-dive node.
+
+One implementation of every rule that decides whether a well-formed sample may steer an
+estimate (docs/method.md, "Input checks"): per-stream time order, implausible TTW speed,
+depth spikes (implausible vertical speed), GPS fixes taken under water, implausible GPS
+jumps, stamps ahead of the receiving node's clock, and the sanity of a prior profile
+against the recent post-dive history. `InputGate` holds the little state the rules need
+(last time per stream, last accepted depth and fix) and never raises on a sample: it
+returns a `Rejection` reason and a readable detail, which callers count.
+
+The datum rule: the first fix is only provisionally right. A run of fixes rejected as
+jumps that agree with each other and outnumber the fixes that agreed with the reference
+means the reference was wrong (a 0 N 0 E fix from a stray publisher): the gate then
+reports a re-anchor, and the caller restarts its position state from the new fix.
+No clock, no logging, no ROS types.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ConfigBase, setting
+from .dive import SUBMERGED_DEPTH_M
+from .geodesy import LocalTangentPlane
+from .estimators.statespace import gps_usable  # the batch's rule: one implementation
+from .types import CurrentProfile, DepthSample, GpsFix, TtwSample
+
+
+class Rejection(str, enum.Enum):
+    """Why a sample was not used (the nodes count these in diagnostics)."""
+
+    WRONG_TYPE = "wrong_type"
+    OUT_OF_ORDER = "out_of_order"
+    DUPLICATE = "duplicate"
+    FUTURE = "future"
+    NO_VALID_CELLS = "no_valid_cells"
+    BELOW_DEPTH_GRID = "below_depth_grid"
+    NO_DEPTH_YET = "no_depth_yet"
+    IMPLAUSIBLE_SPEED = "implausible_speed"
+    IMPLAUSIBLE_DEPTH_RATE = "implausible_depth_rate"
+    GPS_WHILE_SUBMERGED = "gps_while_submerged"
+    IMPLAUSIBLE_GPS_JUMP = "implausible_gps_jump"
+    FAR_FROM_DATUM = "far_from_datum"
+    SOLVE_FAILED = "solve_failed"
+    PRIOR_TIME_UNMATCHED = "prior_time_unmatched"
+    PRIOR_DISAGREES = "prior_disagrees"
+
+
+@dataclass(frozen=True)
+class InputCheckConfig(ConfigBase):
+    """The plausibility limits (one copy of each default: `SlidingWindowConfig` derives
+    from this, the post-dive node declares it under ``checks.``)."""
+
+    max_ttw_speed_m_s: float = setting(
+        2.0, "TTW samples faster than this are rejected as implausible", "m/s")
+    max_vertical_speed_m_s: float = setting(
+        2.0, "depth samples implying a faster vertical speed are rejected", "m/s")
+    max_gps_speed_m_s: float = setting(
+        5.0, "GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of "
+             "both fixes) are rejected", "m/s")
+    max_datum_distance_m: float = setting(
+        200e3, "fixes farther than this from a datum set by parameter are rejected (a "
+               "wrong datum, or a fix from elsewhere); the local tangent plane is only "
+               "accurate to ~1e-4 relative within a few hundred km", "m")
+    max_prior_disagreement_m_s: float = setting(
+        0.25, "a prior profile whose depth-mean current differs from the recent "
+              "post-dive history (the last accepted priors, else the window's own "
+              "estimate) by more than this, beyond 3 sigma of both, is rejected", "m/s")
+    prior_time_tolerance_s: float = setting(
+        5.0, "a prior profile must be stamped within this of a GPS fix the estimator "
+             "accepted (the post-dive node stamps it with the surfacing fix)", "s")
+
+    def check_limits(self) -> None:
+        self.check_positive("max_ttw_speed_m_s", "max_vertical_speed_m_s",
+                            "max_gps_speed_m_s", "max_datum_distance_m",
+                            "max_prior_disagreement_m_s", "prior_time_tolerance_s")
+
+    def __post_init__(self):
+        self.check_limits()
+
+
+def future_stamp(time_s: float, now_s: float, tolerance_s: float) -> str | None:
+    """Detail of a `Rejection.FUTURE` when `time_s` is more than `tolerance_s` ahead of
+    the receiver's clock `now_s` (None: fine, or no clock yet: now_s <= 0, as with
+    use_sim_time before the first /clock)."""
+    if now_s > 0 and time_s - now_s > tolerance_s:
+        return f"stamp {time_s:.3f} s is {time_s - now_s:.0f} s ahead of the clock"
+    return None
+
+
+def fix_std_m(fix: GpsFix, override_m: float) -> float:
+    return override_m if override_m > 0 else fix.horizontal_std_m
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """`InputGate.check` result: `reason` None = accept; `reanchor`: the accepted fix
+    replaces a reference the following fixes disagree with (restart positions)."""
+
+    reason: Rejection | None = None
+    detail: str = ""
+    reanchor: bool = False
+
+
+_OK = Verdict()
+
+
+class InputGate:
+    """Per-stream plausibility state (module docstring). Samples must come in time
+    order across streams (the nodes' reorder buffer, `DiveRecord.iter_samples`)."""
+
+    STREAMS = ("ensembles", "attitudes", "depths", "ttw", "gps_fixes")
+    #: Not state (a checkpoint leaves it out; the owner re-attaches it).
+    STATE_EXCLUDE = ("config",)
+
+    def __init__(self, config: InputCheckConfig, gps_position_std_m: float = 0.0,
+                 datum: tuple[float, float] | None = None):
+        self.config = config
+        self.gps_position_std_m = gps_position_std_m
+        self.datum = datum
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_time = {s: None for s in self.STREAMS}
+        self.last_depth: tuple[float, float] | None = None   # accepted (time s, depth m)
+        self.last_fix: GpsFix | None = None                  # the jump reference
+        self.fix_support = 0        # accepted fixes agreeing with the reference run
+        self.jumped: list[GpsFix] = []                       # consecutive jump rejections
+
+    def check(self, stream: str, sample) -> Verdict:
+        """The verdict on `sample` of `stream`; on acceptance the gate's state advances
+        (call only for samples the caller then uses, or `reject` undoes nothing)."""
+        t = sample.time_s
+        last = self.last_time[stream]
+        if last is not None and t == last:
+            return Verdict(Rejection.DUPLICATE, f"{stream} time {t!r} repeats the last")
+        if last is not None and t < last:
+            return Verdict(Rejection.OUT_OF_ORDER,
+                           f"{stream} time {t!r} s is before the last one ({last!r} s)")
+        verdict = getattr(self, f"_check_{stream}", lambda s: _OK)(sample)
+        return verdict
+
+    def accept(self, stream: str, sample, verdict: Verdict = _OK) -> None:
+        """Record `sample` as used (after `check` accepted it and the caller used it)."""
+        self.last_time[stream] = sample.time_s
+        if stream == "depths":
+            self.last_depth = (sample.time_s, sample.depth_m)
+        elif stream == "gps_fixes":
+            if verdict.reanchor or self.last_fix is None:
+                self.fix_support = 0
+            self.last_fix = sample
+            self.fix_support += 1
+            self.jumped = []
+
+    # --- rules -------------------------------------------------------------------------
+    def _check_depths(self, sample: DepthSample) -> Verdict:
+        if self.last_depth is not None:
+            t0, z0 = self.last_depth
+            rate = abs(sample.depth_m - z0) / (sample.time_s - t0)
+            if rate > self.config.max_vertical_speed_m_s:
+                return Verdict(Rejection.IMPLAUSIBLE_DEPTH_RATE,
+                               f"depth {sample.depth_m:.1f} m implies {rate:.2f} m/s")
+        return _OK
+
+    def _check_ttw(self, sample: TtwSample) -> Verdict:
+        speed = math.hypot(sample.velocity_east_m_s, sample.velocity_north_m_s)
+        if speed > self.config.max_ttw_speed_m_s:
+            return Verdict(Rejection.IMPLAUSIBLE_SPEED, f"TTW speed {speed:.2f} m/s")
+        return _OK
+
+    def _check_gps_fixes(self, fix: GpsFix) -> Verdict:
+        if self.last_depth is not None:
+            td, z = self.last_depth
+            if not gps_usable(z, fix.time_s - td):
+                return Verdict(Rejection.GPS_WHILE_SUBMERGED,
+                               f"glider {z:.1f} m deep (deeper than {SUBMERGED_DEPTH_M} m)")
+        if self.datum is not None:
+            e, n = LocalTangentPlane(*self.datum).to_enu(fix.latitude_deg, fix.longitude_deg)
+            far = math.hypot(float(e), float(n))
+            if far > self.config.max_datum_distance_m:
+                return Verdict(Rejection.FAR_FROM_DATUM, f"{far / 1e3:.0f} km from the datum")
+        if self.last_fix is None or self._agrees(self.last_fix, fix):
+            return _OK
+        # A jump: the new fix, or the reference, is wrong. The reference loses when the
+        # rejected fixes since it agree with each other and outnumber its support.
+        run = [f for f in self.jumped if self._agrees(f, fix)] + [fix]
+        if len(run) > self.fix_support and len(run) >= 2:
+            return Verdict(reanchor=True, detail=f"{len(run)} agreeing fixes overrule the "
+                                                 f"reference of {self.fix_support}")
+        self.jumped = run
+        return Verdict(Rejection.IMPLAUSIBLE_GPS_JUMP,
+                       f"{self._distance_m(self.last_fix, fix):.0f} m from the previous fix")
+
+    def _distance_m(self, a: GpsFix, b: GpsFix) -> float:
+        e, n = LocalTangentPlane(a.latitude_deg, a.longitude_deg).to_enu(b.latitude_deg,
+                                                                           b.longitude_deg)
+        return math.hypot(float(e), float(n))
+
+    def _agrees(self, a: GpsFix, b: GpsFix) -> bool:
+        sigma = fix_std_m(a, self.gps_position_std_m) + fix_std_m(b, self.gps_position_std_m)
+        allowed = self.config.max_gps_speed_m_s * abs(b.time_s - a.time_s) + 3.0 * sigma
+        return self._distance_m(a, b) <= allowed
+
+
+def depth_mean_current(profile: CurrentProfile) -> tuple[complex, float, np.ndarray]:
+    """(depth-mean current east + i north m/s, its std m/s, mask of the bins used) over
+    the finite bins of `profile` (std: bins taken as fully correlated, a bound)."""
+    ok = np.isfinite(profile.velocity_east_m_s) & np.isfinite(profile.velocity_north_m_s)
+    if not ok.any():
+        return complex(math.nan, math.nan), math.nan, ok
+    u = profile.velocity_east_m_s[ok] + 1j * profile.velocity_north_m_s[ok]
+    std = np.hypot(np.nan_to_num(profile.std_east_m_s[ok], nan=0.0),
+                   np.nan_to_num(profile.std_north_m_s[ok], nan=0.0))
+    return complex(np.mean(u)), float(np.mean(std)), ok
+
+
+def check_prior(config: InputCheckConfig, prior: CurrentProfile, fix_times_s,
+                references) -> Verdict:
+    """Whether a prior profile may start the next dive: stamped at (within
+    `prior_time_tolerance_s`) one of the GPS fixes this estimator accepted
+    (`fix_times_s`), and its depth-mean current within `max_prior_disagreement_m_s`
+    (+ 3 sigma of both) of the median of `references` (recent accepted priors, or the
+    estimator's own profile; none: nothing to compare with, accepted)."""
+    times = np.asarray(list(fix_times_s), float)
+    if not times.size or np.min(np.abs(times - prior.time_s)) > config.prior_time_tolerance_s:
+        return Verdict(Rejection.PRIOR_TIME_UNMATCHED,
+                       f"prior at {prior.time_s:.1f} s matches no accepted GPS fix")
+    mean, std, _ = depth_mean_current(prior)
+    if not math.isfinite(mean.real):
+        return Verdict(Rejection.PRIOR_DISAGREES, "prior has no finite bin")
+    refs = [depth_mean_current(r) for r in references]
+    refs = [(m, s) for m, s, _ in refs if math.isfinite(m.real)]
+    if not refs:
+        return _OK
+    ref = complex(np.median([m.real for m, _ in refs]), np.median([m.imag for m, _ in refs]))
+    ref_std = float(np.median([s for _, s in refs]))
+    diff = abs(mean - ref)
+    allowed = config.max_prior_disagreement_m_s + 3.0 * math.hypot(std, ref_std)
+    if diff > allowed:
+        return Verdict(Rejection.PRIOR_DISAGREES,
+                       f"depth-mean current differs by {diff:.3f} m/s from the recent "
+                       f"history (allowed {allowed:.3f} m/s)")
+    return _OK
