@@ -97,8 +97,6 @@ _DEPTH_HISTORY = 4096
 _FIX_HISTORY = 64
 _PRIOR_HISTORY = 3
 
-window_state.register(InputGate)
-
 
 @dataclass(frozen=True)
 class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
@@ -878,3 +876,7 @@ def _real_covariance(cov_c: np.ndarray) -> np.ndarray:
             out[2 * i, 2 * j + 1] = -s.imag
             out[2 * i + 1, 2 * j] = s.imag
     return 0.5 * (out + out.T)
+
+
+# What a checkpoint of the window may hold besides the package's types (state_arrays).
+window_state.register(InputGate, InnovationStats)
