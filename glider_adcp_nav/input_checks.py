@@ -245,3 +245,21 @@ def check_prior(config: InputCheckConfig, prior: CurrentProfile, fix_times_s,
                        f"depth-mean current differs by {diff:.3f} m/s from the recent "
                        f"history (allowed {allowed:.3f} m/s)")
     return _OK
+
+
+def untrustworthy_solution(solution) -> str | None:
+    """Why a post-dive `DiveSolution` must not be published as a good dive (None: it may):
+    a data-quality status other than ok, a profile without one finite bin, or a
+    non-finite position or TTW scale."""
+    status = getattr(solution.status, "value", solution.status)
+    if status != "ok":
+        return f"{solution.method}: status {status}"
+    for p in solution.profiles:
+        if not np.isfinite(p.velocity_east_m_s).any():
+            return f"{solution.method}: the {p.label} profile has no finite bin"
+    track = solution.track
+    if not (np.isfinite(track.east_m).all() and np.isfinite(track.north_m).all()):
+        return f"{solution.method}: non-finite track positions"
+    if not math.isfinite(solution.ttw_scale):
+        return f"{solution.method}: non-finite TTW scale"
+    return None

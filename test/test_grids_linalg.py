@@ -50,8 +50,10 @@ def test_time_grid_keeps_every_ensemble_time_near_time_zero():
         t = t + np.cumsum((rng.random(t.size) < 0.02) * rng.uniform(50.0, 900.0, t.size))
         g = grids.time_grid(t, t[0] - rng.uniform(0.0, 600.0), t[-1] + rng.uniform(0.0, 600.0),
                             extra_times_s=rng.uniform(t[0], t[-1], 3))
-        np.testing.assert_array_equal(g.time_s[g.ensemble_index], t)
-        assert np.all(np.diff(g.time_s) > 0)
+        # Every ensemble time is a node, except those within CLOSE_STAMP_S after the
+        # previous one, which share its node (#14: near-coincident nodes are singular).
+        np.testing.assert_array_equal(g.time_s[g.ensemble_index], grids.merge_close_times(t))
+        assert np.all(np.diff(g.time_s) > grids.CLOSE_STAMP_S)
         # (intervals up to GAP_FACTOR spacings stay whole; longer ones are filled)
         assert np.diff(g.time_s).max() <= grids.GAP_FACTOR * g.spacing_s * (1 + 1e-12)
 

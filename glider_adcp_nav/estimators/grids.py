@@ -147,11 +147,20 @@ def time_grid(ensemble_time_s, start_s: float, end_s: float,
         raise ValidationError("time_grid", f"empty time span [{lo!r}, {hi!r}]")
     extra = np.asarray(extra_times_s, dtype=float).ravel()
     extra = extra[(extra > lo) & (extra < hi)]
-    anchors = np.unique(merge_close_times(np.unique(np.concatenate([[lo], t, extra, [hi]]))))
+    # Close ensembles share the first one's node; the span ends and the extra times
+    # never displace an ensemble node: within CLOSE_STAMP_S of one they are dropped.
+    t = merge_close_times(t)
+    t_nodes = np.unique(t)
+    others = np.unique(np.concatenate([[lo], extra, [hi]]))
+    if t_nodes.size:
+        i = np.clip(np.searchsorted(t_nodes, others), 1, t_nodes.size) - 1
+        near = np.minimum(np.abs(others - t_nodes[i]),
+                          np.abs(others - t_nodes[np.minimum(i + 1, t_nodes.size - 1)]))
+        others = others[near > CLOSE_STAMP_S]
+    anchors = np.unique(merge_close_times(np.unique(np.concatenate([t_nodes, others]))))
     if anchors.size < 2:
         raise ValidationError("time_grid", f"time span [{lo!r}, {hi!r}] shorter than "
                                            f"{CLOSE_STAMP_S} s")
-    t = anchors[np.searchsorted(anchors, t, side="right") - 1]  # the node each one shares
     gaps = np.diff(anchors)
     # n nodes per interval (1: its end), at a + gap * k / n, k = 1..n.
     n = np.where(gaps > GAP_FACTOR * spacing_s, np.ceil(gaps / spacing_s), 1.0).astype(np.int64)

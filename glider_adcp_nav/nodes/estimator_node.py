@@ -83,7 +83,9 @@ class EstimatorNode(Node):
                     else self.config.pressure_latitude_deg)
         self.inputs = OrderedInputs(self, self._take, reorder_window_s=self.config.reorder_window_s,
                                     idle_flush_s=self.config.idle_flush_s,
-                                    fallback_latitude_deg=fallback, worker=True)
+                                    fallback_latitude_deg=fallback,
+                                    future_tolerance_s=self.config.future_tolerance_s,
+                                    worker=True)
         self.create_subscription(PointCloud2, "prior_profile", self._on_prior, LATCHED_QOS)
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
@@ -115,13 +117,22 @@ class EstimatorNode(Node):
         except GliderAdcpNavError as exc:
             self.inputs.reject("prior_profile", exc)
             return
+        if self.inputs.rejected_as_future("prior_profile", profile.time_s):
+            return
         # Applied in measurement-time order: after the surfacing fix the post-dive node
         # solved for (the prior's time), before anything later.
         if not self.inputs.submit_at(profile.time_s, lambda: self._set_prior(profile)):
             self.priors_late += 1
 
     def _set_prior(self, profile) -> None:
-        """Worker thread, in order with the samples: the next dive starts from it."""
+        """Worker thread, in order with the samples: the next dive starts from it, if it
+        passes the checks (stamped at a fix this window took, agreeing with the recent
+        priors: `check_prior_profile`; anyone on the domain can publish one)."""
+        verdict = self.estimator.check_prior_profile(profile)
+        if verdict.reason is not None:
+            self.inputs.reject("prior_profile", SampleRejected(verdict.reason.value,
+                                                               verdict.detail))
+            return
         try:
             self.estimator.set_prior_profile(profile)
         except GliderAdcpNavError as exc:

@@ -4,9 +4,10 @@
 message with `msg_adapters.ros`, holds the samples in a `ReorderBuffer` (watermark over
 the active topics plus a measurement-time window) and hands them to the node's
 `take(stream, sample)` in measurement-time order. It counts every
-message: received per topic, rejected per ``<topic>:<reason>`` (malformed, late, or
-refused by the node's `take` with one of the package's errors), so that
-received = accepted + rejected + held for ordering.
+message: received per topic, rejected per ``<topic>:<reason>`` (malformed, late,
+future -- stamped beyond `future_tolerance_s` ahead of the node clock, which would
+otherwise release and so make late every later input -- or refused by the node's `take`
+with one of the package's errors), so that received = accepted + rejected + held.
 
 Receiving and processing are decoupled when `worker=True` (estimator_node): the
 executor thread only converts and queues (tens of microseconds a message), so it drains
@@ -39,6 +40,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, Imu, NavSatFix, PointCloud2
 
 from ..errors import GliderAdcpNavError
+from ..input_checks import future_stamp
 from .reorder import EVENTS, ReorderBuffer
 from .runtime import INPUT_QOS, RejectionCounter, rejection_reason
 
@@ -66,10 +68,12 @@ class OrderedInputs:
 
     def __init__(self, node: Node, take: Callable[[str, object], None], *,
                  reorder_window_s: float, idle_flush_s: float, fallback_latitude_deg: float,
-                 worker: bool = False):
+                 future_tolerance_s: float = 600.0, worker: bool = False):
         from msg_adapters import ros
 
         self._ros = ros
+        self._clock = node.get_clock()
+        self._future_tolerance_s = future_tolerance_s
         self._take = take
         self.latitude_deg = fallback_latitude_deg
         self._have_fix = False
@@ -170,6 +174,8 @@ class OrderedInputs:
         except GliderAdcpNavError as exc:
             self.reject(stream, exc)
             return
+        if self.rejected_as_future(stream, sample.time_s):
+            return
         # Pressure is converted again when taken, at the latitude known by then.
         item = msg if stream == "depths" else sample
         if not self._reorder.push(sample.time_s, stream, item):
@@ -179,6 +185,15 @@ class OrderedInputs:
                                    "taken (reorder_window_s too short?)")
             return
         self._release(self._reorder.pop_ready())
+
+    def rejected_as_future(self, stream: str, time_s: float) -> bool:
+        """Count and refuse a stamp too far ahead of the node clock (`future_stamp`)."""
+        detail = future_stamp(time_s, self._clock.now().nanoseconds * 1e-9,
+                              self._future_tolerance_s)
+        if detail is None:
+            return False
+        self.rejections.reject(f"{STREAM_TOPIC.get(stream, stream)}:future", detail)
+        return True
 
     def flush_if_idle(self) -> None:
         """Timer: everything once the input is idle; else what a stream falling silent

@@ -13,8 +13,12 @@ previous surfacing fix, the pre-dive fix, up to and including this fix), runs
   node as the next dive's prior (label "prior").
 
 The surfacing fix and any later samples start the next dive's buffer. Stamps are
-measurement times (the post-dive fix). Rejections and solver failures are counted by
-reason in /diagnostics.
+measurement times (the post-dive fix). Samples pass the estimator's plausibility checks
+(`input_checks.InputGate`: GPS fixes only at the surface, depth spikes, implausible
+fixes; the limits under ``checks.``) before they are buffered. A dive whose solution is
+not trustworthy (`input_checks.untrustworthy_solution`: a NaN profile, a bad status) is
+counted as failed and publishes nothing, so it never becomes the next prior. Rejections
+and failures are counted by reason in /diagnostics.
 """
 
 from __future__ import annotations
@@ -35,7 +39,8 @@ from ..dive import DiveRecord
 from ..errors import GliderAdcpNavError
 from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
 from ..estimators.statespace import StateSpaceConfig, solve_state_space
-from .inputs import INPUTS, OrderedInputs
+from ..input_checks import InputCheckConfig, InputGate, untrustworthy_solution
+from .inputs import INPUTS, OrderedInputs, SampleRejected
 from .prior import prior_from_solutions
 from .runtime import LATCHED_QOS, OUTPUT_QOS, declare_config, spin_node
 from .settings import PostDiveNodeConfig
@@ -45,6 +50,12 @@ class DiveBufferFull(GliderAdcpNavError):
     """The dive buffer is full: a sample was refused (counted, never a crash)."""
 
     reason = "dive_buffer_full"
+
+
+class UntrustworthyDive(GliderAdcpNavError):
+    """A dive's solution is not fit to publish (counted as a failure)."""
+
+    reason = "untrustworthy"
 
 
 class DiveBuffer:
@@ -68,6 +79,13 @@ class DiveBuffer:
             self.max_depth_m = max(self.max_depth_m, sample.depth_m)
         return True
 
+    def drop_fixes(self) -> int:
+        """Forget the buffered GPS fixes (overruled by the fixes that followed)."""
+        n = len(self.streams["gps_fixes"])
+        self.size -= n
+        self.streams["gps_fixes"] = []
+        return n
+
     def record(self, metadata) -> tuple[DiveRecord, Counter]:
         return DiveRecord.from_unsorted(metadata=metadata, **self.streams)
 
@@ -83,6 +101,7 @@ class PostDiveNode(Node):
         self.config = declare_config(self, PostDiveNodeConfig)
         self.inverse_config = declare_config(self, InverseConfig, "inverse.")
         self.statespace_config = declare_config(self, StateSpaceConfig, "statespace.")
+        self.checks_config = declare_config(self, InputCheckConfig, "checks.")
         self.failures: Counter = Counter()
         self.dives_submitted = 0
         self.dives_completed = 0
@@ -98,6 +117,9 @@ class PostDiveNode(Node):
         if not math.isnan(self.config.datum_latitude_deg):
             self.map_datum_deg = (self.config.datum_latitude_deg, self.config.datum_longitude_deg)
         self._buffer = DiveBuffer(self.config.max_samples_per_dive)
+        self._datum_from_parameter = self.map_datum_deg is not None
+        self._gate = InputGate(self.checks_config, self.statespace_config.gps_position_std_m,
+                               datum=self.map_datum_deg)
 
         self._pub_profiles = self.create_publisher(PointCloud2, "dive/profiles", LATCHED_QOS)
         self._pub_table = self.create_publisher(Float64MultiArray, "dive/profiles/table",
@@ -107,7 +129,8 @@ class PostDiveNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
         self.inputs = OrderedInputs(self, self._take, reorder_window_s=self.config.reorder_window_s,
                                     idle_flush_s=self.config.idle_flush_s,
-                                    fallback_latitude_deg=self.config.pressure_latitude_deg)
+                                    fallback_latitude_deg=self.config.pressure_latitude_deg,
+                                    future_tolerance_s=self.config.future_tolerance_s)
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
         self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
@@ -117,11 +140,22 @@ class PostDiveNode(Node):
 
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
-        if stream == "gps_fixes" and self.map_datum_deg is None:
-            self.map_datum_deg = (sample.latitude_deg, sample.longitude_deg)
+        verdict = self._gate.check(stream, sample)
+        if verdict.reason is not None:
+            raise SampleRejected(verdict.reason.value, verdict.detail)
+        if verdict.reanchor:
+            # Later fixes overruled the ones buffered (and a datum taken from them).
+            dropped = self._buffer.drop_fixes()
+            self.inputs.rejections.add("gps/fix:overruled", dropped)
+            if not self._datum_from_parameter:
+                self.map_datum_deg = None
+            self.get_logger().warning(f"GPS reference replaced: {verdict.detail}")
         if not self._buffer.add(stream, sample):
             raise DiveBufferFull(f"more than {self._buffer.max_samples} samples in one dive "
                                  "(no surfacing fix?)")
+        self._gate.accept(stream, sample, verdict)
+        if stream == "gps_fixes" and self.map_datum_deg is None:
+            self.map_datum_deg = (sample.latitude_deg, sample.longitude_deg)
         if stream == "gps_fixes" and self._buffer.max_depth_m > self.config.end_of_dive_depth_m:
             self._end_of_dive(sample)
 
@@ -149,6 +183,10 @@ class PostDiveNode(Node):
         started = time.perf_counter()
         inverse = solve_two_profile_inverse(record, self.inverse_config)
         statespace = solve_state_space(record, self.statespace_config, prior=self._solver_prior)
+        for solution in (inverse, statespace):
+            trouble = untrustworthy_solution(solution)
+            if trouble is not None:  # never published as ok, never the next prior
+                raise UntrustworthyDive(f"{record.describe()}: {trouble}")
         self._solver_prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
                                                   time_s=fix.time_s)
         return record, fix, inverse, statespace, self._solver_prior, time.perf_counter() - started

@@ -43,13 +43,17 @@ class NodeInputConfig(ConfigBase):
         "s")
     idle_flush_s: float = setting(
         0.5, "take every held input once no message has arrived for this long (wall)", "s")
+    future_tolerance_s: float = setting(
+        600.0, "inputs stamped more than this ahead of the node clock are rejected as "
+               "'future' (one such stamp would otherwise make every later input 'late'); "
+               "covers clock offsets and /clock lagging the messages in a fast replay", "s")
 
     def __post_init__(self):
         check_datum(self)
         self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
                    "must be in [-90, 90]")
         self.check_positive("reorder_window_s", allow_zero=True)
-        self.check_positive("idle_flush_s")
+        self.check_positive("idle_flush_s", "future_tolerance_s")
 
 
 @dataclass(frozen=True)
@@ -60,10 +64,21 @@ class EstimatorNodeConfig(NodeInputConfig):
     publish_period_s: float = setting(
         0.0, "minimum measurement time between output updates (0 = after every ADCP "
              "ensemble and GPS fix)", "s")
+    checkpoint_path: str = setting(
+        "", "file the window state is saved to (atomically) and resumed from after a "
+            "restart; empty = no checkpoints")
+    checkpoint_period_s: float = setting(
+        30.0, "save the checkpoint at most this often (wall clock) while inputs arrive",
+        "s")
+    checkpoint_resume_gap_s: float = setting(
+        900.0, "resume from the checkpoint only if the first input after the start is at "
+               "most this much later (measurement time) than its newest state: the same "
+               "dive; otherwise start cold", "s")
 
     def __post_init__(self):
         super().__post_init__()
         self.check_positive("publish_period_s", allow_zero=True)
+        self.check_positive("checkpoint_period_s", "checkpoint_resume_gap_s")
         self.check_positive("diagnostics_period_s")
 
 
