@@ -19,6 +19,10 @@
     reorder_window_s: 10.0
     # take every held input once no message has arrived for this long (wall) [s]. Default: 0.5
     idle_flush_s: 0.5
+    # inputs stamped more than this ahead of the node clock are rejected as 'future' (one such
+    # stamp would otherwise make every later input 'late'); covers clock offsets and /clock
+    # lagging the messages in a fast replay [s]. Default: 600.0
+    future_tolerance_s: 600.0
     # frame_id of the local ENU frame. Default: "map"
     map_frame: "map"
     # child_frame_id of odometry (glider body). Default: "base_link"
@@ -28,8 +32,36 @@
     # minimum measurement time between output updates (0 = after every ADCP ensemble and GPS
     # fix) [s]. Default: 0.0
     publish_period_s: 0.0
+    # file the window state is saved to (atomically) and resumed from after a restart; empty =
+    # no checkpoints. Default: ""
+    checkpoint_path: ""
+    # save the checkpoint at most this often (wall clock) while inputs arrive [s]. Default:
+    # 30.0
+    checkpoint_period_s: 30.0
+    # resume from the checkpoint only if the first input after the start is at most this much
+    # later (measurement time) than its newest state: the same dive; otherwise start cold [s].
+    # Default: 900.0
+    checkpoint_resume_gap_s: 900.0
     # --- SlidingWindowConfig ---
     estimator:
+      # TTW samples faster than this are rejected as implausible [m/s]. Default: 2.0
+      max_ttw_speed_m_s: 2.0
+      # depth samples implying a faster vertical speed are rejected [m/s]. Default: 2.0
+      max_vertical_speed_m_s: 2.0
+      # GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of both fixes)
+      # are rejected [m/s]. Default: 5.0
+      max_gps_speed_m_s: 5.0
+      # fixes farther than this from a datum set by parameter are rejected (a wrong datum, or
+      # a fix from elsewhere); the local tangent plane is only accurate to ~1e-4 relative
+      # within a few hundred km [m]. Default: 200000.0
+      max_datum_distance_m: 200000.0
+      # a prior profile whose depth-mean current differs from the recent post-dive history
+      # (the last accepted priors, else the window's own estimate) by more than this, beyond 3
+      # sigma of both, is rejected [m/s]. Default: 0.25
+      max_prior_disagreement_m_s: 0.25
+      # a prior profile must be stamped within this of a GPS fix the estimator accepted (the
+      # post-dive node stamps it with the surfacing fix) [s]. Default: 5.0
+      prior_time_tolerance_s: 5.0
       # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
       # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
       # --calibration) [m/s]. Default: 0.025
@@ -112,10 +144,7 @@
       # most time nodes kept in the window (bounds memory and work: the information matrix
       # holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes). Default: 64
       max_window_states: 64
-      # TTW samples faster than this are rejected as implausible [m/s]. Default: 2.0
-      max_ttw_speed_m_s: 2.0
-      # depth samples implying a faster vertical speed are rejected [m/s]. Default: 2.0
-      max_vertical_speed_m_s: 2.0
-      # GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of both fixes)
-      # are rejected [m/s]. Default: 5.0
-      max_gps_speed_m_s: 5.0
+      # a gap between samples longer than this (longer than any dive) restarts the state, the
+      # profile kept as a prior, instead of filling it with nodes: it bounds the filling nodes
+      # of one gap to max_gap_s / time_step_s [s]. Default: 43200.0
+      max_gap_s: 43200.0

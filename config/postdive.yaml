@@ -19,6 +19,10 @@
     reorder_window_s: 10.0
     # take every held input once no message has arrived for this long (wall) [s]. Default: 0.5
     idle_flush_s: 0.5
+    # inputs stamped more than this ahead of the node clock are rejected as 'future' (one such
+    # stamp would otherwise make every later input 'late'); covers clock offsets and /clock
+    # lagging the messages in a fast replay [s]. Default: 600.0
+    future_tolerance_s: 600.0
     # a dive ends at the first GPS fix after the glider was deeper than this [m]. Default:
     # 10.0
     end_of_dive_depth_m: 10.0
@@ -170,3 +174,23 @@
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0
+    # --- InputCheckConfig ---
+    checks:
+      # TTW samples faster than this are rejected as implausible [m/s]. Default: 2.0
+      max_ttw_speed_m_s: 2.0
+      # depth samples implying a faster vertical speed are rejected [m/s]. Default: 2.0
+      max_vertical_speed_m_s: 2.0
+      # GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of both fixes)
+      # are rejected [m/s]. Default: 5.0
+      max_gps_speed_m_s: 5.0
+      # fixes farther than this from a datum set by parameter are rejected (a wrong datum, or
+      # a fix from elsewhere); the local tangent plane is only accurate to ~1e-4 relative
+      # within a few hundred km [m]. Default: 200000.0
+      max_datum_distance_m: 200000.0
+      # a prior profile whose depth-mean current differs from the recent post-dive history
+      # (the last accepted priors, else the window's own estimate) by more than this, beyond 3
+      # sigma of both, is rejected [m/s]. Default: 0.25
+      max_prior_disagreement_m_s: 0.25
+      # a prior profile must be stamped within this of a GPS fix the estimator accepted (the
+      # post-dive node stamps it with the surfacing fix) [s]. Default: 5.0
+      prior_time_tolerance_s: 5.0

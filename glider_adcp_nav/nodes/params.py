@@ -96,13 +96,14 @@ def node_param_files() -> dict[str, tuple[str, list]]:
 
     from ..estimators.inverse import InverseConfig
     from ..estimators.statespace import StateSpaceConfig
+    from ..input_checks import InputCheckConfig
 
     return {
         "estimator.yaml": ("estimator_node parameters (sliding-window estimator)",
                            [("", EstimatorNodeConfig), ("estimator.", SlidingWindowConfig)]),
         "postdive.yaml": ("postdive_node parameters (end-of-dive inverse and smoother)",
                           [("", PostDiveNodeConfig), ("inverse.", InverseConfig),
-                           ("statespace.", StateSpaceConfig)]),
+                           ("statespace.", StateSpaceConfig), ("checks.", InputCheckConfig)]),
     }
 
 
