@@ -15,12 +15,23 @@ one latitude per dive costs < 1e-5 relative depth error.)
 Reading never crashes on a bad message: messages that fail to decode or convert are
 counted by reason in the returned Counter (``"<stream>/<reason>"``, reasons from
 `msg_adapters.REASONS` plus ``undecodable``, ``wrong_msgtype``, ``duplicate``,
-``reordered``). A missing, corrupt or truncated bag raises `DataFileError` naming the path.
+``reordered``). A bag cut short (a recorder killed: no MCAP footer or summary, maybe no
+metadata.yaml) is recovered by streaming the MCAP file record by record: every complete
+message is kept, a `TruncatedBagWarning` says "truncated: N recovered" and the count is
+``"bag/truncated_recovered"``. A missing or unreadable bag raises `DataFileError`.
+
+`BagRecorder` (the recorder node's sink) is crash-safe: it closes the MCAP chunk and
+flushes the file at least every `flush_period_s`, and keeps a provisional metadata.yaml
+up to date from the start (replaced by the final one on close), so kill -9 loses at most
+the last period and leaves a bag the reader recovers.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
+import time
+import warnings
 from collections import Counter
 from pathlib import Path
 from typing import Iterator
@@ -91,6 +102,81 @@ def write_dive_bag(record: DiveRecord, path, *, namespace: str = "") -> None:
     writer.close()
 
 
+class TruncatedBagWarning(UserWarning):
+    """A bag was cut short; its complete messages were recovered."""
+
+
+def _mcap_file(path: Path) -> Path | None:
+    if path.is_file() and path.suffix == ".mcap":
+        return path
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else []
+    return files[0] if len(files) == 1 else None
+
+
+def recover_mcap(path) -> tuple[list[tuple[str, str, int, bytes]], bool]:
+    """Every complete message of an MCAP file (or a bag directory holding one), read as a
+    stream without its summary: ([(topic, msgtype, log time ns, CDR bytes)], complete),
+    complete = the file ended with its footer. Stops at the first incomplete record."""
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    file = _mcap_file(path)
+    if file is None:
+        raise DataFileError(path, "no MCAP file to recover")
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    out: list[tuple[str, str, int, bytes]] = []
+    complete = False
+    with open(file, "rb") as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    topic, msgtype = channels[record.channel_id]
+                    out.append((topic, msgtype, int(record.log_time), bytes(record.data)))
+                elif isinstance(record, Footer):
+                    complete = True
+        except Exception:  # EndOfFile, a cut record or chunk: the rest is lost
+            complete = False
+    return out, complete
+
+
+def _raw_messages(path: Path, topics=None) -> tuple[list, dict, int]:
+    """([(topic, msgtype, time ns, bytes)] in bag time order, custom metadata, recovered
+    count (0 = the bag was whole)). Only `topics` when given."""
+    try:
+        reader = _open_reader(path)
+        try:
+            custom = dict(getattr(getattr(reader.storage, "metadata", None), "custom", None)
+                          or {})
+            wanted = [c for c in reader.connections if topics is None or c.topic in topics]
+            # rosbags reads *every* connection when given none: skip instead
+            out = [(c.topic, c.msgtype, int(t), bytes(d))
+                   for c, t, d in (_iter_messages(path, reader, wanted) if wanted else ())]
+        finally:
+            reader.close()
+        return out, custom, 0
+    except DataFileError as exc:
+        if _mcap_file(path) is None or not (path.exists()):
+            raise
+        try:
+            recovered, _complete = recover_mcap(path)
+        except (DataFileError, OSError):
+            raise exc from None
+        if not recovered:
+            raise DataFileError(path, f"truncated bag with no complete message ({exc})") \
+                from exc
+        warnings.warn(f"{path}: truncated: {len(recovered)} recovered", TruncatedBagWarning,
+                      stacklevel=3)
+        out = [m for m in recovered if topics is None or m[0] in topics]
+        out.sort(key=lambda m: m[2])
+        return out, {}, len(recovered)
+
+
 def _open_reader(path: Path) -> Reader:
     if not path.exists():
         raise DataFileError(path, "no such bag")
@@ -113,14 +199,8 @@ def _iter_messages(path: Path, reader: Reader, connections=()):
 
 def iter_bag_raw(path) -> Iterator[tuple[str, str, int, bytes]]:
     """Every message of a bag as (topic, msgtype, bag time ns, CDR bytes), in bag time
-    order, for raw replay."""
-    path = Path(path)
-    reader = _open_reader(path)
-    try:
-        for conn, time_ns, data in _iter_messages(path, reader):
-            yield conn.topic, conn.msgtype, int(time_ns), bytes(data)
-    finally:
-        reader.close()
+    order, for raw replay (a truncated bag: its recovered messages)."""
+    yield from _raw_messages(Path(path))[0]
 
 
 def read_dive_bag(path, *, namespace: str = "") -> tuple[DiveRecord, Counter]:
@@ -130,39 +210,33 @@ def read_dive_bag(path, *, namespace: str = "") -> tuple[DiveRecord, Counter]:
     reordered, by ``"<stream>/<reason>"``. Messages on other topics are ignored.
     """
     path = Path(path)
-    reader = _open_reader(path)
     rejected: Counter = Counter()
     topics = {topic_name(name, namespace): name for name in INPUT_STREAMS}
     streams: dict[str, list] = {s: [] for s in INPUT_STREAMS.values()}
     pressures = []  # (msg) converted once the latitude is known
-    last_time = {}
-    try:
-        custom = dict(getattr(getattr(reader.storage, "metadata", None), "custom", None) or {})
-        wanted = [c for c in reader.connections if c.topic in topics]
-        # rosbags reads *every* connection when given none: skip instead
-        messages = _iter_messages(path, reader, wanted) if wanted else ()
-        for conn, _time_ns, data in messages:
-            name = topics[conn.topic]
-            stream = INPUT_STREAMS[name]
-            if conn.msgtype != TOPICS[name].msgtype:
-                rejected[f"{stream}/wrong_msgtype"] += 1
-                continue
-            try:
-                msg = adapters.deserialize(bytes(data), conn.msgtype)
-            except Exception:  # rosbags raises assorted errors on malformed CDR
-                rejected[f"{stream}/undecodable"] += 1
-                continue
-            if stream == "depths":
-                pressures.append(msg)
-                continue
-            try:
-                sample = _READERS[stream](msg)
-            except MessageAdapterError as exc:
-                rejected[f"{stream}/{exc.reason}"] += 1
-                continue
-            streams[stream].append(sample)
-    finally:
-        reader.close()
+    messages, custom, recovered = _raw_messages(path, topics)
+    if recovered:
+        rejected["bag/truncated_recovered"] = recovered
+    for topic, msgtype, _time_ns, data in messages:
+        name = topics[topic]
+        stream = INPUT_STREAMS[name]
+        if msgtype != TOPICS[name].msgtype:
+            rejected[f"{stream}/wrong_msgtype"] += 1
+            continue
+        try:
+            msg = adapters.deserialize(data, msgtype)
+        except Exception:  # rosbags raises assorted errors on malformed CDR
+            rejected[f"{stream}/undecodable"] += 1
+            continue
+        if stream == "depths":
+            pressures.append(msg)
+            continue
+        try:
+            sample = _READERS[stream](msg)
+        except MessageAdapterError as exc:
+            rejected[f"{stream}/{exc.reason}"] += 1
+            continue
+        streams[stream].append(sample)
     latitude = pressure_latitude_deg(streams["gps_fixes"])
     for msg in pressures:
         try:
@@ -198,17 +272,55 @@ def _qos_of_topic(topic: str):
 
 
 class BagRecorder:
-    """Writes already-serialized messages to a new MCAP bag (the recorder node's sink).
+    """Writes already-serialized messages to a new MCAP bag (the recorder node's sink),
+    crash-safe (module docstring): every `flush_period_s` (wall clock, checked at each
+    write; `flush()` from a timer covers a quiet input) the pending chunk is closed and
+    written through to the disk.
 
     Connections are created on first use of each (topic, msgtype). Use as a context
     manager or call `close()`; writing after close raises DataFileError.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, flush_period_s: float = 2.0):
         self.path = Path(path)
+        self.flush_period_s = float(flush_period_s)
         self._writer = _writer(self.path)
         self._connections: dict[tuple[str, str], object] = {}
+        self._counts: Counter = Counter()
         self.message_count = 0
+        self._last_flush = time.monotonic()
+        self._write_provisional_metadata()
+
+    def _write_provisional_metadata(self) -> None:
+        """metadata.yaml as it would be now (replaced by rosbags' own on close)."""
+        storage = self._writer.storage
+        topics = [{"topic_metadata": {"name": t, "type": m, "serialization_format": "cdr",
+                                      "offered_qos_profiles": [], "type_description_hash": ""},
+                   "message_count": self._counts[(t, m)]} for t, m in self._connections]
+        info = {"version": 9, "storage_identifier": "mcap",
+                "relative_file_paths": [storage.path.name],
+                "duration": {"nanoseconds": 0}, "starting_time": {"nanoseconds_since_epoch": 0},
+                "message_count": self.message_count, "topics_with_message_count": topics,
+                "compression_format": "", "compression_mode": "", "files": [],
+                "custom_data": {"glider_adcp_nav.provisional": "true"}, "ros_distro": "rosbags"}
+        from ruamel.yaml import YAML  # rosbags' own YAML library
+
+        tmp = self.path / "metadata.yaml.tmp"
+        with open(tmp, "w", encoding="utf8") as f:
+            YAML(typ="safe").dump({"rosbag2_bagfile_information": info}, f)
+        os.replace(tmp, self.path / "metadata.yaml")
+
+    def flush(self) -> None:
+        """Close the pending MCAP chunk and write it through to the disk."""
+        if self._writer is None:
+            return
+        storage = self._writer.storage
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+        os.fsync(storage.bio.fileno())
+        self._write_provisional_metadata()
+        self._last_flush = time.monotonic()
 
     def write_raw(self, topic: str, msgtype: str, time_ns: int, data: bytes) -> None:
         if self._writer is None:
@@ -224,8 +336,12 @@ class BagRecorder:
             conn = self._writer.add_connection(topic, msgtype, typestore=adapters.TYPESTORE,
                                                offered_qos_profiles=[_qos_of_topic(topic)])
             self._connections[key] = conn
+            self._write_provisional_metadata()
         self._writer.write(conn, time_ns, bytes(data))
         self.message_count += 1
+        self._counts[key] += 1
+        if time.monotonic() - self._last_flush >= self.flush_period_s:
+            self.flush()
 
     def close(self) -> None:
         if self._writer is not None:

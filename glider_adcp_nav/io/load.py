@@ -1,7 +1,9 @@
 """`load_dives`: read dive records from bags and Seaglider files, by what the path is.
 
-- a rosbag2 directory (holding ``metadata.yaml``, e.g. ``*.mcap-bag`` from ``simulate``)
-  or a single ``.mcap`` file -> `glider_adcp_nav.io.bag.read_dive_bag`;
+- a rosbag2 directory (holding ``metadata.yaml``, e.g. ``*.mcap-bag`` from ``simulate``,
+  or only one ``.mcap`` file: a recording cut short) or a single ``.mcap`` file ->
+  `glider_adcp_nav.io.bag.read_dive_bag` (a truncated bag: its complete messages, with a
+  `TruncatedBagWarning`);
 - a Seaglider basestation file ``p*.nc`` -> `glider_adcp_nav.io.seaglider.read_seaglider_dive`;
 - a directory of ``p*.nc`` files -> each of them, in name order.
 """
@@ -14,12 +16,20 @@ from ..dive import DiveRecord
 from ..errors import DataFileError
 
 
+def is_bag_dir(path) -> bool:
+    """A rosbag2 directory: metadata.yaml, or (a recorder killed before writing it) one
+    .mcap file, which `io.bag` recovers."""
+    path = Path(path)
+    return path.is_dir() and ((path / "metadata.yaml").is_file()
+                              or len(list(path.glob("*.mcap"))) == 1)
+
+
 def dive_kind(path) -> str:
     """"bag" or "seaglider" for a path, or DataFileError saying what it is not."""
     path = Path(path)
     if not path.exists():
         raise DataFileError(path, "no such file or directory")
-    if path.is_dir() and (path / "metadata.yaml").is_file():
+    if is_bag_dir(path):  # metadata.yaml, or one .mcap (a recording cut short)
         return "bag"
     if path.is_file() and path.suffix == ".mcap":
         return "bag"
@@ -33,7 +43,7 @@ def dive_kind(path) -> str:
 
 
 def _expand(path: Path) -> list[Path]:
-    if path.is_dir() and not (path / "metadata.yaml").is_file():
+    if path.is_dir() and not is_bag_dir(path):
         files = sorted(path.glob("p*.nc"))
         if not files:
             raise DataFileError(path, "directory holds neither a rosbag2 bag nor p*.nc files")

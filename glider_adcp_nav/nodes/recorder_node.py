@@ -3,8 +3,10 @@
 Types are discovered from the graph (a topic is subscribed once a publisher of it
 appears), so the recorder needs no list of types. Each message is written with the
 node clock's time at reception: with ``use_sim_time`` and a replay publishing /clock
-that is the replayed measurement time (the wall clock until the first /clock). The bag is closed on shutdown (SIGINT included),
-so an interrupted recording is still a readable bag.
+that is the replayed measurement time (the wall clock until the first /clock). The bag is
+closed on shutdown (SIGINT included); a crash or kill -9 loses at most the last
+``flush_period_s`` (the MCAP chunk is closed and synced that often, metadata.yaml kept
+current: `io.bag.BagRecorder`), and the reader recovers the rest.
 """
 
 from __future__ import annotations
@@ -33,9 +35,12 @@ class RecorderConfig(ConfigBase):
                                             "node's namespace)")
     discovery_period_s: float = setting(0.2, "how often to look for publishers of topics "
                                              "not yet subscribed", "s")
+    flush_period_s: float = setting(
+        2.0, "close the MCAP chunk and sync the file at least this often (wall clock): "
+             "what a crash can lose", "s")
 
     def __post_init__(self):
-        self.check_positive("discovery_period_s")
+        self.check_positive("discovery_period_s", "flush_period_s")
         self.check("topics", all(isinstance(t, str) and t for t in self.topics),
                    "must be a list of topic names")
 
@@ -54,14 +59,23 @@ class RecorderNode(Node):
             return
         from ..io.bag import BagRecorder
 
-        self._recorder = BagRecorder(self.config.output)
+        self._recorder = BagRecorder(self.config.output,
+                                     flush_period_s=self.config.flush_period_s)
         self._wanted = [self.resolve_topic_name(t) for t in self.config.topics]
         self._discover()
         # Wall clock: with use_sim_time the ROS clock stands still until a /clock arrives.
         self._discovery_timer = self.create_timer(
             self.config.discovery_period_s, self._discover,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # Also when the input is quiet (a write flushes when the period is over).
+        self._flush_timer = self.create_timer(
+            self.config.flush_period_s, self._flush,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(self._wanted)} topics to {self.config.output}")
+
+    def _flush(self):
+        if self._recorder is not None:
+            self._recorder.flush()
 
     def _discover(self):
         types = dict(self.get_topic_names_and_types())
