@@ -299,6 +299,11 @@ class SlidingWindowEstimator:
     def position_anchored(self) -> bool:
         return self._anchored
 
+    @property
+    def newest_time_s(self) -> float | None:
+        """Time of the newest node (None before any)."""
+        return self._slots[-1][1] if self._slots else None
+
     def add_depth(self, sample: DepthSample) -> AddOutcome:
         verdict = self._check_stream("depths", sample, DepthSample)
         if verdict is not None:

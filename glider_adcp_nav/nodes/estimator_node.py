@@ -14,7 +14,10 @@ each GPS fix is taken (the estimate on surfacing, made from the data before the 
 The prior profile from postdive_node is applied in measurement-time order, after the
 fix that ended the dive.
 Output stamps are measurement times, so a replay with ``use_sim_time`` gives the same
-messages as a live run. Parameters: the fields of `SlidingWindowConfig` under
+messages as a live run. With ``checkpoint_path`` set the window state is saved there
+atomically every ``checkpoint_period_s`` and, after a restart, resumed if the first input
+belongs to the same dive (`checkpoint.Resume`); priors go through
+`check_prior_profile` (anyone on the domain may publish one). Parameters: the fields of `SlidingWindowConfig` under
 ``estimator.`` and those of `EstimatorNodeConfig` (see config/estimator.yaml).
 """
 
@@ -35,6 +38,7 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from ..errors import GliderAdcpNavError
+from . import checkpoint
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from .inputs import OrderedInputs, SampleRejected
 from .runtime import LATCHED_QOS, OUTPUT_QOS, declare_config, spin_node
@@ -64,6 +68,17 @@ class EstimatorNode(Node):
         self.update_seconds: deque = deque(maxlen=1000)
         self.latest = None
         self._last_publish_s = -math.inf
+        self.checkpoints_saved = 0
+        self.checkpoint_failures = 0
+        self.resumed = False
+        self._resume = None
+        self._last_checkpoint = time.monotonic()
+        if self.config.checkpoint_path:
+            loaded, why = checkpoint.load(self.config.checkpoint_path, self.estimator_config)
+            if loaded is None:
+                self.get_logger().info(f"cold start: {why}")
+            else:
+                self._resume = checkpoint.Resume(loaded, self.config.checkpoint_resume_gap_s)
 
         self._pub_profile = self.create_publisher(PointCloud2, "current_profile", OUTPUT_QOS)
         self._pub_table = self.create_publisher(Float64MultiArray, "current_profile/table",
@@ -72,12 +87,12 @@ class EstimatorNode(Node):
         self._pub_fix = self.create_publisher(NavSatFix, "fix", OUTPUT_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "markers", OUTPUT_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
-        self._feeders = {
-            "ensembles": self.estimator.add_ensemble,
-            "attitudes": self.estimator.add_attitude,
-            "depths": self.estimator.add_depth,
-            "ttw": self.estimator.add_ttw,
-            "gps_fixes": self.estimator.add_gps_fix,
+        self._feeders = {  # method names: a resumed estimator replaces self.estimator
+            "ensembles": "add_ensemble",
+            "attitudes": "add_attitude",
+            "depths": "add_depth",
+            "ttw": "add_ttw",
+            "gps_fixes": "add_gps_fix",
         }
         fallback = (self.config.datum_latitude_deg if datum_set
                     else self.config.pressure_latitude_deg)
@@ -96,12 +111,14 @@ class EstimatorNode(Node):
     def _take(self, stream: str, sample) -> None:
         """One time-ordered sample: core call, then outputs (errors counted by inputs)."""
         started = time.perf_counter()
+        if self._resume is not None:
+            self._decide_resume(sample.time_s)
         try:
             if stream == "gps_fixes":
                 # The estimate made from the data before the fix, published first: what
                 # the glider believed on surfacing (the surfacing error).
                 self._update_outputs(sample.time_s, force=True)
-            outcome = self._feeders[stream](sample)
+            outcome = getattr(self.estimator, self._feeders[stream])(sample)
             if not outcome.accepted:
                 raise SampleRejected(outcome.reason.value, outcome.detail)
             self.cells_dropped += outcome.cells_dropped
@@ -110,6 +127,31 @@ class EstimatorNode(Node):
         finally:
             # Update time: the core call plus the solve and the outputs it triggers.
             self.update_seconds.append(time.perf_counter() - started)
+            self._maybe_checkpoint()
+
+    def _decide_resume(self, first_time_s: float) -> None:
+        """Worker thread, first input after the start: resume the saved window if it is
+        the same dive, else start cold (the file is overwritten by the next save)."""
+        ok, note = self._resume.decide(first_time_s)
+        if ok:
+            self.estimator = self._resume.estimator
+            self.resumed = True
+        self._resume = None
+        self.get_logger().info(f"checkpoint: {note}" if ok else f"cold start: {note}")
+
+    def _maybe_checkpoint(self) -> None:
+        if not self.config.checkpoint_path or \
+                time.monotonic() - self._last_checkpoint < self.config.checkpoint_period_s:
+            return
+        self._last_checkpoint = time.monotonic()
+        try:
+            checkpoint.save(self.estimator, self.config.checkpoint_path)
+        except OSError as exc:
+            self.checkpoint_failures += 1
+            self.get_logger().warning(f"checkpoint not saved: {exc}",
+                                      throttle_duration_sec=60.0)
+            return
+        self.checkpoints_saved += 1
 
     def _on_prior(self, msg) -> None:
         try:
@@ -196,6 +238,11 @@ class EstimatorNode(Node):
             for key, value in asdict(est.innovation_stats).items():
                 values[f"innovation.{key}"] = value
         values["adcp_cells_dropped"] = self.cells_dropped
+        values.update({f"window_rollbacks.{k}": n for k, n in self.estimator.rollbacks.items()})
+        values.update({f"window_restarts.{k}": n for k, n in self.estimator.restarts.items()})
+        values["checkpoints_saved"] = self.checkpoints_saved
+        values["checkpoint_failures"] = self.checkpoint_failures
+        values["resumed_from_checkpoint"] = int(self.resumed)
         return values
 
     def publish_diagnostics(self) -> None:
