@@ -263,7 +263,13 @@ class EstimatorNode(Node):
 
 
 def main(args=None) -> int:
-    return spin_node(EstimatorNode, args)
+    # One BLAS thread: the window's products are small; OpenBLAS's default threads
+    # contend with the executor thread and the other nodes for the cores, which made the
+    # update p99 15-34 ms under a fast replay (bench/bench_replay.py).
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return spin_node(EstimatorNode, args)
 
 
 if __name__ == "__main__":
