@@ -8,6 +8,11 @@ time), and the rejected counts (a rate the graph cannot sustain shows up as late
 or as an achieved speed below the requested one).
 
     .venv/bin/python bench/bench_replay.py [--rates 200 400 0] [--scenario paper_like]
+        [--dives 30]
+
+With ``--dives N`` the bag is an N-dive mission (latency under load, issue #14): it also
+prints the estimator's update p99 and max, and the estimator process's CPU time and peak
+RSS (from /proc, read just before it is stopped).
 """
 
 from __future__ import annotations
@@ -22,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from glider_adcp_nav.io.bag import write_dive_bag  # noqa: E402
 from glider_adcp_nav.nodes.graph import run_graph  # noqa: E402
-from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
+from glider_adcp_nav.dive import DiveRecord  # noqa: E402
+from glider_adcp_nav.simulation import load_scenario, simulate_dive, simulate_mission  # noqa: E402
 
 
 def main() -> int:
@@ -31,10 +37,17 @@ def main() -> int:
                         help="replay rates (0 = as fast as the subscribers keep up)")
     parser.add_argument("--scenario", default="paper_like")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--dives", type=int, default=1, help="dives in the bag (a mission)")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
     os.environ.setdefault("ROS_LOG_DIR", str(work / "roslog"))
-    record = simulate_dive(load_scenario(args.scenario), args.seed).record
+    if args.dives > 1:
+        dives = simulate_mission(load_scenario(args.scenario), args.dives, args.seed)
+        record, _ = DiveRecord.from_unsorted(**{
+            s: [x for d in dives for x in getattr(d.record, s)]
+            for s in ("ensembles", "depths", "attitudes", "ttw", "gps_fixes")})
+    else:
+        record = simulate_dive(load_scenario(args.scenario), args.seed).record
     bag = work / "dive"
     write_dive_bag(record, bag)
     span_s = record.depths[-1].time_s - record.depths[0].time_s
@@ -52,8 +65,12 @@ def main() -> int:
         print(f"{rate or 'max':>6} {replay_s:9.1f} {run.processing_wall_s:8.1f} {speed:7.0f}x "
               f"{n / run.processing_wall_s:7.0f}  {' / '.join(rejected)}")
         est = run.diagnostics["estimator"]["values"]
+        usage = run.process_usage.get("estimator", {})
         print(f"       estimator update p50 {float(est.get('update_ms.p50', 'nan')):.2f} ms, "
-              f"p99 {float(est.get('update_ms.p99', 'nan')):.2f} ms; post-dive solve "
+              f"p99 {float(est.get('update_ms.p99', 'nan')):.2f} ms, max "
+              f"{float(est.get('update_ms.max', 'nan')):.1f} ms; estimator CPU "
+              f"{usage.get('cpu_s', float('nan')):.1f} s, peak RSS "
+              f"{usage.get('peak_rss_mib', float('nan')):.0f} MiB; post-dive solve "
               f"{float(run.diagnostics['postdive']['values'].get('last_solve_seconds')):.2f} s")
     print(f"(bags and logs in {work})")
     return 0

@@ -1,7 +1,7 @@
 """Plausibility checks on input samples, shared by the sliding window and the post-dive node.
 
 One implementation of every rule that decides whether a well-formed sample may steer an
-estimate (docs/method.md, "Input checks"): per-stream time order, implausible TTW speed,
+estimate (docs/reliability.md): per-stream time order, implausible TTW speed,
 depth spikes (implausible vertical speed), GPS fixes taken under water, implausible GPS
 jumps, stamps ahead of the receiving node's clock, and the sanity of a prior profile
 against the recent post-dive history. `InputGate` holds the little state the rules need

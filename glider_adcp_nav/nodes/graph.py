@@ -46,6 +46,8 @@ class GraphRun:
     processing_wall_s: float
     diagnostics: dict = field(default_factory=dict)
     nodes: tuple = NODE_NAMES
+    #: node -> {"cpu_s", "peak_rss_mib"} read just before the processes were stopped
+    process_usage: dict = field(default_factory=dict)
 
 
 def executable(name: str) -> str:
@@ -242,12 +244,27 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         # One more diagnostics period so the recorder has the final counts too.
         monitor.spin_until(lambda: False, 1.5)
     finally:
+        usage = {n: process_usage(p.pid) for n, p in procs.items() if p.poll() is None}
         codes = stop_processes(procs)
         monitor_status = dict(monitor.status)
         monitor.close()
     logs = {n: (log_dir / f"{n}.log").read_text() for n in procs}
     return GraphRun(recorded, counts, codes, logs, replay_wall, processing_wall,
-                    monitor_status, tuple(nodes))
+                    monitor_status, tuple(nodes), usage)
+
+
+def process_usage(pid: int) -> dict:
+    """CPU seconds (user + system) and peak RSS (MiB) of a live process, from /proc
+    (empty where /proc is not available)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return {}
+    ticks = os.sysconf("SC_CLK_TCK")
+    hwm = next((int(line.split()[1]) for line in status.splitlines()
+                if line.startswith("VmHWM:")), 0)
+    return {"cpu_s": (int(stat[11]) + int(stat[12])) / ticks, "peak_rss_mib": hwm / 1024.0}
 
 
 def stop_processes(procs: dict, timeout_s: float = 20.0) -> dict:
