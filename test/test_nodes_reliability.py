@@ -1,0 +1,104 @@
+"""Node-level reproductions of issue #14: the post-dive node shares the estimator's input
+checks (a fix at depth, a depth spike), stamps far ahead of the clock are rejected as
+`future` instead of making every later input late, and a foreign prior is refused."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.dive import DiveRecord
+from glider_adcp_nav.io.bag import write_dive_bag
+
+from test_nodes import (Listener, _estimator, _feed_in_lock_step, _params,  # noqa: F401
+                        ros, short_bag, short_dive)
+
+
+@pytest.fixture(scope="module")
+def hostile_bag(short_dive, tmp_path_factory):
+    """The short dive plus one GPS fix at 100+ m depth mid-dive (before #14 it ended the
+    dive there) and one 1000 m depth spike."""
+    rec = short_dive.record
+    t0, t1 = rec.submerged_interval_s
+    deep = next(d for d in rec.depths if d.depth_m > 50.0 and d.time_s > 0.5 * (t0 + t1))
+    fix = replace(rec.gps_fixes[0], time_s=deep.time_s + 1.0)
+    k = len(rec.depths) // 2
+    spike = replace(rec.depths[k], time_s=0.5 * (rec.depths[k].time_s
+                                                 + rec.depths[k + 1].time_s), depth_m=1000.0)
+    hostile, _ = DiveRecord.from_unsorted(
+        ensembles=rec.ensembles, depths=rec.depths + (spike,), attitudes=rec.attitudes,
+        ttw=rec.ttw, gps_fixes=rec.gps_fixes + (fix,))
+    path = tmp_path_factory.mktemp("bags") / "hostile"
+    write_dive_bag(hostile, path)
+    return path
+
+
+def test_postdive_node_gates_a_fix_at_depth_and_a_depth_spike(ros, short_dive, hostile_bag):
+    from sensor_msgs.msg import PointCloud2
+    from diagnostic_msgs.msg import DiagnosticArray
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+
+    node = ros.add(PostDiveNode(context=ros.context, parameter_overrides=_params(
+        diagnostics_period_s=0.2)))
+    out = Listener(ros, {"prior_profile": (PointCloud2, True),
+                         "/diagnostics": (DiagnosticArray, False)})
+    _feed_in_lock_step(ros, hostile_bag, node)
+    assert ros.spin_until(lambda: out.messages["prior_profile"] and node.inputs.held == 0
+                          and not node._solutions, 60)
+    # One dive (the fix at depth no longer ends it), solved, both samples counted.
+    assert node.dives_completed == 1 and not node.failures
+    assert dict(node.inputs.rejections.counts) == {"gps/fix:gps_while_submerged": 1,
+                                                   "pressure:implausible_depth_rate": 1}
+    # ... and without effect: the prior is that of the clean dive.
+    record = short_dive.record
+    clean = solve_state_space(truncate_record(record, record.post_dive_fix.time_s))
+    prior = adapters.profile_from_cloud(out.messages["prior_profile"][-1])
+    np.testing.assert_allclose(prior.velocity_east_m_s, clean.profiles[0].velocity_east_m_s,
+                               atol=1e-6, equal_nan=True)
+
+
+def test_a_far_future_stamp_is_rejected_and_later_inputs_are_not_late(ros, short_dive,
+                                                                      short_bag):
+    import rclpy
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+
+    node = _estimator(ros, diagnostics_period_s=0.2)
+    feeder = ros.add(rclpy.create_node("future_feeder", context=ros.context))
+    pub = feeder.create_publisher(type(adapters.ttw_to_msg(short_dive.record.ttw[0])),
+                                  "ttw_velocity", INPUT_QOS)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1, 10)
+    future = replace(short_dive.record.ttw[3], time_s=2.1e9)   # 2036, ahead of the clock
+    pub.publish(adapters.ttw_to_msg(future))
+    assert ros.spin_until(lambda: node.inputs.rejections.counts.get("ttw_velocity:future"), 10)
+    n = _feed_in_lock_step(ros, short_bag, node)
+    late = {k: v for k, v in node.inputs.rejections.counts.items() if k.endswith(":late")}
+    assert not late, late
+    assert sum(node.inputs.accepted.values()) == n
+    assert node.latest is not None and node.latest.state.position_anchored
+
+
+def test_estimator_refuses_a_prior_stamped_at_no_fix_of_its_own(ros, short_dive, short_bag):
+    import rclpy
+    from sensor_msgs.msg import PointCloud2
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.nodes.runtime import LATCHED_QOS
+
+    node = _estimator(ros, diagnostics_period_s=0.2)
+    _feed_in_lock_step(ros, short_bag, node)
+    profile = node.latest.profile
+    foreign = replace(profile, time_s=profile.time_s - 7200.0, label="prior",
+                      velocity_north_m_s=profile.velocity_north_m_s + 0.5)
+    pub_node = ros.add(rclpy.create_node("foreign_prior", context=ros.context))
+    pub = pub_node.create_publisher(PointCloud2, "prior_profile", LATCHED_QOS)
+    pub.publish(adapters.profile_to_cloud(foreign, frame_id="map"))
+    assert ros.spin_until(lambda: node.inputs.rejections.counts.get(
+        "prior_profile:prior_time_unmatched"), 20), dict(node.inputs.rejections.counts)
+    assert node.priors_received == 0
