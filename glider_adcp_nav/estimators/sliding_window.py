@@ -50,9 +50,10 @@ Input checks (never an exception): every `add_*` returns an `AddOutcome` with a
 no valid cell, all cells below the depth grid, TTW before any depth, and the shared
 plausibility rules of `glider_adcp_nav.input_checks`); `rejections` counts them.
 Samples within `grids.CLOSE_STAMP_S` after the newest node share it (as in the batch).
-A sample whose rows make a marginalisation fail is undone (the window rolls back to
-before it, `solve_failed`); a failed `estimate()` rolls the window back to the state of
-the last good estimate (`rollbacks` counts both). A gap between epochs longer than
+A sample whose rows make a marginalisation fail, or a failed `estimate()`, rolls the
+window back to the state of the last good estimate (`solve_failed` for that sample;
+`rollbacks` counts the rollbacks and the accepted samples they gave up: one copy of the
+state per good estimate, none per sample). A gap between epochs longer than
 `max_gap_s` (or fixes overruling the datum, `input_checks`) restarts the state from the
 current profile as a prior (`restarts`). `state_arrays()` / `from_state_arrays()` give
 the whole state as plain arrays (checkpoints). No clock (times are the samples' own),
@@ -225,8 +226,8 @@ class SlidingWindowEstimator:
     #: Attributes that are configuration or grids, not state (neither rolled back nor
     #: checkpointed); every other attribute is (window_state.snapshot).
     _CONSTANT = frozenset({"config", "depth_nodes", "_nj", "_np", "_n_slots", "_ns",
-                           "_anomaly", "rejections", "rollbacks", "restarts", "_backup",
-                           "_last_good"})
+                           "_anomaly", "rejections", "rollbacks", "restarts", "_last_good",
+                           "_since_good"})
 
     def __init__(self, config: SlidingWindowConfig | None = None):
         config = SlidingWindowConfig() if config is None else config
@@ -244,13 +245,14 @@ class SlidingWindowEstimator:
         self._info = np.zeros((n, n), complex)
         self._eta = np.zeros(n, complex)
         self.rejections: Counter = Counter()
-        self.rollbacks: Counter = Counter()          # by what failed: "sample", "estimate"
+        # "sample" / "estimate": what failed; "samples_lost": accepted samples given up
+        self.rollbacks: Counter = Counter()
         self.restarts: Counter = Counter()           # by why: "gap", "reanchor"
         self._datum: LocalTangentPlane | None = None
         self._datum_fixed = False
         self._gate = InputGate(config, config.gps_position_std_m)
-        self._backup: dict | None = None             # before the sample being added
         self._last_good: dict | None = None          # at the last good estimate
+        self._since_good = 0                         # samples accepted since then
         self.reset()
 
     # --- public API ---------------------------------------------------------------------
@@ -310,6 +312,7 @@ class SlidingWindowEstimator:
             return verdict
         self._depths.append((sample.time_s, sample.depth_m))
         self._gate.accept("depths", sample)
+        self._since_good += 1
         return _ACCEPTED
 
     def add_attitude(self, sample: Attitude) -> AddOutcome:
@@ -320,6 +323,7 @@ class SlidingWindowEstimator:
             return verdict
         self._attitude = sample
         self._gate.accept("attitudes", sample)
+        self._since_good += 1
         return _ACCEPTED
 
     def add_ttw(self, sample: TtwSample) -> AddOutcome:
@@ -487,16 +491,22 @@ class SlidingWindowEstimator:
         try:
             estimate = self._solve()
         except (EstimationError, np.linalg.LinAlgError) as exc:
-            self.rollbacks["estimate"] += 1
-            if self._last_good is not None:
-                window_state.restore(self, self._last_good)
-                when = f"rolled back to {self._slots[-1][1]:.3f} s"
-            else:
-                self._clear_state()
-                when = "restarted"
+            when = self._roll_back("estimate")
             raise EstimationError(f"the window solve failed ({exc}); {when}") from exc
         self._last_good = window_state.snapshot(self, self._CONSTANT, self._last_good)
+        self._since_good = 0
         return estimate
+
+    def _roll_back(self, what: str) -> str:
+        """Back to the last good estimate's state (or, before one, a clean state), counted."""
+        self.rollbacks[what] += 1
+        self.rollbacks["samples_lost"] += self._since_good
+        self._since_good = 0
+        if self._last_good is not None:
+            window_state.restore(self, self._last_good)
+            return f"rolled back to {self._slots[-1][1]:.3f} s"
+        self._clear_state()
+        return "restarted"
 
     def _solve(self) -> WindowEstimate:
         started = time.perf_counter()
@@ -633,25 +643,24 @@ class SlidingWindowEstimator:
         return None
 
     def _apply(self, stream: str, sample, rows, verdict: Verdict | None = None) -> AddOutcome:
-        """Run `rows()` (the sample's node and rows); if that fails numerically, undo it
-        and reject the sample (`solve_failed`) -- the window stays as it was."""
+        """Run `rows()` (the sample's node and rows); if that fails numerically, roll back
+        (`_guarded`) and reject the sample (`solve_failed`)."""
         try:
             self._guarded(rows)
         except EstimationError as exc:
-            return self._reject(Rejection.SOLVE_FAILED, f"{exc}; the sample was undone")
+            return self._reject(Rejection.SOLVE_FAILED, str(exc))
         self._gate.accept(stream, sample, verdict or Verdict())
+        self._since_good += 1
         return _ACCEPTED
 
     def _guarded(self, change) -> None:
-        """Run `change()`; on a numerical failure restore the state before it, count it
+        """Run `change()`; on a numerical failure roll back to the last good estimate
         (`rollbacks["sample"]`) and raise EstimationError."""
-        self._backup = window_state.snapshot(self, self._CONSTANT, self._backup)
         try:
             change()
         except (EstimationError, np.linalg.LinAlgError) as exc:
-            window_state.restore(self, self._backup)
-            self.rollbacks["sample"] += 1
-            raise EstimationError(f"window update failed: {exc}") from exc
+            when = self._roll_back("sample")
+            raise EstimationError(f"window update failed ({exc}); {when}") from exc
 
     def _restart(self, why: str, drop_datum: bool = False) -> None:
         """Start the state again (counted in `restarts[why]`): the profile so far becomes
