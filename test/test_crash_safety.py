@@ -107,3 +107,42 @@ def test_a_zero_byte_recording_is_a_clear_error(tmp_path):
     (out / "empty.mcap-bag.mcap").write_bytes(b"")
     with pytest.raises(DataFileError):
         read_dive_bag(out)
+
+
+def test_kill_9_of_the_recorder_node_mid_stream(tmp_path):
+    """The recorder node itself, as a process, killed with SIGKILL while messages flow:
+    the bag holds every message published more than a flush period before the kill."""
+    import rclpy
+    from sensor_msgs.msg import NavSatFix
+
+    from glider_adcp_nav.nodes.graph import _ros_args
+    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+    from rosutil import VENV_BIN, ChildProcesses, RosTestContext, child_env
+
+    ros = RosTestContext()
+    out = tmp_path / "recorded"
+    procs = ChildProcesses(child_env(ros.domain_id, tmp_path), tmp_path)
+    try:
+        node = ros.add(rclpy.create_node("gps_driver", context=ros.context))
+        pub = node.create_publisher(NavSatFix, "gps/fix", INPUT_QOS)
+        proc = procs.start("recorder", [str(VENV_BIN / "recorder_node")] + _ros_args(
+            "", {"output": str(out), "topics": ["gps/fix"], "flush_period_s": 0.5}))
+        assert ros.spin_until(lambda: pub.get_subscription_count() >= 1, 30), \
+            procs.log("recorder")
+        sent = 0
+        for i in range(300):
+            msg = NavSatFix()
+            msg.header.stamp.sec, msg.header.frame_id = 1_700_000_000 + i, "base_link"
+            msg.latitude, msg.longitude = 47.0 + 1e-6 * i, -122.0
+            pub.publish(msg)
+            sent += 1
+            ros.spin_for(0.01)
+        ros.spin_for(1.5)  # three flush periods: all of it is on disk
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    finally:
+        procs.stop()
+        ros.close()
+    with pytest.warns(TruncatedBagWarning, match=f"truncated: {sent} recovered"):
+        raw = list(iter_bag_raw(out))
+    assert len(raw) == sent and all(t == "/gps/fix" for t, *_ in raw)
