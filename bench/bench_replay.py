@@ -10,15 +10,18 @@ or as an achieved speed below the requested one).
     .venv/bin/python bench/bench_replay.py [--rates 200 400 0] [--scenario paper_like]
         [--dives 30]
 
-With ``--dives N`` the bag is an N-dive mission (latency under load, issue #14): it also
-prints the estimator's update p99 and max, and the estimator process's CPU time and peak
-RSS (from /proc, read just before it is stopped).
+With ``--dives N`` the bag is an N-dive mission (latency under load, issue #14). It also
+prints the estimator's update p99 and max, the estimator process's CPU time and peak RSS
+(from /proc, read just before it is stopped), and the odometry latency: the arrival of
+each odometry in this process minus that of the ensemble with its stamp.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+
+import numpy as np
 import sys
 import tempfile
 from pathlib import Path
@@ -58,7 +61,8 @@ def main() -> int:
     print(f"{'rate':>6} {'replay s':>9} {'taken s':>8} {'speed':>8} {'msg/s':>7}  rejected "
           "(estimator / postdive)")
     for rate in args.rates:
-        run = run_graph(bag, work / f"rate{rate:g}", rate=rate)
+        run = run_graph(bag, work / f"rate{rate:g}", rate=rate, latency=True,
+                        finish_timeout_s=600.0)
         rejected = [run.diagnostics[n]["values"].get("rejected.total", "?") for n in run.nodes]
         speed = span_s / run.processing_wall_s
         replay_s = span_s / rate if rate else float("nan")
@@ -72,6 +76,11 @@ def main() -> int:
               f"{usage.get('cpu_s', float('nan')):.1f} s, peak RSS "
               f"{usage.get('peak_rss_mib', float('nan')):.0f} MiB; post-dive solve "
               f"{float(run.diagnostics['postdive']['values'].get('last_solve_seconds')):.2f} s")
+        lat = np.array(run.odometry_latency_s) * 1e3
+        if lat.size:
+            print(f"       odometry latency (ensemble arrival -> odometry arrival, "
+                  f"{lat.size} ensembles): p50 {np.percentile(lat, 50):.1f} ms, p99 "
+                  f"{np.percentile(lat, 99):.1f} ms, max {lat.max():.1f} ms")
     print(f"(bags and logs in {work})")
     return 0
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import random
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -48,6 +49,8 @@ class GraphRun:
     nodes: tuple = NODE_NAMES
     #: node -> {"cpu_s", "peak_rss_mib"} read just before the processes were stopped
     process_usage: dict = field(default_factory=dict)
+    #: with run_graph(latency=True): odometry arrival - ensemble arrival per stamp (s)
+    odometry_latency_s: list = field(default_factory=list)
 
 
 def executable(name: str) -> str:
@@ -109,6 +112,32 @@ class _Monitor:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, OUTPUT_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+
+    def track_latency(self, input_topic: str, output_topic: str) -> None:
+        """Record the arrival (monotonic s) of each stamp on both topics, raw (the header
+        stamp is the first field of both messages): `latencies_s()` pairs them."""
+        from .runtime import INPUT_QOS
+
+        self.arrivals = {input_topic: {}, output_topic: {}}
+        self._latency_topics = (input_topic, output_topic)
+        for topic in (input_topic, output_topic):
+            types = {"adcp/ensemble": "sensor_msgs/msg/PointCloud2",
+                     "odometry": "nav_msgs/msg/Odometry"}
+            from .replay_node import message_class
+
+            self.node.create_subscription(
+                message_class(types[topic]), topic,
+                lambda data, t=topic: self._arrived(t, data), INPUT_QOS, raw=True)
+
+    def _arrived(self, topic: str, data: bytes) -> None:
+        now = time.monotonic()
+        sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the CDR header
+        self.arrivals[topic].setdefault(sec * 1_000_000_000 + nanosec, now)
+
+    def latencies_s(self) -> list[float]:
+        """Output arrival minus input arrival, for the stamps seen on both (s)."""
+        inp, out = (self.arrivals[t] for t in self._latency_topics)
+        return [out[k] - inp[k] for k in inp if k in out]
 
     def _on_diag(self, msg):
         from msg_adapters import ros as adapters
@@ -174,11 +203,14 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
               estimator_params: dict | None = None, postdive_params: dict | None = None,
               params_dir=None, clock: bool = False, domain_id: int | None = None,
               start_timeout_s: float = 60.0, finish_timeout_s: float = 120.0,
-              nodes=NODE_NAMES, replay_params: dict | None = None) -> GraphRun:
+              nodes=NODE_NAMES, replay_params: dict | None = None,
+              latency: bool = False) -> GraphRun:
     """Replay `bag` through the graph; the outputs are recorded to out_dir/recorded.
 
     `nodes`: which of estimator/postdive to start (the demo runs what exists).
     `params_dir`: a folder with estimator.yaml / postdive.yaml passed as --params-file.
+    `latency`: measure odometry latency (`GraphRun.odometry_latency_s`: the arrival of
+    each odometry at this process minus that of the ADCP ensemble with its stamp).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -205,6 +237,8 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
 
     monitor = _quiet_domain_monitor(domain_id, namespace)
     domain_id = monitor.domain_id
+    if latency:
+        monitor.track_latency("adcp/ensemble", "odometry")
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(log_dir / "ros"),
                PYTHONUNBUFFERED="1")
@@ -247,10 +281,11 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         usage = {n: process_usage(p.pid) for n, p in procs.items() if p.poll() is None}
         codes = stop_processes(procs)
         monitor_status = dict(monitor.status)
+        latencies = monitor.latencies_s() if latency else []
         monitor.close()
     logs = {n: (log_dir / f"{n}.log").read_text() for n in procs}
     return GraphRun(recorded, counts, codes, logs, replay_wall, processing_wall,
-                    monitor_status, tuple(nodes), usage)
+                    monitor_status, tuple(nodes), usage, latencies)
 
 
 def process_usage(pid: int) -> dict:
