@@ -1,17 +1,72 @@
-"""`load_dives`: read dive records from bags and Seaglider files, by what the path is.
+"""Read dives from bags and Seaglider files, by what the path is, with what was rejected.
 
 - a rosbag2 directory (holding ``metadata.yaml``, e.g. ``*.mcap-bag`` from ``simulate``)
   or a single ``.mcap`` file -> `glider_adcp_nav.io.bag.read_dive_bag`;
 - a Seaglider basestation file ``p*.nc`` -> `glider_adcp_nav.io.seaglider.read_seaglider_dive`;
-- a directory of ``p*.nc`` files -> each of them, in name order.
+- a mission directory of ``p*.nc`` files or bags -> each of them, in name order.
+
+`load_dive_inputs` keeps, per dive, the rejection counts of its reader (corrupt
+messages of a bag, QC removals of a Seaglider file) and applies the mission rule of the
+ADCP orientation (`glider_adcp_nav.io.orientation.mission_orientations`): an undecided
+Seaglider dive inherits its glider's orientation from the other dives read with it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 from ..dive import DiveRecord
 from ..errors import DataFileError
+
+#: Warn when more than this fraction of a bag's input messages were rejected (corrupt,
+#: wrong type, duplicate, reordered), or of a Seaglider file's ADCP cells removed by QC.
+MAX_REJECTED_MESSAGE_FRACTION = 0.01
+MAX_REMOVED_CELL_FRACTION = 0.5
+
+
+@dataclass(frozen=True)
+class ReaderOptions:
+    """How Seaglider files are read (bags carry their own choices). The CLI flags
+    ``--adcp-orientation``, ``--heading-reference``, ``--magnetic-variation`` and
+    ``--qc-config`` build it (`glider_adcp_nav.cli.reader_options`)."""
+
+    adcp_orientation: str = "auto"
+    heading_reference: str = "glider"
+    magnetic_variation_deg: float | str = "auto"
+    qc: object = None  # AdcpQcConfig; None = its defaults
+
+    def seaglider_kwargs(self) -> dict:
+        return dict(qc=self.qc, magnetic_variation_deg=self.magnetic_variation_deg,
+                    heading_reference=self.heading_reference,
+                    adcp_orientation=self.adcp_orientation)
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedDive:
+    """One dive input read.
+
+    Attributes:
+        path: the input (bag or p*.nc).
+        record: the measurements.
+        rejected: Counter of what the reader removed, by reason (bag: ``"<stream>/
+            <reason>"``; Seaglider: `SeagliderDive.qc_report`).
+        warnings: sentences for rejections above the thresholds of this module.
+        seaglider: the SeagliderDive (reference products, basestation summary) or None.
+    """
+
+    path: Path
+    record: DiveRecord
+    rejected: Counter = field(default_factory=Counter)
+    warnings: tuple[str, ...] = ()
+    seaglider: object = None
+
+    @property
+    def metadata(self) -> Mapping[str, str]:
+        return self.record.metadata
 
 
 def dive_kind(path) -> str:
@@ -32,30 +87,146 @@ def dive_kind(path) -> str:
                               "file or a Seaglider p*.nc file")
 
 
-def _expand(path: Path) -> list[Path]:
-    if path.is_dir() and not (path / "metadata.yaml").is_file():
-        files = sorted(path.glob("p*.nc"))
-        if not files:
-            raise DataFileError(path, "directory holds neither a rosbag2 bag nor p*.nc files")
-        return files
-    return [path]
-
-
-def load_dives(paths) -> list[DiveRecord]:
-    """Dive records from the given path(s) (module docstring), in order."""
+def expand_inputs(paths) -> list[Path]:
+    """The dive inputs named by `paths`: a mission directory becomes its ``p*.nc``
+    files, or else its bags (sub-directories with ``metadata.yaml``, ``*.mcap``), in
+    name order. Raises DataFileError for a path that holds no dive."""
     if isinstance(paths, (str, Path)):
         paths = [paths]
-    records = []
-    for given in paths:
-        for path in _expand(Path(given)):
-            kind = dive_kind(path)
-            if kind == "bag":
-                from .bag import read_dive_bag
+    out = []
+    for given in map(Path, paths):
+        if given.is_dir() and not (given / "metadata.yaml").is_file():
+            files = sorted(given.glob("p*.nc"))
+            if not files:
+                files = sorted(p for p in given.iterdir()
+                               if (p.is_dir() and (p / "metadata.yaml").is_file())
+                               or (p.is_file() and p.suffix == ".mcap"))
+            if not files:
+                raise DataFileError(given, "directory holds neither a rosbag2 bag nor "
+                                           "p*.nc files")
+            out.extend(files)
+        else:
+            dive_kind(given)
+            out.append(given)
+    return out
 
-                record, _rejected = read_dive_bag(path)
-            else:
-                from .seaglider import read_seaglider_dive
 
-                record = read_seaglider_dive(path).record
-            records.append(record)
-    return records
+def rejection_warnings(kind: str, record: DiveRecord, rejected: Counter) -> tuple[str, ...]:
+    """The warnings of `load_dive_inputs` for one dive (empty when all is well)."""
+    if kind == "bag":
+        n_bad = sum(rejected.values())
+        n_total = n_bad + sum(len(getattr(record, s)) for s in
+                              ("ensembles", "depths", "attitudes", "ttw", "gps_fixes"))
+        if n_total and n_bad / n_total > MAX_REJECTED_MESSAGE_FRACTION:
+            worst = ", ".join(f"{k} {v}" for k, v in rejected.most_common(3))
+            return (f"{n_bad} of {n_total} input messages rejected "
+                    f"({100 * n_bad / n_total:.1f} % > "
+                    f"{100 * MAX_REJECTED_MESSAGE_FRACTION:g} %: {worst})",)
+        return ()
+    from ..qc import CELL_REJECTION_REASONS
+
+    removed = sum(rejected.get(k, 0) for k in CELL_REJECTION_REASONS)
+    kept = sum(int((e.velocity_east_m_s == e.velocity_east_m_s).sum())
+               for e in record.ensembles)
+    if kept + removed and removed / (kept + removed) > MAX_REMOVED_CELL_FRACTION:
+        return (f"{removed} of {kept + removed} ADCP cells removed by QC "
+                f"({100 * removed / (kept + removed):.0f} % > "
+                f"{100 * MAX_REMOVED_CELL_FRACTION:g} %)",)
+    return ()
+
+
+def load_dive(path, options: ReaderOptions | None = None, *,
+              orientation_source: str = "") -> LoadedDive:
+    """Read one dive input. `options.adcp_orientation` "up"/"down" with
+    `orientation_source` (why) overrides a Seaglider file's own witnesses."""
+    options = options or ReaderOptions()
+    path = Path(path)
+    kind = dive_kind(path)
+    if kind == "bag":
+        from .bag import read_dive_bag
+
+        record, rejected = read_dive_bag(path)
+        return LoadedDive(path, record, rejected, rejection_warnings(kind, record, rejected))
+    from .seaglider import read_seaglider_dive
+
+    dive = read_seaglider_dive(path, **options.seaglider_kwargs(),
+                               adcp_orientation_source=orientation_source)
+    rejected = Counter(dive.qc_report)
+    return LoadedDive(path, dive.record, rejected,
+                      rejection_warnings(kind, dive.record, rejected), dive)
+
+
+def orientation_decision_of(loaded: LoadedDive):
+    """The OrientationDecision a Seaglider dive was read with (None for a bag)."""
+    from .orientation import OrientationDecision
+
+    if loaded.seaglider is None:
+        return None
+    return OrientationDecision(loaded.metadata["adcp_orientation"] == "up",
+                               loaded.metadata["adcp_orientation_source"])
+
+
+def resolve_undecided(decided, undecided) -> dict[str, tuple[str, str]]:
+    """Mission rule for the dives read together: {undecided path: (orientation, source)}.
+
+    `decided`: [(path, glider, OrientationDecision)] of dives that decided on their own;
+    `undecided`: [(path, glider, OrientationUndecided)]. Raises DataFileError naming the
+    dives of a glider whose decided dives contradict each other, or with none decided.
+    """
+    from .orientation import mission_orientations
+
+    entries = [(str(p), g, d) for p, g, d in decided]
+    entries += [(str(p), g, exc.decision) for p, g, exc in undecided]
+    resolved = mission_orientations(entries)
+    return {str(p): resolved[str(p)] for p, _g, _e in undecided}
+
+
+def glider_of(path) -> str:
+    """The glider id of a ``p<glider:3><dive:4>.nc`` name ('' when it is not one)."""
+    stem = Path(path).stem
+    return stem[1:4] if len(stem) == 8 and stem[1:].isdigit() else ""
+
+
+def load_dive_inputs(paths, options: ReaderOptions | None = None, *,
+                     failures: list | None = None) -> list[LoadedDive]:
+    """Every dive of `paths` (`expand_inputs`), in order, with the mission rule of the
+    ADCP orientation applied across them. Raises DataFileError; with a `failures`
+    list, a dive that cannot be read is appended to it as (path, error) and skipped
+    (a contradiction of the mission rule still raises)."""
+    from .orientation import mission_orientations
+    from .seaglider import OrientationUndecided
+
+    options = options or ReaderOptions()
+    inputs = expand_inputs(paths)
+    loaded: dict[Path, LoadedDive] = {}
+    undecided = []
+
+    def load(path, opts, source=""):
+        try:
+            loaded[path] = load_dive(path, opts, orientation_source=source)
+        except OrientationUndecided:
+            raise
+        except DataFileError as exc:
+            if failures is None:
+                raise
+            failures.append((path, exc))
+
+    for path in inputs:
+        try:
+            load(path, options)
+        except OrientationUndecided as exc:
+            undecided.append((path, glider_of(path), exc))
+    decided = [(p, glider_of(p), orientation_decision_of(d)) for p, d in loaded.items()
+               if d.seaglider is not None]
+    if undecided:
+        for path, (orientation, source) in resolve_undecided(decided, undecided).items():
+            load(Path(path), dataclasses.replace(options, adcp_orientation=orientation),
+                 source)
+    else:
+        mission_orientations(decided)  # raises on a contradiction
+    return [loaded[p] for p in inputs if p in loaded]
+
+
+def load_dives(paths, options: ReaderOptions | None = None) -> list[DiveRecord]:
+    """Dive records of `paths` (`load_dive_inputs`), in order."""
+    return [d.record for d in load_dive_inputs(paths, options)]

@@ -27,11 +27,10 @@ How the file maps (the full story, with the reasons, is docs/seaglider.md):
   up-looking, -1 for a down-looking instrument, pitch/roll the instrument's own. The
   glider depth is ``depth`` (pressure sensor) interpolated to the ensemble time;
   ``ad2cp_pressure`` reads metres shallow and is not used.
-- **Orientation** (`adcp_orientation`): the files do not record it. ``"auto"`` applies
-  the surface-echo test (`infer_orientation`): if the instrument looks up, cells that
-  would lie above the sea surface see the surface echo and are scrambled, cell to cell,
-  far more than cells in the water; if it looks down those same cells are in the water
-  and no rougher. ``"up"``/``"down"`` override it.
+- **Orientation** (`adcp_orientation`): the files do not record it. ``"auto"`` asks
+  two witnesses (`glider_adcp_nav.io.orientation`): the cells' self-consistency under
+  each geometry and the surface echo; ``"up"``/``"down"`` override them, and
+  `glider_adcp_nav.io.load` lets an undecided dive inherit its mission's orientation.
 - **TTW** (``ctd_data_point``): ``horz_speed`` (cm/s) towards ``eng_head`` + variation
   (interpolated on the circle to ``ctd_time``), ``vert_speed`` (cm/s, up positive).
 - **Attitude** (``sg_data_point``): ``eng_head`` + variation -> ENU yaw, ``eng_pitchAng``,
@@ -59,6 +58,12 @@ from ..frames import heading_deg_to_yaw_rad
 from ..qc import AdcpQcConfig, qc_cells
 from ..types import (MIN_PLAUSIBLE_DEPTH_M, AdcpEnsemble, Attitude, DepthSample, GpsFix,
                      TtwSample)
+from .orientation import (OrientationDecision, cell_depths_m, decide_orientation,
+                          infer_orientation)
+
+__all__ = ["SeagliderDive", "SeagliderReference", "read_seaglider_dive",
+           "read_adcp_orientation", "instrument_to_earth", "rotate_heading",
+           "cell_ranges_m", "cell_depths_m", "infer_orientation"]
 
 #: GPS user-equivalent range error (m): horizontal std = UERE * HDOP.
 GPS_UERE_M = 5.0
@@ -69,18 +74,23 @@ GPS_FALLBACK_STD_M = 25.0
 #: ``log_gps_qc`` flags meaning "do not use" (probably bad, bad, missing).
 GPS_BAD_QC_FLAGS = frozenset({3, 4, 9})
 
-#: Surface-echo test: the roughness ratio above which the instrument looks up, below
-#: which it looks down (in between: ambiguous), and the evidence needed.
-ORIENTATION_UP_RATIO = 3.0
-ORIENTATION_DOWN_RATIO = 2.0
-ORIENTATION_MIN_CELLS = 20
-
 HEADING_REFERENCES = ("glider", "adcp", "file")
 ORIENTATIONS = ("auto", "up", "down")
 
 ADCP_REQUIRED = ("ad2cp_time", "ad2cp_velX", "ad2cp_velY", "ad2cp_velZ", "ad2cp_pitch",
                  "ad2cp_roll", "ad2cp_heading", "ad2cp_cellSize", "ad2cp_blanking")
 GLIDER_REQUIRED = ("time", "depth")
+
+
+class OrientationUndecided(DataFileError):
+    """Neither witness decides the ADCP orientation of this dive (`decision` holds
+    the evidence); a mission directory lets the dive inherit its glider's."""
+
+    def __init__(self, path, decision: OrientationDecision):
+        super().__init__(path, f"cannot tell whether the ADCP looks up or down "
+                               f"({decision.evidence}); pass --adcp-orientation up|down "
+                               f"or process the dive with the rest of its mission")
+        self.decision = decision
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,46 +194,6 @@ def cell_ranges_m(n_cells: int, cell_size_mm: float, blanking_cm: float) -> np.n
     return np.arange(1, n_cells + 1) * cell_size_mm / 1000.0 + blanking_cm / 100.0
 
 
-def cell_depths_m(glider_depth_m, cell_range_m, pitch_deg, roll_deg, up_looking: bool):
-    """(m, c) cell depths: glider depth -/+ range * cos(pitch) cos(roll) (up/down)."""
-    tilt = np.cos(np.radians(pitch_deg)) * np.cos(np.radians(roll_deg))
-    sign = 1.0 if up_looking else -1.0
-    return (np.asarray(glider_depth_m, float)[:, None]
-            - sign * np.asarray(cell_range_m, float)[None, :] * tilt[:, None])
-
-
-def infer_orientation(glider_depth_m, cell_range_m, pitch_deg, roll_deg, vel_e, vel_n,
-                      vel_u) -> tuple[bool | None, str]:
-    """Surface-echo test: (up_looking or None if undecided, evidence sentence).
-
-    Roughness of a cell = |its velocity minus the mean of its two neighbours| (3-D).
-    Compares the median roughness of the cells that would lie above the surface (by
-    more than 1 m) if the instrument looked up with that of the cells that would lie
-    in the water (deeper than 1 m).
-    """
-    zup = cell_depths_m(glider_depth_m, cell_range_m, pitch_deg, roll_deg, True)
-
-    def rough(x):
-        out = np.full(x.shape, np.nan)
-        out[:, 1:-1] = x[:, 1:-1] - 0.5 * (x[:, :-2] + x[:, 2:])
-        return out
-
-    r = np.sqrt(rough(vel_e) ** 2 + rough(vel_n) ** 2 + rough(vel_u) ** 2)
-    above = r[(zup < -1.0) & np.isfinite(r)]
-    water = r[(zup > 1.0) & np.isfinite(r)]
-    if above.size < ORIENTATION_MIN_CELLS or water.size < ORIENTATION_MIN_CELLS:
-        return None, (f"surface-echo test undecided: {above.size} cells would be above "
-                      f"the surface (need {ORIENTATION_MIN_CELLS})")
-    ratio = float(np.median(above) / max(np.median(water), 1e-6))
-    text = (f"surface-echo test: roughness ratio {ratio:.2f} over {above.size} cells "
-            f"(up if > {ORIENTATION_UP_RATIO}, down if < {ORIENTATION_DOWN_RATIO})")
-    if ratio > ORIENTATION_UP_RATIO:
-        return True, text
-    if ratio < ORIENTATION_DOWN_RATIO:
-        return False, text
-    return None, text + ": undecided"
-
-
 def _interp_angle_deg(t_new, t, angle_deg):
     """Interpolate compass angles on the circle (no jump at 0/360)."""
     a = np.radians(angle_deg)
@@ -273,7 +243,8 @@ class _File:
 def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
                         magnetic_variation_deg: float | str = "auto",
                         heading_reference: str = "glider",
-                        adcp_orientation: str = "auto") -> SeagliderDive:
+                        adcp_orientation: str = "auto",
+                        adcp_orientation_source: str = "") -> SeagliderDive:
     """Read one basestation dive file into core types (see the module docstring).
 
     Args:
@@ -282,11 +253,15 @@ def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
         magnetic_variation_deg: "auto" (from the file) or degrees east.
         heading_reference: "glider" (default), "adcp" or "file": which heading orients
             the ADCP velocities (module docstring).
-        adcp_orientation: "auto" (surface-echo test), "up" or "down".
+        adcp_orientation: "auto" (the dive's own witnesses, `io.orientation`), "up" or
+            "down".
+        adcp_orientation_source: why "up"/"down" was chosen (e.g. the mission rule of
+            `io.load`), stored as the ``adcp_orientation_source`` metadata.
 
     Raises:
         DataFileError naming the path: unreadable, truncated or corrupt file, no ADCP
-        variables, orientation undecidable, values outside plausible ranges.
+        variables, values outside plausible ranges; `OrientationUndecided` (a
+        DataFileError) when "auto" cannot decide.
     """
     qc = qc or AdcpQcConfig()
     if heading_reference not in HEADING_REFERENCES:
@@ -301,6 +276,13 @@ def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
             and abs(magnetic_variation_deg) <= 180)):
         raise ValueError(f"magnetic_variation_deg must be 'auto' or degrees in "
                          f"[-180, 180], got {magnetic_variation_deg!r}")
+    return _with_file(path, lambda f, p: _read(
+        f, p, qc, magnetic_variation_deg, heading_reference, adcp_orientation,
+        adcp_orientation_source))
+
+
+def _with_file(path, read):
+    """`read(_File, path)` on the opened file; every failure a DataFileError naming it."""
     import netCDF4
 
     path = Path(path)
@@ -312,8 +294,7 @@ def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
         raise DataFileError(path, f"cannot open as netCDF (truncated or corrupt?): "
                                   f"{exc}") from exc
     try:
-        return _read(_File(ds), path, qc, magnetic_variation_deg, heading_reference,
-                     adcp_orientation)
+        return read(_File(ds), path)
     except GliderAdcpNavError as exc:
         if isinstance(exc, DataFileError):
             raise
@@ -326,13 +307,8 @@ def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
 
 
 def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
-          orientation_opt) -> SeagliderDive:
-    absent = [n for n in ADCP_REQUIRED if n not in f.names]
-    if absent:
-        raise DataFileError(path, f"no ADCP data: missing variable(s) {', '.join(absent)}")
-    absent = [n for n in GLIDER_REQUIRED if n not in f.names]
-    if absent:
-        raise DataFileError(path, f"no glider depth record: missing {', '.join(absent)}")
+          orientation_opt, orientation_source) -> SeagliderDive:
+    _check_required(f, path)
     report: Counter = Counter()
     missing: list[str] = []
     meta: dict[str, str] = {"source_file": path.name, "source_format": "seaglider_netcdf"}
@@ -353,22 +329,16 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         if not math.isfinite(magvar):
             magvar, source = 0.0, "none"
             missing.append("magnetic variation (not in the file; 0 deg assumed: pass "
-                           "magnetic_variation_deg)")
+                           "--magnetic-variation)")
     else:
-        magvar, source = float(magvar_opt), "argument"
+        magvar, source = float(magvar_opt), "given (--magnetic-variation)"
     meta["magnetic_variation_deg"] = f"{magvar:g}"
     meta["magnetic_variation_source"] = source
 
     # --- glider streams -----------------------------------------------------------------
     t_sg = f.array("time")
-    depth = f.array("depth")
-    ok = np.isfinite(t_sg) & np.isfinite(depth)
-    report["depth_missing"] += int((~ok).sum())
-    depths = [DepthSample(t, z) for t, z in zip(t_sg[ok], depth[ok])]
-    if len(depths) < 2:
-        raise DataFileError(path, "fewer than two valid glider depth samples")
-    order = np.argsort(t_sg[ok], kind="stable")  # interpolation needs increasing times
-    t_depth, z_depth = t_sg[ok][order], depth[ok][order]
+    t_depth, z_depth = _depth_series(f, path, report)
+    depths = [DepthSample(t, z) for t, z in zip(t_depth, z_depth)]
 
     attitudes = []
     have_head = f.has("eng_head")
@@ -409,33 +379,13 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     gps = _gps_fixes(f, report)
 
     # --- ADCP ----------------------------------------------------------------------------
-    t_ens = f.array("ad2cp_time")
-    vx, vy, vz = (f.array(n) for n in ("ad2cp_velX", "ad2cp_velY", "ad2cp_velZ"))
-    if vx.ndim != 2 or vx.shape != vy.shape or vx.shape != vz.shape \
-            or vx.shape[0] != t_ens.size:
-        raise DataFileError(path, f"ADCP velocity arrays have inconsistent shapes "
-                                  f"{vx.shape}, {vy.shape}, {vz.shape} for {t_ens.size} times")
-    a_pitch, a_roll, a_head = (f.array(n) for n in ("ad2cp_pitch", "ad2cp_roll",
-                                                    "ad2cp_heading"))
-    good = np.isfinite(t_ens) & np.isfinite(a_pitch) & np.isfinite(a_roll) \
-        & np.isfinite(a_head) & (t_ens >= t_depth[0]) & (t_ens <= t_depth[-1])
-    report["ensemble_no_attitude_or_depth"] += int((~good).sum())
-    t_ens, vx, vy, vz = t_ens[good], vx[good], vy[good], vz[good]
-    a_pitch, a_roll, a_head = a_pitch[good], a_roll[good], a_head[good]
-    if not t_ens.size:
-        raise DataFileError(path, "no ADCP ensemble inside the glider's depth record")
-
-    cs = f.scalar("ad2cp_coordinateSystem", 0.0)
-    if not math.isfinite(cs):
-        cs = 0.0
-    if cs not in (0.0, 1.0):
-        raise DataFileError(path, f"ad2cp_coordinateSystem {cs:g} not supported (0 = ENU, "
-                                  "1 = instrument XYZ; beam coordinates are not)")
+    t_ens, vx, vy, vz, a_pitch, a_roll, a_head, cs, rng = _adcp_arrays(f, path, t_depth,
+                                                                       report)
     meta["adcp_coordinate_system"] = "enu" if cs == 0 else "xyz"
 
     if heading_reference == "glider":
         if not have_head:
-            raise DataFileError(path, "heading_reference='glider' needs eng_head")
+            raise DataFileError(path, "--heading-reference glider needs eng_head (try adcp)")
         ref_heading = _interp_angle_deg(t_ens, t_head, head_deg) + magvar
     elif heading_reference == "adcp":
         ref_heading = a_head + magvar
@@ -468,20 +418,15 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         missing.append("sound-speed correction (no instrument or CTD sound speed)")
         meta["sound_speed_correction"] = "none"
 
-    rng = cell_ranges_m(vx.shape[1], f.scalar("ad2cp_cellSize"), f.scalar("ad2cp_blanking"))
-    if not np.all(np.isfinite(rng)) or rng[0] <= 0:
-        raise DataFileError(path, "ad2cp_cellSize/ad2cp_blanking missing or invalid")
     zg = np.interp(t_ens, t_depth, z_depth)
-
     if orientation_opt == "auto":
-        up, evidence = infer_orientation(zg, rng, a_pitch, a_roll, ve, vn, vu)
-        if up is None:
-            raise DataFileError(path, f"cannot tell whether the ADCP looks up or down "
-                                      f"({evidence}); pass adcp_orientation='up' or 'down'")
-        meta["adcp_orientation_source"] = evidence
+        decision = _decide(zg, rng, a_pitch, a_roll, a_head, vx, vy, vz, cs, qc)
+        if decision.up_looking is None:
+            raise OrientationUndecided(path, decision)
+        up, orientation_source = decision.up_looking, decision.evidence
     else:
         up = orientation_opt == "up"
-        meta["adcp_orientation_source"] = "argument"
+    meta["adcp_orientation_source"] = orientation_source or "given (--adcp-orientation)"
     meta["adcp_orientation"] = "up" if up else "down"
     cell_depth = cell_depths_m(zg, rng, a_pitch, a_roll, up)
 
@@ -534,6 +479,78 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     return SeagliderDive(record=record, qc_report=report, reference=_reference(f),
                          missing=missing, metadata=dict(record.metadata), summary=summary,
                          path=str(path))
+
+
+def _check_required(f: _File, path: Path) -> None:
+    absent = [n for n in ADCP_REQUIRED if n not in f.names]
+    if absent:
+        raise DataFileError(path, f"no ADCP data: missing variable(s) {', '.join(absent)}")
+    absent = [n for n in GLIDER_REQUIRED if n not in f.names]
+    if absent:
+        raise DataFileError(path, f"no glider depth record: missing {', '.join(absent)}")
+
+
+def _depth_series(f: _File, path: Path, report: Counter):
+    """(time_s, depth_m) of the valid glider depth samples, in increasing time."""
+    t_sg, depth = f.array("time"), f.array("depth")
+    ok = np.isfinite(t_sg) & np.isfinite(depth)
+    report["depth_missing"] += int((~ok).sum())
+    if ok.sum() < 2:
+        raise DataFileError(path, "fewer than two valid glider depth samples")
+    order = np.argsort(t_sg[ok], kind="stable")  # interpolation needs increasing times
+    return t_sg[ok][order], depth[ok][order]
+
+
+def _adcp_arrays(f: _File, path: Path, t_depth, report: Counter):
+    """The ensembles inside the depth record: time, velX/Y/Z (m, c), pitch, roll,
+    heading (deg), coordinate system (0 ENU, 1 XYZ) and cell ranges (m)."""
+    t_ens = f.array("ad2cp_time")
+    vx, vy, vz = (f.array(n) for n in ("ad2cp_velX", "ad2cp_velY", "ad2cp_velZ"))
+    if vx.ndim != 2 or vx.shape != vy.shape or vx.shape != vz.shape \
+            or vx.shape[0] != t_ens.size:
+        raise DataFileError(path, f"ADCP velocity arrays have inconsistent shapes "
+                                  f"{vx.shape}, {vy.shape}, {vz.shape} for {t_ens.size} times")
+    a_pitch, a_roll, a_head = (f.array(n) for n in ("ad2cp_pitch", "ad2cp_roll",
+                                                    "ad2cp_heading"))
+    good = np.isfinite(t_ens) & np.isfinite(a_pitch) & np.isfinite(a_roll) \
+        & np.isfinite(a_head) & (t_ens >= t_depth[0]) & (t_ens <= t_depth[-1])
+    report["ensemble_no_attitude_or_depth"] += int((~good).sum())
+    if not good.any():
+        raise DataFileError(path, "no ADCP ensemble inside the glider's depth record")
+    cs = f.scalar("ad2cp_coordinateSystem", 0.0)
+    if not math.isfinite(cs):
+        cs = 0.0
+    if cs not in (0.0, 1.0):
+        raise DataFileError(path, f"ad2cp_coordinateSystem {cs:g} not supported (0 = ENU, "
+                                  "1 = instrument XYZ; beam coordinates are not)")
+    rng = cell_ranges_m(vx.shape[1], f.scalar("ad2cp_cellSize"), f.scalar("ad2cp_blanking"))
+    if not np.all(np.isfinite(rng)) or rng[0] <= 0:
+        raise DataFileError(path, "ad2cp_cellSize/ad2cp_blanking missing or invalid")
+    return (t_ens[good], vx[good], vy[good], vz[good], a_pitch[good], a_roll[good],
+            a_head[good], cs, rng)
+
+
+def _decide(zg, rng, a_pitch, a_roll, a_head, vx, vy, vz, cs, qc) -> OrientationDecision:
+    """The orientation witnesses on the file's own earth frame (both tests are blind
+    to a per-ensemble heading change, so the heading reference does not matter)."""
+    if cs == 1:
+        vx, vy, vz = instrument_to_earth(vx, vy, vz, a_head, a_pitch, a_roll)
+    return decide_orientation(zg, rng, a_pitch, a_roll, vx, vy, vz, qc)
+
+
+def read_adcp_orientation(path, qc: AdcpQcConfig | None = None) -> OrientationDecision:
+    """The orientation witnesses of one ``p*.nc`` file, read without the rest of it
+    (`glider_adcp_nav.io.load` decides a mission's dives with it). Raises DataFileError."""
+    def decide(f, path):
+        _check_required(f, path)
+        report: Counter = Counter()
+        t_depth, z_depth = _depth_series(f, path, report)
+        t_ens, vx, vy, vz, pitch, roll, head, cs, rng = _adcp_arrays(f, path, t_depth,
+                                                                     report)
+        return _decide(np.interp(t_ens, t_depth, z_depth), rng, pitch, roll, head, vx, vy,
+                       vz, cs, qc or AdcpQcConfig())
+
+    return _with_file(path, decide)
 
 
 def _gps_fixes(f: _File, report: Counter) -> list[GpsFix]:
