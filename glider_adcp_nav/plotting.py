@@ -1,8 +1,12 @@
-"""Figures of a post-dive solution (matplotlib, imported only when a figure is drawn).
+"""Figures of post-dive solutions (matplotlib, imported only when a figure is drawn).
 
 `plot_solution` draws, side by side: east and north current against depth for each
 profile with its 95 % band, and the track (north against east) with its 95 % band at a
-few points, against the dead-reckoning baselines (and the truth when given).
+few points, against the dead-reckoning baselines (and the truth when given), with the
+reference profiles (the file's APL-UW ones), the basestation DAC and the post-dive fix
+when given. `plot_dive` adds those from what the reader loaded and titles the figure
+with glider, dive and date. `plot_mission_section` draws u and v (time x depth) from a
+mission file (`glider_adcp_nav.io.products.write_mission_netcdf`).
 """
 
 from __future__ import annotations
@@ -14,13 +18,21 @@ from .errors import DataFileError
 _COLOURS = {"descent": "tab:blue", "ascent": "tab:red", "combined": "tab:purple"}
 
 
-def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
+def plot_solution(solution, path, *, baselines=None, truth=None, title=None,
+                  references=None, dac_m_s=None, post_dive_fix_m=None) -> None:
     """Write a PNG of `solution` (a DiveSolution) to `path`.
 
     Args:
         baselines: optional mapping label -> Track (e.g. dead reckoning) drawn on the
             track panel.
         truth: optional DiveTruth: the true profiles and track are drawn in black.
+        title: first line of the title (e.g. glider, dive and date).
+        references: optional mapping label -> (depth_m, east_m_s, north_m_s) drawn
+            dotted on the profile panels (e.g. the APL-UW profiles of the file).
+        dac_m_s: optional mapping label -> (east, north) dive-averaged currents, drawn
+            as vertical lines on the profile panels.
+        post_dive_fix_m: optional (east, north) of the post-dive GPS fix, m from the
+            datum, marked on the track panel.
     """
     import matplotlib
 
@@ -44,6 +56,13 @@ def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
                       "k" + style, linewidth=0.8, label=f"true {leg}")
             ax_v.plot(getattr(truth, f"{leg}_velocity_north_m_s"), truth.profile_depth_m,
                       "k" + style, linewidth=0.8, label=f"true {leg}")
+    for (label, (z, east, north)), colour in zip((references or {}).items(),
+                                                 ("0.35", "tab:olive", "tab:cyan")):
+        ax_u.plot(east, z, ":", color=colour, label=label)
+        ax_v.plot(north, z, ":", color=colour, label=label)
+    for (label, (east, north)), style in zip((dac_m_s or {}).items(), ("-.", (0, (1, 3)))):
+        ax_u.axvline(east, color="tab:brown", linestyle=style, linewidth=1, label=label)
+        ax_v.axvline(north, color="tab:brown", linestyle=style, linewidth=1, label=label)
     for ax, name in ((ax_u, "east"), (ax_v, "north")):
         ax.invert_yaxis()
         ax.set_xlabel(f"{name} current (m/s)")
@@ -66,15 +85,25 @@ def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
                                 solution.datum_longitude_deg)
         ax_t.plot(te, tn, "k", linewidth=0.8, label="truth")
     ax_t.plot([0.0], [0.0], "k^", label="pre-dive fix")
+    if post_dive_fix_m is not None:
+        ax_t.plot([post_dive_fix_m[0]], [post_dive_fix_m[1]], "r*", markersize=12,
+                  label="post-dive fix")
     ax_t.set_xlabel("east of the pre-dive fix (m)")
     ax_t.set_ylabel("north (m)")
     ax_t.set_aspect("equal", adjustable="datalim")
     ax_t.grid(alpha=0.3)
     ax_t.legend(fontsize="small")
-    fig.suptitle(f"{solution.method}: status {solution.status.value}, TTW scale "
+    fig.suptitle((f"{title}\n" if title else "")
+                 + f"{solution.method}: status {solution.status.value}, TTW scale "
                  f"{solution.ttw_scale:.3f}, ADCP residual "
                  f"{solution.adcp_residual_rms_m_s * 100:.1f} cm/s")
     fig.tight_layout()
+    _save(fig, path)
+
+
+def _save(fig, path) -> None:
+    import matplotlib.pyplot as plt
+
     path = Path(path)
     try:
         fig.savefig(path, dpi=110)
@@ -82,3 +111,96 @@ def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
         raise DataFileError(path, f"cannot write the figure: {exc}") from exc
     finally:
         plt.close(fig)
+
+
+def dive_title(metadata, time_s) -> str:
+    """"glider SG171 dive 100, 2024-05-01 12:00 UTC" from a record's metadata."""
+    from datetime import datetime, timezone
+
+    glider, dive = metadata.get("glider", ""), metadata.get("dive",
+                                                            metadata.get("dive_number", ""))
+    when = datetime.fromtimestamp(float(time_s), timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    who = " ".join(p for p in (f"glider SG{glider}" if glider else "",
+                               f"dive {dive}" if dive else "") if p)
+    name = metadata.get("source_file", "")
+    return ", ".join(p for p in (who or name or "dive", when))
+
+
+def plot_dive(solution, loaded, path, *, truth=None) -> None:
+    """`plot_solution` of a dive as read (`glider_adcp_nav.io.load.LoadedDive`): the
+    dead-reckoning baselines, the file's APL-UW profiles, the basestation and GPS DACs
+    and the post-dive fix when the input has them, and a title naming the dive."""
+    import math
+
+    from .errors import GliderAdcpNavError
+    from .estimators import baselines
+    from .geodesy import LocalTangentPlane
+
+    record = loaded.record
+    tracks = {"dead reckoning (model TTW)": baselines.dead_reckon_model_only(record)}
+    dacs, post_fix = {}, None
+    pre, post = record.pre_dive_fix, record.post_dive_fix
+    if pre is not None and post is not None:
+        try:
+            dac = baselines.dive_averaged_current(record)
+        except GliderAdcpNavError:
+            dac = None
+        if dac is not None:
+            tracks["dead reckoning + DAC"] = baselines.dead_reckon_with_dac(record, *dac)
+            dacs["DAC (GPS - TTW)"] = dac
+        if math.isfinite(solution.datum_latitude_deg):
+            plane = LocalTangentPlane(solution.datum_latitude_deg,
+                                      solution.datum_longitude_deg)
+            post_fix = plane.to_enu(post.latitude_deg, post.longitude_deg)
+    references = {}
+    dive = loaded.seaglider
+    if dive is not None:
+        summary = dive.summary or {}
+        bs = (summary.get("depth_avg_curr_east", math.nan),
+              summary.get("depth_avg_curr_north", math.nan))
+        if all(math.isfinite(v) for v in bs):
+            dacs["basestation DAC"] = bs
+        if dive.reference is not None:
+            for leg in ("descent", "ascent"):
+                references[f"APL-UW {leg}"] = dive.reference.profile(leg)
+    plot_solution(solution, path, baselines=tracks, truth=truth,
+                  title=dive_title(record.metadata, record.depth_time_s[0]),
+                  references=references, dac_m_s=dacs, post_dive_fix_m=post_fix)
+
+
+def plot_mission_section(mission_path, path) -> None:
+    """u and v against time and depth from a mission file, one column per profile."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.dates as mdates
+    import matplotlib.pyplot as plt
+    import netCDF4
+    import numpy as np
+
+    try:
+        with netCDF4.Dataset(mission_path) as ds:
+            depth = np.asarray(ds["depth"][:], float)
+            time_s = np.ma.filled(ds["profile_time"][:].astype(float), np.nan)
+            u = np.ma.filled(ds["u"][:].astype(float), np.nan)
+            v = np.ma.filled(ds["v"][:].astype(float), np.nan)
+            title = str(getattr(ds, "title", "mission"))
+    except (OSError, IndexError) as exc:
+        raise DataFileError(mission_path, f"cannot read the mission file: {exc}") from exc
+    order = np.argsort(time_s)
+    time_s, u, v = time_s[order], u[order], v[order]
+    when = mdates.date2num(time_s.astype("datetime64[s]"))
+    limit = float(np.nanpercentile(np.abs(np.r_[u.ravel(), v.ravel()]), 98))         if np.isfinite(u).any() else 0.1
+    fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
+    for ax, values, name in ((axes[0], u, "u (east)"), (axes[1], v, "v (north)")):
+        mesh = ax.pcolormesh(when, depth, values.T, shading="nearest", cmap="RdBu_r",
+                             vmin=-limit, vmax=limit)
+        ax.invert_yaxis()
+        ax.set_ylabel("depth (m)")
+        ax.set_title(name, loc="left", fontsize="medium")
+        fig.colorbar(mesh, ax=ax, label="m/s")
+    axes[1].xaxis.set_major_formatter(mdates.DateFormatter("%m-%d %H:%M"))
+    axes[1].set_xlabel("profile time (UTC)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)

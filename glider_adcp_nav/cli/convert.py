@@ -6,7 +6,7 @@ docs/topics.md, stamped with the original measurement times, so a real dive repl
 ``--combine`` consecutive dives of one glider (dive numbers n, n+1, ...) go into one bag
 per run (``DIR/p1710100-0102.mcap-bag``); samples two files share (the GPS fix ending one dive
 and starting the next) are kept once. A file that cannot be read is reported and
-skipped; the exit status is then 2.
+skipped; the exit status is then 1 (2: a usage error).
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ from __future__ import annotations
 import sys
 from collections import Counter
 from pathlib import Path
+
+from .reader_options import add_reader_arguments, reader_options
 
 HELP = "convert Seaglider basestation p*.nc dives into rosbag2 MCAP bags"
 
@@ -28,35 +30,7 @@ def add_arguments(parser) -> None:
                         help="one bag per run of consecutive dives instead of one per dive")
     parser.add_argument("--namespace", default="",
                         help="topic namespace inside the bag (e.g. sg171)")
-    parser.add_argument("--adcp-orientation", choices=("auto", "up", "down"), default="auto",
-                        help="ADCP looking up or down (default: surface-echo test)")
-    parser.add_argument("--heading-reference", choices=("glider", "adcp", "file"),
-                        default="glider", help="heading that orients the ADCP velocities")
-    parser.add_argument("--magnetic-variation", default="auto", metavar="DEG|auto",
-                        help="magnetic variation, degrees east (default: from the file)")
-    parser.add_argument("--qc-config", default=None, metavar="YAML",
-                        help="AdcpQcConfig settings (YAML mapping, optional section 'qc')")
-
-
-def _magnetic_variation(text: str):
-    from ..errors import ConfigError
-
-    if text == "auto":
-        return "auto"
-    try:
-        return float(text)
-    except ValueError as exc:
-        raise ConfigError("--magnetic-variation", f"{text!r} is neither 'auto' nor degrees") \
-            from exc
-
-
-def _qc_config(path):
-    """AdcpQcConfig from a YAML mapping (top level or its section ``qc``)."""
-    from ..qc import AdcpQcConfig
-
-    if path is None:
-        return AdcpQcConfig()
-    return AdcpQcConfig.from_yaml(path, "qc", section_required=False)
+    add_reader_arguments(parser)
 
 
 def runs_of_consecutive_dives(dives) -> list[list]:
@@ -98,31 +72,32 @@ def _bag_name(run) -> str:
 
 
 def run(args) -> int:
-    from ..errors import ConfigError, DataFileError
     from ..io.bag import write_dive_bag
-    from ..io.seaglider import read_seaglider_dive
+    from ..io.load import load_dive_inputs
+    from .paths import output_directory
 
-    qc = _qc_config(args.qc_config)
-    magvar = _magnetic_variation(args.magnetic_variation)
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--output", f"{out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    dives, failed = [], 0
-    for name in args.files:
-        try:
-            dive = read_seaglider_dive(name, qc, magnetic_variation_deg=magvar,
-                                       heading_reference=args.heading_reference,
-                                       adcp_orientation=args.adcp_orientation)
-        except DataFileError as exc:
-            print(f"glider-adcp-nav convert: skipped: {exc}", file=sys.stderr)
-            failed += 1
+    options = reader_options(args)
+    out = output_directory(args.output, "--output")
+    failures: list = []
+    loaded = load_dive_inputs(args.files, options, failures=failures)
+    for path, exc in failures:
+        print(f"glider-adcp-nav convert: skipped: {exc}", file=sys.stderr)
+    dives = []
+    for item in loaded:
+        if item.seaglider is None:
+            print(f"glider-adcp-nav convert: skipped: {item.path}: already a bag",
+                  file=sys.stderr)
+            failures.append((item.path, None))
             continue
+        dive = item.seaglider
         rejected = ", ".join(f"{k} {v}" for k, v in sorted(dive.qc_report.items())) or "none"
-        print(f"{Path(name).name}: {dive.record.describe()}; ADCP "
+        print(f"{item.path.name}: {dive.record.describe()}; ADCP "
               f"{dive.metadata['adcp_orientation']}-looking; removed: {rejected}")
-        for item in dive.missing:
-            print(f"{Path(name).name}: missing: {item}")
+        for item_missing in dive.missing:
+            print(f"{item.path.name}: missing: {item_missing}")
+        for warning in item.warnings:
+            print(f"glider-adcp-nav convert: warning: {item.path.name}: {warning}",
+                  file=sys.stderr)
         dives.append(dive)
     runs = runs_of_consecutive_dives(dives) if args.combine else [[d] for d in dives]
     for run_ in runs:
@@ -134,4 +109,4 @@ def run(args) -> int:
         write_dive_bag(record, path, namespace=args.namespace)
         shared = f" ({sum(removed.values())} shared samples kept once)" if removed else ""
         print(f"wrote {path} from {len(run_)} dive(s){shared}")
-    return 2 if failed else 0
+    return 1 if failures else 0

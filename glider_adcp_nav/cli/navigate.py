@@ -26,6 +26,8 @@ import numpy as np
 from ..errors import GliderAdcpNavError
 from ..geodesy import LocalTangentPlane
 
+from .reader_options import add_reader_arguments, reader_options
+
 HELP = "run the onboard sliding-window estimator offline over consecutive dives"
 
 
@@ -41,6 +43,9 @@ def add_arguments(parser) -> None:
                              "(default: statespace, as postdive_node)")
     parser.add_argument("--output", metavar="JSON", help="write the summaries here "
                                                          "(default: stdout)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --output file instead of refusing")
+    add_reader_arguments(parser)
 
 
 def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:
@@ -192,19 +197,27 @@ def _post_dive_prior(record, method, summary):
 
 
 def run(args) -> int:
+    from ..errors import DataFileError
     from ..io.load import load_dives
+    from .paths import output_file
 
+    if args.output:
+        output_file(args.output, "--output", args.overwrite)
+    options = reader_options(args)
     window_config = None
     if args.params:
         from ..estimators.sliding_window import SlidingWindowConfig
         from ..nodes.params import config_from_params
 
         window_config = config_from_params(args.params, SlidingWindowConfig, "estimator.")
-    records = load_dives([Path(p) for p in args.inputs])
+    records = load_dives([Path(p) for p in args.inputs], options)
     summaries = navigate_records(records, window_config, args.prior)
     text = json.dumps(summaries, indent=2, allow_nan=False, default=float)
     if args.output:
-        Path(args.output).write_text(text + "\n")
+        try:
+            Path(args.output).write_text(text + "\n")
+        except OSError as exc:
+            raise DataFileError(args.output, f"cannot write: {exc}") from exc
     else:
         print(text)
     for s in summaries:

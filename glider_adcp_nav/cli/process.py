@@ -1,37 +1,60 @@
-"""`glider-adcp-nav process INPUT --method M --output OUT.nc`: post-dive estimate products.
+"""`glider-adcp-nav process INPUT... --output OUT`: post-dive products of a dive or mission.
 
-INPUT is one dive: a bag written by ``simulate`` / ``convert`` or a Seaglider ``p*.nc``
-file (`glider_adcp_nav.io.load.load_dives`). Methods: ``inverse`` (one profile),
-``inverse2`` (descent and ascent profiles), ``statespace`` (joint state-space inversion).
-``--config YAML`` holds the estimator's settings, either at the top level or under a
-section named ``inverse`` (for inverse and inverse2) or ``statespace``.
-Writes OUT.nc (CF-1.8, `glider_adcp_nav.io.products`), optionally the summary JSON
-(with ``--truth TRUTH.nc`` also the RMSE and coverage against the truth) and a PNG.
+One dive (a bag, an ``.mcap`` or a Seaglider ``p*.nc``) with ``--output OUT.nc`` writes
+that product (optionally ``--summary-json``, ``--plot`` and, with ``--truth``, the RMSE
+against the simulator's truth). Several inputs or a mission directory (its ``p*.nc``
+files, or its bags) with ``--output DIR`` write per-dive products ``DIR/<stem>_<method>.nc``,
+the mission file ``DIR/mission_<method>.nc``, the summary table (printed and
+``DIR/mission_<method>.csv``) and with ``--figures`` a PNG per dive and the mission
+section (`glider_adcp_nav.batch`). Exit status: 0 every dive done, 1 some dives
+failed (listed), 2 a usage error. ``--config YAML``: the estimator's settings, at the
+top level or under ``inverse`` (inverse, inverse2) or ``statespace``.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-HELP = "estimate the current profile(s) and track of a dive and write CF netCDF products"
+from .reader_options import add_reader_arguments, reader_options
+
+HELP = "estimate current profiles and tracks of a dive or a mission; write CF products"
 
 METHODS = ("inverse", "inverse2", "statespace")
 
+#: Columns of the printed mission table: (summary key, header, format).
+_TABLE = (("input", "dive input", "{}"), ("status", "status", "{}"),
+          ("orientation", "ADCP", "{}"), ("n_ensembles", "ens", "{}"),
+          ("ttw_scale", "TTW scale", "{:.3f}"), ("adcp_residual_rms_m_s", "resid m/s", "{:.4f}"),
+          ("dac_east_m_s", "DAC E m/s", "{:+.3f}"), ("dac_north_m_s", "DAC N m/s", "{:+.3f}"),
+          ("rejected_total", "rejected", "{}"))
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("input", metavar="INPUT",
-                        help="a dive bag (directory or .mcap) or a Seaglider p*.nc file")
+    parser.add_argument("inputs", nargs="+", metavar="INPUT",
+                        help="dive bags (directory or .mcap), Seaglider p*.nc files or a "
+                             "mission directory of either")
     parser.add_argument("--method", choices=METHODS, default="inverse2",
                         help="estimator (default inverse2)")
-    parser.add_argument("--output", required=True, metavar="OUT.nc",
-                        help="CF-1.8 netCDF product to write")
-    parser.add_argument("--summary-json", metavar="FILE", help="write a summary JSON")
-    parser.add_argument("--plot", metavar="FILE.png", help="write a figure")
+    parser.add_argument("--output", "-o", required=True, metavar="OUT.nc|DIR",
+                        help="the product of one dive, or the directory of a mission's")
+    parser.add_argument("--summary-json", metavar="FILE", help="one dive: a summary JSON")
+    parser.add_argument("--plot", metavar="FILE.png", help="one dive: a figure")
     parser.add_argument("--truth", metavar="TRUTH.nc",
-                        help="simulator truth file: adds RMSE and coverage to the summary")
+                        help="one dive: simulator truth file, adds RMSE and coverage")
+    parser.add_argument("--figures", action="store_true",
+                        help="mission: a PNG per dive and the mission section plot")
     parser.add_argument("--config", metavar="YAML", help="estimator settings (YAML)")
     parser.add_argument("--overwrite", action="store_true",
-                        help="replace existing output files instead of refusing")
+                        help="replace existing outputs (mission: redo dives already done)")
+    parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
+                        help="worker processes for a mission (default 1)")
+    verbosity = parser.add_mutually_exclusive_group()
+    verbosity.add_argument("-v", "--verbose", action="store_true",
+                           help="also print each dive's orientation evidence and rejections")
+    verbosity.add_argument("-q", "--quiet", action="store_true",
+                           help="print only warnings, failures and the output paths")
+    add_reader_arguments(parser)
 
 
 def load_config(method: str, path):
@@ -47,58 +70,167 @@ def load_config(method: str, path):
     return cls.from_yaml(path, section, section_required=False)
 
 
-def solve(method: str, record, config):
-    """Run the estimator `method` on a DiveRecord."""
-    if method == "inverse":
-        from ..estimators.inverse import solve_inverse
-        return solve_inverse(record, config)
-    if method == "inverse2":
-        from ..estimators.inverse import solve_two_profile_inverse
-        return solve_two_profile_inverse(record, config)
-    from ..estimators.statespace import solve_state_space
-    return solve_state_space(record, config)
+def _is_single_dive(args) -> bool:
+    if len(args.inputs) != 1:
+        return False
+    given = Path(args.inputs[0])
+    is_mission_dir = given.is_dir() and not (given / "metadata.yaml").is_file()
+    return not is_mission_dir and not Path(args.output).is_dir() \
+        and args.output.endswith(".nc")
 
 
 def run(args) -> int:
-    from ..errors import DataFileError
-    from ..estimators import baselines
-    from ..io.load import load_dives
-    from ..io.products import solution_summary, write_solution_netcdf, write_summary_json
+    from ..errors import ConfigError
 
-    outputs = [Path(p) for p in (args.output, args.summary_json, args.plot) if p]
-    for path in outputs:
-        if path.exists() and not args.overwrite:
-            raise DataFileError(path, "exists (use --overwrite to replace it)")
+    if args.jobs < 1:
+        raise ConfigError("--jobs", f"{args.jobs} must be at least 1")
+    options = reader_options(args)
     config = load_config(args.method, args.config)
-    records = load_dives(args.input)
-    if len(records) != 1:
-        raise DataFileError(args.input, f"holds {len(records)} dives; process takes one")
-    record = records[0]
+    history = "glider-adcp-nav " + " ".join(sys.argv[1:]) if sys.argv else ""
+    if _is_single_dive(args):
+        return _run_single(args, options, config, history)
+    for flag in ("summary_json", "plot", "truth"):
+        if getattr(args, flag):
+            raise ConfigError("--" + flag.replace("_", "-"),
+                              "applies to one dive; a mission writes its summary CSV "
+                              "(and --figures)")
+    return _run_mission(args, options, config, history)
+
+
+def _run_single(args, options, config, history) -> int:
+    from ..batch import DiveJob, process_dive
+    from ..io.load import dive_kind
+    from ..io.products import read_solution_netcdf, solution_summary, write_summary_json
+    from .paths import output_file
+
+    dive_kind(args.inputs[0])  # a missing or unknown input is a usage error
+    product = output_file(args.output, "--output", args.overwrite)
+    for flag, path in (("--summary-json", args.summary_json), ("--plot", args.plot)):
+        if path:
+            output_file(path, flag, args.overwrite)
     truth = None
     if args.truth:
         from ..io.truth import read_truth_netcdf
         truth = read_truth_netcdf(args.truth)
-
-    solution = solve(args.method, record, config)
-    write_solution_netcdf(solution, args.output, source=str(args.input))
-    summary = solution_summary(solution, truth)
+    job = DiveJob(Path(args.inputs[0]), product, args.method, config, options,
+                  plot=Path(args.plot) if args.plot else None, history=history, truth=truth)
+    row = process_dive(job)
+    _print_dive(row, args)
+    if row["status"] in ("failed", "orientation_undecided"):
+        print(f"glider-adcp-nav process: error: {row['error']}", file=sys.stderr)
+        return 1
+    summary = solution_summary(read_solution_netcdf(product), truth)
+    summary.update({k: row.get(k) for k in ("orientation", "orientation_source",
+                                            "rejected_total", "warnings")})
     if args.summary_json:
         write_summary_json(summary, args.summary_json)
-    if args.plot:
-        from ..plotting import plot_solution
-
-        tracks = {"dead reckoning (model TTW)": baselines.dead_reckon_model_only(record)}
-        if record.pre_dive_fix is not None and record.post_dive_fix is not None:
-            dac = baselines.dive_averaged_current(record)
-            tracks["dead reckoning + DAC"] = baselines.dead_reckon_with_dac(record, *dac)
-        plot_solution(solution, args.plot, baselines=tracks, truth=truth)
-    line = (f"{solution.method}: {solution.status.value}, {solution.n_ensembles} ensembles, "
-            f"{solution.n_observations} cells, TTW scale {solution.ttw_scale:.3f}, ADCP "
-            f"residual {solution.adcp_residual_rms_m_s:.4f} m/s, "
-            f"{solution.solve_seconds * 1e3:.0f} ms")
-    if truth is not None:
-        line += (f"; profile RMSE {summary['profile_rmse_m_s']:.4f} m/s, position RMSE "
-                 f"{summary['position_rmse_m']:.1f} m")
-    print(line)
-    print(f"wrote {args.output}")
+    if not args.quiet:
+        line = (f"{row['method']}: {row['status']}, {row['n_ensembles']} ensembles, "
+                f"{row['n_observations']} cells, TTW scale {row['ttw_scale']:.3f}, ADCP "
+                f"residual {row['adcp_residual_rms_m_s']:.4f} m/s, "
+                f"{row['solve_seconds'] * 1e3:.0f} ms")
+        if truth is not None:
+            line += (f"; profile RMSE {summary['profile_rmse_m_s']:.4f} m/s, position "
+                     f"RMSE {summary['position_rmse_m']:.1f} m")
+        print(line)
+    print(f"wrote {product}")
     return 0
+
+
+def _print_dive(row, args) -> None:
+    name = Path(row["input"]).name
+    for warning in filter(None, str(row.get("warnings") or "").split("; ")):
+        print(f"glider-adcp-nav process: warning: {name}: {warning}", file=sys.stderr)
+    if args.verbose:
+        print(f"{name}: ADCP {row.get('orientation', '?')}-looking: "
+              f"{row.get('orientation_source', '')}")
+        print(f"{name}: rejected {row.get('rejected') or 'nothing'}")
+
+
+def _run_mission(args, options, config, history) -> int:
+    from ..batch import DiveJob, product_name
+    from ..io.load import expand_inputs
+    from .paths import output_directory
+
+    inputs = expand_inputs(args.inputs)
+    out = output_directory(args.output, "--output")
+    jobs = []
+    for path in inputs:
+        product = out / product_name(path, args.method)
+        plot = product.with_suffix(".png") if args.figures else None
+        jobs.append(DiveJob(path, product, args.method, config, options, plot=plot,
+                            history=history))
+    rows = _process_with_progress(jobs, args)
+    for row in rows:
+        _print_dive(row, args)
+    failed = [r for r in rows if r["status"] in ("failed", "orientation_undecided")]
+    done = [r for r in rows if r not in failed]
+    mission, csv_path = out / f"mission_{args.method}.nc", out / f"mission_{args.method}.csv"
+    _write_csv(rows, csv_path)
+    if done:
+        from ..io.products import write_mission_netcdf
+
+        write_mission_netcdf([r["product"] for r in done], mission, history=history)
+        if args.figures:
+            from ..plotting import plot_mission_section
+
+            plot_mission_section(mission, out / f"mission_{args.method}.png")
+    if not args.quiet:
+        print(format_table(rows))
+    for row in failed:
+        print(f"glider-adcp-nav process: failed: {row['error']}", file=sys.stderr)
+    print(f"{len(done)} of {len(rows)} dives done, {len(failed)} failed; wrote "
+          f"{csv_path}" + (f" and {mission}" if done else ""))
+    return 1 if failed else 0
+
+
+def _process_with_progress(jobs, args):
+    from ..batch import process_mission
+
+    try:
+        from tqdm import tqdm
+    except ImportError:  # progress is a convenience, not a requirement
+        return process_mission(jobs, workers=args.jobs, overwrite=args.overwrite)
+    # shown only on a terminal and only when the work takes longer than 2 s
+    with tqdm(total=len(jobs), unit="dive", delay=2.0, file=sys.stderr,
+              disable=True if args.quiet else None) as bar:
+        return process_mission(jobs, workers=args.jobs, overwrite=args.overwrite,
+                               progress=bar.update)
+
+
+def _cell(row, key, fmt) -> str:
+    value = row.get(key)
+    if value is None or value == "":
+        return "-"
+    if key == "input":
+        return Path(str(value)).name
+    try:
+        return fmt.format(value)
+    except (ValueError, TypeError):
+        return str(value)
+
+
+def format_table(rows) -> str:
+    """The printed mission summary: one line per dive, columns of `_TABLE`."""
+    cells = [[header for _k, header, _f in _TABLE]]
+    cells += [[_cell(r, key, fmt) for key, _h, fmt in _TABLE] for r in rows]
+    widths = [max(len(c[i]) for c in cells) for i in range(len(_TABLE))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip()
+                     for line in cells)
+
+
+def _write_csv(rows, path) -> None:
+    import csv
+
+    from ..batch import SUMMARY_COLUMNS
+    from ..errors import DataFileError
+
+    extra = sorted({k for r in rows for k in r} - set(SUMMARY_COLUMNS))
+    try:
+        with open(path, "w", newline="") as stream:
+            writer = csv.DictWriter(stream, fieldnames=list(SUMMARY_COLUMNS) + extra)
+            writer.writeheader()
+            for row in rows:
+                writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    except OSError as exc:
+        raise DataFileError(path, f"cannot write the mission summary: {exc}") from exc

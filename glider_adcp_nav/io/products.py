@@ -70,11 +70,19 @@ def _attr_value(value):
     return json.dumps(value)
 
 
-def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "") -> None:
-    """Write `solution` as CF-1.8 netCDF (module docstring). Raises DataFileError."""
+def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
+                          dive_metadata=None, rejected=None, history: str = "",
+                          extra_attributes=None) -> None:
+    """Write `solution` as CF-1.8 + ACDD-1.3 netCDF (module docstring).
+
+    `dive_metadata`: the dive record's metadata (glider, dive, ADCP orientation and its
+    source, magnetic variation); `rejected`: the reader's rejection Counter; `history`:
+    the command line; `extra_attributes`: further figures ({name: float}, e.g. the
+    dive-averaged current ``dac_east_m_s``). Raises DataFileError."""
     import netCDF4
 
     path = Path(path)
+    meta = dict(dive_metadata or {})
     profiles = solution.profiles
     depth = profiles[0].depth_m
     for p in profiles[1:]:
@@ -89,14 +97,14 @@ def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "") -> 
         ds.createDimension("profile", len(profiles))
         ds.createDimension("depth", depth.size)
         ds.createDimension("time", track.time_s.size)
-
-        v = ds.createVariable("depth", "f8", ("depth",))
-        v.units, v.standard_name, v.positive, v.axis = "m", "depth", "down", "Z"
-        v.long_name = "depth of the profile node"
-        v[:] = depth
-
+        _depth_variable(ds, depth)
         v = ds.createVariable("profile", "i1", ("profile",))
-        v.long_name = "profile index"
+        v.long_name = "profile leg (0 descent, 1 ascent; 0 for the combined profile)"
+        v.cf_role = "profile_id"
+        v.units = "1"
+        v[:] = [_PROFILE_CODES[p.label] for p in profiles]
+        v = ds.createVariable("profile_leg", "i1", ("profile",))
+        v.long_name = "which part of the dive the profile describes"
         if len(profiles) == 1:
             v.flag_values = np.array([0], dtype=np.int8)
             v.flag_meanings = "descent_and_ascent_combined"
@@ -104,70 +112,183 @@ def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "") -> 
             v.flag_values = np.array([0, 1], dtype=np.int8)
             v.flag_meanings = "descent ascent"
         v[:] = [_PROFILE_CODES[p.label] for p in profiles]
-
-        for name, attr, std_name, long_name in (
-                ("u", "velocity_east_m_s", "eastward_sea_water_velocity",
-                 "eastward ocean current"),
-                ("v", "velocity_north_m_s", "northward_sea_water_velocity",
-                 "northward ocean current"),
-                ("u_std", "std_east_m_s", "eastward_sea_water_velocity standard_error",
-                 "one-sigma uncertainty of u"),
-                ("v_std", "std_north_m_s", "northward_sea_water_velocity standard_error",
-                 "one-sigma uncertainty of v")):
+        lat, lon = _geodetic(solution)
+        ptime = np.array([p.time_s for p in profiles], float)
+        plat = np.interp(ptime, track.time_s, lat) if track.time_s.size else ptime * np.nan
+        plon = np.interp(ptime, track.time_s, lon) if track.time_s.size else ptime * np.nan
+        _profile_coordinates(ds, ("profile",), ptime, plat, plon,
+                             "time of the newest ensemble used by the profile")
+        for name, attr, std_name, long_name in _PROFILE_VARS:
             var = ds.createVariable(name, "f8", ("profile", "depth"), fill_value=_FILL)
-            var.units, var.standard_name, var.long_name = "m s-1", std_name, long_name
-            var.coordinates = "depth profile"
+            var.units, var.long_name = "m s-1", long_name
+            var.standard_name = std_name
+            var.coordinates = _PROFILE_COORDINATES
             if name in ("u", "v"):
                 var.ancillary_variables = f"{name}_std observation_count"
             var[:] = np.vstack([getattr(p, attr) for p in profiles])
         var = ds.createVariable("observation_count", "i4", ("profile", "depth"))
         var.long_name = "ADCP cell observations nearest to the node"
         var.units = "1"
+        var.coordinates = _PROFILE_COORDINATES
         var[:] = np.vstack([p.observation_count for p in profiles])
-        var = ds.createVariable("profile_time", "f8", ("profile",))
-        var.units = "seconds since 1970-01-01 00:00:00 UTC"
-        var.long_name = "time of the newest ensemble used by the profile"
-        var[:] = [p.time_s for p in profiles]
 
         var = ds.createVariable("time", "f8", ("time",))
-        var.units = "seconds since 1970-01-01 00:00:00 UTC"
+        var.units = _TIME_UNITS
         var.standard_name, var.calendar, var.axis = "time", "standard", "T"
-        var.long_name = "time of the estimator's node"
+        var.long_name = "time of the estimator's track node"
         var[:] = track.time_s
         for name, (attr, units, std_name, long_name) in _TRACK_VARS.items():
             var = ds.createVariable(name, "f8", ("time",), fill_value=_FILL)
             var.units, var.long_name = units, long_name
+            var.coordinates = "time latitude longitude"
             if std_name:
                 var.standard_name = std_name
-            if name == "glider_depth":
-                var.positive = "down"
             var[:] = getattr(track, attr)
-        lat, lon = _geodetic(solution)
         var = ds.createVariable("latitude", "f8", ("time",), fill_value=_FILL)
         var.units, var.standard_name = "degrees_north", "latitude"
+        var.long_name = "glider latitude along the track"
         var[:] = lat
         var = ds.createVariable("longitude", "f8", ("time",), fill_value=_FILL)
         var.units, var.standard_name = "degrees_east", "longitude"
+        var.long_name = "glider longitude along the track"
         var[:] = lon
 
-        ds.Conventions = "CF-1.8"
-        ds.title = f"glider_adcp_nav {solution.method}: ocean current profile(s) and track"
-        ds.source = source or "glider_adcp_nav"
-        ds.method = solution.method
-        ds.status = solution.status.value
-        ds.package_version = __version__
-        ds.profile_labels = " ".join(p.label for p in profiles)
-        for name in ("datum_latitude_deg", "datum_longitude_deg", "ttw_scale",
-                     "ttw_heading_offset_rad", "adcp_residual_rms_m_s", "solve_seconds"):
-            ds.setncattr(name, float(getattr(solution, name)))
-        ds.n_ensembles = int(solution.n_ensembles)
-        ds.n_observations = int(solution.n_observations)
-        for key, value in solution.settings.items():
-            ds.setncattr(f"setting_{key}", _attr_value(value))
-        for key, value in solution.diagnostics.items():
-            ds.setncattr(f"diagnostic_{key}", float(value))
+        _global_attributes(ds, solution, meta, source, history, ptime, plat, plon, depth,
+                           lat, lon)
+        for key, value in sorted((rejected or {}).items()):
+            ds.setncattr(f"rejected_{_attr_name(key)}", int(value))
+        for key, value in (extra_attributes or {}).items():
+            if value is not None and math.isfinite(float(value)):
+                ds.setncattr(_attr_name(key), float(value))
     finally:
         ds.close()
+
+
+_TIME_UNITS = "seconds since 1970-01-01 00:00:00 UTC"
+_PROFILE_COORDINATES = "profile_time profile_latitude profile_longitude depth"
+
+#: Profile variable -> (CurrentProfile attribute, standard_name, long_name).
+_PROFILE_VARS = (
+    ("u", "velocity_east_m_s", "eastward_sea_water_velocity", "eastward ocean current"),
+    ("v", "velocity_north_m_s", "northward_sea_water_velocity", "northward ocean current"),
+    ("u_std", "std_east_m_s", "eastward_sea_water_velocity standard_error",
+     "one-sigma uncertainty of u"),
+    ("v_std", "std_north_m_s", "northward_sea_water_velocity standard_error",
+     "one-sigma uncertainty of v"))
+
+
+def _attr_name(key: str) -> str:
+    return "".join(c if c.isalnum() or c == "_" else "_" for c in str(key))
+
+
+def _depth_variable(ds, depth) -> None:
+    v = ds.createVariable("depth", "f8", ("depth",))
+    v.units, v.standard_name, v.positive, v.axis = "m", "depth", "down", "Z"
+    v.long_name = "depth of the profile node"
+    v[:] = depth
+
+
+def _profile_coordinates(ds, dims, ptime, plat, plon, time_long_name) -> None:
+    var = ds.createVariable("profile_time", "f8", dims, fill_value=_FILL)
+    var.units, var.standard_name, var.calendar = _TIME_UNITS, "time", "standard"
+    var.long_name = time_long_name
+    var[:] = ptime
+    var = ds.createVariable("profile_latitude", "f8", dims, fill_value=_FILL)
+    var.units, var.standard_name = "degrees_north", "latitude"
+    var.long_name = "glider latitude at profile_time"
+    var[:] = plat
+    var = ds.createVariable("profile_longitude", "f8", dims, fill_value=_FILL)
+    var.units, var.standard_name = "degrees_east", "longitude"
+    var.long_name = "glider longitude at profile_time"
+    var[:] = plon
+
+
+def _iso(time_s) -> str:
+    from datetime import datetime, timezone
+
+    if not math.isfinite(float(time_s)):
+        return ""
+    return datetime.fromtimestamp(float(time_s), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _finite_range(*arrays):
+    values = np.concatenate([np.ravel(np.asarray(a, float)) for a in arrays])
+    values = values[np.isfinite(values)]
+    return (float(values.min()), float(values.max())) if values.size else (math.nan,
+                                                                           math.nan)
+
+
+def _coverage_attributes(ds, times, lats, lons, depths) -> None:
+    """ACDD time and geospatial coverage (attributes left out where unknown)."""
+    t0, t1 = _finite_range(*times)
+    if math.isfinite(t0):
+        ds.time_coverage_start, ds.time_coverage_end = _iso(t0), _iso(t1)
+    for name, values, units in (("lat", lats, "degrees_north"),
+                                ("lon", lons, "degrees_east")):
+        lo, hi = _finite_range(*values)
+        if math.isfinite(lo):
+            ds.setncattr(f"geospatial_{name}_min", lo)
+            ds.setncattr(f"geospatial_{name}_max", hi)
+            ds.setncattr(f"geospatial_{name}_units", units)
+    lo, hi = _finite_range(*depths)
+    if math.isfinite(lo):
+        ds.geospatial_vertical_min, ds.geospatial_vertical_max = lo, hi
+        ds.geospatial_vertical_units, ds.geospatial_vertical_positive = "m", "down"
+
+
+def _common_attributes(ds, meta, history: str) -> None:
+    """The attributes a dive product and a mission file share (CF, ACDD, platform)."""
+    from datetime import datetime, timezone
+
+    now = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    ds.Conventions = "CF-1.8, ACDD-1.3"
+    ds.featureType = "profile"
+    ds.date_created = now
+    ds.history = f"{now} {history or 'glider_adcp_nav'}"
+    ds.software_version = f"glider_adcp_nav {__version__}"
+    ds.package_version = __version__
+    ds.platform = "underwater glider"
+    glider = str(meta.get("glider", ""))
+    ds.glider_id = glider
+    ds.platform_id = str(meta.get("platform_id", "")) or (f"SG{glider}" if glider else "")
+    ds.keywords = "ocean currents, ADCP, underwater glider, Doppler-aided navigation"
+    ds.standard_name_vocabulary = "CF Standard Name Table v84"
+
+
+def _global_attributes(ds, solution, meta, source, history, ptime, plat, plon, depth,
+                       lat, lon) -> None:
+    _common_attributes(ds, meta, history)
+    dive = str(meta.get("dive", meta.get("dive_number", "")))
+    glider = str(meta.get("glider", ""))
+    who = f"glider {glider} dive {dive}" if glider or dive else "one dive"
+    ds.title = (f"Ocean current profile(s) and track of {who} "
+                f"(glider_adcp_nav {solution.method})")
+    ds.summary = ("Absolute ocean velocity profiles (descent/ascent or combined) and the "
+                  "glider's underwater track estimated from ADCP cells, attitude, depth, "
+                  "the flight model's through-the-water velocity and surface GPS fixes "
+                  f"by the {solution.method} estimator of glider_adcp_nav.")
+    ds.source = source or "glider_adcp_nav"
+    ds.dive_number = dive
+    for key in ("adcp_orientation", "adcp_orientation_source", "magnetic_variation_deg",
+                "magnetic_variation_source", "heading_reference", "source_file", "mission",
+                "project", "scenario", "seed"):
+        if key in meta:
+            ds.setncattr(key, str(meta[key]))
+    _coverage_attributes(ds, (ptime, solution.track.time_s), (plat, lat), (plon, lon),
+                         (depth, solution.track.glider_depth_m))
+    ds.method = solution.method
+    ds.status = solution.status.value
+    ds.profile_labels = " ".join(p.label for p in solution.profiles)
+    for name in ("datum_latitude_deg", "datum_longitude_deg", "ttw_scale",
+                 "ttw_heading_offset_rad", "adcp_residual_rms_m_s", "solve_seconds"):
+        ds.setncattr(name, float(getattr(solution, name)))
+    ds.datum = "pre-dive GPS fix (east/north origin)"
+    ds.n_ensembles = int(solution.n_ensembles)
+    ds.n_observations = int(solution.n_observations)
+    for key, value in solution.settings.items():
+        ds.setncattr(f"setting_{key}", _attr_value(value))
+    for key, value in solution.diagnostics.items():
+        ds.setncattr(f"diagnostic_{key}", float(value))
 
 
 def _geodetic(solution: DiveSolution):
@@ -271,3 +392,183 @@ def write_summary_json(summary: dict, path) -> None:
         path.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
     except OSError as exc:
         raise DataFileError(path, f"cannot write the summary: {exc}") from exc
+
+
+#: Product attributes a mission summary row takes back (`read_product_summary`).
+_SUMMARY_ATTRIBUTES = {"status": "status", "method": "method", "glider": "glider_id",
+                       "dive": "dive_number", "orientation": "adcp_orientation",
+                       "orientation_source": "adcp_orientation_source",
+                       "n_ensembles": "n_ensembles", "n_observations": "n_observations",
+                       "ttw_scale": "ttw_scale",
+                       "adcp_residual_rms_m_s": "adcp_residual_rms_m_s",
+                       "solve_seconds": "solve_seconds", "latitude_deg": "datum_latitude_deg",
+                       "longitude_deg": "datum_longitude_deg",
+                       "start_time": "time_coverage_start",
+                       "dac_east_m_s": "dac_east_m_s", "dac_north_m_s": "dac_north_m_s",
+                       "basestation_dac_east_m_s": "basestation_dac_east_m_s",
+                       "basestation_dac_north_m_s": "basestation_dac_north_m_s"}
+
+
+def read_product_summary(path) -> dict:
+    """The mission-summary fields of a dive product (see `glider_adcp_nav.batch`):
+    its attributes plus ``rejected``/``rejected_total`` from the ``rejected_*`` ones."""
+    import netCDF4
+
+    path = Path(path)
+    try:
+        with netCDF4.Dataset(path, "r") as ds:
+            attrs = {k: _from_attr(ds.getncattr(k)) for k in ds.ncattrs()}
+    except OSError as exc:
+        raise DataFileError(path, f"cannot open the product file: {exc}") from exc
+    if "method" not in attrs:
+        raise DataFileError(path, "not a glider_adcp_nav product (no method attribute)")
+    row = {key: attrs[name] for key, name in _SUMMARY_ATTRIBUTES.items() if name in attrs}
+    rejected = {k[len("rejected_"):]: int(v) for k, v in attrs.items()
+                if k.startswith("rejected_")}
+    row["rejected_total"] = sum(rejected.values())
+    row["rejected"] = "; ".join(f"{k} {v}" for k, v in sorted(rejected.items()))
+    return row
+
+
+def write_mission_netcdf(products, path, *, history: str = "") -> int:
+    """One CF-1.8/ACDD file of a mission from its dive products (in time order):
+    every dive's profiles on one depth grid (``profile`` x ``depth``: u, v, u_std,
+    v_std, with profile_time/latitude/longitude), and per profile its dive's input,
+    dive number, leg, DAC from the GPS fixes, TTW scale, ADCP residual, status and
+    rejection count. Returns the number of profiles. Raises DataFileError."""
+    import netCDF4
+
+    path = Path(path)
+    dives = [_read_product_arrays(p) for p in products]
+    dives = [d for d in dives if d["u"].size]
+    if not dives:
+        raise DataFileError(path, "no dive product to gather into a mission file")
+    dives.sort(key=lambda d: np.nanmin(d["profile_time"]) if np.isfinite(
+        d["profile_time"]).any() else math.inf)
+    depth = np.unique(np.round(np.concatenate([d["depth"] for d in dives]), 6))
+    n = sum(d["u"].shape[0] for d in dives)
+    grid = {name: np.full((n, depth.size), np.nan) for name in ("u", "v", "u_std", "v_std")}
+    per_profile: dict[str, list] = {k: [] for k in (
+        "profile_time", "profile_latitude", "profile_longitude", "leg", "dive_index",
+        "ttw_scale", "adcp_residual_rms_m_s", "dac_east", "dac_north", "rejected_total",
+        "n_ensembles")}
+    row = 0
+    for k, d in enumerate(dives):
+        cols = np.searchsorted(depth, np.round(d["depth"], 6))
+        for i in range(d["u"].shape[0]):
+            for name in grid:
+                grid[name][row, cols] = d[name][i]
+            for name in ("profile_time", "profile_latitude", "profile_longitude", "leg"):
+                per_profile[name].append(d[name][i])
+            per_profile["dive_index"].append(k)
+            for name in ("ttw_scale", "adcp_residual_rms_m_s", "dac_east", "dac_north",
+                         "rejected_total", "n_ensembles"):
+                per_profile[name].append(d[name])
+            row += 1
+    try:
+        ds = netCDF4.Dataset(path, "w", format="NETCDF4")
+    except OSError as exc:
+        raise DataFileError(path, f"cannot create the mission file: {exc}") from exc
+    try:
+        ds.createDimension("profile", n)
+        ds.createDimension("depth", depth.size)
+        ds.createDimension("dive", len(dives))
+        _depth_variable(ds, depth)
+        v = ds.createVariable("profile", "i4", ("profile",))
+        v.long_name, v.cf_role, v.units = "profile number in the mission", "profile_id", "1"
+        v[:] = np.arange(n)
+        _profile_coordinates(ds, ("profile",), np.array(per_profile["profile_time"]),
+                             np.array(per_profile["profile_latitude"]),
+                             np.array(per_profile["profile_longitude"]),
+                             "time of the newest ensemble used by the profile")
+        for name, _attr, std_name, long_name in _PROFILE_VARS:
+            var = ds.createVariable(name, "f8", ("profile", "depth"), fill_value=_FILL)
+            var.units, var.standard_name, var.long_name = "m s-1", std_name, long_name
+            var.coordinates = _PROFILE_COORDINATES
+            var[:] = grid[name]
+        var = ds.createVariable("profile_leg", "i1", ("profile",))
+        var.long_name = "which part of the dive the profile describes"
+        var.flag_values = np.array([0, 1, 2], dtype=np.int8)
+        var.flag_meanings = "descent ascent descent_and_ascent_combined"
+        var[:] = per_profile["leg"]
+        var = ds.createVariable("dive_index", "i4", ("profile",))
+        var.long_name, var.units = "index of the profile's dive on the dive dimension", "1"
+        var[:] = per_profile["dive_index"]
+        for name, units, long_name in (
+                ("dac_east", "m s-1", "dive-averaged eastward current from the GPS fixes "
+                                      "and the flight model"),
+                ("dac_north", "m s-1", "dive-averaged northward current from the GPS fixes "
+                                       "and the flight model"),
+                ("ttw_scale", "1", "estimated scale of the flight model's TTW speed"),
+                ("adcp_residual_rms_m_s", "m s-1", "RMS of the ADCP residuals of the fit"),
+                ("rejected_total", "1", "input samples and ADCP cells the reader rejected"),
+                ("n_ensembles", "1", "ADCP ensembles used")):
+            var = ds.createVariable(name, "f8", ("profile",), fill_value=_FILL)
+            var.units, var.long_name = units, long_name + " (of the profile's dive)"
+            var.coordinates = "profile_time profile_latitude profile_longitude"
+            var[:] = np.asarray(per_profile[name], float)
+        var = ds.createVariable("dive_number", str, ("dive",))
+        var.long_name = "dive number of the basestation or bag"
+        for k, d in enumerate(dives):
+            var[k] = d["dive_number"]
+        var = ds.createVariable("dive_source", str, ("dive",))
+        var.long_name = "input the dive was processed from"
+        for k, d in enumerate(dives):
+            var[k] = d["source"]
+        meta = dives[0]["attrs"]
+        _common_attributes(ds, {"glider": meta.get("glider_id", ""),
+                                "platform_id": meta.get("platform_id", "")}, history)
+        glider = meta.get("glider_id", "")
+        ds.title = (f"Ocean current profiles of a glider mission"
+                    f"{' (glider ' + str(glider) + ')' if glider else ''}, glider_adcp_nav")
+        ds.summary = (f"Absolute ocean velocity profiles of {len(dives)} dives "
+                      f"({n} profiles) gathered from the per-dive products of "
+                      "glider_adcp_nav, on one depth grid, with each dive's "
+                      "dive-averaged current, TTW scale, fit and QC statistics.")
+        ds.source = "glider_adcp_nav per-dive products"
+        ds.method = ",".join(sorted({str(d["attrs"].get("method", "")) for d in dives}))
+        for key in ("adcp_orientation", "magnetic_variation_source", "heading_reference"):
+            values = sorted({str(d["attrs"].get(key, "")) for d in dives} - {""})
+            if values:
+                ds.setncattr(key, ",".join(values))
+        _coverage_attributes(ds, (per_profile["profile_time"],),
+                             (per_profile["profile_latitude"],),
+                             (per_profile["profile_longitude"],), (depth,))
+    finally:
+        ds.close()
+    return n
+
+
+def _read_product_arrays(path) -> dict:
+    """What `write_mission_netcdf` takes from one dive product."""
+    import netCDF4
+
+    path = Path(path)
+    try:
+        ds = netCDF4.Dataset(path, "r")
+    except OSError as exc:
+        raise DataFileError(path, f"cannot open the product file: {exc}") from exc
+    try:
+        def arr(name):
+            if name not in ds.variables:
+                raise DataFileError(path, f"not a glider_adcp_nav product: no {name!r}")
+            return np.ma.filled(ds.variables[name][:].astype(float), np.nan)
+
+        attrs = {k: _from_attr(ds.getncattr(k)) for k in ds.ncattrs()}
+        labels = str(attrs.get("profile_labels", "")).split()
+        out = {name: arr(name) for name in ("depth", "u", "v", "u_std", "v_std",
+                                            "profile_time")}
+        for name in ("profile_latitude", "profile_longitude"):
+            out[name] = arr(name) if name in ds.variables else np.full(len(labels), np.nan)
+    finally:
+        ds.close()
+    out["leg"] = [{"descent": 0, "ascent": 1}.get(label, 2) for label in labels]
+    rejected = sum(int(v) for k, v in attrs.items() if k.startswith("rejected_"))
+    out.update(attrs=attrs, rejected_total=rejected, source=str(attrs.get("source", path)),
+               dive_number=str(attrs.get("dive_number", "")),
+               ttw_scale=float(attrs.get("ttw_scale", math.nan)),
+               adcp_residual_rms_m_s=float(attrs.get("adcp_residual_rms_m_s", math.nan)),
+               n_ensembles=float(attrs.get("n_ensembles", math.nan)),
+               dac_east=float(attrs.get("dac_east_m_s", math.nan)),
+               dac_north=float(attrs.get("dac_north_m_s", math.nan)))
+    return out

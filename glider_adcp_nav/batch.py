@@ -1,0 +1,263 @@
+"""Post-dive processing of one dive or a whole mission: read, solve, write the products.
+
+`process_dive` is one dive's job (a bag or a ``p*.nc`` file -> a CF product, optionally
+a figure) returning its summary row; a bad dive gives a row with status ``failed`` and
+the error, never an exception. `process_mission` runs the jobs (in worker processes
+with ``jobs > 1``), skips dives whose product exists unless asked to overwrite, applies
+the ADCP-orientation mission rule (`glider_adcp_nav.io.load.resolve_undecided`) to the
+dives that could not decide alone, and returns the rows in input order. The rows are
+plain dicts (`SUMMARY_COLUMNS` first), so further statistics are one more key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from .errors import DataFileError, GliderAdcpNavError
+
+#: Columns of the mission summary table (CSV and printed), in order.
+SUMMARY_COLUMNS = ("input", "status", "glider", "dive", "start_time", "latitude_deg",
+                   "longitude_deg", "orientation", "orientation_source", "method",
+                   "n_ensembles", "n_observations", "ttw_scale", "adcp_residual_rms_m_s",
+                   "dac_east_m_s", "dac_north_m_s", "basestation_dac_east_m_s",
+                   "basestation_dac_north_m_s", "rejected_total", "rejected",
+                   "warnings", "solve_seconds", "product", "error")
+
+PRODUCT_SUFFIX = ".nc"
+
+
+@dataclasses.dataclass(frozen=True)
+class DiveJob:
+    """One dive to process: input, product (and figure) paths and the settings."""
+
+    input: Path
+    product: Path
+    method: str
+    config: object
+    options: object  # io.load.ReaderOptions
+    plot: Path | None = None
+    orientation_source: str = ""
+    history: str = ""
+    truth: object = None  # DiveTruth drawn on the figure (simulated dives)
+
+
+def product_name(input_path, method: str) -> str:
+    """Default product file name of a dive input: ``<stem>_<method>.nc``."""
+    name = Path(input_path).name
+    for suffix in (".mcap-bag", ".mcap", ".nc"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+            break
+    return f"{name}_{method}{PRODUCT_SUFFIX}"
+
+
+def solve(method: str, record, config):
+    """Run the estimator `method` ("inverse", "inverse2", "statespace") on a record."""
+    if method == "inverse":
+        from .estimators.inverse import solve_inverse
+        return solve_inverse(record, config)
+    if method == "inverse2":
+        from .estimators.inverse import solve_two_profile_inverse
+        return solve_two_profile_inverse(record, config)
+    from .estimators.statespace import solve_state_space
+    return solve_state_space(record, config)
+
+
+def _row_from_loaded(row: dict, loaded) -> None:
+    meta = loaded.metadata
+    row["glider"] = meta.get("glider", "")
+    row["dive"] = meta.get("dive", meta.get("dive_number", ""))
+    row["orientation"] = meta.get("adcp_orientation", "")
+    row["orientation_source"] = meta.get("adcp_orientation_source", "")
+    row["rejected_total"] = int(sum(loaded.rejected.values()))
+    row["rejected"] = "; ".join(f"{k} {v}" for k, v in sorted(loaded.rejected.items()))
+    row["warnings"] = "; ".join(loaded.warnings)
+    summary = getattr(loaded.seaglider, "summary", None) or {}
+    row["basestation_dac_east_m_s"] = summary.get("depth_avg_curr_east")
+    row["basestation_dac_north_m_s"] = summary.get("depth_avg_curr_north")
+
+
+def _row_from_solution(row: dict, solution, record) -> None:
+    import math
+
+    from .estimators import baselines
+
+    row["status"] = solution.status.value
+    row["method"] = solution.method
+    row["n_ensembles"] = int(solution.n_ensembles)
+    row["n_observations"] = int(solution.n_observations)
+    row["ttw_scale"] = float(solution.ttw_scale)
+    row["adcp_residual_rms_m_s"] = float(solution.adcp_residual_rms_m_s)
+    row["solve_seconds"] = float(solution.solve_seconds)
+    row["latitude_deg"] = float(solution.datum_latitude_deg)
+    row["longitude_deg"] = float(solution.datum_longitude_deg)
+    row["start_time"] = _iso_time(record.depth_time_s[0])
+    if record.pre_dive_fix is not None and record.post_dive_fix is not None:
+        try:
+            dac = baselines.dive_averaged_current(record)
+        except GliderAdcpNavError:
+            dac = (math.nan, math.nan)
+        row["dac_east_m_s"], row["dac_north_m_s"] = float(dac[0]), float(dac[1])
+
+
+def _iso_time(time_s: float) -> str:
+    from datetime import datetime, timezone
+
+    return datetime.fromtimestamp(float(time_s), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def process_dive(job: DiveJob) -> dict:
+    """Read, solve and write one dive; its summary row (module docstring).
+
+    A dive whose ADCP orientation its own data cannot decide gets status
+    ``orientation_undecided`` and its evidence in ``_decision`` (for the mission rule).
+    """
+    from .io.load import load_dive
+    from .io.products import write_solution_netcdf
+    from .io.seaglider import OrientationUndecided
+
+    row = {"input": str(job.input), "product": str(job.product), "status": "failed"}
+    start = time.perf_counter()
+    try:
+        loaded = load_dive(job.input, job.options, orientation_source=job.orientation_source)
+        _row_from_loaded(row, loaded)
+        solution = solve(job.method, loaded.record, job.config)
+        _row_from_solution(row, solution, loaded.record)
+        extra = {k: row.get(k) for k in ("dac_east_m_s", "dac_north_m_s",
+                                         "basestation_dac_east_m_s",
+                                         "basestation_dac_north_m_s")}
+        write_solution_netcdf(solution, job.product, source=str(job.input),
+                              dive_metadata=loaded.metadata, rejected=loaded.rejected,
+                              history=job.history, extra_attributes=extra)
+        if job.plot is not None:
+            from .plotting import plot_dive
+
+            plot_dive(solution, loaded, job.plot, truth=job.truth)
+    except OrientationUndecided as exc:
+        row.update(status="orientation_undecided", error=str(exc), _decision=exc.decision)
+    except GliderAdcpNavError as exc:
+        row.update(status="failed", error=str(exc))
+    row["elapsed_seconds"] = time.perf_counter() - start
+    return row
+
+
+def _row_from_product(job: DiveJob) -> dict:
+    """The summary row of a dive already processed (its product's attributes)."""
+    from .io.products import read_product_summary
+
+    row = {"input": str(job.input), "product": str(job.product)}
+    try:
+        row.update(read_product_summary(job.product))
+        row["status"] = "done_before:" + str(row.get("status", ""))
+    except DataFileError as exc:
+        row.update(status="failed", error=f"existing product unreadable ({exc}); use "
+                                          "--overwrite")
+    return row
+
+
+def _run(jobs: list[DiveJob], workers: int, progress) -> list[dict]:
+    if workers <= 1 or len(jobs) <= 1:
+        out = []
+        for job in jobs:
+            out.append(process_dive(job))
+            progress(1)
+        return out
+    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+        out = []
+        # chunks keep the per-task overhead small on long missions
+        chunk = max(1, min(8, len(jobs) // (4 * workers)))
+        for row in pool.map(process_dive, jobs, chunksize=chunk):
+            out.append(row)
+            progress(1)
+        return out
+
+
+def _worker_init() -> None:
+    """One BLAS thread per worker process: the workers are the parallelism."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(1)
+
+
+def process_mission(jobs: list[DiveJob], *, workers: int = 1, overwrite: bool = False,
+                    progress=None) -> list[dict]:
+    """Process every job (module docstring); rows in job order.
+
+    `progress(n)`: called after each dive (e.g. a tqdm bar's update).
+    """
+    from .io.load import glider_of, resolve_undecided
+    from .io.orientation import OrientationDecision
+
+    progress = progress or (lambda n: None)
+    rows: dict[int, dict] = {}
+    todo = []
+    for k, job in enumerate(jobs):
+        if job.product.exists() and not overwrite:
+            rows[k] = _row_from_product(job)
+            progress(1)
+        else:
+            todo.append(k)
+    for k, row in zip(todo, _run([jobs[k] for k in todo], workers, progress)):
+        rows[k] = row
+    undecided = [k for k, r in rows.items() if r["status"] == "orientation_undecided"]
+    if undecided:
+        decided = [(jobs[k].input, glider_of(jobs[k].input),
+                    OrientationDecision(r["orientation"] == "up", r["orientation_source"]))
+                   for k, r in rows.items() if r.get("orientation") in ("up", "down")
+                   and str(jobs[k].input).endswith(".nc")]
+        pending = [(jobs[k].input, glider_of(jobs[k].input), _Undecided(rows[k]))
+                   for k in undecided]
+        try:
+            resolved = resolve_undecided(decided, pending)
+        except DataFileError as exc:
+            for k in undecided:
+                rows[k].update(status="failed", error=str(exc))
+        else:
+            retry = []
+            for k in undecided:
+                orientation, source = resolved[str(jobs[k].input)]
+                options = dataclasses.replace(jobs[k].options, adcp_orientation=orientation)
+                retry.append(dataclasses.replace(jobs[k], options=options,
+                                                 orientation_source=source))
+            for k, row in zip(undecided, _run(retry, workers, lambda n: None)):
+                rows[k] = row
+    _check_mission_orientation(jobs, rows, written=set(todo))
+    for row in rows.values():
+        row.pop("_decision", None)
+    return [rows[k] for k in range(len(jobs))]
+
+
+class _Undecided:
+    """The (exception-like) holder `resolve_undecided` reads the decision from."""
+
+    def __init__(self, row):
+        self.decision = row["_decision"]
+
+
+def _check_mission_orientation(jobs, rows, written) -> None:
+    """A glider whose dives decided opposite orientations: every dive of it fails,
+    naming the dives, and the products this run wrote for them are removed (they rest
+    on a geometry in doubt; a rerun must not skip them as done)."""
+    from .io.load import glider_of
+
+    by_glider: dict[str, dict[str, list[int]]] = {}
+    for k, row in rows.items():
+        if row.get("orientation") in ("up", "down") and str(jobs[k].input).endswith(".nc"):
+            by_glider.setdefault(glider_of(jobs[k].input), {}).setdefault(
+                row["orientation"], []).append(k)
+    for glider, sides in by_glider.items():
+        if len(sides) < 2:
+            continue
+        names = {o: ", ".join(Path(jobs[k].input).name for k in ks) for o, ks in sides.items()}
+        message = (f"glider {glider or '?'}: ADCP orientation contradicts itself: up on "
+                   f"{names['up']}, down on {names['down']}; pass --adcp-orientation up|down")
+        for ks in sides.values():
+            for k in ks:
+                rows[k].update(status="failed", error=message)
+                if k in written:
+                    jobs[k].product.unlink(missing_ok=True)
