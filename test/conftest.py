@@ -27,3 +27,17 @@ def seaglider_data_dir() -> Path:
         pytest.fail(f"real Seaglider data not found at {path}: set "
                     "GLIDER_ADCP_NAV_SEAGLIDER_DATA to the shared/data/seaglider folder")
     return path
+
+
+def pytest_configure(config):
+    # `.ci/test` runs everything; a vehicle's `colcon test` can pick with -m.
+    config.addinivalue_line("markers", "data: needs the shared real Seaglider dives "
+                                       "($GLIDER_ADCP_NAV_SEAGLIDER_DATA)")
+    config.addinivalue_line("markers", "slow: takes more than ~5 s on the CI machine")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test that uses the real dives is a `data` test, marked or not."""
+    for item in items:
+        if "seaglider_data_dir" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.data)

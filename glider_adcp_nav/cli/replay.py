@@ -11,7 +11,8 @@ HELP = "publish a bag's recorded messages into a running ROS graph"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("bag", help="bag directory (rosbag2, MCAP or sqlite3)")
+    parser.add_argument("bag", help="bag directory (rosbag2, MCAP or sqlite3) or a bare "
+                                    ".mcap file")
     parser.add_argument("--rate", type=float, default=1.0,
                         help="multiple of real time (default 1; 0 = as fast as possible)")
     parser.add_argument("--clock", action="store_true", help="also publish /clock")
@@ -29,8 +30,9 @@ def ros_arguments(args) -> list[str]:
 
     from ..errors import DataFileError
 
-    if not Path(args.bag).is_dir():
-        raise DataFileError(args.bag, "no such bag directory")
+    bag = Path(args.bag)
+    if not (bag.is_dir() or (bag.is_file() and bag.suffix == ".mcap")):
+        raise DataFileError(args.bag, "no such bag (a rosbag2 directory or an .mcap file)")
     ros = ["--ros-args", "-p", f"bag:={args.bag}", "-p", f"rate:={float(args.rate)}",
            "-p", f"clock:={'true' if args.clock else 'false'}",
            "-p", f"wait_for_subscribers_s:={float(args.wait_for_subscribers)}",

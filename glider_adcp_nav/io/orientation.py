@@ -16,6 +16,7 @@ The basestation files do not record the orientation (docs/seaglider.md, "Orienta
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sparse
@@ -189,18 +190,19 @@ def mission_orientations(decisions) -> dict[str, tuple[str, str]]:
     """
     by_glider: dict[str, list] = {}
     for name, glider, decision in decisions:
-        by_glider.setdefault(glider, []).append((name, decision))
+        by_glider.setdefault(glider, []).append((str(name), decision))
     out = {}
     for glider, dives in by_glider.items():
         up = [n for n, d in dives if d.up_looking is True]
         down = [n for n, d in dives if d.up_looking is False]
+        short = {n: Path(n).name for n, _ in dives}
         if up and down:
-            raise DataFileError(", ".join(up + down), (
+            raise DataFileError(Path(up[0]).parent, (
                 f"glider {glider or '?'}: ADCP orientation contradicts itself: up on "
-                f"{', '.join(up)}, down on {', '.join(down)}; pass --adcp-orientation "
-                "up|down"))
+                f"{', '.join(short[n] for n in up)}, down on "
+                f"{', '.join(short[n] for n in down)}; pass --adcp-orientation up|down"))
         if not (up or down):
-            names = ", ".join(n for n, _ in dives)
+            names = ", ".join(short[n] for n, _ in dives)
             raise DataFileError(names, (
                 f"cannot tell whether the ADCP looks up or down on any dive of glider "
                 f"{glider or '?'} ({dives[0][1].evidence}); pass --adcp-orientation "
@@ -209,7 +211,8 @@ def mission_orientations(decisions) -> dict[str, tuple[str, str]]:
         for name, decision in dives:
             if decision.up_looking is None:
                 out[name] = (label, f"mission: as {len(witnesses)} other dive(s) of glider "
-                                    f"{glider or '?'} ({', '.join(witnesses[:3])}"
+                                    f"{glider or '?'} "
+                                    f"({', '.join(short[n] for n in witnesses[:3])}"
                                     f"{', ...' if len(witnesses) > 3 else ''}); "
                                     f"{decision.evidence}")
             else:
