@@ -26,10 +26,14 @@
   <exec_depend>python3-netcdf4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- rosbags has no rosdep key: `pip install rosbags` (see README). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <!-- cfchecker (CF compliance of the products, tests only) has no rosdep key:
+       `pip install cfchecker`; it needs the UDUNITS-2 C library (Debian libudunits2-0,
+       which .ci/bootstrap installs when missing). -->
 
   <export>
     <build_type>ament_python</build_type>

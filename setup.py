@@ -28,8 +28,11 @@ setup(
         "matplotlib>=3.6",
         "rosbags>=0.10",
         "mcap>=1.1",
+        "tqdm>=4.60",  # progress of mission processing (delay= needs 4.60)
     ],
-    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80"]},
+    # cfchecker checks the products' CF compliance in the tests; it needs the UDUNITS-2
+    # C library (Debian libudunits2-0, installed by .ci/bootstrap when missing).
+    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "cfchecker>=4.1"]},
     zip_safe=True,
     maintainer="glider_adcp_nav developers",
     maintainer_email="dev@glider-adcp-nav.invalid",

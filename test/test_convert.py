@@ -81,7 +81,7 @@ def test_convert_cli_skips_unreadable_files_and_says_so(seaglider_data_dir, tmp_
     bad = tmp_path / "p2659999.nc"
     bad.write_bytes(b"not a netCDF file" * 10)
     out = tmp_path / "bags"
-    assert cli_main(["convert", str(good), str(bad), "--output", str(out)]) == 2
+    assert cli_main(["convert", str(good), str(bad), "--output", str(out)]) == 1
     assert [p.name for p in out.iterdir()] == [good.stem + ".mcap-bag"]
     err = capsys.readouterr().err
     assert "p2659999.nc" in err and "skipped" in err

@@ -39,7 +39,8 @@ def test_all_shared_dives_read_with_the_right_orientation(real_dives):
         for path, dive in dives:
             r = dive.record
             assert dive.metadata["adcp_orientation"] == orientation, path.name
-            assert dive.metadata["adcp_orientation_source"].startswith("surface-echo test")
+            assert "surface-echo test" in dive.metadata["adcp_orientation_source"]
+            assert "cell-consistency test" in dive.metadata["adcp_orientation_source"]
             assert zmin <= r.max_depth_m <= zmax, (path.name, r.max_depth_m)
             assert len(r.ensembles) >= 10 and len(r.ttw) > 100 and len(r.attitudes) > 100
             assert dive.missing == [], (path.name, dive.missing)

@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # the command line as given, for the products' history attribute
+    args.command_line = " ".join(["glider-adcp-nav", *(sys.argv[1:] if argv is None
+                                                        else map(str, argv))])
     try:
         return int(args._run(args) or 0)
     except GliderAdcpNavError as exc:

@@ -86,7 +86,7 @@ def run(args) -> int:
         raise ConfigError("--jobs", f"{args.jobs} must be at least 1")
     options = reader_options(args)
     config = load_config(args.method, args.config)
-    history = "glider-adcp-nav " + " ".join(sys.argv[1:]) if sys.argv else ""
+    history = getattr(args, "command_line", "glider-adcp-nav process")
     if _is_single_dive(args):
         return _run_single(args, options, config, history)
     for flag in ("summary_json", "plot", "truth"):

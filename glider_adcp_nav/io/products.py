@@ -507,14 +507,10 @@ def write_mission_netcdf(products, path, *, history: str = "") -> int:
             var.units, var.long_name = units, long_name + " (of the profile's dive)"
             var.coordinates = "profile_time profile_latitude profile_longitude"
             var[:] = np.asarray(per_profile[name], float)
-        var = ds.createVariable("dive_number", str, ("dive",))
-        var.long_name = "dive number of the basestation or bag"
-        for k, d in enumerate(dives):
-            var[k] = d["dive_number"]
-        var = ds.createVariable("dive_source", str, ("dive",))
-        var.long_name = "input the dive was processed from"
-        for k, d in enumerate(dives):
-            var[k] = d["source"]
+        _char_variable(ds, "dive_number", "dive", [d["dive_number"] for d in dives],
+                       "dive number of the basestation or bag")
+        _char_variable(ds, "dive_source", "dive", [d["source"] for d in dives],
+                       "input the dive was processed from")
         meta = dives[0]["attrs"]
         _common_attributes(ds, {"glider": meta.get("glider_id", ""),
                                 "platform_id": meta.get("platform_id", "")}, history)
@@ -537,6 +533,17 @@ def write_mission_netcdf(products, path, *, history: str = "") -> int:
     finally:
         ds.close()
     return n
+
+
+def _char_variable(ds, name, dim, strings, long_name) -> None:
+    """Strings as a CF char array (``<dim> x <name>_strlen``; CF-1.8 has no vlen)."""
+    import netCDF4
+
+    width = max([1] + [len(x.encode()) for x in strings])
+    ds.createDimension(f"{name}_strlen", width)
+    var = ds.createVariable(name, "S1", (dim, f"{name}_strlen"))
+    var.long_name = long_name
+    var[:] = netCDF4.stringtochar(np.array(strings, dtype=f"S{width}"))
 
 
 def _read_product_arrays(path) -> dict:

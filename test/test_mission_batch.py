@@ -1,0 +1,235 @@
+"""`process` over a mission: per-dive products, the mission file and summary, skips,
+failures and exit codes, rejection warnings, output-path errors, CF compliance."""
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import netCDF4
+import numpy as np
+import pytest
+
+from glider_adcp_nav.cli import main
+from glider_adcp_nav.io.bag import BagRecorder, iter_bag_raw
+from glider_adcp_nav.io.load import load_dive
+
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+STEMS = ("realtime_subset_seed1", "realtime_subset_seed1_dive002",
+         "downlooking_shallow_seed1")
+CF_TABLES = Path(__file__).resolve().parent / "data" / "cf_tables"
+
+
+@pytest.fixture()
+def mission(tmp_path):
+    """A mission directory holding the bundled bags (links, not copies)."""
+    d = tmp_path / "mission"
+    d.mkdir()
+    for stem in STEMS:
+        (d / f"{stem}.mcap-bag").symlink_to(BAGS / f"{stem}.mcap-bag")
+    return d
+
+
+def _rows(path):
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+@pytest.mark.slow
+def test_a_mission_of_bags_in_one_command(mission, tmp_path, capsys):
+    out = tmp_path / "products"
+    assert main(["process", str(mission), "--output", str(out), "--jobs", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "3 of 3 dives done, 0 failed" in printed
+    for stem in STEMS:
+        assert stem + ".mcap-bag" in printed  # the summary table names every dive
+        with netCDF4.Dataset(out / f"{stem}_inverse2.nc") as ds:
+            assert ds.featureType == "profile" and ds.status == "ok"
+    rows = _rows(out / "mission_inverse2.csv")
+    assert [Path(r["input"]).name for r in rows] == sorted(s + ".mcap-bag" for s in STEMS)
+    for row in rows:
+        assert row["status"] == "ok" and int(row["n_ensembles"]) > 50
+        assert 0.5 < float(row["ttw_scale"]) < 2.0 and row["dac_east_m_s"]
+    with netCDF4.Dataset(out / "mission_inverse2.nc") as ds:
+        assert ds.dimensions["profile"].size == 6  # descent and ascent of 3 dives
+        assert ds.dimensions["dive"].size == 3
+        assert np.all(np.diff(ds["profile_time"][:]) > 0)
+        assert np.isfinite(ds["u"][:]).any() and np.isfinite(ds["dac_east"][:]).all()
+        for name in ("u", "v", "u_std", "v_std", "ttw_scale", "rejected_total"):
+            assert ds[name].units
+    # done dives are skipped, and redone only with --overwrite
+    before = (out / f"{STEMS[0]}_inverse2.nc").stat().st_mtime_ns
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 0
+    assert (out / f"{STEMS[0]}_inverse2.nc").stat().st_mtime_ns == before
+    assert all(r["status"] == "done_before:ok" for r in _rows(out / "mission_inverse2.csv"))
+    assert main(["process", str(mission), "--output", str(out), "-q", "--overwrite"]) == 0
+    assert (out / f"{STEMS[0]}_inverse2.nc").stat().st_mtime_ns != before
+
+
+@pytest.mark.slow
+def test_one_bad_dive_is_listed_and_the_rest_go_on(mission, tmp_path, capsys):
+    bad = mission / "zz_broken.mcap-bag"
+    bad.mkdir()
+    (bad / "metadata.yaml").write_text("not: [a bag\n")
+    out = tmp_path / "products"
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "failed" in err and "zz_broken.mcap-bag" in err
+    rows = _rows(out / "mission_inverse2.csv")
+    assert [r["status"] for r in rows] == ["ok", "ok", "ok", "failed"]
+    assert "cannot open bag" in rows[-1]["error"]
+    with netCDF4.Dataset(out / "mission_inverse2.nc") as ds:
+        assert ds.dimensions["dive"].size == 3
+
+
+def _corrupt_copy(src, dst, every=10):
+    """`src` rewritten with every `every`-th message's bytes cut short (undecodable)."""
+    n = 0
+    with BagRecorder(dst) as rec:
+        for k, (topic, msgtype, time_ns, data) in enumerate(iter_bag_raw(src)):
+            data = bytes(data)
+            if k % every == 0:
+                data, n = data[:7], n + 1
+            rec.write_raw(topic, msgtype, time_ns, data)
+    return n
+
+
+@pytest.mark.slow
+def test_a_bag_with_ten_percent_corrupt_messages_warns(tmp_path, capsys):
+    bag = tmp_path / "corrupt.mcap-bag"
+    n_corrupt = _corrupt_copy(BAGS / "downlooking_shallow_seed1.mcap-bag", bag)
+    loaded = load_dive(bag)
+    assert sum(loaded.rejected.values()) >= n_corrupt
+    assert loaded.warnings and "input messages rejected" in loaded.warnings[0]
+    out = tmp_path / "p.nc"
+    assert main(["process", str(bag), "--output", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "input messages rejected" in err
+    with netCDF4.Dataset(out) as ds:
+        counted = sum(int(ds.getncattr(k)) for k in ds.ncattrs() if k.startswith("rejected_"))
+    assert counted == sum(loaded.rejected.values())
+    # a clean bag does not warn
+    assert not load_dive(BAGS / "downlooking_shallow_seed1.mcap-bag").warnings
+
+
+def test_usage_errors_exit_2(mission, tmp_path, capsys):
+    out = tmp_path / "products"
+    assert main(["process", str(mission), "--output", str(out), "--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
+    assert main(["process", str(mission), "--output", str(out), "--summary-json",
+                 str(tmp_path / "s.json")]) == 2
+    assert "--summary-json" in capsys.readouterr().err
+    assert main(["process", str(tmp_path / "absent"), "--output", str(out)]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["process", str(mission), "--output", str(out),
+                 "--magnetic-variation", "east"]) == 2
+    assert "--magnetic-variation" in capsys.readouterr().err
+
+
+def test_output_paths_are_reported_as_what_they_are(mission, tmp_path, capsys):
+    bag = mission / f"{STEMS[2]}.mcap-bag"
+    assert main(["process", str(bag), "--output", str(tmp_path / "nodir" / "p.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "Permission denied" not in err
+    if os.geteuid() == 0:
+        return  # root writes into read-only directories: nothing more to test
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        assert main(["process", str(bag), "--output", str(ro / "p.nc")]) == 2
+        assert "not writable" in capsys.readouterr().err
+        assert main(["navigate", str(bag), "--output", str(ro / "n.json")]) == 2
+        assert "not writable" in capsys.readouterr().err
+    finally:
+        ro.chmod(0o755)
+
+
+def test_read_only_and_missing_directories_in_convert_and_navigate(tmp_path, capsys,
+                                                                   monkeypatch):
+    """The checks themselves (root ignores permission bits: os.access is faked)."""
+    import glider_adcp_nav.cli.paths as paths
+
+    monkeypatch.setattr(paths.os, "access", lambda path, mode: False)
+    bag = BAGS / f"{STEMS[2]}.mcap-bag"
+    assert main(["navigate", str(bag), "--output", str(tmp_path / "n.json")]) == 2
+    assert "not writable" in capsys.readouterr().err
+    assert main(["convert", str(tmp_path / "p1710001.nc"), "--output",
+                 str(tmp_path)]) == 2
+    assert "not writable" in capsys.readouterr().err
+    monkeypatch.undo()
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert main(["convert", str(bag), "--output", str(target)]) == 2
+    assert "not a directory" in capsys.readouterr().err
+
+
+def test_navigate_refuses_to_overwrite_its_output(tmp_path, capsys):
+    out = tmp_path / "n.json"
+    out.write_text("{}")
+    bag = BAGS / f"{STEMS[2]}.mcap-bag"
+    assert main(["navigate", str(bag), "--output", str(out), "--prior", "none"]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert out.read_text() == "{}"
+
+
+def test_replay_accepts_a_bare_mcap_file():
+    from glider_adcp_nav.cli import build_parser
+    from glider_adcp_nav.cli.replay import ros_arguments
+
+    mcap = next((BAGS / f"{STEMS[2]}.mcap-bag").glob("*.mcap"))
+    args = build_parser().parse_args(["replay", str(mcap)])
+    assert f"bag:={mcap}" in ros_arguments(args)
+
+
+def _cfchecks(path):
+    """(errors, warnings) of cfchecker on `path`, offline (tables in test/data)."""
+    result = subprocess.run(
+        [sys.executable, "-c", "from cfchecker.cfchecks import main; main()", "-v", "1.8",
+         "-s", str(CF_TABLES / "cf-standard-name-table-subset.xml"),
+         "-a", str(CF_TABLES / "area-type-table-empty.xml"),
+         "-r", str(CF_TABLES / "region-names-empty.xml"), str(path)],
+        capture_output=True, text=True, timeout=120)
+    text = result.stdout + result.stderr
+    counts = {}
+    for line in text.splitlines():
+        for key in ("ERRORS detected", "WARNINGS given", "INFORMATION messages"):
+            if line.startswith(key + ":"):
+                counts[key] = int(line.split(":")[1])
+    assert len(counts) == 3, text[-2000:]
+    return (counts["ERRORS detected"], counts["WARNINGS given"],
+            counts["INFORMATION messages"], text)
+
+
+@pytest.mark.slow
+def test_products_pass_the_cf_checker(mission, tmp_path):
+    out = tmp_path / "products"
+    assert main(["process", str(mission), "--output", str(out), "-q",
+                 "--method", "statespace"]) == 0
+    for path in (out / f"{STEMS[0]}_statespace.nc", out / "mission_statespace.nc"):
+        errors, warnings, infos, text = _cfchecks(path)
+        assert (errors, warnings, infos) == (0, 0, 0), text[-3000:]
+    with netCDF4.Dataset(out / f"{STEMS[0]}_statespace.nc") as ds:
+        for name in ("title", "summary", "platform", "glider_id", "dive_number",
+                     "time_coverage_start", "time_coverage_end", "geospatial_lat_min",
+                     "geospatial_lon_max", "history", "source", "software_version",
+                     "adcp_orientation", "setting_depth_bin_m"):
+            assert name in ds.ncattrs(), name
+        assert "glider-adcp-nav process" in ds.history
+        for name, var in ds.variables.items():
+            assert "units" in var.ncattrs() or "flag_values" in var.ncattrs(), name
+        assert "profile_latitude" in ds["u"].coordinates
+
+
+def test_the_cf_checker_sees_a_broken_product(mission, tmp_path):
+    """The checker test can fail: wrong units or none on a variable are reported."""
+    out = tmp_path / "p.nc"
+    assert main(["process", str(mission / f"{STEMS[2]}.mcap-bag"), "--output", str(out),
+                 "-q"]) == 0
+    with netCDF4.Dataset(out, "a") as ds:
+        ds["u"].units = "kg"
+        ds["glider_depth"].delncattr("units")
+    errors, warnings, infos, text = _cfchecks(out)
+    assert errors >= 1 and infos >= 1, text[-3000:]
