@@ -43,7 +43,7 @@ def test_process_writes_cf_product_summary_and_plot(bag_and_truth, tmp_path, cap
     assert rc == 0
     assert "profile RMSE" in capsys.readouterr().out
     with netCDF4.Dataset(out) as ds:
-        assert ds.Conventions == "CF-1.8"
+        assert ds.Conventions.split(", ") == ["CF-1.8", "ACDD-1.3"]
         assert ds.method == method
         assert ds.package_version
         assert ds.dimensions["profile"].size == n_profiles
