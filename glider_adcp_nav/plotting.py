@@ -189,6 +189,14 @@ def plot_mission_section(mission_path, path) -> None:
         raise DataFileError(mission_path, f"cannot read the mission file: {exc}") from exc
     order = np.argsort(time_s)
     time_s, u, v = time_s[order], u[order], v[order]
+    # a blank column in each long gap (between missions, a lost dive), so that no
+    # profile is stretched over it
+    gaps = np.flatnonzero(np.diff(time_s) > 3 * np.median(np.diff(time_s))) \
+        if time_s.size > 2 else np.array([], int)
+    blank = np.full((gaps.size, depth.size), np.nan)
+    u = np.insert(u, gaps + 1, blank, axis=0)
+    v = np.insert(v, gaps + 1, blank, axis=0)
+    time_s = np.insert(time_s, gaps + 1, 0.5 * (time_s[gaps] + time_s[gaps + 1]))
     when = mdates.date2num(time_s.astype("datetime64[s]"))
     limit = float(np.nanpercentile(np.abs(np.r_[u.ravel(), v.ravel()]), 98))         if np.isfinite(u).any() else 0.1
     fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
@@ -199,7 +207,7 @@ def plot_mission_section(mission_path, path) -> None:
         ax.set_ylabel("depth (m)")
         ax.set_title(name, loc="left", fontsize="medium")
         fig.colorbar(mesh, ax=ax, label="m/s")
-    axes[1].xaxis.set_major_formatter(mdates.DateFormatter("%m-%d %H:%M"))
+    axes[1].xaxis.set_major_formatter(mdates.DateFormatter("%Y-%m-%d\n%H:%M"))
     axes[1].set_xlabel("profile time (UTC)")
     fig.suptitle(title)
     fig.tight_layout()

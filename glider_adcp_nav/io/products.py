@@ -511,12 +511,13 @@ def write_mission_netcdf(products, path, *, history: str = "") -> int:
                        "dive number of the basestation or bag")
         _char_variable(ds, "dive_source", "dive", [d["source"] for d in dives],
                        "input the dive was processed from")
-        meta = dives[0]["attrs"]
-        _common_attributes(ds, {"glider": meta.get("glider_id", ""),
-                                "platform_id": meta.get("platform_id", "")}, history)
-        glider = meta.get("glider_id", "")
-        ds.title = (f"Ocean current profiles of a glider mission"
-                    f"{' (glider ' + str(glider) + ')' if glider else ''}, glider_adcp_nav")
+        gliders = sorted({str(d["attrs"].get("glider_id", "")) for d in dives} - {""})
+        platforms = sorted({str(d["attrs"].get("platform_id", "")) for d in dives} - {""})
+        _common_attributes(ds, {"glider": ",".join(gliders),
+                                "platform_id": ",".join(platforms)}, history)
+        who = f" (glider{'s' if len(gliders) > 1 else ''} {', '.join(gliders)})" \
+            if gliders else ""
+        ds.title = f"Ocean current profiles of a glider mission{who}, glider_adcp_nav"
         ds.summary = (f"Absolute ocean velocity profiles of {len(dives)} dives "
                       f"({n} profiles) gathered from the per-dive products of "
                       "glider_adcp_nav, on one depth grid, with each dive's "

@@ -1,0 +1,68 @@
+"""Figures pilots read: the dive figure's title, APL-UW profiles, DACs and post-dive fix
+(from what the reader loaded), and the mission section from a mission file."""
+
+from pathlib import Path
+
+import pytest
+
+from glider_adcp_nav import plotting
+from glider_adcp_nav.batch import solve
+from glider_adcp_nav.errors import DataFileError
+from glider_adcp_nav.estimators.inverse import InverseConfig
+from glider_adcp_nav.io.load import load_dive
+
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _captured(monkeypatch):
+    seen = {}
+    real = plotting.plot_solution
+
+    def spy(solution, path, **kwargs):
+        seen.update(kwargs)
+        real(solution, path, **kwargs)
+
+    monkeypatch.setattr(plotting, "plot_solution", spy)
+    return seen
+
+
+@pytest.mark.data
+def test_a_real_dive_figure_carries_the_references(seaglider_data_dir, tmp_path,
+                                                   monkeypatch):
+    loaded = load_dive(seaglider_data_dir / "sg171_ekamsat" / "p1710101.nc")
+    solution = solve("inverse2", loaded.record, InverseConfig())
+    seen = _captured(monkeypatch)
+    plotting.plot_dive(solution, loaded, tmp_path / "d.png")
+    assert (tmp_path / "d.png").read_bytes()[:8] == PNG
+    assert seen["title"].startswith("glider SG171 dive 101, 2024-05-27")
+    assert set(seen["references"]) == {"APL-UW descent", "APL-UW ascent"}
+    assert set(seen["dac_m_s"]) == {"DAC (GPS - TTW)", "basestation DAC"}
+    east, north = seen["post_dive_fix_m"]
+    assert 500 < north < 2000  # SG171 surfaced ~1.2 km north of where it dived
+
+
+def test_a_simulated_dive_has_no_references_but_its_fix(tmp_path, monkeypatch):
+    loaded = load_dive(BAGS / "downlooking_shallow_seed1.mcap-bag")
+    solution = solve("inverse", loaded.record, InverseConfig())
+    seen = _captured(monkeypatch)
+    plotting.plot_dive(solution, loaded, tmp_path / "d.png")
+    assert seen["references"] == {} and "basestation DAC" not in seen["dac_m_s"]
+    assert seen["post_dive_fix_m"] is not None
+    assert "UTC" in seen["title"]
+
+
+@pytest.mark.slow
+def test_mission_section_from_the_mission_file(tmp_path):
+    from glider_adcp_nav.cli import main
+
+    mission = tmp_path / "m"
+    mission.mkdir()
+    for stem in ("realtime_subset_seed1", "realtime_subset_seed1_dive002"):
+        (mission / f"{stem}.mcap-bag").symlink_to(BAGS / f"{stem}.mcap-bag")
+    out = tmp_path / "out"
+    assert main(["process", str(mission), "-o", str(out), "--figures", "-q"]) == 0
+    for name in ("mission_inverse2.png", "realtime_subset_seed1_inverse2.png"):
+        assert (out / name).read_bytes()[:8] == PNG
+    with pytest.raises(DataFileError, match="cannot read the mission file"):
+        plotting.plot_mission_section(tmp_path / "absent.nc", tmp_path / "x.png")
