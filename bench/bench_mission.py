@@ -3,6 +3,7 @@ against a loop of single `process` calls, in one run.
 
     .venv/bin/python bench/bench_mission.py                 # 13 real dives + 700 simulated
     .venv/bin/python bench/bench_mission.py --dives 100 --jobs 2 --single 10
+    .venv/bin/python bench/bench_mission.py --orientation-cv   # the witness's setting
 
 Every figure is a fresh `glider-adcp-nav process` command (a subprocess: imports and
 start-up included), wall time. The simulated mission (`--scenario`, consecutive dives
@@ -100,6 +101,39 @@ def report(label, wall, rows, jobs, single_walls, target_s):
     return per_dive
 
 
+def orientation_cross_validation(bins_m=(1.0, 2.0, 4.0)) -> None:
+    """Leave one mission out: the cell-consistency bin chosen on the other two missions
+    (largest smallest log-margin of the residual ratio on the right side of 1), and the
+    held-out mission's ratios with it (known: SG171 up, SG265 down)."""
+    import math
+
+    import numpy as np
+
+    from glider_adcp_nav.io import orientation
+    from glider_adcp_nav.io.seaglider import read_adcp_orientation
+
+    known = {"sg171_upward": "up", "sg171_ekamsat": "up", "sg265_downward": "down"}
+    ratios = {}  # (folder, bin) -> [signed log ratio: > 0 right side]
+    for bin_m in bins_m:
+        orientation.CONSISTENCY_BIN_M = bin_m
+        for folder, truth in known.items():
+            values = []
+            for path in sorted((data_dir() / folder).glob("p*.nc")):
+                text = read_adcp_orientation(path).evidence.split("; ")[0]
+                if "down/up" not in text:
+                    continue
+                r = float(text.split("down/up ")[1].split()[0])
+                values.append(math.log(r) if truth == "up" else -math.log(r))
+            ratios[folder, bin_m] = values
+    for held in known:
+        train = [f for f in known if f != held]
+        best = max(bins_m, key=lambda b: min(v for f in train for v in ratios[f, b]))
+        held_ratios = np.exp(np.abs(ratios[held, best])) ** np.sign(ratios[held, best])
+        print(f"held out {held}: bin {best:g} m chosen on {', '.join(train)}; held-out "
+              f"right-side ratios {np.round(held_ratios, 2).tolist()} (decided if > "
+              f"{orientation.CONSISTENCY_RATIO})")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dives", type=int, default=700, help="simulated mission length")
@@ -112,7 +146,12 @@ def main(argv=None) -> None:
     parser.add_argument("--cache", type=Path,
                         default=Path(tempfile.gettempdir()) / "glider_adcp_nav_bench_mission")
     parser.add_argument("--skip-real", action="store_true")
+    parser.add_argument("--orientation-cv", action="store_true",
+                        help="only the leave-one-mission-out check of the orientation test")
     args = parser.parse_args(argv)
+    if args.orientation_cv:
+        orientation_cross_validation()
+        return
 
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
           f"({os.cpu_count()} cores)")

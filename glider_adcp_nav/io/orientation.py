@@ -33,8 +33,9 @@ ORIENTATION_MIN_CELLS = 20
 
 #: Cell-consistency test: depth bin of the quick fit (m), the residual-scale ratio
 #: (wrong geometry / right geometry) needed to decide, and the degrees of freedom needed.
-#: Chosen leaving one mission out (docs/seaglider.md): 1 m bins and 1.1 separate every
-#: held-out dive (ratios 1.21-1.87 up, 0.48-0.62 down).
+#: The bin (of 1, 2, 4 m) is chosen leaving one mission out: each pair of missions picks
+#: 1 m, and the held-out dives' ratios are 1.21-1.87 on the right side (docs/seaglider.md,
+#: `bench/bench_mission.py --orientation-cv`); the 1.1 margin was fixed beforehand.
 CONSISTENCY_BIN_M = 1.0
 CONSISTENCY_RATIO = 1.1
 CONSISTENCY_MIN_DOF = 40

@@ -1,26 +1,18 @@
-"""Products of the post-dive estimators: a CF-1.8 netCDF file and a summary JSON.
+"""Products of the post-dive estimators: CF-1.8 + ACDD-1.3 netCDF files and summaries.
 
-netCDF layout (`write_solution_netcdf`), NaN = _FillValue:
-
-- dimensions ``profile`` (1 for the single-profile method, 2 = descent, ascent),
-  ``depth``, ``time``;
-- profile variables: ``depth`` (m, positive down), ``profile`` (0 descent, 1 ascent; 0 =
-  descent and ascent combined for the single profile, see its flag_meanings), ``u``,
-  ``v`` (profile x depth, eastward/northward sea water velocity, m s-1), ``u_std``,
-  ``v_std`` (one-sigma), ``observation_count``;
-- track variables on ``time`` (s since 1970-01-01 UTC): ``glider_depth`` (m), ``east``,
-  ``north`` (m from the datum, the pre-dive GPS fix), ``east_std``, ``north_std``,
-  ``latitude``, ``longitude``, ``u_otg``, ``v_otg`` (over-ground glider velocity),
-  ``u_ttw``, ``v_ttw`` (through-the-water glider velocity);
-- global attributes: Conventions, title, method, status, package_version, datum,
-  ttw_scale, ttw_heading_offset_rad, adcp_residual_rms_m_s, n_ensembles,
-  n_observations, solve_seconds, ``setting_<name>`` for every estimator setting and
-  ``diagnostic_<name>`` for every diagnostic.
-
-`read_solution_netcdf` reads such a file back into a `DiveSolution`. The summary
-(`solution_summary`, `write_summary_json`) holds method, n_ensembles, n_observations,
-solve_seconds, adcp_residual_rms_m_s, ttw_scale, status and, with a truth, the profile
-and position RMSE and coverage (`glider_adcp_nav.estimators.skill`).
+- `write_solution_netcdf`: one dive (``featureType = "profile"``): dimensions
+  ``profile`` (1 combined, or 2 = descent, ascent), ``depth``, ``time``; ``u``, ``v``,
+  ``u_std``, ``v_std``, ``observation_count`` (profile x depth) with the coordinates
+  ``profile_time``, ``profile_latitude``, ``profile_longitude`` and ``depth``; the track
+  on ``time`` with ``latitude``, ``longitude``; global attributes naming the platform,
+  dive, coverage, history, the estimator settings (``setting_*``), diagnostics
+  (``diagnostic_*``), the reader's choices and rejections (``rejected_*``).
+- `read_solution_netcdf` reads one back into a `DiveSolution`; `read_product_summary`
+  gives its mission-summary fields.
+- `write_mission_netcdf`: every dive's profiles of a mission on one depth grid.
+- `solution_summary`, `write_summary_json`: the one-dive summary (with a truth, the
+  profile and position RMSE and coverage, `glider_adcp_nav.estimators.skill`).
+Layout and attributes: docs/seaglider.md ("A mission in one command").
 """
 
 from __future__ import annotations
