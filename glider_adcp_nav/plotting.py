@@ -198,7 +198,9 @@ def plot_mission_section(mission_path, path) -> None:
     v = np.insert(v, gaps + 1, blank, axis=0)
     time_s = np.insert(time_s, gaps + 1, 0.5 * (time_s[gaps] + time_s[gaps + 1]))
     when = mdates.date2num(time_s.astype("datetime64[s]"))
-    limit = float(np.nanpercentile(np.abs(np.r_[u.ravel(), v.ravel()]), 98))         if np.isfinite(u).any() else 0.1
+    finite = np.abs(np.r_[u.ravel(), v.ravel()])
+    finite = finite[np.isfinite(finite)]
+    limit = float(np.percentile(finite, 98)) if finite.size else 0.1
     fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
     for ax, values, name in ((axes[0], u, "u (east)"), (axes[1], v, "v (north)")):
         mesh = ax.pcolormesh(when, depth, values.T, shading="nearest", cmap="RdBu_r",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -292,8 +293,10 @@ def _geodetic(solution: DiveSolution):
     return plane.to_geodetic(solution.track.east_m, solution.track.north_m)
 
 
-def read_solution_netcdf(path) -> DiveSolution:
-    """Read a product written by `write_solution_netcdf`. Raises DataFileError."""
+@contextmanager
+def _open_product(path):
+    """(dataset, arr) of a product file: arr(name) its variable as floats, NaN for
+    fill; DataFileError naming the path when it cannot be opened or lacks a variable."""
     import netCDF4
 
     path = Path(path)
@@ -301,48 +304,57 @@ def read_solution_netcdf(path) -> DiveSolution:
         ds = netCDF4.Dataset(path, "r")
     except OSError as exc:
         raise DataFileError(path, f"cannot open the product file: {exc}") from exc
+
+    def arr(name):
+        if name not in ds.variables:
+            raise DataFileError(path, f"not a glider_adcp_nav product: no variable {name!r}")
+        return np.ma.filled(ds.variables[name][:].astype(float), np.nan)
+
     try:
-        def arr(name):
-            if name not in ds.variables:
-                raise DataFileError(path, f"missing variable {name!r}")
-            return np.ma.filled(ds.variables[name][:].astype(float), np.nan)
-
-        def attr(name):
-            if name not in ds.ncattrs():
-                raise DataFileError(path, f"missing global attribute {name!r}")
-            return ds.getncattr(name)
-
-        labels = str(attr("profile_labels")).split()
-        depth = arr("depth")
-        u, v, us, vs = arr("u"), arr("v"), arr("u_std"), arr("v_std")
-        count = arr("observation_count").astype(np.int64)
-        ptime = arr("profile_time")
-        profiles = tuple(CurrentProfile(time_s=ptime[i], depth_m=depth,
-                                        velocity_east_m_s=u[i], velocity_north_m_s=v[i],
-                                        std_east_m_s=us[i], std_north_m_s=vs[i],
-                                        observation_count=count[i], label=label)
-                         for i, label in enumerate(labels))
-        track = Track(time_s=arr("time"),
-                      **{a: arr(name) for name, (a, *_rest) in _TRACK_VARS.items()})
-        settings = {k[len("setting_"):]: _from_attr(ds.getncattr(k))
-                    for k in ds.ncattrs() if k.startswith("setting_")}
-        diagnostics = {k[len("diagnostic_"):]: float(ds.getncattr(k))
-                       for k in ds.ncattrs() if k.startswith("diagnostic_")}
-        return DiveSolution(
-            method=str(attr("method")), profiles=profiles, track=track,
-            datum_latitude_deg=float(attr("datum_latitude_deg")),
-            datum_longitude_deg=float(attr("datum_longitude_deg")),
-            ttw_scale=float(attr("ttw_scale")),
-            ttw_heading_offset_rad=float(attr("ttw_heading_offset_rad")),
-            adcp_residual_rms_m_s=float(attr("adcp_residual_rms_m_s")),
-            n_ensembles=int(attr("n_ensembles")), n_observations=int(attr("n_observations")),
-            solve_seconds=float(attr("solve_seconds")),
-            status=SolutionStatus(str(attr("status"))), settings=settings,
-            diagnostics=diagnostics)
-    except (KeyError, ValueError, IndexError) as exc:
-        raise DataFileError(path, f"not a glider_adcp_nav product: {exc}") from exc
+        yield ds, arr
     finally:
         ds.close()
+
+
+def read_solution_netcdf(path) -> DiveSolution:
+    """Read a product written by `write_solution_netcdf`. Raises DataFileError."""
+    path = Path(path)
+    try:
+        with _open_product(path) as (ds, arr):
+            def attr(name):
+                if name not in ds.ncattrs():
+                    raise DataFileError(path, f"missing global attribute {name!r}")
+                return ds.getncattr(name)
+
+            labels = str(attr("profile_labels")).split()
+            depth = arr("depth")
+            u, v, us, vs = arr("u"), arr("v"), arr("u_std"), arr("v_std")
+            count = arr("observation_count").astype(np.int64)
+            ptime = arr("profile_time")
+            profiles = tuple(CurrentProfile(time_s=ptime[i], depth_m=depth,
+                                            velocity_east_m_s=u[i], velocity_north_m_s=v[i],
+                                            std_east_m_s=us[i], std_north_m_s=vs[i],
+                                            observation_count=count[i], label=label)
+                             for i, label in enumerate(labels))
+            track = Track(time_s=arr("time"),
+                          **{a: arr(name) for name, (a, *_rest) in _TRACK_VARS.items()})
+            settings = {k[len("setting_"):]: _from_attr(ds.getncattr(k))
+                        for k in ds.ncattrs() if k.startswith("setting_")}
+            diagnostics = {k[len("diagnostic_"):]: float(ds.getncattr(k))
+                           for k in ds.ncattrs() if k.startswith("diagnostic_")}
+            return DiveSolution(
+                method=str(attr("method")), profiles=profiles, track=track,
+                datum_latitude_deg=float(attr("datum_latitude_deg")),
+                datum_longitude_deg=float(attr("datum_longitude_deg")),
+                ttw_scale=float(attr("ttw_scale")),
+                ttw_heading_offset_rad=float(attr("ttw_heading_offset_rad")),
+                adcp_residual_rms_m_s=float(attr("adcp_residual_rms_m_s")),
+                n_ensembles=int(attr("n_ensembles")), n_observations=int(attr("n_observations")),
+                solve_seconds=float(attr("solve_seconds")),
+                status=SolutionStatus(str(attr("status"))), settings=settings,
+                diagnostics=diagnostics)
+    except (KeyError, ValueError, IndexError) as exc:
+        raise DataFileError(path, f"not a glider_adcp_nav product: {exc}") from exc
 
 
 def _from_attr(value):
@@ -404,14 +416,9 @@ _SUMMARY_ATTRIBUTES = {"status": "status", "method": "method", "glider": "glider
 def read_product_summary(path) -> dict:
     """The mission-summary fields of a dive product (see `glider_adcp_nav.batch`):
     its attributes plus ``rejected``/``rejected_total`` from the ``rejected_*`` ones."""
-    import netCDF4
-
     path = Path(path)
-    try:
-        with netCDF4.Dataset(path, "r") as ds:
-            attrs = {k: _from_attr(ds.getncattr(k)) for k in ds.ncattrs()}
-    except OSError as exc:
-        raise DataFileError(path, f"cannot open the product file: {exc}") from exc
+    with _open_product(path) as (ds, _arr):
+        attrs = {k: _from_attr(ds.getncattr(k)) for k in ds.ncattrs()}
     if "method" not in attrs:
         raise DataFileError(path, "not a glider_adcp_nav product (no method attribute)")
     row = {key: attrs[name] for key, name in _SUMMARY_ATTRIBUTES.items() if name in attrs}
@@ -541,27 +548,14 @@ def _char_variable(ds, name, dim, strings, long_name) -> None:
 
 def _read_product_arrays(path) -> dict:
     """What `write_mission_netcdf` takes from one dive product."""
-    import netCDF4
-
     path = Path(path)
-    try:
-        ds = netCDF4.Dataset(path, "r")
-    except OSError as exc:
-        raise DataFileError(path, f"cannot open the product file: {exc}") from exc
-    try:
-        def arr(name):
-            if name not in ds.variables:
-                raise DataFileError(path, f"not a glider_adcp_nav product: no {name!r}")
-            return np.ma.filled(ds.variables[name][:].astype(float), np.nan)
-
+    with _open_product(path) as (ds, arr):
         attrs = {k: _from_attr(ds.getncattr(k)) for k in ds.ncattrs()}
         labels = str(attrs.get("profile_labels", "")).split()
         out = {name: arr(name) for name in ("depth", "u", "v", "u_std", "v_std",
                                             "profile_time")}
         for name in ("profile_latitude", "profile_longitude"):
             out[name] = arr(name) if name in ds.variables else np.full(len(labels), np.nan)
-    finally:
-        ds.close()
     out["leg"] = [{"descent": 0, "ascent": 1}.get(label, 2) for label in labels]
     rejected = sum(int(v) for k, v in attrs.items() if k.startswith("rejected_"))
     out.update(attrs=attrs, rejected_total=rejected, source=str(attrs.get("source", path)),
