@@ -35,6 +35,7 @@ def _coverage(scenario, solver):
             skill.coverage(np.concatenate(position_z)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["inverse2", "inverse_steady"])
 def test_95_percent_intervals_cover_the_truth(case):
     scenario = load_scenario("realtime_subset")

@@ -51,6 +51,7 @@ def colcon_install(tmp_path_factory):
     return ws / "install"
 
 
+@pytest.mark.slow
 def test_colcon_installs_every_executable_and_the_ament_marker(colcon_install):
     prefix = colcon_install / "glider_adcp_nav"
     for exe in EXECUTABLES:
@@ -64,6 +65,7 @@ def test_colcon_installs_every_executable_and_the_ament_marker(colcon_install):
     assert site and (site[0] / "glider_adcp_nav").is_dir() and (site[0] / "msg_adapters").is_dir()
 
 
+@pytest.mark.slow
 def test_each_node_executable_starts_and_exits_zero_on_sigint(colcon_install, tmp_path):
     prefix = colcon_install / "glider_adcp_nav"
     site = next(prefix.glob("lib/python3*/site-packages"))

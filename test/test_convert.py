@@ -42,6 +42,7 @@ def assert_records_equal(a, b):
         assert b.metadata.get(key) == value, key
 
 
+@pytest.mark.slow
 def test_round_trip_of_every_shared_dive(seaglider_data_dir, tmp_path):
     files = sorted(seaglider_data_dir.glob("*/p*.nc"))
     assert len(files) == 13
@@ -55,6 +56,7 @@ def test_round_trip_of_every_shared_dive(seaglider_data_dir, tmp_path):
         assert back.post_dive_fix is not None and back.pre_dive_fix is not None
 
 
+@pytest.mark.slow
 def test_convert_cli_combines_consecutive_dives(seaglider_data_dir, tmp_path, capsys):
     files = sorted((seaglider_data_dir / "sg265_downward").glob("p*.nc"))[:2]
     out = tmp_path / "bags"

@@ -66,6 +66,7 @@ def _paper_mean(table, method, key):
     return float(np.mean([table[("paper_like", s)][method][key] for s in PAPER_SEEDS]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", list(METHODS))
 def test_every_method_beats_both_baselines_on_paper_like(table, method):
     # Means over three seeded dives. Margins: positions >= 5 % better than TTW+DAC (the

@@ -27,6 +27,7 @@ def _captured(monkeypatch):
     return seen
 
 
+@pytest.mark.slow
 @pytest.mark.data
 def test_a_real_dive_figure_carries_the_references(seaglider_data_dir, tmp_path,
                                                    monkeypatch):

@@ -94,6 +94,7 @@ def run(request):
     return request.getfixturevalue(request.param)
 
 
+@pytest.mark.slow
 def test_every_process_exits_zero_on_sigint(run):
     assert run.graph.return_codes == {"recorder": 0, "estimator": 0, "postdive": 0,
                                       "replay": 0}, run.graph.logs

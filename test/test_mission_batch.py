@@ -223,6 +223,7 @@ def test_products_pass_the_cf_checker(mission, tmp_path):
         assert "profile_latitude" in ds["u"].coordinates
 
 
+@pytest.mark.slow
 def test_the_cf_checker_sees_a_broken_product(mission, tmp_path):
     """The checker test can fail: wrong units or none on a variable are reported."""
     out = tmp_path / "p.nc"

@@ -164,6 +164,7 @@ def test_time_beyond_int32_seconds_raises():
 
 # --- inputs: property round trips ----------------------------------------------------------
 
+@pytest.mark.slow
 @FRONT_ENDS
 @PROPERTY
 @given(e=ensembles())
@@ -326,6 +327,7 @@ def _as_tree(msg):
 
 # --- outputs: property round trips ----------------------------------------------------------
 
+@pytest.mark.slow
 @FRONT_ENDS
 @PROPERTY
 @given(p=profiles())
@@ -347,6 +349,7 @@ def test_profile_cloud_and_table_round_trip(m, p):
 @PROPERTY
 @given(ps=st.lists(st.sampled_from(PROFILE_LABELS), min_size=1, max_size=3, unique=True)
        .flatmap(lambda labels: st.tuples(*[profiles(label=lab) for lab in labels])))
+@pytest.mark.slow
 def test_several_profiles_round_trip(m, ps):
     cloud = m.profiles_to_cloud(ps)
     assert m.time_s_from_stamp(cloud.header.stamp) == max(p.time_s for p in ps)
@@ -494,6 +497,7 @@ def tracks(draw):
                  velocity_ttw_east_m_s=col(speeds), velocity_ttw_north_m_s=col(speeds))
 
 
+@pytest.mark.slow
 @FRONT_ENDS
 @PROPERTY
 @given(track=tracks())
@@ -517,6 +521,7 @@ def test_path_and_track_markers_properties(m, track):
         (track.east_m[keep[-1]], track.north_m[keep[-1]])
 
 
+@pytest.mark.slow
 @FRONT_ENDS
 @PROPERTY
 @given(p=profiles())
@@ -560,6 +565,7 @@ def test_markers(m):
                                         st.floats(allow_nan=False, allow_infinity=False),
                                         st.text(max_size=20)), max_size=10),
        level=st.integers(0, 3), t=st.one_of(st.none(), times))
+@pytest.mark.slow
 def test_diagnostics_round_trip(m, values, level, t):
     msg = m.diagnostics_to_msg("estimator: sliding window", level, "ok", values, t)
     if t is None:

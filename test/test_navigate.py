@@ -32,6 +32,7 @@ def summaries(mission):
     return result, surfacing, without
 
 
+@pytest.mark.slow
 def test_each_dive_is_judged_at_its_own_post_dive_fix(mission, summaries):
     result, surfacing, _ = summaries
     assert [s["dive"] for s in result] == [0, 1]
@@ -58,6 +59,7 @@ def test_the_prior_changes_the_second_dive_only(summaries):
     assert without[1]["surfacing_error_m"] != result[1]["surfacing_error_m"]
 
 
+@pytest.mark.slow
 def test_cli_writes_one_summary_per_dive(mission, summaries, tmp_path, capsys):
     _, _, without = summaries
     bags = []
@@ -77,6 +79,7 @@ def test_cli_writes_one_summary_per_dive(mission, summaries, tmp_path, capsys):
     assert "surfacing error" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_errors_are_one_readable_line(tmp_path, capsys):
     assert main(["navigate", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err

@@ -46,6 +46,7 @@ def _params(**values):
 
 # --- replay and recorder ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_replay_and_recorder_pass_every_message_byte_for_byte(ros, short_bag, tmp_path):
     from glider_adcp_nav.nodes.recorder_node import RecorderNode
     from glider_adcp_nav.nodes.replay_node import ReplayNode
@@ -176,6 +177,7 @@ def _accounted(status: dict, topics=("adcp/ensemble", "attitude", "pressure", "t
     return out
 
 
+@pytest.mark.slow
 def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, short_dive,
                                                                         short_bag):
     from nav_msgs.msg import Path
@@ -265,6 +267,7 @@ def _estimator_outputs(ros, prefix=""):
                           "/diagnostics": (DiagnosticArray, False)}, name="outputs")
 
 
+@pytest.mark.slow
 def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_bag):
     from msg_adapters import ros as adapters
 
@@ -440,6 +443,7 @@ def test_config_files_hold_every_setting_with_its_default():
                 assert lines[at - 1].strip().startswith("#"), f"{name}: {field} has no comment"
 
 
+@pytest.mark.slow
 def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
     from msg_adapters import ros as adapters
     from rclpy.qos import QoSProfile
@@ -467,6 +471,7 @@ def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
     assert first <= min(stamps) and max(stamps) <= last
 
 
+@pytest.mark.slow
 def test_replay_command_publishes_the_bag_and_exits_zero(ros, short_bag, tmp_path):
     import subprocess
 

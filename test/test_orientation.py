@@ -80,6 +80,7 @@ def _blank_surface_cells(src, dst, up_looking_geometry=True):
 @pytest.mark.parametrize("folder,name", [("sg171_upward", "p1710003.nc"),
                                          ("sg171_ekamsat", "p1710101.nc"),
                                          ("sg265_downward", "p2650003.nc")])
+@pytest.mark.slow
 def test_without_surface_echo_the_cells_decide(seaglider_data_dir, tmp_path, folder, name):
     path = _blank_surface_cells(seaglider_data_dir / folder / name, tmp_path / name)
     decision = read_adcp_orientation(path)

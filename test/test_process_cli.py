@@ -34,6 +34,7 @@ def bag_and_truth(sim, tmp_path_factory):
 
 @pytest.mark.parametrize("method,n_profiles", [("inverse", 1), ("inverse2", 2),
                                                ("statespace", 1)])
+@pytest.mark.slow
 def test_process_writes_cf_product_summary_and_plot(bag_and_truth, tmp_path, capsys,
                                                     method, n_profiles):
     bag, truth = bag_and_truth
@@ -76,6 +77,7 @@ def test_process_writes_cf_product_summary_and_plot(bag_and_truth, tmp_path, cap
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_config_yaml_top_level_and_section(bag_and_truth, tmp_path):
     bag, _ = bag_and_truth
     for text in ("depth_bin_m: 4\n", "inverse:\n  depth_bin_m: 4\n"):

@@ -45,6 +45,7 @@ def solutions(dives):
             for f, dive in dives for name, solve in METHODS.items()}
 
 
+@pytest.mark.slow
 def test_every_method_processes_every_dive(dives, solutions, record_property):
     for f, dive in dives:
         for name in METHODS:
@@ -112,6 +113,7 @@ def test_methods_agree_on_the_dive_averaged_profile(dives, solutions):
         assert np.sqrt(np.mean(d ** 2)) < 0.25, f.name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(MEASURED_RMS_DIFFERENCE))
 def test_difference_from_apl_uw_does_not_grow(seaglider_data_dir, name):
     path = next(seaglider_data_dir.glob(f"*/{name}"))

@@ -32,6 +32,7 @@ def real_dives(seaglider_data_dir) -> dict[str, list[tuple[Path, SeagliderDive]]
 
 # --- real dives -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_all_shared_dives_read_with_the_right_orientation(real_dives):
     for folder, (orientation, n, (zmin, zmax)) in FOLDERS.items():
         dives = real_dives[folder]
@@ -76,6 +77,7 @@ def test_real_dives_are_physically_plausible(real_dives):
                 assert 2.5 <= fix.horizontal_std_m <= 25.0
 
 
+@pytest.mark.slow
 def test_qc_report_accounts_for_every_cell(real_dives):
     for dives in real_dives.values():
         for path, dive in dives:

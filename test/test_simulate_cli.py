@@ -9,6 +9,7 @@ from glider_adcp_nav.io.truth import read_truth_netcdf
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 
 
+@pytest.mark.slow
 def test_simulate_writes_bag_and_truth_matching_the_simulation(tmp_path, capsys):
     rc = main(["simulate", "--scenario", "downlooking_shallow", "--seed", "3",
                "--output", str(tmp_path / "out"), "--set", "max_depth_m=60",
@@ -29,6 +30,7 @@ def test_simulate_writes_bag_and_truth_matching_the_simulation(tmp_path, capsys)
     assert "mcap-bag" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_existing_output_is_refused_unless_overwrite(tmp_path, capsys):
     args = ["simulate", "--scenario", "realtime_subset", "--seed", "1", "--output",
             str(tmp_path), "--set", "max_depth_m=40", "--set", "descent_gap_depth_m=10"]
@@ -38,6 +40,7 @@ def test_existing_output_is_refused_unless_overwrite(tmp_path, capsys):
     assert main(args + ["--overwrite"]) == 0
 
 
+@pytest.mark.slow
 def test_mission_writes_one_bag_per_dive(tmp_path):
     assert main(["simulate", "--scenario", "realtime_subset", "--seed", "2", "--dives", "2",
                  "--output", str(tmp_path), "--set", "max_depth_m=40",

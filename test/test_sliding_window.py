@@ -296,6 +296,7 @@ def test_innovation_statistics_are_reported(dive):
     assert est.estimate().update_seconds >= 0.0
 
 
+@pytest.mark.slow
 def test_mission_of_dives_stays_bounded_and_beats_dead_reckoning():
     """Three consecutive dives through one estimator, the window's own profile carried
     to the next dive (reset_dive at each new record). At each surfacing, the estimate

@@ -453,6 +453,7 @@ def _coverage_and_rmse(scenario, seeds, config):
             float(np.mean(pos_rmse)))
 
 
+@pytest.mark.slow
 def test_calibrated_with_a_time_varying_current():
     # Issue 4 item 6 with the scenarios' own currents (a 6 cm/s mode-1 internal tide),
     # on shortened dives to stay fast: the default current anomaly b(t) keeps the 95 %
