@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -35,13 +36,24 @@ def data_dir() -> Path:
                                ROOT.parent / "shared" / "data" / "seaglider"))
 
 
+#: CPU seconds (user + system) of the finished children, for `cli`.
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+CPU_SECONDS = []  # CPU s of each `cli` call, in call order (less load-dependent than wall)
+
+
 def cli(*args) -> float:
-    """Wall seconds of one `glider-adcp-nav` command (raises if it fails)."""
+    """Wall seconds of one `glider-adcp-nav` command (raises if it fails); its CPU
+    seconds (the command and its workers) are appended to CPU_SECONDS."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", MPLBACKEND="Agg")
-    t0 = time.perf_counter()
+    cpu0, t0 = _children_cpu_s(), time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "glider_adcp_nav.cli", *map(str, args)],
                           capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
+    CPU_SECONDS.append(_children_cpu_s() - cpu0)
     if done.returncode not in (0, 1):
         raise SystemExit(f"command failed ({done.returncode}): {args}\n{done.stderr}")
     return wall
@@ -73,19 +85,22 @@ def batch(inputs, out: Path, jobs: int, method: str):
     """(wall s, rows of the summary CSV) of one mission `process` command."""
     wall = cli("process", *inputs, "--output", out, "--jobs", jobs, "--method", method,
                "-q", "--overwrite")
+    batch.cpu_s = CPU_SECONDS[-1]
     with open(out / f"mission_{method}.csv", newline="") as stream:
         rows = list(csv.DictReader(stream))
     return wall, rows
 
 
 def singles(paths, out: Path, method: str):
-    """Wall seconds of one single-dive `process` command per path."""
-    return [cli("process", p, "--output", out / f"single_{k}.nc", "--method", method,
-                "-q", "--overwrite") for k, p in enumerate(paths)]
+    """(wall s, CPU s) of one single-dive `process` command per path."""
+    walls = [cli("process", p, "--output", out / f"single_{k}.nc", "--method", method,
+                 "-q", "--overwrite") for k, p in enumerate(paths)]
+    return list(zip(walls, CPU_SECONDS[-len(walls):])) if walls else []
 
 
-def report(label, wall, rows, jobs, single_walls, target_s):
+def report(label, wall, rows, jobs, single, target_s):
     n = len(rows)
+    single_walls = [w for w, _ in single]
     ok = sum(r["status"] == "ok" for r in rows)
     solve = sum(float(r["solve_seconds"] or 0) for r in rows) / max(n, 1)
     per_dive = wall * jobs / max(n, 1)
@@ -93,11 +108,17 @@ def report(label, wall, rows, jobs, single_walls, target_s):
           f"(target < {target_s:g} s: {'met' if wall < target_s else 'NOT met'}); "
           f"{per_dive * 1e3:.0f} ms per dive per worker = {per_dive / max(solve, 1e-9):.1f} x "
           f"the solve ({solve * 1e3:.0f} ms)")
-    if single_walls:
+    cpu_per_dive = batch.cpu_s / max(n, 1)
+    print(f"  CPU: {batch.cpu_s:.1f} s in all, {cpu_per_dive * 1e3:.0f} ms per dive "
+          f"(load-independent-ish; on {jobs} idle cores the wall would be about "
+          f"{batch.cpu_s / jobs:.1f} s)")
+    if single:
         mean = sum(single_walls) / len(single_walls)
-        print(f"  loop of {len(single_walls)} single `process` calls: {sum(single_walls):.1f} s, "
-              f"{mean * 1e3:.0f} ms per call (imports and set-up each time); batch per-dive "
-              f"cost / single call = {per_dive / mean:.2f}")
+        cpu = sum(c for _, c in single) / len(single)
+        print(f"  loop of {len(single)} single `process` calls: {sum(single_walls):.1f} s wall, "
+              f"{mean * 1e3:.0f} ms wall and {cpu * 1e3:.0f} ms CPU per call (imports and "
+              f"set-up each time); batch / single per dive: wall {per_dive / mean:.2f}, "
+              f"CPU {cpu_per_dive / cpu:.2f}")
     return per_dive
 
 
