@@ -234,3 +234,27 @@ def test_the_cf_checker_sees_a_broken_product(mission, tmp_path):
         ds["glider_depth"].delncattr("units")
     errors, warnings, infos, text = _cfchecks(out)
     assert errors >= 1 and infos >= 1, text[-3000:]
+
+
+def test_process_navigate_and_convert_share_the_reader_options():
+    from glider_adcp_nav.cli import build_parser
+
+    parser = build_parser()
+    common = ["--adcp-orientation", "down", "--heading-reference", "adcp",
+              "--magnetic-variation", "-1.5", "--qc-config", "qc.yaml"]
+    for argv in (["process", "p.nc", "-o", "x.nc"], ["navigate", "p.nc"],
+                 ["convert", "p.nc", "-o", "out"]):
+        args = parser.parse_args(argv + common)
+        assert (args.adcp_orientation, args.heading_reference, args.magnetic_variation,
+                args.qc_config) == ("down", "adcp", "-1.5", "qc.yaml"), argv[0]
+
+
+def test_reader_option_errors_name_the_flag(tmp_path, capsys):
+    qc = tmp_path / "qc.yaml"
+    qc.write_text("qc:\n  max_tilt_deg: 120\n")
+    bag = BAGS / f"{STEMS[2]}.mcap-bag"
+    for extra, flag in ((["--magnetic-variation", "200"], "--magnetic-variation"),
+                        (["--qc-config", str(qc)], "--qc-config")):
+        assert main(["navigate", str(bag), *extra]) == 2
+        err = capsys.readouterr().err
+        assert flag in err and "magnetic_variation_deg" not in err, err
