@@ -121,6 +121,8 @@ def test_usage_errors_exit_2(mission, tmp_path, capsys):
     assert main(["process", str(mission), "--output", str(out), "--summary-json",
                  str(tmp_path / "s.json")]) == 2
     assert "--summary-json" in capsys.readouterr().err
+    assert main(["process", str(mission), "--output", str(tmp_path / "m.nc")]) == 2
+    assert "names a file" in capsys.readouterr().err
     assert main(["process", str(tmp_path / "absent"), "--output", str(out)]) == 2
     assert "no such file" in capsys.readouterr().err
     assert main(["process", str(mission), "--output", str(out),

@@ -89,6 +89,9 @@ def run(args) -> int:
     history = getattr(args, "command_line", "glider-adcp-nav process")
     if _is_single_dive(args):
         return _run_single(args, options, config, history)
+    if args.output.endswith(".nc") and not Path(args.output).is_dir():
+        raise ConfigError("--output", f"{args.output} names a file; several dives or a "
+                                      "mission directory write into a directory")
     for flag in ("summary_json", "plot", "truth"):
         if getattr(args, flag):
             raise ConfigError("--" + flag.replace("_", "-"),
