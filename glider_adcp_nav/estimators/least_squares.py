@@ -1,0 +1,415 @@
+"""The one least-squares solver of every estimator: a banded chain plus a dense block.
+
+A problem (`LeastSquaresProblem`) is a real sparse design shared by the east and the
+north component (two data columns), a sigma per row, a `Partition` saying which unknowns
+form the chain (time-node states, in time order: their normal matrix is banded) and
+which the small dense block (profile nodes, separators), and optionally a few *cross*
+unknowns whose coefficients differ between the components (the complex TTW scale
+a = ar + i ai, which rotates east into north). The normal equations are solved with a
+banded Cholesky of the chain (`scipy.linalg.cholesky_banded`), a dense Cholesky of the
+Schur complement onto the dense block, and a small Schur complement for the cross
+unknowns; variances come from the same factors. Method: docs/method.md section 4.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from ..errors import EstimationError
+
+#: Unit vectors solved at once for chain variances (bounds memory at n_chain x this).
+_CHUNK = 256
+#: A pivot below this fraction of the largest diagonal entry marks a (numerically)
+#: singular system: Cholesky without pivoting would otherwise run on with tiny pivots.
+_PIVOT_TOL = 1e-13
+
+
+def huber_weights(normalised_residual, threshold: float) -> np.ndarray:
+    """IRLS weights of the Huber loss for residuals already divided by their sigma:
+    1 where |r| <= threshold, threshold / |r| beyond. A complex residual (east + i
+    north) gets one weight from its magnitude."""
+    if not threshold > 0:
+        raise ValueError(f"Huber threshold must be > 0, got {threshold!r}")
+    r = np.abs(np.asarray(normalised_residual))
+    w = np.ones_like(r, dtype=float)
+    big = r > threshold
+    w[big] = threshold / r[big]
+    return w
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Partition:
+    """Which unknowns form the chain (`chain`, in chain order: unknowns of neighbouring
+    time nodes next to each other) and which the dense block (`dense`); together they
+    hold every unknown exactly once."""
+
+    chain: np.ndarray
+    dense: np.ndarray
+
+    def __post_init__(self):
+        chain = np.asarray(self.chain, dtype=np.int64).ravel()
+        dense = np.asarray(self.dense, dtype=np.int64).ravel()
+        order = np.concatenate([chain, dense])
+        if order.size and (order.min() < 0 or np.bincount(order).max() != 1
+                           or order.max() != order.size - 1):
+            raise EstimationError("chain and dense indices must split the unknowns exactly")
+        object.__setattr__(self, "chain", chain)
+        object.__setattr__(self, "dense", dense)
+
+    @property
+    def n_unknowns(self) -> int:
+        return self.chain.size + self.dense.size
+
+    @property
+    def order(self) -> np.ndarray:
+        """Unknown index at each solver position ([chain, dense])."""
+        return np.concatenate([self.chain, self.dense])
+
+    @property
+    def position(self) -> np.ndarray:
+        """Solver position of each unknown."""
+        out = np.empty(self.n_unknowns, dtype=np.int64)
+        out[self.order] = np.arange(self.n_unknowns)
+        return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class NormalEquations:
+    """The real normal equations, shared unknowns y_c in solver order [chain | dense]
+    (the same matrix for both components c = east, north), then the cross unknowns s:
+
+        N y_c + K_c s = b_c,   K_e^T y_e + K_n^T y_n + Q s = b_s,
+
+    with N = [[C, M], [M^T, D]], C banded (`chain_band`, LAPACK lower band storage)."""
+
+    partition: Partition
+    chain_band: np.ndarray      # (bandwidth + 1, n_chain)
+    coupling: object            # M (n_chain, n_dense), sparse or dense
+    dense: np.ndarray           # D (n_dense, n_dense)
+    rhs: np.ndarray             # (n, 2): b_east, b_north in solver order
+    cross_coupling: np.ndarray  # (2, n, p): K_east, K_north in solver order
+    cross_block: np.ndarray     # Q (p, p)
+    cross_rhs: np.ndarray       # b_s (p,)
+
+    @classmethod
+    def from_complex_information(cls, information, eta, chain, dense, cross=()):
+        """The real form of complex normal equations Lambda z = eta (z = east + i north,
+        Lambda Hermitian: the sliding window's information form) over the unknowns
+        `chain` (in chain order) and `dense` (their coefficients must be real: east and
+        north decouple there) and `cross` (any complex coupling; each one gives the cross
+        unknowns Re z, Im z, all real parts first). The shared unknowns are numbered
+        [chain, dense]."""
+        chain, dense, cross = (np.asarray(i, dtype=np.int64) for i in (chain, dense, cross))
+        shared = np.concatenate([chain, dense])
+        block = information[np.ix_(shared, shared)]
+        if np.any(block.imag):
+            raise EstimationError("the information of the chain and dense unknowns must be "
+                                  "real (only cross unknowns may couple east and north)")
+        block = block.real
+        n_c = chain.size
+        c = information[np.ix_(shared, cross)]                 # (n, q) complex
+        q = information[np.ix_(cross, cross)]
+        # Complex product c * s as real 2x2 blocks: east (Re c, -Im c), north (Im c, Re c).
+        k = np.stack([np.hstack([c.real, -c.imag]), np.hstack([c.imag, c.real])])
+        return cls(partition=Partition(np.arange(n_c), np.arange(n_c, shared.size)),
+                   chain_band=lower_band(block[:n_c, :n_c]), coupling=block[:n_c, n_c:],
+                   dense=block[n_c:, n_c:],
+                   rhs=np.column_stack([eta[shared].real, eta[shared].imag]),
+                   cross_coupling=k,
+                   cross_block=np.block([[q.real, -q.imag], [q.imag, q.real]]),
+                   cross_rhs=np.concatenate([eta[cross].real, eta[cross].imag]))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LeastSquaresProblem:
+    """Minimise sum_rows sum_c ((A y_c + B_c s - d_c) / sigma)^2 over c = east, north.
+
+    design: A, sparse real (r, n), shared by both components; sigma: (r,) > 0;
+    data: (r, 2) [east, north]; partition: chain and dense unknowns of A;
+    cross_east, cross_north: B_c (r, p), sparse or dense, or None for no cross unknowns.
+    A row with no entry in A (a prior on the cross unknowns) is allowed.
+    """
+
+    design: sp.csr_matrix
+    sigma: np.ndarray
+    data: np.ndarray
+    partition: Partition
+    cross_east: object = None
+    cross_north: object = None
+
+    def __post_init__(self):
+        sigma = np.asarray(self.sigma, dtype=float).ravel()
+        r = self.design.shape[0]
+        if sigma.shape != (r,) or not np.all(sigma > 0) or not np.all(np.isfinite(sigma)):
+            raise EstimationError(f"row sigmas must be {r} finite values > 0")
+        if self.design.shape[1] != self.partition.n_unknowns:
+            raise EstimationError(f"the design has {self.design.shape[1]} columns, the "
+                                  f"partition {self.partition.n_unknowns} unknowns")
+        object.__setattr__(self, "sigma", sigma)
+
+    @property
+    def n_cross(self) -> int:
+        return 0 if self.cross_east is None else self.cross_east.shape[1]
+
+    def normal_equations(self) -> NormalEquations:
+        """A^T W A split into chain band, coupling and dense block (W = diag sigma^-2)."""
+        part = self.partition
+        w = 1.0 / self.sigma ** 2
+        a = sp.csr_matrix(self.design)
+        awt = (a.T.multiply(w[None, :])).tocsr()          # A^T W
+        normal = (awt @ a).tocoo()
+        pos = part.position
+        i, j, v = pos[normal.row], pos[normal.col], normal.data
+        n_c = part.chain.size
+        in_chain = (i < n_c) & (j < n_c) & (i >= j)
+        bandwidth = int((i - j)[in_chain].max(initial=0))
+        band = np.zeros((bandwidth + 1, n_c))
+        np.add.at(band, ((i - j)[in_chain], j[in_chain]), v[in_chain])
+        cpl = (i < n_c) & (j >= n_c)
+        coupling = sp.csc_matrix((v[cpl], (i[cpl], j[cpl] - n_c)),
+                                 shape=(n_c, part.dense.size))
+        dense = np.zeros((part.dense.size, part.dense.size))
+        dd = (i >= n_c) & (j >= n_c)
+        np.add.at(dense, (i[dd] - n_c, j[dd] - n_c), v[dd])
+        order = part.order
+        rhs = (awt @ np.asarray(self.data, dtype=float))[order]
+        p = self.n_cross
+        k = np.zeros((2, part.n_unknowns, p))
+        q = np.zeros((p, p))
+        b_s = np.zeros(p)
+        for c, b in enumerate((self.cross_east, self.cross_north)):
+            if b is None:
+                continue
+            b = sp.csr_matrix(b)
+            wb = b.multiply(w[:, None]).tocsr()
+            k[c] = (awt @ b).toarray()[order]
+            q += (b.T @ wb).toarray()
+            b_s += wb.T @ self.data[:, c]
+        return NormalEquations(part, band, coupling, dense, rhs, k, q, b_s)
+
+    def residuals(self, solution: "LeastSquaresSolution") -> np.ndarray:
+        """A y_c + B_c s - d_c of every row, (r, 2)."""
+        r = self.design @ solution.unknowns - self.data
+        if self.n_cross:
+            r[:, 0] += self.cross_east @ solution.cross
+            r[:, 1] += self.cross_north @ solution.cross
+        return r
+
+    def chi2(self, residuals) -> float:
+        """Weighted sum of squares of (r, 2) `residuals` over both components."""
+        return float(np.sum(np.asarray(residuals) ** 2 / self.sigma[:, None] ** 2))
+
+
+def lower_band(matrix: np.ndarray) -> np.ndarray:
+    """LAPACK lower band storage ab[i, j] = C[j + i, j] of a dense symmetric banded C
+    (bandwidth from its nonzero pattern)."""
+    n = matrix.shape[0]
+    rows, cols = np.nonzero(np.tril(matrix))
+    bandwidth = int((rows - cols).max(initial=0))
+    ab = np.zeros((bandwidth + 1, n))
+    for i in range(bandwidth + 1):
+        ab[i, :n - i] = np.diagonal(matrix, -i)
+    return ab
+
+
+def solve_least_squares(problem: LeastSquaresProblem) -> "LeastSquaresSolution":
+    """The least-squares solution of `problem`, with its covariance available from the
+    factors (`LeastSquaresSolution`)."""
+    solution = solve_normal_equations(problem.normal_equations())
+    return solution
+
+
+def solve_normal_equations(normal: NormalEquations) -> "LeastSquaresSolution":
+    """Solve real normal equations (`NormalEquations`); raises EstimationError when they
+    are not (numerically) positive definite."""
+    return LeastSquaresSolution(normal, _ChainFactor(normal))
+
+
+class _ChainFactor:
+    """Factors of N = [[C, M], [M^T, D]]: C = L L^T (banded), Y = C^-1 M,
+    S = D - M^T Y = F F^T (dense)."""
+
+    def __init__(self, normal: NormalEquations):
+        band, dense = normal.chain_band, np.array(normal.dense, dtype=float)
+        coupling = normal.coupling
+        n_c = band.shape[1]
+        scale = max(float(band[0].max(initial=0.0)), float(np.diag(dense).max(initial=0.0)))
+        try:
+            if n_c:
+                self.chain_factor = sla.cholesky_banded(band, lower=True, check_finite=False)
+                m = coupling.toarray() if sp.issparse(coupling) else np.asarray(coupling)
+                self.y = sla.cho_solve_banded((self.chain_factor, True), m,
+                                              check_finite=False)
+                dense -= coupling.T @ self.y
+            else:
+                self.chain_factor = np.zeros((1, 0))
+                self.y = np.zeros((0, dense.shape[0]))
+            self.schur_factor = sla.cholesky(dense, lower=True, check_finite=False,
+                                             overwrite_a=True)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise EstimationError(f"the normal equations are not positive definite ({exc}): "
+                                  "a noise level or prior is degenerate, or the data do not "
+                                  "determine every unknown") from exc
+        pivots = np.concatenate([self.chain_factor[0], np.diag(self.schur_factor)]) ** 2
+        if pivots.size and (scale == 0 or not np.all(np.isfinite(pivots))
+                            or pivots.min() < _PIVOT_TOL * scale):
+            raise EstimationError(f"the least-squares system of {pivots.size} unknowns is "
+                                  "singular or nearly so: the data do not determine them")
+        self.coupling = coupling
+        self.n_chain = n_c
+        self._schur_inverse_factor = None
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """N^-1 rhs for rhs (n, k) in solver order."""
+        n_c = self.n_chain
+        x = np.empty(rhs.shape)
+        w = sla.cho_solve_banded((self.chain_factor, True), rhs[:n_c],
+                                 check_finite=False) if n_c else rhs[:0]
+        x_d = sla.cho_solve((self.schur_factor, True), rhs[n_c:] - self.coupling.T @ w,
+                            check_finite=False)
+        x[n_c:] = x_d
+        x[:n_c] = w - self.y @ x_d
+        return x
+
+    @property
+    def schur_inverse_factor(self) -> np.ndarray:
+        """F^-1 (lower triangular): S^-1 = F^-T F^-1."""
+        if self._schur_inverse_factor is None:
+            inv, info = sla.lapack.dtrtri(self.schur_factor, lower=1)
+            if info != 0:
+                raise EstimationError("singular Schur complement in the least-squares solve")
+            self._schur_inverse_factor = np.tril(inv)
+        return self._schur_inverse_factor
+
+    def _dense_rows(self, positions) -> np.ndarray:
+        """V with N^-1[P, P] = C^-1[P, P] + V S^-1 V^T: Y_r for chain positions, -e_j for
+        dense ones (N^-1's dense columns are [-Y S^-1; S^-1])."""
+        n_c = self.n_chain
+        v = np.zeros((positions.size, self.schur_factor.shape[0]))
+        in_chain = positions < n_c
+        v[in_chain] = self.y[positions[in_chain]]
+        v[np.flatnonzero(~in_chain), positions[~in_chain] - n_c] = -1.0
+        return v
+
+    def inverse_diagonal(self, positions) -> np.ndarray:
+        """diag(N^-1) at solver positions: |L^-1 e_r|^2 + |F^-1 V_r|^2."""
+        positions = np.asarray(positions, dtype=np.int64)
+        z = self.schur_inverse_factor @ self._dense_rows(positions).T
+        out = np.einsum("ij,ij->j", z, z)
+        rows = np.flatnonzero(positions < self.n_chain)
+        for start in range(0, rows.size, _CHUNK):
+            sel = rows[start:start + _CHUNK]
+            r = positions[sel]
+            # L^-1 e_r is zero above r: solve from the chunk's first row on.
+            first = int(r.min())
+            e = np.zeros((self.n_chain - first, sel.size))
+            e[r - first, np.arange(sel.size)] = 1.0
+            z, info = sla.lapack.dtbtrs(self.chain_factor[:, first:], e, uplo="L")
+            if info != 0:
+                raise EstimationError("singular chain factor in the least-squares solve")
+            out[sel] += np.einsum("ij,ij->j", z, z)
+        return out
+
+    def inverse_block(self, positions) -> np.ndarray:
+        """N^-1[P, P] for a few solver positions P."""
+        positions = np.asarray(positions, dtype=np.int64)
+        z = self.schur_inverse_factor @ self._dense_rows(positions).T
+        out = z.T @ z
+        chain = np.flatnonzero(positions < self.n_chain)
+        if chain.size:
+            e = np.zeros((self.n_chain, chain.size))
+            e[positions[chain], np.arange(chain.size)] = 1.0
+            c_inv = sla.cho_solve_banded((self.chain_factor, True), e, check_finite=False)
+            out[np.ix_(chain, chain)] += c_inv[positions[chain]]
+        return out
+
+
+class LeastSquaresSolution:
+    """Solution of `NormalEquations`: `unknowns` (n, 2) [east, north] in the problem's
+    order, `cross` (p,), and the posterior covariance from the factors (never a dense
+    inverse of N). With the cross unknowns eliminated last,
+        y_c = h_c - G_c s,  h_c = N^-1 b_c,  G_c = N^-1 K_c,
+        T = Q - sum_c K_c^T G_c,  Cov(s) = T^-1,
+        Cov(y_c, y_c') = [c = c'] N^-1 + G_c T^-1 G_c'^T."""
+
+    def __init__(self, normal: NormalEquations, factor: _ChainFactor):
+        self.partition = normal.partition
+        self._factor = factor
+        p = normal.cross_block.shape[0]
+        columns = factor.solve(np.column_stack([normal.rhs, normal.cross_coupling[0],
+                                                normal.cross_coupling[1]]))
+        h, self._gain = columns[:, :2], (columns[:, 2:2 + p], columns[:, 2 + p:])
+        k_e, k_n = normal.cross_coupling
+        t = normal.cross_block - k_e.T @ self._gain[0] - k_n.T @ self._gain[1]
+        if p:
+            try:
+                t_factor = sla.cho_factor(t, lower=True, check_finite=False)
+            except np.linalg.LinAlgError as exc:
+                raise EstimationError("the cross unknowns (TTW scale) are not determined: "
+                                      f"their Schur complement is not positive definite "
+                                      f"({exc})") from exc
+            self.cross = sla.cho_solve(t_factor, normal.cross_rhs - k_e.T @ h[:, 0]
+                                       - k_n.T @ h[:, 1], check_finite=False)
+            self.cross_covariance = sla.cho_solve(t_factor, np.eye(p), check_finite=False)
+        else:
+            self.cross = np.zeros(0)
+            self.cross_covariance = np.zeros((0, 0))
+        y = h - np.column_stack([self._gain[0] @ self.cross, self._gain[1] @ self.cross])
+        self.unknowns = y[self.partition.position]
+
+    @property
+    def complex_unknowns(self) -> np.ndarray:
+        """unknowns as east + i north."""
+        return self.unknowns[:, 0] + 1j * self.unknowns[:, 1]
+
+    def variance(self, indices) -> np.ndarray:
+        """(len(indices), 2) posterior variances [east, north] of the unknowns `indices`."""
+        pos = self.partition.position[np.asarray(indices, dtype=np.int64)]
+        base = self._factor.inverse_diagonal(pos)
+        out = np.column_stack([base, base])
+        for c, g in enumerate(self._gain):
+            gp = g[pos]
+            out[:, c] += np.einsum("ij,jk,ik->i", gp, self.cross_covariance, gp)
+        return out
+
+    def covariance(self, indices) -> np.ndarray:
+        """Posterior covariance (2k, 2k) of [east of `indices`, north of `indices`]."""
+        pos = self.partition.position[np.asarray(indices, dtype=np.int64)]
+        k = pos.size
+        out = np.zeros((2 * k, 2 * k))
+        base = self._factor.inverse_block(pos)
+        out[:k, :k] = out[k:, k:] = base
+        gains = [g[pos] for g in self._gain]
+        for a in range(2):
+            for b in range(2):
+                out[a * k:(a + 1) * k, b * k:(b + 1) * k] += \
+                    gains[a] @ self.cross_covariance @ gains[b].T
+        return out
+
+    def cross_unknown_covariance(self, indices) -> np.ndarray:
+        """Cov(y_c[indices], s) for c = east, north: (2, len(indices), p)."""
+        pos = self.partition.position[np.asarray(indices, dtype=np.int64)]
+        return np.stack([-g[pos] @ self.cross_covariance for g in self._gain])
+
+
+def split_complex_design(design, data, cross_columns):
+    """(real shared design, data (r, 2), B_east, B_north) of a complex design whose
+    columns `cross_columns` alone carry complex coefficients (the TTW scale's -u_p): for
+    each such column c and unknown s = sr + i si, c s = (cr sr - ci si) + i (ci sr + cr
+    si), so B_east = [Re c, -Im c], B_north = [Im c, Re c] over (all sr, all si). The other
+    columns keep their order; their coefficients must be real."""
+    a = sp.csc_matrix(design)
+    cross_columns = np.asarray(cross_columns, dtype=np.int64)
+    keep = np.setdiff1d(np.arange(a.shape[1]), cross_columns)
+    shared = a[:, keep]
+    if np.any(shared.data.imag):
+        raise EstimationError("complex coefficients outside the cross unknowns")
+    c = a[:, cross_columns]
+    b_east = sp.hstack([c.real, -c.imag]).tocsr()
+    b_north = sp.hstack([c.imag, c.real]).tocsr()
+    d = np.asarray(data)
+    return shared.real.tocsr(), np.column_stack([d.real, d.imag]), b_east, b_north
