@@ -1,9 +1,9 @@
 """Global least-squares inverse of one dive (paper section III), one or two profiles.
 
 Notation: horizontal vectors are complex numbers, east + i north. East and north share
-one real design matrix (its normal matrix factorised once, `linalg.ChainLeastSquares`);
-they are coupled only through the complex flight-model scale a, which can rotate as well
-as scale.
+one real design matrix (`least_squares`: two data columns); they are coupled only through
+the complex flight-model scale a, which can rotate as well as scale (its real and
+imaginary parts are the solver's cross unknowns).
 
 Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles, q scale nodes):
 
@@ -12,8 +12,8 @@ Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles, q scale nod
           (u_o^2(z_0) .. u_o^2(z_{m-1})),       (two profiles: 1 = descent, 2 = ascent)
           X(t_0) .. X(t_{k-1}) ]                glider position east/north of the datum, m
     a(s_0) .. a(s_{q-1})                        complex TTW scale at the scale nodes
-                                                (if fit_ttw_scale; eliminated by a small
-                                                Schur complement, `_SharedSolve`)
+                                                (if fit_ttw_scale; the cross unknowns
+                                                [Re a, Im a] of `least_squares`)
 
 The time nodes t_j are the ADCP ensemble times and the GPS fix times plus gap-filling
 nodes at the mean ensemble spacing (`grids.time_grid`) over the span from the first to
@@ -87,26 +87,12 @@ Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
    there differs by that fix's error, which the std includes. Without any fix,
    X(t_0) = 0 and positions are relative.
 
-Solver: the normal matrix N = A^T W A has the shape of the state-space one. Ordered as
-the chain (u_g(t_j), X(t_j)) per time node -- rows 2, 3, 7, 9 link nodes at most two
-apart, a band of 4 -- and the dense block of the profile node(s), N = [[C, M], [M^T, D]]
-is solved by `chain_solver.schur_solve` (banded Cholesky of C, dense Cholesky of the
-Schur complement S = D - M^T C^-1 M; `linalg.ChainLayout` assembles C, M, D from the
-rows with one weighted sum). With two profiles the two time nodes at the bottom join
-the dense block: the chain then splits into a descent and an ascent part, each solved
-against its own profile only. Further separator pairs every PART_NODES nodes cut each
-part into pieces that see only the profile nodes of their depths (`chain_layout`).
-IRLS changes only the weights of the down-weighted ADCP cells: later iterations keep
-the first factorisation and add the change as a low-rank (Woodbury) term
-(`ChainLeastSquares.reweighted`).
-
-Uncertainty: the posterior covariance of the unknowns is N^-1 (plus the rank-2q term of
-a), computed once, after the last IRLS iteration, from the factors, no dense inverse:
-profile variances are diag(S^-1) (from the inverse of S's triangular factor), position
-variances diag(C^-1) (forward solves at the wanted nodes, `SchurSolution`) plus
-diag(Y S^-1 Y^T), Y = C^-1 M (`ChainLeastSquares.covariance_diagonal`). Positions are
-exact at up to `position_std_max_points` nodes (refined towards the fixes) and
-interpolated between.
+Solver (`least_squares`, docs/method.md section 4): the chain is (u_g(t_j), X(t_j)) per
+time node -- rows 2, 3, 7, 9 link nodes at most two apart, a band of 4 -- and the dense
+block the profile node(s); a is eliminated last. IRLS re-solves with the new ADCP
+weights. The posterior covariance (profile nodes; positions exact at up to
+`position_std_max_points` nodes, refined towards the fixes, and interpolated between)
+comes from the same factors, after the last iteration.
 
 Honest scaling: with the configured noise levels the a-posteriori variance factor
 s0^2 = chi2 / (2 rows - 2 unknowns) should be ~1. When it exceeds 1 the noise levels
@@ -132,7 +118,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
@@ -143,8 +128,8 @@ from ..errors import ConfigError
 from ..types import CurrentProfile
 from ..errors import EstimationError
 from . import baselines, grids
-from .chain_solver import separator_blocks
-from .linalg import ChainLayout, ChainLeastSquares, huber_weights
+from .least_squares import (LeastSquaresProblem, LeastSquaresSolution, Partition,
+                            huber_weights, solve_least_squares)
 from .observations import DiveInputs, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
 
@@ -158,11 +143,6 @@ INTEGRATION_ERROR_M = 0.01
 #: the real Seaglider dives (some of which never settle: weights keep flipping). 0.1
 #: would save one iteration (~1.3 ms) but moves real profiles by up to 0.27 std.
 IRLS_WEIGHT_TOL = 0.05
-
-#: Time nodes per independent piece of the chain (`chain_layout`). With the pieces packed
-#: into runs (`chain_solver.part_groups`), 128 is ~5 % faster than 256 on a paper-like
-#: dive (1080 nodes), and 96-176 are all within 2 % of it.
-PART_NODES = 128
 
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
@@ -256,12 +236,10 @@ def solve_two_profile_inverse(record: DiveRecord,
 
 
 def inverse_system(record: DiveRecord, config: InverseConfig | None = None, *,
-                   two_profiles: bool = True) -> SimpleNamespace:
-    """The assembled rows of the inverse for `record` (for benchmarks and tests):
-    ``design`` (sparse, real, shared by east and north), ``data`` (complex),
-    ``sigma`` (before any robust reweighting), the unknown layout (``ig``, ``io``, ``ix``,
-    ``n``) and the TTW-scale coupling. Raises like `solve_inverse`; a record with too
-    few ensembles raises EstimationError here."""
+                   two_profiles: bool = True) -> InverseSystem:
+    """The assembled rows of the inverse for `record` (for benchmarks and tests), sigmas
+    before any robust reweighting. Raises like `solve_inverse`; a record with too few
+    ensembles raises EstimationError here."""
     config = InverseConfig() if config is None else config
     inputs = prepare(record, config.surface_fix_window_s if config.use_surface_fixes else 0.0)
     if len(record.ttw) < 2 or inputs.n_ensembles_with_data < config.min_ensembles:
@@ -305,149 +283,45 @@ def _two_columns(z) -> np.ndarray:
     return np.column_stack([z.real, z.imag])
 
 
-class _SharedSolve:
-    """East and north share the real design A (ny unknowns each); the complex TTW scale
-    a(t), piecewise linear on q scale nodes (a_l = ar_l + i ai_l), couples them through
-    the TTW rows only. A TTW row j with scale-node weights W_jl adds -sum_l W_jl a_l p_j:
-        east:  -sum_l W_jl (ar_l p_e - ai_l p_n),  north: -sum_l W_jl (ai_l p_e + ar_l p_n),
-    i.e. columns B_e = [-W p_e, W p_n], B_n = [-W p_n, -W p_e] over (ar, ai).
-    With N = A^T W A (`ChainLeastSquares`) factorised once, the
-    2q scale unknowns are eliminated by a small Schur complement:
-        y_c = h_c - G_c a,  h_c = N^-1 b_c,  G_c = N^-1 A^T W B_c,
-        S = Q + P - sum_c (A^T W B_c)^T G_c,   Cov(a) = S^-1,
-        Cov(y_c) = N^-1 + G_c S^-1 G_c^T,
-    with P the prior precision of a (rows 6) and Q = sum_c B_c^T W B_c.
-    """
+@dataclasses.dataclass(frozen=True, eq=False)
+class InverseSystem:
+    """The inverse of one dive as assembled (`_assemble`): every row of the module
+    docstring as one least-squares problem, and where its unknowns and rows are.
 
-    @staticmethod
-    def scale_columns(design, sigma, ttw_rows, coupling, data, prior_rows, prior_sigma,
-                      prior_mean):
-        """The TTW-scale terms of the class docstring that IRLS never changes (only the
-        TTW rows and the prior enter, whose weights it leaves alone): B_e, B_n, the extra
-        right-hand sides [A^T W B_e, A^T W B_n] of every solve, and Q + P with its
-        right-hand side; None without a scale fit. Computed once per dive."""
-        if ttw_rows is None:
-            return None
-        w = 1.0 / np.asarray(sigma, dtype=float)[ttw_rows] ** 2
-        c_r, c_i = coupling.real, coupling.imag                 # (r_T, q): -W_jl p_j
-        b_e = np.hstack([c_r, -c_i])                           # d(row_e)/d(ar, ai)
-        b_n = np.hstack([c_i, c_r])
-        a_t = design[ttw_rows].T
-        extra = a_t @ np.hstack([w[:, None] * b_e, w[:, None] * b_n])
-        # Prior rows act on ar and ai alike (real coefficients, complex data).
-        pw = 1.0 / np.asarray(prior_sigma) ** 2
-        r_w = prior_rows * pw[:, None]
-        p_block = prior_rows.T @ r_w
-        zero = np.zeros_like(p_block)
-        pm = np.asarray(prior_mean, dtype=complex)
-        d = _two_columns(np.asarray(data)[ttw_rows])
-        q_mat = b_e.T @ (w[:, None] * b_e) + b_n.T @ (w[:, None] * b_n) + \
-            np.block([[p_block, zero], [zero, p_block]])
-        q_vec = b_e.T @ (w * d[:, 0]) + b_n.T @ (w * d[:, 1]) + \
-            np.concatenate([r_w.T @ pm.real, r_w.T @ pm.imag])
-        # base_products: (X, m^T G, m^T h) of the base solution X, filled by the first
-        # `_SharedSolve` on it and reused by the IRLS iterations that keep X.
-        return SimpleNamespace(ttw_rows=ttw_rows, b_e=b_e, b_n=b_n, extra=extra,
-                               q_mat=q_mat, q_vec=q_vec, prior_rows=prior_rows,
-                               prior_w=pw, prior_mean=pm, base_products=None)
+    Unknowns per component: u_g at `velocity_index` + j, profile p at
+    `profile_index[p]` + i, X at `position_index` + j (j < n_nodes time nodes, i <
+    n_depth depth nodes); the cross unknowns [Re a, Im a] on the scale nodes."""
 
-    @staticmethod
-    def rhs_columns(data, columns, n_unknowns):
-        """(data as [east, north], extra right-hand sides) of `ChainLeastSquares.solve_with`
-        (also its `prime`)."""
-        extra = np.zeros((n_unknowns, 0)) if columns is None else columns.extra
-        return _two_columns(data), extra
-
-    def __init__(self, ls: ChainLeastSquares, data, columns, prime=None):
-        self.ls = ls
-        d, extra = self.rhs_columns(data, columns, ls.n_unknowns) if prime is None else prime
-        self.fit = columns is not None
-        if not self.fit:
-            self.y = ls.solve_with(d, extra)
-            self.a = np.zeros(0)
-            self.g = {}
-            self.s_inv = np.zeros((0, 0))
-            return
-        q2 = columns.b_e.shape[1]
-        m_e, m_n = extra[:, :q2], extra[:, q2:]
-        # solve_with = X - U Z (a reweighting's low-rank term, `solve_with_low_rank`):
-        # every product below takes X and Z apart, so the n x c x (2 + 2q) product U Z is
-        # never formed -- the extra columns' products with U are m^T U = (A_c X_m)^T.
-        x, z, a_c_x = ls.solve_with_low_rank(d, extra)
-        h, g_e, g_n = x[:, :2], x[:, 2:2 + q2], x[:, 2 + q2:]
-        z_h, z_e, z_n = z[:, :2], z[:, 2:2 + q2], z[:, 2 + q2:]
-        mu_e, mu_n = a_c_x[:, 2:2 + q2].T, a_c_x[:, 2 + q2:].T
-        self._prior_rows, self._prior_w = columns.prior_rows, columns.prior_w
-        self._prior_mean = columns.prior_mean
-        # m^T X of the base solution X is the same in every IRLS iteration: kept.
-        if columns.base_products is None or columns.base_products[0] is not x:
-            columns.base_products = (x, m_e.T @ g_e + m_n.T @ g_n,
-                                     m_e.T @ h[:, 0] + m_n.T @ h[:, 1])
-        _x, m_g, m_h = columns.base_products
-        schur = columns.q_mat - m_g + mu_e @ z_e + mu_n @ z_n
-        self.s_inv = np.linalg.inv(schur)                     # 2q x 2q only
-        self.a = self.s_inv @ (columns.q_vec - m_h + mu_e @ z_h[:, 0] + mu_n @ z_h[:, 1])
-        self.y = np.column_stack([h[:, 0] - g_e @ self.a, h[:, 1] - g_n @ self.a])
-        if z.shape[0]:
-            self.y -= ls.low_rank_apply(np.column_stack([z_h[:, 0] - z_e @ self.a,
-                                                         z_h[:, 1] - z_n @ self.a]))
-        self.g, self._z_g = {0: g_e, 1: g_n}, {0: z_e, 1: z_n}   # G = g - U z_g
-        self._b_cols = (columns.ttw_rows, columns.b_e, columns.b_n)
+    problem: LeastSquaresProblem
+    inputs: DiveInputs
+    time_s: np.ndarray              # time nodes (k,)
+    glider_depth_m: np.ndarray      # glider depth at the time nodes (k,)
+    depth_m: np.ndarray             # profile depth nodes (m,)
+    n_profiles: int
+    velocity_index: int
+    profile_index: tuple
+    position_index: int
+    adcp_rows: slice                # the ADCP rows (1), the only ones IRLS reweights
+    cell_profile: np.ndarray        # profile of each ADCP cell (0 descent / 1 ascent)
+    node_profile: np.ndarray        # profile of each time node
+    at_surface: np.ndarray          # time nodes outside the submerged interval
+    fix_nodes: np.ndarray           # time node of each GPS fix used
+    scale_nodes_s: np.ndarray       # TTW-scale nodes (q,), empty without a scale fit
+    scale_weights: np.ndarray       # (k, q) interpolation of a to the time nodes
+    ttw_depth_node: np.ndarray      # the TTW rows' depth interpolation: node below z_g
+    ttw_depth_weight: np.ndarray    # and its weight (k,)
 
     @property
-    def complex_solution(self) -> np.ndarray:
-        return self.y[:, 0] + 1j * self.y[:, 1]
+    def n_nodes(self) -> int:
+        return int(self.time_s.size)
 
     @property
-    def complex_scale(self) -> np.ndarray:
-        """(q,) complex TTW scale at the scale nodes."""
-        q = self.a.size // 2
-        return self.a[:q] + 1j * self.a[q:]
-
-    def residuals(self, data) -> np.ndarray:
-        """Complex residuals A y + B a - d of every sparse row."""
-        r = self.ls.design @ self.y - _two_columns(data)
-        if self.fit:
-            rows, b_e, b_n = self._b_cols
-            r[rows, 0] += b_e @ self.a
-            r[rows, 1] += b_n @ self.a
-        return r[:, 0] + 1j * r[:, 1]
-
-    def chi2(self, data, residuals=None) -> float:
-        """Weighted sum of squares of every row (`residuals`: of the sparse rows, if
-        already computed)."""
-        r = self.residuals(data) if residuals is None else residuals
-        total = float(np.sum(self.ls.row_weight * (r.real ** 2 + r.imag ** 2)))
-        if self.fit:
-            rp = self._prior_rows @ self.complex_scale - self._prior_mean
-            total += float(np.sum(self._prior_w * np.abs(rp) ** 2))
-        return total
-
-    def variance(self, indices) -> tuple[np.ndarray, np.ndarray]:
-        """(east, north) variances of the unknowns `indices`."""
-        base = self.ls.covariance_diagonal(indices)
-        if not self.fit:
-            return base, base.copy()
-        u = self.ls.low_rank_rows(indices)
-        out = []
-        for c in (0, 1):
-            g = self.g[c][indices] - u @ self._z_g[c]
-            out.append(base + np.sum((g @ self.s_inv) * g, axis=1))   # diag(G S^-1 G^T)
-        return tuple(out)
-
-    def mean_scale(self, weights) -> tuple[complex, float]:
-        """(weighted mean of a over the scale nodes, variance of its modulus)."""
-        if not self.fit:
-            return 1.0 + 0.0j, 0.0
-        wts = np.asarray(weights, dtype=float)
-        mean = complex(wts @ self.complex_scale)
-        u = np.array([mean.real, mean.imag]) / max(abs(mean), 1e-12)
-        grad = np.concatenate([u[0] * wts, u[1] * wts])       # d|mean| / d(ar, ai)
-        return mean, float(grad @ self.s_inv @ grad)
+    def n_depth(self) -> int:
+        return int(self.depth_m.size)
 
 
 def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
-              inputs: DiveInputs) -> SimpleNamespace:
+              inputs: DiveInputs) -> InverseSystem:
     """Every row of the module docstring for `record`: the sparse design (real,
     shared by east and north), complex data and sigmas, and the layout and TTW-scale
     coupling `_solve` needs."""
@@ -461,7 +335,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     n_prof = 2 if two_profiles else 1
     bottom = record.bottom_time_s
 
-    # Unknown layout (per component; a is handled by _SharedSolve).
+    # Unknown layout (per component; a: the cross unknowns).
     ig = 0
     io = [k + p * m for p in range(n_prof)]
     n = k + n_prof * m
@@ -482,7 +356,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     adcp = rows.add(np.column_stack([base, base + 1, ig + cell_node]),
                     np.column_stack([1.0 - cw, cw, -np.ones_like(cw)]),
                     inputs.cell_velocity, config.adcp_noise_m_s)
-    # 2. TTW at every node (the a u_p_model term lives in _SharedSolve).
+    # 2. TTW at every node (the a u_p_model term: the cross unknowns' coefficients).
     p_model, uncovered = inputs.model_ttw(t)
     gp = profile_of(t)
     gi, gw = grids.interpolation_weights(depth, z_g)
@@ -523,7 +397,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
                                   io[0] + nodes + 1, io[1] + nodes + 1]),
                  np.column_stack([np.ones(m - 1), -np.ones(m - 1),
                                   -np.ones(m - 1), np.ones(m - 1)]), 0.0, step_sigma)
-    # 6. (TTW-scale prior: in _SharedSolve.) 8. weak prior on the absolute level.
+    # 8. weak prior on the absolute level (6, the TTW-scale prior, comes last).
     deep = int(np.argmin(np.abs(depth - record.max_depth_m)))
     rows.add([[io[0] + deep]], [[1.0]], 0.0, config.deep_current_prior_m_s)
     # 7. positions: the trapezoid integral of u_g, node to node.
@@ -547,35 +421,53 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
                  np.array(positions, dtype=complex),
                  np.array([inputs.fix_std_m(f, config.gps_error_m) for f in fixes]))
 
-    design, data, sigma = rows.build(n)
-    ttw_rows = coupling = prior_rows = prior_sigma = prior_mean = None
     scale_nodes, scale_weights = np.zeros(0), np.zeros((k, 0))
+    cross = {}
     if config.fit_ttw_scale:
-        ttw_rows = ttw               # (the TTW block of rows, a slice)
         scale_nodes, scale_weights, coupling, prior_rows, prior_sigma, prior_mean = \
             _scale_model(t, p_model, sub0, sub1, config)
-    return SimpleNamespace(
-        inputs=inputs, grid=grid, t=t, k=k, z_g=z_g, depth=depth, m=m, n_prof=n_prof,
-        ig=ig, io=io, ix=ix, n=n, cp=cp, adcp=adcp, ttw=ttw, p_model=p_model, gp=gp,
-        sub0=sub0, sub1=sub1, at_surface=at_surface, fix_nodes=fix_nodes, design=design,
-        data=data, sigma=sigma, ttw_rows=ttw_rows, coupling=coupling,
-        prior_rows=prior_rows, prior_sigma=prior_sigma, prior_mean=prior_mean,
-        scale_nodes=scale_nodes, scale_weights=scale_weights, ttw_base=gbase, ttw_w=gw)
+        # 6. the TTW-scale prior: rows in a alone (no shared unknown).
+        prior = rows.add(np.zeros((prior_rows.shape[0], 0), np.int64),
+                         np.zeros((prior_rows.shape[0], 0)), prior_mean, prior_sigma)
+        cross = _scale_coefficients(rows.n, ttw, coupling, prior, prior_rows)
+    design, data, sigma = rows.build(n)
+    problem = LeastSquaresProblem(design, sigma, _two_columns(data),
+                                  _partition(k, io, n_prof, m, ig, ix), **cross)
+    return InverseSystem(
+        problem=problem, inputs=inputs, time_s=t, glider_depth_m=z_g, depth_m=depth,
+        n_profiles=n_prof, velocity_index=ig, profile_index=tuple(io), position_index=ix,
+        adcp_rows=adcp, cell_profile=cp, node_profile=gp, at_surface=at_surface,
+        fix_nodes=fix_nodes, scale_nodes_s=scale_nodes, scale_weights=scale_weights,
+        ttw_depth_node=gbase, ttw_depth_weight=gw)
 
 
-def _chain_least_squares(layout: ChainLayout, sigma, previous, prime=None):
-    """The factorised problem of one IRLS iteration: the structured solve, reusing the
-    previous iteration's factorisation when few weights changed; a new factorisation
-    also solves the `prime` right-hand sides (`ChainLeastSquares`)."""
-    return ChainLeastSquares(layout, sigma, prime=prime) if previous is None else \
-        previous.reweighted(sigma, prime)
+def _scale_coefficients(n_rows, ttw, coupling, prior, prior_rows) -> dict:
+    """The cross unknowns' coefficients B_east, B_north (n_rows, 2q) over (ar, ai): a TTW
+    row j with scale-node weights W_jl adds -sum_l W_jl a_l p_j, i.e.
+        east: -sum_l W_jl (ar_l p_e - ai_l p_n),  north: -sum_l W_jl (ai_l p_e + ar_l p_n)
+    (`coupling` = -W p); a prior row acts on ar (east) and ai (north) alike."""
+    q = coupling.shape[1]
+    east, north = np.zeros((n_rows, 2 * q)), np.zeros((n_rows, 2 * q))
+    east[ttw] = np.hstack([coupling.real, -coupling.imag])
+    north[ttw] = np.hstack([coupling.imag, coupling.real])
+    east[prior, :q] = prior_rows
+    north[prior, q:] = prior_rows
+    return {"cross_east": sp.csr_matrix(east), "cross_north": sp.csr_matrix(north)}
+
+
+def _partition(k, io, n_prof, m, ig, ix) -> Partition:
+    """The chain: the pair (u_g(t_j), X(t_j)) per time node j -- smoothness, trapezoid and
+    GPS rows link nodes at most two apart, a band of 4; the dense block: the profile
+    node(s), coupled to the chain through the ADCP and TTW rows."""
+    j = np.arange(k)
+    return Partition(np.column_stack([ig + j, ix + j]).ravel(),
+                     np.arange(io[0], io[0] + n_prof * m))
 
 
 def _solve(record: DiveRecord, config, two_profiles: bool,
-           least_squares=_chain_least_squares) -> DiveSolution:
-    """The inverse; `least_squares(layout, sigma, previous, prime)` is the factorised problem
-    of an IRLS iteration (`_chain_least_squares`; a test passes the general sparse LU,
-    `SparseLeastSquares`, to compare)."""
+           solve=solve_least_squares) -> DiveSolution:
+    """The inverse; `solve(problem)` solves each IRLS iteration's least-squares problem
+    (a test passes the general sparse LU, to compare)."""
     started = time.perf_counter()
     if config is None:
         config = InverseConfig()
@@ -590,52 +482,48 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         return _too_few(inputs, config, method, started, two_profiles)
 
     s = _assemble(record, config, two_profiles, inputs)
-    (grid, t, k, z_g, depth, m, n_prof, ig, io, ix, n, cp, adcp, ttw, p_model, gp,
-     at_surface, fix_nodes, design, data, sigma, ttw_rows, coupling, prior_rows,
-     prior_sigma, prior_mean, scale_nodes) = (
-        s.grid, s.t, s.k, s.z_g, s.depth, s.m, s.n_prof, s.ig, s.io, s.ix, s.n, s.cp,
-        s.adcp, s.ttw, s.p_model, s.gp, s.at_surface, s.fix_nodes, s.design, s.data,
-        s.sigma, s.ttw_rows, s.coupling, s.prior_rows, s.prior_sigma, s.prior_mean,
-        s.scale_nodes)
+    t, k, z_g, depth, m = s.time_s, s.n_nodes, s.glider_depth_m, s.depth_m, s.n_depth
+    ig, io, ix, adcp = s.velocity_index, s.profile_index, s.position_index, s.adcp_rows
+    n_prof, cp = s.n_profiles, s.cell_profile
     n_cells = adcp.stop - adcp.start
     weights = np.ones(n_cells)
     iterations = 0
-    layout = chain_layout(s)  # the structure, built once for every IRLS iteration
-    columns = _SharedSolve.scale_columns(design, sigma, ttw_rows, coupling, data,
-                                         prior_rows, prior_sigma, prior_mean)
-    prime = _SharedSolve.rhs_columns(data, columns, layout.n_unknowns)
-    ls = None
+    problem = s.problem
+    sigma = problem.sigma.copy()
     # (the ADCP rows have no TTW-scale term: their residuals are A_adcp y - d_adcp)
-    adcp_design, adcp_data = design[adcp], _two_columns(data[adcp])
+    adcp_design, adcp_data = problem.design[adcp], problem.data[adcp]
     while True:
         sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
-        ls = least_squares(layout, sigma, ls, prime)
-        sol = _SharedSolve(ls, data, columns, prime)
+        problem = dataclasses.replace(problem, sigma=sigma.copy())
+        sol = solve(problem)
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
-        r2 = adcp_design @ sol.y - adcp_data
+        r2 = adcp_design @ sol.unknowns - adcp_data
         r = (r2[:, 0] + 1j * r2[:, 1]) / config.adcp_noise_m_s
         new = huber_weights(r, config.huber_threshold)
         settled = np.max(np.abs(new - weights)) < IRLS_WEIGHT_TOL
         weights = new
         if settled:
             break
-    x = sol.complex_solution
+    x = sol.complex_unknowns
+    fit = sol.cross.size > 0
+    q = sol.cross.size // 2
+    complex_scale = sol.cross[:q] + 1j * sol.cross[q:]
 
     # Real rows and unknowns: each row and unknown above counts once per component.
-    n_rows = 2 * (design.shape[0]
-                  + (prior_rows.shape[0] if sol.fit else 0))
-    n_real_unknowns = 2 * n + sol.a.size
+    n_rows = 2 * problem.design.shape[0]
+    n_real_unknowns = 2 * problem.design.shape[1] + sol.cross.size
     dof = n_rows - n_real_unknowns
-    residuals = sol.residuals(data)
-    chi2 = sol.chi2(data, residuals)
+    residual_pairs = problem.residuals(sol)
+    residuals = residual_pairs[:, 0] + 1j * residual_pairs[:, 1]
+    chi2 = problem.chi2(residual_pairs)
     variance_factor = chi2 / dof if dof > 0 else math.nan
     scale = max(1.0, variance_factor) if (config.scale_by_variance_factor
                                           and math.isfinite(variance_factor)) else 1.0
 
     # Profiles with their std.
-    var_e, var_n = sol.variance(np.concatenate([np.arange(o, o + m) for o in io]))
+    var_e, var_n = sol.variance(np.concatenate([np.arange(o, o + m) for o in io])).T
     std_e = np.sqrt(np.maximum(var_e, 0.0) * scale)
     std_n = np.sqrt(np.maximum(var_n, 0.0) * scale)
     nearest = np.clip(np.rint((inputs.cell_depth_m - depth[0]) / config.depth_bin_m), 0,
@@ -664,10 +552,11 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     # Track: positions from the anchor, their std from the functionals.
     u_g = x[ig:ig + k]
     position = x[ix:ix + k]
-    pos_std_e, pos_std_n = _position_std(sol, ix, k, fix_nodes,
+    pos_std_e, pos_std_n = _position_std(sol, ix, k, s.fix_nodes,
                                          config.position_std_max_points)
     # the ocean velocity at the glider (the TTW rows' interpolation)
-    u_o_g = (1.0 - s.ttw_w) * x[s.ttw_base] + s.ttw_w * x[s.ttw_base + 1]
+    gw, gbase = s.ttw_depth_weight, s.ttw_depth_node
+    u_o_g = (1.0 - gw) * x[gbase] + gw * x[gbase + 1]
     u_p = u_g - u_o_g
     track = Track(time_s=t, glider_depth_m=z_g, east_m=position.real, north_m=position.imag,
                   east_std_m=pos_std_e * math.sqrt(scale),
@@ -677,15 +566,14 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
 
     residual = residuals[adcp]
     # The reported scale is a(t) averaged over the submerged nodes (trapezoid in time).
-    submerged = ~at_surface
+    submerged = ~s.at_surface
     time_weights = np.zeros(k)
     if submerged.sum() >= 2:
         time_weights[submerged] = grids.trapezoid_weights(t[submerged])
     else:
         time_weights[:] = 1.0
     time_weights /= time_weights.sum()
-    node_weights = time_weights @ s.scale_weights if sol.fit else np.zeros(0)
-    a, a_var = sol.mean_scale(node_weights)
+    a, a_var = _mean_scale(sol, time_weights @ s.scale_weights)
     diagnostics = {
         "variance_factor": float(variance_factor),
         "variance_scale_applied": float(scale),
@@ -696,11 +584,11 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         "n_rows": float(n_rows),
         "n_unknowns": float(n_real_unknowns),
     }
-    if sol.fit:
+    if fit:
         diagnostics["ttw_scale_std"] = math.sqrt(a_var * scale)
-        diagnostics["ttw_scale_nodes"] = float(scale_nodes.size)
-        diagnostics["ttw_scale_min"] = float(np.abs(sol.complex_scale).min())
-        diagnostics["ttw_scale_max"] = float(np.abs(sol.complex_scale).max())
+        diagnostics["ttw_scale_nodes"] = float(s.scale_nodes_s.size)
+        diagnostics["ttw_scale_min"] = float(np.abs(complex_scale).min())
+        diagnostics["ttw_scale_max"] = float(np.abs(complex_scale).max())
     datum_lat = inputs.anchor_fix.latitude_deg if inputs.anchor_fix else math.nan
     datum_lon = inputs.anchor_fix.longitude_deg if inputs.anchor_fix else math.nan
     return DiveSolution(
@@ -713,36 +601,17 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         settings=config.to_dict(), diagnostics=diagnostics)
 
 
-def chain_layout(system) -> ChainLayout:
-    """The inverse's unknowns as a banded chain and a dense block: per time node j the
-    pair (u_g(t_j), X(t_j)) -- smoothness, trapezoid and GPS rows only link nodes up to
-    two apart, a band of 4 -- and the profile node(s) u_o, coupled to the chain through
-    the ADCP and TTW rows. With two profiles the two nodes at the bottom (the last
-    descent node and the next) join the dense block as a separator: no row links the
-    nodes before them to those after, so the chain splits into the descent part (coupled
-    only to the descent profile) and the ascent part, and the structured solver solves
-    each part for its own profile's columns only (`chain_solver.chain_segments`) -- half
-    the work of the whole chain against both profiles. Separator pairs every
-    PART_NODES nodes cut each part again (`chain_solver.separator_blocks`): a piece
-    spans ~1/4 of the dive's depth, so it meets ~1/4 of its profile's nodes. `system` is
-    `inverse_system`'s result (public for the bench)."""
-    j = np.arange(system.k)
-    dense = np.arange(system.io[0], system.io[0] + system.n_prof * system.m)
-    descent = np.flatnonzero(system.gp == 0)
-    starts = []
-    if system.n_prof == 2 and descent.size >= 2 and descent[-1] + 2 < system.k:
-        starts.append(int(descent[-1]))
-    # More separators cut each profile's part of the chain into pieces of ~PART_NODES
-    # nodes: a piece sees only the profile nodes of its depth span.
-    bounds = [0, *starts, system.k]
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        starts.extend((a + separator_blocks(b - a - 1, PART_NODES)).tolist())
-    if starts:
-        sep = np.unique((np.array(starts)[:, None] + np.arange(2)).ravel())
-        j = np.setdiff1d(j, sep)
-        dense = np.concatenate([dense, system.ig + sep, system.ix + sep])
-    chain = np.column_stack([system.ig + j, system.ix + j]).ravel()
-    return ChainLayout(system.design, chain, dense)
+def _mean_scale(sol: LeastSquaresSolution, weights) -> tuple[complex, float]:
+    """(weighted mean of a over the scale nodes, variance of its modulus); (1, 0) without
+    a scale fit."""
+    q = sol.cross.size // 2
+    if not q:
+        return 1.0 + 0.0j, 0.0
+    wts = np.asarray(weights, dtype=float)
+    mean = complex(wts @ (sol.cross[:q] + 1j * sol.cross[q:]))
+    u = np.array([mean.real, mean.imag]) / max(abs(mean), 1e-12)
+    grad = np.concatenate([u[0] * wts, u[1] * wts])       # d|mean| / d(ar, ai)
+    return mean, float(grad @ sol.cross_covariance @ grad)
 
 
 def _scale_interpolation(t, scale_nodes) -> np.ndarray:
@@ -777,12 +646,12 @@ def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
             np.concatenate(mean))
 
 
-def _position_std(sol: _SharedSolve, ix, k, fix_nodes, max_points):
+def _position_std(sol: LeastSquaresSolution, ix, k, fix_nodes, max_points):
     """(east, north) one-sigma position error at every node: the posterior std of the
     position unknowns, exact at `grids.exact_std_nodes` and interpolated between."""
     nodes = grids.exact_std_nodes(k, fix_nodes, max_points)
     return tuple(grids.interpolate_std(np.arange(k), nodes, np.sqrt(np.maximum(var, 0.0)))
-                 for var in sol.variance(ix + nodes))
+                 for var in sol.variance(ix + nodes).T)
 
 
 def _status(inputs: DiveInputs) -> SolutionStatus:
