@@ -12,7 +12,6 @@ from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
 from glider_adcp_nav.estimators import baselines, skill, statespace
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
-from glider_adcp_nav.estimators.chain_solver import schur_solve
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
                                                    next_node_times, node_times,
                                                    prior_profile_moments, solve_state_space,
@@ -115,13 +114,10 @@ def test_positions_within_their_uncertainty(dive, solution):
     assert np.mean(np.abs(z) < 2.6) > 0.9
 
 
-@pytest.mark.parametrize("anomaly_std, part_nodes", [(0.0, None), (0.05, None), (0.05, 25)])
-def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, monkeypatch):
-    # With and without the current anomaly b (3 or 2 complex unknowns per time node), and
-    # with the chain cut into parts of 25 nodes (separators in the dense block).
+@pytest.mark.parametrize("anomaly_std", [0.0, 0.05])
+def test_sparse_solution_equals_dense_solution(anomaly_std):
+    # With and without the current anomaly b (3 or 2 complex unknowns per time node).
     # Every position std exact (position_std_max_points=0) to compare with the dense inverse.
-    if part_nodes is not None:
-        monkeypatch.setattr(statespace, "PART_NODES", part_nodes)
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
     config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0)
     ns = state_size(config)
@@ -146,43 +142,6 @@ def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, monkeypa
     a_hat = x[-1]
     assert sol.ttw_scale == pytest.approx(abs(a_hat), abs=1e-9)
     assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[-1]), rel=1e-7)
-
-
-@pytest.mark.parametrize("sparse, real_chain, empty, all_coupled", [
-    (True, True, False, False), (True, True, True, False), (False, False, False, False),
-    (True, False, False, False), (True, True, False, True)])
-def test_structured_solver_equals_dense_inverse(sparse, real_chain, empty, all_coupled):
-    """schur_solve (banded chain + dense block) against numpy on the full matrix: the
-    solution, the chain variances (Takahashi + Schur term), a chain covariance block and
-    the dense-block variances; real or complex chain, sparse or dense coupling, with a
-    complex coupling column (the TTW scale's) or none at all, or every column coupled
-    (the triangular-product path of the track variances)."""
-    rng = np.random.default_rng(7)
-    n, nd = 12, 5
-    near = np.array([[abs(i // 2 - j // 2) <= 1 for j in range(n)] for i in range(n)])
-    c = rng.normal(size=(n, n)) + (0 if real_chain else 1j * rng.normal(size=(n, n)))
-    c = (c @ c.conj().T) * near + 40 * np.eye(n)
-    m = np.zeros((n, nd), complex)
-    if not empty:
-        m[:, :3] = rng.normal(size=(n, 3))
-        m[:, 4] = rng.normal(size=n) + 1j * rng.normal(size=n)
-    if all_coupled:  # every dense index coupled, the complex one last (the batch's case)
-        m[:, 3] = rng.normal(size=n)
-    d = rng.normal(size=(nd, nd)) + 1j * rng.normal(size=(nd, nd))
-    d = d @ d.conj().T + 50 * np.eye(nd)
-    eta = rng.normal(size=n + nd) + 1j * rng.normal(size=n + nd)
-    full = np.block([[c, m], [m.conj().T, d]])
-    x, inv = np.linalg.solve(full, eta), np.linalg.inv(full)
-    wrap = sp.csr_matrix if sparse else np.asarray
-    sol = schur_solve(wrap(c), wrap(m), eta[:n], d, eta[n:])
-    # Well-conditioned 17x17 system: agreement to ~1e-15; 1e-12 leaves rounding room.
-    np.testing.assert_allclose(np.concatenate([sol.x_chain, sol.x_dense]), x, atol=1e-12)
-    np.testing.assert_allclose(sol.chain_covariance_diagonal(np.arange(n)),
-                               np.diag(inv)[:n].real, atol=1e-12)
-    np.testing.assert_allclose(sol.chain_covariance_block([n - 2, n - 1]),
-                               inv[n - 2:n, n - 2:n], atol=1e-12)
-    np.testing.assert_allclose(sol.dense_covariance_diagonal(), np.diag(inv)[n:].real,
-                               atol=1e-12)
 
 
 @pytest.mark.parametrize("changes, field", [
@@ -528,24 +487,3 @@ def test_chi2_per_dof_counts_real_components_like_the_inverse():
     dof = 2 * (system.design.shape[0] - system.design.shape[1])
     assert sol.diagnostics["chi2_per_dof"] == pytest.approx(np.sum(np.abs(r) ** 2) / dof,
                                                             rel=1e-6)
-
-
-def test_parts_of_the_chain_are_solved_apart(monkeypatch):
-    # The separators really cut the chain (a bug that left it whole would still pass
-    # the equality test above): the solution records one part per piece.
-    import glider_adcp_nav.estimators.chain_solver as chain_solver
-    seen = []
-    original = chain_solver.schur_solve
-
-    def spy(*args, **kwargs):
-        sol = original(*args, **kwargs)
-        seen.append(sol.segments)
-        return sol
-
-    monkeypatch.setattr(statespace, "PART_NODES", 25)
-    monkeypatch.setattr(statespace, "schur_solve", spy)
-    sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
-    sol = solve_state_space(sim.record)
-    k = int(sol.diagnostics["n_time_nodes"])
-    assert seen and seen[-1] is not None
-    assert len(seen[-1]) == round(k / 25)

@@ -23,8 +23,9 @@ from ..errors import EstimationError
 
 #: Unit vectors solved at once for chain variances (bounds memory at n_chain x this).
 _CHUNK = 256
-#: A pivot below this fraction of the largest diagonal entry marks a (numerically)
-#: singular system: Cholesky without pivoting would otherwise run on with tiny pivots.
+#: A squared pivot below this fraction of its unknown's diagonal entry marks a
+#: (numerically) singular system: the unknown is a combination of the ones before it, to
+#: rounding. Cholesky without pivoting would otherwise run on with tiny pivots.
 _PIVOT_TOL = 1e-13
 
 
@@ -237,7 +238,7 @@ class _ChainFactor:
         band, dense = normal.chain_band, np.array(normal.dense, dtype=float)
         coupling = normal.coupling
         n_c = band.shape[1]
-        scale = max(float(band[0].max(initial=0.0)), float(np.diag(dense).max(initial=0.0)))
+        diagonal = np.concatenate([band[0], np.diag(dense)])
         try:
             if n_c:
                 self.chain_factor = sla.cholesky_banded(band, lower=True, check_finite=False)
@@ -255,8 +256,7 @@ class _ChainFactor:
                                   "a noise level or prior is degenerate, or the data do not "
                                   "determine every unknown") from exc
         pivots = np.concatenate([self.chain_factor[0], np.diag(self.schur_factor)]) ** 2
-        if pivots.size and (scale == 0 or not np.all(np.isfinite(pivots))
-                            or pivots.min() < _PIVOT_TOL * scale):
+        if not np.all(np.isfinite(pivots)) or np.any(pivots < _PIVOT_TOL * diagonal):
             raise EstimationError(f"the least-squares system of {pivots.size} unknowns is "
                                   "singular or nearly so: the data do not determine them")
         self.coupling = coupling

@@ -74,7 +74,7 @@ Priors (also rows; they make the problem well posed without changing it much):
     TTW scale   a = 1 +- ttw_scale_prior_std (on each of Re a, Im a): a flight model 1.5x
                 too slow is well inside the prior, and the ADCP cells next to the glider
                 (which see -a u_p) pin a, so the scale error does not leak into u_o.
-Robust option (`robust`): Huber IRLS on the ADCP rows, weights from linalg.huber_weights
+Robust option (`robust`): Huber IRLS on the ADCP rows, weights from least_squares.huber_weights
 on the whitened complex residual; the other rows keep weight 1.
 Input rules (the same in the sliding window): cells deeper than the last depth node are
 dropped (counted), an ensemble without a usable cell makes no node, a TTW sample before
@@ -91,30 +91,20 @@ v - u_o(z_g) - b; the profile is u_o (the part of the current constant over the 
 Without GPS the level of u_o and u_g (a common constant) and the positions are set by the
 priors only: the solution says so (status NO_GPS, position std ~ initial_position_std_m).
 
-Solve: the rows are assembled once in COO (complex), N = A^H A and A^H d formed sparse.
-Unknowns are ordered [states (chain), profile + a (dense block)]: the state block of N
-is block tridiagonal in blocks of ns = 2 ([p, v]) or 3 ([p, v, b]) (banded, bandwidth
-2 ns - 1), the profile block is small (J + 1). The
-Schur complement onto the profile block is formed with one banded Cholesky of the state
-block, then one dense Cholesky of the (J+1)-square Schur complement
-(`chain_solver.schur_solve`). One node every PART_NODES joins the dense block as a
-separator (after the profile and a): the chain falls apart into parts, each solved only
-against the profile nodes of its own depths.
-Variances come from the same factors: the profile block from the inverse of the Schur
-complement's triangular factor, the track from diag(C^-1) of the banded factor (forward
-solves at the wanted nodes) plus the profile's contribution -- never a dense inverse of
-the full matrix --
-exact at up to `position_std_max_points` nodes (refined around the fixes) and
-interpolated in time between them, as the global inverse does. (The shared `linalg.SparseLeastSquares` gets covariance diagonals by one solve per
-unknown, which for every position of a dive would cost ~K full solves; this module's
-structured solver keeps that to O(K (J+1)^2).)
+Solve (`least_squares`, docs/method.md section 4): the rows are assembled once in COO
+(complex); only a's column has complex coefficients, so east and north share one real
+design and a's real and imaginary parts are the solver's cross unknowns. The chain is the
+states in time order (block tridiagonal in blocks of ns), the dense block the profile.
+Variances come from the same factors: the profile from the dense block, the track at up
+to `position_std_max_points` nodes (refined around the fixes) and interpolated in time
+between them, as the global inverse does.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -126,8 +116,8 @@ from ..errors import EstimationError, ValidationError
 from ..geodesy import LocalTangentPlane
 from ..types import CurrentProfile
 from . import grids
-from .chain_solver import schur_solve, separator_blocks
-from .linalg import huber_weights
+from .least_squares import (LeastSquaresProblem, Partition, huber_weights,
+                            solve_least_squares, split_complex_design)
 from .result import DiveSolution, SolutionStatus, Track
 
 
@@ -223,10 +213,6 @@ class StateSpaceConfig(ConfigBase):
 
 
 # --- shared model pieces (the sliding window uses the same functions) ---------------------
-
-#: Nodes per independent part of the chain (`solve_state_space`): a paper-like dive of
-#: 3373 nodes solves in 28 ms with parts of 256-400 nodes, 47 ms as one chain (A/B runs).
-PART_NODES = 320
 
 
 def state_size(config: StateSpaceConfig) -> int:
@@ -730,18 +716,13 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     n_prof = nodes_z.size + 1
     n_per = state_size(config)
     a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
-    # Separator nodes join the dense block (after the profile and scale): the chain
-    # falls apart into parts of a few hundred nodes, each coupled to the profile nodes
-    # its depths see only, and each is solved against those columns only (a few tens
-    # instead of the whole profile: `chain_solver.separator_blocks`).
-    sep = separator_blocks(k, PART_NODES)
-    sep_cols = (n_per * sep[:, None] + np.arange(n_per)).ravel()
-    keep = np.setdiff1d(np.arange(n_per * k), sep_cols)
-    perm = np.concatenate([keep, n_per * k + np.arange(n_prof), sep_cols])
-    position = np.empty(perm.size, np.int64)
-    position[perm] = np.arange(perm.size)
-    a = a.tocsc()[:, perm].tocsr()
-    ns = keep.size
+    n_state = n_per * k
+    # a (the last unknown) alone has complex coefficients: the solver's cross unknowns.
+    shared, data, cross_east, cross_north = split_complex_design(a, d, [n_state + n_prof - 1])
+    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data,
+                                  Partition(np.arange(n_state),
+                                            np.arange(n_state, n_state + n_prof - 1)),
+                                  cross_east, cross_north)
     adcp_rows_ = slice(0, 0)
     if asm.adcp_block is not None:
         first = starts[asm.adcp_block]
@@ -749,34 +730,22 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     row_weight = np.ones(a.shape[0])
     iterations = 0
     while True:
-        # Weighted rows (Huber IRLS on the ADCP rows when `robust`; weight 1 otherwise).
-        sqrt_w = np.sqrt(row_weight)
-        aw = a if iterations == 0 else sp.diags(sqrt_w) @ a   # (weights start at 1)
-        awh = aw.conj().T.tocsr()
-        normal = (awh @ aw).tocsr()
-        eta = awh @ (d if iterations == 0 else sqrt_w * d)
-        # Block tridiagonal in blocks of n_per: 2 n_per - 1 sub-diagonals.
-        sol = schur_solve(normal[:ns, :ns], normal[:ns, ns:], eta[:ns],
-                          normal[ns:, ns:].toarray(), eta[ns:], 2 * n_per - 1,
-                          block=n_per)
-        x = np.concatenate([sol.x_chain, sol.x_dense])[position]
+        # Huber IRLS on the ADCP rows when `robust` (the rows are whitened: sigma 1).
+        sol = solve_least_squares(replace(problem, sigma=1.0 / np.sqrt(row_weight)))
+        x = np.append(sol.complex_unknowns, sol.cross[0] + 1j * sol.cross[1])
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
-        new_w = huber_weights((a @ x[perm] - d)[adcp_rows_], config.huber_threshold)
+        new_w = huber_weights((a @ x - d)[adcp_rows_], config.huber_threshold)
         change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
         row_weight[adcp_rows_] = new_w
         if change < 1e-3:
             break
-    var_dense = sol.dense_covariance_diagonal()
-    var_profile = var_dense[:n_prof]
+    # (circular noise: east and north variances are equal; the east ones are used)
+    var_profile = sol.variance(n_state + np.arange(n_prof - 1))[:, 0]
     exact = grids.exact_std_nodes(k, np.searchsorted(asm.node_time_s, asm.gps_time_s),
                                   config.position_std_max_points)
-    at = position[n_per * exact]            # where each position unknown went
-    in_chain = at < ns
-    var_pos = np.empty(exact.size)
-    var_pos[in_chain] = sol.chain_covariance_diagonal(at[in_chain])
-    var_pos[~in_chain] = var_dense[at[~in_chain] - ns]
+    var_pos = sol.variance(n_per * exact)[:, 0]
     pos_std = grids.interpolate_std(asm.node_time_s, exact, np.sqrt(np.maximum(var_pos,
                                                                                0.0)))
 
@@ -794,7 +763,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                   velocity_ttw_east_m_s=ttw.real, velocity_ttw_north_m_s=ttw.imag)
 
     constrained = (asm.bin_counts > 0) | asm.prior_has
-    prof_std = np.sqrt(np.maximum(var_profile[:-1], 0.0))
+    prof_std = np.sqrt(np.maximum(var_profile, 0.0))
     nan = np.where(constrained, 1.0, np.nan)
     profile = CurrentProfile(
         time_s=float(asm.node_time_s[-1]), depth_m=nodes_z,
@@ -802,7 +771,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         std_east_m_s=prof_std * nan, std_north_m_s=prof_std * nan,
         observation_count=asm.bin_counts, label="combined")
 
-    residual = a @ x[perm] - d
+    residual = a @ x - d
     adcp_res = residual[adcp_rows_]
     adcp_rms = float(np.sqrt(np.mean(np.abs(adcp_res) ** 2) / 2.0)) * config.adcp_cell_noise_m_s \
         if adcp_res.size else math.nan
@@ -834,7 +803,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                    # (real components: a whitened complex row has E|r|^2 = 2, as the
                    # inverse's variance_factor counts them)
                    "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) / max(dof, 1)),
-                   "ttw_scale_std": float(math.sqrt(max(var_profile[-1], 0.0))),
+                   "ttw_scale_std": float(math.sqrt(max(sol.cross_covariance[0, 0], 0.0))),
                    "robust_iterations": float(iterations if config.robust else 0),
                    "adcp_cells_downweighted": float(np.sum(row_weight[adcp_rows_] < 1.0)),
                    **{k2: float(v) for k2, v in asm.dropped.items()}}
