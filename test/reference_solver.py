@@ -148,27 +148,6 @@ class SparseLeastSquares:
         """Least-squares solution(s) for data (r,) or (r, k) (and dense data (q,) / (q, k))."""
         return self.apply_inverse(self.rhs(data, dense_data))
 
-    def solve_with(self, data, extra) -> np.ndarray:
-        """N^-1 [A^H W data, extra] (as `ChainLeastSquares.solve_with`)."""
-        d = np.asarray(data)
-        d2 = d[:, None] if d.ndim == 1 else d
-        extra = np.asarray(extra).reshape(self.n_unknowns, -1)
-        return self.apply_inverse(np.column_stack([self.rhs(d2), extra]))
-
-    def solve_with_low_rank(self, data, extra):
-        """`ChainLeastSquares.solve_with_low_rank`'s form of `solve_with`: this solver
-        has no low-rank term (U has no columns)."""
-        x = self.solve_with(data, extra)
-        x = x[:, None] if x.ndim == 1 else x
-        none = np.zeros((0, x.shape[1]))
-        return x, none, none
-
-    def low_rank_rows(self, indices) -> np.ndarray:
-        return np.zeros((np.size(indices), 0))
-
-    def low_rank_apply(self, w) -> np.ndarray:
-        return np.zeros((self.n_unknowns,) + np.shape(w)[1:])
-
     def residuals(self, x, data) -> np.ndarray:
         """A x - d for the sparse rows."""
         return self.design @ x - np.asarray(data)

@@ -22,8 +22,8 @@ leaving the window is marginalised *exactly* by the Schur complement
     eta_k <- eta_k - Lambda_ko Lambda_oo^-1 eta_o
 over the unknowns it is coupled to (the next state and the profile + a), which become
 the Gaussian prior of what stays. `estimate()` solves the window with the same
-structured solver as the batch (`chain_solver.schur_solve`: banded chain of window states,
-dense [oldest state, profile, a] block); since the model is linear, the newest state and
+solver as the batch (`least_squares`: banded chain of window states, dense [oldest state,
+profile] block, a as the cross unknowns); since the model is linear, the newest state and
 the profile equal the batch solution given the same data (the filtering estimate), and
 with a window covering the dive the final estimate equals `solve_state_space`.
 Work per update: O(window x J) for the chain plus O(J_a^3) for the dense block, where
@@ -75,7 +75,7 @@ from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
                          next_node_times, prior_profile_moments, process_rows,
                          profile_depth_nodes, profile_prior_rows, state_size,
                          surface_drift_rows, ttw_rows)
-from .chain_solver import schur_solve
+from .least_squares import NormalEquations, solve_normal_equations
 
 #: Depth samples remembered for "the last depth before t" (bounded memory). Samples
 #: older than the one before the newest node are pruned, so this only binds when more
@@ -420,41 +420,36 @@ class SlidingWindowEstimator:
         nj = self._nj
         info, eta = self._info, self._eta
         n_act, tail = self._profile_tail()
-        dense_idx = np.array(sidx(order[0]) + list(range(n_act)) + [nj])
+        dense_idx = np.array(sidx(order[0]) + list(range(n_act)))
         chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
-        if tail is None:
-            dense = self._dense_block(order[0])
-            eta_d = eta[dense_idx]
-        else:
-            dense = info[np.ix_(dense_idx, dense_idx)]
-            eta_d = eta[dense_idx].copy()
+        n_c = chain_idx.size
+        normal = NormalEquations.from_complex_information(info, eta, chain_idx, dense_idx,
+                                                          [nj])
+        if tail is not None:  # the eliminated deep bins' Schur term on the last active one
             link, col0, y_eta = tail
-            dense[ns - 1 + n_act, ns - 1 + n_act] -= abs(link) ** 2 * col0[0].real
-            eta_d[ns - 1 + n_act] -= link * y_eta[0]
-        sol = schur_solve(info[np.ix_(chain_idx, chain_idx)], info[np.ix_(chain_idx, dense_idx)],
-                          eta[chain_idx], dense, eta_d, 2 * ns - 1, block=ns)
-        if chain_idx.size:
-            n_c = chain_idx.size
-            p, v = sol.x_chain[n_c - ns], sol.x_chain[n_c - ns + 1]
-            b = sol.x_chain[n_c - 1] if ns == 3 else 0j
-            cov = sol.chain_covariance_block([n_c - ns, n_c - ns + 1])
-        else:
-            p, v = sol.x_dense[0], sol.x_dense[1]
-            b = sol.x_dense[2] if ns == 3 else 0j
-            cov = sol.dense_covariance(np.array([0, 1]))
-        var_d = sol.dense_covariance_diagonal()
+            last = ns - 1 + n_act
+            normal.dense[last, last] -= abs(link) ** 2 * col0[0].real
+            normal.rhs[n_c + last] -= [(link * y_eta[0]).real, (link * y_eta[0]).imag]
+        sol = solve_normal_equations(normal)
+        x = sol.complex_unknowns                     # [chain states, oldest state, profile]
+        newest = np.array([n_c - ns, n_c - ns + 1]) if n_c else n_c + np.arange(2)
+        p, v = x[newest]
+        b = x[newest[0] + 2] if ns == 3 else 0j
+        cov = sol.covariance(newest)[np.ix_([0, 2, 1, 3], [0, 2, 1, 3])]   # [p_e, p_n, v_e, v_n]
+        profile_at = n_c + ns + np.arange(n_act)
         u_o = np.empty(nj, complex)
-        u_o[:n_act] = sol.x_dense[ns:ns + n_act]
+        u_o[:n_act] = x[profile_at]
         prof_std = np.full(nj, np.nan)
-        prof_std[:n_act] = np.sqrt(np.maximum(var_d[ns:ns + n_act], 0.0))
+        # (circular noise: east and north variances are equal; the east ones are used)
+        prof_std[:n_act] = np.sqrt(np.maximum(sol.variance(profile_at)[:, 0], 0.0))
         if tail is not None:  # back-substitute the eliminated bins (for predictions)
             link, col0, y_eta = tail
             u_o[n_act:] = y_eta - col0 * np.conj(link) * u_o[n_act - 1]
-        a = complex(sol.x_dense[-1])
+        a = complex(sol.cross[0], sol.cross[1])
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
         t_new = self._slots[-1][1]
         z = self._depth_at(t_new)
-        positions = np.concatenate([sol.x_dense[:1], sol.x_chain[0::ns]])
+        positions = np.concatenate([x[n_c:n_c + 1], x[0:n_c:ns]])
         try:  # the types validate the values: an absurd estimate is an error, not clipped
             profile = CurrentProfile(time_s=t_new, depth_m=self.depth_nodes,
                                      velocity_east_m_s=u_o.real * known,
@@ -466,7 +461,7 @@ class SlidingWindowEstimator:
                 time_s=t_new, east_m=p.real, north_m=p.imag,
                 depth_m=0.0 if z is None else z,
                 velocity_east_m_s=v.real, velocity_north_m_s=v.imag,
-                covariance=_real_covariance(cov), position_anchored=self._anchored,
+                covariance=0.5 * (cov + cov.T), position_anchored=self._anchored,
                 datum_latitude_deg=self._datum.datum_latitude_deg if self._datum else math.nan,
                 datum_longitude_deg=self._datum.datum_longitude_deg if self._datum else math.nan,
                 attitude=self._attitude)
@@ -477,7 +472,7 @@ class SlidingWindowEstimator:
         self._cache = WindowEstimate(
             state=state, profile=profile, ttw_scale=abs(a),
             ttw_heading_offset_rad=-math.atan2(a.imag, a.real),  # model minus true (result.py)
-            ttw_scale_std=float(math.sqrt(max(var_d[-1].real, 0.0))),
+            ttw_scale_std=float(math.sqrt(max(sol.cross_covariance[0, 0], 0.0))),
             innovation_stats=self._innov, n_states=len(order),
             window_time_s=np.array([t for _, t in self._slots]),
             window_east_m=positions.real.copy(), window_north_m=positions.imag.copy(),
@@ -512,17 +507,6 @@ class SlidingWindowEstimator:
         rhs[:, 1] = self._eta[t]
         x = sla.solveh_banded(ab, rhs, check_finite=False)
         return n_act, (info[n_act - 1, n_act], x[:, 0], x[:, 1])
-
-    def _dense_block(self, slot: int) -> np.ndarray:
-        """Lambda over [state in `slot`, profile + a], assembled from contiguous slices."""
-        info, n_p, ns = self._info, self._np, self._ns
-        o = slice(n_p + ns * slot, n_p + ns * slot + ns)
-        out = np.empty((n_p + ns, n_p + ns), complex)
-        out[:ns, :ns] = info[o, o]
-        out[:ns, ns:] = info[o, :n_p]
-        out[ns:, :ns] = info[:n_p, o]
-        out[ns:, ns:] = info[:n_p, :n_p]
-        return out
 
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
         self.rejections[reason.value] += 1
@@ -740,18 +724,3 @@ class SlidingWindowEstimator:
         s = self._innov
         self._innov = InnovationStats(s.n_adcp, s.last_adcp_rms_m_s, s.mean_adcp_normalised_sq,
                                       s.n_gps + 1, float(abs(position - pred[1])))
-
-
-def _real_covariance(cov_c: np.ndarray) -> np.ndarray:
-    """4x4 real covariance of [east, north, v_east, v_north] from the 2x2 complex
-    covariance of [p, v] (circular: Cov(Re, Re) = Cov(Im, Im) = Re S, Cov(Re_i, Im_j) =
-    -Im S_ij)."""
-    out = np.empty((4, 4))
-    for i in range(2):
-        for j in range(2):
-            s = cov_c[i, j]
-            out[2 * i, 2 * j] = s.real
-            out[2 * i + 1, 2 * j + 1] = s.real
-            out[2 * i, 2 * j + 1] = -s.imag
-            out[2 * i + 1, 2 * j] = s.imag
-    return 0.5 * (out + out.T)
