@@ -67,8 +67,8 @@ def dense_reference(problem):
     a = problem.design.toarray()
     z = np.zeros_like(a)
     p = problem.n_cross
-    be = problem.cross_east.toarray() if p else np.zeros((a.shape[0], 0))
-    bn = problem.cross_north.toarray() if p else np.zeros((a.shape[0], 0))
+    be = problem.cross_east if p else np.zeros((a.shape[0], 0))
+    bn = problem.cross_north if p else np.zeros((a.shape[0], 0))
     stacked = np.block([[a, z, be], [z, a, bn]]) / np.concatenate([problem.sigma] * 2)[:, None]
     rhs = np.concatenate([problem.data[:, 0], problem.data[:, 1]]) / \
         np.concatenate([problem.sigma] * 2)

@@ -129,7 +129,8 @@ from ..types import CurrentProfile
 from ..errors import EstimationError
 from . import baselines, grids
 from .least_squares import (LeastSquaresProblem, LeastSquaresSolution, Partition,
-                            huber_weights, solve_least_squares)
+                            evenly_spaced_nodes, huber_weights, separate_nodes,
+                            solve_least_squares)
 from .observations import DiveInputs, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
 
@@ -147,6 +148,10 @@ IRLS_WEIGHT_TOL = 0.05
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
 UNCOVERED_TTW_NOISE_M_S = 1.0
+
+#: Time nodes per independent part of the chain (`_partition`): each part is solved
+#: against the profile nodes of its own depths only (bench/bench_estimators.py).
+PART_NODES = 128
 
 
 @dataclasses.dataclass(frozen=True)
@@ -432,7 +437,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
         cross = _scale_coefficients(rows.n, ttw, coupling, prior, prior_rows)
     design, data, sigma = rows.build(n)
     problem = LeastSquaresProblem(design, sigma, _two_columns(data),
-                                  _partition(k, io, n_prof, m, ig, ix), **cross)
+                                  _partition(k, io, n_prof, m, ig, ix, gp), **cross)
     return InverseSystem(
         problem=problem, inputs=inputs, time_s=t, glider_depth_m=z_g, depth_m=depth,
         n_profiles=n_prof, velocity_index=ig, profile_index=tuple(io), position_index=ix,
@@ -455,13 +460,26 @@ def _scale_coefficients(n_rows, ttw, coupling, prior, prior_rows) -> dict:
     return {"cross_east": sp.csr_matrix(east), "cross_north": sp.csr_matrix(north)}
 
 
-def _partition(k, io, n_prof, m, ig, ix) -> Partition:
+def _partition(k, io, n_prof, m, ig, ix, node_profile) -> Partition:
     """The chain: the pair (u_g(t_j), X(t_j)) per time node j -- smoothness, trapezoid and
     GPS rows link nodes at most two apart, a band of 4; the dense block: the profile
-    node(s), coupled to the chain through the ADCP and TTW rows."""
+    node(s), coupled to the chain through the ADCP and TTW rows. Pairs of separator
+    nodes join the dense block: with two profiles the last descent node and the next
+    (the chain then splits into a descent part, coupled to the descent profile only,
+    and an ascent part), and a pair every PART_NODES nodes (a part then meets only the
+    profile nodes of its depths)."""
     j = np.arange(k)
-    return Partition(np.column_stack([ig + j, ix + j]).ravel(),
-                     np.arange(io[0], io[0] + n_prof * m))
+    whole = Partition(np.column_stack([ig + j, ix + j]).ravel(),
+                      np.arange(io[0], io[0] + n_prof * m))
+    descent = np.flatnonzero(node_profile == 0)
+    starts = []
+    if n_prof == 2 and descent.size >= 2 and descent[-1] + 2 < k:
+        starts.append(int(descent[-1]))
+    bounds = [0, *starts, k]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        starts.extend((a + evenly_spaced_nodes(b - a - 1, PART_NODES)).tolist())
+    pairs = np.unique((np.array(starts, dtype=np.int64)[:, None] + np.arange(2)).ravel())
+    return separate_nodes(whole, 2, pairs)
 
 
 def _solve(record: DiveRecord, config, two_profiles: bool,

@@ -58,24 +58,16 @@ class Partition:
         if order.size and (order.min() < 0 or np.bincount(order).max() != 1
                            or order.max() != order.size - 1):
             raise EstimationError("chain and dense indices must split the unknowns exactly")
+        position = np.empty(order.size, dtype=np.int64)
+        position[order] = np.arange(order.size)
         object.__setattr__(self, "chain", chain)
         object.__setattr__(self, "dense", dense)
+        object.__setattr__(self, "order", order)        # unknown at each solver position
+        object.__setattr__(self, "position", position)  # solver position of each unknown
 
     @property
     def n_unknowns(self) -> int:
         return self.chain.size + self.dense.size
-
-    @property
-    def order(self) -> np.ndarray:
-        """Unknown index at each solver position ([chain, dense])."""
-        return np.concatenate([self.chain, self.dense])
-
-    @property
-    def position(self) -> np.ndarray:
-        """Solver position of each unknown."""
-        out = np.empty(self.n_unknowns, dtype=np.int64)
-        out[self.order] = np.arange(self.n_unknowns)
-        return out
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -131,8 +123,9 @@ class LeastSquaresProblem:
 
     design: A, sparse real (r, n), shared by both components; sigma: (r,) > 0;
     data: (r, 2) [east, north]; partition: chain and dense unknowns of A;
-    cross_east, cross_north: B_c (r, p), sparse or dense, or None for no cross unknowns.
-    A row with no entry in A (a prior on the cross unknowns) is allowed.
+    cross_east, cross_north: B_c (r, p), sparse or dense (held dense: p is a few), or
+    None for no cross unknowns. A row with no entry in A (a prior on the cross unknowns)
+    is allowed.
     """
 
     design: sp.csr_matrix
@@ -151,6 +144,12 @@ class LeastSquaresProblem:
             raise EstimationError(f"the design has {self.design.shape[1]} columns, the "
                                   f"partition {self.partition.n_unknowns} unknowns")
         object.__setattr__(self, "sigma", sigma)
+        object.__setattr__(self, "design", sp.csr_matrix(self.design))
+        if self.cross_east is not None:
+            for name in ("cross_east", "cross_north"):
+                b = getattr(self, name)
+                object.__setattr__(self, name, b.toarray() if sp.issparse(b)
+                                   else np.asarray(b, dtype=float))
 
     @property
     def n_cross(self) -> int:
@@ -160,36 +159,33 @@ class LeastSquaresProblem:
         """A^T W A split into chain band, coupling and dense block (W = diag sigma^-2)."""
         part = self.partition
         w = 1.0 / self.sigma ** 2
-        a = sp.csr_matrix(self.design)
-        awt = (a.T.multiply(w[None, :])).tocsr()          # A^T W
-        normal = (awt @ a).tocoo()
-        pos = part.position
-        i, j, v = pos[normal.row], pos[normal.col], normal.data
-        n_c = part.chain.size
+        a = self.design
+        weighted = a.copy()                                # W A
+        weighted.data *= np.repeat(w, np.diff(a.indptr))
+        awt = weighted.T.tocsr()                           # A^T W
+        normal = (awt @ a).tocoo()                         # (no duplicate entries)
+        i, j, v = part.position[normal.row], part.position[normal.col], normal.data
+        n_c, n_d = part.chain.size, part.dense.size
         in_chain = (i < n_c) & (j < n_c) & (i >= j)
         bandwidth = int((i - j)[in_chain].max(initial=0))
         band = np.zeros((bandwidth + 1, n_c))
-        np.add.at(band, ((i - j)[in_chain], j[in_chain]), v[in_chain])
+        band[(i - j)[in_chain], j[in_chain]] = v[in_chain]
         cpl = (i < n_c) & (j >= n_c)
-        coupling = sp.csc_matrix((v[cpl], (i[cpl], j[cpl] - n_c)),
-                                 shape=(n_c, part.dense.size))
-        dense = np.zeros((part.dense.size, part.dense.size))
+        coupling = sp.csr_matrix((v[cpl], (i[cpl], j[cpl] - n_c)), shape=(n_c, n_d))
+        dense = np.zeros((n_d, n_d))
         dd = (i >= n_c) & (j >= n_c)
-        np.add.at(dense, (i[dd] - n_c, j[dd] - n_c), v[dd])
-        order = part.order
-        rhs = (awt @ np.asarray(self.data, dtype=float))[order]
+        dense[i[dd] - n_c, j[dd] - n_c] = v[dd]
+        rhs = (awt @ np.asarray(self.data, dtype=float))[part.order]
         p = self.n_cross
         k = np.zeros((2, part.n_unknowns, p))
         q = np.zeros((p, p))
         b_s = np.zeros(p)
-        for c, b in enumerate((self.cross_east, self.cross_north)):
-            if b is None:
-                continue
-            b = sp.csr_matrix(b)
-            wb = b.multiply(w[:, None]).tocsr()
-            k[c] = (awt @ b).toarray()[order]
-            q += (b.T @ wb).toarray()
-            b_s += wb.T @ self.data[:, c]
+        if p:
+            for c, b in enumerate((self.cross_east, self.cross_north)):
+                wb = w[:, None] * b
+                k[c] = (awt @ b)[part.order]
+                q += b.T @ wb
+                b_s += self.data[:, c] @ wb
         return NormalEquations(part, band, coupling, dense, rhs, k, q, b_s)
 
     def residuals(self, solution: "LeastSquaresSolution") -> np.ndarray:
@@ -230,25 +226,68 @@ def solve_normal_equations(normal: NormalEquations) -> "LeastSquaresSolution":
     return LeastSquaresSolution(normal, _ChainFactor(normal))
 
 
+def chain_parts(band: np.ndarray) -> list[tuple[int, int]]:
+    """[(start, stop)) of the independent parts of a banded matrix in lower band storage:
+    no entry links a row >= stop to a column < stop (the chain of a partition made with
+    `separate_nodes` falls apart at each separator)."""
+    n = band.shape[1]
+    first, past = [], []
+    for offset in range(1, band.shape[0]):
+        j = np.flatnonzero(band[offset, :max(n - offset, 0)])   # C[j + offset, j] != 0
+        first.append(j + 1)
+        past.append(j + offset + 1)
+    cover = np.zeros(n + 2, np.int64)
+    if first:
+        cover = np.bincount(np.concatenate(first), minlength=n + 2) - \
+            np.bincount(np.concatenate(past), minlength=n + 2)
+    cuts = np.flatnonzero(np.cumsum(cover)[1:n] == 0) + 1    # boundaries no entry spans
+    edges = [0, *cuts.tolist(), n] if n else []
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def separate_nodes(partition: Partition, node_size: int, nodes) -> Partition:
+    """`partition` with the chain unknowns of the time nodes `nodes` (the chain holds
+    node_size unknowns per node, node by node) moved to the end of the dense block.
+    A run of separator nodes as long as the longest reach of a row cuts the chain: each
+    part is then solved against the dense unknowns it couples to only (section 4)."""
+    chain = partition.chain.reshape(-1, node_size)
+    cut = np.zeros(chain.shape[0], bool)
+    cut[np.asarray(nodes, dtype=np.int64)] = True
+    return Partition(chain[~cut].ravel(), np.concatenate([partition.dense,
+                                                          chain[cut].ravel()]))
+
+
+def evenly_spaced_nodes(n_nodes: int, part_nodes: int) -> np.ndarray:
+    """Time nodes that cut a chain of n_nodes nodes into parts of ~part_nodes (none for
+    fewer than two parts)."""
+    n_parts = int(round(n_nodes / max(part_nodes, 1)))
+    if n_parts < 2:
+        return np.zeros(0, np.int64)
+    return np.unique(np.linspace(0, n_nodes, n_parts + 1)[1:-1].astype(np.int64))
+
+
 class _ChainFactor:
-    """Factors of N = [[C, M], [M^T, D]]: C = L L^T (banded), Y = C^-1 M,
-    S = D - M^T Y = F F^T (dense)."""
+    """Factors of N = [[C, M], [M^T, D]]: C = L L^T (banded), S = D - M^T C^-1 M = F F^T
+    (dense). C^-1 M is kept part by part of the chain (`chain_parts`): Y_p = C_p^-1 M_p
+    over the dense columns J_p that part p couples to (zero elsewhere)."""
 
     def __init__(self, normal: NormalEquations):
         band, dense = normal.chain_band, np.array(normal.dense, dtype=float)
-        coupling = normal.coupling
         n_c = band.shape[1]
         diagonal = np.concatenate([band[0], np.diag(dense)])
+        coupling = normal.coupling
+        m = coupling.toarray() if sp.issparse(coupling) else np.asarray(coupling)
+        self.parts = []                      # (start, stop, columns J_p, Y_p)
         try:
-            if n_c:
-                self.chain_factor = sla.cholesky_banded(band, lower=True, check_finite=False)
-                m = coupling.toarray() if sp.issparse(coupling) else np.asarray(coupling)
-                self.y = sla.cho_solve_banded((self.chain_factor, True), m,
-                                              check_finite=False)
-                dense -= coupling.T @ self.y
-            else:
-                self.chain_factor = np.zeros((1, 0))
-                self.y = np.zeros((0, dense.shape[0]))
+            self.chain_factor = sla.cholesky_banded(band, lower=True, check_finite=False) \
+                if n_c else np.zeros(band.shape)
+            for start, stop in chain_parts(band):
+                columns = np.flatnonzero(np.any(m[start:stop] != 0, axis=0))
+                m_part = m[start:stop, columns]
+                y = sla.cho_solve_banded((self.chain_factor[:, start:stop], True),
+                                         m_part, check_finite=False)
+                dense[np.ix_(columns, columns)] -= m_part.T @ y
+                self.parts.append((start, stop, columns, y))
             self.schur_factor = sla.cholesky(dense, lower=True, check_finite=False,
                                              overwrite_a=True)
         except (np.linalg.LinAlgError, ValueError) as exc:
@@ -259,20 +298,27 @@ class _ChainFactor:
         if not np.all(np.isfinite(pivots)) or np.any(pivots < _PIVOT_TOL * diagonal):
             raise EstimationError(f"the least-squares system of {pivots.size} unknowns is "
                                   "singular or nearly so: the data do not determine them")
-        self.coupling = coupling
+        self.coupling_t = coupling.T.tocsr() if sp.issparse(coupling) else m.T   # M^T
         self.n_chain = n_c
         self._schur_inverse_factor = None
 
+    def _chain_solve(self, rhs) -> np.ndarray:
+        if not self.n_chain:
+            return np.zeros(rhs.shape)
+        return sla.cho_solve_banded((self.chain_factor, True), rhs, check_finite=False)
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """N^-1 rhs for rhs (n, k) in solver order."""
+        """N^-1 rhs for rhs (n, k) in solver order: x_d = S^-1 (b_d - M^T C^-1 b_c),
+        x_c = C^-1 b_c - Y x_d."""
         n_c = self.n_chain
         x = np.empty(rhs.shape)
-        w = sla.cho_solve_banded((self.chain_factor, True), rhs[:n_c],
-                                 check_finite=False) if n_c else rhs[:0]
-        x_d = sla.cho_solve((self.schur_factor, True), rhs[n_c:] - self.coupling.T @ w,
+        w = self._chain_solve(rhs[:n_c])
+        x_d = sla.cho_solve((self.schur_factor, True), rhs[n_c:] - self.coupling_t @ w,
                             check_finite=False)
         x[n_c:] = x_d
-        x[:n_c] = w - self.y @ x_d
+        for start, stop, columns, y in self.parts:
+            w[start:stop] -= y @ x_d[columns]
+        x[:n_c] = w
         return x
 
     @property
@@ -285,46 +331,54 @@ class _ChainFactor:
             self._schur_inverse_factor = np.tril(inv)
         return self._schur_inverse_factor
 
-    def _dense_rows(self, positions) -> np.ndarray:
-        """V with N^-1[P, P] = C^-1[P, P] + V S^-1 V^T: Y_r for chain positions, -e_j for
-        dense ones (N^-1's dense columns are [-Y S^-1; S^-1])."""
+    def _by_part(self, positions):
+        """(part, indices into `positions`) of each chain part holding some of them."""
+        for part in self.parts:
+            sel = np.flatnonzero((positions >= part[0]) & (positions < part[1]))
+            if sel.size:
+                yield part, sel
+
+    def _schur_term(self, positions) -> np.ndarray:
+        """F^-1 V^T with N^-1[P, P] = C^-1[P, P] + V S^-1 V^T: V_r = Y_r for chain
+        positions, -e_j for dense ones (N^-1's dense columns are [-Y S^-1; S^-1])."""
         n_c = self.n_chain
-        v = np.zeros((positions.size, self.schur_factor.shape[0]))
-        in_chain = positions < n_c
-        v[in_chain] = self.y[positions[in_chain]]
-        v[np.flatnonzero(~in_chain), positions[~in_chain] - n_c] = -1.0
-        return v
+        inv = self.schur_inverse_factor
+        out = np.zeros((inv.shape[0], positions.size))
+        dense = positions >= n_c
+        out[:, dense] = -inv[:, positions[dense] - n_c]
+        for (start, _stop, columns, y), sel in self._by_part(positions):
+            out[:, sel] = inv[:, columns] @ y[positions[sel] - start].T
+        return out
 
     def inverse_diagonal(self, positions) -> np.ndarray:
         """diag(N^-1) at solver positions: |L^-1 e_r|^2 + |F^-1 V_r|^2."""
         positions = np.asarray(positions, dtype=np.int64)
-        z = self.schur_inverse_factor @ self._dense_rows(positions).T
+        z = self._schur_term(positions)
         out = np.einsum("ij,ij->j", z, z)
-        rows = np.flatnonzero(positions < self.n_chain)
-        for start in range(0, rows.size, _CHUNK):
-            sel = rows[start:start + _CHUNK]
-            r = positions[sel]
-            # L^-1 e_r is zero above r: solve from the chunk's first row on.
-            first = int(r.min())
-            e = np.zeros((self.n_chain - first, sel.size))
-            e[r - first, np.arange(sel.size)] = 1.0
-            z, info = sla.lapack.dtbtrs(self.chain_factor[:, first:], e, uplo="L")
-            if info != 0:
-                raise EstimationError("singular chain factor in the least-squares solve")
-            out[sel] += np.einsum("ij,ij->j", z, z)
+        for (_start, stop, _columns, _y), sel in self._by_part(positions):
+            for chunk in range(0, sel.size, _CHUNK):
+                rows = sel[chunk:chunk + _CHUNK]
+                # L^-1 e_r is zero above r and outside its part: solve from the chunk's
+                # first row to the part's end.
+                first = int(positions[rows].min())
+                e = np.zeros((stop - first, rows.size))
+                e[positions[rows] - first, np.arange(rows.size)] = 1.0
+                z, info = sla.lapack.dtbtrs(self.chain_factor[:, first:stop], e, uplo="L")
+                if info != 0:
+                    raise EstimationError("singular chain factor in the least-squares solve")
+                out[rows] += np.einsum("ij,ij->j", z, z)
         return out
 
     def inverse_block(self, positions) -> np.ndarray:
         """N^-1[P, P] for a few solver positions P."""
         positions = np.asarray(positions, dtype=np.int64)
-        z = self.schur_inverse_factor @ self._dense_rows(positions).T
+        z = self._schur_term(positions)
         out = z.T @ z
         chain = np.flatnonzero(positions < self.n_chain)
         if chain.size:
             e = np.zeros((self.n_chain, chain.size))
             e[positions[chain], np.arange(chain.size)] = 1.0
-            c_inv = sla.cho_solve_banded((self.chain_factor, True), e, check_finite=False)
-            out[np.ix_(chain, chain)] += c_inv[positions[chain]]
+            out[np.ix_(chain, chain)] += self._chain_solve(e)[positions[chain]]
         return out
 
 

@@ -116,8 +116,9 @@ from ..errors import EstimationError, ValidationError
 from ..geodesy import LocalTangentPlane
 from ..types import CurrentProfile
 from . import grids
-from .least_squares import (LeastSquaresProblem, Partition, huber_weights,
-                            solve_least_squares, split_complex_design)
+from .least_squares import (LeastSquaresProblem, Partition, evenly_spaced_nodes,
+                            huber_weights, separate_nodes, solve_least_squares,
+                            split_complex_design)
 from .result import DiveSolution, SolutionStatus, Track
 
 
@@ -213,6 +214,10 @@ class StateSpaceConfig(ConfigBase):
 
 
 # --- shared model pieces (the sliding window uses the same functions) ---------------------
+
+#: Time nodes per independent part of the chain (`solve_state_space`): one separator node
+#: every PART_NODES joins the dense block (bench/bench_estimators.py).
+PART_NODES = 320
 
 
 def state_size(config: StateSpaceConfig) -> int:
@@ -719,9 +724,11 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     n_state = n_per * k
     # a (the last unknown) alone has complex coefficients: the solver's cross unknowns.
     shared, data, cross_east, cross_north = split_complex_design(a, d, [n_state + n_prof - 1])
-    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data,
-                                  Partition(np.arange(n_state),
-                                            np.arange(n_state, n_state + n_prof - 1)),
+    # Process rows link consecutive nodes only: one separator node cuts the chain.
+    partition = separate_nodes(Partition(np.arange(n_state),
+                                         np.arange(n_state, n_state + n_prof - 1)),
+                               n_per, evenly_spaced_nodes(k, PART_NODES))
+    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition,
                                   cross_east, cross_north)
     adcp_rows_ = slice(0, 0)
     if asm.adcp_block is not None:
