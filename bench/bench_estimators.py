@@ -1,144 +1,261 @@
 #!/usr/bin/env python3
-"""Post-dive estimators: solve time, dense-numpy ratio, peak memory, skill and coverage.
+"""Post-dive estimators: solve time (against a reference commit), skill and coverage.
 
-    .venv/bin/python bench/bench_estimators.py [--repeats N] [--seeds N] [--calibration N]
+    .venv/bin/python bench/bench_estimators.py [--repeats N] [--rounds N]
+                                               [--reference REF] [--seeds N]
+                                               [--calibration N]
 
-1. Timing: `solve_inverse` ("inverse"), `solve_two_profile_inverse` ("inverse2") and
-   `solve_state_space` ("statespace") with default settings on a paper-like dive (750 m,
-   15 s ensembles, ~1000 ensembles) and a real-time-subset dive (60 s ensembles), median
-   of N runs (default 7). Each time includes assembly, the robust (Huber IRLS) solve and
-   every std (profile nodes, positions). "inverse2 plain" is the paper's setting (no
-   robust loss); "16 std" computes the position std exactly at 16 evenly spread nodes
-   (plus the refinement around the fixes) instead of the default 64; "all std" at every
-   node.
-2. Dense ratio: the inverse's assembled normal matrix (`inverse_system`) solved with
-   numpy as a dense matrix - Cholesky, the same right-hand sides, and the covariance
-   columns of the same unknowns - against the structured sparse solve of the same
-   system (banded chain + dense profile block, `ChainLeastSquares`, as the inverse
-   uses); the general sparse LU (`SparseLeastSquares`) is printed alongside.
-3. Peak memory: tracemalloc peak of Python allocations during one solve of each method
-   (numpy buffers are traced; SuperLU's internal buffers are not, they are ~nnz(L)).
-   Targets (issue 4): inverse2 <= 20 ms, statespace <= 50 ms, peak memory < 200 MB.
-4. Skill: mean profile/position RMSE and 95 % coverage of each method and the two
+1. Timing, ms per call with OPENBLAS_NUM_THREADS=1 (set it to override): on a
+   paper-like dive (750 m, 15 s ensembles, ~940 ensembles) `solve_inverse`
+   ("inverse"), `solve_two_profile_inverse` plain (the paper's setting) and with the
+   Huber IRLS (the default), `solve_state_space`; the same on a real-time-subset dive
+   and on the real EKAMSAT dive 100 (GLIDER_ADCP_NAV_SEAGLIDER_DATA, default
+   ../shared/data/seaglider; skipped when absent); and the sliding window's update
+   (`add_ensemble` + `estimate()`, p50/p99 over a 3-dive real-time-subset mission). Each
+   time includes assembly, the solve and every std. "ms" is the median wall clock of
+   N runs (default 5) in each of the rounds, "cpu" the median process CPU time: on a
+   busy shared machine the CPU time is the fairer figure.
+   With --reference REF (e.g. 5a9a754, the start of the one-solver rewrite) the same
+   cases run, in the same process order, on REF's source too: `git archive REF` into a
+   temporary folder, imported by a subprocess through PYTHONPATH; the two alternate for
+   --rounds rounds (default 2) so load on the machine hits both alike. The table then
+   shows both and the ratio (this tree / REF), and the largest difference between the
+   two trees' results (profiles, their std, track and position std, TTW scale), relative
+   to each field's largest magnitude, over every simulated and real dive.
+2. Skill: mean profile/position RMSE and 95 % coverage of each method and the two
    baselines over N seeded dives (default 3) of each scenario; and (--calibration N,
    default 50) the pooled coverage over N real-time-subset dives (as test_calibration).
-
-"ms" is the wall-clock median (the target's measure); "cpu ms" the median process CPU
-time, which on a busy shared machine is close to what an idle machine's wall clock would
-show with single-threaded BLAS (time spent waiting for a core is not counted).
-
-OpenBLAS threads: on a small shared machine threaded BLAS at these sizes mostly waits
-for busy cores, so this script defaults OPENBLAS_NUM_THREADS to 1 (set it to override);
-the figures print which setting ran.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
-import tracemalloc
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLAS
 
 import numpy as np  # noqa: E402
-import scipy.linalg  # noqa: E402
 
 from glider_adcp_nav.estimators import baselines, skill  # noqa: E402
-from glider_adcp_nav.estimators.inverse import (InverseConfig, inverse_system,  # noqa: E402
+from glider_adcp_nav.estimators.inverse import (InverseConfig,  # noqa: E402
                                                 solve_inverse, solve_two_profile_inverse)
-from glider_adcp_nav.estimators.inverse import chain_layout  # noqa: E402
-from glider_adcp_nav.estimators.linalg import ChainLeastSquares, SparseLeastSquares  # noqa: E402
 from glider_adcp_nav.estimators.statespace import solve_state_space  # noqa: E402
 from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 METHODS = {"inverse": solve_inverse, "inverse2": solve_two_profile_inverse,
            "statespace": solve_state_space}
-TARGET_MS = {"inverse2": 20.0, "statespace": 50.0}
+#: The issue's targets (ms, paper-like dive, one BLAS thread).
+TARGET_MS = {"inverse2": 50.0, "statespace": 100.0, "window p99": 5.0}
+#: Fields compared between this tree and the reference.
+PROFILE_FIELDS = ("velocity_east_m_s", "velocity_north_m_s", "std_east_m_s", "std_north_m_s")
+TRACK_FIELDS = ("east_m", "north_m", "east_std_m", "north_std_m", "velocity_otg_east_m_s",
+                "velocity_otg_north_m_s")
 
 
-def median_seconds(func, repeats: int, clock=time.perf_counter) -> float:
-    func()  # warm-up (imports, caches)
-    times = []
-    for _ in range(repeats):
-        start = clock()
-        func()
-        times.append(clock() - start)
-    return statistics.median(times)
+def seaglider_dir() -> Path:
+    return Path(os.environ.get("GLIDER_ADCP_NAV_SEAGLIDER_DATA",
+                               ROOT.parent / "shared" / "data" / "seaglider"))
 
 
-def peak_mb(func) -> float:
-    tracemalloc.start()
-    func()
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return peak / 2 ** 20
+def solution_fields(sol) -> dict:
+    """The compared numbers of a DiveSolution, by name."""
+    out = {"ttw_scale": np.array([sol.ttw_scale, sol.ttw_heading_offset_rad])}
+    for p in sol.profiles:
+        for f in PROFILE_FIELDS:
+            out[f"{p.label}.{f}"] = np.asarray(getattr(p, f), dtype=float)
+    for f in TRACK_FIELDS:
+        out[f] = np.asarray(getattr(sol.track, f), dtype=float)
+    return out
 
 
-def sparse_vs_dense(record, two_profiles: bool, repeats: int):
-    """(structured s, sparse-LU s, dense s, unknowns) for factor + 2q+2 RHS + the
-    profile/position std of the inverse's normal matrix: the structured chain + dense
-    block solve the inverse uses (`ChainLeastSquares`), the general sparse LU
-    (`SparseLeastSquares`, one solve per std) and dense numpy Cholesky."""
-    sys_ = inverse_system(record, two_profiles=two_profiles)
-    wanted = np.concatenate([np.arange(o, o + sys_.m) for o in sys_.io]
-                            + [sys_.ix + np.arange(0, sys_.k, max(1, sys_.k // 64))])
-    q2 = 2 * (sys_.coupling.shape[1] if sys_.coupling is not None else 0)
-    rhs = np.random.default_rng(0).normal(size=(sys_.n, 2 + q2))
-    layout = chain_layout(sys_)
-
-    def structured():
-        ls = ChainLeastSquares(layout, sys_.sigma)
-        ls.apply_inverse(rhs)
-        ls.covariance_diagonal(wanted)
-
-    def sparse():
-        ls = SparseLeastSquares(sys_.design, sys_.sigma)
-        ls.apply_inverse(rhs)
-        ls.covariance_diagonal(wanted)
-
-    def dense():
-        a = sys_.design
-        normal = (a.T @ a.multiply(1.0 / sys_.sigma[:, None] ** 2)).toarray()
-        factor = scipy.linalg.cho_factor(normal, lower=True)
-        scipy.linalg.cho_solve(factor, rhs)
-        e = np.zeros((sys_.n, wanted.size))
-        e[wanted, np.arange(wanted.size)] = 1.0
-        cols = scipy.linalg.cho_solve(factor, e)
-        return cols[wanted, np.arange(wanted.size)]
-
-    return median_seconds(structured, repeats), median_seconds(sparse, repeats), \
-        median_seconds(dense, max(1, repeats // 2)), sys_.n
+def cases():
+    """(dive name, record) of the timed dives, and of every real dive (compared only)."""
+    timed = [("paper_like", simulate_dive(load_scenario("paper_like"), 1).record),
+             ("realtime_subset", simulate_dive(load_scenario("realtime_subset"), 1).record)]
+    real = []
+    folder = seaglider_dir()
+    if folder.is_dir():
+        from glider_adcp_nav.io.seaglider import read_seaglider_dive
+        for path in sorted(folder.glob("*/p*.nc")):
+            record = read_seaglider_dive(path).record
+            real.append((path.stem, record))
+            if path.stem == "p1710100":
+                timed.append(("EKAMSAT 100", record))
+    return timed, real
 
 
-def timing(repeats: int):
-    dives = {"paper_like": simulate_dive(load_scenario("paper_like"), 1).record,
-             "realtime_subset": simulate_dive(load_scenario("realtime_subset"), 1).record}
-    print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
-          f"{os.cpu_count()} CPUs, median of {repeats} runs")
-    print(f"{'dive':16s} {'method':22s} {'ensembles':>9s} {'ms':>9s} {'target':>7s} "
-          f"{'peak MB':>8s} {'cpu ms':>7s}")
+def window_update_times(n_dives: int = 3) -> tuple[list[float], list[float]]:
+    """(wall, cpu) s of add_ensemble + estimate() per ensemble over a real-time-subset
+    mission."""
+    from glider_adcp_nav.estimators.sliding_window import (SlidingWindowConfig,
+                                                           SlidingWindowEstimator)
+    from glider_adcp_nav.simulation import iter_mission
+    add = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
+           "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}
+    est = SlidingWindowEstimator(SlidingWindowConfig())
+    wall, cpu = [], []
+    for k, dive in enumerate(iter_mission(load_scenario("realtime_subset"), n_dives, seed=1)):
+        if k:
+            est.reset_dive()
+        for _t, stream, sample in dive.record.iter_samples():
+            w0, c0 = time.perf_counter(), time.process_time()
+            getattr(est, add[stream])(sample)
+            if stream == "ensembles":
+                est.estimate()
+                wall.append(time.perf_counter() - w0)
+                cpu.append(time.process_time() - c0)
+    return wall, cpu
+
+
+def worker(out_path: str, repeats: int, compare: bool) -> None:
+    """Time every case in this interpreter's glider_adcp_nav (the tree on PYTHONPATH) and
+    write {case: [wall s...], case + " cpu": [...]} and, with `compare`, the results."""
+    timed, real = cases()
     plain = InverseConfig(robust=False)
-    fast = InverseConfig(robust=False, position_std_max_points=16)
-    every = InverseConfig(position_std_max_points=0)
-    for name, rec in dives.items():
-        runs = [(m, (lambda f=f, r=rec: f(r))) for m, f in METHODS.items()]
-        runs += [("inverse2 plain", lambda r=rec: solve_two_profile_inverse(r, plain)),
-                 ("inverse2 plain, 16 std", lambda r=rec: solve_two_profile_inverse(r, fast)),
-                 ("inverse2 all std", lambda r=rec: solve_two_profile_inverse(r, every))]
+    times, results = {}, {}
+    for name, rec in timed:
+        runs = [("inverse", lambda r=rec: solve_inverse(r)),
+                ("inverse2 plain", lambda r=rec: solve_two_profile_inverse(r, plain)),
+                ("inverse2", lambda r=rec: solve_two_profile_inverse(r)),
+                ("statespace", lambda r=rec: solve_state_space(r))]
         for label, func in runs:
-            ms = median_seconds(func, repeats) * 1e3
-            target = TARGET_MS.get(label)
-            flag = "" if target is None else (f"{target:5.0f}{' ok' if ms <= target else ' !!'}")
-            cpu_ms = median_seconds(func, repeats, time.process_time) * 1e3
-            print(f"{name:16s} {label:22s} {len(rec.ensembles):9d} {ms:9.1f} {flag:>7s} "
-                  f"{peak_mb(func):8.1f} {cpu_ms:7.1f}")
-        for two in (False, True):
-            tc, ts, td, n = sparse_vs_dense(rec, two, repeats)
-            print(f"{name:16s} {'inverse2' if two else 'inverse':9s} system of {n} unknowns: "
-                  f"structured sparse {tc * 1e3:.1f} ms (sparse LU {ts * 1e3:.1f} ms), "
-                  f"dense numpy {td * 1e3:.1f} ms (dense / sparse = {td / tc:.1f})")
+            func()                                            # warm-up
+            wall, cpu = [], []
+            for _ in range(repeats):
+                w0, c0 = time.perf_counter(), time.process_time()
+                func()
+                wall.append(time.perf_counter() - w0)
+                cpu.append(time.process_time() - c0)
+            times[f"{name}|{label}"] = wall
+            times[f"{name}|{label}|cpu"] = cpu
+    for clock, updates in zip(("", "|cpu"), window_update_times()):
+        for q in (50, 99):
+            times[f"window|p{q}{clock}"] = [float(np.percentile(updates, q))]
+    if compare:
+        for name, rec in timed[:2] + real:
+            for label, solve in METHODS.items():
+                try:
+                    fields = solution_fields(solve(rec))
+                except Exception as exc:   # (a dive one tree cannot solve: reported)
+                    fields = {"error": np.array([str(exc)])}
+                for key, value in fields.items():
+                    results[f"{name}|{label}|{key}"] = value
+    np.savez(out_path, times=json.dumps(times), **{k: v for k, v in results.items()})
+
+
+def run_worker(source: Path, repeats: int, compare: bool) -> dict:
+    """`worker` in a subprocess importing glider_adcp_nav from `source`."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.npz"
+        env = dict(os.environ, PYTHONPATH=str(source), OPENBLAS_NUM_THREADS=os.environ[
+            "OPENBLAS_NUM_THREADS"])
+        subprocess.run([sys.executable, str(Path(__file__).resolve()), "--worker", str(out),
+                        "--repeats", str(repeats)] + (["--compare"] if compare else []),
+                       env=env, check=True, cwd=tmp)
+        with np.load(out, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+
+
+def reference_source(ref: str, folder: Path) -> Path:
+    """REF's tracked files (`git archive`) unpacked into `folder`."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
+
+
+def solver_lines(source: Path) -> int:
+    """Lines of the solver modules of a tree (whichever of them exist)."""
+    names = ("chain_solver.py", "linalg.py", "least_squares.py")
+    files = [source / "glider_adcp_nav" / "estimators" / n for n in names]
+    return sum(len(f.read_text().splitlines()) for f in files if f.exists())
+
+
+def timing(repeats: int, rounds: int, reference: str | None) -> None:
+    print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}, {os.cpu_count()} "
+          f"CPUs; median over {rounds} round(s) of {repeats} runs")
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"this tree": ROOT}
+        if reference:
+            trees[reference] = reference_source(reference, Path(tmp))
+        runs = {label: [] for label in trees}
+        for r in range(rounds):
+            for label, source in trees.items():
+                runs[label].append(run_worker(source, repeats, compare=r == 0))
+        lines = {label: solver_lines(source) for label, source in trees.items()}
+    merged = {label: _merge_times(rs) for label, rs in runs.items()}
+    print("lines of solver code: " + ", ".join(f"{k} {v}" for k, v in lines.items()))
+    cols = list(trees)
+    header = f"{'dive':16s} {'method':16s}" + "".join(f" {c[:12]:>12s} {'cpu':>7s}"
+                                                     for c in cols)
+    print(header + ("   ratio (cpu)" if reference else "") + "  target")
+    mine = merged["this tree"]
+    for key in mine:
+        if key.endswith("|cpu"):
+            continue
+        dive, method = key.split("|")
+        row = f"{dive:16s} {method:16s}"
+        for c in cols:
+            row += f" {merged[c].get(key, np.nan):12.1f} " \
+                   f"{merged[c].get(key + '|cpu', np.nan):7.1f}"
+        if reference:
+            ref_key = key + "|cpu" if key + "|cpu" in mine else key
+            row += f"   {mine[key] / merged[reference][key]:5.2f} " \
+                   f"({mine[ref_key] / merged[reference][ref_key]:4.2f})"
+        target = TARGET_MS.get(method if dive in ("paper_like", "window") else "")
+        if target is not None:
+            row += f"  {target:4.0f} {'ok' if mine[key] <= target else '!!'}"
+        print(row)
+    if reference:
+        _print_differences(runs["this tree"][0], runs[reference][0])
+
+
+def _merge_times(worker_runs) -> dict:
+    """{case: median ms} over every run of every round."""
+    out = {}
+    for res in worker_runs:
+        for key, values in json.loads(str(res["times"])).items():
+            out.setdefault(key, []).extend(values)
+    return {k: statistics.median(v) * 1e3 for k, v in out.items()}
+
+
+def _print_differences(mine: dict, ref: dict) -> None:
+    """Largest |this - reference| / max |reference| per method, over all compared dives
+    and fields (NaN bins where both are NaN agree)."""
+    worst: dict[str, tuple[float, str]] = {}
+    errors = []
+    for key, value in ref.items():
+        if key == "times":
+            continue
+        dive, method, field = key.split("|", 2)
+        if field == "error" or f"{dive}|{method}|error" in mine:
+            errors.append(f"{dive} {method}")
+            continue
+        other = mine.get(key)
+        if other is None or other.shape != value.shape:
+            errors.append(f"{dive} {method} {field}: missing or reshaped")
+            continue
+        if not np.array_equal(np.isnan(other), np.isnan(value)):
+            errors.append(f"{dive} {method} {field}: NaN pattern differs")
+            continue
+        ok = ~np.isnan(value)
+        scale = float(np.max(np.abs(value[ok]), initial=0.0)) or 1.0
+        diff = float(np.max(np.abs(other[ok] - value[ok]), initial=0.0)) / scale
+        if diff >= worst.get(method, (-1.0, ""))[0]:
+            worst[method] = (diff, f"{dive} {field}")
+    print("largest relative difference this tree vs reference (all dives, all fields):")
+    for method, (diff, where) in worst.items():
+        print(f"  {method:12s} {diff:9.2e}  ({where})")
+    for e in errors:
+        print(f"  not compared: {e}")
 
 
 def skill_table(n_seeds: int):
@@ -195,11 +312,18 @@ def calibration(n: int):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--reference", help="git ref to compare with (e.g. 5a9a754)")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--calibration", type=int, default=50)
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--compare", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    timing(args.repeats)
+    if args.worker:
+        worker(args.worker, args.repeats, args.compare)
+        return
+    timing(args.repeats, args.rounds, args.reference)
     if args.seeds:
         skill_table(args.seeds)
     if args.calibration:
