@@ -26,6 +26,7 @@
   <exec_depend>python3-netcdf4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
   <!-- rosbags has no rosdep key: `pip install rosbags` (see README). -->
 
   <test_depend>python3-pytest</test_depend>

@@ -28,6 +28,7 @@ setup(
         "matplotlib>=3.6",
         "rosbags>=0.10",
         "mcap>=1.1",
+        "threadpoolctl>=3.1",
     ],
     extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80"]},
     zip_safe=True,
