@@ -23,12 +23,17 @@ def _fields(sol):
     return out
 
 
-@pytest.mark.parametrize("two_profiles, robust, fit_scale", [
-    (True, True, True), (True, False, True), (False, True, True), (False, False, False)])
-def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust, fit_scale):
+@pytest.mark.parametrize("two_profiles, robust, fit_scale, part_nodes", [
+    (True, True, True, None), (True, False, True, None), (False, True, True, None),
+    (False, False, False, None), (True, True, True, 12), (False, False, True, 12)])
+def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust, fit_scale,
+                                                     part_nodes, monkeypatch):
     """The whole inverse (values and std of profiles, track and TTW scale) through the
     structured solve equals the general sparse LU of the stacked real system (east,
-    north, scale) on a small dive, IRLS iteration by iteration."""
+    north, scale) on a small dive, IRLS iteration by iteration; also with the chain cut
+    into parts of 12 nodes (separators in the dense block)."""
+    if part_nodes is not None:
+        monkeypatch.setattr(inverse, "PART_NODES", part_nodes)
     record = simulate_dive(load_scenario("realtime_subset"), 4).record
     config = inverse.InverseConfig(robust=robust, fit_ttw_scale=fit_scale)
     new = inverse._solve(record, config, two_profiles)
@@ -47,6 +52,12 @@ def test_structured_inverse_equals_sparse_lu_inverse(two_profiles, robust, fit_s
     eig = np.linalg.eigvalsh(normal * d[:, None] * d[None, :])
     rel = 2.0 * eig[-1] / eig[0] * EPS
     assert rel < 1e-5  # the premise of the tolerance: not a degenerate system
+    # the separators cut the chain (the bottom pair with two profiles, and the pieces')
+    from glider_adcp_nav.estimators.least_squares import chain_parts
+    parts = chain_parts(s.normal_equations().chain_band)
+    k = inverse.inverse_system(record, config, two_profiles=two_profiles).n_nodes
+    assert len(parts) == (int(two_profiles) + 1 if part_nodes is None else
+                          pytest.approx(k / part_nodes, abs=2))
     a_f, b_f = _fields(new), _fields(old)
     for key in a_f:
         scale = np.nanmax(np.abs(b_f[key]))

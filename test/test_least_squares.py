@@ -6,9 +6,11 @@ import pytest
 import scipy.sparse as sp
 
 from glider_adcp_nav.errors import EstimationError
+from glider_adcp_nav.estimators import least_squares
 from glider_adcp_nav.estimators.least_squares import (LeastSquaresProblem, NormalEquations,
-                                                      Partition, huber_weights,
-                                                      solve_least_squares,
+                                                      Partition, chain_parts,
+                                                      evenly_spaced_nodes, huber_weights,
+                                                      separate_nodes, solve_least_squares,
                                                       solve_normal_equations,
                                                       split_complex_design)
 from reference_solver import reference_solve
@@ -76,12 +78,19 @@ def dense_reference(problem):
     return x, np.linalg.inv(stacked.T @ stacked)
 
 
-@pytest.mark.parametrize("n_cross, separators", [(0, ()), (3, ()), (2, (17, 18)),
-                                                 (1, (5, 20, 30))])
-def test_solution_variances_and_blocks_equal_dense(n_cross, separators):
+@pytest.mark.parametrize("n_cross, separators, n_parts", [
+    (0, (), 1), (3, (), 1), (2, (17, 18), 2), (1, (5, 6, 20, 21, 30, 31), 4),
+    (0, (5, 20, 30), 1)])   # single nodes: the second differences reach across them
+def test_solution_variances_and_blocks_equal_dense(n_cross, separators, n_parts,
+                                                   monkeypatch):
     problem, _ = chain_problem(n_cross=n_cross, separators=separators)
     n = problem.partition.n_unknowns
+    factors = []
+    original = least_squares._ChainFactor
+    monkeypatch.setattr(least_squares, "_ChainFactor",
+                        lambda normal: factors.append(original(normal)) or factors[-1])
     sol = solve_least_squares(problem)
+    assert len(factors[0].parts) == n_parts     # the separators really cut the chain
     x, cov = dense_reference(problem)
     # cond(N) ~ 1e4-1e5 for this design: 1e-9 relative is far above rounding and far
     # below any modelling error (a wrong sign or a missing term is O(1)).
@@ -164,6 +173,23 @@ def test_split_complex_design_is_the_complex_least_squares():
     np.testing.assert_allclose(sol.cross[0] + 1j * sol.cross[1], x[5], atol=1e-12)
     with pytest.raises(EstimationError, match="complex coefficients"):
         split_complex_design(sp.csr_matrix(a), d, [4])
+
+
+def test_chain_parts_and_separators():
+    band = np.zeros((3, 10))     # lower band storage: band[d, j] = C[j + d, j]
+    band[0] = 1.0
+    band[1, :9] = 1.0            # neighbours linked...
+    band[1, [3, 6]] = 0.0        # ...but 3-4 and 6-7
+    band[2, [0, 6]] = 1.0        # C[2, 0] inside the first part; C[8, 6] bridges 6-7
+    assert chain_parts(band) == [(0, 4), (4, 10)]
+    assert chain_parts(np.ones((1, 3))) == [(0, 1), (1, 2), (2, 3)]
+    assert chain_parts(np.zeros((2, 0))) == []
+    part = separate_nodes(Partition(np.arange(8), [8, 9]), 2, [1, 3])
+    np.testing.assert_array_equal(part.chain, [0, 1, 4, 5])
+    np.testing.assert_array_equal(part.dense, [8, 9, 2, 3, 6, 7])
+    assert evenly_spaced_nodes(12, 4).tolist() == [4, 8]
+    assert evenly_spaced_nodes(10, 4).tolist() == [5]          # round(10 / 4) = 2 parts
+    assert evenly_spaced_nodes(5, 4).size == 0
 
 
 def test_bad_partitions_and_singular_systems_raise():

@@ -114,10 +114,13 @@ def test_positions_within_their_uncertainty(dive, solution):
     assert np.mean(np.abs(z) < 2.6) > 0.9
 
 
-@pytest.mark.parametrize("anomaly_std", [0.0, 0.05])
-def test_sparse_solution_equals_dense_solution(anomaly_std):
-    # With and without the current anomaly b (3 or 2 complex unknowns per time node).
+@pytest.mark.parametrize("anomaly_std, part_nodes", [(0.0, None), (0.05, None), (0.05, 25)])
+def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, monkeypatch):
+    # With and without the current anomaly b (3 or 2 complex unknowns per time node), and
+    # with the chain cut into parts of 25 nodes (separators in the dense block).
     # Every position std exact (position_std_max_points=0) to compare with the dense inverse.
+    if part_nodes is not None:
+        monkeypatch.setattr(statespace, "PART_NODES", part_nodes)
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
     config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0)
     ns = state_size(config)
@@ -487,3 +490,22 @@ def test_chi2_per_dof_counts_real_components_like_the_inverse():
     dof = 2 * (system.design.shape[0] - system.design.shape[1])
     assert sol.diagnostics["chi2_per_dof"] == pytest.approx(np.sum(np.abs(r) ** 2) / dof,
                                                             rel=1e-6)
+
+
+def test_parts_of_the_chain_are_solved_apart(monkeypatch):
+    # The separators really cut the chain (a bug that left it whole would still pass
+    # the equality test above).
+    from glider_adcp_nav.estimators import least_squares
+    seen = []
+    original = least_squares._ChainFactor
+
+    def spy(normal):
+        seen.append(original(normal))
+        return seen[-1]
+
+    monkeypatch.setattr(statespace, "PART_NODES", 25)
+    monkeypatch.setattr(least_squares, "_ChainFactor", spy)
+    sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
+    sol = solve_state_space(sim.record)
+    k = int(sol.diagnostics["n_time_nodes"])
+    assert seen and len(seen[-1].parts) == round(k / 25)
