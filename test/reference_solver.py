@@ -210,17 +210,19 @@ class ReferenceSolution:
         n, p = a.shape[1], problem.n_cross
         zero = sp.csr_matrix(a.shape)
         blocks = [[a, zero], [zero, a]]
-        if p:
-            blocks[0].append(sp.csr_matrix(problem.cross_east))
-            blocks[1].append(sp.csr_matrix(problem.cross_north))
+        if p:   # a = ar + i ai: c a = (cr ar - ci ai) + i (ci ar + cr ai)
+            c = problem.cross
+            blocks[0].append(sp.csr_matrix(np.hstack([c.real, -c.imag])))
+            blocks[1].append(sp.csr_matrix(np.hstack([c.imag, c.real])))
         stacked = sp.bmat(blocks).tocsr()
         self._ls = SparseLeastSquares(stacked, np.concatenate([problem.sigma] * 2))
         x = self._ls.solve(np.concatenate([problem.data[:, 0], problem.data[:, 1]]))
         self._n = n
         self.unknowns = np.column_stack([x[:n], x[n:2 * n]])
         self.cross = x[2 * n:]
-        self.cross_covariance = self._ls.covariance_columns(2 * n + np.arange(p))[2 * n:] \
-            if p else np.zeros((0, 0))
+        self.complex_cross = self.cross[:p] + 1j * self.cross[p:]
+        self.cross_covariance = self._ls.covariance_columns(
+            2 * n + np.arange(2 * p))[2 * n:] if p else np.zeros((0, 0))
 
     @property
     def complex_unknowns(self):

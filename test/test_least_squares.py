@@ -53,24 +53,22 @@ def chain_problem(seed=3, k=37, m=6, n_cross=0, separators=()):
     sep = np.asarray(separators, dtype=np.int64)
     chain = np.column_stack([nodes, k + m + nodes]).ravel()
     dense = np.concatenate([np.arange(k, k + m), sep, k + m + sep])
-    cross = {}
+    cross = None
     if n_cross:
-        b = [np.zeros((design.shape[0], n_cross)) for _ in range(2)]
-        for c in range(2):
-            b[c][:n_data] = rng.normal(size=(n_data, n_cross)) * 0.3
-            b[c][design.shape[0] - n_cross:] = np.eye(n_cross) if c == 0 else 0.0
-        cross = {"cross_east": sp.csr_matrix(b[0]), "cross_north": sp.csr_matrix(b[1])}
+        cross = np.zeros((design.shape[0], n_cross), complex)
+        cross[:n_data] = (rng.normal(size=(n_data, n_cross))
+                          + 1j * rng.normal(size=(n_data, n_cross))) * 0.3
+        cross[design.shape[0] - n_cross:] = np.eye(n_cross)     # the priors
     data = rng.normal(size=(design.shape[0], 2))
-    return LeastSquaresProblem(design, sigma, data, Partition(chain, dense), **cross), rng
+    return LeastSquaresProblem(design, sigma, data, Partition(chain, dense), cross), rng
 
 
 def dense_reference(problem):
     """(solution [y_e; y_n; s], covariance) of the stacked real system by numpy."""
     a = problem.design.toarray()
     z = np.zeros_like(a)
-    p = problem.n_cross
-    be = problem.cross_east if p else np.zeros((a.shape[0], 0))
-    bn = problem.cross_north if p else np.zeros((a.shape[0], 0))
+    c = problem.cross
+    be, bn = np.hstack([c.real, -c.imag]), np.hstack([c.imag, c.real])
     stacked = np.block([[a, z, be], [z, a, bn]]) / np.concatenate([problem.sigma] * 2)[:, None]
     rhs = np.concatenate([problem.data[:, 0], problem.data[:, 1]]) / \
         np.concatenate([problem.sigma] * 2)
@@ -164,13 +162,13 @@ def test_split_complex_design_is_the_complex_least_squares():
     a = a.astype(complex)
     a[:, 5] = rng.normal(size=40) + 1j * rng.normal(size=40)
     d = rng.normal(size=40) + 1j * rng.normal(size=40)
-    shared, data, be, bn = split_complex_design(sp.csr_matrix(a), d, [5])
+    shared, data, cross = split_complex_design(sp.csr_matrix(a), d, [5])
     problem = LeastSquaresProblem(shared, np.ones(40), data, Partition([0, 1, 2], [3, 4]),
-                                  be, bn)
+                                  cross)
     sol = solve_least_squares(problem)
     x = np.linalg.lstsq(a, d, rcond=None)[0]
     np.testing.assert_allclose(sol.complex_unknowns, x[:5], atol=1e-12)
-    np.testing.assert_allclose(sol.cross[0] + 1j * sol.cross[1], x[5], atol=1e-12)
+    np.testing.assert_allclose(sol.complex_cross, x[5:], atol=1e-12)
     with pytest.raises(EstimationError, match="complex coefficients"):
         split_complex_design(sp.csr_matrix(a), d, [4])
 

@@ -447,17 +447,13 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
 
 
 def _scale_coefficients(n_rows, ttw, coupling, prior, prior_rows) -> dict:
-    """The cross unknowns' coefficients B_east, B_north (n_rows, 2q) over (ar, ai): a TTW
-    row j with scale-node weights W_jl adds -sum_l W_jl a_l p_j, i.e.
-        east: -sum_l W_jl (ar_l p_e - ai_l p_n),  north: -sum_l W_jl (ai_l p_e + ar_l p_n)
-    (`coupling` = -W p); a prior row acts on ar (east) and ai (north) alike."""
-    q = coupling.shape[1]
-    east, north = np.zeros((n_rows, 2 * q)), np.zeros((n_rows, 2 * q))
-    east[ttw] = np.hstack([coupling.real, -coupling.imag])
-    north[ttw] = np.hstack([coupling.imag, coupling.real])
-    east[prior, :q] = prior_rows
-    north[prior, q:] = prior_rows
-    return {"cross_east": sp.csr_matrix(east), "cross_north": sp.csr_matrix(north)}
+    """The coefficients (n_rows, q) of the scale nodes' a in every row: a TTW row j with
+    scale-node weights W_jl adds -sum_l W_jl p_j a_l (`coupling` = -W p), a prior row
+    its real coefficients."""
+    c = np.zeros((n_rows, coupling.shape[1]), complex)
+    c[ttw] = coupling
+    c[prior] = prior_rows
+    return {"cross": c}
 
 
 def _partition(k, io, n_prof, m, ig, ix, node_profile) -> Partition:
@@ -526,8 +522,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
             break
     x = sol.complex_unknowns
     fit = sol.cross.size > 0
-    q = sol.cross.size // 2
-    complex_scale = sol.cross[:q] + 1j * sol.cross[q:]
+    complex_scale = sol.complex_cross
 
     # Real rows and unknowns: each row and unknown above counts once per component.
     n_rows = 2 * problem.design.shape[0]
@@ -622,11 +617,10 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
 def _mean_scale(sol: LeastSquaresSolution, weights) -> tuple[complex, float]:
     """(weighted mean of a over the scale nodes, variance of its modulus); (1, 0) without
     a scale fit."""
-    q = sol.cross.size // 2
-    if not q:
+    if not sol.cross.size:
         return 1.0 + 0.0j, 0.0
     wts = np.asarray(weights, dtype=float)
-    mean = complex(wts @ (sol.cross[:q] + 1j * sol.cross[q:]))
+    mean = complex(wts @ sol.complex_cross)
     u = np.array([mean.real, mean.imag]) / max(abs(mean), 1e-12)
     grad = np.concatenate([u[0] * wts, u[1] * wts])       # d|mean| / d(ar, ai)
     return mean, float(grad @ sol.cross_covariance @ grad)

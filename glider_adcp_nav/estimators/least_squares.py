@@ -3,12 +3,13 @@
 A problem (`LeastSquaresProblem`) is a real sparse design shared by the east and the
 north component (two data columns), a sigma per row, a `Partition` saying which unknowns
 form the chain (time-node states, in time order: their normal matrix is banded) and
-which the small dense block (profile nodes, separators), and optionally a few *cross*
-unknowns whose coefficients differ between the components (the complex TTW scale
-a = ar + i ai, which rotates east into north). The normal equations are solved with a
-banded Cholesky of the chain (`scipy.linalg.cholesky_banded`), a dense Cholesky of the
-Schur complement onto the dense block, and a small Schur complement for the cross
-unknowns; variances come from the same factors. Method: docs/method.md section 4.
+which the small dense block (profile nodes, separators), and optionally a few complex
+*cross* unknowns with complex coefficients, which couple east and north (the TTW scale
+a: a u_p rotates as well as scales). All arithmetic is real: the normal equations are
+solved with a banded Cholesky of the chain (`scipy.linalg.cholesky_banded`), a dense
+Cholesky of the Schur complement onto the dense block, and a small Schur complement for
+the cross unknowns' real and imaginary parts; variances come from the same factors.
+Method: docs/method.md section 4.
 """
 
 from __future__ import annotations
@@ -72,30 +73,30 @@ class Partition:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class NormalEquations:
-    """The real normal equations, shared unknowns y_c in solver order [chain | dense]
-    (the same matrix for both components c = east, north), then the cross unknowns s:
+    """The normal equations, shared unknowns y = y_e + i y_n in solver order
+    [chain | dense] (one real matrix N for both components), complex cross unknowns a:
 
-        N y_c + K_c s = b_c,   K_e^T y_e + K_n^T y_n + Q s = b_s,
+        N y + K a = b,   K^H y + Q a = b_a,
 
-    with N = [[C, M], [M^T, D]], C banded (`chain_band`, LAPACK lower band storage)."""
+    with N = [[C, M], [M^T, D]] real, C banded (`chain_band`, LAPACK lower band
+    storage); K, Q (Hermitian), b, b_a complex (east + i north)."""
 
     partition: Partition
     chain_band: np.ndarray      # (bandwidth + 1, n_chain)
     coupling: object            # M (n_chain, n_dense), sparse or dense
     dense: np.ndarray           # D (n_dense, n_dense)
-    rhs: np.ndarray             # (n, 2): b_east, b_north in solver order
-    cross_coupling: np.ndarray  # (2, n, p): K_east, K_north in solver order
-    cross_block: np.ndarray     # Q (p, p)
-    cross_rhs: np.ndarray       # b_s (p,)
+    rhs: np.ndarray             # (n, 2): Re b, Im b (east, north) in solver order
+    cross_coupling: np.ndarray  # K (n, q) complex, in solver order
+    cross_block: np.ndarray     # Q (q, q) complex Hermitian
+    cross_rhs: np.ndarray       # b_a (q,) complex
 
     @classmethod
     def from_complex_information(cls, information, eta, chain, dense, cross=()):
         """The real form of complex normal equations Lambda z = eta (z = east + i north,
         Lambda Hermitian: the sliding window's information form) over the unknowns
         `chain` (in chain order) and `dense` (their coefficients must be real: east and
-        north decouple there) and `cross` (any complex coupling; each one gives the cross
-        unknowns Re z, Im z, all real parts first). The shared unknowns are numbered
-        [chain, dense]."""
+        north decouple there) and `cross` (any complex coupling). The shared unknowns are
+        numbered [chain, dense]."""
         chain, dense, cross = (np.asarray(i, dtype=np.int64) for i in (chain, dense, cross))
         shared = np.concatenate([chain, dense])
         block = information[np.ix_(shared, shared)]
@@ -104,36 +105,30 @@ class NormalEquations:
                                   "real (only cross unknowns may couple east and north)")
         block = block.real
         n_c = chain.size
-        c = information[np.ix_(shared, cross)]                 # (n, q) complex
-        q = information[np.ix_(cross, cross)]
-        # Complex product c * s as real 2x2 blocks: east (Re c, -Im c), north (Im c, Re c).
-        k = np.stack([np.hstack([c.real, -c.imag]), np.hstack([c.imag, c.real])])
         return cls(partition=Partition(np.arange(n_c), np.arange(n_c, shared.size)),
                    chain_band=lower_band(block[:n_c, :n_c]), coupling=block[:n_c, n_c:],
                    dense=block[n_c:, n_c:],
                    rhs=np.column_stack([eta[shared].real, eta[shared].imag]),
-                   cross_coupling=k,
-                   cross_block=np.block([[q.real, -q.imag], [q.imag, q.real]]),
-                   cross_rhs=np.concatenate([eta[cross].real, eta[cross].imag]))
+                   cross_coupling=information[np.ix_(shared, cross)],
+                   cross_block=information[np.ix_(cross, cross)],
+                   cross_rhs=np.asarray(eta[cross], dtype=complex))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class LeastSquaresProblem:
-    """Minimise sum_rows sum_c ((A y_c + B_c s - d_c) / sigma)^2 over c = east, north.
+    """Minimise sum_rows |(A y + c a - d) / sigma|^2, y = y_e + i y_n, d = d_e + i d_n.
 
     design: A, sparse real (r, n), shared by both components; sigma: (r,) > 0;
     data: (r, 2) [east, north]; partition: chain and dense unknowns of A;
-    cross_east, cross_north: B_c (r, p), sparse or dense (held dense: p is a few), or
-    None for no cross unknowns. A row with no entry in A (a prior on the cross unknowns)
-    is allowed.
+    cross: c (r, q) complex (sparse or dense), the coefficients of q complex cross
+    unknowns a, or None. A row with no entry in A (a prior on a) is allowed.
     """
 
     design: sp.csr_matrix
     sigma: np.ndarray
     data: np.ndarray
     partition: Partition
-    cross_east: object = None
-    cross_north: object = None
+    cross: object = None
 
     def __post_init__(self):
         sigma = np.asarray(self.sigma, dtype=float).ravel()
@@ -145,15 +140,17 @@ class LeastSquaresProblem:
                                   f"partition {self.partition.n_unknowns} unknowns")
         object.__setattr__(self, "sigma", sigma)
         object.__setattr__(self, "design", sp.csr_matrix(self.design))
-        if self.cross_east is not None:
-            for name in ("cross_east", "cross_north"):
-                b = getattr(self, name)
-                object.__setattr__(self, name, b.toarray() if sp.issparse(b)
-                                   else np.asarray(b, dtype=float))
+        c = np.zeros((r, 0), complex) if self.cross is None else \
+            self.cross.toarray() if sp.issparse(self.cross) else self.cross
+        c = np.asarray(c, dtype=complex)
+        # (held as the rows that have a cross coefficient: the TTW rows and a's prior)
+        rows = np.flatnonzero(np.any(c != 0, axis=1))
+        object.__setattr__(self, "cross", c)
+        object.__setattr__(self, "_cross_rows", (rows, c[rows]))
 
     @property
     def n_cross(self) -> int:
-        return 0 if self.cross_east is None else self.cross_east.shape[1]
+        return self.cross.shape[1]
 
     def normal_equations(self) -> NormalEquations:
         """A^T W A split into chain band, coupling and dense block (W = diag sigma^-2)."""
@@ -176,24 +173,21 @@ class LeastSquaresProblem:
         dd = (i >= n_c) & (j >= n_c)
         dense[i[dd] - n_c, j[dd] - n_c] = v[dd]
         rhs = (awt @ np.asarray(self.data, dtype=float))[part.order]
-        p = self.n_cross
-        k = np.zeros((2, part.n_unknowns, p))
-        q = np.zeros((p, p))
-        b_s = np.zeros(p)
-        if p:
-            for c, b in enumerate((self.cross_east, self.cross_north)):
-                wb = w[:, None] * b
-                k[c] = (awt @ b)[part.order]
-                q += b.T @ wb
-                b_s += self.data[:, c] @ wb
-        return NormalEquations(part, band, coupling, dense, rhs, k, q, b_s)
+        rows, c = self._cross_rows
+        wc = w[rows, None] * c                                     # W c
+        at_rows = a[rows].T.tocsr()
+        k = (at_rows @ wc.real + 1j * (at_rows @ wc.imag))[part.order]   # A^T W c
+        d = self.data[rows, 0] + 1j * self.data[rows, 1]
+        return NormalEquations(part, band, coupling, dense, rhs, k, c.conj().T @ wc,
+                               wc.conj().T @ d)
 
     def residuals(self, solution: "LeastSquaresSolution") -> np.ndarray:
-        """A y_c + B_c s - d_c of every row, (r, 2)."""
+        """A y + c a - d of every row as (r, 2) [east, north]."""
         r = self.design @ solution.unknowns - self.data
-        if self.n_cross:
-            r[:, 0] += self.cross_east @ solution.cross
-            r[:, 1] += self.cross_north @ solution.cross
+        rows, c = self._cross_rows
+        ca = c @ solution.complex_cross
+        r[rows, 0] += ca.real
+        r[rows, 1] += ca.imag
         return r
 
     def chi2(self, residuals) -> float:
@@ -384,21 +378,29 @@ class _ChainFactor:
 
 class LeastSquaresSolution:
     """Solution of `NormalEquations`: `unknowns` (n, 2) [east, north] in the problem's
-    order, `cross` (p,), and the posterior covariance from the factors (never a dense
-    inverse of N). With the cross unknowns eliminated last,
-        y_c = h_c - G_c s,  h_c = N^-1 b_c,  G_c = N^-1 K_c,
-        T = Q - sum_c K_c^T G_c,  Cov(s) = T^-1,
-        Cov(y_c, y_c') = [c = c'] N^-1 + G_c T^-1 G_c'^T."""
+    order, `cross` (2q,) = [Re a, Im a], and the posterior covariance from the factors
+    (never a dense inverse of N). In real form, s = [Re a, Im a], a's coefficients on the
+    east rows K_e = [Re K, -Im K] and on the north rows K_n = [Im K, Re K]; with s
+    eliminated last,
+        y_c = h_c - G_c s,  h_c = N^-1 b_c,  G_c = N^-1 K_c (c = east, north),
+        T = Q_real - sum_c K_c^T G_c,  Cov(s) = T^-1,
+        Cov(y_c, y_c') = [c = c'] N^-1 + G_c T^-1 G_c'^T.
+    (G_e = [g_r, -g_i], G_n = [g_i, g_r] with g = N^-1 K: one solve of 2q columns.)"""
 
     def __init__(self, normal: NormalEquations, factor: _ChainFactor):
         self.partition = normal.partition
         self._factor = factor
-        p = normal.cross_block.shape[0]
-        columns = factor.solve(np.column_stack([normal.rhs, normal.cross_coupling[0],
-                                                normal.cross_coupling[1]]))
-        h, self._gain = columns[:, :2], (columns[:, 2:2 + p], columns[:, 2 + p:])
-        k_e, k_n = normal.cross_coupling
-        t = normal.cross_block - k_e.T @ self._gain[0] - k_n.T @ self._gain[1]
+        k = normal.cross_coupling
+        q = k.shape[1]
+        p = 2 * q
+        columns = factor.solve(np.column_stack([normal.rhs, k.real, k.imag]))
+        h, g_r, g_i = columns[:, :2], columns[:, 2:2 + q], columns[:, 2 + q:]
+        self._gain = (np.hstack([g_r, -g_i]), np.hstack([g_i, g_r]))
+        k_e, k_n = np.hstack([k.real, -k.imag]), np.hstack([k.imag, k.real])
+        qc = normal.cross_block
+        t = np.block([[qc.real, -qc.imag], [qc.imag, qc.real]]) \
+            - k_e.T @ self._gain[0] - k_n.T @ self._gain[1]
+        b_s = np.concatenate([normal.cross_rhs.real, normal.cross_rhs.imag])
         if p:
             try:
                 t_factor = sla.cho_factor(t, lower=True, check_finite=False)
@@ -406,8 +408,8 @@ class LeastSquaresSolution:
                 raise EstimationError("the cross unknowns (TTW scale) are not determined: "
                                       f"their Schur complement is not positive definite "
                                       f"({exc})") from exc
-            self.cross = sla.cho_solve(t_factor, normal.cross_rhs - k_e.T @ h[:, 0]
-                                       - k_n.T @ h[:, 1], check_finite=False)
+            self.cross = sla.cho_solve(t_factor, b_s - k_e.T @ h[:, 0] - k_n.T @ h[:, 1],
+                                       check_finite=False)
             self.cross_covariance = sla.cho_solve(t_factor, np.eye(p), check_finite=False)
         else:
             self.cross = np.zeros(0)
@@ -419,6 +421,12 @@ class LeastSquaresSolution:
     def complex_unknowns(self) -> np.ndarray:
         """unknowns as east + i north."""
         return self.unknowns[:, 0] + 1j * self.unknowns[:, 1]
+
+    @property
+    def complex_cross(self) -> np.ndarray:
+        """The cross unknowns a (q,) complex."""
+        q = self.cross.size // 2
+        return self.cross[:q] + 1j * self.cross[q:]
 
     def variance(self, indices) -> np.ndarray:
         """(len(indices), 2) posterior variances [east, north] of the unknowns `indices`."""
@@ -444,26 +452,16 @@ class LeastSquaresSolution:
                     gains[a] @ self.cross_covariance @ gains[b].T
         return out
 
-    def cross_unknown_covariance(self, indices) -> np.ndarray:
-        """Cov(y_c[indices], s) for c = east, north: (2, len(indices), p)."""
-        pos = self.partition.position[np.asarray(indices, dtype=np.int64)]
-        return np.stack([-g[pos] @ self.cross_covariance for g in self._gain])
-
 
 def split_complex_design(design, data, cross_columns):
-    """(real shared design, data (r, 2), B_east, B_north) of a complex design whose
-    columns `cross_columns` alone carry complex coefficients (the TTW scale's -u_p): for
-    each such column c and unknown s = sr + i si, c s = (cr sr - ci si) + i (ci sr + cr
-    si), so B_east = [Re c, -Im c], B_north = [Im c, Re c] over (all sr, all si). The other
-    columns keep their order; their coefficients must be real."""
+    """(real shared design, data (r, 2), cross coefficients (r, q) complex) of a complex
+    design whose columns `cross_columns` alone carry complex coefficients (the TTW
+    scale's -u_p). The other columns keep their order; their coefficients must be real."""
     a = sp.csc_matrix(design)
     cross_columns = np.asarray(cross_columns, dtype=np.int64)
     keep = np.setdiff1d(np.arange(a.shape[1]), cross_columns)
     shared = a[:, keep]
     if np.any(shared.data.imag):
         raise EstimationError("complex coefficients outside the cross unknowns")
-    c = a[:, cross_columns]
-    b_east = sp.hstack([c.real, -c.imag]).tocsr()
-    b_north = sp.hstack([c.imag, c.real]).tocsr()
     d = np.asarray(data)
-    return shared.real.tocsr(), np.column_stack([d.real, d.imag]), b_east, b_north
+    return shared.real.tocsr(), np.column_stack([d.real, d.imag]), a[:, cross_columns]

@@ -445,7 +445,7 @@ class SlidingWindowEstimator:
         if tail is not None:  # back-substitute the eliminated bins (for predictions)
             link, col0, y_eta = tail
             u_o[n_act:] = y_eta - col0 * np.conj(link) * u_o[n_act - 1]
-        a = complex(sol.cross[0], sol.cross[1])
+        a = complex(sol.complex_cross[0])
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
         t_new = self._slots[-1][1]
         z = self._depth_at(t_new)

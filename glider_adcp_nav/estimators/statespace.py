@@ -723,13 +723,12 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
     n_state = n_per * k
     # a (the last unknown) alone has complex coefficients: the solver's cross unknowns.
-    shared, data, cross_east, cross_north = split_complex_design(a, d, [n_state + n_prof - 1])
+    shared, data, cross = split_complex_design(a, d, [n_state + n_prof - 1])
     # Process rows link consecutive nodes only: one separator node cuts the chain.
     partition = separate_nodes(Partition(np.arange(n_state),
                                          np.arange(n_state, n_state + n_prof - 1)),
                                n_per, evenly_spaced_nodes(k, PART_NODES))
-    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition,
-                                  cross_east, cross_north)
+    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition, cross)
     adcp_rows_ = slice(0, 0)
     if asm.adcp_block is not None:
         first = starts[asm.adcp_block]
@@ -739,7 +738,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     while True:
         # Huber IRLS on the ADCP rows when `robust` (the rows are whitened: sigma 1).
         sol = solve_least_squares(replace(problem, sigma=1.0 / np.sqrt(row_weight)))
-        x = np.append(sol.complex_unknowns, sol.cross[0] + 1j * sol.cross[1])
+        x = np.append(sol.complex_unknowns, sol.complex_cross)
         iterations += 1
         if not config.robust or iterations >= config.robust_max_iterations:
             break
