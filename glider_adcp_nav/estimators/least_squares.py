@@ -199,8 +199,8 @@ def lower_band(matrix: np.ndarray) -> np.ndarray:
     """LAPACK lower band storage ab[i, j] = C[j + i, j] of a dense symmetric banded C
     (bandwidth from its nonzero pattern)."""
     n = matrix.shape[0]
-    first = np.argmax(matrix != 0, axis=1)            # first nonzero column of each row
-    bandwidth = int(np.max(np.arange(n) - first, initial=0))
+    first = np.argmax(matrix != 0, axis=1) if n else np.zeros(0, np.int64)
+    bandwidth = int(np.max(np.arange(n) - first, initial=0))   # (first: nonzero column)
     ab = np.zeros((bandwidth + 1, n))
     for i in range(bandwidth + 1):
         ab[i, :n - i] = np.diagonal(matrix, -i)
