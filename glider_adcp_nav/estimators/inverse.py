@@ -2,8 +2,8 @@
 
 Notation: horizontal vectors are complex numbers, east + i north. East and north share
 one real design matrix (`least_squares`: two data columns); they are coupled only through
-the complex flight-model scale a, which can rotate as well as scale (its real and
-imaginary parts are the solver's cross unknowns).
+the complex flight-model scale a, which can rotate as well as scale (the solver's
+complex cross unknowns).
 
 Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles, q scale nodes):
 
@@ -13,7 +13,7 @@ Unknowns (complex; k time nodes, m depth nodes, P = 1 or 2 profiles, q scale nod
           X(t_0) .. X(t_{k-1}) ]                glider position east/north of the datum, m
     a(s_0) .. a(s_{q-1})                        complex TTW scale at the scale nodes
                                                 (if fit_ttw_scale; the cross unknowns
-                                                [Re a, Im a] of `least_squares`)
+                                                of `least_squares`)
 
 The time nodes t_j are the ADCP ensemble times and the GPS fix times plus gap-filling
 nodes at the mean ensemble spacing (`grids.time_grid`) over the span from the first to
