@@ -93,7 +93,7 @@ priors only: the solution says so (status NO_GPS, position std ~ initial_positio
 
 Solve (`least_squares`, docs/method.md section 4): the rows are assembled once in COO
 (complex); only a's column has complex coefficients, so east and north share one real
-design and a's real and imaginary parts are the solver's cross unknowns. The chain is the
+design and a is the solver's complex cross unknown. The chain is the
 states in time order (block tridiagonal in blocks of ns), the dense block the profile.
 Variances come from the same factors: the profile from the dense block, the track at up
 to `position_std_max_points` nodes (refined around the fixes) and interpolated in time
