@@ -210,8 +210,7 @@ def lower_band(matrix: np.ndarray) -> np.ndarray:
 def solve_least_squares(problem: LeastSquaresProblem) -> "LeastSquaresSolution":
     """The least-squares solution of `problem`, with its covariance available from the
     factors (`LeastSquaresSolution`)."""
-    solution = solve_normal_equations(problem.normal_equations())
-    return solution
+    return solve_normal_equations(problem.normal_equations())
 
 
 def solve_normal_equations(normal: NormalEquations) -> "LeastSquaresSolution":
