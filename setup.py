@@ -29,6 +29,7 @@ setup(
         "rosbags>=0.10",
         "mcap>=1.1",
         "tqdm>=4.60",  # progress of mission processing (delay= needs 4.60)
+        "threadpoolctl>=3.1",
     ],
     # cfchecker checks the products' CF compliance in the tests; it needs the UDUNITS-2
     # C library (Debian libudunits2-0, installed by .ci/bootstrap when missing).
