@@ -166,6 +166,8 @@ def main(argv=None) -> None:
                         help="single-dive `process` calls per set (default 13)")
     parser.add_argument("--cache", type=Path,
                         default=Path(tempfile.gettempdir()) / "glider_adcp_nav_bench_mission")
+    parser.add_argument("--mission", type=Path, default=None,
+                        help="an existing directory of dive bags instead of simulating")
     parser.add_argument("--skip-real", action="store_true")
     parser.add_argument("--orientation-cv", action="store_true",
                         help="only the leave-one-mission-out check of the orientation test")
@@ -184,8 +186,9 @@ def main(argv=None) -> None:
             wall, rows = batch(real, tmp / "real", args.jobs, args.method)
             loop = singles(files[:args.single], tmp, args.method)
             report("shared real dives", wall, rows, args.jobs, loop, 10.0)
-        if args.dives:
-            mission = simulated_mission(args.cache, args.scenario, args.dives, args.seed)
+        if args.dives or args.mission:
+            mission = args.mission or simulated_mission(args.cache, args.scenario,
+                                                        args.dives, args.seed)
             bags = sorted(mission.glob("*.mcap-bag"))
             wall, rows = batch([mission], tmp / "sim", args.jobs, args.method)
             loop = singles(bags[:args.single], tmp, args.method)
