@@ -19,9 +19,17 @@ from typing import Any, Mapping
 from .errors import ConfigError, DataFileError
 
 
-def setting(default, doc: str, units: str = ""):
-    """A config field with its default, a description and units (for docs and ROS)."""
-    return dataclasses.field(default=default, metadata={"doc": doc, "units": units})
+def setting(default, doc: str, units: str = "", *, minimum=None, maximum=None,
+            dynamic: bool = False):
+    """A config field with its default, a description and units (for docs and ROS).
+
+    `minimum`/`maximum` (inclusive) become the ROS parameter's range (the dataclass's own
+    check stays the authority); `dynamic`: the value may change while a node runs
+    (otherwise the ROS parameter is read-only).
+    """
+    return dataclasses.field(default=default, metadata={
+        "doc": doc, "units": units, "minimum": minimum, "maximum": maximum,
+        "dynamic": dynamic})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,12 +31,13 @@ def deserialize(data: bytes, msgtype: str):
 
 def bag_qos(name: str):
     """rosbags `Qos` of a QoS profile name or topic name, for bag metadata (so that
-    `ros2 bag play` republishes latched topics as transient-local)."""
+    `ros2 bag play` republishes latched topics as transient-local and inputs reliable):
+    what a publisher of the topic offers."""
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
 
     if name in TOPICS:
-        name = TOPICS[name].qos
+        name = TOPICS[name].publisher_qos
     spec = QOS_PROFILES[name]
     zero = QosTime(0, 0)
     history = {"keep_last": QosHistory.KEEP_LAST, "keep_all": QosHistory.KEEP_ALL}

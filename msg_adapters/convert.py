@@ -43,6 +43,9 @@ STATUS_NO_FIX, STATUS_FIX = -1, 0
 SERVICE_UNKNOWN, SERVICE_GPS = 0, 1
 COVARIANCE_TYPE_UNKNOWN, COVARIANCE_TYPE_APPROXIMATED = 0, 1
 COVARIANCE_TYPE_DIAGONAL_KNOWN, COVARIANCE_TYPE_KNOWN = 2, 3
+#: One standard atmosphere (Pa): FluidPressure carries absolute pressure; sea pressure
+#: is it minus the surface pressure (the nodes' `pressure_offset_pa`, this by default).
+STANDARD_ATMOSPHERE_PA = 101325.0
 #: Horizontal std (m) assumed for a NavSatFix whose covariance type is UNKNOWN:
 #: the core GpsFix default.
 DEFAULT_GPS_STD_M = GpsFix.__dataclass_fields__["horizontal_std_m"].default
@@ -268,6 +271,27 @@ def attitude_from_msg(msg, frame_id: str | None = BASE_FRAME) -> Attitude:
     return attitude_from_quaternion_msg(IMU, t, msg.orientation)
 
 
+@adapts(IMU)
+def attitude_covariance_from_msg(msg) -> np.ndarray | None:
+    """3x3 orientation covariance (rad^2, rotation about x, y, z) of an Imu, or None
+    when it states none (all zero); [0] = -1 (no orientation) and a negative or
+    non-finite diagonal raise."""
+    cov = float_array(IMU, "orientation_covariance", msg.orientation_covariance, 9)
+    if not np.isfinite(cov).all():
+        raise MessageAdapterError("orientation_covariance is not finite",
+                                  reason="invalid_value", msgtype=IMU)
+    if cov[0] == NOT_MEASURED:
+        raise MessageAdapterError("orientation_covariance[0] = -1: the Imu carries no "
+                                  "orientation", reason="no_data", msgtype=IMU)
+    if not cov.any():
+        return None
+    cov = cov.reshape(3, 3)
+    if (np.diag(cov) < 0).any():
+        raise MessageAdapterError(f"orientation variances {np.diag(cov)} must be >= 0",
+                                  reason="invalid_value", msgtype=IMU)
+    return cov
+
+
 def attitude_from_quaternion_msg(msgtype: str, time_s: float, q) -> Attitude:
     """Attitude from a geometry_msgs/Quaternion field of a `msgtype` message; a
     non-finite or non-unit quaternion raises MessageAdapterError."""
@@ -282,23 +306,59 @@ def attitude_from_quaternion_msg(msgtype: str, time_s: float, q) -> Attitude:
 
 # --- depth: sensor_msgs/FluidPressure -----------------------------------------------------
 
-def depth_to_msg(kit, d: DepthSample, latitude_deg: float, frame_id: str = BASE_FRAME):
-    """FluidPressure of sea pressure (Pa, absolute minus 1 atm) at depth d (UNESCO 1983
-    at `latitude_deg`); variance 0 = unknown."""
+def depth_to_msg(kit, d: DepthSample, latitude_deg: float, frame_id: str = BASE_FRAME, *,
+                 pressure_offset_pa: float = STANDARD_ATMOSPHERE_PA, variance_pa2: float = 0.0):
+    """FluidPressure of the ABSOLUTE pressure (Pa) at depth d: sea pressure (UNESCO 1983
+    at `latitude_deg`) plus `pressure_offset_pa` (the surface pressure, one standard
+    atmosphere by default); `variance` = `variance_pa2` (0 = not stated)."""
     lat = check_latitude(latitude_deg)
+    offset = _pressure_offset(pressure_offset_pa)
     pressure_pa = float(seawater.pressure_from_depth(d.depth_m, lat)) * seawater.PA_PER_DBAR
     return kit.make(FLUID_PRESSURE, header=header(kit, d.time_s, frame_id),
-                    fluid_pressure=pressure_pa, variance=0.0)
+                    fluid_pressure=pressure_pa + offset, variance=float(variance_pa2))
+
+
+def _pressure_offset(pressure_offset_pa) -> float:
+    offset = finite(FLUID_PRESSURE, "pressure_offset_pa", pressure_offset_pa)
+    if offset < 0:
+        raise MessageAdapterError(f"pressure_offset_pa {offset!r} must be >= 0",
+                                  reason="invalid_value", msgtype=FLUID_PRESSURE)
+    return offset
 
 
 @adapts(FLUID_PRESSURE)
-def depth_from_msg(msg, latitude_deg: float, frame_id: str | None = BASE_FRAME) -> DepthSample:
+def depth_from_msg(msg, latitude_deg: float, frame_id: str | None = BASE_FRAME, *,
+                   pressure_offset_pa: float = STANDARD_ATMOSPHERE_PA) -> DepthSample:
+    """DepthSample of a FluidPressure: absolute pressure (Pa) minus `pressure_offset_pa`
+    is the sea pressure, depth by UNESCO 1983 at `latitude_deg`."""
     expect_type(msg, FLUID_PRESSURE)
     t = header_time_s(msg, FLUID_PRESSURE, frame_id)
     lat = check_latitude(latitude_deg)
     p = finite(FLUID_PRESSURE, "fluid_pressure", msg.fluid_pressure)
-    depth = float(seawater.depth_from_pressure(p / seawater.PA_PER_DBAR, lat))
+    sea_pa = p - _pressure_offset(pressure_offset_pa)
+    depth = float(seawater.depth_from_pressure(sea_pa / seawater.PA_PER_DBAR, lat))
     return DepthSample(time_s=t, depth_m=depth)
+
+
+@adapts(FLUID_PRESSURE)
+def depth_variance_from_msg(msg, latitude_deg: float, *,
+                            pressure_offset_pa: float = STANDARD_ATMOSPHERE_PA) -> float:
+    """Depth variance (m^2) of a FluidPressure's `variance` (Pa^2), through the local
+    slope of depth over pressure; NaN when the message states none (0)."""
+    var = finite(FLUID_PRESSURE, "variance", msg.variance)
+    if var < 0:
+        raise MessageAdapterError(f"variance {var!r} must be >= 0", reason="invalid_value",
+                                  msgtype=FLUID_PRESSURE)
+    if var == 0:
+        return math.nan
+    lat = check_latitude(latitude_deg)
+    sea_dbar = (finite(FLUID_PRESSURE, "fluid_pressure", msg.fluid_pressure)
+                - _pressure_offset(pressure_offset_pa)) / seawater.PA_PER_DBAR
+    step = 1.0  # dbar: the slope varies by < 1e-5 over it
+    slope_m_per_pa = float(seawater.depth_from_pressure(sea_dbar + step, lat)
+                           - seawater.depth_from_pressure(sea_dbar - step, lat)) \
+        / (2 * step * seawater.PA_PER_DBAR)
+    return var * slope_m_per_pa ** 2
 
 
 # --- TTW velocity: geometry_msgs/TwistWithCovarianceStamped -------------------------------

@@ -26,6 +26,7 @@ BUILDERS = {
     "profiles_to_table": profiles.profiles_to_table,
     "state_to_odometry": navigation.state_to_odometry,
     "state_to_navsatfix": navigation.state_to_navsatfix,
+    "datum_to_navsatfix": navigation.datum_to_navsatfix,
     "track_to_path": navigation.track_to_path,
     "profile_markers": visual.profile_markers,
     "track_markers": visual.track_markers,
@@ -37,6 +38,8 @@ READERS = {
     "ensemble_from_msg": convert.ensemble_from_msg,
     "attitude_from_msg": convert.attitude_from_msg,
     "depth_from_msg": convert.depth_from_msg,
+    "depth_variance_from_msg": convert.depth_variance_from_msg,
+    "attitude_covariance_from_msg": convert.attitude_covariance_from_msg,
     "ttw_from_msg": convert.ttw_from_msg,
     "gps_fix_from_msg": convert.gps_fix_from_msg,
     "time_s_from_stamp": convert.time_s_from_stamp,
@@ -46,6 +49,7 @@ READERS = {
     "profile_from_table": profiles.profile_from_table,
     "profiles_from_table": profiles.profiles_from_table,
     "state_from_odometry": navigation.state_from_odometry,
+    "datum_from_navsatfix": navigation.datum_from_navsatfix,
     "diagnostics_from_msg": visual.diagnostics_from_msg,
 }
 

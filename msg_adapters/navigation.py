@@ -1,23 +1,25 @@
 """Navigation outputs: GliderState <-> nav_msgs/Odometry, GliderState -> NavSatFix,
 Track -> nav_msgs/Path.
 
+Covariances never hold -1 or 0 on a diagonal (robot_localization reads -1 as 1 and 0 as
+1e-9, i.e. as measured): what is not estimated gets `UNKNOWN_VARIANCE` (1e12, in the
+quantity's own units squared: a fusing filter gives it no weight). docs/topics.md.
+
 Odometry (REP-105): header.frame_id ``map``, child_frame_id ``base_link``.
 - pose.position = (east, north, -depth) m in map; orientation = attitude quaternion
   (frames.quaternion_from_attitude), or identity when the state has no attitude.
-- pose.covariance (6x6 row-major, x y z rotX rotY rotZ): the east/north block of the
-  state covariance; z variance 0 (depth is measured, accuracy not stated); rotation
-  variances 0 when the attitude is known (sensor value, accuracy not stated), -1 when
-  it is not (orientation not estimated: ignore it). When the position is not anchored
-  (no GPS fix yet) the x and y variances are -1 (no position estimate; x/y are relative
-  to where the estimator started) and the x-y cross terms 0.
+- pose.covariance (6x6 row-major, x y z rotX rotY rotZ): x/y = the east/north block of
+  the state covariance, or UNKNOWN_VARIANCE (cross terms 0) when the position is not
+  anchored (no GPS fix yet); z = the depth variance the caller gives (from the pressure
+  input); rotation = the attitude covariance the caller gives, or UNKNOWN_VARIANCE
+  without an attitude.
 - twist: over-ground velocity *expressed in base_link*: v_body = R^T v_enu with R the
-  attitude rotation (identity without attitude, so then base_link axes = ENU). v_enu's
-  up component is the caller's `velocity_up_m_s` (the depth rate, default 0) with
-  variance `velocity_up_variance` (default 0). twist.covariance linear block =
-  R^T C_enu R; angular velocity not estimated: zeros with variances -1.
+  attitude rotation (identity without attitude). v_enu's up component is the caller's
+  `velocity_up_m_s` (the depth rate) with `velocity_up_variance` (default unknown).
+  twist.covariance linear block = R^T C_enu R; angular velocity not estimated:
+  UNKNOWN_VARIANCE.
 - `state_from_odometry` inverts this; the pose/velocity cross-covariance of the state
-  is not carried by Odometry and comes back as 0; an unanchored position comes back
-  with variance `UNANCHORED_POSITION_VARIANCE_M2`; the attitude gets the stamp's time.
+  is not carried by Odometry and comes back as 0; the attitude gets the stamp's time.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from glider_adcp_nav import frames
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.types import Attitude, GliderState
 
-from .convert import (COVARIANCE_TYPE_KNOWN, COVARIANCE_TYPE_UNKNOWN, NAVSATFIX,
+from .convert import (COVARIANCE_TYPE_APPROXIMATED, COVARIANCE_TYPE_KNOWN,
+                      COVARIANCE_TYPE_UNKNOWN, NAVSATFIX,
                       NOT_MEASURED, SERVICE_UNKNOWN, STATUS_FIX, STATUS_NO_FIX, adapts,
                       attitude_from_quaternion_msg, expect_type, finite, float_array, header,
                       header_time_s, navsat_status)
@@ -39,9 +42,30 @@ from .topics import BASE_FRAME, MAP_FRAME
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 PATH = "nav_msgs/msg/Path"
-#: Position variance (m^2) given to a state read from an Odometry whose position is
-#: marked unanchored (-1): a placeholder meaning "unknown", ~1000 km one-sigma.
-UNANCHORED_POSITION_VARIANCE_M2 = 1e12
+#: Variance of a quantity that is not estimated (position before the first GPS fix,
+#: attitude without an attitude input, angular velocity, ...), in its units squared
+#: (m^2, rad^2, (m/s)^2): ~1000 km, 1e6 rad, 1e6 m/s one-sigma. A variance at or above
+#: it means "unknown" to the readers here.
+UNKNOWN_VARIANCE = 1e12
+#: Kept name: the position variance of an unanchored state.
+UNANCHORED_POSITION_VARIANCE_M2 = UNKNOWN_VARIANCE
+#: Used when the depth input states no variance: ~0.1 % of a 500 dbar full-scale glider
+#: pressure sensor, one-sigma [m]. The nodes' `default_depth_std_m` defaults to it.
+DEFAULT_DEPTH_STD_M = 0.5
+#: Used when the attitude input states no covariance: a glider compass's heading
+#: accuracy (~2 deg), one-sigma, each axis [rad]. Node parameter `default_attitude_std_rad`.
+DEFAULT_ATTITUDE_STD_RAD = 0.035
+
+
+def _variance(msgtype: str, name: str, value) -> float:
+    """A stated variance (> 0 and finite), or UNKNOWN_VARIANCE for NaN / not stated."""
+    v = float(value)
+    if math.isnan(v) or v >= UNKNOWN_VARIANCE:
+        return UNKNOWN_VARIANCE
+    if not (math.isfinite(v) and v > 0):
+        raise MessageAdapterError(f"{name} {value!r} must be > 0 (or NaN: unknown)",
+                                  reason="invalid_value", msgtype=msgtype)
+    return v
 
 
 def _rotation(state_or_attitude) -> np.ndarray:
@@ -66,19 +90,33 @@ def _vector(kit, v):
 
 
 def state_to_odometry(kit, state: GliderState, frame_id: str = MAP_FRAME,
-                      child_frame_id: str = BASE_FRAME, *, velocity_up_m_s: float = 0.0,
-                      velocity_up_variance: float = 0.0):
-    """nav_msgs/Odometry of a state (conventions in the module docstring)."""
+                      child_frame_id: str = BASE_FRAME, *,
+                      depth_variance_m2: float = DEFAULT_DEPTH_STD_M ** 2,
+                      attitude_covariance=None, velocity_up_m_s: float = 0.0,
+                      velocity_up_variance: float = math.nan):
+    """nav_msgs/Odometry of a state (conventions in the module docstring).
+
+    `depth_variance_m2` (m^2), `velocity_up_variance` ((m/s)^2): NaN = unknown.
+    `attitude_covariance`: 3x3 rad^2 of the attitude (None: DEFAULT_ATTITUDE_STD_RAD^2
+    on the diagonal when the state has an attitude)."""
     up = finite(ODOMETRY, "velocity_up_m_s", velocity_up_m_s)
-    up_var = finite(ODOMETRY, "velocity_up_variance", velocity_up_variance)
+    up_var = _variance(ODOMETRY, "velocity_up_variance", velocity_up_variance)
     c = state.covariance
     pose_cov = np.zeros((6, 6))
     if state.position_anchored:
         pose_cov[:2, :2] = c[:2, :2]
     else:
-        pose_cov[0, 0] = pose_cov[1, 1] = NOT_MEASURED
-    rot_var = 0.0 if state.attitude is not None else NOT_MEASURED
-    pose_cov[3, 3] = pose_cov[4, 4] = pose_cov[5, 5] = rot_var
+        pose_cov[0, 0] = pose_cov[1, 1] = UNKNOWN_VARIANCE
+    pose_cov[2, 2] = _variance(ODOMETRY, "depth_variance_m2", depth_variance_m2)
+    if state.attitude is None:
+        pose_cov[3:, 3:] = np.eye(3) * UNKNOWN_VARIANCE
+    elif attitude_covariance is None:
+        pose_cov[3:, 3:] = np.eye(3) * DEFAULT_ATTITUDE_STD_RAD ** 2
+    else:
+        rot = float_array(ODOMETRY, "attitude_covariance", attitude_covariance, 9).reshape(3, 3)
+        for i in range(3):
+            _variance(ODOMETRY, f"attitude_covariance[{i}][{i}]", rot[i, i])
+        pose_cov[3:, 3:] = rot
     r = _rotation(state.attitude)
     v_enu = np.array([state.velocity_east_m_s, state.velocity_north_m_s, up])
     c_enu = np.zeros((3, 3))
@@ -86,7 +124,7 @@ def state_to_odometry(kit, state: GliderState, frame_id: str = MAP_FRAME,
     c_enu[2, 2] = up_var
     twist_cov = np.zeros((6, 6))
     twist_cov[:3, :3] = r.T @ c_enu @ r
-    twist_cov[3, 3] = twist_cov[4, 4] = twist_cov[5, 5] = NOT_MEASURED
+    twist_cov[3:, 3:] = np.eye(3) * UNKNOWN_VARIANCE
     pose = kit.make("geometry_msgs/msg/Pose",
                     position=_point(kit, state.east_m, state.north_m, -state.depth_m),
                     orientation=_quaternion(kit, state.attitude))
@@ -118,7 +156,7 @@ def state_from_odometry(msg, frame_id: str | None = MAP_FRAME,
                             36).reshape(6, 6)
     pos = msg.pose.pose.position
     x, y, z = (finite(ODOMETRY, f"pose.position.{c}", getattr(pos, c)) for c in "xyz")
-    if pose_cov[3, 3] == NOT_MEASURED:
+    if pose_cov[3, 3] >= UNKNOWN_VARIANCE or pose_cov[3, 3] == NOT_MEASURED:
         attitude = None
     else:
         attitude = attitude_from_quaternion_msg(ODOMETRY, t, msg.pose.pose.orientation)
@@ -128,12 +166,16 @@ def state_from_odometry(msg, frame_id: str | None = MAP_FRAME,
     v_enu = r @ v_body
     c_enu = r @ twist_cov[:3, :3] @ r.T
     cov = np.zeros((4, 4))
-    anchored = not (pose_cov[0, 0] == NOT_MEASURED and pose_cov[1, 1] == NOT_MEASURED)
+    # -1: Odometry written before UNKNOWN_VARIANCE replaced it (older bags)
+    anchored = not all(v >= UNKNOWN_VARIANCE or v == NOT_MEASURED
+                       for v in (pose_cov[0, 0], pose_cov[1, 1]))
     if anchored:
         cov[:2, :2] = pose_cov[:2, :2]
     else:
         cov[0, 0] = cov[1, 1] = UNANCHORED_POSITION_VARIANCE_M2
     cov[2:, 2:] = 0.5 * (c_enu[:2, :2] + c_enu[:2, :2].T)
+    # (with an unknown up velocity and a pitched attitude c_enu's horizontal block is
+    # the body covariance rotated back: exact, up to the huge variance's rounding)
     return GliderState(time_s=t, east_m=x, north_m=y, depth_m=-z,
                        velocity_east_m_s=float(v_enu[0]), velocity_north_m_s=float(v_enu[1]),
                        covariance=cov, position_anchored=anchored,
@@ -141,14 +183,15 @@ def state_from_odometry(msg, frame_id: str | None = MAP_FRAME,
                        datum_longitude_deg=datum_longitude_deg, attitude=attitude)
 
 
-def state_to_navsatfix(kit, state: GliderState, frame_id: str = BASE_FRAME):
+def state_to_navsatfix(kit, state: GliderState, frame_id: str = BASE_FRAME, *,
+                       depth_variance_m2: float = DEFAULT_DEPTH_STD_M ** 2):
     """Estimated position as a NavSatFix.
 
     latitude/longitude from east/north about the state's datum (NaN when it has none);
-    altitude = -depth (m relative to the sea surface; the geoid is not applied).
-    Anchored position with a datum: status FIX, position_covariance = the east/north
-    covariance (vertical 0 = measured depth, accuracy not stated), type KNOWN.
-    Otherwise (no GPS fix yet): status NO_FIX, covariance zeros, type UNKNOWN.
+    altitude = -depth (m relative to the sea surface; the geoid is not applied), its
+    variance `depth_variance_m2` (NaN: unknown). Anchored position with a datum: status
+    FIX, position_covariance = the east/north covariance, type KNOWN. Otherwise (no GPS
+    fix yet): status NO_FIX, horizontal variances UNKNOWN_VARIANCE, type APPROXIMATED.
     """
     has_datum = math.isfinite(state.datum_latitude_deg) and \
         math.isfinite(state.datum_longitude_deg)
@@ -158,15 +201,44 @@ def state_to_navsatfix(kit, state: GliderState, frame_id: str = BASE_FRAME):
     else:
         lat = lon = math.nan
     cov = np.zeros((3, 3))
+    cov[2, 2] = _variance(NAVSATFIX, "depth_variance_m2", depth_variance_m2)
     if state.position_anchored and has_datum:
         status, kind = STATUS_FIX, COVARIANCE_TYPE_KNOWN
         cov[:2, :2] = state.covariance[:2, :2]
     else:
-        status, kind = STATUS_NO_FIX, COVARIANCE_TYPE_UNKNOWN
+        status, kind = STATUS_NO_FIX, COVARIANCE_TYPE_APPROXIMATED
+        cov[0, 0] = cov[1, 1] = UNKNOWN_VARIANCE
     return kit.make(NAVSATFIX, header=header(kit, state.time_s, frame_id),
                     status=navsat_status(kit, status, SERVICE_UNKNOWN),
                     latitude=lat, longitude=lon, altitude=-state.depth_m,
                     position_covariance=cov.reshape(-1), position_covariance_type=kind)
+
+
+def datum_to_navsatfix(kit, time_s: float, latitude_deg: float, longitude_deg: float,
+                       frame_id: str = MAP_FRAME):
+    """The map datum (origin of the local ENU plane) as a NavSatFix on `datum`: status
+    FIX, altitude 0 (the sea surface), covariance type UNKNOWN (a definition, not a
+    measurement), stamped with the time from which it holds."""
+    lat = finite(NAVSATFIX, "latitude", latitude_deg)
+    lon = finite(NAVSATFIX, "longitude", longitude_deg)
+    return kit.make(NAVSATFIX, header=header(kit, time_s, frame_id),
+                    status=navsat_status(kit, STATUS_FIX, SERVICE_UNKNOWN),
+                    latitude=lat, longitude=lon, altitude=0.0,
+                    position_covariance=np.zeros(9),
+                    position_covariance_type=COVARIANCE_TYPE_UNKNOWN)
+
+
+@adapts(NAVSATFIX)
+def datum_from_navsatfix(msg, frame_id: str | None = MAP_FRAME) -> tuple[float, float, float]:
+    """(time_s, latitude_deg, longitude_deg) of a `datum` message."""
+    expect_type(msg, NAVSATFIX)
+    t = header_time_s(msg, NAVSATFIX, frame_id)
+    lat = finite(NAVSATFIX, "latitude", msg.latitude)
+    lon = finite(NAVSATFIX, "longitude", msg.longitude)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise MessageAdapterError(f"datum ({lat}, {lon}) outside WGS84 ranges",
+                                  reason="invalid_value", msgtype=NAVSATFIX)
+    return t, lat, lon
 
 
 # --- Track -> Path ----------------------------------------------------------------------

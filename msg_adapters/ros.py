@@ -8,6 +8,7 @@ rclpy message packages, not rclpy itself; rclpy.init is never needed for convers
 from __future__ import annotations
 
 from .frontend import public_api
+from .errors import MessageAdapterError
 from .kits import RclpyKit
 from .topics import QOS_PROFILES, TOPICS
 
@@ -16,13 +17,14 @@ _api = public_api(KIT)
 globals().update(_api)
 
 
-def qos_profile(name: str):
-    """rclpy QoSProfile of a QoS profile name ("input", "stream", "latched",
-    "diagnostics") or of a topic name in TOPICS."""
+def qos_profile(name: str, *, offered: bool = False):
+    """rclpy QoSProfile of a QoS profile name (QOS_PROFILES) or of a topic name in TOPICS:
+    the profile our nodes use on it, or with `offered` what a publisher of an input
+    topic in this package offers (replay)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     if name in TOPICS:
-        name = TOPICS[name].qos
+        name = TOPICS[name].publisher_qos if offered else TOPICS[name].qos
     spec = QOS_PROFILES[name]
     return QoSProfile(
         history={"keep_last": HistoryPolicy.KEEP_LAST,
@@ -34,8 +36,18 @@ def qos_profile(name: str):
 
 
 def message_class(msgtype: str):
-    """rclpy class of a type name such as "sensor_msgs/msg/Imu"."""
-    return KIT._class(msgtype)
+    """rclpy class of a type name such as "sensor_msgs/msg/Imu" (or "pkg/Name");
+    MessageAdapterError(reason "wrong_type") when no such type is installed."""
+    parts = str(msgtype).split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    try:
+        if len(parts) != 3 or parts[1] != "msg":
+            raise ValueError("not pkg/msg/Name")
+        return KIT._class("/".join(parts))
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise MessageAdapterError(f"unknown message type {msgtype!r} ({exc})",
+                                  reason="wrong_type") from exc
 
 
 __all__ = sorted(_api) + ["KIT", "message_class", "qos_profile"]

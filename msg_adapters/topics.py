@@ -12,11 +12,21 @@ from typing import NamedTuple
 
 
 class TopicSpec(NamedTuple):
-    """(message type, default frame_id, QoS profile name) of one topic."""
+    """(message type, default frame_id, QoS profile name) of one topic.
+
+    `qos` is the profile our nodes use on the topic (subscriptions for inputs,
+    publishers for outputs); `offered_qos` (default: the same) is what a publisher of an
+    input topic in this package offers (the replay node, bags' metadata).
+    """
 
     msgtype: str
     frame_id: str
     qos: str
+    offered_qos: str = ""
+
+    @property
+    def publisher_qos(self) -> str:
+        return self.offered_qos or self.qos
 
 
 class QosSpec(NamedTuple):
@@ -28,11 +38,17 @@ class QosSpec(NamedTuple):
     depth: int  # keep_last depth (0 with keep_all)
 
 
-#: QoS profiles by name. "input": reliable keep-all, so a replay flood or a long
-#: post-dive solve never drops a measurement silently; "stream": periodic outputs, a
-#: short history; "latched": once-per-dive outputs a late subscriber (the estimator for
+#: QoS profiles by name (docs/topics.md "QoS profiles"). "sensor": what the nodes'
+#: input subscriptions request by default, the sensor-data profile (best effort,
+#: volatile) so that best-effort and reliable publishers both connect, with a history of
+#: 100 instead of 5 so a driver's burst is not dropped; overridable per topic by the
+#: ``qos_overrides.<topic>.subscription.*`` parameters. "input": what our own
+#: publishers of inputs offer (replay, bags): reliable keep-all, so a replay flood
+#: loses nothing to a reliable subscriber; "stream": periodic outputs, a short
+#: history; "latched": once-per-dive outputs a late subscriber (the estimator for
 #: `prior_profile`, RViz) must still receive.
 QOS_PROFILES = {
+    "sensor": QosSpec("best_effort", "volatile", "keep_last", 100),
     "input": QosSpec("reliable", "volatile", "keep_all", 0),
     "stream": QosSpec("reliable", "volatile", "keep_last", 50),
     "latched": QosSpec("reliable", "transient_local", "keep_last", 1),
@@ -52,6 +68,7 @@ DIVE_PROFILES = "dive/profiles"
 DIVE_PROFILES_TABLE = "dive/profiles/table"
 DIVE_PATH = "dive/path"
 PRIOR_PROFILE = "prior_profile"
+DATUM = "datum"
 MARKERS = "markers"
 DIAGNOSTICS = "/diagnostics"
 
@@ -61,11 +78,12 @@ GPS_FRAME = "gps"
 
 TOPICS: dict[str, TopicSpec] = {
     # inputs
-    ADCP_ENSEMBLE: TopicSpec("sensor_msgs/msg/PointCloud2", MAP_FRAME, "input"),
-    ATTITUDE: TopicSpec("sensor_msgs/msg/Imu", BASE_FRAME, "input"),
-    PRESSURE: TopicSpec("sensor_msgs/msg/FluidPressure", BASE_FRAME, "input"),
-    TTW_VELOCITY: TopicSpec("geometry_msgs/msg/TwistWithCovarianceStamped", MAP_FRAME, "input"),
-    GPS_FIX: TopicSpec("sensor_msgs/msg/NavSatFix", GPS_FRAME, "input"),
+    ADCP_ENSEMBLE: TopicSpec("sensor_msgs/msg/PointCloud2", MAP_FRAME, "sensor", "input"),
+    ATTITUDE: TopicSpec("sensor_msgs/msg/Imu", BASE_FRAME, "sensor", "input"),
+    PRESSURE: TopicSpec("sensor_msgs/msg/FluidPressure", BASE_FRAME, "sensor", "input"),
+    TTW_VELOCITY: TopicSpec("geometry_msgs/msg/TwistWithCovarianceStamped", MAP_FRAME,
+                            "sensor", "input"),
+    GPS_FIX: TopicSpec("sensor_msgs/msg/NavSatFix", GPS_FRAME, "sensor", "input"),
     # outputs
     CURRENT_PROFILE: TopicSpec("sensor_msgs/msg/PointCloud2", MAP_FRAME, "stream"),
     CURRENT_PROFILE_TABLE: TopicSpec("std_msgs/msg/Float64MultiArray", "", "stream"),
@@ -75,6 +93,7 @@ TOPICS: dict[str, TopicSpec] = {
     DIVE_PROFILES_TABLE: TopicSpec("std_msgs/msg/Float64MultiArray", "", "latched"),
     DIVE_PATH: TopicSpec("nav_msgs/msg/Path", MAP_FRAME, "latched"),
     PRIOR_PROFILE: TopicSpec("sensor_msgs/msg/PointCloud2", MAP_FRAME, "latched"),
+    DATUM: TopicSpec("sensor_msgs/msg/NavSatFix", MAP_FRAME, "latched"),
     MARKERS: TopicSpec("visualization_msgs/msg/MarkerArray", MAP_FRAME, "stream"),
     DIAGNOSTICS: TopicSpec("diagnostic_msgs/msg/DiagnosticArray", "", "diagnostics"),
 }

@@ -159,27 +159,39 @@ def test_without_gps_uses_the_fallback_latitude_both_ways(tmp_path):
     assert_same_record(got, rec)
     first_pressure = next(r for r in iter_bag_raw(tmp_path / "b") if r[0] == "/pressure")
     msg = adapters.deserialize(first_pressure[3], first_pressure[1])
+    # Absolute pressure: sea pressure plus one standard atmosphere (docs/topics.md).
     want = seawater.pressure_from_depth(rec.depths[0].depth_m, FALLBACK_LATITUDE_DEG) * 1e4
-    assert msg.fluid_pressure == float(want)
+    assert msg.fluid_pressure == float(want) + 101325.0
 
 
 def test_pressure_uses_latitude_of_first_fix(tmp_path):
     """A recorded bag: pressure converted at the earliest fix's latitude, whatever the
     order the fixes were written in."""
     path = tmp_path / "rec"
-    pressure_pa = 1.5e6  # 150 dbar
+    pressure_pa = 1.5e6  # 150 dbar (sea pressure)
     with BagRecorder(path) as rec:
         for i, lat in ((2, 10.0), (1, 80.0)):  # written out of time order
             msg = adapters.gps_fix_to_msg(GpsFix(T0 + i, lat, 0.0))
             rec.write_raw("/gps/fix", msg.__msgtype__, 1, adapters.serialize(msg))
         for i in range(3):
             msg = adapters.depth_to_msg(DepthSample(T0 + 10 + i, 0.0), 0.0)
-            msg.fluid_pressure = pressure_pa * (i + 1)
+            # A bag recorded from a driver: absolute pressure, one standard atmosphere
+            msg.fluid_pressure = pressure_pa * (i + 1) + 101325.0
             rec.write_raw("/pressure", msg.__msgtype__, 1, adapters.serialize(msg))
     got, rejected = read_dive_bag(path)
     assert rejected == {"gps_fixes/reordered": 1}
     want = seawater.depth_from_pressure(pressure_pa / 1e4 * np.arange(1, 4), 80.0)
     np.testing.assert_array_equal(got.depth_m, want)
+    # The surface pressure can be given: here as if the bag carried sea pressure
+    got0, _ = read_dive_bag(path, pressure_offset_pa=0.0)
+    assert np.all(got0.depth_m - got.depth_m > 10.0)
+
+
+def test_bags_of_this_package_without_the_offset_key_carry_sea_pressure():
+    from glider_adcp_nav.io.bag import bag_pressure_offset_pa
+    assert bag_pressure_offset_pa({"glider_adcp_nav.pressure_offset_pa": "101325.0"}) == 101325.0
+    assert bag_pressure_offset_pa({"glider_adcp_nav.pressure_latitude_deg": "45.0"}) == 0.0
+    assert bag_pressure_offset_pa({}) == 101325.0
 
 
 def test_rejected_messages_are_counted_never_raised(tmp_path, record):

@@ -28,7 +28,8 @@ from glider_adcp_nav.types import (MAX_PLAUSIBLE_DEPTH_M, MIN_PLAUSIBLE_DEPTH_M,
 from msg_adapters import (ENSEMBLE_FIELDS, QOS_PROFILES, TOPICS, MessageAdapterError, bag,
                           msgtype_of, ros, time_ns_from_time_s, time_s_from_time_ns,
                           topic_name)
-from msg_adapters.navigation import UNANCHORED_POSITION_VARIANCE_M2
+from msg_adapters.navigation import (DEFAULT_DEPTH_STD_M, UNANCHORED_POSITION_VARIANCE_M2,
+                                     UNKNOWN_VARIANCE)
 from msg_adapters.profiles import PROFILE_FIELDS, TABLE_COLUMNS
 
 FRONT_ENDS = pytest.mark.parametrize("m", [ros, bag], ids=["rclpy", "rosbags"])
@@ -201,13 +202,27 @@ def test_attitude_round_trip(m, a):
 @given(d=st.builds(DepthSample, time_s=times, depth_m=depths), lat=st.floats(-90, 90))
 def test_depth_round_trip(m, d, lat):
     msg = m.depth_to_msg(d, lat)
+    # FluidPressure is absolute: sea pressure plus one standard atmosphere by default
     expected_pa = float(seawater.pressure_from_depth(d.depth_m, lat)) * 1e4
-    assert msg.fluid_pressure == expected_pa
+    assert msg.fluid_pressure == expected_pa + 101325.0
     got = m.depth_from_msg(msg, lat)
     assert got.time_s == d.time_s
     # Newton inverse of UNESCO 1983 converges to float64 rounding: 1e-9 m at 11 km
     # is ~1e4 ulps of slack
     assert abs(got.depth_m - d.depth_m) < 1e-9
+    sea = m.depth_to_msg(d, lat, pressure_offset_pa=0.0)
+    assert sea.fluid_pressure == expected_pa
+    assert abs(m.depth_from_msg(sea, lat, pressure_offset_pa=0.0).depth_m - d.depth_m) < 1e-9
+
+
+def test_depth_variance_from_the_pressure_variance():
+    d = DepthSample(T0, 200.0)
+    assert math.isnan(ros.depth_variance_from_msg(ros.depth_to_msg(d, 45.0), 45.0))
+    msg = ros.depth_to_msg(d, 45.0, variance_pa2=1e8)  # 1e4 Pa = ~1 dbar one sigma
+    var = ros.depth_variance_from_msg(msg, 45.0)
+    assert 0.98 ** 2 < var < 1.0  # ~0.99 m per dbar
+    with pytest.raises(MessageAdapterError, match="pressure_offset_pa"):
+        ros.depth_from_msg(msg, 45.0, pressure_offset_pa=-1.0)
 
 
 @FRONT_ENDS
@@ -362,14 +377,16 @@ def test_several_profiles_round_trip(m, ps):
 
 @FRONT_ENDS
 @PROPERTY
-@given(s=states(), up=st.floats(-0.5, 0.5), up_var=st.floats(0, 0.1))
+@given(s=states(), up=st.floats(-0.5, 0.5), up_var=st.floats(1e-6, 0.1))
 def test_odometry_round_trip(m, s, up, up_var):
     msg = m.state_to_odometry(s, velocity_up_m_s=up, velocity_up_variance=up_var)
     assert (msg.header.frame_id, msg.child_frame_id) == ("map", "base_link")
     assert msg.pose.pose.position.z == -s.depth_m
     pose_cov = np.asarray(msg.pose.covariance).reshape(6, 6)
-    assert (pose_cov[3, 3] == -1) == (s.attitude is None)
-    assert np.all(np.diag(np.asarray(msg.twist.covariance).reshape(6, 6))[3:] == -1)
+    assert (pose_cov[3, 3] >= UNKNOWN_VARIANCE) == (s.attitude is None)
+    assert pose_cov[2, 2] == DEFAULT_DEPTH_STD_M ** 2
+    assert np.all(np.diag(np.asarray(msg.twist.covariance).reshape(6, 6))[3:]
+                  == UNKNOWN_VARIANCE)
     got = m.state_from_odometry(msg, datum_latitude_deg=s.datum_latitude_deg,
                                 datum_longitude_deg=s.datum_longitude_deg)
     assert (got.time_s, got.east_m, got.north_m, got.depth_m) == \
@@ -421,7 +438,10 @@ def test_odometry_without_attitude_uses_identity_and_marks_it_unknown():
     q = msg.pose.pose.orientation
     assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
     cov = np.asarray(msg.pose.covariance).reshape(6, 6)
-    assert list(np.diag(cov)) == [-1, -1, 0, -1, -1, -1]
+    u = UNKNOWN_VARIANCE
+    assert list(np.diag(cov)) == [u, u, DEFAULT_DEPTH_STD_M ** 2, u, u, u]
+    # the state's velocity variances (identity here), up velocity and rotation unknown
+    assert list(np.diag(np.asarray(msg.twist.covariance).reshape(6, 6))) == [1, 1, u, u, u, u]
     lin = msg.twist.twist.linear
     assert (lin.x, lin.y) == (0.3, -0.2)  # base_link axes = ENU without attitude
 
@@ -440,8 +460,10 @@ def test_state_to_navsatfix(m, s):
         assert (msg.status.status, msg.position_covariance_type) == (0, 3)
         np.testing.assert_array_equal(cov[:2, :2], s.covariance[:2, :2])
     else:
-        assert (msg.status.status, msg.position_covariance_type) == (-1, 0)
-        np.testing.assert_array_equal(cov, 0.0)
+        # no fix: status NO_FIX and a huge (never -1 or 0) horizontal variance
+        assert (msg.status.status, msg.position_covariance_type) == (-1, 1)
+        np.testing.assert_array_equal(np.diag(cov)[:2], UNKNOWN_VARIANCE)
+    assert cov[2, 2] == DEFAULT_DEPTH_STD_M ** 2
 
 
 def test_navsatfix_without_datum_is_nan_and_no_fix():
@@ -604,10 +626,15 @@ def test_topic_table_matches_docs_and_message_classes():
     assert topic_name("/diagnostics", "sg171") == "/diagnostics"
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
     assert ros.qos_profile("prior_profile").durability == DurabilityPolicy.TRANSIENT_LOCAL
-    assert ros.qos_profile("adcp/ensemble").history == HistoryPolicy.KEEP_ALL
+    # Inputs: subscribed with the sensor-data policies (best effort, so best-effort and
+    # reliable publishers both connect); offered (replay, bags) reliable keep-all.
+    assert ros.qos_profile("adcp/ensemble").reliability == ReliabilityPolicy.BEST_EFFORT
+    assert ros.qos_profile("adcp/ensemble", offered=True).history == HistoryPolicy.KEEP_ALL
+    assert bag.bag_qos("adcp/ensemble").history.name == "KEEP_ALL"
     for name, spec in QOS_PROFILES.items():
         q, b = ros.qos_profile(name), bag.bag_qos(name)
-        assert q.reliability == ReliabilityPolicy.RELIABLE == ReliabilityPolicy[b.reliability.name]
+        assert q.reliability == ReliabilityPolicy[b.reliability.name]
+        assert (q.reliability == ReliabilityPolicy.RELIABLE) == (spec.reliability == "reliable")
         assert q.durability == DurabilityPolicy[b.durability.name]
         assert q.history == HistoryPolicy[b.history.name]
         assert (q.depth, b.depth) == (spec.depth, spec.depth)

@@ -5,7 +5,11 @@ Layout (docs/topics.md): the five input topics under an optional namespace
 measurement time (integer ns). `DiveRecord.metadata` is stored in the bag's
 ``custom_data`` (metadata.yaml) and read back.
 
-Pressure <-> depth: the bag carries sea pressure (sensor_msgs/FluidPressure); depth uses
+Pressure <-> depth: the bag carries absolute pressure (sensor_msgs/FluidPressure, Pa),
+sea pressure + the offset in ``custom_data`` ``glider_adcp_nav.pressure_offset_pa`` (one
+standard atmosphere; a bag of this package without that key is from before the
+contract said absolute and carries sea pressure; a bag from elsewhere is taken as
+absolute with one standard atmosphere, or pass `pressure_offset_pa`); depth uses
 UNESCO 1983 at the latitude of the *first GPS fix in the bag* (earliest stamp among the
 fixes that convert), or `FALLBACK_LATITUDE_DEG` when the bag has no fix. The writer
 applies the same rule to the record's fixes, so a write/read round trip is exact. (The
@@ -29,7 +33,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from msg_adapters import INPUT_STREAMS, TOPICS, MessageAdapterError, topic_name
 from msg_adapters import bag as adapters
-from msg_adapters.convert import time_ns_from_time_s
+from msg_adapters.convert import STANDARD_ATMOSPHERE_PA, time_ns_from_time_s
 
 from ..dive import DiveRecord
 from ..errors import DataFileError, GliderAdcpNavError
@@ -65,7 +69,8 @@ def write_dive_bag(record: DiveRecord, path, *, namespace: str = "") -> None:
     builders = {
         "ensembles": adapters.ensemble_to_msg,
         "attitudes": adapters.attitude_to_msg,
-        "depths": lambda d: adapters.depth_to_msg(d, latitude),
+        "depths": lambda d: adapters.depth_to_msg(d, latitude,
+                                                  pressure_offset_pa=STANDARD_ATMOSPHERE_PA),
         "ttw": adapters.ttw_to_msg,
         "gps_fixes": adapters.gps_fix_to_msg,
     }
@@ -79,6 +84,7 @@ def write_dive_bag(record: DiveRecord, path, *, namespace: str = "") -> None:
         for key, value in record.metadata.items():
             writer.set_custom_data(str(key), str(value))
         writer.set_custom_data("glider_adcp_nav.pressure_latitude_deg", repr(latitude))
+        writer.set_custom_data(PRESSURE_OFFSET_KEY, repr(STANDARD_ATMOSPHERE_PA))
         for time_s, stream, sample in record.iter_samples():
             msg = builders[stream](sample)
             writer.write(connections[stream], time_ns_from_time_s(time_s),
@@ -123,10 +129,24 @@ def iter_bag_raw(path) -> Iterator[tuple[str, str, int, bytes]]:
         reader.close()
 
 
-def read_dive_bag(path, *, namespace: str = "") -> tuple[DiveRecord, Counter]:
+PRESSURE_OFFSET_KEY = "glider_adcp_nav.pressure_offset_pa"
+
+
+def bag_pressure_offset_pa(custom: dict) -> float:
+    """The surface pressure (Pa) to subtract from a bag's FluidPressure (module doc)."""
+    if PRESSURE_OFFSET_KEY in custom:
+        return float(custom[PRESSURE_OFFSET_KEY])
+    if "glider_adcp_nav.pressure_latitude_deg" in custom:
+        return 0.0  # written by this package before FluidPressure became absolute
+    return STANDARD_ATMOSPHERE_PA
+
+
+def read_dive_bag(path, *, namespace: str = "",
+                  pressure_offset_pa: float | None = None) -> tuple[DiveRecord, Counter]:
     """Read the input topics of a bag into a DiveRecord.
 
-    Returns (record, rejected) where `rejected` counts messages that were dropped or
+    `pressure_offset_pa`: surface pressure subtracted from the FluidPressure (None: from
+    the bag, see the module docstring). Returns (record, rejected) where `rejected` counts messages that were dropped or
     reordered, by ``"<stream>/<reason>"``. Messages on other topics are ignored.
     """
     path = Path(path)
@@ -164,9 +184,15 @@ def read_dive_bag(path, *, namespace: str = "") -> tuple[DiveRecord, Counter]:
     finally:
         reader.close()
     latitude = pressure_latitude_deg(streams["gps_fixes"])
+    try:
+        offset = bag_pressure_offset_pa(custom) if pressure_offset_pa is None \
+            else float(pressure_offset_pa)
+    except ValueError as exc:
+        raise DataFileError(path, f"bad {PRESSURE_OFFSET_KEY}: {exc}") from exc
     for msg in pressures:
         try:
-            streams["depths"].append(adapters.depth_from_msg(msg, latitude))
+            streams["depths"].append(adapters.depth_from_msg(msg, latitude,
+                                                             pressure_offset_pa=offset))
         except MessageAdapterError as exc:
             rejected[f"depths/{exc.reason}"] += 1
     for stream, items in streams.items():

@@ -19,7 +19,9 @@ from ..config import ConfigBase
 from ..errors import DataFileError
 
 
-def _yaml_value(value) -> str:
+def format_value(value) -> str:
+    """A parameter value as YAML text: what config/*.yaml, parameter descriptions and
+    ``--ros-args -p name:=value`` use (the one formatter of parameter values)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -29,7 +31,7 @@ def _yaml_value(value) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (tuple, list)):
-        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
     return repr(value)
 
 
@@ -51,13 +53,13 @@ def render_params_yaml(title: str, sections: list[tuple[str, type[ConfigBase]]])
             lines.append(f"{indent}# --- {cls.__name__} ---")
         for name, default, units, doc in cls.describe():
             unit = f" [{units}]" if units else ""
-            text = f"{doc}{unit}. Default: {_yaml_value(default)}"
+            text = f"{doc}{unit}. Default: {format_value(default)}"
             lines += [f"{indent}# {line}" for line in
                       textwrap.wrap(text, width=92 - len(indent), break_on_hyphens=False)]
             if isinstance(default, tuple) and not default:
                 lines.append(f"{indent}# {name}: []   (empty: leave unset)")
                 continue
-            lines.append(f"{indent}{name}: {_yaml_value(default)}")
+            lines.append(f"{indent}{name}: {format_value(default)}")
     return "\n".join(lines) + "\n"
 
 

@@ -1,5 +1,6 @@
 """What every node of the package shares: parameters from config dataclasses, the
-`main()` pattern, counted rejections and QoS profiles.
+`main()` pattern, counted rejections, and publishers/subscriptions built from the topic
+table (`msg_adapters.TOPICS`, QoS `msg_adapters.ros.qos_profile`).
 
 Parameters: each config dataclass field (`glider_adcp_nav.config.setting`) becomes one
 ROS parameter (optionally under a prefix such as ``estimator.``), declared with the
@@ -11,31 +12,22 @@ a `ConfigError` naming the parameter instead of rclpy's type exception.
 
 from __future__ import annotations
 
-import math
 import sys
 import threading
 from collections import Counter
 from typing import Callable
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from ..config import ConfigBase
 from ..errors import ConfigError, GliderAdcpNavError
-
-#: Inputs: reliable and keep-all, so a replay flood or a long post-dive solve never
-#: drops a measurement silently (the DDS history holds them until taken).
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-#: Outputs: reliable, a short history (monitoring tools and the recorder keep up).
-OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                        reliability=ReliabilityPolicy.RELIABLE)
-#: Latched outputs (the prior profile): a late-joining estimator still receives it.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from .params import format_value
 
 
 def parameter_description(name: str, default, units: str, doc: str) -> str:
@@ -44,41 +36,98 @@ def parameter_description(name: str, default, units: str, doc: str) -> str:
     return f"{doc}{unit} (default {format_value(default)})"
 
 
-def format_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float) and math.isnan(value):
-        return ".nan"
-    if isinstance(value, (tuple, list)):
-        return "[" + ", ".join(format_value(v) for v in value) + "]"
-    if isinstance(value, str):
-        return repr(value)
-    return repr(value)
+def _descriptor(field, prefix: str) -> ParameterDescriptor:
+    meta = field.metadata
+    descriptor = ParameterDescriptor(
+        description=parameter_description(field.name, field.default, meta.get("units", ""),
+                                          meta.get("doc", "")),
+        dynamic_typing=True, read_only=not meta.get("dynamic", False))
+    low, high = meta.get("minimum"), meta.get("maximum")
+    if low is not None or high is not None:
+        if isinstance(field.default, float):
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(-1e300 if low is None else low),
+                to_value=float(1e300 if high is None else high), step=0.0)]
+        elif isinstance(field.default, int) and not isinstance(field.default, bool):
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(-2**63 if low is None else low),
+                to_value=int(2**63 - 1 if high is None else high), step=1)]
+    return descriptor
 
 
 def declare_config(node: Node, config_cls: type[ConfigBase], prefix: str = ""):
     """Declare one parameter per field of `config_cls` and build the config from them.
 
-    Raises ConfigError (naming the parameter) when an override is invalid.
+    Each descriptor carries the field's description, units, default, range and
+    read-only flag (`config.setting`). Raises ConfigError (naming the parameter) when
+    an override is invalid.
     """
     values = {}
-    for name, default, units, doc in config_cls.describe():
-        descriptor = ParameterDescriptor(
-            description=parameter_description(name, default, units, doc),
-            dynamic_typing=True, read_only=True)
+    for field in config_cls.fields():
+        default = field.default
         ros_default = list(default) if isinstance(default, tuple) else default
         if isinstance(default, tuple) and not default:
             ros_default = None  # an empty array has no ROS type: NOT_SET means "default"
-        value = node.declare_parameter(prefix + name, ros_default, descriptor).value
+        try:
+            value = node.declare_parameter(prefix + field.name, ros_default,
+                                           _descriptor(field, prefix)).value
+        except InvalidParameterValueException as exc:
+            raise ConfigError(f"parameter {prefix}{field.name}", str(exc)) from exc
         if value is None:
             continue
         if isinstance(default, tuple):
             value = list(value) if not isinstance(value, (str, bytes)) else value
-        values[name] = value
+        values[field.name] = value
     try:
         return config_cls.from_mapping(values)
     except ConfigError as exc:
         raise ConfigError(f"parameter {prefix}{exc.field.split('.', 1)[-1]}", str(exc)) from exc
+
+
+def watch_dynamic_parameters(node: Node, get: Callable[[], ConfigBase],
+                             apply: Callable[[ConfigBase], None], prefix: str = "") -> None:
+    """Accept run-time changes of the config's dynamic fields (`setting(dynamic=True)`):
+    the new config is built and checked by the dataclass first; an invalid value is
+    refused with the ConfigError's text, the running config untouched."""
+    def on_set(parameters) -> SetParametersResult:
+        changes = {}
+        names = {f.name for f in get().fields()}
+        for p in parameters:
+            if p.name.startswith(prefix) and p.name[len(prefix):] in names:
+                changes[p.name[len(prefix):]] = p.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            config = type(get()).from_mapping({**get().to_dict(), **changes})
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        apply(config)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+
+
+# --- topics: built from the table of docs/topics.md (msg_adapters.TOPICS) -----------------
+
+def topic_publisher(node: Node, topic: str, *, offered: bool = False):
+    """A publisher of `topic` with the type and QoS of msg_adapters.TOPICS."""
+    from msg_adapters import TOPICS
+    from msg_adapters import ros
+
+    return node.create_publisher(ros.message_class(TOPICS[topic].msgtype), topic,
+                                 ros.qos_profile(topic, offered=offered))
+
+
+def topic_subscription(node: Node, topic: str, callback, *, overridable: bool = False):
+    """A subscription to `topic` with the type and QoS of msg_adapters.TOPICS;
+    `overridable`: its history, depth and reliability may be overridden by the
+    standard ``qos_overrides.<topic>.subscription.*`` parameters (inputs)."""
+    from msg_adapters import TOPICS
+    from msg_adapters import ros
+
+    options = QoSOverridingOptions.with_default_policies() if overridable else None
+    return node.create_subscription(ros.message_class(TOPICS[topic].msgtype), topic, callback,
+                                    ros.qos_profile(topic), qos_overriding_options=options)
 
 
 class RejectionCounter:
