@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     package_data={package_name: ["simulation/scenarios/*.yaml", "data/*.yaml"]},
     python_requires=">=3.10",
@@ -42,6 +43,7 @@ setup(
             "postdive_node = glider_adcp_nav.nodes.postdive_node:main",
             "replay_node = glider_adcp_nav.nodes.replay_node:main",
             "recorder_node = glider_adcp_nav.nodes.recorder_node:main",
+            "onboard_node = glider_adcp_nav.nodes.onboard:main",
         ],
     },
 )

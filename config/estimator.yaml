@@ -7,24 +7,61 @@
 /**:
   ros__parameters:
     # --- EstimatorNodeConfig ---
-    # latitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
+    # latitude of the map-frame origin; NaN = the first GPS fix seen (estimator) or the
+    # `datum` topic (post-dive) [deg]. Default: .nan
     datum_latitude_deg: .nan
-    # longitude of the map-frame origin; NaN = the first GPS fix seen [deg]. Default: .nan
+    # longitude of the map-frame origin; NaN = as datum_latitude_deg [deg]. Default: .nan
     datum_longitude_deg: .nan
     # latitude for pressure -> depth before any GPS fix (and without a datum); afterwards the
     # first fix's latitude is used (45 = io.bag's fallback) [deg]. Default: 45.0
     pressure_latitude_deg: 45.0
+    # surface pressure subtracted from FluidPressure.fluid_pressure (absolute pressure) to get
+    # sea pressure; 101325 = one standard atmosphere, 0 for a driver that publishes sea
+    # pressure [Pa]. Default: 101325.0
+    pressure_offset_pa: 101325.0
     # inputs are held this long (measurement time) and taken in time order: the tolerated skew
     # between topics (a replay at rate R skews by R x the wall delay) [s]. Default: 10.0
     reorder_window_s: 10.0
     # take every held input once no message has arrived for this long (wall) [s]. Default: 0.5
     idle_flush_s: 0.5
-    # frame_id of the local ENU frame. Default: "map"
+    # frame_id required on adcp/ensemble (ENU axes of the cell velocities); empty = any.
+    # Default: "map"
+    adcp_frame: "map"
+    # frame_id required on attitude; empty = any. Default: "base_link"
+    attitude_frame: "base_link"
+    # frame_id required on pressure; empty = any. Default: "base_link"
+    pressure_frame: "base_link"
+    # frame_id required on ttw_velocity (ENU axes); empty = any. Default: "map"
+    ttw_frame: "map"
+    # frame_id required on gps/fix; empty = any. Default: "gps"
+    gps_frame: "gps"
+    # period of /diagnostics (wall clock) [s]. Default: 1.0
+    diagnostics_period_s: 1.0
+    # diagnostics: the rejection rate is taken over the last this many input messages.
+    # Default: 200
+    rejection_window_messages: 200
+    # diagnostics: WARN when more than this fraction of the last rejection_window_messages
+    # inputs was rejected. Default: 0.1
+    rejection_warn_fraction: 0.1
+    # diagnostics: ERROR when, submerged, no ADCP ensemble or no TTW sample was taken for this
+    # long (measurement time, against the newest input), or no input at all arrived for this
+    # long (wall clock) [s]. Default: 300.0
+    stale_input_s: 300.0
+    # diagnostics: the glider counts as submerged below this depth [m]. Default: 5.0
+    submerged_depth_m: 5.0
+    # frame_id of the local ENU frame (odometry, profiles, markers, datum; also required on
+    # prior_profile). Default: "map"
     map_frame: "map"
     # child_frame_id of odometry (glider body). Default: "base_link"
     base_frame: "base_link"
-    # period of /diagnostics (wall clock) [s]. Default: 1.0
-    diagnostics_period_s: 1.0
+    # frame_id of the estimated position on fix. Default: "base_link"
+    fix_frame: "base_link"
+    # depth one-sigma used in odometry/fix when the pressure input states no variance [m].
+    # Default: 0.5
+    default_depth_std_m: 0.5
+    # attitude one-sigma per axis used in odometry when the attitude input states no
+    # covariance [rad]. Default: 0.035
+    default_attitude_std_rad: 0.035
     # minimum measurement time between output updates (0 = after every ADCP ensemble and GPS
     # fix) [s]. Default: 0.0
     publish_period_s: 0.0

@@ -138,8 +138,11 @@ def _feed_in_lock_step(ros, bag, *consumers, limit=None, namespace=None, skip=()
     replay sharing this thread's executor); then wait until they have taken them all."""
     import rclpy
 
+    from msg_adapters import ros as adapters
+
     from glider_adcp_nav.nodes.replay_node import bag_topics, message_class, relative_topic
-    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+
+    INPUT_QOS = adapters.qos_profile("input")
 
     kwargs = {"namespace": namespace} if namespace else {}
     feeder = ros.add(rclpy.create_node("feeder", context=ros.context, **kwargs))
@@ -333,8 +336,7 @@ def test_estimator_node_counts_rejected_messages_by_reason(ros, short_dive):
     import rclpy
     from msg_adapters import ros as adapters
 
-    from glider_adcp_nav.nodes.runtime import INPUT_QOS
-
+    INPUT_QOS = adapters.qos_profile("input")
     node = _estimator(ros, diagnostics_period_s=0.2, reorder_window_s=0.0)
     out = _estimator_outputs(ros)
     pub_node = ros.add(rclpy.create_node("bad_feeder", context=ros.context))

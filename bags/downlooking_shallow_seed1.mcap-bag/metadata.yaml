@@ -5,6 +5,7 @@ rosbag2_bagfile_information:
     adcp_orientation: down
     dive_number: '1'
     glider_adcp_nav.pressure_latitude_deg: '47.699890099185694'
+    glider_adcp_nav.pressure_offset_pa: '101325.0'
     scenario: downlooking_shallow
     seed: '1'
     source: simulation

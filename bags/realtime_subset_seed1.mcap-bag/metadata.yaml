@@ -5,6 +5,7 @@ rosbag2_bagfile_information:
     adcp_orientation: up
     dive_number: '1'
     glider_adcp_nav.pressure_latitude_deg: '14.999556863362583'
+    glider_adcp_nav.pressure_offset_pa: '101325.0'
     scenario: realtime_subset
     seed: '1'
     source: simulation

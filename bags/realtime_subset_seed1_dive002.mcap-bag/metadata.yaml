@@ -5,6 +5,7 @@ rosbag2_bagfile_information:
     adcp_orientation: up
     dive_number: '2'
     glider_adcp_nav.pressure_latitude_deg: '15.012981570744646'
+    glider_adcp_nav.pressure_offset_pa: '101325.0'
     scenario: realtime_subset
     seed: '1'
     source: simulation

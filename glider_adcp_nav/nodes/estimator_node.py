@@ -1,21 +1,20 @@
 """The onboard estimator: a thin rclpy shell around `SlidingWindowEstimator`.
 
-Subscribes to the input topics of docs/topics.md (ADCP ensemble, attitude, pressure,
-TTW velocity, GPS fix) and the post-dive node's `prior_profile`; publishes the current
-profile (PointCloud2 + readable table), odometry in the local ENU `map` frame, the
-estimated NavSatFix, RViz markers and /diagnostics.
+Subscribes to the input topics of docs/topics.md and the post-dive node's
+`prior_profile`; publishes the current profile (PointCloud2 + readable table),
+odometry in the local ENU map frame, the estimated NavSatFix, the map `datum`
+(latched NavSatFix, whenever the estimator's datum is set or changes), RViz markers and
+/diagnostics. Topics, types and QoS come from `msg_adapters.TOPICS`.
 
 Every input goes: adapter (message -> core type) -> reorder buffer (measurement-time
 order across topics, `inputs.OrderedInputs`) -> worker thread: core call -> adapter
 (core -> message) -> publish. Only the package's own errors are caught (counted by
-reason in /diagnostics, logged throttled); anything else is a bug and surfaces. The
-estimate is published after every ADCP ensemble and GPS fix, and once more just before
-each GPS fix is taken (the estimate on surfacing, made from the data before the fix).
-The prior profile from postdive_node is applied in measurement-time order, after the
-fix that ended the dive.
-Output stamps are measurement times, so a replay with ``use_sim_time`` gives the same
-messages as a live run. Parameters: the fields of `SlidingWindowConfig` under
-``estimator.`` and those of `EstimatorNodeConfig` (see config/estimator.yaml).
+reason in /diagnostics, logged throttled). The estimate is published after every ADCP
+ensemble and GPS fix, and once more just before each GPS fix is taken (the estimate on
+surfacing). Output stamps are measurement times, so a replay with ``use_sim_time``
+gives the same messages as a live run. Parameters: `SlidingWindowConfig` under
+``estimator.`` and `EstimatorNodeConfig` (config/estimator.yaml); service ``~/reset``
+(std_srvs/Trigger) restarts the mission state.
 """
 
 from __future__ import annotations
@@ -26,19 +25,22 @@ from collections import Counter, deque
 from dataclasses import asdict
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import NavSatFix, PointCloud2
-from std_msgs.msg import Float64MultiArray
-from visualization_msgs.msg import MarkerArray
+from std_srvs.srv import Trigger
 
 from ..errors import GliderAdcpNavError
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from .inputs import OrderedInputs, SampleRejected
-from .runtime import LATCHED_QOS, OUTPUT_QOS, declare_config, spin_node
+from .runtime import (declare_config, spin_node, topic_publisher, topic_subscription,
+                      watch_dynamic_parameters)
 from .settings import EstimatorNodeConfig
+
+#: DiveRecord stream -> the estimator's method taking it
+FEEDERS = {"ensembles": "add_ensemble", "attitudes": "add_attitude", "depths": "add_depth",
+           "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}
+OUTPUTS = ("current_profile", "current_profile/table", "odometry", "fix", "datum",
+           "markers", "/diagnostics")
 
 
 class EstimatorNode(Node):
@@ -51,44 +53,43 @@ class EstimatorNode(Node):
         self._ros = ros
         self.config = declare_config(self, EstimatorNodeConfig)
         self.estimator_config = declare_config(self, SlidingWindowConfig, "estimator.")
-        self.estimator = SlidingWindowEstimator(self.estimator_config)
-        datum_set = not math.isnan(self.config.datum_latitude_deg)
-        if datum_set:
-            # Otherwise the estimator's datum is the first GPS fix it accepts.
-            self.estimator.set_datum(self.config.datum_latitude_deg,
-                                     self.config.datum_longitude_deg)
-        self.estimate_failures: Counter = Counter()
-        self.priors_received = 0
-        self.priors_late = 0
-        self.cells_dropped = 0
+        self.resets = 0
+        self._new_mission()
         self.update_seconds: deque = deque(maxlen=1000)
-        self.latest = None
-        self._last_publish_s = -math.inf
-
-        self._pub_profile = self.create_publisher(PointCloud2, "current_profile", OUTPUT_QOS)
-        self._pub_table = self.create_publisher(Float64MultiArray, "current_profile/table",
-                                                OUTPUT_QOS)
-        self._pub_odom = self.create_publisher(Odometry, "odometry", OUTPUT_QOS)
-        self._pub_fix = self.create_publisher(NavSatFix, "fix", OUTPUT_QOS)
-        self._pub_markers = self.create_publisher(MarkerArray, "markers", OUTPUT_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
-        self._feeders = {
-            "ensembles": self.estimator.add_ensemble,
-            "attitudes": self.estimator.add_attitude,
-            "depths": self.estimator.add_depth,
-            "ttw": self.estimator.add_ttw,
-            "gps_fixes": self.estimator.add_gps_fix,
-        }
+        self._pub = {topic: topic_publisher(self, topic) for topic in OUTPUTS}
+        datum_set = not math.isnan(self.config.datum_latitude_deg)
         fallback = (self.config.datum_latitude_deg if datum_set
                     else self.config.pressure_latitude_deg)
-        self.inputs = OrderedInputs(self, self._take, reorder_window_s=self.config.reorder_window_s,
-                                    idle_flush_s=self.config.idle_flush_s,
+        self.inputs = OrderedInputs(self, self._take, self.config,
                                     fallback_latitude_deg=fallback, worker=True)
-        self.create_subscription(PointCloud2, "prior_profile", self._on_prior, LATCHED_QOS)
+        topic_subscription(self, "prior_profile", self._on_prior)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        watch_dynamic_parameters(self, lambda: self.config, self._apply_config)
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
         self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _new_mission(self) -> None:
+        """Fresh estimator and counters of a mission segment (start-up and ~/reset)."""
+        self.estimator = SlidingWindowEstimator(self.estimator_config)
+        if not math.isnan(self.config.datum_latitude_deg):
+            # Otherwise the estimator's datum is the first GPS fix it accepts.
+            self.estimator.set_datum(self.config.datum_latitude_deg,
+                                     self.config.datum_longitude_deg)
+        self.estimate_failures: Counter = Counter()
+        self.estimate_error: str | None = None
+        self.priors_received = 0
+        self.priors_late = 0
+        self.cells_dropped = 0
+        self.latest = None
+        self.datum_deg: tuple[float, float] | None = None
+        self._depths: deque = deque(maxlen=2)  # (time_s, depth_m): the depth rate
+        self._last_publish_s = -math.inf
+
+    def _apply_config(self, config: EstimatorNodeConfig) -> None:
+        self.config = config
+        self.inputs.config = self.inputs.health.config = config
 
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
@@ -99,10 +100,12 @@ class EstimatorNode(Node):
                 # The estimate made from the data before the fix, published first: what
                 # the glider believed on surfacing (the surfacing error).
                 self._update_outputs(sample.time_s, force=True)
-            outcome = self._feeders[stream](sample)
+            outcome = getattr(self.estimator, FEEDERS[stream])(sample)
             if not outcome.accepted:
                 raise SampleRejected(outcome.reason.value, outcome.detail)
             self.cells_dropped += outcome.cells_dropped
+            if stream == "depths":
+                self._depths.append((sample.time_s, sample.depth_m))
             if stream in ("ensembles", "gps_fixes"):
                 self._update_outputs(sample.time_s, force=stream == "gps_fixes")
         finally:
@@ -111,7 +114,7 @@ class EstimatorNode(Node):
 
     def _on_prior(self, msg) -> None:
         try:
-            profile = self._ros.profile_from_cloud(msg)
+            profile = self._ros.profile_from_cloud(msg, frame_id=self.config.map_frame)
         except GliderAdcpNavError as exc:
             self.inputs.reject("prior_profile", exc)
             return
@@ -131,6 +134,16 @@ class EstimatorNode(Node):
         self.get_logger().info(f"prior profile set ({profile.n_bins} bins, "
                                f"{profile.time_s:.0f} s)")
 
+    def _on_reset(self, _request, response):
+        """~/reset: a new mission segment without restarting the process (the inputs
+        held for ordering are taken first; the datum is chosen again)."""
+        self.resets += 1
+        self.inputs.reset(self._new_mission)
+        response.success = True
+        response.message = f"estimator reset ({self.resets} so far): new mission segment"
+        self.get_logger().info(response.message)
+        return response
+
     def destroy_node(self):
         self.inputs.close()
         return super().destroy_node()
@@ -143,8 +156,10 @@ class EstimatorNode(Node):
             estimate = self.estimator.estimate()
         except GliderAdcpNavError as exc:
             self.estimate_failures[type(exc).__name__] += 1
-            self.get_logger().warning(f"no estimate yet: {exc}", throttle_duration_sec=10.0)
+            self.estimate_error = str(exc)
+            self.get_logger().warning(f"no estimate: {exc}", throttle_duration_sec=10.0)
             return
+        self.estimate_error = None
         if self.latest is not None and estimate.state.time_s == self.latest.state.time_s \
                 and not force:
             return
@@ -152,22 +167,59 @@ class EstimatorNode(Node):
         self._last_publish_s = time_s
         self.publish_estimate(estimate)
 
-    def publish_estimate(self, estimate) -> None:
-        ros = self._ros
-        frame = self.config.map_frame
-        state = estimate.state
-        self._pub_profile.publish(ros.profile_to_cloud(estimate.profile, frame_id=frame))
-        self._pub_table.publish(ros.profile_to_table(estimate.profile))
-        self._pub_odom.publish(ros.state_to_odometry(state, frame_id=frame,
-                                                     child_frame_id=self.config.base_frame))
-        # Before any GPS fix: status NO_FIX, NaN position, unknown covariance (the adapter).
-        self._pub_fix.publish(ros.state_to_navsatfix(state, frame_id=self.config.base_frame))
-        self._pub_markers.publish(ros.profile_markers(estimate.profile, state, frame_id=frame))
+    def _depth_rate(self) -> tuple[float, float]:
+        """(up velocity m/s, variance (m/s)^2) from the last two depth samples; NaN
+        variance (unknown) before there are two."""
+        if len(self._depths) < 2:
+            return 0.0, math.nan
+        (t0, z0), (t1, z1) = self._depths
+        var = 2.0 * self._depth_variance() / (t1 - t0) ** 2
+        return -(z1 - z0) / (t1 - t0), var
 
+    def _depth_variance(self) -> float:
+        stated = self.inputs.depth_variance_m2
+        return stated if math.isfinite(stated) else self.config.default_depth_std_m ** 2
+
+    def publish_estimate(self, estimate) -> None:
+        ros, config = self._ros, self.config
+        frame = config.map_frame
+        state = estimate.state
+        depth_var = self._depth_variance()
+        attitude_cov = self.inputs.attitude_covariance
+        if attitude_cov is None:
+            attitude_cov = np.eye(3) * config.default_attitude_std_rad ** 2
+        up, up_var = self._depth_rate()
+        self._publish_datum(state)
+        self._pub["current_profile"].publish(ros.profile_to_cloud(estimate.profile,
+                                                                  frame_id=frame))
+        self._pub["current_profile/table"].publish(ros.profile_to_table(estimate.profile))
+        self._pub["odometry"].publish(ros.state_to_odometry(
+            state, frame_id=frame, child_frame_id=config.base_frame,
+            depth_variance_m2=depth_var, attitude_covariance=attitude_cov,
+            velocity_up_m_s=up, velocity_up_variance=up_var))
+        # Before any GPS fix: status NO_FIX and an unknown (huge) variance (the adapter).
+        self._pub["fix"].publish(ros.state_to_navsatfix(state, frame_id=config.fix_frame,
+                                                        depth_variance_m2=depth_var))
+        self._pub["markers"].publish(ros.profile_markers(estimate.profile, state,
+                                                         frame_id=frame))
+
+    def _publish_datum(self, state) -> None:
+        """Latched `datum`: the origin the estimate's map coordinates refer to, once per
+        mission segment (and again whenever the core changes it)."""
+        datum = (state.datum_latitude_deg, state.datum_longitude_deg)
+        if not all(math.isfinite(v) for v in datum) or datum == self.datum_deg:
+            return
+        self.datum_deg = datum
+        self._pub["datum"].publish(self._ros.datum_to_navsatfix(
+            state.time_s, *datum, frame_id=self.config.map_frame))
+        self.get_logger().info(f"map datum {datum[0]:.6f}, {datum[1]:.6f}")
+
+    # --- diagnostics --------------------------------------------------------------------
     def diagnostics_values(self) -> dict:
         values = self.inputs.diagnostics_values()
         values["priors_received"] = self.priors_received
         values["priors_after_later_samples"] = self.priors_late
+        values["resets"] = self.resets
         values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})
         if self.update_seconds:
             upd = np.array(tuple(self.update_seconds))  # tuple(): one atomic copy
@@ -184,24 +236,34 @@ class EstimatorNode(Node):
             values["estimate.window_states"] = est.n_states
             for key, value in asdict(est.innovation_stats).items():
                 values[f"innovation.{key}"] = value
+        if self.datum_deg is not None:
+            values["datum.latitude_deg"], values["datum.longitude_deg"] = self.datum_deg
         values["adcp_cells_dropped"] = self.cells_dropped
         return values
 
-    def publish_diagnostics(self) -> None:
-        values = self.diagnostics_values()
+    def diagnostics_level(self) -> tuple[int, str]:
+        """(level, message): ERROR when the latest estimate failed (after a first one) or
+        the inputs are stale while submerged; WARN on a high rejection rate, before the
+        first estimate and before the first GPS fix; else OK."""
+        failure = warning = None
         if self.latest is None:
-            level, message = DiagnosticStatus.WARN, "no estimate yet"
+            warning = "no estimate yet" + (f": {self.estimate_error}"
+                                           if self.estimate_error else "")
+        elif self.estimate_error:
+            failure = f"estimate failed: {self.estimate_error}"
         elif not self.latest.state.position_anchored:
-            level, message = DiagnosticStatus.WARN, "no GPS fix yet: position not anchored"
-        elif self.inputs.rejections.total:
-            level, message = (DiagnosticStatus.OK,
-                              f"{self.inputs.rejections.total} input(s) rejected")
-        else:
-            level, message = DiagnosticStatus.OK, "ok"
+            warning = "no GPS fix yet: position not anchored"
+        total = self.inputs.rejections.total
+        return self.inputs.health.status(
+            failure, warning, ok=f"{total} input(s) rejected" if total else "ok")
+
+    def publish_diagnostics(self) -> None:
+        level, message = self.diagnostics_level()
         stamp_s = self.latest.state.time_s if self.latest is not None else None
         name = f"{self.get_fully_qualified_name()}: sliding window"
-        self._pub_diag.publish(self._ros.diagnostics_to_msg(name, level, message, values,
-                                                            stamp_s))
+        self._pub["/diagnostics"].publish(self._ros.diagnostics_to_msg(
+            name, level, message, self.diagnostics_values(), stamp_s,
+            hardware_id=self.get_namespace()))
 
 
 def main(args=None) -> int:

@@ -23,12 +23,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import GliderAdcpNavError
+from .params import format_value
 
 NODE_NAMES = ("estimator", "postdive")
 #: Wall-clock skew between topics the nodes tolerate during a replay (s).
 REORDER_WALL_S = 0.5
 #: Outputs the recorder must be subscribed to before the replay starts.
-RECORDED_OUTPUTS = ("current_profile", "odometry", "dive/profiles", "dive/path",
+RECORDED_OUTPUTS = ("current_profile", "odometry", "datum", "dive/profiles", "dive/path",
                     "prior_profile")
 
 
@@ -70,20 +71,42 @@ def bag_input_counts(bag) -> Counter:
     return counts
 
 
-def _ros_args(namespace: str, params: dict | None, params_file=None) -> list[str]:
+def _ros_args(namespace: str, params: dict | None, params_files=(), node: str = "") -> list[str]:
+    """``--ros-args`` of a node process; `node` prefixes each -p (``-p estimator:key:=v``)
+    so that in a one-process graph a parameter reaches only its node."""
     args = ["--ros-args"]
     if namespace:
         args += ["-r", f"__ns:=/{namespace.strip('/')}"]
-    if params_file:
-        args += ["--params-file", str(params_file)]
+    for params_file in params_files:
+        if params_file:
+            args += ["--params-file", str(params_file)]
     for key, value in (params or {}).items():
-        if isinstance(value, bool):
-            value = "true" if value else "false"
-        elif isinstance(value, (list, tuple)):
-            value = "[" + ",".join(f"'{v}'" if isinstance(v, str) else repr(v)
-                                   for v in value) + "]"
-        args += ["-p", f"{key}:={value}"]
+        args += ["-p", f"{node + ':' if node else ''}{key}:={format_value(value)}"]
     return args
+
+
+def reliable_input_overrides(namespace: str = "") -> dict:
+    """QoS override parameters (``qos_overrides.<topic>.subscription.*``) making a
+    node's input subscriptions reliable keep-all, as the replay offers: a replay flood
+    then loses nothing (the default sensor-data subscriptions may drop under load)."""
+    from msg_adapters import INPUT_STREAMS, topic_name
+
+    overrides = {}
+    for topic in INPUT_STREAMS:
+        base = f"qos_overrides.{topic_name(topic, namespace)}.subscription."
+        overrides[base + "reliability"] = "reliable"
+        overrides[base + "history"] = "keep_all"
+    return overrides
+
+
+def write_overrides_file(path, overrides: dict) -> Path:
+    """A --params-file applying `overrides` to every node (keys with '/' cannot go
+    through ``-p``)."""
+    import yaml
+
+    path = Path(path)
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": overrides}}))
+    return path
 
 
 class _Monitor:
@@ -94,7 +117,7 @@ class _Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
 
-        from .runtime import OUTPUT_QOS
+        from msg_adapters import ros
 
         self._rclpy = rclpy
         self.domain_id = domain_id
@@ -104,7 +127,8 @@ class _Monitor:
         self.node = rclpy.create_node("graph_monitor", context=self.context,
                                       **({"namespace": ns} if ns else {}))
         self.status: dict[str, dict] = {}
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, OUTPUT_QOS)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
+                                      ros.qos_profile("/diagnostics"))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -172,11 +196,15 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
               estimator_params: dict | None = None, postdive_params: dict | None = None,
               params_dir=None, clock: bool = False, domain_id: int | None = None,
               start_timeout_s: float = 60.0, finish_timeout_s: float = 120.0,
-              nodes=NODE_NAMES, replay_params: dict | None = None) -> GraphRun:
+              nodes=NODE_NAMES, replay_params: dict | None = None,
+              one_process: bool = False, reliable_inputs: bool = True) -> GraphRun:
     """Replay `bag` through the graph; the outputs are recorded to out_dir/recorded.
 
     `nodes`: which of estimator/postdive to start (the demo runs what exists).
     `params_dir`: a folder with estimator.yaml / postdive.yaml passed as --params-file.
+    `one_process`: both nodes in one `onboard_node` process (one executor).
+    `reliable_inputs`: override the nodes' input QoS to reliable keep-all (what the
+    replay offers), so that a flood loses nothing.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -210,12 +238,24 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
     try:
         start("recorder", [executable("recorder_node")] + _ros_args(
             namespace, {"output": str(recorded), "use_sim_time": clock}))
-        for name in nodes:
-            params_file = Path(params_dir) / f"{name}.yaml" if params_dir else None
-            start(name, [executable(f"{name}_node")] + _ros_args(
-                namespace, node_params[name], params_file))
+        overrides = write_overrides_file(log_dir / "qos_overrides.yaml",
+                                         reliable_input_overrides(namespace)) \
+            if reliable_inputs else None
+        files = {name: [Path(params_dir) / f"{name}.yaml" if params_dir else None, overrides]
+                 for name in nodes}
+        if one_process:
+            argv = [executable("onboard_node")] + _ros_args(
+                namespace, {}, [f for name in nodes for f in files[name][:1]] + [overrides])
+            for name in nodes:
+                argv += _ros_args("", node_params[name], node=name)[1:]
+            start("onboard", argv)
+        else:
+            for name in nodes:
+                start(name, [executable(f"{name}_node")] + _ros_args(
+                    namespace, node_params[name], files[name]))
         outputs = [t for t in RECORDED_OUTPUTS
-                   if ("estimator" in nodes or not t.startswith(("current", "odometry")))
+                   if ("estimator" in nodes
+                       or not t.startswith(("current", "odometry", "datum")))
                    and ("postdive" in nodes or not t.startswith(("dive", "prior")))]
         # The recorder subscribes once it sees a publisher; nodes must be up and reporting.
         ready = monitor.spin_until(

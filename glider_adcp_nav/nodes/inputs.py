@@ -26,6 +26,7 @@ latitude moves by well under a degree: < 1e-5 relative change of gravity.)
 
 from __future__ import annotations
 
+import math
 import queue
 import sys
 import threading
@@ -33,24 +34,17 @@ import time
 from collections import Counter
 from typing import Callable
 
-from geometry_msgs.msg import TwistWithCovarianceStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure, Imu, NavSatFix, PointCloud2
+
+from msg_adapters import INPUT_STREAMS
 
 from ..errors import GliderAdcpNavError
+from .health import InputHealth
 from .reorder import EVENTS, ReorderBuffer
-from .runtime import INPUT_QOS, RejectionCounter, rejection_reason
+from .runtime import RejectionCounter, rejection_reason, topic_subscription
 
-#: input topic -> (message class, DiveRecord stream name)
-INPUTS = {
-    "adcp/ensemble": (PointCloud2, "ensembles"),
-    "attitude": (Imu, "attitudes"),
-    "pressure": (FluidPressure, "depths"),
-    "ttw_velocity": (TwistWithCovarianceStamped, "ttw"),
-    "gps/fix": (NavSatFix, "gps_fixes"),
-}
-STREAM_TOPIC = {stream: topic for topic, (_cls, stream) in INPUTS.items()}
+STREAM_TOPIC = {stream: topic for topic, stream in INPUT_STREAMS.items()}
 
 
 class SampleRejected(GliderAdcpNavError):
@@ -62,36 +56,49 @@ class SampleRejected(GliderAdcpNavError):
 
 
 class OrderedInputs:
-    """Subscriptions + conversion + time ordering + accounting for one node."""
+    """Subscriptions + conversion + time ordering + accounting for one node.
 
-    def __init__(self, node: Node, take: Callable[[str, object], None], *,
-                 reorder_window_s: float, idle_flush_s: float, fallback_latitude_deg: float,
-                 worker: bool = False):
+    `config` is the node's `NodeInputConfig` (frames, pressure offset, ordering,
+    diagnostics rules). The latest input variances (`depth_variance_m2`, NaN when the
+    pressure input states none; `attitude_covariance`, None when the Imu states none)
+    follow the samples taken, in order.
+    """
+
+    def __init__(self, node: Node, take: Callable[[str, object], None], config, *,
+                 fallback_latitude_deg: float, worker: bool = False):
         from msg_adapters import ros
 
         self._ros = ros
         self._take = take
+        self.config = config
+        self._fallback_latitude_deg = fallback_latitude_deg
         self.latitude_deg = fallback_latitude_deg
         self._have_fix = False
+        self.depth_variance_m2 = math.nan
+        self.attitude_covariance = None
         self.rejections = RejectionCounter(node)
+        self.health = InputHealth(config)
         self.received: Counter = Counter()
         self.accepted: Counter = Counter()
-        self._idle_flush_s = idle_flush_s
-        self._reorder = ReorderBuffer(reorder_window_s, idle_s=idle_flush_s)
+        self._idle_flush_s = config.idle_flush_s
+        self._reorder = ReorderBuffer(config.reorder_window_s, idle_s=config.idle_flush_s)
         self._last_arrival = time.monotonic()
+        frames = config.input_frames()
+        offset = config.pressure_offset_pa
         self._converters = {
-            "ensembles": ros.ensemble_from_msg,
-            "attitudes": ros.attitude_from_msg,
-            "depths": lambda msg: ros.depth_from_msg(msg, self.latitude_deg),
-            "ttw": ros.ttw_from_msg,
-            "gps_fixes": ros.gps_fix_from_msg,
+            "ensembles": lambda msg: ros.ensemble_from_msg(msg, frames["ensembles"]),
+            "attitudes": lambda msg: ros.attitude_from_msg(msg, frames["attitudes"]),
+            "depths": lambda msg: ros.depth_from_msg(msg, self.latitude_deg, frames["depths"],
+                                                     pressure_offset_pa=offset),
+            "ttw": lambda msg: ros.ttw_from_msg(msg, frames["ttw"]),
+            "gps_fixes": lambda msg: ros.gps_fix_from_msg(msg, frames["gps_fixes"]),
         }
-        for topic, (cls, stream) in INPUTS.items():
-            node.create_subscription(cls, topic, lambda msg, s=stream: self._on_message(s, msg),
-                                     INPUT_QOS)
+        for topic, stream in INPUT_STREAMS.items():
+            topic_subscription(node, topic, lambda msg, s=stream: self._on_message(s, msg),
+                               overridable=True)
         # Idle flushing follows the wall clock: with use_sim_time the node clock stops
         # when a replay does, and the last inputs must still be taken.
-        node.create_timer(idle_flush_s / 2, self.flush_if_idle,
+        node.create_timer(config.idle_flush_s / 2, self.flush_if_idle,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._queue: queue.Queue | None = None
         self._unfinished = 0  # put but not yet processed (queued or in progress)
@@ -161,22 +168,44 @@ class OrderedInputs:
 
     def reject(self, stream: str, error: GliderAdcpNavError) -> None:
         self.rejections.reject(rejection_reason(STREAM_TOPIC.get(stream, stream), error), error)
+        if stream in STREAM_TOPIC:
+            self.health.outcome(rejected=True)
+
+    def reset(self, then: Callable[[], None]) -> None:
+        """Restart the ordering (a new mission segment): what is held is taken first (no
+        input is lost), then `then` runs in order with it (worker thread if any), and
+        inputs older than those taken are accepted again."""
+        self.flush()
+        self._reorder = ReorderBuffer(self.config.reorder_window_s,
+                                      idle_s=self.config.idle_flush_s)
+
+        def reset_state():
+            self.latitude_deg = self._fallback_latitude_deg
+            self._have_fix = False
+            self.depth_variance_m2 = math.nan
+            self.attitude_covariance = None
+            self.health.reset()
+            then()
+
+        self.submit(reset_state)
 
     def _on_message(self, stream: str, msg) -> None:
         self.received[stream] += 1
         self._last_arrival = time.monotonic()
+        self.health.arrived()
         try:
             sample = self._converters[stream](msg)
         except GliderAdcpNavError as exc:
             self.reject(stream, exc)
             return
-        # Pressure is converted again when taken, at the latitude known by then.
-        item = msg if stream == "depths" else sample
-        if not self._reorder.push(sample.time_s, stream, item):
+        # Pressure is converted again when taken, at the latitude known by then; the
+        # message is kept for the input variances.
+        if not self._reorder.push(sample.time_s, stream, (sample, msg)):
             self.rejections.reject(f"{STREAM_TOPIC[stream]}:late",
                                    f"{stream} sample at {sample.time_s:.3f} s arrived after "
                                    f"inputs up to {self._reorder.released_until_s:.3f} s were "
                                    "taken (reorder_window_s too short?)")
+            self.health.outcome(rejected=True)
             return
         self._release(self._reorder.pop_ready())
 
@@ -205,8 +234,14 @@ class OrderedInputs:
         if stream == EVENTS:
             item()
             return
+        sample, msg = item
         try:
-            sample = self._converters["depths"](item) if stream == "depths" else item
+            if stream == "depths":
+                sample = self._converters["depths"](msg)
+                variance = self._ros.depth_variance_from_msg(
+                    msg, self.latitude_deg, pressure_offset_pa=self.config.pressure_offset_pa)
+            elif stream == "attitudes":
+                covariance = self._ros.attitude_covariance_from_msg(msg)
             if stream == "gps_fixes" and not self._have_fix:
                 self.latitude_deg = sample.latitude_deg
                 self._have_fix = True
@@ -214,7 +249,14 @@ class OrderedInputs:
         except GliderAdcpNavError as exc:
             self.reject(stream, exc)
             return
+        if stream == "depths":
+            self.depth_variance_m2 = variance
+        elif stream == "attitudes":
+            self.attitude_covariance = covariance
         self.accepted[stream] += 1
+        self.health.outcome(rejected=False)
+        self.health.taken(stream, sample.time_s,
+                          sample.depth_m if stream == "depths" else None)
 
     def diagnostics_values(self) -> dict:
         values = {f"received.{STREAM_TOPIC[s]}": n for s, n in sorted(self.received.items())}
@@ -223,4 +265,5 @@ class OrderedInputs:
         values.update({f"rejected.{r}": n for r, n in sorted(self.rejections.counts.items())})
         values["rejected.total"] = self.rejections.total
         values["held_for_ordering"] = self.held
+        values.update(self.health.values())
         return values

@@ -13,8 +13,13 @@ previous surfacing fix, the pre-dive fix, up to and including this fix), runs
   node as the next dive's prior (label "prior").
 
 The surfacing fix and any later samples start the next dive's buffer. Stamps are
-measurement times (the post-dive fix). Rejections and solver failures are counted by
-reason in /diagnostics.
+measurement times (the post-dive fix). The path is in the map frame of the estimator's
+latched `datum` (the one in effect before the dive ended), else the
+``datum_*_deg`` parameters, else this node's first GPS fix. Rejections and solver
+failures are counted by reason in /diagnostics, whose level follows the latest dive
+(ERROR after a failed solution, OK again after the next good one). Services:
+``~/reset`` (std_srvs/Trigger: a new mission segment) and ``~/resolve_last_dive``
+(solve the last dive again with its original prior and publish it again).
 """
 
 from __future__ import annotations
@@ -24,21 +29,26 @@ import time
 from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from nav_msgs.msg import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from msg_adapters import INPUT_STREAMS
 
 from ..dive import DiveRecord
 from ..errors import GliderAdcpNavError
 from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
 from ..estimators.statespace import StateSpaceConfig, solve_state_space
-from .inputs import INPUTS, OrderedInputs
+from .inputs import OrderedInputs
 from .prior import prior_from_solutions
-from .runtime import LATCHED_QOS, OUTPUT_QOS, declare_config, spin_node
+from .runtime import (declare_config, spin_node, topic_publisher, topic_subscription,
+                      watch_dynamic_parameters)
 from .settings import PostDiveNodeConfig
+
+#: `_solve`'s default prior: the one the previous dive's solution made
+_PREVIOUS_DIVE = object()
+OUTPUTS = ("dive/profiles", "dive/profiles/table", "dive/path", "prior_profile",
+           "/diagnostics")
 
 
 class DiveBufferFull(GliderAdcpNavError):
@@ -55,7 +65,7 @@ class DiveBuffer:
         self.clear()
 
     def clear(self):
-        self.streams = {stream: [] for _cls, stream in INPUTS.values()}
+        self.streams = {stream: [] for stream in INPUT_STREAMS.values()}
         self.size = 0
         self.max_depth_m = -math.inf
 
@@ -83,31 +93,22 @@ class PostDiveNode(Node):
         self.config = declare_config(self, PostDiveNodeConfig)
         self.inverse_config = declare_config(self, InverseConfig, "inverse.")
         self.statespace_config = declare_config(self, StateSpaceConfig, "statespace.")
-        self.failures: Counter = Counter()
-        self.dives_submitted = 0
-        self.dives_completed = 0
-        self.last_solve_seconds = math.nan
-        self.prior = None
+        self.resets = 0
+        self.resolves = 0
         # The whole-dive solves take seconds: a worker thread runs them so the inputs of
         # the next dive keep flowing in order (a stalled executor would hand them over in
         # bursts, topic by topic, beyond the reorder window).
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="postdive-solve")
         self._solutions: deque = deque()
-        self._solver_prior = None
-        self.map_datum_deg = None
-        if not math.isnan(self.config.datum_latitude_deg):
-            self.map_datum_deg = (self.config.datum_latitude_deg, self.config.datum_longitude_deg)
         self._buffer = DiveBuffer(self.config.max_samples_per_dive)
-
-        self._pub_profiles = self.create_publisher(PointCloud2, "dive/profiles", LATCHED_QOS)
-        self._pub_table = self.create_publisher(Float64MultiArray, "dive/profiles/table",
-                                                LATCHED_QOS)
-        self._pub_path = self.create_publisher(Path, "dive/path", LATCHED_QOS)
-        self._pub_prior = self.create_publisher(PointCloud2, "prior_profile", LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
-        self.inputs = OrderedInputs(self, self._take, reorder_window_s=self.config.reorder_window_s,
-                                    idle_flush_s=self.config.idle_flush_s,
+        self._new_mission()
+        self._pub = {topic: topic_publisher(self, topic) for topic in OUTPUTS}
+        self.inputs = OrderedInputs(self, self._take, self.config,
                                     fallback_latitude_deg=self.config.pressure_latitude_deg)
+        topic_subscription(self, "datum", self._on_datum)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/resolve_last_dive", self._on_resolve)
+        watch_dynamic_parameters(self, lambda: self.config, self._apply_config)
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
         self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
@@ -115,15 +116,77 @@ class PostDiveNode(Node):
         self.create_timer(0.05, self._publish_solutions,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    def _new_mission(self) -> None:
+        """Empty dive buffer, no prior, no datum (start-up and ~/reset)."""
+        self.failures: Counter = Counter()
+        self.dives_submitted = 0
+        self.dives_completed = 0
+        self.last_solve_seconds = math.nan
+        self.last_dive_error: str | None = None
+        self.prior = None
+        self._solver_prior = None
+        self._last_dive = None  # (record, fix, prior it was solved with): ~/resolve
+        self._buffer.clear()
+        self.received_datums: list[tuple[float, float, float]] = []  # (time_s, lat, lon)
+        self.first_fix_deg = None
+        self.datum_source = "none"
+
+    def _apply_config(self, config: PostDiveNodeConfig) -> None:
+        self.config = config
+        self.inputs.config = self.inputs.health.config = config
+
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
-        if stream == "gps_fixes" and self.map_datum_deg is None:
-            self.map_datum_deg = (sample.latitude_deg, sample.longitude_deg)
+        if stream == "gps_fixes" and self.first_fix_deg is None:
+            self.first_fix_deg = (sample.latitude_deg, sample.longitude_deg)
         if not self._buffer.add(stream, sample):
             raise DiveBufferFull(f"more than {self._buffer.max_samples} samples in one dive "
                                  "(no surfacing fix?)")
         if stream == "gps_fixes" and self._buffer.max_depth_m > self.config.end_of_dive_depth_m:
             self._end_of_dive(sample)
+
+    def _on_datum(self, msg) -> None:
+        try:
+            datum = self._ros.datum_from_navsatfix(msg, frame_id=self.config.map_frame)
+        except GliderAdcpNavError as exc:
+            self.inputs.reject("datum", exc)
+            return
+        if datum not in self.received_datums:
+            self.received_datums.append(datum)
+            self.received_datums.sort()
+
+    def map_datum_for(self, fix_time_s: float) -> tuple[tuple[float, float] | None, str]:
+        """(lat, lon) of the map frame a dive ended by the fix at `fix_time_s` is
+        published in, and where it came from."""
+        if not math.isnan(self.config.datum_latitude_deg):
+            return (self.config.datum_latitude_deg, self.config.datum_longitude_deg), "parameter"
+        before = [d for d in self.received_datums if d[0] < fix_time_s]
+        if before:
+            return before[-1][1:], "topic"
+        return self.first_fix_deg, "first_fix"
+
+    # --- services -----------------------------------------------------------------------
+    def _on_reset(self, _request, response):
+        self.resets += 1
+        self.inputs.reset(self._new_mission)
+        response.success = True
+        response.message = f"post-dive reset ({self.resets} so far): new mission segment"
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_resolve(self, _request, response):
+        last = self._last_dive
+        if last is None:
+            response.success = False
+            response.message = "no dive solved yet"
+            return response
+        self.resolves += 1
+        record, fix, prior_in = last
+        self._solutions.append(self._pool.submit(self._solve, record, fix, prior_in))
+        response.success = True
+        response.message = (f"re-solving the dive that ended at {fix.time_s:.0f} s; the "
+                            "outputs are published again when done")
+        return response
 
     # --- end of dive --------------------------------------------------------------------
     def _end_of_dive(self, fix) -> None:
@@ -133,7 +196,8 @@ class PostDiveNode(Node):
             record, removed = self._buffer.record(metadata)
         except GliderAdcpNavError as exc:
             self.failures[type(exc).__name__] += 1
-            self.get_logger().error(f"dive {self.dives_submitted} not solved: {exc}")
+            self.last_dive_error = f"dive {self.dives_submitted} not solved: {exc}"
+            self.get_logger().error(self.last_dive_error)
         else:
             for reason, n in removed.items():
                 self.inputs.rejections.add(f"dive:{reason}", n)
@@ -143,40 +207,51 @@ class PostDiveNode(Node):
         self._buffer.clear()
         self._buffer.add("gps_fixes", fix)
 
-    def _solve(self, record: DiveRecord, fix):
+    def _solve(self, record: DiveRecord, fix, prior_in=_PREVIOUS_DIVE):
         """Solver thread: both solutions and the next prior (no ROS calls here). One
-        worker, so dives are solved in order and each gets the previous dive's prior."""
+        worker, so dives are solved in order and each gets the previous dive's prior
+        (`prior_in`: the one to use instead, on a re-solve)."""
         started = time.perf_counter()
+        if prior_in is _PREVIOUS_DIVE:
+            prior_in = self._solver_prior
         inverse = solve_two_profile_inverse(record, self.inverse_config)
-        statespace = solve_state_space(record, self.statespace_config, prior=self._solver_prior)
-        self._solver_prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
-                                                  time_s=fix.time_s)
-        return record, fix, inverse, statespace, self._solver_prior, time.perf_counter() - started
+        statespace = solve_state_space(record, self.statespace_config, prior=prior_in)
+        prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
+                                     time_s=fix.time_s)
+        self._last_dive = (record, fix, prior_in)
+        self._solver_prior = prior
+        return record, fix, inverse, statespace, prior, time.perf_counter() - started
 
     def _publish_solutions(self) -> None:
         """Executor thread: publish every finished solution, in dive order."""
         while self._solutions and self._solutions[0].done():
             future = self._solutions.popleft()
-            self.dives_completed += 1
             try:
                 record, fix, inverse, statespace, prior, seconds = future.result()
             except GliderAdcpNavError as exc:
+                self.dives_completed += 1
                 self.failures[type(exc).__name__] += 1
-                self.get_logger().error(f"post-dive solution failed: {exc}")
+                self.last_dive_error = f"post-dive solution failed: {exc}"
+                self.get_logger().error(self.last_dive_error)
                 continue
+            self.dives_completed += 1
+            self.last_dive_error = None
             self.last_solve_seconds = seconds
             self._publish(record, fix, inverse, statespace, prior)
 
     def _publish(self, record, fix, inverse, statespace, prior) -> None:
         ros = self._ros
         frame = self.config.map_frame
-        self._pub_profiles.publish(ros.profiles_to_cloud(inverse.profiles, frame_id=frame))
-        self._pub_table.publish(ros.profiles_to_table(inverse.profiles))
-        self._pub_path.publish(ros.track_to_path(
+        datum, source = self.map_datum_for(fix.time_s)
+        self.datum_source = source
+        self._pub["dive/profiles"].publish(ros.profiles_to_cloud(inverse.profiles,
+                                                                 frame_id=frame))
+        self._pub["dive/profiles/table"].publish(ros.profiles_to_table(inverse.profiles))
+        self._pub["dive/path"].publish(ros.track_to_path(
             statespace.track, statespace.datum_latitude_deg, statespace.datum_longitude_deg,
-            map_datum_deg=self.map_datum_deg, frame_id=frame))
+            map_datum_deg=datum, frame_id=frame))
         self.prior = prior
-        self._pub_prior.publish(ros.profile_to_cloud(prior, frame_id=frame))
+        self._pub["prior_profile"].publish(ros.profile_to_cloud(prior, frame_id=frame))
         self.get_logger().info(
             f"dive {self.dives_completed - 1} ended at {fix.time_s:.0f} s: {record.describe()}; "
             f"TTW scale {statespace.ttw_scale:.3f}, solved in {self.last_solve_seconds:.2f} s")
@@ -193,15 +268,24 @@ class PostDiveNode(Node):
         values["dives_solving"] = len(self._solutions)
         values["dive_buffer.samples"] = self._buffer.size
         values["last_solve_seconds"] = self.last_solve_seconds
+        values["last_dive_ok"] = self.last_dive_error is None
+        values["resets"] = self.resets
+        values["resolves"] = self.resolves
+        values["datum.source"] = self.datum_source
         return values
 
+    def diagnostics_level(self) -> tuple[int, str]:
+        """ERROR while the latest dive's solution failed (recovers with the next good
+        dive) or the inputs are stale while submerged; WARN on a high rejection rate."""
+        return self.inputs.health.status(
+            self.last_dive_error, ok=f"{self.dives_completed} dive(s) processed")
+
     def publish_diagnostics(self) -> None:
-        level = DiagnosticStatus.ERROR if self.failures else DiagnosticStatus.OK
-        message = (f"{sum(self.failures.values())} post-dive solution(s) failed"
-                   if self.failures else f"{self.dives_completed} dive(s) processed")
+        level, message = self.diagnostics_level()
         name = f"{self.get_fully_qualified_name()}: post-dive"
-        self._pub_diag.publish(self._ros.diagnostics_to_msg(name, level, message,
-                                                            self.diagnostics_values(), None))
+        self._pub["/diagnostics"].publish(self._ros.diagnostics_to_msg(
+            name, level, message, self.diagnostics_values(), None,
+            hardware_id=self.get_namespace()))
 
 
 def main(args=None) -> int:

@@ -18,10 +18,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from ..config import ConfigBase, setting
 from .replay_node import message_class
-from .runtime import INPUT_QOS, LATCHED_QOS, declare_config, spin_node
+from .runtime import declare_config, spin_node
 
 #: What the recorder records by default: every output of the estimator and post-dive nodes.
-DEFAULT_TOPICS = ("current_profile", "current_profile/table", "odometry", "fix",
+DEFAULT_TOPICS = ("current_profile", "current_profile/table", "odometry", "fix", "datum",
                   "dive/profiles", "dive/profiles/table", "dive/path", "prior_profile",
                   "markers", "/diagnostics")
 
@@ -76,7 +76,9 @@ class RecorderNode(Node):
             # QoS only when every publisher is latched (e.g. prior_profile).
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                           for i in infos)
-            qos = LATCHED_QOS if latched else INPUT_QOS
+            from msg_adapters import ros
+
+            qos = ros.qos_profile("latched" if latched else "input")
             self._recorded_subs[topic] = self.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, t=topic, m=msgtype: self._record(t, m, data),

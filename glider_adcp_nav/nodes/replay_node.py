@@ -15,17 +15,16 @@ acknowledged by every matched subscriber.
 
 from __future__ import annotations
 
-import importlib
 import time
 from dataclasses import dataclass
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from ..config import ConfigBase, setting
 from ..errors import DataFileError
-from .runtime import INPUT_QOS, declare_config, spin_node
+from .runtime import declare_config, spin_node
 
 #: Topics that stay absolute whatever the namespace (ROS-wide by convention).
 GLOBAL_TOPICS = ("/clock", "/diagnostics", "/tf", "/tf_static", "/rosout")
@@ -60,13 +59,14 @@ class ReplayConfig(ConfigBase):
 
 
 def message_class(msgtype: str):
-    """The rclpy class for a type name such as ``sensor_msgs/msg/PointCloud2``."""
-    parts = msgtype.split("/")
-    if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
+    """The rclpy class for a type name such as ``sensor_msgs/msg/PointCloud2``
+    (`msg_adapters.ros.message_class`); DataFileError naming the type otherwise."""
+    from msg_adapters import MessageAdapterError
+    from msg_adapters import ros
+
     try:
-        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
-    except (ImportError, AttributeError, IndexError) as exc:
+        return ros.message_class(msgtype)
+    except MessageAdapterError as exc:
         raise DataFileError(msgtype, f"unknown message type {msgtype!r}") from exc
 
 
@@ -110,13 +110,17 @@ class ReplayNode(Node):
     def _open(self):
         from ..io.bag import iter_bag_raw
 
+        from msg_adapters import ros
+
         wanted = set(self.config.topics)
         topics = bag_topics(self.config.bag)
         for topic, msgtype in topics.items():
             if wanted and topic not in wanted:
                 continue
+            # What our input publishers offer (reliable keep-all): a reliable
+            # subscriber loses nothing of a flood, a best-effort one still connects.
             self._replay_pubs[topic] = self.create_publisher(
-                message_class(msgtype), relative_topic(topic), INPUT_QOS)
+                message_class(msgtype), relative_topic(topic), ros.qos_profile("input"))
         if self.config.clock:
             self._clock_pub = self.create_publisher(
                 Clock, "/clock", QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

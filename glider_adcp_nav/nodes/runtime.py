@@ -165,27 +165,33 @@ def rejection_reason(stream: str, error: GliderAdcpNavError) -> str:
     return f"{stream}:{reason}"
 
 
-def spin_node(make_node: Callable[[], Node], args=None,
+def spin_node(make_node: Callable[[], Node] | tuple, args=None,
               spin: Callable[[SingleThreadedExecutor, Node], None] | None = None) -> int:
     """The main() of every node: init, build, spin on a SingleThreadedExecutor, exit 0
-    on SIGINT/SIGTERM (ExternalShutdownException) and 2 on a configuration error."""
+    on SIGINT/SIGTERM (ExternalShutdownException) and 2 on a configuration error.
+    `make_node` may be a tuple of node factories: they share the process and the one
+    executor (`onboard`)."""
     rclpy.init(args=args)
-    node = None
+    factories = make_node if isinstance(make_node, tuple) else (make_node,)
+    nodes = []
     try:
-        node = make_node()
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for factory in factories:
+            nodes.append(factory())
+            executor.add_node(nodes[-1])
         if spin is None:
             executor.spin()
         else:
-            spin(executor, node)
+            spin(executor, nodes[0])
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     except GliderAdcpNavError as exc:
-        print(f"{getattr(node, 'get_name', lambda: 'node')()}: error: {exc}", file=sys.stderr)
+        name = nodes[-1].get_name() if len(nodes) == len(factories) and nodes else \
+            getattr(factories[len(nodes)], "__name__", "node")
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

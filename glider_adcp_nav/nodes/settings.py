@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from msg_adapters.navigation import DEFAULT_ATTITUDE_STD_RAD, DEFAULT_DEPTH_STD_M
+
 from ..config import ConfigBase, setting
 
 
@@ -27,61 +29,116 @@ def check_datum(config: ConfigBase) -> None:
 
 @dataclass(frozen=True)
 class NodeInputConfig(ConfigBase):
-    """What every node that takes the input topics needs: the map datum, the latitude of
-    the pressure -> depth conversion, and the time-ordering of inputs across topics."""
+    """What every node that takes the input topics needs: the map datum, the frames and
+    the surface pressure of the inputs, the latitude of the pressure -> depth
+    conversion, the time-ordering of inputs across topics, and the diagnostics rules."""
 
     datum_latitude_deg: float = setting(
-        math.nan, "latitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
+        math.nan, "latitude of the map-frame origin; NaN = the first GPS fix seen "
+                  "(estimator) or the `datum` topic (post-dive)", "deg")
     datum_longitude_deg: float = setting(
-        math.nan, "longitude of the map-frame origin; NaN = the first GPS fix seen", "deg")
+        math.nan, "longitude of the map-frame origin; NaN = as datum_latitude_deg", "deg")
     pressure_latitude_deg: float = setting(
         45.0, "latitude for pressure -> depth before any GPS fix (and without a datum); "
-              "afterwards the first fix's latitude is used (45 = io.bag's fallback)", "deg")
+              "afterwards the first fix's latitude is used (45 = io.bag's fallback)", "deg",
+        minimum=-90.0, maximum=90.0)
+    pressure_offset_pa: float = setting(
+        101325.0, "surface pressure subtracted from FluidPressure.fluid_pressure (absolute "
+                  "pressure) to get sea pressure; 101325 = one standard atmosphere, 0 for "
+                  "a driver that publishes sea pressure", "Pa", minimum=0.0, maximum=2e5)
     reorder_window_s: float = setting(
         10.0, "inputs are held this long (measurement time) and taken in time order: the "
               "tolerated skew between topics (a replay at rate R skews by R x the wall delay)",
-        "s")
+        "s", minimum=0.0)
     idle_flush_s: float = setting(
-        0.5, "take every held input once no message has arrived for this long (wall)", "s")
+        0.5, "take every held input once no message has arrived for this long (wall)", "s",
+        minimum=0.0)
+    adcp_frame: str = setting("map", "frame_id required on adcp/ensemble (ENU axes of the "
+                                     "cell velocities); empty = any")
+    attitude_frame: str = setting("base_link", "frame_id required on attitude; empty = any")
+    pressure_frame: str = setting("base_link", "frame_id required on pressure; empty = any")
+    ttw_frame: str = setting("map", "frame_id required on ttw_velocity (ENU axes); "
+                                    "empty = any")
+    gps_frame: str = setting("gps", "frame_id required on gps/fix; empty = any")
+    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s",
+                                          minimum=0.0)
+    rejection_window_messages: int = setting(
+        200, "diagnostics: the rejection rate is taken over the last this many input "
+             "messages", minimum=1)
+    rejection_warn_fraction: float = setting(
+        0.1, "diagnostics: WARN when more than this fraction of the last "
+             "rejection_window_messages inputs was rejected", minimum=0.0, maximum=1.0,
+        dynamic=True)
+    stale_input_s: float = setting(
+        300.0, "diagnostics: ERROR when, submerged, no ADCP ensemble or no TTW sample was "
+               "taken for this long (measurement time, against the newest input), or no "
+               "input at all arrived for this long (wall clock)", "s", minimum=0.0,
+        dynamic=True)
+    submerged_depth_m: float = setting(
+        5.0, "diagnostics: the glider counts as submerged below this depth", "m",
+        minimum=0.0, dynamic=True)
 
     def __post_init__(self):
         check_datum(self)
         self.check("pressure_latitude_deg", abs(self.pressure_latitude_deg) <= 90.0,
                    "must be in [-90, 90]")
-        self.check_positive("reorder_window_s", allow_zero=True)
-        self.check_positive("idle_flush_s")
+        self.check_positive("reorder_window_s", "pressure_offset_pa", allow_zero=True)
+        self.check_positive("idle_flush_s", "diagnostics_period_s", "stale_input_s",
+                            "submerged_depth_m")
+        self.check_integer("rejection_window_messages", minimum=1)
+        self.check("rejection_warn_fraction", 0.0 <= self.rejection_warn_fraction <= 1.0,
+                   "must be in [0, 1]")
+        for name in ("adcp_frame", "attitude_frame", "pressure_frame", "ttw_frame",
+                     "gps_frame"):
+            self.check(name, isinstance(getattr(self, name), str), "must be a string")
+
+    def input_frames(self) -> dict[str, str | None]:
+        """stream -> required frame_id (None: any)."""
+        frames = {"ensembles": self.adcp_frame, "attitudes": self.attitude_frame,
+                  "depths": self.pressure_frame, "ttw": self.ttw_frame,
+                  "gps_fixes": self.gps_frame}
+        return {stream: frame or None for stream, frame in frames.items()}
 
 
 @dataclass(frozen=True)
 class EstimatorNodeConfig(NodeInputConfig):
-    map_frame: str = setting("map", "frame_id of the local ENU frame")
+    map_frame: str = setting("map", "frame_id of the local ENU frame (odometry, profiles, "
+                                    "markers, datum; also required on prior_profile)")
     base_frame: str = setting("base_link", "child_frame_id of odometry (glider body)")
-    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
+    fix_frame: str = setting("base_link", "frame_id of the estimated position on fix")
+    default_depth_std_m: float = setting(
+        DEFAULT_DEPTH_STD_M, "depth one-sigma used in odometry/fix when the pressure input "
+                             "states no variance", "m", minimum=0.0)
+    default_attitude_std_rad: float = setting(
+        DEFAULT_ATTITUDE_STD_RAD, "attitude one-sigma per axis used in odometry when the "
+                                  "attitude input states no covariance", "rad", minimum=0.0)
     publish_period_s: float = setting(
         0.0, "minimum measurement time between output updates (0 = after every ADCP "
-             "ensemble and GPS fix)", "s")
+             "ensemble and GPS fix)", "s", minimum=0.0, dynamic=True)
 
     def __post_init__(self):
         super().__post_init__()
         self.check_positive("publish_period_s", allow_zero=True)
-        self.check_positive("diagnostics_period_s")
+        self.check_positive("default_depth_std_m", "default_attitude_std_rad")
 
 
 @dataclass(frozen=True)
 class PostDiveNodeConfig(NodeInputConfig):
     end_of_dive_depth_m: float = setting(
-        10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m")
-    map_frame: str = setting("map", "frame_id of dive/profiles and dive/path")
+        10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m",
+        minimum=0.0)
+    map_frame: str = setting("map", "frame_id of dive/profiles, dive/path and "
+                                    "prior_profile (and required on datum)")
     prior_method: str = setting(
         "statespace", "which solution's profile becomes the next dive's prior: "
                       "statespace (combined profile) or inverse2 (mean of descent/ascent)")
     max_samples_per_dive: int = setting(
-        500000, "bound on the samples buffered for one dive (memory); more are rejected")
-    diagnostics_period_s: float = setting(1.0, "period of /diagnostics (wall clock)", "s")
+        500000, "bound on the samples buffered for one dive (memory); more are rejected",
+        minimum=1)
 
     def __post_init__(self):
         super().__post_init__()
-        self.check_positive("end_of_dive_depth_m", "diagnostics_period_s")
+        self.check_positive("end_of_dive_depth_m")
         self.check("prior_method", self.prior_method in ("statespace", "inverse2"),
                    "must be statespace or inverse2")
         self.check_integer("max_samples_per_dive", minimum=1)

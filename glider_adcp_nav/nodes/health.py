@@ -1,0 +1,102 @@
+"""What the nodes' /diagnostics level means (pure Python, no rclpy).
+
+`InputHealth` watches the inputs a node takes: the rejection rate over the last N
+messages, and, while the glider is submerged, whether ADCP ensembles and TTW samples
+keep coming (measurement time, against the newest input of any topic, so a replay at
+any rate judges alike) and whether anything arrives at all (wall clock). `status()`
+combines that with the node's own outcome (estimate / post-dive solution) into one
+(level, message), the most severe first. The levels are those of
+diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from typing import Callable
+
+OK, WARN, ERROR = 0, 1, 2
+#: Streams that must keep coming while the glider is submerged.
+SUBMERGED_STREAMS = {"ensembles": "ADCP ensemble", "ttw": "TTW sample"}
+
+
+class InputHealth:
+    """Rolling input accounting for the diagnostics level (module docstring)."""
+
+    def __init__(self, config, clock: Callable[[], float] = time.monotonic):
+        self.config = config  # NodeInputConfig (replaced on a dynamic parameter change)
+        self._clock = clock
+        self._lock = threading.Lock()
+        self.reset()
+
+    def reset(self) -> None:
+        with self._lock:
+            self._outcomes: deque = deque(maxlen=self.config.rejection_window_messages)
+            self._taken_s: dict[str, float] = {}
+            self.newest_s = -math.inf
+            self.depth_m = math.nan
+            self.last_arrival = self._clock()
+
+    def arrived(self) -> None:
+        self.last_arrival = self._clock()
+
+    def outcome(self, rejected: bool) -> None:
+        with self._lock:
+            self._outcomes.append(bool(rejected))
+
+    def taken(self, stream: str, time_s: float, depth_m: float | None = None) -> None:
+        """A sample the node took (in measurement-time order)."""
+        with self._lock:
+            self._taken_s[stream] = max(self._taken_s.get(stream, -math.inf), time_s)
+            self.newest_s = max(self.newest_s, time_s)
+            if depth_m is not None:
+                self.depth_m = depth_m
+
+    @property
+    def rejection_fraction(self) -> float:
+        with self._lock:
+            n = len(self._outcomes)
+            return sum(self._outcomes) / n if n else 0.0
+
+    @property
+    def submerged(self) -> bool:
+        return self.depth_m > self.config.submerged_depth_m
+
+    def stale(self) -> list[str]:
+        """Readable reasons why the inputs are stale (empty: they are not)."""
+        if not self.submerged:
+            return []
+        limit = self.config.stale_input_s
+        reasons = []
+        with self._lock:
+            for stream, what in SUBMERGED_STREAMS.items():
+                age = self.newest_s - self._taken_s.get(stream, -math.inf)
+                if age > limit:
+                    since = "ever" if math.isinf(age) else f"{age:.0f} s"
+                    reasons.append(f"no {what} for {since} while submerged")
+        silent = self._clock() - self.last_arrival
+        if silent > limit:
+            reasons.append(f"no input at all for {silent:.0f} s (wall) while submerged")
+        return reasons
+
+    def status(self, failure: str | None = None, warning: str | None = None,
+               ok: str = "ok") -> tuple[int, str]:
+        """(level, message): ERROR for `failure` (the node's own) or stale inputs, WARN for
+        a rejection rate above the threshold or `warning`, else OK with `ok`."""
+        errors = ([failure] if failure else []) + self.stale()
+        if errors:
+            return ERROR, "; ".join(errors)
+        fraction = self.rejection_fraction
+        if fraction > self.config.rejection_warn_fraction:
+            return WARN, (f"{fraction:.0%} of the last {len(self._outcomes)} input messages "
+                          "rejected")
+        if warning:
+            return WARN, warning
+        return OK, ok
+
+    def values(self) -> dict:
+        return {"health.rejected_fraction": self.rejection_fraction,
+                "health.submerged": self.submerged,
+                "health.depth_m": self.depth_m}
