@@ -19,16 +19,23 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- ros2 launch glider_adcp_nav glider_adcp_nav.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <!-- Python dependencies (rosdep keys); the versions are declared in setup.py. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-netcdf4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
-  <!-- rosbags has no rosdep key: `pip install rosbags` (see README). -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- mcap is used only by a test (reading our MCAP bags with a second library); it has
+       no rosdep key (python3-mcap is not one): `pip install mcap mcap-ros2-support`. -->
   <test_depend>python3-hypothesis</test_depend>
 
   <export>

@@ -28,9 +28,10 @@ setup(
         "netCDF4>=1.6",
         "matplotlib>=3.6",
         "rosbags>=0.10",
-        "mcap>=1.1",
     ],
-    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80"]},
+    # mcap: only a test reads our bags with it (a second MCAP implementation); it has no
+    # rosdep key, so package.xml does not list it.
+    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "mcap>=1.1"]},
     zip_safe=True,
     maintainer="glider_adcp_nav developers",
     maintainer_email="dev@glider-adcp-nav.invalid",
