@@ -44,14 +44,15 @@ class Run:
     """One dive through the graph and offline. `max_depth_m`: the window's profile grid,
     a little deeper than the dive (the 1000 m default makes every update ~10x dearer)."""
 
-    def __init__(self, bag, out, max_depth_m, rate):
+    def __init__(self, bag, out, max_depth_m, rate, one_process=False):
         self.bag = bag
         self.record, self.bag_rejected = read_dive_bag(bag)
         self.graph = run_graph(bag, out, rate=rate,
                                estimator_params={"estimator.max_depth_m": max_depth_m,
                                                  "idle_flush_s": IDLE_S},
                                postdive_params={"idle_flush_s": IDLE_S},
-                               replay_params={"max_messages_per_s": 1000.0})
+                               replay_params={"max_messages_per_s": 1000.0},
+                               one_process=one_process)
         first = self.record.gps_fixes[0]
         self.datum = (first.latitude_deg, first.longitude_deg)
         self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)
@@ -64,6 +65,12 @@ class Run:
 def simulated(tmp_path_factory, monkeypatch_module):
     return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim"), max_depth_m=200.0,
                rate=RATES["simulated"])
+
+
+@pytest.fixture(scope="module")
+def simulated_one_process(tmp_path_factory, monkeypatch_module):
+    return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim_one"), max_depth_m=200.0,
+               rate=RATES["simulated"], one_process=True)
 
 
 @pytest.fixture(scope="module")
@@ -214,3 +221,26 @@ def test_simulated_outputs_against_truth(simulated):
     dr = simulated.navigate["dr_model_only_error_m"]
     assert fix_distance_m(lat, lon, type(fix)(fix.time_s, float(true_lat), float(true_lon))) \
         < 0.5 * dr
+
+
+def test_one_process_gives_the_outputs_of_the_multi_process_graph(simulated,
+                                                                 simulated_one_process):
+    """onboard_node (estimator + post-dive in one executor) against the two processes:
+    the same input sequence, hence the same estimates, dive solutions and prior."""
+    one, multi = simulated_one_process, simulated
+    assert one.graph.return_codes == {"recorder": 0, "onboard": 0, "replay": 0}, \
+        one.graph.logs
+    a, b = one.outputs, multi.outputs
+    assert len(a.odometry) == len(b.odometry) > 0
+    for s1, s2 in zip(a.odometry, b.odometry):
+        assert s1.time_s == s2.time_s
+        # float64 pose of the same computation on the same samples
+        assert (s1.east_m, s1.north_m, s1.depth_m) == pytest.approx(
+            (s2.east_m, s2.north_m, s2.depth_m), abs=1e-9)
+    assert len(a.dive_profiles) == len(b.dive_profiles) == 1
+    for p1, p2 in zip(a.dive_profiles[0], b.dive_profiles[0]):
+        np.testing.assert_array_equal(p1.velocity_east_m_s, p2.velocity_east_m_s)
+    for p1, p2 in zip(a.priors, b.priors):
+        np.testing.assert_array_equal(p1.velocity_north_m_s, p2.velocity_north_m_s)
+    np.testing.assert_array_equal(a.paths[-1][1], b.paths[-1][1])
+    assert a.diagnostics["estimator"]["hardware_id"] == "/"

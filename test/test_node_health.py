@@ -1,0 +1,196 @@
+"""The diagnostics level of both nodes, case by case, and their services.
+
+`InputHealth` (pure) decides rejection-rate WARN and stale-input ERROR; the nodes add
+their own outcome (estimate / per-dive solution). Node cases use a private Context.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+
+from glider_adcp_nav.nodes.health import ERROR, OK, WARN, InputHealth
+from glider_adcp_nav.nodes.settings import EstimatorNodeConfig
+from glider_adcp_nav.types import GliderState
+from rosutil import RosTestContext
+
+T0 = 1.75e9
+
+
+class Wall:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def health(**config):
+    wall = Wall()
+    return InputHealth(EstimatorNodeConfig(**config), clock=wall), wall
+
+
+def test_ok_without_rejections_or_staleness():
+    h, _ = health()
+    for i in range(50):
+        h.outcome(rejected=False)
+        h.taken("ensembles", T0 + i)
+    assert h.status() == (OK, "ok")
+
+
+def test_warn_when_the_recent_rejection_rate_passes_the_threshold():
+    h, _ = health(rejection_window_messages=20, rejection_warn_fraction=0.1)
+    for _ in range(18):
+        h.outcome(rejected=False)
+    h.outcome(rejected=True)
+    h.outcome(rejected=True)
+    assert h.status()[0] == OK  # 2 of 20: exactly 10 %, not above
+    h.outcome(rejected=True)    # 3 of the last 20
+    level, message = h.status()
+    assert level == WARN and "15% of the last 20" in message
+    for _ in range(20):         # the window moves on: recovers
+        h.outcome(rejected=False)
+    assert h.status()[0] == OK
+
+
+def test_error_when_adcp_or_ttw_goes_stale_while_submerged():
+    h, wall = health(stale_input_s=120.0, submerged_depth_m=5.0)
+    h.taken("ensembles", T0)
+    h.taken("ttw", T0)
+    h.taken("depths", T0 + 200.0, depth_m=2.0)  # at the surface: no ADCP is fine
+    assert h.status()[0] == OK
+    h.taken("depths", T0 + 201.0, depth_m=50.0)
+    h.taken("ttw", T0 + 201.0)
+    level, message = h.status()
+    assert level == ERROR and "no ADCP ensemble for 201 s while submerged" in message
+    h.taken("ensembles", T0 + 202.0)
+    assert h.status()[0] == OK
+    wall.t = 121.0  # nothing arrives at all
+    assert h.status()[0] == ERROR and "no input at all" in h.status()[1]
+    h.arrived()
+    assert h.status()[0] == OK
+
+
+def test_the_node_outcome_comes_first():
+    h, _ = health()
+    assert h.status(failure="estimate failed: x") == (ERROR, "estimate failed: x")
+    assert h.status(warning="no GPS fix yet") == (WARN, "no GPS fix yet")
+
+
+# --- the nodes --------------------------------------------------------------------------
+
+@pytest.fixture
+def ros(monkeypatch, tmp_path):
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
+    ctx = RosTestContext()
+    yield ctx
+    ctx.close()
+
+
+class _Estimate:
+    def __init__(self, anchored):
+        self.state = GliderState(T0, 0, 0, 10, 0, 0, np.eye(4), position_anchored=anchored)
+
+
+def test_estimator_level_for_each_case(ros):
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+
+    node = ros.add(EstimatorNode(context=ros.context, namespace="sg171"))
+    assert node.diagnostics_level()[0] == WARN            # no estimate yet
+    node.latest = _Estimate(anchored=False)
+    assert node.diagnostics_level() == (WARN, "no GPS fix yet: position not anchored")
+    node.latest = _Estimate(anchored=True)
+    assert node.diagnostics_level() == (OK, "ok")
+    node.estimate_error = "EstimationError: singular"      # the latest estimate failed
+    level, message = node.diagnostics_level()
+    assert level == ERROR and "estimate failed" in message
+    node.estimate_error = None
+    for _ in range(node.config.rejection_window_messages):
+        node.inputs.health.outcome(rejected=True)
+    assert node.diagnostics_level()[0] == WARN
+    node.inputs.health.taken("depths", T0 + 1000, depth_m=100.0)
+    assert node.diagnostics_level()[0] == ERROR            # no ADCP/TTW, submerged
+    # hardware_id = the glider's namespace
+    from msg_adapters import ros as adapters
+    got = []
+    node.latest = None
+    node._pub["/diagnostics"].publish = got.append
+    node.publish_diagnostics()
+    assert adapters.diagnostics_from_msg(got[0])[0]["hardware_id"] == "/sg171"
+
+
+def test_postdive_level_follows_the_latest_dive(ros):
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+
+    node = ros.add(PostDiveNode(context=ros.context))
+    assert node.diagnostics_level()[0] == OK
+    node.last_dive_error = "post-dive solution failed: too few ensembles"
+    assert node.diagnostics_level()[0] == ERROR
+    node.last_dive_error = None  # what the next good dive does (_publish_solutions)
+    assert node.diagnostics_level()[0] == OK
+
+
+def test_dynamic_parameters_are_checked_and_the_rest_read_only(ros):
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+
+    node = ros.add(EstimatorNode(context=ros.context))
+    d = node.describe_parameter("pressure_offset_pa")
+    assert d.read_only and "[Pa]" in d.description and "101325" in d.description
+    assert d.floating_point_range[0].from_value == 0.0
+    assert node.describe_parameter("estimator.window_s").read_only
+    ok = node.set_parameters([Parameter("rejection_warn_fraction", value=0.5)])[0]
+    assert ok.successful and node.config.rejection_warn_fraction == 0.5
+    assert node.inputs.health.config.rejection_warn_fraction == 0.5
+    bad = node.set_parameters([Parameter("rejection_warn_fraction", value=1.5)])[0]
+    assert not bad.successful and node.config.rejection_warn_fraction == 0.5
+    assert not node.set_parameters([Parameter("map_frame", value="world")])[0].successful
+
+
+def test_map_frame_parameter_reaches_the_prior_check(ros):
+    """With map_frame:=world the estimator accepts the prior the post-dive node (also
+    map_frame:=world) publishes in that frame, and rejects one in another frame."""
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+    from glider_adcp_nav.types import CurrentProfile
+
+    node = ros.add(EstimatorNode(context=ros.context, parameter_overrides=[
+        Parameter("map_frame", value="world")]))
+    depth = np.arange(5.0, 50.0, 5.0)
+    prior = CurrentProfile(T0, depth, np.zeros(depth.size), np.zeros(depth.size),
+                           np.full(depth.size, 0.1), np.full(depth.size, 0.1),
+                           np.ones(depth.size, int), label="prior")
+    node._on_prior(adapters.profile_to_cloud(prior, frame_id="world"))
+    assert not node.inputs.rejections.counts
+    node._on_prior(adapters.profile_to_cloud(prior, frame_id="map"))
+    assert node.inputs.rejections.counts == {"prior_profile:wrong_frame_id": 1}
+
+
+def test_reset_service_restarts_the_mission_state(ros):
+    from std_srvs.srv import Trigger
+
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+
+    est = ros.add(EstimatorNode(context=ros.context))
+    post = ros.add(PostDiveNode(context=ros.context))
+    old = est.estimator
+    est.datum_deg = (47.0, -122.0)
+    client_node = ros.add(__import__("rclpy").create_node("client", context=ros.context))
+    for name, node in (("/estimator/reset", est), ("/postdive/reset", post),
+                       ("/postdive/resolve_last_dive", post)):
+        client = client_node.create_client(Trigger, name)
+        assert ros.spin_until(client.service_is_ready, 10), name
+        future = client.call_async(Trigger.Request())
+        assert ros.spin_until(future.done, 10), name
+        result = future.result()
+        if name.endswith("resolve_last_dive"):
+            assert not result.success and "no dive" in result.message
+        else:
+            assert result.success, result.message
+    assert ros.spin_until(lambda: est.estimator is not old, 10)  # the worker ran it
+    assert est.datum_deg is None and est.resets == 1 and post.resets == 1
+    assert math.isnan(est.inputs.depth_variance_m2)
