@@ -9,13 +9,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from rclpy.parameter import Parameter
 
 from glider_adcp_nav.nodes.health import ERROR, OK, WARN, InputHealth
 from glider_adcp_nav.nodes.settings import EstimatorNodeConfig
 from glider_adcp_nav.types import GliderState
-from rosutil import RosTestContext
+from test_nodes import ros  # noqa: F401  (the private-Context fixture)
 
 T0 = 1.75e9
 
@@ -81,13 +80,6 @@ def test_the_node_outcome_comes_first():
 
 
 # --- the nodes --------------------------------------------------------------------------
-
-@pytest.fixture
-def ros(monkeypatch, tmp_path):
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
-    ctx = RosTestContext()
-    yield ctx
-    ctx.close()
 
 
 class _Estimate:

@@ -27,13 +27,11 @@ from dataclasses import asdict
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_srvs.srv import Trigger
 
 from ..errors import GliderAdcpNavError
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
-from .inputs import OrderedInputs, SampleRejected
-from .runtime import (declare_config, spin_node, topic_publisher, topic_subscription,
-                      watch_dynamic_parameters)
+from .inputs import InputNodeServices, OrderedInputs, SampleRejected
+from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import EstimatorNodeConfig
 
 #: DiveRecord stream -> the estimator's method taking it
@@ -43,8 +41,10 @@ OUTPUTS = ("current_profile", "current_profile/table", "odometry", "fix", "datum
            "markers", "/diagnostics")
 
 
-class EstimatorNode(Node):
+class EstimatorNode(InputNodeServices, Node):
     """Sliding-window current profile and navigation estimate, live."""
+
+    ROLE = "estimator"
 
     def __init__(self, **kwargs):
         super().__init__("estimator", **kwargs)
@@ -63,8 +63,7 @@ class EstimatorNode(Node):
         self.inputs = OrderedInputs(self, self._take, self.config,
                                     fallback_latitude_deg=fallback, worker=True)
         topic_subscription(self, "prior_profile", self._on_prior)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        watch_dynamic_parameters(self, lambda: self.config, self._apply_config)
+        self._serve_mission()  # ~/reset: the datum is chosen again
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
         self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
@@ -86,10 +85,6 @@ class EstimatorNode(Node):
         self.datum_deg: tuple[float, float] | None = None
         self._depths: deque = deque(maxlen=2)  # (time_s, depth_m): the depth rate
         self._last_publish_s = -math.inf
-
-    def _apply_config(self, config: EstimatorNodeConfig) -> None:
-        self.config = config
-        self.inputs.config = self.inputs.health.config = config
 
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
@@ -133,16 +128,6 @@ class EstimatorNode(Node):
         self.priors_received += 1
         self.get_logger().info(f"prior profile set ({profile.n_bins} bins, "
                                f"{profile.time_s:.0f} s)")
-
-    def _on_reset(self, _request, response):
-        """~/reset: a new mission segment without restarting the process (the inputs
-        held for ordering are taken first; the datum is chosen again)."""
-        self.resets += 1
-        self.inputs.reset(self._new_mission)
-        response.success = True
-        response.message = f"estimator reset ({self.resets} so far): new mission segment"
-        self.get_logger().info(response.message)
-        return response
 
     def destroy_node(self):
         self.inputs.close()

@@ -267,3 +267,33 @@ class OrderedInputs:
         values["held_for_ordering"] = self.held
         values.update(self.health.values())
         return values
+
+
+class InputNodeServices:
+    """What estimator_node and postdive_node share on top of `OrderedInputs`: the
+    ``~/reset`` service (a new mission segment: `inputs.reset`, then the node's
+    `_new_mission` in order with the samples) and the run-time change of the dynamic
+    parameters (the new config reaches the inputs and their health too). Mixed into a
+    Node that has `inputs`, `config`, `_new_mission` and a `ROLE` for messages."""
+
+    ROLE = "node"
+
+    def _serve_mission(self) -> None:
+        from std_srvs.srv import Trigger
+
+        from .runtime import watch_dynamic_parameters
+
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        watch_dynamic_parameters(self, lambda: self.config, self._apply_config)
+
+    def _apply_config(self, config) -> None:
+        self.config = config
+        self.inputs.config = self.inputs.health.config = config
+
+    def _on_reset(self, _request, response):
+        self.resets += 1
+        self.inputs.reset(self._new_mission)
+        response.success = True
+        response.message = f"{self.ROLE} reset ({self.resets} so far): new mission segment"
+        self.get_logger().info(response.message)
+        return response

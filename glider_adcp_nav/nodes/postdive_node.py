@@ -39,10 +39,9 @@ from ..dive import DiveRecord
 from ..errors import GliderAdcpNavError
 from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
 from ..estimators.statespace import StateSpaceConfig, solve_state_space
-from .inputs import OrderedInputs
+from .inputs import InputNodeServices, OrderedInputs
 from .prior import prior_from_solutions
-from .runtime import (declare_config, spin_node, topic_publisher, topic_subscription,
-                      watch_dynamic_parameters)
+from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import PostDiveNodeConfig
 
 #: `_solve`'s default prior: the one the previous dive's solution made
@@ -82,8 +81,10 @@ class DiveBuffer:
         return DiveRecord.from_unsorted(metadata=metadata, **self.streams)
 
 
-class PostDiveNode(Node):
+class PostDiveNode(InputNodeServices, Node):
     """Whole-dive inverse and smoother at each surfacing; prior for the next dive."""
+
+    ROLE = "post-dive"
 
     def __init__(self, **kwargs):
         super().__init__("postdive", **kwargs)
@@ -106,9 +107,8 @@ class PostDiveNode(Node):
         self.inputs = OrderedInputs(self, self._take, self.config,
                                     fallback_latitude_deg=self.config.pressure_latitude_deg)
         topic_subscription(self, "datum", self._on_datum)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._serve_mission()
         self.create_service(Trigger, "~/resolve_last_dive", self._on_resolve)
-        watch_dynamic_parameters(self, lambda: self.config, self._apply_config)
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
         self.create_timer(self.config.diagnostics_period_s, self.publish_diagnostics,
@@ -130,10 +130,6 @@ class PostDiveNode(Node):
         self.received_datums: list[tuple[float, float, float]] = []  # (time_s, lat, lon)
         self.first_fix_deg = None
         self.datum_source = "none"
-
-    def _apply_config(self, config: PostDiveNodeConfig) -> None:
-        self.config = config
-        self.inputs.config = self.inputs.health.config = config
 
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
@@ -166,14 +162,6 @@ class PostDiveNode(Node):
         return self.first_fix_deg, "first_fix"
 
     # --- services -----------------------------------------------------------------------
-    def _on_reset(self, _request, response):
-        self.resets += 1
-        self.inputs.reset(self._new_mission)
-        response.success = True
-        response.message = f"post-dive reset ({self.resets} so far): new mission segment"
-        self.get_logger().info(response.message)
-        return response
-
     def _on_resolve(self, _request, response):
         last = self._last_dive
         if last is None:
