@@ -18,7 +18,7 @@ import pytest
 
 from conftest import REPO_ROOT
 
-NODES = ("estimator_node", "postdive_node", "replay_node", "recorder_node")
+NODES = ("estimator_node", "postdive_node", "replay_node", "recorder_node", "onboard_node")
 EXECUTABLES = NODES + ("glider-adcp-nav",)
 
 

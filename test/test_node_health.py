@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from rclpy.parameter import Parameter
 
 from glider_adcp_nav.nodes.health import ERROR, OK, WARN, InputHealth
@@ -186,3 +187,25 @@ def test_reset_service_restarts_the_mission_state(ros):
     assert ros.spin_until(lambda: est.estimator is not old, 10)  # the worker ran it
     assert est.datum_deg is None and est.resets == 1 and post.resets == 1
     assert math.isnan(est.inputs.depth_variance_m2)
+
+
+def test_input_frames_and_pressure_offset_are_parameters(ros):
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+    from glider_adcp_nav.types import Attitude, DepthSample, GpsFix
+
+    node = ros.add(PostDiveNode(context=ros.context, parameter_overrides=[
+        Parameter("attitude_frame", value="imu_link"), Parameter("gps_frame", value=""),
+        Parameter("pressure_offset_pa", value=0.0)]))
+    convert = node.inputs._converters
+    attitude = adapters.attitude_to_msg(Attitude(T0, 0.1, 0.0, 0.0), frame_id="imu_link")
+    assert convert["attitudes"](attitude).yaw_rad == pytest.approx(0.1)
+    attitude.header.frame_id = "base_link"
+    node.inputs._on_message("attitudes", attitude)
+    assert node.inputs.rejections.counts == {"attitude:wrong_frame_id": 1}
+    fix = adapters.gps_fix_to_msg(GpsFix(T0, 47.0, -122.0), frame_id="gps_link")
+    assert convert["gps_fixes"](fix).latitude_deg == 47.0       # empty: any frame
+    # pressure_offset_pa 0: a driver publishing sea pressure
+    sea = adapters.depth_to_msg(DepthSample(T0, 100.0), 45.0, pressure_offset_pa=0.0)
+    assert convert["depths"](sea).depth_m == pytest.approx(100.0, abs=1e-9)
