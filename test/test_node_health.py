@@ -209,3 +209,19 @@ def test_input_frames_and_pressure_offset_are_parameters(ros):
     # pressure_offset_pa 0: a driver publishing sea pressure
     sea = adapters.depth_to_msg(DepthSample(T0, 100.0), 45.0, pressure_offset_pa=0.0)
     assert convert["depths"](sea).depth_m == pytest.approx(100.0, abs=1e-9)
+
+
+def test_postdive_path_datum_is_the_latest_published_before_the_dive_end(ros):
+    from msg_adapters import ros as adapters
+
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+
+    node = ros.add(PostDiveNode(context=ros.context))
+    node.first_fix_deg = (10.0, 20.0)
+    assert node.map_datum_for(T0) == ((10.0, 20.0), "first_fix")
+    node._on_datum(adapters.datum_to_navsatfix(T0, 47.0, -122.0))
+    node._on_datum(adapters.datum_to_navsatfix(T0 + 3600, 47.1, -122.1))  # next segment
+    assert node.map_datum_for(T0 + 3600) == ((47.0, -122.0), "topic")
+    assert node.map_datum_for(T0 + 7200) == ((47.1, -122.1), "topic")
+    node._on_datum(adapters.datum_to_navsatfix(T0, 47.0, -122.0, frame_id="world"))
+    assert node.inputs.rejections.counts == {"datum:wrong_frame_id": 1}
