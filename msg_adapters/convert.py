@@ -28,8 +28,9 @@ from .topics import BASE_FRAME, GPS_FRAME, MAP_FRAME
 NS_PER_S = 1_000_000_000
 _INT32_MAX = 2**31 - 1
 
-# Covariance conventions shared by every message (docs/topics.md "Missing values").
-#: element 0 of an Imu covariance = -1: that quantity is not measured (sensor_msgs/Imu).
+# Covariance conventions (docs/topics.md "Missing values").
+#: element 0 of an input's covariance = -1: that quantity is not measured (the
+#: sensor_msgs/Imu convention; our outputs use navigation.UNKNOWN_VARIANCE instead).
 NOT_MEASURED = -1.0
 
 ENSEMBLE_FIELDS = ("range_m", "depth_m", "u_east", "v_north", "w_up", "quality")
