@@ -74,21 +74,32 @@ def test_each_node_executable_starts_and_exits_zero_on_sigint(colcon_install, tm
     env["ROS_LOG_DIR"] = str(tmp_path / "roslog")
     env["ROS_DOMAIN_ID"] = str(int(time.time() * 1000) % 100 + 1)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    procs = {}
+    procs, logs = {}, {}
     for exe in NODES:
-        procs[exe] = subprocess.Popen([str(prefix / "lib/glider_adcp_nav" / exe)], env=env,
-                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                      text=True)
+        logs[exe] = tmp_path / f"{exe}.log"
+        with open(logs[exe], "w") as out:
+            procs[exe] = subprocess.Popen([str(prefix / "lib/glider_adcp_nav" / exe)], env=env,
+                                          stdout=out, stderr=subprocess.STDOUT, text=True)
     try:
-        # Long enough for rclpy to import and the node to spin (about 1-2 s here);
-        # a node that crashes at start-up has exited by then.
-        time.sleep(6.0)
+        # Each node logs "ready" once built and about to spin (rclpy imports take 1-2 s
+        # on a quiet machine, much longer on a loaded one); a node that crashes at
+        # start-up has exited instead.
+        deadline = time.monotonic() + 90.0
+        waiting = set(NODES)
+        while waiting and time.monotonic() < deadline:
+            for exe in list(waiting):
+                assert procs[exe].poll() is None, \
+                    f"{exe} exited early ({procs[exe].returncode}):\n{logs[exe].read_text()}"
+                if "ready" in logs[exe].read_text():
+                    waiting.discard(exe)
+            time.sleep(0.2)
+        assert not waiting, {exe: logs[exe].read_text() for exe in waiting}
         for exe, p in procs.items():
-            assert p.poll() is None, f"{exe} exited early ({p.returncode}):\n{p.stdout.read()}"
             p.send_signal(signal.SIGINT)
         for exe, p in procs.items():
-            out, _ = p.communicate(timeout=20)
-            assert p.returncode == 0, f"{exe} exited {p.returncode} on SIGINT:\n{out}"
+            p.wait(timeout=20)
+            assert p.returncode == 0, \
+                f"{exe} exited {p.returncode} on SIGINT:\n{logs[exe].read_text()}"
     finally:
         for p in procs.values():
             if p.poll() is None:

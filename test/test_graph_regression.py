@@ -226,13 +226,18 @@ def test_simulated_outputs_against_truth(simulated):
 def test_one_process_gives_the_outputs_of_the_multi_process_graph(simulated,
                                                                  simulated_one_process):
     """onboard_node (estimator + post-dive in one executor) against the two processes:
-    the same input sequence, hence the same estimates, dive solutions and prior."""
+    the same input sequence, hence the same estimates up to the surfacing fix, the same
+    dive solutions and prior. (After the fix the estimator applies the prior when it
+    arrives; in a flood replay that is after some later samples, at a point that varies
+    from run to run in either graph: those estimates are not compared.)"""
     one, multi = simulated_one_process, simulated
     assert one.graph.return_codes == {"recorder": 0, "onboard": 0, "replay": 0}, \
         one.graph.logs
     a, b = one.outputs, multi.outputs
-    assert len(a.odometry) == len(b.odometry) > 0
-    for s1, s2 in zip(a.odometry, b.odometry):
+    end_s = multi.record.post_dive_fix.time_s
+    before = [(s1, s2) for s1, s2 in zip(a.odometry, b.odometry) if s2.time_s <= end_s]
+    assert len(a.odometry) == len(b.odometry) and len(before) > 10
+    for s1, s2 in before:
         assert s1.time_s == s2.time_s
         # float64 pose of the same computation on the same samples
         assert (s1.east_m, s1.north_m, s1.depth_m) == pytest.approx(

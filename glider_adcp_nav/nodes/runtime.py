@@ -179,6 +179,8 @@ def spin_node(make_node: Callable[[], Node] | tuple, args=None,
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
+        for node in nodes:  # operators (and tests) see when start-up is over
+            node.get_logger().info("ready")
         if spin is None:
             executor.spin()
         else:
