@@ -225,3 +225,31 @@ def test_postdive_path_datum_is_the_latest_published_before_the_dive_end(ros):
     assert node.map_datum_for(T0 + 7200) == ((47.1, -122.1), "topic")
     node._on_datum(adapters.datum_to_navsatfix(T0, 47.0, -122.0, frame_id="world"))
     assert node.inputs.rejections.counts == {"datum:wrong_frame_id": 1}
+
+
+def test_inputs_take_best_effort_and_reliable_publishers_and_qos_overrides(ros):
+    import rclpy
+    from msg_adapters import ros as adapters
+    from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
+
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+    from glider_adcp_nav.types import DepthSample
+
+    node = ros.add(EstimatorNode(context=ros.context))
+    feeder = ros.add(rclpy.create_node("qos_feeder", context=ros.context))
+    msg_type = adapters.message_class("sensor_msgs/msg/FluidPressure")
+    for i, qos in enumerate((qos_profile_sensor_data, adapters.qos_profile("input"))):
+        pub = feeder.create_publisher(msg_type, "pressure", qos)
+        assert ros.spin_until(lambda: pub.get_subscription_count() >= 1, 10), qos.reliability
+        pub.publish(adapters.depth_to_msg(DepthSample(T0 + i, 10.0), 45.0))
+        assert ros.spin_until(lambda: node.inputs.received["depths"] == i + 1, 10)
+        feeder.destroy_publisher(pub)
+    # The standard QoS overriding parameters reach the input subscriptions.
+    reliable = ros.add(EstimatorNode(context=ros.context, namespace="sg2", parameter_overrides=[
+        Parameter("qos_overrides./sg2/pressure.subscription.reliability", value="reliable")]))
+    infos = {i.node_name: i.qos_profile.reliability for i in
+             reliable.get_subscriptions_info_by_topic("/sg2/pressure")}
+    assert infos == {"estimator": ReliabilityPolicy.RELIABLE}
+    infos = {i.node_name: i.qos_profile.reliability for i in
+             node.get_subscriptions_info_by_topic("/pressure")}
+    assert infos == {"estimator": ReliabilityPolicy.BEST_EFFORT}
