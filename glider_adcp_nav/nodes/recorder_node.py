@@ -32,7 +32,7 @@ class RecorderConfig(ConfigBase):
     topics: tuple = setting(DEFAULT_TOPICS, "topics to record (relative names take the "
                                             "node's namespace)")
     discovery_period_s: float = setting(0.2, "how often to look for publishers of topics "
-                                             "not yet subscribed", "s")
+                                             "not yet subscribed", "s", minimum=0.0)
 
     def __post_init__(self):
         self.check_positive("discovery_period_s")

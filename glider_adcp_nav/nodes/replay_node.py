@@ -34,22 +34,24 @@ GLOBAL_TOPICS = ("/clock", "/diagnostics", "/tf", "/tf_static", "/rosout")
 class ReplayConfig(ConfigBase):
     bag: str = setting("", "bag directory (rosbag2, MCAP) to replay; empty = idle")
     rate: float = setting(1.0, "replay speed as a multiple of real time; 0 = as fast as "
-                               "the subscribers keep up (paced by max_messages_per_s)")
+                               "the subscribers keep up (paced by max_messages_per_s)",
+                          minimum=0.0)
     max_messages_per_s: float = setting(
         300.0, "with rate 0, publish at most this many messages per second: about what "
                "estimator_node takes on a paper-like dive (~140/s, ~210x real time). The "
                "subscribers queue everything (keep-all, nothing lost), but a much faster "
                "flood overflows the DDS transport (whose repair delays a topic by "
-               "seconds) and long queues slow the estimator down (2000/s: ~105x)", "1/s")
+               "seconds) and long queues slow the estimator down (2000/s: ~105x)", "1/s",
+        minimum=0.0)
     clock: bool = setting(False, "publish /clock with the bag time (for use_sim_time)")
     topics: tuple = setting((), "topics to replay (as named in the bag); empty = all")
     wait_for_subscribers_s: float = setting(
         10.0, "before starting, wait up to this long until every replayed topic has a "
-              "subscriber (0 = start at once)", "s")
+              "subscriber (0 = start at once)", "s", minimum=0.0)
     min_subscribers: int = setting(
         1, "subscribers every replayed topic must have before the replay starts (the "
            "number of nodes consuming the bag: messages sent before a subscriber is "
-           "matched are lost to it)")
+           "matched are lost to it)", minimum=0)
     exit_when_done: bool = setting(True, "exit (status 0) when the bag is finished")
 
     def __post_init__(self):
