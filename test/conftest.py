@@ -27,3 +27,14 @@ def seaglider_data_dir() -> Path:
         pytest.fail(f"real Seaglider data not found at {path}: set "
                     "GLIDER_ADCP_NAV_SEAGLIDER_DATA to the shared/data/seaglider folder")
     return path
+
+
+@pytest.fixture
+def ros(monkeypatch, tmp_path):
+    """A private rclpy Context on a quiet random domain (test/rosutil.py), closed after."""
+    from rosutil import RosTestContext
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
+    ctx = RosTestContext()
+    yield ctx
+    ctx.close()

@@ -1,7 +1,7 @@
 """The diagnostics level of both nodes, case by case, and their services.
 
 `InputHealth` (pure) decides rejection-rate WARN and stale-input ERROR; the nodes add
-their own outcome (estimate / per-dive solution). Node cases use a private Context.
+their own outcome (estimate / per-dive solution). Node cases use a private Context (the `ros` fixture of conftest.py).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from rclpy.parameter import Parameter
 from glider_adcp_nav.nodes.health import ERROR, OK, WARN, InputHealth
 from glider_adcp_nav.nodes.settings import EstimatorNodeConfig
 from glider_adcp_nav.types import GliderState
-from test_nodes import ros  # noqa: F401  (the private-Context fixture)
 
 T0 = 1.75e9
 

@@ -14,17 +14,8 @@ from rclpy.parameter import Parameter
 
 from glider_adcp_nav.io.bag import iter_bag_raw, write_dive_bag
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
-from rosutil import RosTestContext
 
 INPUT_TOPICS = ("/adcp/ensemble", "/attitude", "/pressure", "/ttw_velocity", "/gps/fix")
-
-
-@pytest.fixture
-def ros(monkeypatch, tmp_path):
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
-    ctx = RosTestContext()
-    yield ctx
-    ctx.close()
 
 
 @pytest.fixture(scope="module")
