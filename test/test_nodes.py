@@ -226,6 +226,20 @@ def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, sho
     counts = _accounted(out.diagnostics("post-dive"))
     sent = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}
     assert counts == {t: (sent[t], sent[t], 0) for t in counts}
+    # ~/resolve_last_dive: the same dive, the same prior it had: the same outputs again.
+    from std_srvs.srv import Trigger
+
+    client = out.node.create_client(Trigger, "/postdive/resolve_last_dive")
+    assert ros.spin_until(client.service_is_ready, 10)
+    n_before = len(out.messages["dive/profiles"])
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done, 10) and future.result().success
+    assert ros.spin_until(lambda: len(out.messages["dive/profiles"]) > n_before, 60)
+    again = adapters.profiles_from_cloud(out.messages["dive/profiles"][-1])
+    for got, first in zip(again, profiles):
+        np.testing.assert_array_equal(got.velocity_east_m_s, first.velocity_east_m_s)
+    assert node.resolves == 1 and node.dives_completed == 2
+    assert out.diagnostics("post-dive")["hardware_id"] == "/"
 
 
 # --- estimator node -------------------------------------------------------------------------
