@@ -15,10 +15,12 @@ from .convert import (ENSEMBLE_FIELDS, time_ns_from_stamp, time_ns_from_time_s,
 from .errors import REASONS, MessageAdapterError
 from .fields import pack_columns, read_columns
 from .kits import RclpyKit, RosbagsKit, msgtype_of
-from .topics import (INPUT_STREAMS, QOS_PROFILES, TOPICS, QosSpec, TopicSpec, topic_name)
+from .topics import (INPUT_STREAMS, OUTPUT_TOPICS, QOS_PROFILES, TOPICS, QosSpec, TopicSpec,
+                     topic_name)
 
 __all__ = [
-    "ENSEMBLE_FIELDS", "INPUT_STREAMS", "MessageAdapterError", "QOS_PROFILES", "QosSpec",
+    "ENSEMBLE_FIELDS", "INPUT_STREAMS", "MessageAdapterError", "OUTPUT_TOPICS", "QOS_PROFILES",
+    "QosSpec",
     "REASONS", "RclpyKit", "RosbagsKit", "TOPICS", "TopicSpec", "msgtype_of", "pack_columns",
     "read_columns", "time_ns_from_stamp", "time_ns_from_time_s", "time_s_from_stamp",
     "time_s_from_time_ns", "topic_name",

@@ -98,6 +98,9 @@ TOPICS: dict[str, TopicSpec] = {
     DIAGNOSTICS: TopicSpec("diagnostic_msgs/msg/DiagnosticArray", "", "diagnostics"),
 }
 
+#: Every output topic (what the recorder records by default).
+OUTPUT_TOPICS = tuple(name for name, spec in TOPICS.items() if spec.qos != "sensor")
+
 #: The input topics and the DiveRecord stream each one fills.
 INPUT_STREAMS = {ADCP_ENSEMBLE: "ensembles", ATTITUDE: "attitudes", PRESSURE: "depths",
                  TTW_VELOCITY: "ttw", GPS_FIX: "gps_fixes"}

@@ -16,14 +16,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
+from msg_adapters import OUTPUT_TOPICS
+
 from ..config import ConfigBase, setting
 from .replay_node import message_class
 from .runtime import declare_config, spin_node
 
 #: What the recorder records by default: every output of the estimator and post-dive nodes.
-DEFAULT_TOPICS = ("current_profile", "current_profile/table", "odometry", "fix", "datum",
-                  "dive/profiles", "dive/profiles/table", "dive/path", "prior_profile",
-                  "markers", "/diagnostics")
+DEFAULT_TOPICS = OUTPUT_TOPICS
 
 
 @dataclass(frozen=True)
