@@ -126,6 +126,9 @@ class PostDiveNode(InputNodeServices, Node):
         self.prior = None
         self._solver_prior = None
         self._last_dive = None  # (record, fix, prior it was solved with): ~/resolve
+        # A dive still being solved at a reset belongs to the old mission: its solution
+        # is published but neither its prior nor its record carries over.
+        self._mission = getattr(self, "_mission", 0) + 1
         self._buffer.clear()
         self.received_datums: list[tuple[float, float, float]] = []  # (time_s, lat, lon)
         self.first_fix_deg = None
@@ -170,7 +173,8 @@ class PostDiveNode(InputNodeServices, Node):
             return response
         self.resolves += 1
         record, fix, prior_in = last
-        self._solutions.append(self._pool.submit(self._solve, record, fix, prior_in))
+        self._solutions.append(self._pool.submit(self._solve, record, fix, self._mission,
+                                                 prior_in))
         response.success = True
         response.message = (f"re-solving the dive that ended at {fix.time_s:.0f} s; the "
                             "outputs are published again when done")
@@ -189,13 +193,13 @@ class PostDiveNode(InputNodeServices, Node):
         else:
             for reason, n in removed.items():
                 self.inputs.rejections.add(f"dive:{reason}", n)
-            self._solutions.append(self._pool.submit(self._solve, record, fix))
+            self._solutions.append(self._pool.submit(self._solve, record, fix, self._mission))
         self.dives_submitted += 1
         # The surfacing fix is the next dive's pre-dive fix.
         self._buffer.clear()
         self._buffer.add("gps_fixes", fix)
 
-    def _solve(self, record: DiveRecord, fix, prior_in=_PREVIOUS_DIVE):
+    def _solve(self, record: DiveRecord, fix, mission: int, prior_in=_PREVIOUS_DIVE):
         """Solver thread: both solutions and the next prior (no ROS calls here). One
         worker, so dives are solved in order and each gets the previous dive's prior
         (`prior_in`: the one to use instead, on a re-solve)."""
@@ -206,8 +210,9 @@ class PostDiveNode(InputNodeServices, Node):
         statespace = solve_state_space(record, self.statespace_config, prior=prior_in)
         prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
                                      time_s=fix.time_s)
-        self._last_dive = (record, fix, prior_in)
-        self._solver_prior = prior
+        if mission == self._mission:
+            self._last_dive = (record, fix, prior_in)
+            self._solver_prior = prior
         return record, fix, inverse, statespace, prior, time.perf_counter() - started
 
     def _publish_solutions(self) -> None:
