@@ -32,6 +32,7 @@
   <exec_depend>python3-netcdf4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- mcap is used only by a test (reading our MCAP bags with a second library); it has

@@ -28,6 +28,7 @@ setup(
         "netCDF4>=1.6",
         "matplotlib>=3.6",
         "rosbags>=0.10",
+        "threadpoolctl>=3.1",
     ],
     # mcap: only a test reads our bags with it (a second MCAP implementation); it has no
     # rosdep key, so package.xml does not list it.
