@@ -28,11 +28,15 @@ setup(
         "netCDF4>=1.6",
         "matplotlib>=3.6",
         "rosbags>=0.10",
+        "tqdm>=4.60",  # progress of mission processing (delay= needs 4.60)
         "threadpoolctl>=3.1",
     ],
     # mcap: only a test reads our bags with it (a second MCAP implementation); it has no
-    # rosdep key, so package.xml does not list it.
-    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "mcap>=1.1"]},
+    # rosdep key, so package.xml does not list it. cfchecker checks the products' CF
+    # compliance in the tests; it needs the UDUNITS-2 C library (Debian libudunits2-0,
+    # installed by .ci/bootstrap when missing).
+    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "mcap>=1.1",
+                             "cfchecker>=4.1"]},
     zip_safe=True,
     maintainer="glider_adcp_nav developers",
     maintainer_email="dev@glider-adcp-nav.invalid",
