@@ -19,18 +19,26 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- ros2 launch glider_adcp_nav glider_adcp_nav.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <!-- Python dependencies (rosdep keys); the versions are declared in setup.py. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-netcdf4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-threadpoolctl</exec_depend>
-  <!-- rosbags has no rosdep key: `pip install rosbags` (see README). -->
+  <!-- threadpoolctl (the CLI and the estimator node cap BLAS threads) has no rosdep key
+       (rosdistro rosdep/python.yaml): `pip install threadpoolctl`. -->
 
   <test_depend>python3-pytest</test_depend>
+  <!-- mcap is used only by a test (reading our MCAP bags with a second library); it has
+       no rosdep key (python3-mcap is not one): `pip install mcap mcap-ros2-support`. -->
   <test_depend>python3-hypothesis</test_depend>
   <!-- cfchecker (CF compliance of the products, tests only) has no rosdep key:
        `pip install cfchecker`; it needs the UDUNITS-2 C library (Debian libudunits2-0,

@@ -29,6 +29,17 @@ def seaglider_data_dir() -> Path:
     return path
 
 
+@pytest.fixture
+def ros(monkeypatch, tmp_path):
+    """A private rclpy Context on a quiet random domain (test/rosutil.py), closed after."""
+    from rosutil import RosTestContext
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
+    ctx = RosTestContext()
+    yield ctx
+    ctx.close()
+
+
 def pytest_configure(config):
     # `.ci/test` runs everything; a vehicle's `colcon test` can pick with -m.
     config.addinivalue_line("markers", "data: needs the shared real Seaglider dives "

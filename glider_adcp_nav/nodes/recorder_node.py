@@ -16,14 +16,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
+from msg_adapters import OUTPUT_TOPICS
+
 from ..config import ConfigBase, setting
 from .replay_node import message_class
-from .runtime import INPUT_QOS, LATCHED_QOS, declare_config, spin_node
+from .runtime import declare_config, spin_node
 
 #: What the recorder records by default: every output of the estimator and post-dive nodes.
-DEFAULT_TOPICS = ("current_profile", "current_profile/table", "odometry", "fix",
-                  "dive/profiles", "dive/profiles/table", "dive/path", "prior_profile",
-                  "markers", "/diagnostics")
+DEFAULT_TOPICS = OUTPUT_TOPICS
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class RecorderConfig(ConfigBase):
     topics: tuple = setting(DEFAULT_TOPICS, "topics to record (relative names take the "
                                             "node's namespace)")
     discovery_period_s: float = setting(0.2, "how often to look for publishers of topics "
-                                             "not yet subscribed", "s")
+                                             "not yet subscribed", "s", minimum=0.0)
 
     def __post_init__(self):
         self.check_positive("discovery_period_s")
@@ -76,7 +76,9 @@ class RecorderNode(Node):
             # QoS only when every publisher is latched (e.g. prior_profile).
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                           for i in infos)
-            qos = LATCHED_QOS if latched else INPUT_QOS
+            from msg_adapters import ros
+
+            qos = ros.qos_profile("latched" if latched else "input")
             self._recorded_subs[topic] = self.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, t=topic, m=msgtype: self._record(t, m, data),
