@@ -116,7 +116,8 @@ def test_kill_9_of_the_recorder_node_mid_stream(tmp_path):
     from sensor_msgs.msg import NavSatFix
 
     from glider_adcp_nav.nodes.graph import _ros_args
-    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+    from msg_adapters.ros import qos_profile
+    INPUT_QOS = qos_profile("input")
     from rosutil import VENV_BIN, ChildProcesses, RosTestContext, child_env
 
     ros = RosTestContext()

@@ -14,17 +14,8 @@ from rclpy.parameter import Parameter
 
 from glider_adcp_nav.io.bag import iter_bag_raw, write_dive_bag
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
-from rosutil import RosTestContext
 
 INPUT_TOPICS = ("/adcp/ensemble", "/attitude", "/pressure", "/ttw_velocity", "/gps/fix")
-
-
-@pytest.fixture
-def ros(monkeypatch, tmp_path):
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
-    ctx = RosTestContext()
-    yield ctx
-    ctx.close()
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +37,7 @@ def _params(**values):
 
 # --- replay and recorder ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_replay_and_recorder_pass_every_message_byte_for_byte(ros, short_bag, tmp_path):
     from glider_adcp_nav.nodes.recorder_node import RecorderNode
     from glider_adcp_nav.nodes.replay_node import ReplayNode
@@ -138,8 +130,11 @@ def _feed_in_lock_step(ros, bag, *consumers, limit=None, namespace=None, skip=()
     replay sharing this thread's executor); then wait until they have taken them all."""
     import rclpy
 
+    from msg_adapters import ros as adapters
+
     from glider_adcp_nav.nodes.replay_node import bag_topics, message_class, relative_topic
-    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+
+    INPUT_QOS = adapters.qos_profile("input")
 
     kwargs = {"namespace": namespace} if namespace else {}
     feeder = ros.add(rclpy.create_node("feeder", context=ros.context, **kwargs))
@@ -176,6 +171,7 @@ def _accounted(status: dict, topics=("adcp/ensemble", "attitude", "pressure", "t
     return out
 
 
+@pytest.mark.slow
 def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, short_dive,
                                                                         short_bag):
     from nav_msgs.msg import Path
@@ -232,6 +228,20 @@ def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, sho
     counts = _accounted(out.diagnostics("post-dive"))
     sent = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}
     assert counts == {t: (sent[t], sent[t], 0) for t in counts}
+    # ~/resolve_last_dive: the same dive, the same prior it had: the same outputs again.
+    from std_srvs.srv import Trigger
+
+    client = out.node.create_client(Trigger, "/postdive/resolve_last_dive")
+    assert ros.spin_until(client.service_is_ready, 10)
+    n_before = len(out.messages["dive/profiles"])
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done, 10) and future.result().success
+    assert ros.spin_until(lambda: len(out.messages["dive/profiles"]) > n_before, 60)
+    again = adapters.profiles_from_cloud(out.messages["dive/profiles"][-1])
+    for got, first in zip(again, profiles):
+        np.testing.assert_array_equal(got.velocity_east_m_s, first.velocity_east_m_s)
+    assert node.resolves == 1 and node.dives_completed == 2
+    assert out.diagnostics("post-dive")["hardware_id"] == "/"
 
 
 # --- estimator node -------------------------------------------------------------------------
@@ -265,6 +275,7 @@ def _estimator_outputs(ros, prefix=""):
                           "/diagnostics": (DiagnosticArray, False)}, name="outputs")
 
 
+@pytest.mark.slow
 def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_bag):
     from msg_adapters import ros as adapters
 
@@ -333,8 +344,7 @@ def test_estimator_node_counts_rejected_messages_by_reason(ros, short_dive):
     import rclpy
     from msg_adapters import ros as adapters
 
-    from glider_adcp_nav.nodes.runtime import INPUT_QOS
-
+    INPUT_QOS = adapters.qos_profile("input")
     node = _estimator(ros, diagnostics_period_s=0.2, reorder_window_s=0.0)
     out = _estimator_outputs(ros)
     pub_node = ros.add(rclpy.create_node("bad_feeder", context=ros.context))
@@ -440,6 +450,7 @@ def test_config_files_hold_every_setting_with_its_default():
                 assert lines[at - 1].strip().startswith("#"), f"{name}: {field} has no comment"
 
 
+@pytest.mark.slow
 def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
     from msg_adapters import ros as adapters
     from rclpy.qos import QoSProfile
@@ -467,6 +478,7 @@ def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
     assert first <= min(stamps) and max(stamps) <= last
 
 
+@pytest.mark.slow
 def test_replay_command_publishes_the_bag_and_exits_zero(ros, short_bag, tmp_path):
     import subprocess
 

@@ -13,7 +13,7 @@ from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.io.bag import write_dive_bag
 
 from test_nodes import (Listener, _estimator, _feed_in_lock_step, _params,  # noqa: F401
-                        ros, short_bag, short_dive)
+                        short_bag, short_dive)
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,8 @@ def test_a_far_future_stamp_is_rejected_and_later_inputs_are_not_late(ros, short
     import rclpy
     from msg_adapters import ros as adapters
 
-    from glider_adcp_nav.nodes.runtime import INPUT_QOS
+    from msg_adapters.ros import qos_profile
+    INPUT_QOS = qos_profile("input")
 
     node = _estimator(ros, diagnostics_period_s=0.2)
     feeder = ros.add(rclpy.create_node("future_feeder", context=ros.context))
@@ -89,7 +90,8 @@ def test_estimator_refuses_a_prior_stamped_at_no_fix_of_its_own(ros, short_dive,
     from sensor_msgs.msg import PointCloud2
     from msg_adapters import ros as adapters
 
-    from glider_adcp_nav.nodes.runtime import LATCHED_QOS
+    from msg_adapters.ros import qos_profile
+    LATCHED_QOS = qos_profile("latched")
 
     node = _estimator(ros, diagnostics_period_s=0.2)
     _feed_in_lock_step(ros, short_bag, node)

@@ -115,16 +115,16 @@ def test_a_failed_solve_rolls_back_to_the_last_good_estimate(dive, monkeypatch):
         getattr(est, ADD[samples[k][1]])(samples[k][2])
         k += 1
     getattr(est, ADD["ensembles"])(samples[k][2])
-    real = sw.schur_solve
+    real = sw.solve_normal_equations
 
     def broken(*args, **kwargs):
         raise EstimationError("injected solver failure")
-    monkeypatch.setattr(sw, "schur_solve", broken)
+    monkeypatch.setattr(sw, "solve_normal_equations", broken)
     with pytest.raises(EstimationError, match="rolled back"):
         est.estimate()
     assert est.rollbacks["estimate"] == 1
     np.testing.assert_array_equal(est.estimate().window_time_s, good_times)
-    monkeypatch.setattr(sw, "schur_solve", real)
+    monkeypatch.setattr(sw, "solve_normal_equations", real)
     estimates = run(est, samples[k + 1:])
     assert all(e is not None for e in estimates)
     assert_finite(estimates[-1])
