@@ -279,7 +279,13 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         if not finished:
             raise GraphError(f"graph did not finish the bag in time; logs in {log_dir}: "
                              f"{ {n: monitor.status.get(n, {}).get('values') for n in nodes} }")
-        # One more diagnostics period so the recorder has the final counts too.
+        # The last dive's prior reaches the estimator after the post-dive node reported
+        # done, and is held for ordering until the estimator's idle flush: wait for both
+        # nodes to report done again, then one more diagnostics period so the recorder
+        # has the final counts too.
+        monitor.spin_until(lambda: False, 1.5)
+        monitor.spin_until(lambda: all(node_done(monitor.status.get(n, {}), counts)
+                                       for n in nodes), 10.0)
         monitor.spin_until(lambda: False, 1.5)
     finally:
         codes = stop_processes(procs)
