@@ -32,12 +32,17 @@
   <exec_depend>python3-netcdf4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-threadpoolctl</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- threadpoolctl (the CLI and the estimator node cap BLAS threads) has no rosdep key
+       (rosdistro rosdep/python.yaml): `pip install threadpoolctl`. -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- mcap is used only by a test (reading our MCAP bags with a second library); it has
        no rosdep key (python3-mcap is not one): `pip install mcap mcap-ros2-support`. -->
   <test_depend>python3-hypothesis</test_depend>
+  <!-- cfchecker (CF compliance of the products, tests only) has no rosdep key:
+       `pip install cfchecker`; it needs the UDUNITS-2 C library (Debian libudunits2-0,
+       which .ci/bootstrap installs when missing). -->
 
   <export>
     <build_type>ament_python</build_type>
