@@ -64,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-from glider_adcp_nav.cli.navigate import navigate_records
+from glider_adcp_nav.estimators.mission import navigate_records
 from glider_adcp_nav.estimators import baselines, skill
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, solve_state_space,

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ValidationError
+from .geodesy import LocalTangentPlane
 
 #: Speeds above this (m/s) cannot be water or glider velocities; they mean wrong units
 #: (cm/s or mm/s passed as m/s) or a corrupt value.
@@ -358,3 +359,15 @@ class GliderState:
     def position_std_m(self) -> tuple[float, float]:
         """One-sigma east and north position uncertainty, m."""
         return (math.sqrt(self.covariance[0, 0]), math.sqrt(self.covariance[1, 1]))
+
+    def position_at(self, time_s: float) -> tuple[float, float]:
+        """(latitude_deg, longitude_deg) of this state carried to `time_s` with its
+        over-ground velocity; NaNs without a datum or before a GPS fix anchored it."""
+        if math.isnan(self.datum_latitude_deg) or not self.position_anchored:
+            return math.nan, math.nan
+        dt = time_s - self.time_s
+        east = self.east_m + self.velocity_east_m_s * dt
+        north = self.north_m + self.velocity_north_m_s * dt
+        lat, lon = LocalTangentPlane(self.datum_latitude_deg,
+                                     self.datum_longitude_deg).to_geodetic(east, north)
+        return float(lat), float(lon)

@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from glider_adcp_nav.cli.navigate import fix_distance_m, navigate_records
+from glider_adcp_nav.estimators.mission import fix_distance_m, navigate_records
 from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from glider_adcp_nav.cli import main
-from glider_adcp_nav.cli.navigate import navigate_records
+from glider_adcp_nav.estimators.mission import navigate_records
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.io.bag import write_dive_bag
 from glider_adcp_nav.simulation import load_scenario, simulate_mission
@@ -70,11 +70,35 @@ def test_cli_writes_one_summary_per_dive(mission, summaries, tmp_path, capsys):
     assert main(["navigate", *map(str, bags), "--prior", "none", "--params", str(params),
                  "--output", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert [d["dive"] for d in data] == [0, 1]
-    for got, want in zip(data, without):
+    assert [d["dive"] for d in data["dives"]] == [0, 1]
+    for got, want in zip(data["dives"], without):
         # Through a bag the ADCP velocities are float32 (1e-8 m/s): centimetres at most.
         assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=0.05)
-    assert "surfacing error" in capsys.readouterr().err
+    # The printed table and the JSON summary hold the same figures.
+    printed = capsys.readouterr().out
+    summary = data["summary"]
+    assert summary["n_dives"] == 1
+    window = data["dives"][1]["surfacing_error_m"]
+    assert summary["window"]["median_m"] == pytest.approx(window)
+    assert summary["window_median_ratio"]["previous_dac"] == pytest.approx(
+        window / data["dives"][1]["dr_previous_dac_error_m"])
+    assert f"{window:.0f}" in printed.splitlines()[3]
+    for key in ("dr_model_only_error_m", "dr_previous_dac_error_m",
+                "dr_scaled_persistence_error_m", "dr_surface_aware_error_m"):
+        assert data["dives"][1][key] > 0
+
+
+def test_cli_refuses_to_overwrite_an_output_unless_asked(mission, tmp_path, capsys):
+    bag = tmp_path / "dive0"
+    write_dive_bag(mission[0].record, bag)
+    out = tmp_path / "summary.json"
+    out.write_text("keep me\n")
+    args = ["navigate", str(bag), "--prior", "none", "--output", str(out)]
+    assert main(args) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert out.read_text() == "keep me\n"
+    assert main(args + ["--overwrite"]) == 0
+    assert json.loads(out.read_text())["dives"][0]["dive"] == 0
 
 
 def test_cli_errors_are_one_readable_line(tmp_path, capsys):

@@ -268,7 +268,7 @@ def _estimator_outputs(ros, prefix=""):
 def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_bag):
     from msg_adapters import ros as adapters
 
-    from glider_adcp_nav.cli.navigate import navigate_records
+    from glider_adcp_nav.estimators.mission import navigate_records
 
     node = _estimator(ros, diagnostics_period_s=0.2)
     out = _estimator_outputs(ros)

@@ -106,7 +106,7 @@ def run(args) -> int:
     from ..io.bag import read_dive_bag
     from ..nodes.graph import run_graph
     from ..nodes.recorded import read_graph_outputs, surfacing_estimate
-    from .navigate import _baseline_errors, fix_distance_m
+    from ..estimators.mission import baseline_errors, fix_distance_m
 
     bag = Path(args.bag)
     if not bag.is_dir():
@@ -154,7 +154,7 @@ def run(args) -> int:
     previous = None
     if previous_bag is not None:
         previous, _ = read_dive_bag(Path(previous_bag))
-    baselines = _baseline_errors(record, previous)
+    baselines = baseline_errors(record, previous)
     print("\nsurfacing error (distance from the post-dive GPS fix, m):")
     print(f"  onboard sliding-window estimate      {_fmt(error, 8, 1)}"
           + ("" if "estimator" in nodes else "   (estimator_node not available)"))

@@ -73,8 +73,8 @@ from . import grids
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
                          anomaly_process, at_surface, first_node_rows, gps_rows, gps_usable,
                          next_node_times, prior_profile_moments, process_rows,
-                         profile_depth_nodes, profile_prior_rows, state_size,
-                         surface_drift_rows, ttw_rows)
+                         profile_depth_nodes, profile_prior_rows, profile_unknowns,
+                         scalar_prior_rows, state_size, surface_drift_rows, ttw_rows)
 from .chain_solver import schur_solve
 
 #: Depth samples remembered for "the last depth before t" (bounded memory). Samples
@@ -116,6 +116,13 @@ class SlidingWindowConfig(StateSpaceConfig):
         2.0, "TTW samples faster than this are rejected as implausible", "m/s")
     max_vertical_speed_m_s: float = setting(
         2.0, "depth samples implying a faster vertical speed are rejected", "m/s")
+    ttw_scale_change_std: float = setting(
+        0.05, "dive-to-dive change of the TTW scale a (each of Re a, Im a): added in "
+              "quadrature to the std of a scale handed over by the post-dive solution", "")
+    surface_layer_change_m_s: float = setting(
+        0.1, "dive-to-dive change of the surface-layer velocity w (per component): added "
+             "in quadrature to the std of a w handed over by the post-dive solution",
+        "m/s")
     max_gps_speed_m_s: float = setting(
         5.0, "GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of "
              "both fixes) are rejected", "m/s")
@@ -126,8 +133,15 @@ class SlidingWindowConfig(StateSpaceConfig):
         return StateSpaceConfig(**{f.name: getattr(self, f.name)
                                    for f in StateSpaceConfig.fields()})
 
+    def post_dive_config(self) -> StateSpaceConfig:
+        """The post-dive smoother's settings for the hand-over: the batch's own
+        (GPS-anchored) defaults with this window's surface-layer unknown, so that the
+        hand-over carries a w of the same model."""
+        return StateSpaceConfig(surface_layer_std_m_s=self.surface_layer_std_m_s)
+
     def __post_init__(self):
         super().__post_init__()
+        self.check_positive("ttw_scale_change_std", "surface_layer_change_m_s")
         self.check("max_depth_m", self.max_depth_m > 0,
                    "the window needs a fixed depth grid: give a depth > 0")
         self.check_positive("window_s", "max_ttw_speed_m_s", "max_vertical_speed_m_s",
@@ -232,7 +246,8 @@ class SlidingWindowEstimator:
         self.config = config
         self.depth_nodes = profile_depth_nodes(config)
         self._nj = self.depth_nodes.size
-        self._np = self._nj + 1                      # profile + a
+        self._np = profile_unknowns(config, self._nj)  # profile, a [, w]
+        self._layer = self._np > self._nj + 1
         self._n_slots = config.max_window_states + 1
         self._ns = state_size(config)                # [p, v] or [p, v, b] per node
         self._anomaly = anomaly_process(config)
@@ -252,6 +267,7 @@ class SlidingWindowEstimator:
         self._free = list(range(self._n_slots - 1, -1, -1))
         self._started = False
         self._pending_prior: CurrentProfile | None = None
+        self._pending_scalars: dict = {}
         self._prior_has = np.zeros(self._nj, bool)
         self._counts = np.zeros(self._nj, np.int64)
         self._deepest_bin = -1
@@ -392,6 +408,49 @@ class SlidingWindowEstimator:
         at = self._slots[-1][1] if time_s is None else float(time_s)
         self._replace_profile(profile, at)
 
+    def hand_over(self, handover) -> None:
+        """Start the next dive from a post-dive `prior.Handover`: its profile, and its
+        TTW scale and surface layer where it has them (each std inflated in quadrature
+        by the dive-to-dive change settings), replacing what the window knew of them
+        (exactly, as `set_prior_profile`). A short dive's hand-over has no scale: the
+        window keeps its own."""
+        cfg = self.config
+        scalars = {}
+        if handover.ttw_scale is not None:
+            scalars[self._nj] = (handover.ttw_scale,
+                                 math.hypot(handover.ttw_scale_std, cfg.ttw_scale_change_std))
+        if self._layer and handover.surface_layer is not None:
+            scalars[self._nj + 1] = (handover.surface_layer,
+                                     math.hypot(handover.surface_layer_std_m_s,
+                                                cfg.surface_layer_change_m_s))
+        if not isinstance(handover.profile, CurrentProfile):
+            raise ValidationError("handover.profile", "expected a CurrentProfile")
+        if not self._started:
+            self._pending_prior = handover.profile
+            self._pending_scalars = scalars
+            return
+        self._replace_profile(handover.profile, self._slots[-1][1], scalars)
+
+    def move_datum(self, latitude_deg: float, longitude_deg: float) -> None:
+        """Re-anchor the map frame at (latitude_deg, longitude_deg), e.g. each dive's
+        surfacing fix, so positions stay within a dive of the datum where the tangent
+        plane is exact to well under a metre (docs/method.md §6, "Datum"). Every state
+        position shifts by the new origin's offset: the information matrix is
+        unchanged and eta -= Lambda x_shift (an exact translation of the Gaussian)."""
+        new = LocalTangentPlane(float(latitude_deg), float(longitude_deg))
+        if self._datum is None or not self._slots:
+            self._datum = new
+            return
+        east, north = self._datum.to_enu(new.datum_latitude_deg, new.datum_longitude_deg)
+        offset = complex(float(east), float(north))
+        shift = np.zeros(self._eta.size, complex)
+        for slot, _t in self._slots:
+            shift[self._np + self._ns * slot] = offset
+        self._eta -= self._info @ shift
+        self._datum = new
+        self._cache = None
+        self._cache_x = None
+
     def reset_dive(self) -> None:
         """Start a new dive's profile from the window's current profile (as a prior,
         inflated with time like any prior). States and TTW scale carry on."""
@@ -420,7 +479,7 @@ class SlidingWindowEstimator:
         nj = self._nj
         info, eta = self._info, self._eta
         n_act, tail = self._profile_tail()
-        dense_idx = np.array(sidx(order[0]) + list(range(n_act)) + [nj])
+        dense_idx = np.array(sidx(order[0]) + list(range(n_act)) + list(range(nj, self._np)))
         chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
         if tail is None:
             dense = self._dense_block(order[0])
@@ -450,7 +509,7 @@ class SlidingWindowEstimator:
         if tail is not None:  # back-substitute the eliminated bins (for predictions)
             link, col0, y_eta = tail
             u_o[n_act:] = y_eta - col0 * np.conj(link) * u_o[n_act - 1]
-        a = complex(sol.x_dense[-1])
+        a = complex(sol.x_dense[ns + n_act])
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
         t_new = self._slots[-1][1]
         z = self._depth_at(t_new)
@@ -477,7 +536,7 @@ class SlidingWindowEstimator:
         self._cache = WindowEstimate(
             state=state, profile=profile, ttw_scale=abs(a),
             ttw_heading_offset_rad=-math.atan2(a.imag, a.real),  # model minus true (result.py)
-            ttw_scale_std=float(math.sqrt(max(var_d[-1].real, 0.0))),
+            ttw_scale_std=float(math.sqrt(max(var_d[ns + n_act].real, 0.0))),
             innovation_stats=self._innov, n_states=len(order),
             window_time_s=np.array([t for _, t in self._slots]),
             window_east_m=positions.real.copy(), window_north_m=positions.imag.copy(),
@@ -596,10 +655,17 @@ class SlidingWindowEstimator:
         self._started = True
         t0 = self._slots[0][1]
         prior = prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0)
-        self._add_rows(profile_prior_rows(self.config, prior, with_scale=True),
+        self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
+        scalars = {self._nj: (1.0, self.config.ttw_scale_prior_std)}
+        if self._layer:
+            scalars[self._nj + 1] = (0.0, self.config.surface_layer_std_m_s)
+        scalars.update(self._pending_scalars)
+        for column, (mean, std) in sorted(scalars.items()):
+            self._add_rows(scalar_prior_rows(column, mean, std), structural=True)
         self._prior_has = prior.has
         self._pending_prior = None
+        self._pending_scalars = {}
 
     def _node_at(self, t: float, gps: bool = False) -> int:
         """Slot of the node at time t, creating filling nodes and the node as needed.
@@ -631,7 +697,7 @@ class SlidingWindowEstimator:
                     else self.config.ttw_gap_std_m_s
                 self._add_rows(surface_drift_rows([self._slots[-1][0]],
                                                   0.0 if z is None else z, self.depth_nodes,
-                                                  sigma, self._ns))
+                                                  sigma, self._ns, top and self._layer))
             while len(self._slots) > self.config.max_window_states or (
                     len(self._slots) > 1 and tn - self._slots[0][1] > self.config.window_s):
                 self._marginalise_oldest()
@@ -688,19 +754,26 @@ class SlidingWindowEstimator:
             eta[n] -= g_n.conj().T @ ge
         self._clear(o)
 
-    def _replace_profile(self, profile: CurrentProfile, at_time_s: float) -> None:
+    def _replace_profile(self, profile: CurrentProfile, at_time_s: float,
+                         scalars: dict | None = None) -> None:
+        """Replace the profile (and the dense unknowns in `scalars`, {column: (mean,
+        std)}) by a new prior."""
         # Marginalising the profile couples every state that saw it with every other;
         # first marginalise the window down to its newest state so the chain stays a
         # chain (both steps exact; only the smoothed window track is given up).
         while len(self._slots) > 1:
             self._marginalise_oldest()
-        prof = np.arange(self._nj)
-        rest = np.array([self._nj] + [self._np + self._ns * s + c for s, _ in self._slots
-                                      for c in range(self._ns)])
-        self._marginalise(prof, rest)
+        scalars = scalars or {}
+        out = np.array(list(range(self._nj)) + sorted(scalars))
+        rest = np.array([c for c in range(self._nj, self._np) if c not in scalars]
+                        + [self._np + self._ns * s + c for s, _ in self._slots
+                           for c in range(self._ns)])
+        self._marginalise(out, rest)
         prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
+        for column, (mean, std) in sorted(scalars.items()):
+            self._add_rows(scalar_prior_rows(column, mean, std), structural=True)
         self._prior_has = prior.has
         self._counts[:] = 0
         # The newest state keeps (marginal) couplings to the old profile's nodes only

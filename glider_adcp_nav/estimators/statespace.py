@@ -17,7 +17,11 @@ Unknowns (complex):
     u_o[j]        ocean velocity (m/s) at the depth nodes z_j = j * depth_bin_m,
                   j = 0..J-1 (the profile is piecewise linear between nodes);
     a             complex TTW scale: a = s exp(i theta) multiplies the flight model's TTW
-                  velocity (s = speed scale, theta = heading offset, counter-clockwise).
+                  velocity (s = speed scale, theta = heading offset, counter-clockwise);
+    w             (when surface_layer_std_m_s > 0) the surface-layer velocity: at the
+                  surface the glider drifts with u_o(0) + w (windage, Stokes drift), so
+                  the surface drift informs w and the surface track, not the deep level,
+                  unless w's prior ties them (docs/method.md §6).
 
 Time nodes: every *measurement epoch* -- each ADCP ensemble with at least one usable
 cell, each TTW sample with a depth sample at or before it, each usable GPS fix -- plus
@@ -50,7 +54,7 @@ Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth)
                 sigma = ttw_model_error
                 (the correct sign: u_g - u_o(z_g) = u_p; the paper prints this row with
                 the sign of the TTW term flipped). z_g: last depth sample at or before t_k;
-    surface     v_k - sum_j w_j(z_g) u_o[j] - b_k = 0,  sigma = surface_drift_noise, at the
+    surface     v_k - sum_j w_j(z_g) u_o[j] - b_k [- w] = 0,  sigma = surface_drift_noise, at the
                 GPS-fix nodes and the filling nodes while the glider is at the surface
                 (`at_surface`): there the flight model does not apply (Seaglider files
                 have no TTW at the surface), and without this row the surface intervals
@@ -200,6 +204,11 @@ class StateSpaceConfig(ConfigBase):
         64, "compute the position std exactly at at most this many evenly spread nodes "
             "(refined around the GPS fixes) and interpolate it linearly between them "
             "(0 = every node)")
+    surface_layer_std_m_s: float = setting(
+        0.0, "prior std of the surface-layer velocity w (per component): the glider at the "
+             "surface drifts with u_o(0) + w (windage, Stokes drift, a surface layer the "
+             "deeper water does not share); 0 = no such unknown (the drift is u_o(0))",
+        "m/s")
     prior_lead_s: float = setting(
         3600.0, "added to a prior profile's age: it must hold over the coming dive, whose "
                 "middle is ~1 h after its start for a 2-4 h dive", "s")
@@ -227,6 +236,12 @@ class StateSpaceConfig(ConfigBase):
 #: Nodes per independent part of the chain (`solve_state_space`): a paper-like dive of
 #: 3373 nodes solves in 28 ms with parts of 256-400 nodes, 47 ms as one chain (A/B runs).
 PART_NODES = 320
+
+
+def profile_unknowns(config: StateSpaceConfig, n_depth_nodes: int) -> int:
+    """Unknowns of the dense block: u_o on the depth nodes, a (column J) and, with the
+    surface layer on, w (column J + 1)."""
+    return n_depth_nodes + 1 + (config.surface_layer_std_m_s > 0)
 
 
 def state_size(config: StateSpaceConfig) -> int:
@@ -369,14 +384,19 @@ def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float,
 
 
 def surface_drift_rows(node, glider_depth_m, depth_nodes, sigma: float,
-                       ns: int = 2) -> RowBlock:
-    """(v_node - w(z_g) . u_o - b_node) / sigma = 0: at the surface the glider drifts with the
-    current (the flight model does not apply there; a TTW sample, if any, adds its row)."""
+                       ns: int = 2, surface_layer: bool = False) -> RowBlock:
+    """(v_node - w(z_g) . u_o - b_node [- w_s]) / sigma = 0: at the surface the glider drifts
+    with the current (the flight model does not apply there; a TTW sample, if any, adds
+    its row), plus the surface-layer velocity w_s (column J + 1) when `surface_layer`."""
     node = np.atleast_1d(np.asarray(node, np.int64))
     i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
     r = np.arange(node.size)
-    p = (np.concatenate([r, r]), np.concatenate([i, i + 1]),
-         np.concatenate([-(1.0 - w) / sigma, -w / sigma]))
+    rows, cols, vals = [r, r], [i, i + 1], [-(1.0 - w) / sigma, -w / sigma]
+    if surface_layer:
+        rows.append(r)
+        cols.append(np.full(node.size, depth_nodes.size + 1))
+        vals.append(np.full(node.size, -1.0 / sigma))
+    p = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
     return _block(node.size, s=_velocity_cols(node, ns, 1.0, sigma), p=p)
 
 
@@ -430,6 +450,12 @@ class ProfilePrior:
     has: np.ndarray
 
 
+def scalar_prior_rows(column: int, mean: complex, std: float) -> RowBlock:
+    """One prior row on a dense-block unknown: (x - mean) / std = 0 (the TTW scale a at
+    column J, the surface layer w at J + 1)."""
+    return _block(1, p=([0], [column], [1.0 / std]), rhs=[mean / std])
+
+
 def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
                        with_scale: bool = True) -> RowBlock:
     """Rows of the profile prior, the first differences and (optionally) the TTW-scale
@@ -459,14 +485,24 @@ def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
     vals += [np.full(nj - 1, -1.0 / sd), np.full(nj - 1, 1.0 / sd)]
     rhs.append(np.zeros(nj - 1))
     n += nj - 1
-    if with_scale:
-        rows.append([n])
-        cols.append([nj])
-        vals.append([1.0 / config.ttw_scale_prior_std])
-        rhs.append([1.0 / config.ttw_scale_prior_std])
-        n += 1
-    return _block(n, p=(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)),
-                  rhs=np.concatenate(rhs))
+    profile_block = _block(n, p=(np.concatenate(rows), np.concatenate(cols),
+                                 np.concatenate(vals)), rhs=np.concatenate(rhs))
+    if not with_scale:
+        return profile_block
+    blocks = [profile_block, scalar_prior_rows(nj, 1.0, config.ttw_scale_prior_std)]
+    if config.surface_layer_std_m_s > 0:
+        blocks.append(scalar_prior_rows(nj + 1, 0.0, config.surface_layer_std_m_s))
+    return stack_row_blocks(blocks)
+
+
+def stack_row_blocks(blocks) -> RowBlock:
+    """The row blocks one below the other (one block of their rows)."""
+    offsets = np.cumsum([0] + [b.n_rows for b in blocks])
+    cat = lambda name, shift: np.concatenate(  # noqa: E731
+        [getattr(b, name) + (o if shift else 0) for b, o in zip(blocks, offsets)])
+    return RowBlock(int(offsets[-1]), cat("s_row", True), cat("s_col", False),
+                    cat("s_val", False), cat("p_row", True), cat("p_col", False),
+                    cat("p_val", False), cat("rhs", False))
 
 
 def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentProfile | None,
@@ -604,12 +640,13 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     at_top = _surface_mask(record, node_t)
     surface = np.flatnonzero(at_top & (filler | np.isin(node_t, gps_t[gps_keep])))
     gap = np.flatnonzero(filler & ~at_top)
-    for nodes, sigma in ((surface, config.surface_drift_noise_m_s),
-                         (gap, config.ttw_gap_std_m_s)):
+    for nodes, sigma, layer in ((surface, config.surface_drift_noise_m_s,
+                                 config.surface_layer_std_m_s > 0),
+                                (gap, config.ttw_gap_std_m_s, False)):
         if nodes.size:
             i = np.searchsorted(record.depth_time_s, node_t[nodes], side="left") - 1
             z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
-            blocks.append(surface_drift_rows(nodes, z, nodes_z, sigma, ns))
+            blocks.append(surface_drift_rows(nodes, z, nodes_z, sigma, ns, layer))
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     n_cells = 0
@@ -682,8 +719,8 @@ def state_space_system(record: DiveRecord, config: StateSpaceConfig | None = Non
     """Assemble the rows of `solve_state_space` (same arguments) without solving."""
     config = _check_inputs(record, config)
     asm = _assemble(record, config, prior, datum)
-    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size, asm.depth_nodes.size + 1,
-                            state_size(config))
+    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size,
+                            profile_unknowns(config, asm.depth_nodes.size), state_size(config))
     return StateSpaceSystem(a, d, asm.node_time_s, asm.depth_nodes)
 
 
@@ -727,7 +764,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     asm = _assemble(record, config, prior, datum)
     nodes_z = asm.depth_nodes
     k = asm.node_time_s.size
-    n_prof = nodes_z.size + 1
+    nj = nodes_z.size
+    n_prof = profile_unknowns(config, nj)
     n_per = state_size(config)
     a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
     # Separator nodes join the dense block (after the profile and scale): the chain
@@ -784,7 +822,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     pos, vel = x_states[0::n_per], x_states[1::n_per]
     # The water the glider flies through moves at u_o(z_g) + b: TTW = v - u_o(z_g) - b.
     anomaly = x_states[2::n_per] if n_per == 3 else np.zeros(k, complex)
-    u_o, scale = x[n_per * k:-1], complex(x[-1])
+    u_o, scale = x[n_per * k:n_per * k + nj], complex(x[n_per * k + nj])
     glider_z = record.glider_depth_at(asm.node_time_s)
     ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
         - 1j * np.interp(glider_z, nodes_z, u_o.imag)
@@ -794,7 +832,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                   velocity_ttw_east_m_s=ttw.real, velocity_ttw_north_m_s=ttw.imag)
 
     constrained = (asm.bin_counts > 0) | asm.prior_has
-    prof_std = np.sqrt(np.maximum(var_profile[:-1], 0.0))
+    prof_std = np.sqrt(np.maximum(var_profile[:nj], 0.0))
     nan = np.where(constrained, 1.0, np.nan)
     profile = CurrentProfile(
         time_s=float(asm.node_time_s[-1]), depth_m=nodes_z,
@@ -834,10 +872,17 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                    # (real components: a whitened complex row has E|r|^2 = 2, as the
                    # inverse's variance_factor counts them)
                    "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) / max(dof, 1)),
-                   "ttw_scale_std": float(math.sqrt(max(var_profile[-1], 0.0))),
+                   "ttw_scale_std": float(math.sqrt(max(var_profile[nj], 0.0))),
+                   "ttw_scale_re": scale.real, "ttw_scale_im": scale.imag,
                    "robust_iterations": float(iterations if config.robust else 0),
                    "adcp_cells_downweighted": float(np.sum(row_weight[adcp_rows_] < 1.0)),
                    **{k2: float(v) for k2, v in asm.dropped.items()}}
+    if n_prof > nj + 1:  # the surface layer w and its std
+        layer = complex(x[n_per * k + nj + 1])
+        diagnostics.update(surface_layer_east_m_s=layer.real,
+                           surface_layer_north_m_s=layer.imag,
+                           surface_layer_std_m_s=float(math.sqrt(max(var_profile[nj + 1],
+                                                                     0.0))))
     return DiveSolution(
         method="statespace", profiles=(profile,), track=track,
         datum_latitude_deg=asm.plane.datum_latitude_deg if asm.plane else math.nan,

@@ -33,10 +33,10 @@ from std_msgs.msg import Float64MultiArray
 
 from ..dive import DiveRecord
 from ..errors import GliderAdcpNavError
-from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
-from ..estimators.statespace import StateSpaceConfig, solve_state_space
+from ..estimators.inverse import InverseConfig
+from ..estimators.mission import DiveEndDetector, solve_post_dive
+from ..estimators.statespace import StateSpaceConfig
 from .inputs import INPUTS, OrderedInputs
-from .prior import prior_from_solutions
 from .runtime import LATCHED_QOS, OUTPUT_QOS, declare_config, spin_node
 from .settings import PostDiveNodeConfig
 
@@ -57,15 +57,12 @@ class DiveBuffer:
     def clear(self):
         self.streams = {stream: [] for _cls, stream in INPUTS.values()}
         self.size = 0
-        self.max_depth_m = -math.inf
 
     def add(self, stream: str, sample) -> bool:
         if self.size >= self.max_samples:
             return False
         self.streams[stream].append(sample)
         self.size += 1
-        if stream == "depths":
-            self.max_depth_m = max(self.max_depth_m, sample.depth_m)
         return True
 
     def record(self, metadata) -> tuple[DiveRecord, Counter]:
@@ -93,7 +90,8 @@ class PostDiveNode(Node):
         # bursts, topic by topic, beyond the reorder window).
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="postdive-solve")
         self._solutions: deque = deque()
-        self._solver_prior = None
+        self._handover = None
+        self._dive_end = DiveEndDetector(self.config.end_of_dive_depth_m)
         self.map_datum_deg = None
         if not math.isnan(self.config.datum_latitude_deg):
             self.map_datum_deg = (self.config.datum_latitude_deg, self.config.datum_longitude_deg)
@@ -122,7 +120,7 @@ class PostDiveNode(Node):
         if not self._buffer.add(stream, sample):
             raise DiveBufferFull(f"more than {self._buffer.max_samples} samples in one dive "
                                  "(no surfacing fix?)")
-        if stream == "gps_fixes" and self._buffer.max_depth_m > self.config.end_of_dive_depth_m:
+        if self._dive_end.observe(stream, sample):
             self._end_of_dive(sample)
 
     # --- end of dive --------------------------------------------------------------------
@@ -147,11 +145,11 @@ class PostDiveNode(Node):
         """Solver thread: both solutions and the next prior (no ROS calls here). One
         worker, so dives are solved in order and each gets the previous dive's prior."""
         started = time.perf_counter()
-        inverse = solve_two_profile_inverse(record, self.inverse_config)
-        statespace = solve_state_space(record, self.statespace_config, prior=self._solver_prior)
-        self._solver_prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
-                                                  time_s=fix.time_s)
-        return record, fix, inverse, statespace, self._solver_prior, time.perf_counter() - started
+        result = solve_post_dive(record, fix, self.inverse_config, self.statespace_config,
+                                 self._handover, self.config.prior_method)
+        self._handover = result.handover
+        return (record, fix, result.inverse, result.statespace, result.handover.profile,
+                time.perf_counter() - started)
 
     def _publish_solutions(self) -> None:
         """Executor thread: publish every finished solution, in dive order."""

@@ -77,11 +77,9 @@ def read_graph_outputs(path, datum_deg: tuple[float, float]) -> GraphOutputs:
 
 def surfacing_estimate(states, fix):
     """(lat, lon, state) of the estimate on surfacing at `fix` (NaNs, None if none)."""
-    from ..cli.navigate import state_position_at
-
     before = [s for s in states if s.time_s < fix.time_s]
     if not before:
         return math.nan, math.nan, None
     state = before[-1]
-    lat, lon = state_position_at(state, fix.time_s)
+    lat, lon = state.position_at(fix.time_s)
     return lat, lon, state

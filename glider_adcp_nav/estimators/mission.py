@@ -1,0 +1,235 @@
+"""Mission logic without ROS: consecutive dives, where each ends, how each is judged.
+
+Shared by the offline `navigate` command, the nodes and the demo: `DiveEndDetector` is
+the one end-of-dive rule (postdive_node solves a dive when it fires; `navigate_records`
+takes its surfacing estimate there); `solve_post_dive` is the post-dive solve and
+hand-over both run; `baseline_errors` runs every baseline of `baselines` on a dive;
+`navigate_records` runs the sliding window over consecutive dives with the hand-over
+between them, re-anchoring the map datum at each post-dive fix. Surfacing errors and
+baselines: docs/method.md §9; hand-over: §6.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dive import STREAMS, DiveRecord
+from ..errors import GliderAdcpNavError
+from ..geodesy import LocalTangentPlane
+from . import baselines
+from .prior import Handover, handover_from_solutions
+
+#: A dive ends at the first GPS fix after the glider was deeper than this (m): the
+#: default of postdive_node's end_of_dive_depth_m.
+END_OF_DIVE_DEPTH_M = 10.0
+
+#: The methods of a navigate summary and the key of each one's surfacing error (m).
+ERROR_KEYS = {"window": "surfacing_error_m", "model_only": "dr_model_only_error_m",
+              "previous_dac": "dr_previous_dac_error_m",
+              "scaled_persistence": "dr_scaled_persistence_error_m",
+              "surface_aware": "dr_surface_aware_error_m"}
+METHODS = tuple(ERROR_KEYS)
+
+
+class DiveEndDetector:
+    """The end-of-dive rule: `observe` returns True for the GPS fix that ends a dive
+    (the first fix after a depth sample deeper than `end_of_dive_depth_m`)."""
+
+    def __init__(self, end_of_dive_depth_m: float = END_OF_DIVE_DEPTH_M):
+        self.end_of_dive_depth_m = float(end_of_dive_depth_m)
+        self.max_depth_m = -math.inf
+
+    def observe(self, stream: str, sample) -> bool:
+        if stream == "depths":
+            self.max_depth_m = max(self.max_depth_m, sample.depth_m)
+        elif stream == "gps_fixes" and self.max_depth_m > self.end_of_dive_depth_m:
+            self.max_depth_m = -math.inf
+            return True
+        return False
+
+
+def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:
+    """Horizontal distance (m) between a point and a GPS fix (local plane at the fix)."""
+    east, north = LocalTangentPlane(fix.latitude_deg, fix.longitude_deg).to_enu(
+        latitude_deg, longitude_deg)
+    return float(math.hypot(east, north))
+
+
+def track_error_at_fix_m(record: DiveRecord, track) -> float:
+    """Distance between a dead-reckoned track at the post-dive fix time and that fix."""
+    pre, post = record.pre_dive_fix, record.post_dive_fix
+    east, north = LocalTangentPlane(pre.latitude_deg, pre.longitude_deg).to_enu(
+        post.latitude_deg, post.longitude_deg)
+    e = np.interp(post.time_s, track.time_s, track.east_m)
+    n = np.interp(post.time_s, track.time_s, track.north_m)
+    return float(math.hypot(e - east, n - north))
+
+
+def baseline_errors(record: DiveRecord, previous: DiveRecord | None) -> dict:
+    """{ERROR_KEYS[method]: error or None} of every baseline on `record` (the ones that
+    need a previous dive are None without one, or when it has no usable fixes)."""
+    key = ERROR_KEYS
+    out = {key[m]: None for m in METHODS[1:]}
+    if record.pre_dive_fix is None or record.post_dive_fix is None:
+        return out
+    out[key["model_only"]] = track_error_at_fix_m(
+        record, baselines.dead_reckon_model_only(record))
+    if previous is None:
+        return out
+    try:
+        dac = baselines.dive_averaged_current(previous)
+        out[key["previous_dac"]] = track_error_at_fix_m(
+            record, baselines.dead_reckon_with_dac(record, *dac))
+        out[key["scaled_persistence"]] = track_error_at_fix_m(
+            record, baselines.dead_reckon_scaled_persistence(record, previous))
+        out[key["surface_aware"]] = track_error_at_fix_m(
+            record, baselines.dead_reckon_surface_aware(record, previous))
+    except GliderAdcpNavError:
+        pass
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class PostDiveResult:
+    """The post-dive solutions of one dive and the hand-over made from them."""
+
+    inverse: object
+    statespace: object
+    handover: Handover
+
+
+def solve_post_dive(record: DiveRecord, end_fix, inverse_config=None, statespace_config=None,
+                    previous: Handover | None = None,
+                    prior_method: str = "statespace") -> PostDiveResult:
+    """Both post-dive solutions of a dive (the record up to and including `end_fix`)
+    and the next dive's hand-over; the previous dive's prior profile enters the
+    smoother. Raises GliderAdcpNavError when a solver fails."""
+    from .inverse import solve_two_profile_inverse
+    from .statespace import solve_state_space, truncate_record
+
+    record = truncate_record(record, end_fix.time_s)
+    inverse = solve_two_profile_inverse(record, inverse_config)
+    statespace = solve_state_space(record, statespace_config,
+                                   prior=None if previous is None else previous.profile)
+    handover = handover_from_solutions(inverse, statespace, prior_method,
+                                       time_s=end_fix.time_s, max_depth_m=record.max_depth_m)
+    return PostDiveResult(inverse, statespace, handover)
+
+
+def _merged_samples(records):
+    """(time_s, stream, sample, dive index) of all records in time order (node order)."""
+    rank = {s: r for r, s in enumerate(STREAMS)}
+
+    def keyed(k, record):  # a function, so that each generator keeps its own k
+        return ((t, rank[s], k, i, s, x) for i, (t, s, x) in enumerate(record.iter_samples()))
+
+    for t, _rank, k, _i, s, x in heapq.merge(*(keyed(k, r) for k, r in enumerate(records))):
+        yield t, s, x, k
+
+
+def _feeders(estimator):
+    return {"ensembles": estimator.add_ensemble, "attitudes": estimator.add_attitude,
+            "depths": estimator.add_depth, "ttw": estimator.add_ttw,
+            "gps_fixes": estimator.add_gps_fix}
+
+
+def _estimate_or_none(estimator):
+    try:
+        return estimator.estimate()
+    except GliderAdcpNavError:
+        return None
+
+
+def _count(summary, key):
+    summary["rejected"][key] = summary["rejected"].get(key, 0) + 1
+
+
+def navigate_records(records, window_config=None, prior_method: str = "statespace",
+                     on_surfacing=None, statespace_config=None,
+                     end_of_dive_depth_m: float = END_OF_DIVE_DEPTH_M):
+    """Run the sliding window over consecutive dive records; one summary dict per dive.
+
+    Each sample is fed in time order (the node's order); at the fix that ends a dive
+    (`DiveEndDetector`) the estimate taken just before it, carried to the fix, gives
+    the surfacing error; then the post-dive solutions hand the next dive its prior
+    (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
+    re-anchors its datum there. `statespace_config`: the post-dive smoother's settings
+    (default: the window's model with the batch's own priors). `on_surfacing(dive_index,
+    estimate)`: called with the WindowEstimate taken just before each end-of-dive fix.
+    """
+    from .sliding_window import SlidingWindowConfig, SlidingWindowEstimator
+
+    window_config = window_config or SlidingWindowConfig()
+    if statespace_config is None:
+        statespace_config = window_config.post_dive_config()
+    estimator = SlidingWindowEstimator(window_config)
+    feed = _feeders(estimator)
+    detector = DiveEndDetector(end_of_dive_depth_m)
+    summaries = [{"dive": k, "source": r.metadata.get("source_file")
+                  or r.metadata.get("source", ""), "surfacing_error_m": None,
+                  "surfacing_gap_s": None, "rejected": {}} for k, r in enumerate(records)]
+    handover = None
+    last_time = {}
+    for time_s, stream, sample, k in _merged_samples(records):
+        summary = summaries[k]
+        if time_s <= last_time.get(stream, -math.inf):
+            # The same sample in two consecutive records (a shared surfacing fix).
+            _count(summary, "duplicate_" + stream)
+            continue
+        last_time[stream] = time_s
+        is_end = detector.observe(stream, sample)
+        if is_end:
+            estimate = _estimate_or_none(estimator)
+            if on_surfacing is not None:
+                on_surfacing(k, estimate)
+            if estimate is not None:
+                lat, lon = estimate.state.position_at(time_s)
+                summary["surfacing_error_m"] = (fix_distance_m(lat, lon, sample)
+                                             if math.isfinite(lat) else None)
+                summary["surfacing_gap_s"] = time_s - estimate.state.time_s
+                summary["ttw_scale_at_surfacing"] = float(estimate.ttw_scale)
+                summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
+                    estimate.state.covariance[:2, :2])))
+        outcome = feed[stream](sample)
+        if not outcome.accepted:
+            _count(summary, f"{stream}:{outcome.reason.value}")
+            continue
+        if is_end:
+            estimate = _estimate_or_none(estimator)
+            summary["ttw_scale"] = float(estimate.ttw_scale) if estimate else None
+            if prior_method != "none":
+                try:
+                    handover = solve_post_dive(records[k], sample, None, statespace_config,
+                                               handover, prior_method).handover
+                except GliderAdcpNavError as exc:
+                    summary["prior_error"] = str(exc)
+                else:
+                    summary["short_dive"] = handover.short_dive
+                    estimator.hand_over(handover)
+            estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
+    for k, record in enumerate(records):
+        summaries[k].update(baseline_errors(record, records[k - 1] if k else None))
+        summaries[k]["dive_duration_s"] = float(np.subtract(*record.submerged_interval_s[::-1]))
+    return summaries
+
+
+def mission_summary(summaries, later_only: bool = True) -> dict:
+    """Median and mean error per method over the dives where every method has a
+    figure (`later_only`: the dives with a previous dive), and the ratio of the
+    window's median to each baseline's."""
+    rows = [s for s in summaries if (not later_only or s["dive"] > 0)
+            and all(s.get(ERROR_KEYS[m]) is not None for m in METHODS)]
+    out = {"n_dives": len(rows)}
+    for m in METHODS:
+        values = np.array([s[ERROR_KEYS[m]] for s in rows], float)
+        out[m] = {"median_m": float(np.median(values)) if rows else None,
+                  "mean_m": float(np.mean(values)) if rows else None}
+    window = out["window"]["median_m"]
+    out["window_median_ratio"] = {
+        m: (window / out[m]["median_m"] if rows and out[m]["median_m"] else None)
+        for m in METHODS[1:]}
+    return out
