@@ -112,3 +112,19 @@ def test_cli_errors_are_one_readable_line(tmp_path, capsys):
                    bag)
     assert main(["navigate", str(bag), "--params", str(params)]) == 2
     assert "window_s" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("distance_km", [100.0, 1000.0])
+def test_the_datum_holds_over_a_mission(mission, summaries, distance_km):
+    """The same dives with the mission's start (the map datum) 0, 100 or 1000 km south:
+    each dive's surfacing error is the same within 1 m, because the window re-anchors
+    its datum at the first fix and at each surfacing fix (one flat plane at the start
+    made the second dive's error 4.6 m shorter at 1000 km, a few percent of a dive's
+    displacement)."""
+    result, _, _ = summaries
+    first = mission[0].record.gps_fixes[0]
+    south = first.latitude_deg - distance_km / 111.2
+    far = navigate_records([d.record for d in mission], CONFIG,
+                           datum=(south, first.longitude_deg))
+    for got, want in zip(far, result):
+        assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=1.0)

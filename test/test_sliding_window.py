@@ -81,13 +81,16 @@ def dive():
 
 # Exactness with the current anomaly b off (2 unknowns per node) and on (3).
 ANOMALY_STD = [0.0, 0.05]
+# ... and with the surface-layer unknown w off and on.
+SURFACE_LAYER_STD = [0.0, 0.2]
 
 
+@pytest.mark.parametrize("layer_std", SURFACE_LAYER_STD)
 @pytest.mark.parametrize("anomaly_std", ANOMALY_STD)
-def test_full_window_final_estimate_equals_batch(dive, anomaly_std):
+def test_full_window_final_estimate_equals_batch(dive, anomaly_std, layer_std):
     record = dive.record
     est, cfg = window(record, window_s=1e6, max_window_states=400,
-                      current_anomaly_std_m_s=anomaly_std)
+                      current_anomaly_std_m_s=anomaly_std, surface_layer_std_m_s=layer_std)
     feed(est, record)
     # The dive (120 m) is shallower than the grid (150 m): the estimate eliminates the
     # untouched deep nodes before the dense solve; this compares that path too.
@@ -104,11 +107,12 @@ def test_full_window_final_estimate_equals_batch(dive, anomaly_std):
     np.testing.assert_allclose(e.window_time_s, sol.track.time_s, rtol=0, atol=0)
 
 
+@pytest.mark.parametrize("layer_std", SURFACE_LAYER_STD)
 @pytest.mark.parametrize("anomaly_std", ANOMALY_STD)
-def test_short_window_newest_state_equals_filtering_estimate(dive, anomaly_std):
+def test_short_window_newest_state_equals_filtering_estimate(dive, anomaly_std, layer_std):
     record = dive.record
     est, cfg = window(record, window_s=120.0, max_window_states=16,
-                      current_anomaly_std_m_s=anomaly_std)
+                      current_anomaly_std_m_s=anomaly_std, surface_layer_std_m_s=layer_std)
     t0, t1 = record.submerged_interval_s
     cuts = [record.ensembles[10].time_s, record.bottom_time_s + 200.0, t1 + 150.0]
     estimates = {}
@@ -329,3 +333,34 @@ def test_mission_of_dives_stays_bounded_and_beats_dead_reckoning():
         dr_err = math.hypot(de + dr.east_m[-1] - fe, dn + dr.north_m[-1] - fn)
         assert ours < 0.5 * dr_err, (k, ours, dr_err)
     assert est._info.shape == shape
+
+
+def test_moving_the_datum_is_an_exact_translation(dive):
+    """move_datum re-anchors the map frame: the same geodetic position, velocity,
+    profile and covariance, the positions shifted by the new origin's offset."""
+    from glider_adcp_nav.geodesy import LocalTangentPlane
+
+    r = dive.record
+    est, _ = window(r, surface_layer_std_m_s=0.2)
+    feed(est, r, until=r.ensembles[40].time_s)
+    before = est.estimate()
+    lat0, lon0 = before.state.position_at(before.state.time_s + 60.0)
+    new = (before.state.datum_latitude_deg + 0.03, before.state.datum_longitude_deg - 0.04)
+    est.move_datum(*new)
+    after = est.estimate()
+    e, n = LocalTangentPlane(before.state.datum_latitude_deg,
+                             before.state.datum_longitude_deg).to_enu(*new)
+    assert after.state.east_m == pytest.approx(before.state.east_m - float(e), abs=1e-6)
+    assert after.state.north_m == pytest.approx(before.state.north_m - float(n), abs=1e-6)
+    assert (after.state.datum_latitude_deg, after.state.datum_longitude_deg) == new
+    lat1, lon1 = after.state.position_at(after.state.time_s + 60.0)
+    # Two tangent planes 5 km apart are not exactly a translation of each other (their
+    # norths differ by the meridian convergence, ~5e-4 rad here): under a metre.
+    assert LocalTangentPlane(lat0, lon0).to_enu(lat1, lon1) == pytest.approx((0, 0), abs=1.0)
+    assert after.state.velocity_east_m_s == pytest.approx(before.state.velocity_east_m_s,
+                                                          abs=1e-9)
+    np.testing.assert_allclose(after.state.covariance, before.state.covariance, atol=1e-6)
+    assert_profiles_equal(after.profile, before.profile)
+    # The rest of the dive goes on in the new frame: every sample is still accepted.
+    for _t, stream, sample in [x for x in r.iter_samples() if x[0] > before.state.time_s]:
+        assert getattr(est, ADD[stream])(sample)

@@ -150,16 +150,18 @@ def _count(summary, key):
 
 def navigate_records(records, window_config=None, prior_method: str = "statespace",
                      on_surfacing=None, statespace_config=None,
-                     end_of_dive_depth_m: float = END_OF_DIVE_DEPTH_M):
+                     end_of_dive_depth_m: float = END_OF_DIVE_DEPTH_M,
+                     datum: tuple[float, float] | None = None):
     """Run the sliding window over consecutive dive records; one summary dict per dive.
 
     Each sample is fed in time order (the node's order); at the fix that ends a dive
     (`DiveEndDetector`) the estimate taken just before it, carried to the fix, gives
     the surfacing error; then the post-dive solutions hand the next dive its prior
     (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
-    re-anchors its datum there. `statespace_config`: the post-dive smoother's settings
+    re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive smoother's settings
     (default: the window's model with the batch's own priors). `on_surfacing(dive_index,
     estimate)`: called with the WindowEstimate taken just before each end-of-dive fix.
+    `datum`: (latitude_deg, longitude_deg) of the map origin before the first fix.
     """
     from .sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 
@@ -167,6 +169,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     if statespace_config is None:
         statespace_config = window_config.post_dive_config()
     estimator = SlidingWindowEstimator(window_config)
+    if datum is not None:
+        estimator.set_datum(*datum)
     feed = _feeders(estimator)
     detector = DiveEndDetector(end_of_dive_depth_m)
     summaries = [{"dive": k, "source": r.metadata.get("source_file")
@@ -194,6 +198,9 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 summary["ttw_scale_at_surfacing"] = float(estimate.ttw_scale)
                 summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
                     estimate.state.covariance[:2, :2])))
+        if stream == "gps_fixes" and not estimator.position_anchored:
+            # The datum follows the glider: the first fix, then each surfacing fix.
+            estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
         outcome = feed[stream](sample)
         if not outcome.accepted:
             _count(summary, f"{stream}:{outcome.reason.value}")
@@ -210,6 +217,7 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 else:
                     summary["short_dive"] = handover.short_dive
                     estimator.hand_over(handover)
+        if is_end:
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
     for k, record in enumerate(records):
         summaries[k].update(baseline_errors(record, records[k - 1] if k else None))

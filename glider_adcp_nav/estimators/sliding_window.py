@@ -436,9 +436,11 @@ class SlidingWindowEstimator:
         surfacing fix, so positions stay within a dive of the datum where the tangent
         plane is exact to well under a metre (docs/method.md §6, "Datum"). Every state
         position shifts by the new origin's offset: the information matrix is
-        unchanged and eta -= Lambda x_shift (an exact translation of the Gaussian)."""
+        unchanged and eta -= Lambda x_shift (an exact translation of the Gaussian).
+        Before a fix anchored the position the datum is only replaced (the placeholder
+        position prior stays centred on it)."""
         new = LocalTangentPlane(float(latitude_deg), float(longitude_deg))
-        if self._datum is None or not self._slots:
+        if self._datum is None or not self._anchored:
             self._datum = new
             return
         east, north = self._datum.to_enu(new.datum_latitude_deg, new.datum_longitude_deg)
