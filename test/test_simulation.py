@@ -450,3 +450,30 @@ def test_bad_seed(seed):
 def test_bad_mission_length(n):
     with pytest.raises(ConfigError, match="n_dives"):
         simulate_mission(DiveScenario(), n, 1)
+
+
+def test_surface_windage_varies_per_surfacing_and_is_shared_across_a_mission():
+    """At the surface the glider drifts with the surface current plus that surfacing's
+    windage; the surfacing after dive k is the one before dive k + 1."""
+    s = load_scenario("real_like")
+    mission = simulate_mission(s, 3, seed=4)
+
+    def slip(dive, before: bool):
+        tr = dive.truth
+        sel = tr.time_s < tr.submerge_time_s - 5 if before else tr.time_s > tr.surface_time_s + 5
+        u, v = tr.ocean_velocity(s.surface_depth_m, tr.time_s[sel])
+        w = (tr.velocity_otg_east_m_s[sel] - u) + 1j * (tr.velocity_otg_north_m_s[sel] - v)
+        assert np.ptp(w.real) < 1e-9 and np.ptp(w.imag) < 1e-9  # constant per surfacing
+        return complex(w[0])
+
+    before = [slip(d, True) for d in mission]
+    after = [slip(d, False) for d in mission]
+    assert after[:2] == pytest.approx(before[1:], abs=1e-12)
+    assert len({round(abs(w), 6) for w in before}) == 3       # each surfacing its own
+    mean = complex(s.surface_windage_east_m_s, s.surface_windage_north_m_s)
+    assert all(abs(w - mean) < 5 * s.surface_windage_std_m_s for w in before)
+    # Without windage the glider drifts exactly with the surface current, as before.
+    calm = simulate_mission(s.replace(surface_windage_east_m_s=0.0,
+                                      surface_windage_north_m_s=0.0,
+                                      surface_windage_std_m_s=0.0), 1, seed=4)
+    assert slip(calm[0], True) == pytest.approx(0.0, abs=1e-12)

@@ -16,12 +16,11 @@ HELP = "simulate a Seaglider dive: an MCAP bag of the input topics plus its grou
 
 
 def add_arguments(parser) -> None:
+    from ..simulation import SCENARIO_NAMES
+
     parser.add_argument("--scenario", default="paper_like",
-                        help="a scenario name (paper_like, realtime_subset, "
-                             "downlooking_shallow, strong_shear, tidal, model_slow, "
-                             "turning, raw_realtime, declination) or a scenario "
-                             "YAML file "
-                             "(default paper_like)")
+                        help=f"a scenario name ({', '.join(SCENARIO_NAMES)}) or a scenario "
+                             "YAML file (default paper_like)")
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     parser.add_argument("--output", required=True, metavar="DIR",
                         help="directory for the bag(s) and truth file(s)")

@@ -31,7 +31,8 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 #: The bundled named scenarios (files ``scenarios/<name>.yaml``).
 SCENARIO_NAMES = ("paper_like", "realtime_subset", "downlooking_shallow", "strong_shear",
-                  "tidal", "model_slow", "turning", "raw_realtime", "declination")
+                  "tidal", "model_slow", "turning", "raw_realtime", "declination",
+                  "real_like")
 
 _ORIENTATIONS = ("up", "down")
 _OSCILLATION_MODES = ("barotropic", "mode1")
@@ -92,6 +93,13 @@ class DiveScenario(ConfigBase):
                                          "surface", "s")
     gps_first_fix_delay_s: float = setting(120.0, "time from surfacing to the first fix", "s")
     gps_noise_m: float = setting(5.0, "std of each horizontal fix component", "m")
+    surface_windage_east_m_s: float = setting(
+        0.0, "mean windage/slip at the surface, east: the glider drifts with the surface "
+             "current plus this (wind on the hull and antenna, Stokes drift)", "m/s")
+    surface_windage_north_m_s: float = setting(0.0, "the same, north", "m/s")
+    surface_windage_std_m_s: float = setting(
+        0.0, "std per component of the windage's change from one surfacing to the next "
+             "(each surfacing draws its own)", "m/s")
 
     # --- navigation sensors -------------------------------------------------------------
     truth_interval_s: float = setting(1.0, "truth time step; every sensor interval is a "
@@ -238,11 +246,12 @@ class DiveScenario(ConfigBase):
             "beyond_range_noise_m_s",
             "finestructure_amplitude_m_s",
             "oscillation_amplitude_m_s", "slow_variation_amplitude_m_s", "mission_gap_s",
-            allow_zero=True)
+            "surface_windage_std_m_s", allow_zero=True)
         for name in ("heading_deg", "ascent_heading_change_deg", "heading_turn_rate_deg_per_h",
                      "roll_bias_deg", "ttw_heading_offset_deg", "adcp_heading_offset_deg",
                      "surface_current_east_m_s", "surface_current_north_m_s",
                      "deep_current_east_m_s", "deep_current_north_m_s", "structure_phase_deg",
+                     "surface_windage_east_m_s", "surface_windage_north_m_s",
                      "oscillation_phase_deg", "oscillation_axis_deg",
                      "oscillation_ellipticity", "mission_heading_change_deg"):
             self.check(name, _is_number(getattr(self, name)), "must be a finite number")
@@ -273,7 +282,9 @@ class DiveScenario(ConfigBase):
         for name in ("surface_current_east_m_s", "surface_current_north_m_s",
                      "deep_current_east_m_s", "deep_current_north_m_s",
                      "structure_amplitude_m_s", "finestructure_amplitude_m_s",
-                     "oscillation_amplitude_m_s", "slow_variation_amplitude_m_s"):
+                     "oscillation_amplitude_m_s", "slow_variation_amplitude_m_s",
+                     "surface_windage_east_m_s", "surface_windage_north_m_s",
+                     "surface_windage_std_m_s"):
             self.check(name, abs(getattr(self, name)) <= 1.5, "must be within +-1.5 m/s")
         self.check("oscillation_ellipticity", abs(self.oscillation_ellipticity) <= 1.0,
                    "must be in [-1, 1]")

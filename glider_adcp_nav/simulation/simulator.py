@@ -3,7 +3,9 @@
 Physics (types.py conventions): the glider's over-ground velocity is
 u_g(t) = u_o(z_g(t), t) + u_p(t) with u_p the true through-water velocity (flight.py)
 and u_o the current field (current_field.py); positions are the trapezoid integral of
-u_g, at the surface too (the glider drifts with the surface current, u_p = 0).
+u_g, at the surface too (the glider drifts with the surface current plus the windage
+of that surfacing, u_p = 0: `surface_windage_*`, one draw per surfacing, the surfacing
+after dive k being the one before dive k + 1).
 The record's streams:
 - depths, attitudes, ttw: every `depth/attitude/ttw_interval_s` over the whole record
   (surface intervals included); depth and attitude with sensor noise; TTW from the
@@ -52,11 +54,12 @@ class SimulatedDive:
 def simulate_dive(scenario: DiveScenario, seed: int) -> SimulatedDive:
     """Simulate one dive of `scenario`, deterministically for a given `seed` (int >= 0)."""
     _check_seed(seed)
-    field_ss, dives_ss = np.random.SeedSequence(seed).spawn(2)
+    field_ss, dives_ss, windage_ss = np.random.SeedSequence(seed).spawn(3)
     field = CurrentField.from_scenario(scenario, np.random.default_rng(field_ss))
+    windage = _windage(scenario, windage_ss, 2)
     return _simulate(scenario, dives_ss.spawn(1)[0], field, scenario.record_start_time_s,
                      lambda e0, n0: (scenario.latitude_deg, scenario.longitude_deg),
-                     seed=seed, dive_number=1)
+                     seed=seed, dive_number=1, windage=windage[0:2])
 
 
 def iter_mission(scenario: DiveScenario, n_dives: int, seed: int) -> Iterator[SimulatedDive]:
@@ -71,8 +74,9 @@ def iter_mission(scenario: DiveScenario, n_dives: int, seed: int) -> Iterator[Si
     _check_seed(seed)
     if not isinstance(n_dives, int) or isinstance(n_dives, bool) or n_dives < 1:
         raise ConfigError("simulate_mission.n_dives", f"{n_dives!r} must be an integer >= 1")
-    field_ss, dives_ss = np.random.SeedSequence(seed).spawn(2)
+    field_ss, dives_ss, windage_ss = np.random.SeedSequence(seed).spawn(3)
     field = CurrentField.from_scenario(scenario, np.random.default_rng(field_ss))
+    windage = _windage(scenario, windage_ss, n_dives + 1)
     children = dives_ss.spawn(n_dives)
     start = scenario.record_start_time_s
     datum_of = lambda e0, n0: (scenario.latitude_deg, scenario.longitude_deg)  # noqa: E731
@@ -82,9 +86,9 @@ def iter_mission(scenario: DiveScenario, n_dives: int, seed: int) -> Iterator[Si
             s = scenario.replace(heading_deg=float(np.remainder(
                 scenario.heading_deg + k * scenario.mission_heading_change_deg, 360.0)))
         dive = _simulate(s, children[k], field, start, datum_of, seed=seed,
-                         dive_number=k + 1)
+                         dive_number=k + 1, windage=windage[k:k + 2])
         yield dive
-        datum_of, start = _continuation(scenario, dive.truth)
+        datum_of, start = _continuation(scenario, dive.truth, windage[k + 1])
 
 
 def simulate_mission(scenario: DiveScenario, n_dives: int, seed: int) -> list[SimulatedDive]:
@@ -93,13 +97,21 @@ def simulate_mission(scenario: DiveScenario, n_dives: int, seed: int) -> list[Si
     return list(iter_mission(scenario, n_dives, seed))
 
 
-def _continuation(s: DiveScenario, prev: DiveTruth):
-    """(datum function, record start) of the dive after `prev`."""
+def _windage(s: DiveScenario, ss: np.random.SeedSequence, n: int) -> np.ndarray:
+    """(n,) complex windage of n consecutive surfacings, m/s."""
+    draws = np.random.default_rng(ss).standard_normal((n, 2))
+    return (complex(s.surface_windage_east_m_s, s.surface_windage_north_m_s)
+            + s.surface_windage_std_m_s * (draws[:, 0] + 1j * draws[:, 1]))
+
+
+def _continuation(s: DiveScenario, prev: DiveTruth, windage: complex):
+    """(datum function, record start) of the dive after `prev` (drifting with the
+    surface current plus `windage` over the gap)."""
     gap = s.truth_interval_s + s.mission_gap_s
     t_end = float(prev.time_s[-1])
     u, v = prev.ocean_velocity(s.surface_depth_m, t_end)
-    end_e = float(prev.east_m[-1]) + float(u) * gap
-    end_n = float(prev.north_m[-1]) + float(v) * gap
+    end_e = float(prev.east_m[-1]) + (float(u) + windage.real) * gap
+    end_n = float(prev.north_m[-1]) + (float(v) + windage.imag) * gap
     plane = LocalTangentPlane(prev.datum_latitude_deg, prev.datum_longitude_deg)
 
     def datum_of(e0: float, n0: float):
@@ -116,7 +128,8 @@ def _check_seed(seed):
 
 def _simulate(s: DiveScenario, ss: np.random.SeedSequence, field: CurrentField,
               record_start_time_s: float, datum_of: Callable[[float, float], tuple],
-              *, seed: int, dive_number: int) -> SimulatedDive:
+              *, seed: int, dive_number: int, windage=(0j, 0j)) -> SimulatedDive:
+    """One dive; `windage`: (before, after) complex windage of its two surfacings."""
     rng_flight, rng_adcp, rng_sensors, rng_ttw, rng_gps = (
         np.random.default_rng(c) for c in ss.spawn(5))
     dt = s.truth_interval_s
@@ -126,11 +139,14 @@ def _simulate(s: DiveScenario, ss: np.random.SeedSequence, field: CurrentField,
     ttw_e = flight.ttw_speed_m_s * np.cos(flight.yaw_rad)
     ttw_n = flight.ttw_speed_m_s * np.sin(flight.yaw_rad)
     u_o, v_o = field.velocity(z, t)
-    otg_e, otg_n = u_o + ttw_e, v_o + ttw_n
+    i_sub, i_surf = flight.submerge_index, flight.surface_index
+    slip = np.zeros(t.size, complex)
+    slip[:i_sub] = windage[0]
+    slip[i_surf:] = windage[1]
+    otg_e, otg_n = u_o + ttw_e + slip.real, v_o + ttw_n + slip.imag
     east, north = _cumtrapz(otg_e, dt), _cumtrapz(otg_n, dt)
 
     step = lambda interval: int(round(interval / dt))  # noqa: E731
-    i_sub, i_surf = flight.submerge_index, flight.surface_index
     i_pre = i_sub - step(s.gps_last_fix_lead_s)
     fix_idx = np.concatenate([
         i_pre - step(s.gps_fix_interval_s) * np.arange(s.gps_fixes_before)[::-1],
