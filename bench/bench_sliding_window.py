@@ -37,15 +37,16 @@ state-space solve time.
    post-dive fix, minus the fix; east and north) within 1.96 sigma (state covariance
    carried to the fix time plus the fix's own variance). The window is skipped.
 
-6. With --missions N: the window's surfacing error against both dead-reckoning
-   baselines over N-dive missions (seeds 1 and 2) of six scenarios and over the shared
-   real Seaglider missions (when present: GLIDER_ADCP_NAV_SEAGLIDER_DATA or
-   ../shared/data/seaglider), for the default window and for the previous onboard
-   priors (profile prior 1.0 m/s per bin, prior drift 0.03 m/s/sqrt(h)): per mission
-   every dive's window / model-only / previous-DAC error (m), and the medians of
-   window / model-only (all dives and first dives), window / previous-DAC (later dives),
-   how often the window beats the previous-DAC baseline and both, and the surfacing z
-   coverage as in 5. The window is skipped.
+6. With --missions N [--jobs J]: navigate_records over N-dive missions (seeds 1 and 2)
+   of six scenarios and real_like, and over the shared real Seaglider missions (when
+   present: GLIDER_ADCP_NAV_SEAGLIDER_DATA or ../shared/data/seaglider), for each of
+   the CANDIDATES window settings: per candidate the later-dive medians of the window
+   and the four baselines, the ratios, the worst dive against the previous-DAC
+   baseline and the coverage of the 95 % surfacing intervals (as in 5); the default's
+   per-dive table (as `navigate` prints it); then leave-one-mission-out cross
+   validation: each mission judged with the candidate that scores best (median window
+   / previous-DAC over later dives) on all the other missions -- the held-out figures.
+   The window is skipped.
 
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
@@ -202,39 +203,24 @@ def surfacing_table(scenario_name: str, n: int):
 
 
 MISSION_SCENARIOS = ("paper_like", "realtime_subset", "strong_shear", "turning", "model_slow",
-                     "tidal")
+                     "tidal", "real_like")
 REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 
-
-def _surfacing_outcomes(records, config):
-    """Per dive (window error m, model-only error m, previous-DAC error m or None,
-    east/north z-scores or None)."""
-    z = {}
-
-    def on_surfacing(k, estimate):
-        z[k] = surfacing_z(estimate, records[k].post_dive_fix)
-
-    out = navigate_records(records, config, on_surfacing=on_surfacing)
-    return [(o["surfacing_error_m"], o["dr_model_only_error_m"],
-             o.get("dr_previous_dac_error_m"), z.get(k)) for k, o in enumerate(out)]
+#: The window settings the missions compare (and the cross validation chooses among):
+#: the surface layer w off / on, and the TTW-scale hand-over tight / loose.
+CANDIDATES = {
+    "no surface layer": dict(surface_layer_std_m_s=0.0),
+    "surface layer 0.3": dict(surface_layer_std_m_s=0.3),
+    "surface layer 0.1": dict(surface_layer_std_m_s=0.1),
+    "surface layer 0.3, loose scale hand-over": dict(surface_layer_std_m_s=0.3,
+                                                     ttw_scale_change_std=0.3),
+}
 
 
-def _mission_summary(results) -> str:
-    dives = [v for r in results for v in r if v[0] is not None]
-    first = [r[0] for r in results if r and r[0][0] is not None]
-    later = [v for r in results for v in r[1:] if v[0] is not None and v[2] is not None]
-    zs = np.array([x for v in dives if v[3] for x in v[3]])
-    med = lambda pairs: float(np.median([a / b for a, b in pairs])) if pairs else math.nan  # noqa: E731
-    return (f"window/model-only {med([(v[0], v[1]) for v in dives]):.2f} (first dives "
-            f"{med([(v[0], v[1]) for v in first]):.2f}), later dives window/previous-DAC "
-            f"{med([(v[0], v[2]) for v in later]):.2f}, beats previous-DAC "
-            f"{np.mean([v[0] < v[2] for v in later]) if later else math.nan:.0%}, beats both "
-            f"{np.mean([v[0] < min(v[1], v[2]) for v in later]) if later else math.nan:.0%}; "
-            f"mean error {np.mean([v[0] for v in dives]):.0f} m; z within 1.96: "
-            f"{skill.coverage(zs) if zs.size else math.nan:.0%}")
-
-
-def missions_table(n_dives: int):
+def mission_records(n_dives: int) -> dict:
+    """{name: records}: N-dive simulated missions (seeds 1 and 2) of MISSION_SCENARIOS
+    and the shared real missions (GLIDER_ADCP_NAV_SEAGLIDER_DATA or
+    ../shared/data/seaglider)."""
     from glider_adcp_nav.io.load import load_dives
     from glider_adcp_nav.simulation import simulate_mission
 
@@ -247,21 +233,94 @@ def missions_table(n_dives: int):
         files = sorted((root / folder).glob("p*.nc"))
         if files:
             missions[folder] = load_dives(files)
-    configs = {"default window": SlidingWindowConfig(),
-               "previous onboard priors (1.0 m/s, 0.03 m/s/sqrt(h))":
-                   SlidingWindowConfig(profile_prior_std_m_s=1.0,
-                                       prior_drift_m_s_per_sqrt_h=0.03)}
-    for label, config in configs.items():
-        results = {name: _surfacing_outcomes(recs, config) for name, recs in missions.items()}
-        print(f"{label}: per mission, each dive window / model-only / previous-DAC error (m)")
-        for name, r in results.items():
-            cells = " ".join(f"{v[0]:.0f}/{v[1]:.0f}/" + ("-" if v[2] is None else f"{v[2]:.0f}")
-                             for v in r if v[0] is not None)
-            print(f"  {name:18s} {cells}")
-        for kind, names in (("simulated", [n for n in results if "/" in n]),
-                            ("real", [n for n in results if "/" not in n])):
-            if names:
-                print(f"  {kind}: {_mission_summary([results[n] for n in names])}")
+    return missions
+
+
+def navigate_mission(args):
+    """navigate_records of one (mission, candidate), each dive's summary with its
+    surfacing z-scores (module docstring, 5) added."""
+    records, changes = args
+    z = {}
+
+    def on_surfacing(k, estimate):
+        z[k] = surfacing_z(estimate, records[k].post_dive_fix)
+
+    out = navigate_records(records, SlidingWindowConfig(**changes), on_surfacing=on_surfacing)
+    for k, dive in enumerate(out):
+        dive["z"] = z.get(k)
+    return out
+
+
+def _later(dives):
+    return [d for d in dives if d["dive"] > 0 and d["surfacing_error_m"] is not None
+            and d["dr_previous_dac_error_m"] is not None]
+
+
+def _score(dives) -> float:
+    """The cross-validation criterion: median of window / previous-DAC error over the
+    later dives (scale-free, so that no mission's size dominates)."""
+    later = _later(dives)
+    return float(np.median([d["surfacing_error_m"] / d["dr_previous_dac_error_m"]
+                            for d in later])) if later else math.nan
+
+
+def _report(label: str, dives) -> None:
+    from glider_adcp_nav.estimators.mission import METHODS, mission_summary
+
+    summary = mission_summary(dives)
+    later = _later(dives)
+    best = min((summary[m]["median_m"] for m in METHODS[1:]
+                if summary[m]["median_m"] is not None), default=math.nan)
+    zs = np.array([x for d in later if d["z"] for x in d["z"]])
+    worst = max((d["surfacing_error_m"] / d["dr_previous_dac_error_m"] for d in later),
+                default=math.nan)
+    print(f"  {label}: {summary['n_dives']} later dives, median (m) " + ", ".join(
+        f"{m} {summary[m]['median_m']:.0f}" for m in METHODS) +
+        f"; window / best baseline {summary['window']['median_m'] / best:.2f}, "
+        f"window / previous DAC {_score(dives):.2f} (median of ratios), worst dive "
+        f"{worst:.2f}x previous DAC; 95 % interval coverage "
+        f"{skill.coverage(zs) if zs.size else math.nan:.0%} ({zs.size} components)")
+
+
+def missions_table(n_dives: int, jobs: int = 1):
+    """Every candidate on every mission, the per-dive tables of the default window, and
+    the leave-one-mission-out choice among the candidates with its held-out figures."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from glider_adcp_nav.cli.navigate import format_table
+    from glider_adcp_nav.estimators.mission import mission_summary
+
+    missions = mission_records(n_dives)
+    tasks = [(m, c) for c in CANDIDATES for m in missions]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        outs = pool.map(navigate_mission, [(missions[m], CANDIDATES[c]) for m, c in tasks])
+        results = {}
+        for (m, c), out in zip(tasks, outs):
+            results.setdefault(c, {})[m] = out
+    default = SlidingWindowConfig()
+    default_label = next((c for c, ch in CANDIDATES.items()
+                          if SlidingWindowConfig(**ch) == default), None)
+    for c, per_mission in results.items():
+        print(f"candidate '{c}'{' (the default)' if c == default_label else ''}:")
+        for kind, names in (("real", [n for n in per_mission if "/" not in n]),
+                            ("simulated", [n for n in per_mission if "/" in n])):
+            _report(kind, [d for n in names for d in per_mission[n]])
+    if default_label is not None:
+        print(f"per-dive surfacing errors of the default window ('{default_label}'):")
+        for m, dives in results[default_label].items():
+            print(f"== {m}")
+            print(format_table(dives, mission_summary(dives)))
+    print("leave-one-mission-out: for each mission, the candidate with the best "
+          "criterion on all the others, judged on the held-out mission")
+    held_out = {}
+    for m in missions:
+        chosen = min(CANDIDATES, key=lambda c: _score(
+            [d for n, dives in results[c].items() if n != m for d in dives]))
+        held_out[m] = (chosen, results[chosen][m])
+        print(f"  {m:18s} chose '{chosen}'")
+    for kind, names in (("real", [n for n in held_out if "/" not in n]),
+                        ("simulated", [n for n in held_out if "/" in n])):
+        _report(f"held out, {kind}", [d for n in names for d in held_out[n][1]])
 
 
 def skill_table(n: int):
@@ -297,6 +356,8 @@ def main():
     parser.add_argument("--skill", type=int, default=0, metavar="N")
     parser.add_argument("--surfacing", type=int, default=0, metavar="N")
     parser.add_argument("--missions", type=int, default=0, metavar="N")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="processes for --missions (default 1)")
     args = parser.parse_args()
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
 
@@ -313,7 +374,7 @@ def main():
         surfacing_table(args.scenario, args.surfacing)
         return
     if args.missions:
-        missions_table(args.missions)
+        missions_table(args.missions, args.jobs)
         return
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)

@@ -103,6 +103,12 @@
       # around the GPS fixes) and interpolate it linearly between them (0 = every node).
       # Default: 64
       position_std_max_points: 64
+      # prior std of the surface-layer velocity w (per component) at the first dive: at the
+      # surface the glider drifts with u_o(0) + w, so the pre-dive drift informs w and the
+      # surface track rather than the level of the current under water; later dives start w
+      # from the post-dive hand-over. 0 = no w (the drift is u_o(0)). Chosen by
+      # leave-one-mission-out cross validation (docs/method.md §6) [m/s]. Default: 0.3
+      surface_layer_std_m_s: 0.3
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0
@@ -116,6 +122,12 @@
       max_ttw_speed_m_s: 2.0
       # depth samples implying a faster vertical speed are rejected [m/s]. Default: 2.0
       max_vertical_speed_m_s: 2.0
+      # dive-to-dive change of the TTW scale a (each of Re a, Im a): added in quadrature to
+      # the std of a scale handed over by the post-dive solution. Default: 0.05
+      ttw_scale_change_std: 0.05
+      # dive-to-dive change of the surface-layer velocity w (per component): added in
+      # quadrature to the std of a w handed over by the post-dive solution [m/s]. Default: 0.1
+      surface_layer_change_m_s: 0.1
       # GPS fixes implying a faster drift from the previous fix (beyond 3 sigma of both fixes)
       # are rejected [m/s]. Default: 5.0
       max_gps_speed_m_s: 5.0

@@ -167,6 +167,10 @@
       # around the GPS fixes) and interpolate it linearly between them (0 = every node).
       # Default: 64
       position_std_max_points: 64
+      # prior std of the surface-layer velocity w (per component): the glider at the surface
+      # drifts with u_o(0) + w (windage, Stokes drift, a surface layer the deeper water does
+      # not share); 0 = no such unknown (the drift is u_o(0)) [m/s]. Default: 0.0
+      surface_layer_std_m_s: 0.0
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0

@@ -103,16 +103,18 @@ class PostDiveResult:
 
 
 def solve_post_dive(record: DiveRecord, end_fix, inverse_config=None, statespace_config=None,
-                    previous: Handover | None = None,
-                    prior_method: str = "statespace") -> PostDiveResult:
-    """Both post-dive solutions of a dive (the record up to and including `end_fix`)
-    and the next dive's hand-over; the previous dive's prior profile enters the
-    smoother. Raises GliderAdcpNavError when a solver fails."""
+                    previous: Handover | None = None, prior_method: str = "statespace",
+                    with_inverse: bool = True) -> PostDiveResult:
+    """The post-dive solutions of a dive (the record up to and including `end_fix`) and
+    the next dive's hand-over; the previous dive's prior profile enters the smoother.
+    `with_inverse` False skips the two-profile inverse when nothing needs it (the
+    "statespace" hand-over). Raises GliderAdcpNavError when a solver fails."""
     from .inverse import solve_two_profile_inverse
     from .statespace import solve_state_space, truncate_record
 
     record = truncate_record(record, end_fix.time_s)
-    inverse = solve_two_profile_inverse(record, inverse_config)
+    inverse = solve_two_profile_inverse(record, inverse_config) \
+        if with_inverse or prior_method == "inverse2" else None
     statespace = solve_state_space(record, statespace_config,
                                    prior=None if previous is None else previous.profile)
     handover = handover_from_solutions(inverse, statespace, prior_method,
@@ -211,7 +213,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
             if prior_method != "none":
                 try:
                     handover = solve_post_dive(records[k], sample, None, statespace_config,
-                                               handover, prior_method).handover
+                                               handover, prior_method,
+                                               with_inverse=False).handover
                 except GliderAdcpNavError as exc:
                     summary["prior_error"] = str(exc)
                 else:

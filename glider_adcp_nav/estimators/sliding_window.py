@@ -106,6 +106,13 @@ class SlidingWindowConfig(StateSpaceConfig):
               "depth-coherent: variance += this^2 per hour. Onboard the previous dive's "
               "GPS-anchored profile is a better guide to the level under water than the "
               "surface drift, so it is trusted more than in the batch", "m/s/sqrt(h)")
+    surface_layer_std_m_s: float = setting(
+        0.3, "prior std of the surface-layer velocity w (per component) at the first dive: "
+             "at the surface the glider drifts with u_o(0) + w, so the pre-dive drift "
+             "informs w and the surface track rather than the level of the current under "
+             "water; later dives start w from the post-dive hand-over. 0 = no w (the "
+             "drift is u_o(0)). Chosen by leave-one-mission-out cross validation "
+             "(docs/method.md §6)", "m/s")
     window_s: float = setting(
         300.0, "longest time span of the states kept in the window (older ones are "
                "marginalised)", "s")
