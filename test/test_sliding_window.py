@@ -364,3 +364,26 @@ def test_moving_the_datum_is_an_exact_translation(dive):
     # The rest of the dive goes on in the new frame: every sample is still accepted.
     for _t, stream, sample in [x for x in r.iter_samples() if x[0] > before.state.time_s]:
         assert getattr(est, ADD[stream])(sample)
+
+
+def test_hand_over_replaces_the_scale_and_surface_layer_unless_a_short_dive(dive):
+    """A post-dive hand-over starts the next dive from its profile, scale and surface
+    layer (the window's own a is forgotten); a short dive's hand-over keeps the
+    window's a."""
+    from glider_adcp_nav.estimators.prior import Handover, is_short_dive
+
+    r = dive.record
+    depth = np.arange(0.0, 151.0, 5.0)
+    profile = _flat_prior(r.ensembles[30].time_s, depth)
+    scales = {}
+    for label, scale in (("full", 1.3 + 0.1j), ("short", None)):
+        est, _ = window(r, surface_layer_std_m_s=0.2)
+        feed(est, r, until=r.ensembles[30].time_s)
+        own = est.estimate().ttw_scale
+        est.hand_over(Handover(profile, scale, 1e-4, 0.05 - 0.1j, 1e-4,
+                               short_dive=scale is None))
+        scales[label] = (own, est.estimate().ttw_scale)
+    assert scales["full"][1] == pytest.approx(abs(1.3 + 0.1j), abs=1e-3)
+    assert scales["short"][1] == pytest.approx(scales["short"][0], abs=1e-6)
+    assert is_short_dive(29.0, 200) and is_short_dive(500.0, 10)
+    assert not is_short_dive(500.0, 200)

@@ -37,8 +37,15 @@ newest state, so that the chain of states stays banded), the new one starts from
 given profile, interpolated onto the depth nodes, with a depth-coherent variance of
 prior_drift_m_s_per_sqrt_h^2 per hour of age, the age running from profile.time_s to the
 newest node (or, before any data, to the first node: as `solve_state_space(record,
-prior=...)` does) plus prior_lead_s.
+prior=...)` does) plus prior_lead_s. `hand_over(handover)` does the same with a
+post-dive `prior.Handover`, also replacing the TTW scale a and the surface layer w by
+the post-dive solution's (docs/method.md §6, "Hand-over").
 `reset_dive()` does the same with the window's own current profile.
+
+Surface layer (surface_layer_std_m_s > 0): one more dense unknown w; at the surface
+the glider drifts with u_o(0) + w, so the surface drift informs w and the surface
+track, and the level under water only as far as w's prior (its memory across dives)
+allows. `move_datum` re-anchors the map frame (an exact translation).
 
 Position anchoring. Until a GPS fix is accepted the position is only the first-node
 placeholder prior (0 +- initial_position_std_m): `GliderState.position_anchored` is False
