@@ -209,11 +209,11 @@ REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 #: The window settings the missions compare (and the cross validation chooses among):
 #: the surface layer w off / on, and the TTW-scale hand-over tight / loose.
 CANDIDATES = {
-    "no surface layer": dict(surface_layer_std_m_s=0.0),
-    "surface layer 0.3": dict(surface_layer_std_m_s=0.3),
-    "surface layer 0.1": dict(surface_layer_std_m_s=0.1),
-    "surface layer 0.3, loose scale hand-over": dict(surface_layer_std_m_s=0.3,
-                                                     ttw_scale_change_std=0.3),
+    "no surface layer": {"surface_layer_std_m_s": 0.0},
+    "surface layer 0.3": {"surface_layer_std_m_s": 0.3},
+    "surface layer 0.1": {"surface_layer_std_m_s": 0.1},
+    "surface layer 0.3, loose scale hand-over": {"surface_layer_std_m_s": 0.3,
+                                                 "ttw_scale_change_std": 0.3},
 }
 
 

@@ -116,7 +116,8 @@
       # Default: 300.0
       window_s: 300.0
       # most time nodes kept in the window (bounds memory and work: the information matrix
-      # holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes). Default: 64
+      # holds (J + 2 + ns (this + 1))^2 complex numbers: J depth nodes, a, the surface layer
+      # w, ns = 2 or 3 unknowns per node). Default: 64
       max_window_states: 64
       # TTW samples faster than this are rejected as implausible [m/s]. Default: 2.0
       max_ttw_speed_m_s: 2.0

@@ -86,9 +86,9 @@ def surface_drift(record: DiveRecord) -> complex:
 
 
 def _grid_and_ttw(inputs: DiveInputs):
+    """The fix-to-fix time nodes and the model TTW on them (0 at the surface)."""
     grid = estimation_time_grid(inputs, DEFAULT_SPACING_S).time_s
-    p, uncovered = inputs.model_ttw(grid)
-    return grid, p, uncovered
+    return grid, inputs.model_ttw(grid)[0]
 
 
 def dive_currents(record: DiveRecord, ttw_scale: float = 1.0) -> DiveCurrents:
@@ -99,7 +99,7 @@ def dive_currents(record: DiveRecord, ttw_scale: float = 1.0) -> DiveCurrents:
     if inputs.anchor != "pre" or inputs.other_fix is None:
         raise EstimationError("the dive-averaged current needs a pre- and a post-dive GPS "
                               "fix")
-    grid, p, uncovered = _grid_and_ttw(inputs)
+    grid, p = _grid_and_ttw(inputs)
     j0 = anchor_index(grid, inputs)
     j1 = int(np.argmin(np.abs(grid - inputs.other_fix.time_s)))
     span = slice(j0, j1 + 1)
@@ -125,7 +125,7 @@ def _dead_reckon(inputs: DiveInputs, ttw_scale: float, submerged_current: comple
                  surface_velocity: complex | None = None) -> Track:
     """Track with u_g = ttw_scale * TTW + submerged_current under water and
     `surface_velocity` (default: the same as under water) at the surface."""
-    grid, p, uncovered = _grid_and_ttw(inputs)
+    grid, p = _grid_and_ttw(inputs)
     u_g = ttw_scale * p + submerged_current
     if surface_velocity is not None:
         sub0, sub1 = inputs.record.submerged_interval_s

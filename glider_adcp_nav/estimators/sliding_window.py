@@ -125,7 +125,8 @@ class SlidingWindowConfig(StateSpaceConfig):
                "marginalised)", "s")
     max_window_states: int = setting(
         64, "most time nodes kept in the window (bounds memory and work: the information "
-            "matrix holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes)")
+            "matrix holds (J + 2 + ns (this + 1))^2 complex numbers: J depth nodes, a, the "
+            "surface layer w, ns = 2 or 3 unknowns per node)")
     max_ttw_speed_m_s: float = setting(
         2.0, "TTW samples faster than this are rejected as implausible", "m/s")
     max_vertical_speed_m_s: float = setting(
