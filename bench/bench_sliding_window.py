@@ -37,7 +37,7 @@ state-space solve time.
    post-dive fix, minus the fix; east and north) within 1.96 sigma (state covariance
    carried to the fix time plus the fix's own variance). The window is skipped.
 
-6. With --missions N [--jobs J]: navigate_records over N-dive missions (seeds 1 and 2)
+6. With --missions N [--jobs J] [--seeds S...] [--cache DIR]: navigate_records over N-dive missions (seeds 1 and 2)
    of six scenarios and real_like, and over the shared real Seaglider missions (when
    present: GLIDER_ADCP_NAV_SEAGLIDER_DATA or ../shared/data/seaglider), for each of
    the CANDIDATES window settings: per candidate the later-dive medians of the window
@@ -47,6 +47,11 @@ state-space solve time.
    validation: each mission judged with the candidate that scores best (median window
    / previous-DAC over later dives) on all the other missions -- the held-out figures.
    The window is skipped.
+
+7. With --statistics N [--seeds S...]: per mission (real and simulated) the medians of
+   the ADCP near-cell TTW ratio, the dive-to-dive change of the submerged current and
+   the surface drift against the dive's submerged current (the real_like scenario is
+   set to match the real missions on these; docs/method.md §12).
 
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
@@ -211,22 +216,20 @@ REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 CANDIDATES = {
     "no surface layer": {"surface_layer_std_m_s": 0.0},
     "surface layer 0.3": {"surface_layer_std_m_s": 0.3},
-    "surface layer 0.1": {"surface_layer_std_m_s": 0.1},
     "surface layer 0.3, loose scale hand-over": {"surface_layer_std_m_s": 0.3,
                                                  "ttw_scale_change_std": 0.3},
 }
 
 
-def mission_records(n_dives: int) -> dict:
-    """{name: records}: N-dive simulated missions (seeds 1 and 2) of MISSION_SCENARIOS
-    and the shared real missions (GLIDER_ADCP_NAV_SEAGLIDER_DATA or
-    ../shared/data/seaglider)."""
+def mission_records(n_dives: int, seeds=(1, 2)) -> dict:
+    """{name: records}: N-dive simulated missions (`seeds`) of MISSION_SCENARIOS and the
+    shared real missions (GLIDER_ADCP_NAV_SEAGLIDER_DATA or ../shared/data/seaglider)."""
     from glider_adcp_nav.io.load import load_dives
     from glider_adcp_nav.simulation import simulate_mission
 
     missions = {f"{name}/{seed}": [d.record for d in simulate_mission(load_scenario(name),
                                                                       n_dives, seed)]
-                for name in MISSION_SCENARIOS for seed in (1, 2)}
+                for name in MISSION_SCENARIOS for seed in seeds}
     root = Path(os.environ.get("GLIDER_ADCP_NAV_SEAGLIDER_DATA",
                                Path(__file__).resolve().parents[1] / "../shared/data/seaglider"))
     for folder in REAL_MISSIONS:
@@ -238,8 +241,14 @@ def mission_records(n_dives: int) -> dict:
 
 def navigate_mission(args):
     """navigate_records of one (mission, candidate), each dive's summary with its
-    surfacing z-scores (module docstring, 5) added."""
-    records, changes = args
+    surfacing z-scores (module docstring, 5) added; kept in `cache` (a directory or
+    None) under the mission, candidate and dive count, so an interrupted run resumes."""
+    import json
+
+    records, changes, cache, key = args
+    path = None if cache is None else Path(cache) / f"{key}.json"
+    if path is not None and path.exists():
+        return json.loads(path.read_text())
     z = {}
 
     def on_surfacing(k, estimate):
@@ -248,6 +257,9 @@ def navigate_mission(args):
     out = navigate_records(records, SlidingWindowConfig(**changes), on_surfacing=on_surfacing)
     for k, dive in enumerate(out):
         dive["z"] = z.get(k)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, default=float))
     return out
 
 
@@ -282,7 +294,31 @@ def _report(label: str, dives) -> None:
         f"{skill.coverage(zs) if zs.size else math.nan:.0%} ({zs.size} components)")
 
 
-def missions_table(n_dives: int, jobs: int = 1):
+def mission_statistics(n_dives: int, seeds=(1, 2)) -> None:
+    """Per mission (real and simulated): the ADCP near-cell TTW ratio, the dive-to-dive
+    change of the submerged current and the surface drift against the dive's submerged
+    current (baselines.dive_currents with the dive's own ratio), medians over dives."""
+    print("mission             near-cell ratio  submerged-current change  drift - submerged"
+          "  (medians)")
+    for name, records in mission_records(n_dives, seeds).items():
+        ratios, currents = [], []
+        for r in records:
+            ratios.append(baselines.near_cell_ttw_ratio(r))
+            try:
+                currents.append(baselines.dive_currents(r, ratios[-1]))
+            except Exception:  # noqa: BLE001  (a dive without both fixes: skipped)
+                continue
+        sub = np.array([c.submerged_current for c in currents])
+        drift = np.array([c.surface_drift for c in currents])
+        change = np.abs(np.diff(sub[np.isfinite(sub)]))
+        gap = np.abs(drift - sub)
+        gap = gap[np.isfinite(gap)]
+        print(f"{name:18s} {np.median(ratios):10.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
+              f" {np.median(change) if change.size else math.nan:14.3f} m/s"
+              f" {np.median(gap) if gap.size else math.nan:17.3f} m/s")
+
+
+def missions_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
     """Every candidate on every mission, the per-dive tables of the default window, and
     the leave-one-mission-out choice among the candidates with its held-out figures."""
     from concurrent.futures import ProcessPoolExecutor
@@ -290,10 +326,12 @@ def missions_table(n_dives: int, jobs: int = 1):
     from glider_adcp_nav.cli.navigate import format_table
     from glider_adcp_nav.estimators.mission import mission_summary
 
-    missions = mission_records(n_dives)
+    missions = mission_records(n_dives, seeds)
     tasks = [(m, c) for c in CANDIDATES for m in missions]
+    key = lambda m, c: f"{m.replace('/', '_')}-{c.replace(' ', '_').replace(',', '')}-{n_dives}"  # noqa: E731
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        outs = pool.map(navigate_mission, [(missions[m], CANDIDATES[c]) for m, c in tasks])
+        outs = pool.map(navigate_mission, [(missions[m], CANDIDATES[c], cache, key(m, c))
+                                           for m, c in tasks])
         results = {}
         for (m, c), out in zip(tasks, outs):
             results.setdefault(c, {})[m] = out
@@ -358,6 +396,12 @@ def main():
     parser.add_argument("--missions", type=int, default=0, metavar="N")
     parser.add_argument("--jobs", type=int, default=1,
                         help="processes for --missions (default 1)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2],
+                        help="simulation seeds of --missions (default 1 2)")
+    parser.add_argument("--statistics", type=int, default=0, metavar="N",
+                        help="mission statistics (real vs simulated) over N-dive missions")
+    parser.add_argument("--cache", metavar="DIR",
+                        help="keep --missions results here (a rerun reuses them)")
     args = parser.parse_args()
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
 
@@ -373,8 +417,11 @@ def main():
     if args.surfacing:
         surfacing_table(args.scenario, args.surfacing)
         return
+    if args.statistics:
+        mission_statistics(args.statistics, tuple(args.seeds))
+        return
     if args.missions:
-        missions_table(args.missions, args.jobs)
+        missions_table(args.missions, args.jobs, tuple(args.seeds), args.cache)
         return
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
