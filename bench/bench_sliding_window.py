@@ -212,12 +212,11 @@ MISSION_SCENARIOS = ("paper_like", "realtime_subset", "strong_shear", "turning",
 REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 
 #: The window settings the missions compare (and the cross validation chooses among):
-#: the surface layer w off / on, and the TTW-scale hand-over tight / loose.
+#: the surface layer w off / on (each run of --missions costs ~30 navigate runs of a
+#: mission per candidate; add candidates here).
 CANDIDATES = {
     "no surface layer": {"surface_layer_std_m_s": 0.0},
     "surface layer 0.3": {"surface_layer_std_m_s": 0.3},
-    "surface layer 0.3, loose scale hand-over": {"surface_layer_std_m_s": 0.3,
-                                                 "ttw_scale_change_std": 0.3},
 }
 
 
