@@ -350,7 +350,8 @@ class SlidingWindowEstimator:
         slot = self._node_at(sample.time_s)
         self._add_rows(ttw_rows(slot, z, complex(sample.velocity_east_m_s,
                                                  sample.velocity_north_m_s),
-                                self.depth_nodes, self.config.ttw_model_error_m_s, self._ns))
+                                self.depth_nodes, self.config.ttw_model_error_m_s, self._ns,
+                                self._layer))
         self._last["ttw"] = sample.time_s
         return _ACCEPTED
 

@@ -370,16 +370,24 @@ def adcp_rows(cell_node, cell_depth_m, cell_velocity, depth_nodes, sigma: float,
 
 
 def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float,
-             ns: int = 2) -> RowBlock:
-    """(v_node - w(z_g) . u_o - b_node - a u_p,model) / sigma = 0, one row per TTW sample."""
+             ns: int = 2, surface_layer: bool = False) -> RowBlock:
+    """(v_node - w(z_g) . u_o - b_node - a u_p,model [- w_s]) / sigma = 0, one row per TTW
+    sample; with `surface_layer` the samples at the surface (z_g <= SUBMERGED_DEPTH_M,
+    where the model says 0 and the glider drifts) also see w_s, as the surface rows."""
     node = np.atleast_1d(np.asarray(node, np.int64))
-    i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
+    z_g = np.atleast_1d(np.asarray(glider_depth_m, float))
+    i, w = grids.interpolation_weights(depth_nodes, z_g)
     n = node.size
     r = np.arange(n)
     scale = np.full(n, depth_nodes.size)  # index of a among the profile unknowns
-    p = (np.concatenate([r, r, r]), np.concatenate([i, i + 1, scale]),
-         np.concatenate([-(1.0 - w) / sigma, -w / sigma,
-                         -np.atleast_1d(np.asarray(ttw_model, complex)) / sigma]))
+    rows, cols = [r, r, r], [i, i + 1, scale]
+    vals = [-(1.0 - w) / sigma, -w / sigma, -np.atleast_1d(np.asarray(ttw_model, complex)) / sigma]
+    if surface_layer:
+        top = np.flatnonzero(np.broadcast_to(z_g, (n,)) <= SUBMERGED_DEPTH_M)
+        rows.append(top)
+        cols.append(np.full(top.size, depth_nodes.size + 1))
+        vals.append(np.full(top.size, -1.0 / sigma))
+    p = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
     return _block(n, s=_velocity_cols(node, ns, 1.0, sigma), p=p)
 
 
@@ -663,7 +671,8 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     if ttw_keep.any():
         up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
         blocks.append(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep], up[ttw_keep],
-                               nodes_z, config.ttw_model_error_m_s, ns))
+                               nodes_z, config.ttw_model_error_m_s, ns,
+                               config.surface_layer_std_m_s > 0))
     if gps_keep.any():
         fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
         east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
