@@ -103,15 +103,19 @@
       # around the GPS fixes) and interpolate it linearly between them (0 = every node).
       # Default: 64
       position_std_max_points: 64
-      # prior std of the surface-layer velocity w (per component) at the first dive: at the
-      # surface the glider drifts with u_o(0) + w, so the pre-dive drift informs w and the
-      # surface track rather than the level of the current under water; later dives start w
-      # from the post-dive hand-over. 0 = no w (the drift is u_o(0)). Chosen by
-      # leave-one-mission-out cross validation (docs/method.md §6) [m/s]. Default: 0.3
-      surface_layer_std_m_s: 0.3
+      # prior std of the surface-layer velocity w (per component) until a post-dive hand-over
+      # measured it: at the surface the glider drifts with u_o(0) + w. Tight on the first dive
+      # (nothing is known of w yet, and the drift is then the best guide to the level); later
+      # dives start w from the hand-over, so the drift informs w and the surface track rather
+      # than the level under water. 0 = no w (docs/method.md §6) [m/s]. Default: 0.02
+      surface_layer_std_m_s: 0.02
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0
+      # prior std of w in the post-dive smoother that makes the hand-over: with GPS at both
+      # ends of the dive it measures w from the drift against the GPS-anchored profile [m/s].
+      # Default: 0.3
+      post_dive_surface_layer_std_m_s: 0.3
       # longest time span of the states kept in the window (older ones are marginalised) [s].
       # Default: 300.0
       window_s: 300.0
