@@ -216,8 +216,7 @@ REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 #: mission per candidate; add candidates here).
 CANDIDATES = {
     "no surface layer": {"surface_layer_std_m_s": 0.0},
-    "surface layer 0.1": {"surface_layer_std_m_s": 0.1},
-    "surface layer 0.3": {"surface_layer_std_m_s": 0.3},
+    "surface layer (w from the hand-over)": {},
 }
 
 
