@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     package_data={package_name: ["simulation/scenarios/*.yaml", "data/*.yaml"]},
     python_requires=">=3.10",
@@ -27,10 +28,15 @@ setup(
         "netCDF4>=1.6",
         "matplotlib>=3.6",
         "rosbags>=0.10",
-        "mcap>=1.1",
+        "tqdm>=4.60",  # progress of mission processing (delay= needs 4.60)
         "threadpoolctl>=3.1",
     ],
-    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80"]},
+    # mcap: only a test reads our bags with it (a second MCAP implementation); it has no
+    # rosdep key, so package.xml does not list it. cfchecker checks the products' CF
+    # compliance in the tests; it needs the UDUNITS-2 C library (Debian libudunits2-0,
+    # installed by .ci/bootstrap when missing).
+    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "mcap>=1.1",
+                             "cfchecker>=4.1"]},
     zip_safe=True,
     maintainer="glider_adcp_nav developers",
     maintainer_email="dev@glider-adcp-nav.invalid",
@@ -43,6 +49,7 @@ setup(
             "postdive_node = glider_adcp_nav.nodes.postdive_node:main",
             "replay_node = glider_adcp_nav.nodes.replay_node:main",
             "recorder_node = glider_adcp_nav.nodes.recorder_node:main",
+            "onboard_node = glider_adcp_nav.nodes.onboard:main",
         ],
     },
 )

@@ -32,6 +32,7 @@ def real_dives(seaglider_data_dir) -> dict[str, list[tuple[Path, SeagliderDive]]
 
 # --- real dives -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_all_shared_dives_read_with_the_right_orientation(real_dives):
     for folder, (orientation, n, (zmin, zmax)) in FOLDERS.items():
         dives = real_dives[folder]
@@ -39,7 +40,8 @@ def test_all_shared_dives_read_with_the_right_orientation(real_dives):
         for path, dive in dives:
             r = dive.record
             assert dive.metadata["adcp_orientation"] == orientation, path.name
-            assert dive.metadata["adcp_orientation_source"].startswith("surface-echo test")
+            assert "surface-echo test" in dive.metadata["adcp_orientation_source"]
+            assert "cell-consistency test" in dive.metadata["adcp_orientation_source"]
             assert zmin <= r.max_depth_m <= zmax, (path.name, r.max_depth_m)
             assert len(r.ensembles) >= 10 and len(r.ttw) > 100 and len(r.attitudes) > 100
             assert dive.missing == [], (path.name, dive.missing)
@@ -75,6 +77,7 @@ def test_real_dives_are_physically_plausible(real_dives):
                 assert 2.5 <= fix.horizontal_std_m <= 25.0
 
 
+@pytest.mark.slow
 def test_qc_report_accounts_for_every_cell(real_dives):
     for dives in real_dives.values():
         for path, dive in dives:

@@ -74,6 +74,9 @@ def blas_threads(n: int):
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # the command line as given, for the products' history attribute
+    args.command_line = " ".join(["glider-adcp-nav", *(sys.argv[1:] if argv is None
+                                                        else map(str, argv))])
     try:
         with blas_threads(args.blas_threads):
             return int(args._run(args) or 0)

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from ..errors import DataFileError
+from .reader_options import add_reader_arguments, reader_options
 
 HELP = "run the onboard sliding-window estimator offline over consecutive dives"
 
@@ -33,30 +34,36 @@ def add_arguments(parser) -> None:
     parser.add_argument("--output", metavar="JSON",
                         help="write the per-dive table and the summary here as JSON")
     parser.add_argument("--overwrite", action="store_true",
-                        help="replace an existing --output file")
+                        help="replace an existing --output file instead of refusing")
+    add_reader_arguments(parser)
 
 
 def run(args) -> int:
     from ..estimators.mission import mission_summary, navigate_records
     from ..io.load import load_dives
+    from .paths import output_file
 
     output = Path(args.output) if args.output else None
-    if output is not None and output.exists() and not args.overwrite:
-        raise DataFileError(output, "exists: pass --overwrite to replace it")
+    if output is not None:
+        output_file(args.output, "--output", args.overwrite)
+    options = reader_options(args)
     window_config = None
     if args.params:
         from ..estimators.sliding_window import SlidingWindowConfig
         from ..nodes.params import config_from_params
 
         window_config = config_from_params(args.params, SlidingWindowConfig, "estimator.")
-    records = load_dives([Path(p) for p in args.inputs])
+    records = load_dives([Path(p) for p in args.inputs], options)
     dives = navigate_records(records, window_config, args.prior)
     summary = mission_summary(dives)
     print(format_table(dives, summary))
     if output is not None:
         text = json.dumps({"dives": dives, "summary": summary}, indent=2, allow_nan=False,
                           default=float)
-        output.write_text(text + "\n")
+        try:
+            output.write_text(text + "\n")
+        except OSError as exc:
+            raise DataFileError(output, f"cannot write: {exc}") from exc
         print(f"navigate: wrote {output}", file=sys.stderr)
     return 0
 
