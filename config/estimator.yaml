@@ -172,16 +172,33 @@
       # around the GPS fixes) and interpolate it linearly between them (0 = every node).
       # Default: 64
       position_std_max_points: 64
+      # prior std of the surface-layer velocity w (per component) until a post-dive hand-over
+      # measured it: at the surface the glider drifts with u_o(0) + w. Tight on the first dive
+      # (nothing is known of w yet, and the drift is then the best guide to the level); later
+      # dives start w from the hand-over, so the drift informs w and the surface track rather
+      # than the level under water. 0 = no w (docs/method.md §6) [m/s]. Default: 0.02
+      surface_layer_std_m_s: 0.02
       # added to a prior profile's age: it must hold over the coming dive, whose middle is ~1
       # h after its start for a 2-4 h dive [s]. Default: 3600.0
       prior_lead_s: 3600.0
+      # prior std of w in the post-dive smoother that makes the hand-over: with GPS at both
+      # ends of the dive it measures w from the drift against the GPS-anchored profile [m/s].
+      # Default: 0.3
+      post_dive_surface_layer_std_m_s: 0.3
       # longest time span of the states kept in the window (older ones are marginalised) [s].
       # Default: 300.0
       window_s: 300.0
       # most time nodes kept in the window (bounds memory and work: the information matrix
-      # holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes). Default: 64
+      # holds (J + 2 + ns (this + 1))^2 complex numbers: J depth nodes, a, the surface layer
+      # w, ns = 2 or 3 unknowns per node). Default: 64
       max_window_states: 64
       # a gap between samples longer than this (longer than any dive) restarts the state, the
       # profile kept as a prior, instead of filling it with nodes: it bounds the filling nodes
       # of one gap to max_gap_s / time_step_s [s]. Default: 43200.0
       max_gap_s: 43200.0
+      # dive-to-dive change of the TTW scale a (each of Re a, Im a): added in quadrature to
+      # the std of a scale handed over by the post-dive solution. Default: 0.05
+      ttw_scale_change_std: 0.05
+      # dive-to-dive change of the surface-layer velocity w (per component): added in
+      # quadrature to the std of a w handed over by the post-dive solution [m/s]. Default: 0.1
+      surface_layer_change_m_s: 0.1

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from glider_adcp_nav.cli import main
-from glider_adcp_nav.cli.navigate import navigate_records
+from glider_adcp_nav.estimators.mission import navigate_records
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.io.bag import write_dive_bag
 from glider_adcp_nav.simulation import load_scenario, simulate_mission
@@ -72,11 +72,35 @@ def test_cli_writes_one_summary_per_dive(mission, summaries, tmp_path, capsys):
     assert main(["navigate", *map(str, bags), "--prior", "none", "--params", str(params),
                  "--output", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert [d["dive"] for d in data] == [0, 1]
-    for got, want in zip(data, without):
+    assert [d["dive"] for d in data["dives"]] == [0, 1]
+    for got, want in zip(data["dives"], without):
         # Through a bag the ADCP velocities are float32 (1e-8 m/s): centimetres at most.
         assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=0.05)
-    assert "surfacing error" in capsys.readouterr().err
+    # The printed table and the JSON summary hold the same figures.
+    printed = capsys.readouterr().out
+    summary = data["summary"]
+    assert summary["n_dives"] == 1
+    window = data["dives"][1]["surfacing_error_m"]
+    assert summary["window"]["median_m"] == pytest.approx(window)
+    assert summary["window_median_ratio"]["previous_dac"] == pytest.approx(
+        window / data["dives"][1]["dr_previous_dac_error_m"])
+    assert f"{window:.0f}" in printed.splitlines()[3]
+    for key in ("dr_model_only_error_m", "dr_previous_dac_error_m",
+                "dr_scaled_persistence_error_m", "dr_surface_aware_error_m"):
+        assert data["dives"][1][key] > 0
+
+
+def test_cli_refuses_to_overwrite_an_output_unless_asked(mission, tmp_path, capsys):
+    bag = tmp_path / "dive0"
+    write_dive_bag(mission[0].record, bag)
+    out = tmp_path / "summary.json"
+    out.write_text("keep me\n")
+    args = ["navigate", str(bag), "--prior", "none", "--output", str(out)]
+    assert main(args) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert out.read_text() == "keep me\n"
+    assert main(args + ["--overwrite"]) == 0
+    assert json.loads(out.read_text())["dives"][0]["dive"] == 0
 
 
 @pytest.mark.slow
@@ -91,3 +115,19 @@ def test_cli_errors_are_one_readable_line(tmp_path, capsys):
                    bag)
     assert main(["navigate", str(bag), "--params", str(params)]) == 2
     assert "window_s" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("distance_km", [100.0, 1000.0])
+def test_the_datum_holds_over_a_mission(mission, summaries, distance_km):
+    """The same dives with the mission's start (the map datum) 0, 100 or 1000 km south:
+    each dive's surfacing error is the same within 1 m, because the window re-anchors
+    its datum at the first fix and at each surfacing fix (one flat plane at the start
+    made the second dive's error 4.6 m shorter at 1000 km, a few percent of a dive's
+    displacement)."""
+    result, _, _ = summaries
+    first = mission[0].record.gps_fixes[0]
+    south = first.latitude_deg - distance_km / 111.2
+    far = navigate_records([d.record for d in mission], CONFIG,
+                           datum=(south, first.longitude_deg))
+    for got, want in zip(far, result):
+        assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=1.0)

@@ -37,8 +37,15 @@ newest state, so that the chain of states stays banded), the new one starts from
 given profile, interpolated onto the depth nodes, with a depth-coherent variance of
 prior_drift_m_s_per_sqrt_h^2 per hour of age, the age running from profile.time_s to the
 newest node (or, before any data, to the first node: as `solve_state_space(record,
-prior=...)` does) plus prior_lead_s.
+prior=...)` does) plus prior_lead_s. `hand_over(handover)` does the same with a
+post-dive `prior.Handover`, also replacing the TTW scale a and the surface layer w by
+the post-dive solution's (docs/method.md §6, "Hand-over").
 `reset_dive()` does the same with the window's own current profile.
+
+Surface layer (surface_layer_std_m_s > 0): one more dense unknown w; at the surface
+the glider drifts with u_o(0) + w, so the surface drift informs w and the surface
+track, and the level under water only as far as w's prior (its memory across dives)
+allows. `move_datum` re-anchors the map frame (an exact translation).
 
 Position anchoring. Until a GPS fix is accepted the position is only the first-node
 placeholder prior (0 +- initial_position_std_m): `GliderState.position_anchored` is False
@@ -82,8 +89,8 @@ from . import grids, window_state
 from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
                          anomaly_process, at_surface, first_node_rows, gps_rows,
                          next_node_times, prior_profile_moments, process_rows,
-                         profile_depth_nodes, profile_prior_rows, state_size,
-                         surface_drift_rows, ttw_rows)
+                         profile_depth_nodes, profile_prior_rows, profile_unknowns,
+                         scalar_prior_rows, state_size, surface_drift_rows, ttw_rows)
 from .least_squares import NormalEquations, solve_normal_equations
 
 __all__ = ["AddOutcome", "Rejection", "SlidingWindowConfig", "SlidingWindowEstimator",
@@ -122,17 +129,36 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
               "depth-coherent: variance += this^2 per hour. Onboard the previous dive's "
               "GPS-anchored profile is a better guide to the level under water than the "
               "surface drift, so it is trusted more than in the batch", "m/s/sqrt(h)")
+    surface_layer_std_m_s: float = setting(
+        0.02, "prior std of the surface-layer velocity w (per component) until a post-dive "
+              "hand-over measured it: at the surface the glider drifts with u_o(0) + w. "
+              "Tight on the first dive (nothing is known of w yet, and the drift is then "
+              "the best guide to the level); later dives start w from the hand-over, so "
+              "the drift informs w and the surface track rather than the level under "
+              "water. 0 = no w (docs/method.md §6)", "m/s")
+    post_dive_surface_layer_std_m_s: float = setting(
+        0.3, "prior std of w in the post-dive smoother that makes the hand-over: with GPS "
+             "at both ends of the dive it measures w from the drift against the "
+             "GPS-anchored profile", "m/s")
     window_s: float = setting(
         300.0, "longest time span of the states kept in the window (older ones are "
                "marginalised)", "s")
     max_window_states: int = setting(
         64, "most time nodes kept in the window (bounds memory and work: the information "
-            "matrix holds (J + 1 + 2 (this + 1))^2 complex numbers, J depth nodes)")
+            "matrix holds (J + 2 + ns (this + 1))^2 complex numbers: J depth nodes, a, the "
+            "surface layer w, ns = 2 or 3 unknowns per node)")
     max_gap_s: float = setting(
         43200.0, "a gap between samples longer than this (longer than any dive) restarts "
                  "the state, the profile kept as a prior, instead of filling it with "
                  "nodes: it bounds the filling nodes of one gap to max_gap_s / "
                  "time_step_s", "s")
+    ttw_scale_change_std: float = setting(
+        0.05, "dive-to-dive change of the TTW scale a (each of Re a, Im a): added in "
+              "quadrature to the std of a scale handed over by the post-dive solution", "")
+    surface_layer_change_m_s: float = setting(
+        0.1, "dive-to-dive change of the surface-layer velocity w (per component): added "
+             "in quadrature to the std of a w handed over by the post-dive solution",
+        "m/s")
 
     def model_config(self) -> StateSpaceConfig:
         """The shared model settings as a StateSpaceConfig (for the batch solve of the
@@ -140,8 +166,17 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
         return StateSpaceConfig(**{f.name: getattr(self, f.name)
                                    for f in StateSpaceConfig.fields()})
 
+    def post_dive_config(self) -> StateSpaceConfig:
+        """The post-dive smoother's settings for the hand-over: the batch's own
+        (GPS-anchored) defaults with this window's surface-layer unknown, so that the
+        hand-over carries a w of the same model."""
+        return StateSpaceConfig(surface_layer_std_m_s=self.post_dive_surface_layer_std_m_s
+                                if self.surface_layer_std_m_s > 0 else 0.0)
+
     def __post_init__(self):
         super().__post_init__()
+        self.check_positive("ttw_scale_change_std", "surface_layer_change_m_s",
+                            "post_dive_surface_layer_std_m_s")
         self.check("max_depth_m", self.max_depth_m > 0,
                    "the window needs a fixed depth grid: give a depth > 0")
         self.check_limits()
@@ -237,7 +272,8 @@ class SlidingWindowEstimator:
         self.config = config
         self.depth_nodes = profile_depth_nodes(config)
         self._nj = self.depth_nodes.size
-        self._np = self._nj + 1                      # profile + a
+        self._np = profile_unknowns(config, self._nj)  # profile, a [, w]
+        self._layer = self._np > self._nj + 1
         self._n_slots = config.max_window_states + 1
         self._ns = state_size(config)                # [p, v] or [p, v, b] per node
         self._anomaly = anomaly_process(config)
@@ -270,6 +306,7 @@ class SlidingWindowEstimator:
         self._free = list(range(self._n_slots - 1, -1, -1))
         self._started = False
         self._pending_prior: CurrentProfile | None = None
+        self._pending_scalars: dict = {}
         self._prior_has = np.zeros(self._nj, bool)
         self._counts = np.zeros(self._nj, np.int64)
         self._deepest_bin = -1
@@ -339,7 +376,7 @@ class SlidingWindowEstimator:
             self._add_rows(ttw_rows(slot, z, complex(sample.velocity_east_m_s,
                                                      sample.velocity_north_m_s),
                                     self.depth_nodes, self.config.ttw_model_error_m_s,
-                                    self._ns))
+                                    self._ns, self._layer))
         return self._apply("ttw", sample, rows)
 
     def add_ensemble(self, ensemble: AdcpEnsemble) -> AddOutcome:
@@ -426,6 +463,55 @@ class SlidingWindowEstimator:
             return
         at = self._slots[-1][1] if time_s is None else float(time_s)
         self._guarded(lambda: self._replace_profile(profile, at))
+
+    def hand_over(self, handover) -> None:
+        """Start the next dive from a post-dive `prior.Handover`: its profile, and its
+        TTW scale and surface layer where it has them (each std inflated in quadrature
+        by the dive-to-dive change settings), replacing what the window knew of them
+        (exactly, as `set_prior_profile`). A short dive's hand-over has no scale: the
+        window keeps its own."""
+        cfg = self.config
+        scalars = {}
+        if handover.ttw_scale is not None:
+            scalars[self._nj] = (handover.ttw_scale,
+                                 math.hypot(handover.ttw_scale_std, cfg.ttw_scale_change_std))
+        if self._layer and handover.surface_layer is not None:
+            scalars[self._nj + 1] = (handover.surface_layer,
+                                     math.hypot(handover.surface_layer_std_m_s,
+                                                cfg.surface_layer_change_m_s))
+        if not isinstance(handover.profile, CurrentProfile):
+            raise ValidationError("handover.profile", "expected a CurrentProfile")
+        if not self._started:
+            self._pending_prior = handover.profile
+            self._pending_scalars = scalars
+            return
+        self._replace_profile(handover.profile, self._slots[-1][1], scalars)
+
+    def move_datum(self, latitude_deg: float, longitude_deg: float) -> None:
+        """Re-anchor the map frame at (latitude_deg, longitude_deg), e.g. each dive's
+        surfacing fix, so positions stay within a dive of the datum where the tangent
+        plane is exact to well under a metre (docs/method.md §6, "Datum"). Every state
+        position shifts by the new origin's offset: the information matrix is
+        unchanged and eta -= Lambda x_shift (an exact translation of the Gaussian).
+        Before a fix anchored the position the datum is only replaced (the placeholder
+        position prior stays centred on it)."""
+        new = LocalTangentPlane(float(latitude_deg), float(longitude_deg))
+        if self._gate.datum is not None:
+            # The datum a far-away fix is judged against moves with the map frame: a
+            # season's mission travels far beyond max_datum_distance_m of its start.
+            self._gate.datum = (new.datum_latitude_deg, new.datum_longitude_deg)
+        if self._datum is None or not self._anchored:
+            self._datum = new
+            return
+        east, north = self._datum.to_enu(new.datum_latitude_deg, new.datum_longitude_deg)
+        offset = complex(float(east), float(north))
+        shift = np.zeros(self._eta.size, complex)
+        for slot, _t in self._slots:
+            shift[self._np + self._ns * slot] = offset
+        self._eta -= self._info @ shift
+        self._datum = new
+        self._cache = None
+        self._cache_x = None
 
     def reset_dive(self) -> None:
         """Start a new dive's profile from the window's current profile (as a prior,
@@ -516,7 +602,9 @@ class SlidingWindowEstimator:
         nj = self._nj
         info, eta = self._info, self._eta
         n_act, tail = self._profile_tail()
-        dense_idx = np.array(sidx(order[0]) + list(range(n_act)))
+        # [oldest state, active profile nodes, w]; a (column nj) is the cross unknown.
+        dense_idx = np.array(sidx(order[0]) + list(range(n_act))
+                             + list(range(nj + 1, self._np)))
         chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
         n_c = chain_idx.size
         normal = NormalEquations.from_complex_information(info, eta, chain_idx, dense_idx,
@@ -709,10 +797,17 @@ class SlidingWindowEstimator:
         self._started = True
         t0 = self._slots[0][1]
         prior = prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0)
-        self._add_rows(profile_prior_rows(self.config, prior, with_scale=True),
+        self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
+        scalars = {self._nj: (1.0, self.config.ttw_scale_prior_std)}
+        if self._layer:
+            scalars[self._nj + 1] = (0.0, self.config.surface_layer_std_m_s)
+        scalars.update(self._pending_scalars)
+        for column, (mean, std) in sorted(scalars.items()):
+            self._add_rows(scalar_prior_rows(column, mean, std), structural=True)
         self._prior_has = prior.has
         self._pending_prior = None
+        self._pending_scalars = {}
 
     def _node_at(self, t: float, gps: bool = False) -> int:
         """Slot of the node at time t, creating filling nodes and the node as needed.
@@ -749,7 +844,7 @@ class SlidingWindowEstimator:
                     else self.config.ttw_gap_std_m_s
                 self._add_rows(surface_drift_rows([self._slots[-1][0]],
                                                   0.0 if z is None else z, self.depth_nodes,
-                                                  sigma, self._ns))
+                                                  sigma, self._ns, top and self._layer))
             while len(self._slots) > self.config.max_window_states or (
                     len(self._slots) > 1 and tn - self._slots[0][1] > self.config.window_s):
                 self._marginalise_oldest()
@@ -807,24 +902,46 @@ class SlidingWindowEstimator:
             eta[n] -= g_n.conj().T @ ge
         self._clear(o)
 
-    def _replace_profile(self, profile: CurrentProfile, at_time_s: float) -> None:
+    def _replace_profile(self, profile: CurrentProfile, at_time_s: float,
+                         scalars: dict | None = None) -> None:
+        """Replace the profile (and the dense unknowns in `scalars`, {column: (mean,
+        std)}) by a new prior."""
         # Marginalising the profile couples every state that saw it with every other;
         # first marginalise the window down to its newest state so the chain stays a
         # chain (both steps exact; only the smoothed window track is given up).
         while len(self._slots) > 1:
             self._marginalise_oldest()
-        prof = np.arange(self._nj)
-        rest = np.array([self._nj] + [self._np + self._ns * s + c for s, _ in self._slots
-                                      for c in range(self._ns)])
-        self._marginalise(prof, rest)
+        scalars = scalars or {}
+        out = np.array(list(range(self._nj)) + sorted(scalars))
+        rest = np.array([c for c in range(self._nj, self._np) if c not in scalars]
+                        + [self._np + self._ns * s + c for s, _ in self._slots
+                           for c in range(self._ns)])
+        self._marginalise(out, rest)
+        if self._nj in scalars:
+            self._keep_circular(rest)
         prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
+        for column, (mean, std) in sorted(scalars.items()):
+            self._add_rows(scalar_prior_rows(column, mean, std), structural=True)
         self._prior_has = prior.has
         self._counts[:] = 0
         # The newest state keeps (marginal) couplings to the old profile's nodes only
         # through a; the new profile nodes are touched by nothing but the prior yet.
         self._deepest_bin = -1
+
+    def _keep_circular(self, idx) -> None:
+        """After a is marginalised out, its fill-in (through the complex TTW rows) couples
+        east and north of what remains (the newest state, w); the solver needs real
+        information there. Keep the exact mean and the circular part of the
+        information, Re Lambda (the east-north cross-covariance of the newest state is
+        dropped: the one approximation, at a hand-over)."""
+        block = self._info[np.ix_(idx, idx)]
+        if not np.any(block.imag):
+            return
+        mean = np.linalg.solve(block, self._eta[idx])
+        self._info[np.ix_(idx, idx)] = block.real
+        self._eta[idx] = block.real @ mean
 
     def _prediction(self, t: float):
         """The last estimate propagated to t, used once: an innovation is only computed
