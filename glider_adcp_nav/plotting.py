@@ -14,13 +14,17 @@ from .errors import DataFileError
 _COLOURS = {"descent": "tab:blue", "ascent": "tab:red", "combined": "tab:purple"}
 
 
-def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
+def plot_solution(solution, path, *, baselines=None, truth=None, compare=None,
+                  note: str = "") -> None:
     """Write a PNG of `solution` (a DiveSolution) to `path`.
 
     Args:
         baselines: optional mapping label -> Track (e.g. dead reckoning) drawn on the
             track panel.
         truth: optional DiveTruth: the true profiles and track are drawn in black.
+        compare: optional second DiveSolution (the consistency check): its profiles and
+            track are drawn dashed in brown.
+        note: a line added to the title (e.g. the consistency figures).
     """
     import matplotlib
 
@@ -38,6 +42,10 @@ def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
             ax.fill_betweenx(prof.depth_m, vel - Z95 * std, vel + Z95 * std, color=colour,
                              alpha=0.25, linewidth=0)
             ax.plot(vel, prof.depth_m, color=colour, label=prof.label)
+    for prof in (compare.profiles if compare is not None else ()):
+        for ax, vel in ((ax_u, prof.velocity_east_m_s), (ax_v, prof.velocity_north_m_s)):
+            ax.plot(vel, prof.depth_m, color="tab:brown", linestyle="--",
+                    label=f"{compare.method} {prof.label}")
     if truth is not None:
         for leg, style in (("descent", "-"), ("ascent", "--")):
             ax_u.plot(getattr(truth, f"{leg}_velocity_east_m_s"), truth.profile_depth_m,
@@ -61,6 +69,9 @@ def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
     for (label, base), colour in zip((baselines or {}).items(),
                                      ("tab:orange", "tab:green", "tab:gray")):
         ax_t.plot(base.east_m, base.north_m, color=colour, linestyle="--", label=label)
+    if compare is not None:
+        ax_t.plot(compare.track.east_m, compare.track.north_m, color="tab:brown",
+                  linestyle="--", label=compare.method)
     if truth is not None:
         te, tn = true_positions(truth, truth.time_s, solution.datum_latitude_deg,
                                 solution.datum_longitude_deg)
@@ -73,7 +84,7 @@ def plot_solution(solution, path, *, baselines=None, truth=None) -> None:
     ax_t.legend(fontsize="small")
     fig.suptitle(f"{solution.method}: status {solution.status.value}, TTW scale "
                  f"{solution.ttw_scale:.3f}, ADCP residual "
-                 f"{solution.adcp_residual_rms_m_s * 100:.1f} cm/s")
+                 f"{solution.adcp_residual_rms_m_s * 100:.1f} cm/s" + (f"\n{note}" if note else ""))
     fig.tight_layout()
     path = Path(path)
     try:

@@ -2,7 +2,10 @@
 
 INPUT is one dive: a bag written by ``simulate`` / ``convert`` or a Seaglider ``p*.nc``
 file (`glider_adcp_nav.io.load.load_dives`). Methods: ``inverse`` (one profile),
-``inverse2`` (descent and ascent profiles), ``statespace`` (joint state-space inversion).
+``inverse2`` (descent and ascent profiles), ``statespace`` (joint state-space inversion),
+``both`` (inverse2 and statespace with the paper's consistency check: their profile RMS
+and DAC difference in the summary and the figure; the statespace product goes to
+OUT_statespace.nc beside OUT.nc).
 ``--config YAML`` holds the estimator's settings, either at the top level or under a
 section named ``inverse`` (for inverse and inverse2) or ``statespace``.
 Writes OUT.nc (CF-1.8, `glider_adcp_nav.io.products`), optionally the summary JSON
@@ -15,7 +18,7 @@ from pathlib import Path
 
 HELP = "estimate the current profile(s) and track of a dive and write CF netCDF products"
 
-METHODS = ("inverse", "inverse2", "statespace")
+METHODS = ("inverse", "inverse2", "statespace", "both")
 
 
 def add_arguments(parser) -> None:
@@ -36,6 +39,8 @@ def add_arguments(parser) -> None:
 
 def load_config(method: str, path):
     """The estimator config for `method` from a YAML file (or the defaults)."""
+    if method == "both":
+        return load_config("inverse2", path), load_config("statespace", path)
     if method == "statespace":
         from ..estimators.statespace import StateSpaceConfig as cls
         section = "statespace"
@@ -59,13 +64,22 @@ def solve(method: str, record, config):
     return solve_state_space(record, config)
 
 
+def statespace_output(path) -> Path:
+    """Where ``--method both`` writes the statespace product: OUT_statespace.nc."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}_statespace{path.suffix or '.nc'}")
+
+
 def run(args) -> int:
     from ..errors import DataFileError
     from ..estimators import baselines
     from ..io.load import load_dives
-    from ..io.products import solution_summary, write_solution_netcdf, write_summary_json
+    from ..io.products import (_json_float, solution_summary, write_solution_netcdf,
+                               write_summary_json)
 
     outputs = [Path(p) for p in (args.output, args.summary_json, args.plot) if p]
+    if args.method == "both":
+        outputs.append(statespace_output(args.output))
     for path in outputs:
         if path.exists() and not args.overwrite:
             raise DataFileError(path, "exists (use --overwrite to replace it)")
@@ -79,9 +93,25 @@ def run(args) -> int:
         from ..io.truth import read_truth_netcdf
         truth = read_truth_netcdf(args.truth)
 
-    solution = solve(args.method, record, config)
+    compare, note = None, ""
+    if args.method == "both":
+        from ..estimators.consistency import consistency
+
+        config, compare_config = config
+        solution = solve("inverse2", record, config)
+        compare = solve("statespace", record, compare_config)
+    else:
+        solution = solve(args.method, record, config)
     write_solution_netcdf(solution, args.output, source=str(args.input))
     summary = solution_summary(solution, truth)
+    if compare is not None:
+        write_solution_netcdf(compare, statespace_output(args.output), source=str(args.input))
+        summary["statespace"] = solution_summary(compare, truth)
+        check = consistency(solution, compare, record.submerged_interval_s)
+        summary.update({key: _json_float(v) for key, v in check.items()})
+        note = (f"inverse2 vs statespace: profile RMS difference "
+                f"{check['consistency_profile_rms_m_s']:.3f} m/s, DAC difference "
+                f"{check['consistency_dac_difference_m_s']:.3f} m/s")
     if args.summary_json:
         write_summary_json(summary, args.summary_json)
     if args.plot:
@@ -91,7 +121,8 @@ def run(args) -> int:
         if record.pre_dive_fix is not None and record.post_dive_fix is not None:
             dac = baselines.dive_averaged_current(record)
             tracks["dead reckoning + DAC"] = baselines.dead_reckon_with_dac(record, *dac)
-        plot_solution(solution, args.plot, baselines=tracks, truth=truth)
+        plot_solution(solution, args.plot, baselines=tracks, truth=truth, compare=compare,
+                      note=note)
     line = (f"{solution.method}: {solution.status.value}, {solution.n_ensembles} ensembles, "
             f"{solution.n_observations} cells, TTW scale {solution.ttw_scale:.3f}, ADCP "
             f"residual {solution.adcp_residual_rms_m_s:.4f} m/s, "
@@ -100,5 +131,8 @@ def run(args) -> int:
         line += (f"; profile RMSE {summary['profile_rmse_m_s']:.4f} m/s, position RMSE "
                  f"{summary['position_rmse_m']:.1f} m")
     print(line)
+    if note:
+        print(note)
     print(f"wrote {args.output}")
     return 0
+

@@ -1,0 +1,65 @@
+"""The consistency check (inverse2 vs statespace) and `process --method both`."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.cli import main
+from glider_adcp_nav.estimators.consistency import consistency, profile_rms_difference
+from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+from glider_adcp_nav.estimators.statespace import solve_state_space
+from glider_adcp_nav.io.bag import write_dive_bag
+from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate_dive(load_scenario("realtime_subset"), 3)
+
+
+@pytest.fixture(scope="module")
+def solutions(sim):
+    return solve_two_profile_inverse(sim.record), solve_state_space(sim.record)
+
+
+def _shifted(solution, shift):
+    """The solution with every profile and the ocean velocity at the glider shifted by
+    the complex `shift` (m/s)."""
+    profiles = tuple(dataclasses.replace(p, velocity_east_m_s=p.velocity_east_m_s + shift.real,
+                                         velocity_north_m_s=p.velocity_north_m_s + shift.imag)
+                     for p in solution.profiles)
+    tr = solution.track
+    track = dataclasses.replace(tr, velocity_otg_east_m_s=tr.velocity_otg_east_m_s + shift.real,
+                                velocity_otg_north_m_s=tr.velocity_otg_north_m_s + shift.imag)
+    return dataclasses.replace(solution, profiles=profiles, track=track)
+
+
+def test_a_known_shift_is_reported_as_its_size(sim, solutions):
+    inverse2, _ = solutions
+    shift = 0.03 - 0.04j
+    rms, n = profile_rms_difference(inverse2, _shifted(inverse2, shift))
+    assert n > 10 and rms == pytest.approx(0.05, abs=1e-9)
+    c = consistency(inverse2, _shifted(inverse2, shift), sim.record.submerged_interval_s)
+    assert c["consistency_dac_difference_m_s"] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_on_a_simulated_dive_the_two_estimators_agree(sim, solutions):
+    c = consistency(*solutions, sim.record.submerged_interval_s)
+    assert c["consistency_profile_rms_m_s"] < 0.05
+    assert c["consistency_dac_difference_m_s"] < 0.02
+
+
+def test_process_method_both_writes_two_products_and_the_check(sim, tmp_path, capsys):
+    bag = tmp_path / "dive.mcap-bag"
+    write_dive_bag(sim.record, bag)
+    out, summary, plot = tmp_path / "o.nc", tmp_path / "s.json", tmp_path / "p.png"
+    assert main(["process", str(bag), "--method", "both", "--output", str(out),
+                 "--summary-json", str(summary), "--plot", str(plot)]) == 0
+    assert "profile RMS difference" in capsys.readouterr().out
+    assert out.exists() and (tmp_path / "o_statespace.nc").exists() and plot.exists()
+    s = json.loads(summary.read_text())
+    assert s["method"] == "inverse2" and s["statespace"]["method"] == "statespace"
+    assert 0 <= s["consistency_profile_rms_m_s"] < 0.05
+    assert np.isfinite(s["consistency_dac_difference_m_s"])
