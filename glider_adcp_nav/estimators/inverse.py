@@ -500,26 +500,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     ig, io, ix, adcp = s.velocity_index, s.profile_index, s.position_index, s.adcp_rows
     n_prof, cp = s.n_profiles, s.cell_profile
     n_cells = adcp.stop - adcp.start
-    weights = np.ones(n_cells)
-    iterations = 0
-    problem = s.problem
-    sigma = problem.sigma.copy()
-    # (the ADCP rows have no TTW-scale term: their residuals are A_adcp y - d_adcp)
-    adcp_design, adcp_data = problem.design[adcp], problem.data[adcp]
-    while True:
-        sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
-        problem = dataclasses.replace(problem, sigma=sigma.copy())
-        sol = solve(problem)
-        iterations += 1
-        if not config.robust or iterations >= config.robust_max_iterations:
-            break
-        r2 = adcp_design @ sol.unknowns - adcp_data
-        r = (r2[:, 0] + 1j * r2[:, 1]) / config.adcp_noise_m_s
-        new = huber_weights(r, config.huber_threshold)
-        settled = np.max(np.abs(new - weights)) < IRLS_WEIGHT_TOL
-        weights = new
-        if settled:
-            break
+    problem, sol, weights, iterations = _fit(s, config, solve)
     x = sol.complex_unknowns
     fit = sol.cross.size > 0
     complex_scale = sol.complex_cross
@@ -612,6 +593,41 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         n_ensembles=len(record.ensembles), n_observations=int(n_cells),
         solve_seconds=time.perf_counter() - started, status=_status(inputs),
         settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def _fit(s: InverseSystem, config: InverseConfig, solve=solve_least_squares):
+    """(problem with the final ADCP sigmas, its solution, Huber weights of the ADCP
+    cells, iterations): the least-squares fit, by IRLS when `config.robust`."""
+    adcp = s.adcp_rows
+    weights = np.ones(adcp.stop - adcp.start)
+    iterations = 0
+    problem = s.problem
+    sigma = problem.sigma.copy()
+    # (the ADCP rows have no TTW-scale term: their residuals are A_adcp y - d_adcp)
+    adcp_design, adcp_data = problem.design[adcp], problem.data[adcp]
+    while True:
+        sigma[adcp] = config.adcp_noise_m_s / np.sqrt(weights)
+        problem = dataclasses.replace(problem, sigma=sigma.copy())
+        sol = solve(problem)
+        iterations += 1
+        if not config.robust or iterations >= config.robust_max_iterations:
+            return problem, sol, weights, iterations
+        r2 = adcp_design @ sol.unknowns - adcp_data
+        r = (r2[:, 0] + 1j * r2[:, 1]) / config.adcp_noise_m_s
+        new = huber_weights(r, config.huber_threshold)
+        settled = np.max(np.abs(new - weights)) < IRLS_WEIGHT_TOL
+        weights = new
+        if settled:
+            return problem, sol, weights, iterations
+
+
+def fitted_inverse_system(record: DiveRecord, config: InverseConfig | None = None, *,
+                          two_profiles: bool = True):
+    """(InverseSystem, its problem with the final IRLS sigmas): the fit as `_solve`
+    makes it, for cross validation (`cross_validation`). Raises like `inverse_system`."""
+    config = InverseConfig() if config is None else config
+    s = inverse_system(record, config, two_profiles=two_profiles)
+    return s, _fit(s, config)[0]
 
 
 def _mean_scale(sol: LeastSquaresSolution, weights) -> tuple[complex, float]:

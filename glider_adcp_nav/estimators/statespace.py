@@ -512,6 +512,7 @@ class _Assembly:
     n_gps: int
     dropped: dict
     gps_time_s: np.ndarray
+    adcp_ensemble: np.ndarray  # the record's ensemble index of each ADCP row
 
 
 def adcp_bin_counts(depth_nodes, cell_depth_m) -> np.ndarray:
@@ -604,6 +605,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     n_cells = 0
+    ens_idx = np.zeros(0, np.int64)
     if ens_keep.any():
         ens_idx, cell_idx = np.nonzero(in_grid & ens_keep[:, None])
         z = record.cell_depth_m[ens_idx, cell_idx]
@@ -628,7 +630,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     blocks.append(profile_prior_rows(config, profile_prior))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
                      counts, profile_prior.has, plane, int(gps_keep.sum()), dropped,
-                     gps_t[gps_keep])
+                     gps_t[gps_keep], ens_idx)
 
 
 def _stack_blocks(blocks, n_states: int, n_profile: int, ns: int = 2):
@@ -720,33 +722,10 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     k = asm.node_time_s.size
     n_prof = nodes_z.size + 1
     n_per = state_size(config)
-    a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
+    a, d, problem, adcp_rows_ = _problem(asm, config)
     n_state = n_per * k
-    # a (the last unknown) alone has complex coefficients: the solver's cross unknowns.
-    shared, data, cross = split_complex_design(a, d, [n_state + n_prof - 1])
-    # Process rows link consecutive nodes only: one separator node cuts the chain.
-    partition = separate_nodes(Partition(np.arange(n_state),
-                                         np.arange(n_state, n_state + n_prof - 1)),
-                               n_per, evenly_spaced_nodes(k, PART_NODES))
-    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition, cross)
-    adcp_rows_ = slice(0, 0)
-    if asm.adcp_block is not None:
-        first = starts[asm.adcp_block]
-        adcp_rows_ = slice(first, first + asm.blocks[asm.adcp_block].n_rows)
-    row_weight = np.ones(a.shape[0])
-    iterations = 0
-    while True:
-        # Huber IRLS on the ADCP rows when `robust` (the rows are whitened: sigma 1).
-        sol = solve_least_squares(replace(problem, sigma=1.0 / np.sqrt(row_weight)))
-        x = np.append(sol.complex_unknowns, sol.complex_cross)
-        iterations += 1
-        if not config.robust or iterations >= config.robust_max_iterations:
-            break
-        new_w = huber_weights((a @ x - d)[adcp_rows_], config.huber_threshold)
-        change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
-        row_weight[adcp_rows_] = new_w
-        if change < 1e-3:
-            break
+    problem, sol, row_weight, iterations = _fit(problem, a, d, adcp_rows_, config)
+    x = np.append(sol.complex_unknowns, sol.complex_cross)
     # (circular noise: east and north variances are equal; the east ones are used)
     var_profile = sol.variance(n_state + np.arange(n_prof - 1))[:, 0]
     exact = grids.exact_std_nodes(k, np.searchsorted(asm.node_time_s, asm.gps_time_s),
@@ -821,6 +800,57 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         adcp_residual_rms_m_s=adcp_rms, n_ensembles=asm.n_ensembles,
         n_observations=asm.n_obs_cells, solve_seconds=time.perf_counter() - started,
         status=status, settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def _problem(asm: _Assembly, config: StateSpaceConfig):
+    """(complex whitened design, data, the LeastSquaresProblem, slice of the ADCP rows)."""
+    k = asm.node_time_s.size
+    n_prof = asm.depth_nodes.size + 1
+    n_per = state_size(config)
+    a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
+    n_state = n_per * k
+    # a (the last unknown) alone has complex coefficients: the solver's cross unknowns.
+    shared, data, cross = split_complex_design(a, d, [n_state + n_prof - 1])
+    # Process rows link consecutive nodes only: one separator node cuts the chain.
+    partition = separate_nodes(Partition(np.arange(n_state),
+                                         np.arange(n_state, n_state + n_prof - 1)),
+                               n_per, evenly_spaced_nodes(k, PART_NODES))
+    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition, cross)
+    adcp_rows_ = slice(0, 0)
+    if asm.adcp_block is not None:
+        first = starts[asm.adcp_block]
+        adcp_rows_ = slice(first, first + asm.blocks[asm.adcp_block].n_rows)
+    return a, d, problem, adcp_rows_
+
+
+def _fit(problem, a, d, adcp_rows_, config: StateSpaceConfig):
+    """(problem with the final row sigmas, solution, row weights, iterations): the fit,
+    by Huber IRLS on the ADCP rows when `robust` (the rows are whitened: sigma 1)."""
+    row_weight = np.ones(a.shape[0])
+    iterations = 0
+    while True:
+        fitted = replace(problem, sigma=1.0 / np.sqrt(row_weight))
+        sol = solve_least_squares(fitted)
+        iterations += 1
+        if not config.robust or iterations >= config.robust_max_iterations:
+            return fitted, sol, row_weight, iterations
+        x = np.append(sol.complex_unknowns, sol.complex_cross)
+        new_w = huber_weights((a @ x - d)[adcp_rows_], config.huber_threshold)
+        change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
+        row_weight[adcp_rows_] = new_w
+        if change < 1e-3:
+            return fitted, sol, row_weight, iterations
+
+
+def fitted_state_space_problem(record: DiveRecord, config: StateSpaceConfig | None = None,
+                               prior: CurrentProfile | None = None):
+    """(problem with the final IRLS sigmas, slice of its ADCP rows, the ensemble index
+    of each ADCP row): the fit as `solve_state_space` makes it, for cross validation
+    (`cross_validation`). The rows are whitened: residual * adcp_cell_noise_m_s is m/s."""
+    config = _check_inputs(record, config)
+    asm = _assemble(record, config, prior, None)
+    a, d, problem, adcp_rows_ = _problem(asm, config)
+    return _fit(problem, a, d, adcp_rows_, config)[0], adcp_rows_, asm.adcp_ensemble
 
 
 def truncate_record(record: DiveRecord, end_time_s: float) -> DiveRecord:
