@@ -63,3 +63,13 @@ def test_process_method_both_writes_two_products_and_the_check(sim, tmp_path, ca
     assert s["method"] == "inverse2" and s["statespace"]["method"] == "statespace"
     assert 0 <= s["consistency_profile_rms_m_s"] < 0.05
     assert np.isfinite(s["consistency_dac_difference_m_s"])
+
+
+def test_process_reports_cv_adcp_rms_and_the_noise_floor(sim, tmp_path):
+    bag = tmp_path / "dive.mcap-bag"
+    write_dive_bag(sim.record, bag)
+    out, summary = tmp_path / "o.nc", tmp_path / "s.json"
+    assert main(["process", str(bag), "--method", "inverse2", "--output", str(out),
+                 "--summary-json", str(summary), "--cv-folds", "4"]) == 0
+    s = json.loads(summary.read_text())
+    assert s["adcp_noise_floor_m_s"] > 0 and s["cv_adcp_rms_m_s"] > 0

@@ -14,6 +14,7 @@ Writes OUT.nc (CF-1.8, `glider_adcp_nav.io.products`), optionally the summary JS
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 HELP = "estimate the current profile(s) and track of a dive and write CF netCDF products"
@@ -33,6 +34,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--truth", metavar="TRUTH.nc",
                         help="simulator truth file: adds RMSE and coverage to the summary")
     parser.add_argument("--config", metavar="YAML", help="estimator settings (YAML)")
+    parser.add_argument("--cv-folds", type=int, default=5, metavar="K",
+                        help="K-fold cross validation over ADCP ensembles: the summary's "
+                             "cv_adcp_rms_m_s (and adcp_noise_floor_m_s); 0 = skip "
+                             "(default 5)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace existing output files instead of refusing")
 
@@ -71,7 +76,8 @@ def statespace_output(path) -> Path:
 
 
 def run(args) -> int:
-    from ..errors import DataFileError
+    from ..errors import ConfigError, DataFileError
+    from ..estimators.cross_validation import adcp_noise_floor, cv_adcp_rms
     from ..estimators import baselines
     from ..io.load import load_dives
     from ..io.products import (_json_float, solution_summary, write_solution_netcdf,
@@ -83,6 +89,8 @@ def run(args) -> int:
     for path in outputs:
         if path.exists() and not args.overwrite:
             raise DataFileError(path, "exists (use --overwrite to replace it)")
+    if args.cv_folds < 0 or args.cv_folds == 1:
+        raise ConfigError("--cv-folds", f"{args.cv_folds} must be 0 (off) or >= 2")
     config = load_config(args.method, args.config)
     records = load_dives(args.input)
     if len(records) != 1:
@@ -104,9 +112,16 @@ def run(args) -> int:
         solution = solve(args.method, record, config)
     write_solution_netcdf(solution, args.output, source=str(args.input))
     summary = solution_summary(solution, truth)
+    summary["adcp_noise_floor_m_s"] = _json_float(adcp_noise_floor(record))
+    if args.cv_folds:
+        summary["cv_adcp_rms_m_s"] = _json_float(cv_adcp_rms(
+            solution.method, record, config, args.cv_folds))
     if compare is not None:
         write_solution_netcdf(compare, statespace_output(args.output), source=str(args.input))
         summary["statespace"] = solution_summary(compare, truth)
+        if args.cv_folds:
+            summary["statespace"]["cv_adcp_rms_m_s"] = _json_float(cv_adcp_rms(
+                "statespace", record, compare_config, args.cv_folds))
         check = consistency(solution, compare, record.submerged_interval_s)
         summary.update({key: _json_float(v) for key, v in check.items()})
         note = (f"inverse2 vs statespace: profile RMS difference "
@@ -131,6 +146,10 @@ def run(args) -> int:
         line += (f"; profile RMSE {summary['profile_rmse_m_s']:.4f} m/s, position RMSE "
                  f"{summary['position_rmse_m']:.1f} m")
     print(line)
+    if args.cv_folds:
+        print(f"CV ADCP RMS ({args.cv_folds}-fold over ensembles) "
+                f"{summary['cv_adcp_rms_m_s'] or math.nan:.4f} m/s, ADCP noise floor "
+                f"{summary['adcp_noise_floor_m_s'] or math.nan:.4f} m/s")
     if note:
         print(note)
     print(f"wrote {args.output}")
