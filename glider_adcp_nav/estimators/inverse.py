@@ -192,6 +192,10 @@ class InverseConfig(ConfigBase):
                                               "s")
     ttw_scale_drift_std: float = setting(0.03, "std of the change of a between "
                                          "neighbouring scale nodes", "1")
+    ttw_scale_per_leg: bool = setting(False, "one constant TTW scale a for the descent "
+                                      "and another for the ascent (split at the deepest "
+                                      "point) instead of a(t) on time nodes: a flight "
+                                      "model whose error depends on the pitch")
     bottom_match_m_s: float = setting(0.005, "two profiles: std of descent minus ascent "
                                       "velocity near the deepest glider depth", "m/s")
     bottom_match_range_m: float = setting(20.0, "two profiles: depth range above the "
@@ -220,7 +224,7 @@ class InverseConfig(ConfigBase):
                             "surface_fix_window_s")
         self.check_positive("gps_error_m", "profile_difference_m_s", allow_zero=True)
         for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor",
-                     "use_surface_fixes"):
+                     "use_surface_fixes", "ttw_scale_per_leg"):
             self.check(name, isinstance(getattr(self, name), bool), "must be true or false")
         self.check_integer("robust_max_iterations", minimum=1)
         self.check_integer("min_ensembles", minimum=2)
@@ -430,7 +434,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     cross = {}
     if config.fit_ttw_scale:
         scale_nodes, scale_weights, coupling, prior_rows, prior_sigma, prior_mean = \
-            _scale_model(t, p_model, sub0, sub1, config)
+            _scale_model(t, p_model, sub0, sub1, config, bottom)
         # 6. the TTW-scale prior: rows in a alone (no shared unknown).
         prior = rows.add(np.zeros((prior_rows.shape[0], 0), np.int64),
                          np.zeros((prior_rows.shape[0], 0)), prior_mean, prior_sigma)
@@ -583,6 +587,9 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         diagnostics["ttw_scale_nodes"] = float(s.scale_nodes_s.size)
         diagnostics["ttw_scale_min"] = float(np.abs(complex_scale).min())
         diagnostics["ttw_scale_max"] = float(np.abs(complex_scale).max())
+        if config.ttw_scale_per_leg:
+            diagnostics["ttw_scale_descent"] = float(abs(complex_scale[0]))
+            diagnostics["ttw_scale_ascent"] = float(abs(complex_scale[1]))
     datum_lat = inputs.anchor_fix.latitude_deg if inputs.anchor_fix else math.nan
     datum_lon = inputs.anchor_fix.longitude_deg if inputs.anchor_fix else math.nan
     return DiveSolution(
@@ -650,15 +657,23 @@ def _scale_interpolation(t, scale_nodes) -> np.ndarray:
     return grids.interpolation_matrix(scale_nodes, t, dense=True)
 
 
-def _scale_model(t, p_model, sub0, sub1, config: InverseConfig):
+def _scale_model(t, p_model, sub0, sub1, config: InverseConfig, bottom_s: float):
     """Scale nodes, their interpolation weights W (k, q) at the time nodes, the TTW-row
     coupling -W p (k, q) and the prior rows of a(t).
 
     Nodes are spread evenly over the submerged interval, at most
     `ttw_scale_node_spacing_s` apart (one node = a constant scale). Prior rows: every
     node a_l = 1 (sigma ttw_scale_prior_std) and neighbours a_{l+1} - a_l = 0 (sigma
-    ttw_scale_drift_std): a random-walk-like drift of the flight model's error.
+    ttw_scale_drift_std): a random-walk-like drift of the flight model's error. With
+    `ttw_scale_per_leg` two independent constants instead, one per leg (nodes at the
+    legs' middles, W the legs' indicators), each with the prior a_l = 1 only.
     """
+    if config.ttw_scale_per_leg:
+        ascent = grids.split_descent_ascent(t, bottom_s).astype(bool)
+        weights = np.column_stack([~ascent, ascent]).astype(float)
+        nodes = np.array([0.5 * (sub0 + bottom_s), 0.5 * (bottom_s + sub1)])
+        return (nodes, weights, -weights * p_model[:, None], np.eye(2),
+                np.full(2, config.ttw_scale_prior_std), np.ones(2, complex))
     span = max(sub1 - sub0, 0.0)
     q = int(math.ceil(span / config.ttw_scale_node_spacing_s)) + 1 if span > 0 else 1
     nodes = np.linspace(sub0, sub1, q) if q > 1 else np.array([0.5 * (sub0 + sub1)])

@@ -128,6 +128,9 @@ class SlidingWindowConfig(StateSpaceConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        self.check("ttw_scale_per_leg", not self.ttw_scale_per_leg,
+                   "the sliding window estimates one TTW scale (a leg's scale is not "
+                   "known before its end)")
         self.check("max_depth_m", self.max_depth_m > 0,
                    "the window needs a fixed depth grid: give a depth > 0")
         self.check_positive("window_s", "max_ttw_speed_m_s", "max_vertical_speed_m_s",

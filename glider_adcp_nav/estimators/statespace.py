@@ -162,6 +162,10 @@ class StateSpaceConfig(ConfigBase):
         20.0, "longest interval between time nodes: longer gaps get filling nodes", "s")
     ttw_scale_prior_std: float = setting(
         0.5, "prior width of the complex TTW scale a around 1 (each of Re a, Im a)", "")
+    ttw_scale_per_leg: bool = setting(
+        False, "one complex TTW scale for the descent and another for the ascent (split "
+               "at the deepest point): a flight model whose error depends on the pitch "
+               "(batch only; the sliding window keeps one scale)")
     initial_position_std_m: float = setting(
         1.0e4, "prior on the first node's position (0 +- this): a placeholder that only "
                "matters when no GPS fix anchors the track", "m")
@@ -206,6 +210,8 @@ class StateSpaceConfig(ConfigBase):
                             "prior_lead_s", "current_anomaly_std_m_s", allow_zero=True)
         self.check_positive("huber_threshold")
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
+        self.check("ttw_scale_per_leg", isinstance(self.ttw_scale_per_leg, bool),
+                   "must be true or false")
         self.check_integer("position_std_max_points")
         self.check_integer("robust_max_iterations", minimum=1)
         if self.max_depth_m:
@@ -346,13 +352,15 @@ def adcp_rows(cell_node, cell_depth_m, cell_velocity, depth_nodes, sigma: float,
 
 
 def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float,
-             ns: int = 2) -> RowBlock:
-    """(v_node - w(z_g) . u_o - b_node - a u_p,model) / sigma = 0, one row per TTW sample."""
+             ns: int = 2, scale_offset=0) -> RowBlock:
+    """(v_node - w(z_g) . u_o - b_node - a u_p,model) / sigma = 0, one row per TTW sample;
+    `scale_offset` (per row, 0 or 1 with a scale per leg) picks the scale a."""
     node = np.atleast_1d(np.asarray(node, np.int64))
     i, w = grids.interpolation_weights(depth_nodes, np.atleast_1d(glider_depth_m))
     n = node.size
     r = np.arange(n)
-    scale = np.full(n, depth_nodes.size)  # index of a among the profile unknowns
+    # index of a among the profile unknowns (the scales follow the depth nodes)
+    scale = depth_nodes.size + np.broadcast_to(np.asarray(scale_offset, np.int64), (n,))
     p = (np.concatenate([r, r, r]), np.concatenate([i, i + 1, scale]),
          np.concatenate([-(1.0 - w) / sigma, -w / sigma,
                          -np.atleast_1d(np.asarray(ttw_model, complex)) / sigma]))
@@ -421,6 +429,11 @@ class ProfilePrior:
     has: np.ndarray
 
 
+def n_scales(config: StateSpaceConfig) -> int:
+    """TTW-scale unknowns after the profile nodes: one per leg or one for the dive."""
+    return 2 if getattr(config, "ttw_scale_per_leg", False) else 1
+
+
 def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
                        with_scale: bool = True) -> RowBlock:
     """Rows of the profile prior, the first differences and (optionally) the TTW-scale
@@ -451,11 +464,12 @@ def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
     rhs.append(np.zeros(nj - 1))
     n += nj - 1
     if with_scale:
-        rows.append([n])
-        cols.append([nj])
-        vals.append([1.0 / config.ttw_scale_prior_std])
-        rhs.append([1.0 / config.ttw_scale_prior_std])
-        n += 1
+        q = n_scales(config)
+        rows.append(n + np.arange(q))
+        cols.append(nj + np.arange(q))
+        vals.append(np.full(q, 1.0 / config.ttw_scale_prior_std))
+        rhs.append(np.full(q, 1.0 / config.ttw_scale_prior_std))
+        n += q
     return _block(n, p=(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)),
                   rhs=np.concatenate(rhs))
 
@@ -618,8 +632,11 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         n_cells = z.size
     if ttw_keep.any():
         up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
+        leg = 0
+        if config.ttw_scale_per_leg:
+            leg = grids.split_descent_ascent(ttw_t[ttw_keep], record.bottom_time_s)
         blocks.append(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep], up[ttw_keep],
-                               nodes_z, config.ttw_model_error_m_s, ns))
+                               nodes_z, config.ttw_model_error_m_s, ns, leg))
     if gps_keep.any():
         fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
         east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
@@ -675,8 +692,8 @@ def state_space_system(record: DiveRecord, config: StateSpaceConfig | None = Non
     """Assemble the rows of `solve_state_space` (same arguments) without solving."""
     config = _check_inputs(record, config)
     asm = _assemble(record, config, prior, datum)
-    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size, asm.depth_nodes.size + 1,
-                            state_size(config))
+    a, d, _ = _stack_blocks(asm.blocks, asm.node_time_s.size,
+                            asm.depth_nodes.size + n_scales(config), state_size(config))
     return StateSpaceSystem(a, d, asm.node_time_s, asm.depth_nodes)
 
 
@@ -720,14 +737,13 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     asm = _assemble(record, config, prior, datum)
     nodes_z = asm.depth_nodes
     k = asm.node_time_s.size
-    n_prof = nodes_z.size + 1
     n_per = state_size(config)
     a, d, problem, adcp_rows_ = _problem(asm, config)
     n_state = n_per * k
     problem, sol, row_weight, iterations = _fit(problem, a, d, adcp_rows_, config)
     x = np.append(sol.complex_unknowns, sol.complex_cross)
     # (circular noise: east and north variances are equal; the east ones are used)
-    var_profile = sol.variance(n_state + np.arange(n_prof - 1))[:, 0]
+    var_profile = sol.variance(n_state + np.arange(nodes_z.size))[:, 0]
     exact = grids.exact_std_nodes(k, np.searchsorted(asm.node_time_s, asm.gps_time_s),
                                   config.position_std_max_points)
     var_pos = sol.variance(n_per * exact)[:, 0]
@@ -738,7 +754,13 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     pos, vel = x_states[0::n_per], x_states[1::n_per]
     # The water the glider flies through moves at u_o(z_g) + b: TTW = v - u_o(z_g) - b.
     anomaly = x_states[2::n_per] if n_per == 3 else np.zeros(k, complex)
-    u_o, scale = x[n_per * k:-1], complex(x[-1])
+    q = n_scales(config)
+    u_o, scales = x[n_per * k:-q], x[-q:]
+    # the reported scale: the legs' scales weighted by their TTW samples
+    leg_weight = np.array([1.0]) if q == 1 else np.array(
+        [np.sum(record.ttw_time_s <= record.bottom_time_s),
+         np.sum(record.ttw_time_s > record.bottom_time_s)], float)
+    scale = complex(leg_weight @ scales / max(leg_weight.sum(), 1.0))
     glider_z = record.glider_depth_at(asm.node_time_s)
     ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
         - 1j * np.interp(glider_z, nodes_z, u_o.imag)
@@ -789,6 +811,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                    # inverse's variance_factor counts them)
                    "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) / max(dof, 1)),
                    "ttw_scale_std": float(math.sqrt(max(sol.cross_covariance[0, 0], 0.0))),
+                   **({"ttw_scale_descent": float(abs(scales[0])),
+                       "ttw_scale_ascent": float(abs(scales[1]))} if q == 2 else {}),
                    "robust_iterations": float(iterations if config.robust else 0),
                    "adcp_cells_downweighted": float(np.sum(row_weight[adcp_rows_] < 1.0)),
                    **{k2: float(v) for k2, v in asm.dropped.items()}}
@@ -805,15 +829,16 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
 def _problem(asm: _Assembly, config: StateSpaceConfig):
     """(complex whitened design, data, the LeastSquaresProblem, slice of the ADCP rows)."""
     k = asm.node_time_s.size
-    n_prof = asm.depth_nodes.size + 1
+    q = n_scales(config)
+    n_prof = asm.depth_nodes.size + q
     n_per = state_size(config)
     a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
     n_state = n_per * k
-    # a (the last unknown) alone has complex coefficients: the solver's cross unknowns.
-    shared, data, cross = split_complex_design(a, d, [n_state + n_prof - 1])
+    # a (the last unknowns) alone have complex coefficients: the solver's cross unknowns.
+    shared, data, cross = split_complex_design(a, d, n_state + n_prof - q + np.arange(q))
     # Process rows link consecutive nodes only: one separator node cuts the chain.
     partition = separate_nodes(Partition(np.arange(n_state),
-                                         np.arange(n_state, n_state + n_prof - 1)),
+                                         np.arange(n_state, n_state + n_prof - q)),
                                n_per, evenly_spaced_nodes(k, PART_NODES))
     problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition, cross)
     adcp_rows_ = slice(0, 0)

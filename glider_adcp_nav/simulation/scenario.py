@@ -31,7 +31,8 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 #: The bundled named scenarios (files ``scenarios/<name>.yaml``).
 SCENARIO_NAMES = ("paper_like", "realtime_subset", "downlooking_shallow", "strong_shear",
-                  "tidal", "model_slow", "turning", "raw_realtime", "declination")
+                  "tidal", "model_slow", "turning", "raw_realtime", "declination",
+                  "leg_model_error")
 
 _ORIENTATIONS = ("up", "down")
 _OSCILLATION_MODES = ("barotropic", "mode1")
@@ -107,6 +108,9 @@ class DiveScenario(ConfigBase):
 
     # --- hydrodynamic flight model ------------------------------------------------------
     ttw_scale: float = setting(1.1, "true TTW speed / model TTW speed", "1")
+    ascent_ttw_scale: float = setting(0.0, "true TTW speed / model TTW speed after the "
+                                      "deepest point (a flight model whose error differs "
+                                      "between descent and ascent); 0 = ttw_scale", "1")
     ttw_heading_offset_deg: float = setting(0.0, "model TTW direction minus true "
                                             "direction", "deg")
     ttw_speed_noise_fraction: float = setting(0.03, "relative std of the model speed "
@@ -270,6 +274,8 @@ class DiveScenario(ConfigBase):
         self.check("surface_depth_m", self.surface_depth_m < 2.0,
                    "must be shallower than 2 m (the submerged threshold)")
         self.check("ttw_scale", 0.3 <= self.ttw_scale <= 3.0, "must be in [0.3, 3]")
+        self.check("ascent_ttw_scale", self.ascent_ttw_scale == 0.0
+                   or 0.3 <= self.ascent_ttw_scale <= 3.0, "must be 0 or in [0.3, 3]")
         for name in ("surface_current_east_m_s", "surface_current_north_m_s",
                      "deep_current_east_m_s", "deep_current_north_m_s",
                      "structure_amplitude_m_s", "finestructure_amplitude_m_s",

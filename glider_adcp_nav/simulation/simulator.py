@@ -181,8 +181,11 @@ def _flight_model(s: DiveScenario, rng, flight: FlightPath):
                    int(round(s.ttw_interval_s / dt)))
     drift = ar1(rng, flight.time_s.size, s.ttw_drift_fraction, s.ttw_drift_correlation_s,
                 dt)[ti]
+    scale = np.full(ti.size, s.ttw_scale)
+    if s.ascent_ttw_scale:
+        scale[ti > flight.bottom_index] = s.ascent_ttw_scale
     gain = np.maximum(1.0 + drift + s.ttw_speed_noise_fraction
-                      * rng.standard_normal(ti.size), 0.0) / s.ttw_scale
+                      * rng.standard_normal(ti.size), 0.0) / scale
     direction = (flight.yaw_rad[ti] - math.radians(s.ttw_heading_offset_deg)
                  + math.radians(s.ttw_heading_noise_deg) * rng.standard_normal(ti.size))
     speed = flight.ttw_speed_m_s[ti] * gain
