@@ -84,7 +84,8 @@ def plot_solution(solution, path, *, baselines=None, truth=None, compare=None,
     ax_t.legend(fontsize="small")
     fig.suptitle(f"{solution.method}: status {solution.status.value}, TTW scale "
                  f"{solution.ttw_scale:.3f}, ADCP residual "
-                 f"{solution.adcp_residual_rms_m_s * 100:.1f} cm/s" + (f"\n{note}" if note else ""))
+                 f"{solution.adcp_residual_rms_m_s * 100:.1f} cm/s"
+                 + (f"\n{note}" if note else ""))
     fig.tight_layout()
     path = Path(path)
     try:

@@ -213,3 +213,25 @@ def test_huber_weights():
     np.testing.assert_allclose(w, [1.0, 1.0, 0.5, 1.5 / 4])
     with pytest.raises(ValueError):
         huber_weights([1.0], 0.0)
+
+
+@pytest.mark.parametrize("n_cross", [0, 2])
+def test_hat_trace_estimates_the_dense_hat_diagonal(n_cross):
+    """Hutchinson's estimate of tr(H) over a row group matches the dense hat matrix
+    (to its sampling error) and `with_data` equals a fresh solve."""
+    problem, _ = chain_problem(n_cross=n_cross)
+    sol = solve_least_squares(problem)
+    a = problem.design.toarray()
+    z = np.zeros_like(a)
+    c = problem.cross
+    be, bn = np.hstack([c.real, -c.imag]), np.hstack([c.imag, c.real])
+    w = np.concatenate([problem.sigma] * 2)[:, None]
+    stacked = np.block([[a, z, be], [z, a, bn]]) / w
+    hat = stacked @ np.linalg.solve(stacked.T @ stacked, stacked.T)
+    rows = np.arange(0, 60)
+    r = problem.design.shape[0]
+    exact = np.trace(hat[np.ix_(rows, rows)]) + np.trace(hat[np.ix_(rows + r, rows + r)])
+    estimate = problem.hat_trace(sol, rows, n_probes=400, seed=1)
+    assert estimate == pytest.approx(exact, rel=0.05)
+    again = sol.with_data(*problem.right_hand_sides(problem.data))
+    np.testing.assert_allclose(again.unknowns, sol.unknowns, rtol=1e-10, atol=1e-12)

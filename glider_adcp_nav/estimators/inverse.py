@@ -145,6 +145,15 @@ INTEGRATION_ERROR_M = 0.01
 #: would save one iteration (~1.3 ms) but moves real profiles by up to 0.27 std.
 IRLS_WEIGHT_TOL = 0.05
 
+#: Variance-component estimation of the TTW sigma: at most this many re-fits, stopping
+#: when the sigma changes by less than VCE_TOL (relative); Hutchinson probes per trace;
+#: the estimate is kept within VCE_SIGMA_RANGE_M_S (a dive without usable TTW rows
+#: must not drive it to 0 or infinity).
+VCE_MAX_ITERATIONS = 6
+VCE_TOL = 0.03
+VCE_PROBES = 8
+VCE_SIGMA_RANGE_M_S = (0.005, 0.5)
+
 #: Error (m/s) of the placeholder TTW row at submerged nodes the flight model does not
 #: cover: larger than any glider speed, so the row carries no real information.
 UNCOVERED_TTW_NOISE_M_S = 1.0
@@ -192,6 +201,10 @@ class InverseConfig(ConfigBase):
                                               "s")
     ttw_scale_drift_std: float = setting(0.03, "std of the change of a between "
                                          "neighbouring scale nodes", "1")
+    estimate_ttw_noise: bool = setting(False, "estimate the TTW rows' sigma from the dive "
+                                       "(variance-component estimation: chi2 of the TTW "
+                                       "residuals over their redundancy), starting from "
+                                       "ttw_noise_m_s")
     ttw_scale_per_leg: bool = setting(False, "one constant TTW scale a for the descent "
                                       "and another for the ascent (split at the deepest "
                                       "point) instead of a(t) on time nodes: a flight "
@@ -224,7 +237,7 @@ class InverseConfig(ConfigBase):
                             "surface_fix_window_s")
         self.check_positive("gps_error_m", "profile_difference_m_s", allow_zero=True)
         for name in ("fit_ttw_scale", "robust", "scale_by_variance_factor",
-                     "use_surface_fixes", "ttw_scale_per_leg"):
+                     "use_surface_fixes", "ttw_scale_per_leg", "estimate_ttw_noise"):
             self.check(name, isinstance(getattr(self, name), bool), "must be true or false")
         self.check_integer("robust_max_iterations", minimum=1)
         self.check_integer("min_ensembles", minimum=2)
@@ -311,6 +324,9 @@ class InverseSystem:
     profile_index: tuple
     position_index: int
     adcp_rows: slice                # the ADCP rows (1), the only ones IRLS reweights
+    ttw_rows: slice                 # the TTW rows (2)
+    ttw_flight: np.ndarray          # TTW rows with the flight model's sigma (submerged,
+                                    # covered): the ones whose sigma VCE estimates
     cell_profile: np.ndarray        # profile of each ADCP cell (0 descent / 1 ascent)
     node_profile: np.ndarray        # profile of each time node
     at_surface: np.ndarray          # time nodes outside the submerged interval
@@ -445,7 +461,9 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     return InverseSystem(
         problem=problem, inputs=inputs, time_s=t, glider_depth_m=z_g, depth_m=depth,
         n_profiles=n_prof, velocity_index=ig, profile_index=tuple(io), position_index=ix,
-        adcp_rows=adcp, cell_profile=cp, node_profile=gp, at_surface=at_surface,
+        adcp_rows=adcp, ttw_rows=ttw,
+        ttw_flight=~uncovered & ~at_surface, cell_profile=cp, node_profile=gp,
+        at_surface=at_surface,
         fix_nodes=fix_nodes, scale_nodes_s=scale_nodes, scale_weights=scale_weights,
         ttw_depth_node=gbase, ttw_depth_weight=gw)
 
@@ -504,7 +522,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
     ig, io, ix, adcp = s.velocity_index, s.profile_index, s.position_index, s.adcp_rows
     n_prof, cp = s.n_profiles, s.cell_profile
     n_cells = adcp.stop - adcp.start
-    problem, sol, weights, iterations = _fit(s, config, solve)
+    problem, sol, weights, iterations, ttw_sigma = _fit(s, config, solve)
     x = sol.complex_unknowns
     fit = sol.cross.size > 0
     complex_scale = sol.complex_cross
@@ -576,6 +594,7 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
         "variance_factor": float(variance_factor),
         "variance_scale_applied": float(scale),
         "robust_iterations": float(iterations),
+        "ttw_noise_m_s": float(ttw_sigma),
         "downweighted_cells": float(np.sum(weights < 1.0)),
         "n_time_nodes": float(k),
         "n_depth_nodes": float(m),
@@ -603,12 +622,39 @@ def _solve(record: DiveRecord, config, two_profiles: bool,
 
 
 def _fit(s: InverseSystem, config: InverseConfig, solve=solve_least_squares):
-    """(problem with the final ADCP sigmas, its solution, Huber weights of the ADCP
-    cells, iterations): the least-squares fit, by IRLS when `config.robust`."""
+    """(problem with the final sigmas, its solution, Huber weights of the ADCP cells,
+    iterations, TTW sigma m/s): the least-squares fit, by IRLS when `config.robust`;
+    with `estimate_ttw_noise` repeated with the TTW sigma from variance-component
+    estimation (Helmert: sigma^2 <- sigma^2 chi2_ttw / redundancy_ttw, the redundancy
+    2 n - tr(H_ttw) by Hutchinson probes) until it settles."""
+    ttw_sigma = config.ttw_noise_m_s
+    rows = np.arange(s.ttw_rows.start, s.ttw_rows.stop)[s.ttw_flight]
+    estimate = config.estimate_ttw_noise and rows.size >= 2
+    iterations = 0
+    for _ in range(VCE_MAX_ITERATIONS if estimate else 1):
+        sigma = s.problem.sigma.copy()
+        sigma[rows] = ttw_sigma
+        problem, sol, weights, its = _irls(s, dataclasses.replace(s.problem, sigma=sigma),
+                                           config, solve)
+        iterations += its
+        if not estimate:
+            break
+        r = problem.residuals(sol)[rows]
+        redundancy = 2 * rows.size - problem.hat_trace(sol, rows, VCE_PROBES)
+        new = ttw_sigma * math.sqrt(np.sum(r ** 2) / ttw_sigma ** 2 / max(redundancy, 1.0))
+        new = float(np.clip(new, *VCE_SIGMA_RANGE_M_S))
+        settled = abs(new / ttw_sigma - 1.0) < VCE_TOL
+        ttw_sigma = new
+        if settled:
+            break
+    return problem, sol, weights, iterations, ttw_sigma
+
+
+def _irls(s: InverseSystem, problem, config: InverseConfig, solve):
+    """(problem with the final ADCP sigmas, its solution, Huber weights, iterations)."""
     adcp = s.adcp_rows
     weights = np.ones(adcp.stop - adcp.start)
     iterations = 0
-    problem = s.problem
     sigma = problem.sigma.copy()
     # (the ADCP rows have no TTW-scale term: their residuals are A_adcp y - d_adcp)
     adcp_design, adcp_data = problem.design[adcp], problem.data[adcp]

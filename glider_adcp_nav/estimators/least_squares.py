@@ -172,14 +172,41 @@ class LeastSquaresProblem:
         dense = np.zeros((n_d, n_d))
         dd = (i >= n_c) & (j >= n_c)
         dense[i[dd] - n_c, j[dd] - n_c] = v[dd]
-        rhs = (awt @ np.asarray(self.data, dtype=float))[part.order]
         rows, c = self._cross_rows
         wc = w[rows, None] * c                                     # W c
         at_rows = a[rows].T.tocsr()
         k = (at_rows @ wc.real + 1j * (at_rows @ wc.imag))[part.order]   # A^T W c
-        d = self.data[rows, 0] + 1j * self.data[rows, 1]
+        rhs, cross_rhs = self.right_hand_sides(self.data)
         return NormalEquations(part, band, coupling, dense, rhs, k, c.conj().T @ wc,
-                               wc.conj().T @ d)
+                               cross_rhs)
+
+    def right_hand_sides(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """(A^T W d in solver order (n, 2), c^H W d (q,)) for data d (r, 2)."""
+        data = np.asarray(data, dtype=float)
+        w = 1.0 / self.sigma ** 2
+        rhs = (self.design.T @ (w[:, None] * data))[self.partition.order]
+        rows, c = self._cross_rows
+        d = data[rows, 0] + 1j * data[rows, 1]
+        return rhs, (w[rows, None] * c).conj().T @ d
+
+    def hat_trace(self, solution: "LeastSquaresSolution", rows, n_probes: int = 8,
+                  seed: int = 0) -> float:
+        """Estimate of the sum of the hat-matrix diagonal over `rows` (both components,
+        whitened): Hutchinson's trace estimator, z^T H_gg z averaged over Rademacher
+        probes z, each one solve with the factors of `solution` (no refactorisation).
+        2 len(rows) minus it is those rows' redundancy (variance-component estimation)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        rng = np.random.default_rng(seed)
+        total = 0.0
+        for _ in range(n_probes):
+            z = rng.choice([-1.0, 1.0], size=(rows.size, 2))
+            data = np.zeros_like(self.data)
+            data[rows] = z * self.sigma[rows, None]
+            # (residuals() subtracts the problem's own data: add it back for A y + c a)
+            fitted = self.residuals(solution.with_data(*self.right_hand_sides(data))) \
+                + self.data
+            total += float(np.sum(z * fitted[rows] / self.sigma[rows, None]))
+        return total / n_probes
 
     def residuals(self, solution: "LeastSquaresSolution") -> np.ndarray:
         """A y + c a - d of every row as (r, 2) [east, north]."""
@@ -388,6 +415,7 @@ class LeastSquaresSolution:
 
     def __init__(self, normal: NormalEquations, factor: _ChainFactor):
         self.partition = normal.partition
+        self._normal = normal
         self._factor = factor
         k = normal.cross_coupling
         q = k.shape[1]
@@ -415,6 +443,12 @@ class LeastSquaresSolution:
             self.cross_covariance = np.zeros((0, 0))
         y = h - np.column_stack([self._gain[0] @ self.cross, self._gain[1] @ self.cross])
         self.unknowns = y[self.partition.position]
+
+    def with_data(self, rhs, cross_rhs) -> "LeastSquaresSolution":
+        """The solution of the same normal matrix for other right-hand sides (the
+        factors are reused)."""
+        return LeastSquaresSolution(dataclasses.replace(self._normal, rhs=rhs,
+                                                        cross_rhs=cross_rhs), self._factor)
 
     @property
     def complex_unknowns(self) -> np.ndarray:
