@@ -51,25 +51,25 @@ def test_on_a_simulated_dive_the_two_estimators_agree(sim, solutions):
     assert c["consistency_dac_difference_m_s"] < 0.02
 
 
-def test_process_method_both_writes_two_products_and_the_check(sim, tmp_path, capsys):
+def test_process_consistency_and_cv_keys(sim, tmp_path, capsys):
     bag = tmp_path / "dive.mcap-bag"
     write_dive_bag(sim.record, bag)
     out, summary, plot = tmp_path / "o.nc", tmp_path / "s.json", tmp_path / "p.png"
-    assert main(["process", str(bag), "--method", "both", "--output", str(out),
-                 "--summary-json", str(summary), "--plot", str(plot)]) == 0
-    assert "profile RMS difference" in capsys.readouterr().out
-    assert out.exists() and (tmp_path / "o_statespace.nc").exists() and plot.exists()
+    assert main(["process", str(bag), "--method", "inverse2", "--output", str(out),
+                 "--summary-json", str(summary), "--plot", str(plot), "--consistency",
+                 "--cv-folds", "4"]) == 0
+    printed = capsys.readouterr().out
+    assert "profile RMS difference" in printed and "CV ADCP RMS" in printed
+    assert plot.exists()
     s = json.loads(summary.read_text())
-    assert s["method"] == "inverse2" and s["statespace"]["method"] == "statespace"
     assert 0 <= s["consistency_profile_rms_m_s"] < 0.05
     assert np.isfinite(s["consistency_dac_difference_m_s"])
+    assert s["adcp_noise_floor_m_s"] > 0 and s["cv_adcp_rms_m_s"] > 0
+    assert s["statespace_cv_adcp_rms_m_s"] > 0
 
 
-def test_process_reports_cv_adcp_rms_and_the_noise_floor(sim, tmp_path):
+def test_process_consistency_needs_inverse2(sim, tmp_path):
     bag = tmp_path / "dive.mcap-bag"
     write_dive_bag(sim.record, bag)
-    out, summary = tmp_path / "o.nc", tmp_path / "s.json"
-    assert main(["process", str(bag), "--method", "inverse2", "--output", str(out),
-                 "--summary-json", str(summary), "--cv-folds", "4"]) == 0
-    s = json.loads(summary.read_text())
-    assert s["adcp_noise_floor_m_s"] > 0 and s["cv_adcp_rms_m_s"] > 0
+    assert main(["process", str(bag), "--method", "statespace", "--output",
+                 str(tmp_path / "o.nc"), "--consistency"]) == 2
