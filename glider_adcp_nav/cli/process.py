@@ -96,6 +96,11 @@ def run(args) -> int:
 
     if args.jobs < 1:
         raise ConfigError("--jobs", f"{args.jobs} must be at least 1")
+    if args.cv_folds < 0 or args.cv_folds == 1:
+        raise ConfigError("--cv-folds", f"{args.cv_folds} must be 0 (off) or >= 2")
+    if args.consistency and args.method != "inverse2":
+        raise ConfigError("--consistency", "compares inverse2 with statespace: use "
+                                           "--method inverse2")
     options = reader_options(args)
     config = load_config(args.method, args.config)
     history = getattr(args, "command_line", "glider-adcp-nav process")
@@ -104,11 +109,6 @@ def run(args) -> int:
     if args.output.endswith(".nc") and not Path(args.output).is_dir():
         raise ConfigError("--output", f"{args.output} names a file; several dives or a "
                                       "mission directory write into a directory")
-    if args.cv_folds < 0 or args.cv_folds == 1:
-        raise ConfigError("--cv-folds", f"{args.cv_folds} must be 0 (off) or >= 2")
-    if args.consistency and args.method != "inverse2":
-        raise ConfigError("--consistency", "compares inverse2 with statespace: use "
-                                           "--method inverse2")
     for flag in ("summary_json", "plot", "truth", "consistency", "cv_folds"):
         if getattr(args, flag):
             raise ConfigError("--" + flag.replace("_", "-"),
