@@ -1,7 +1,7 @@
 """The paper's consistency check on a real dive: two estimators, the same data.
 
 Without ground truth, the two-profile inverse and the state space are compared with
-each other (docs/method.md section 10):
+each other (docs/method.md section 13):
 - profile RMS difference: the state-space profile against the inverse's descent and
   ascent profiles averaged (where only one leg has a value, that leg), the RMS of the
   vector difference over the depth bins where both have a finite value;

@@ -1,6 +1,6 @@
 """Skill on real dives without ground truth: k-fold cross validation over whole ADCP
 ensembles, and the ADCP noise floor it should be compared with (docs/method.md
-section 10).
+section 13).
 
 - `cv_adcp_rms`: the ensembles are dealt into `n_folds` folds in time order
   (ensemble i -> fold i mod n_folds); each fold's ADCP rows are removed (their sigma
