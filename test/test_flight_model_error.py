@@ -79,3 +79,17 @@ def test_per_leg_profile_is_as_good_as_the_correct_model(sims, name):
     one = [skill.profile_rmse(solve(s.record, cls()).profiles, s.truth) for s in sims]
     assert np.mean(leg) <= 1.10 * np.mean(oracle)
     assert np.mean(leg) < np.mean(one)      # the one-scale model is the wrong one here
+
+
+def test_estimated_ttw_noise_follows_the_flight_model_error():
+    """VCE of the TTW sigma: a flight model with 5x the speed noise and 6x the direction
+    noise gets a clearly larger sigma; both inside the allowed range."""
+    base = load_scenario("realtime_subset")
+    noisy = base.replace(ttw_speed_noise_fraction=0.15, ttw_heading_noise_deg=12.0)
+    config = InverseConfig(estimate_ttw_noise=True)
+    quiet_sigma = solve_two_profile_inverse(simulate_dive(base, 4).record,
+                                            config).diagnostics["ttw_noise_m_s"]
+    noisy_sigma = solve_two_profile_inverse(simulate_dive(noisy, 4).record,
+                                            config).diagnostics["ttw_noise_m_s"]
+    assert 0.005 < quiet_sigma < noisy_sigma < 0.5
+    assert noisy_sigma > 1.5 * quiet_sigma
