@@ -108,6 +108,9 @@
       time_step_s: 20.0
       # prior width of the complex TTW scale a around 1 (each of Re a, Im a). Default: 0.5
       ttw_scale_prior_std: 0.5
+      # one complex TTW scale for the descent and another for the ascent (batch only; the
+      # sliding window keeps one scale and refuses true). Default: false
+      ttw_scale_per_leg: false
       # prior on the first node's position (0 +- this): a placeholder that only matters when
       # no GPS fix anchors the track [m]. Default: 10000.0
       initial_position_std_m: 10000.0

@@ -94,6 +94,11 @@
       fit_ttw_scale: true
       # one-sigma width of the prior a ~ 1 (in speed factor; arg a in rad) [1]. Default: 0.5
       ttw_scale_prior_std: 0.5
+      # estimate the TTW rows' sigma from the dive (variance-component estimation),
+      # starting from ttw_noise_m_s. Default: false
+      estimate_ttw_noise: false
+      # one constant TTW scale for the descent and another for the ascent. Default: false
+      ttw_scale_per_leg: false
       # two profiles: prior std of descent minus ascent at the top of the dive (a random walk
       # up from the bottom; 0 = no such prior) [m/s]. Default: 0.1
       profile_difference_m_s: 0.1
@@ -166,6 +171,8 @@
       time_step_s: 20.0
       # prior width of the complex TTW scale a around 1 (each of Re a, Im a). Default: 0.5
       ttw_scale_prior_std: 0.5
+      # one complex TTW scale for the descent and another for the ascent. Default: false
+      ttw_scale_per_leg: false
       # prior on the first node's position (0 +- this): a placeholder that only matters when
       # no GPS fix anchors the track [m]. Default: 10000.0
       initial_position_std_m: 10000.0

@@ -247,7 +247,10 @@ def test_named_scenarios_are_realistic(dives):
         sub = true_at > 0.1
         # model speed = true / ttw_scale * (1 + 3 % AR(1) drift of 30 min + 3 % white):
         # over >= 0.8 h the drift's mean has std <= 3 % / sqrt(1.5); 3 sigma ~ 7 %
-        assert abs(np.median(model[sub] / true_at[sub]) * s.ttw_scale - 1) < 0.07, name
+        # (leg_model_error: another scale after the deepest point)
+        scale = np.where((r.ttw_time_s > tr.bottom_time_s) & (s.ascent_ttw_scale > 0),
+                         s.ascent_ttw_scale, s.ttw_scale)
+        assert abs(np.median(model[sub] / true_at[sub] * scale[sub]) - 1) < 0.07, name
         up = s.adcp_orientation == "up"
         present = np.isfinite(r.cell_depth_m)
         assert np.all((r.cell_depth_m < ens_z[:, None])[present] == up), name

@@ -19,7 +19,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scenario", default="paper_like",
                         help="a scenario name (paper_like, realtime_subset, "
                              "downlooking_shallow, strong_shear, tidal, model_slow, "
-                             "turning, raw_realtime, declination) or a scenario "
+                             "turning, raw_realtime, declination, leg_model_error) or a "
+                             "scenario "
                              "YAML file "
                              "(default paper_like)")
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
