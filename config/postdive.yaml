@@ -106,6 +106,13 @@
       ttw_scale_node_spacing_s: 1800.0
       # std of the change of a between neighbouring scale nodes [1]. Default: 0.03
       ttw_scale_drift_std: 0.03
+      # estimate the TTW rows' sigma from the dive (variance-component estimation: chi2 of the
+      # TTW residuals over their redundancy), starting from ttw_noise_m_s. Default: false
+      estimate_ttw_noise: false
+      # one constant TTW scale a for the descent and another for the ascent (split at the
+      # deepest point) instead of a(t) on time nodes: a flight model whose error depends on
+      # the pitch. Default: false
+      ttw_scale_per_leg: false
       # two profiles: std of descent minus ascent velocity near the deepest glider depth
       # [m/s]. Default: 0.005
       bottom_match_m_s: 0.005
@@ -170,6 +177,10 @@
       time_step_s: 20.0
       # prior width of the complex TTW scale a around 1 (each of Re a, Im a). Default: 0.5
       ttw_scale_prior_std: 0.5
+      # one complex TTW scale for the descent and another for the ascent (split at the deepest
+      # point): a flight model whose error depends on the pitch (batch only; the sliding
+      # window keeps one scale). Default: false
+      ttw_scale_per_leg: false
       # prior on the first node's position (0 +- this): a placeholder that only matters when
       # no GPS fix anchors the track [m]. Default: 10000.0
       initial_position_std_m: 10000.0

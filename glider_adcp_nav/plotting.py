@@ -126,10 +126,12 @@ def dive_title(metadata, time_s) -> str:
     return ", ".join(p for p in (who or name or "dive", when))
 
 
-def plot_dive(solution, loaded, path, *, truth=None) -> None:
+def plot_dive(solution, loaded, path, *, truth=None, compare=None, note: str = "") -> None:
     """`plot_solution` of a dive as read (`glider_adcp_nav.io.load.LoadedDive`): the
     dead-reckoning baselines, the file's APL-UW profiles, the basestation and GPS DACs
-    and the post-dive fix when the input has them, and a title naming the dive."""
+    and the post-dive fix when the input has them, and a title naming the dive.
+    `compare`: a second DiveSolution (the consistency check) whose profiles and track
+    are drawn too; `note`: a further title line (its figures)."""
     import math
 
     from .errors import GliderAdcpNavError
@@ -153,6 +155,11 @@ def plot_dive(solution, loaded, path, *, truth=None) -> None:
                                       solution.datum_longitude_deg)
             post_fix = plane.to_enu(post.latitude_deg, post.longitude_deg)
     references = {}
+    if compare is not None:
+        tracks[compare.method] = compare.track
+        for prof in compare.profiles:
+            references[f"{compare.method} {prof.label}"] = (
+                prof.depth_m, prof.velocity_east_m_s, prof.velocity_north_m_s)
     dive = loaded.seaglider
     if dive is not None:
         summary = dive.summary or {}
@@ -164,7 +171,8 @@ def plot_dive(solution, loaded, path, *, truth=None) -> None:
             for leg in ("descent", "ascent"):
                 references[f"APL-UW {leg}"] = dive.reference.profile(leg)
     plot_solution(solution, path, baselines=tracks, truth=truth,
-                  title=dive_title(record.metadata, record.depth_time_s[0]),
+                  title=dive_title(record.metadata, record.depth_time_s[0])
+                  + (f"\n{note}" if note else ""),
                   references=references, dac_m_s=dacs, post_dive_fix_m=post_fix)
 
 

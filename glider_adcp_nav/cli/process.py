@@ -9,10 +9,15 @@ the mission file ``DIR/mission_<method>.nc``, the summary table (printed and
 section (`glider_adcp_nav.batch`). Exit status: 0 every dive done, 1 some dives
 failed (listed), 2 a usage error. ``--config YAML``: the estimator's settings, at the
 top level or under ``inverse`` (inverse, inverse2) or ``statespace``.
+One dive, ``--consistency`` (method inverse2): also solves the state space and adds the
+paper's check to the summary and the figure (inverse2 vs statespace profile RMS and DAC
+difference, `estimators.consistency`); ``--cv-folds K``: the K-fold CV ADCP RMS over
+ensembles and the ADCP noise floor (`estimators.cross_validation`).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -45,6 +50,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--figures", action="store_true",
                         help="mission: a PNG per dive and the mission section plot")
     parser.add_argument("--config", metavar="YAML", help="estimator settings (YAML)")
+    parser.add_argument("--consistency", action="store_true",
+                        help="one dive, inverse2: also solve the state space; the summary "
+                             "and the figure give their profile RMS and DAC difference")
+    parser.add_argument("--cv-folds", type=int, default=0, metavar="K",
+                        help="one dive: K-fold cross validation over ADCP ensembles "
+                             "(cv_adcp_rms_m_s and adcp_noise_floor_m_s in the summary; "
+                             "0 = off, the default)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace existing outputs (mission: redo dives already done)")
     parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
@@ -86,6 +98,11 @@ def run(args) -> int:
 
     if args.jobs < 1:
         raise ConfigError("--jobs", f"{args.jobs} must be at least 1")
+    if args.cv_folds < 0 or args.cv_folds == 1:
+        raise ConfigError("--cv-folds", f"{args.cv_folds} must be 0 (off) or >= 2")
+    if args.consistency and args.method != "inverse2":
+        raise ConfigError("--consistency", "compares inverse2 with statespace: use "
+                                           "--method inverse2")
     options = reader_options(args)
     config = load_config(args.method, args.config)
     history = getattr(args, "command_line", "glider-adcp-nav process")
@@ -94,7 +111,7 @@ def run(args) -> int:
     if args.output.endswith(".nc") and not Path(args.output).is_dir():
         raise ConfigError("--output", f"{args.output} names a file; several dives or a "
                                       "mission directory write into a directory")
-    for flag in ("summary_json", "plot", "truth"):
+    for flag in ("summary_json", "plot", "truth", "consistency", "cv_folds"):
         if getattr(args, flag):
             raise ConfigError("--" + flag.replace("_", "-"),
                               "applies to one dive; a mission writes its summary CSV "
@@ -127,6 +144,7 @@ def _run_single(args, options, config, history) -> int:
     summary = solution_summary(read_solution_netcdf(product), truth)
     summary.update({k: row.get(k) for k in ("orientation", "orientation_source",
                                             "rejected_total", "warnings")})
+    lines = _skill_checks(args, options, summary, config, truth)
     if args.summary_json:
         write_summary_json(summary, args.summary_json)
     if not args.quiet:
@@ -138,8 +156,52 @@ def _run_single(args, options, config, history) -> int:
             line += (f"; profile RMSE {summary['profile_rmse_m_s']:.4f} m/s, position "
                      f"RMSE {summary['position_rmse_m']:.1f} m")
         print(line)
+        for line in lines:
+            print(line)
     print(f"wrote {product}")
     return 0
+
+
+def _skill_checks(args, options, summary, config, truth) -> list[str]:
+    """Add the --consistency and --cv-folds keys to `summary` (redrawing the figure
+    with the state space); the lines to print."""
+    if not (args.consistency or args.cv_folds):
+        return []
+    from ..estimators.consistency import consistency
+    from ..estimators.cross_validation import adcp_noise_floor, cv_adcp_rms
+    from ..io.load import load_dive
+    from ..io.products import _json_float, read_solution_netcdf
+
+    loaded = load_dive(args.inputs[0], options)
+    record, lines = loaded.record, []
+    if args.cv_folds:
+        summary["cv_adcp_rms_m_s"] = _json_float(cv_adcp_rms(args.method, record, config,
+                                                             args.cv_folds))
+        summary["adcp_noise_floor_m_s"] = _json_float(adcp_noise_floor(record))
+        lines.append(f"CV ADCP RMS ({args.cv_folds}-fold over ensembles) "
+                     f"{summary['cv_adcp_rms_m_s'] or math.nan:.4f} m/s, ADCP noise floor "
+                     f"{summary['adcp_noise_floor_m_s'] or math.nan:.4f} m/s")
+    if args.consistency:
+        from ..estimators.statespace import solve_state_space
+
+        ss_config = load_config("statespace", args.config)
+        solution = read_solution_netcdf(args.output)
+        compare = solve_state_space(record, ss_config)
+        check = consistency(solution, compare, record.submerged_interval_s)
+        summary.update({k: _json_float(v) for k, v in check.items()})
+        summary["statespace_ttw_scale"] = _json_float(compare.ttw_scale)
+        if args.cv_folds:
+            summary["statespace_cv_adcp_rms_m_s"] = _json_float(
+                cv_adcp_rms("statespace", record, ss_config, args.cv_folds))
+        note = (f"inverse2 vs statespace: profile RMS difference "
+                f"{check['consistency_profile_rms_m_s']:.3f} m/s, DAC difference "
+                f"{check['consistency_dac_difference_m_s']:.3f} m/s")
+        lines.append(note)
+        if args.plot:
+            from ..plotting import plot_dive
+
+            plot_dive(solution, loaded, args.plot, truth=truth, compare=compare, note=note)
+    return lines
 
 
 def _print_dive(row, args) -> None:

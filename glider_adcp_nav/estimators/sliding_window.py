@@ -177,6 +177,9 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
         super().__post_init__()
         self.check_positive("ttw_scale_change_std", "surface_layer_change_m_s",
                             "post_dive_surface_layer_std_m_s")
+        self.check("ttw_scale_per_leg", not self.ttw_scale_per_leg,
+                   "the sliding window estimates one TTW scale (a leg's scale is not "
+                   "known before its end)")
         self.check("max_depth_m", self.max_depth_m > 0,
                    "the window needs a fixed depth grid: give a depth > 0")
         self.check_limits()

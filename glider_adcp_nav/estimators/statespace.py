@@ -166,6 +166,10 @@ class StateSpaceConfig(ConfigBase):
         20.0, "longest interval between time nodes: longer gaps get filling nodes", "s")
     ttw_scale_prior_std: float = setting(
         0.5, "prior width of the complex TTW scale a around 1 (each of Re a, Im a)", "")
+    ttw_scale_per_leg: bool = setting(
+        False, "one complex TTW scale for the descent and another for the ascent (split "
+               "at the deepest point): a flight model whose error depends on the pitch "
+               "(batch only; the sliding window keeps one scale)")
     initial_position_std_m: float = setting(
         1.0e4, "prior on the first node's position (0 +- this): a placeholder that only "
                "matters when no GPS fix anchors the track", "m")
@@ -215,6 +219,8 @@ class StateSpaceConfig(ConfigBase):
                             "prior_lead_s", "current_anomaly_std_m_s", allow_zero=True)
         self.check_positive("huber_threshold")
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
+        self.check("ttw_scale_per_leg", isinstance(self.ttw_scale_per_leg, bool),
+                   "must be true or false")
         self.check_integer("position_std_max_points")
         self.check_integer("robust_max_iterations", minimum=1)
         if self.max_depth_m:
@@ -230,9 +236,9 @@ PART_NODES = 320
 
 
 def profile_unknowns(config: StateSpaceConfig, n_depth_nodes: int) -> int:
-    """Unknowns of the dense block: u_o on the depth nodes, a (column J) and, with the
-    surface layer on, w (column J + 1)."""
-    return n_depth_nodes + 1 + (config.surface_layer_std_m_s > 0)
+    """Unknowns of the dense block: u_o on the depth nodes, a (column J), with the
+    surface layer on w (column J + 1), with a scale per leg the ascent's a (last)."""
+    return n_depth_nodes + (config.surface_layer_std_m_s > 0) + n_scales(config)
 
 
 def state_size(config: StateSpaceConfig) -> int:
@@ -361,16 +367,19 @@ def adcp_rows(cell_node, cell_depth_m, cell_velocity, depth_nodes, sigma: float,
 
 
 def ttw_rows(node, glider_depth_m, ttw_model, depth_nodes, sigma: float,
-             ns: int = 2, surface_layer: bool = False) -> RowBlock:
+             ns: int = 2, surface_layer: bool = False, scale_offset=0) -> RowBlock:
     """(v_node - w(z_g) . u_o - b_node - a u_p,model [- w_s]) / sigma = 0, one row per TTW
     sample; with `surface_layer` the samples at the surface (z_g <= SUBMERGED_DEPTH_M,
-    where the model says 0 and the glider drifts) also see w_s, as the surface rows."""
+    where the model says 0 and the glider drifts) also see w_s, as the surface rows.
+    `scale_offset` (per row, 0 or 1 with a scale per leg) picks the scale a: the descent's
+    (or the dive's) at column J, the ascent's after w (`scale_columns`)."""
     node = np.atleast_1d(np.asarray(node, np.int64))
     z_g = np.atleast_1d(np.asarray(glider_depth_m, float))
     i, w = grids.interpolation_weights(depth_nodes, z_g)
     n = node.size
     r = np.arange(n)
-    scale = np.full(n, depth_nodes.size)  # index of a among the profile unknowns
+    offset = np.broadcast_to(np.asarray(scale_offset, np.int64), (n,))
+    scale = depth_nodes.size + offset * (1 + int(surface_layer))  # a's column (see above)
     rows, cols = [r, r, r], [i, i + 1, scale]
     vals = [-(1.0 - w) / sigma, -w / sigma, -np.atleast_1d(np.asarray(ttw_model, complex)) / sigma]
     if surface_layer:
@@ -455,6 +464,20 @@ def scalar_prior_rows(column: int, mean: complex, std: float) -> RowBlock:
     return _block(1, p=([0], [column], [1.0 / std]), rhs=[mean / std])
 
 
+def n_scales(config: StateSpaceConfig) -> int:
+    """TTW-scale unknowns after the profile nodes: one per leg or one for the dive."""
+    return 2 if getattr(config, "ttw_scale_per_leg", False) else 1
+
+
+def scale_columns(config: StateSpaceConfig, n_depth_nodes: int) -> np.ndarray:
+    """Columns of the TTW scales among the profile unknowns [u_o (J), a (J), w (J + 1,
+    with the surface layer), the ascent's a (last, with a scale per leg)]."""
+    first = [n_depth_nodes]
+    if n_scales(config) == 2:
+        first.append(n_depth_nodes + 1 + (config.surface_layer_std_m_s > 0))
+    return np.array(first, np.int64)
+
+
 def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
                        with_scale: bool = True) -> RowBlock:
     """Rows of the profile prior, the first differences and (optionally) the TTW-scale
@@ -488,7 +511,8 @@ def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
                                  np.concatenate(vals)), rhs=np.concatenate(rhs))
     if not with_scale:
         return profile_block
-    blocks = [profile_block, scalar_prior_rows(nj, 1.0, config.ttw_scale_prior_std)]
+    blocks = [profile_block] + [scalar_prior_rows(int(c), 1.0, config.ttw_scale_prior_std)
+                                for c in scale_columns(config, nj)]
     if config.surface_layer_std_m_s > 0:
         blocks.append(scalar_prior_rows(nj + 1, 0.0, config.surface_layer_std_m_s))
     return stack_row_blocks(blocks)
@@ -556,6 +580,7 @@ class _Assembly:
     n_gps: int
     dropped: dict
     gps_time_s: np.ndarray
+    adcp_ensemble: np.ndarray  # the record's ensemble index of each ADCP row
 
 
 def adcp_bin_counts(depth_nodes, cell_depth_m) -> np.ndarray:
@@ -652,6 +677,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     n_cells = 0
+    ens_idx = np.zeros(0, np.int64)
     if ens_keep.any():
         ens_idx, cell_idx = np.nonzero(in_grid & ens_keep[:, None])
         z = record.cell_depth_m[ens_idx, cell_idx]
@@ -664,9 +690,12 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         n_cells = z.size
     if ttw_keep.any():
         up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
+        leg = 0
+        if config.ttw_scale_per_leg:
+            leg = grids.split_descent_ascent(ttw_t[ttw_keep], record.bottom_time_s)
         blocks.append(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep], up[ttw_keep],
                                nodes_z, config.ttw_model_error_m_s, ns,
-                               config.surface_layer_std_m_s > 0))
+                               config.surface_layer_std_m_s > 0, leg))
     if gps_keep.any():
         fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
         east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
@@ -677,7 +706,7 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     blocks.append(profile_prior_rows(config, profile_prior))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
                      counts, profile_prior.has, plane, int(gps_keep.sum()), dropped,
-                     gps_t[gps_keep])
+                     gps_t[gps_keep], ens_idx)
 
 
 def _stack_blocks(blocks, n_states: int, n_profile: int, ns: int = 2):
@@ -770,36 +799,12 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     nj = nodes_z.size
     n_prof = profile_unknowns(config, nj)
     n_per = state_size(config)
-    a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
+    a, d, problem, adcp_rows_ = _problem(asm, config)
     n_state = n_per * k
-    # a (column nj of the profile block) alone has complex coefficients: the solver's
-    # cross unknown; the shared unknowns are [states, u_o, w (with the surface layer)].
-    shared, data, cross = split_complex_design(a, d, [n_state + nj])
-    # Process rows link consecutive nodes only: one separator node cuts the chain.
-    partition = separate_nodes(Partition(np.arange(n_state),
-                                         np.arange(n_state, n_state + n_prof - 1)),
-                               n_per, evenly_spaced_nodes(k, PART_NODES))
-    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition, cross)
-    adcp_rows_ = slice(0, 0)
-    if asm.adcp_block is not None:
-        first = starts[asm.adcp_block]
-        adcp_rows_ = slice(first, first + asm.blocks[asm.adcp_block].n_rows)
-    row_weight = np.ones(a.shape[0])
-    iterations = 0
-    while True:
-        # Huber IRLS on the ADCP rows when `robust` (the rows are whitened: sigma 1).
-        sol = solve_least_squares(replace(problem, sigma=1.0 / np.sqrt(row_weight)))
-        x = np.insert(sol.complex_unknowns, n_state + nj, sol.complex_cross)
-        iterations += 1
-        if not config.robust or iterations >= config.robust_max_iterations:
-            break
-        new_w = huber_weights((a @ x - d)[adcp_rows_], config.huber_threshold)
-        change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
-        row_weight[adcp_rows_] = new_w
-        if change < 1e-3:
-            break
+    problem, sol, row_weight, iterations = _fit(problem, a, d, adcp_rows_, config)
+    x = _full_solution(sol, a.shape[1], n_state + scale_columns(config, nj))
     # (circular noise: east and north variances are equal; the east ones are used)
-    var_profile = sol.variance(n_state + np.arange(n_prof - 1))[:, 0]
+    var_profile = sol.variance(n_state + np.arange(n_prof - n_scales(config)))[:, 0]
     # (a fix may share the node just before it: samples close in time share a node)
     fix_nodes = np.searchsorted(asm.node_time_s, asm.gps_time_s, "right") - 1
     exact = grids.exact_std_nodes(k, fix_nodes, config.position_std_max_points)
@@ -811,7 +816,14 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     pos, vel = x_states[0::n_per], x_states[1::n_per]
     # The water the glider flies through moves at u_o(z_g) + b: TTW = v - u_o(z_g) - b.
     anomaly = x_states[2::n_per] if n_per == 3 else np.zeros(k, complex)
-    u_o, scale = x[n_per * k:n_per * k + nj], complex(x[n_per * k + nj])
+    q = n_scales(config)
+    u_o = x[n_per * k:n_per * k + nj]
+    scales = x[n_per * k + scale_columns(config, nj)]
+    # the reported scale: the legs' scales weighted by their TTW samples
+    leg_weight = np.array([1.0]) if q == 1 else np.array(
+        [np.sum(record.ttw_time_s <= record.bottom_time_s),
+         np.sum(record.ttw_time_s > record.bottom_time_s)], float)
+    scale = complex(leg_weight @ scales / max(leg_weight.sum(), 1.0))
     glider_z = record.glider_depth_at(asm.node_time_s)
     ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
         - 1j * np.interp(glider_z, nodes_z, u_o.imag)
@@ -863,10 +875,12 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                    "chi2_per_dof": float(np.sum(np.abs(residual) ** 2) / max(dof, 1)),
                    "ttw_scale_std": float(math.sqrt(max(sol.cross_covariance[0, 0], 0.0))),
                    "ttw_scale_re": scale.real, "ttw_scale_im": scale.imag,
+                   **({"ttw_scale_descent": float(abs(scales[0])),
+                       "ttw_scale_ascent": float(abs(scales[1]))} if q == 2 else {}),
                    "robust_iterations": float(iterations if config.robust else 0),
                    "adcp_cells_downweighted": float(np.sum(row_weight[adcp_rows_] < 1.0)),
                    **{k2: float(v) for k2, v in asm.dropped.items()}}
-    if n_prof > nj + 1:  # the surface layer w and its std
+    if config.surface_layer_std_m_s > 0:  # the surface layer w and its std
         layer = complex(x[n_per * k + nj + 1])
         diagnostics.update(surface_layer_east_m_s=layer.real,
                            surface_layer_north_m_s=layer.imag,
@@ -880,6 +894,72 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         adcp_residual_rms_m_s=adcp_rms, n_ensembles=asm.n_ensembles,
         n_observations=asm.n_obs_cells, solve_seconds=time.perf_counter() - started,
         status=status, settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def _problem(asm: _Assembly, config: StateSpaceConfig):
+    """(complex whitened design, data, the LeastSquaresProblem, slice of the ADCP rows)."""
+    k = asm.node_time_s.size
+    nj = asm.depth_nodes.size
+    n_prof = profile_unknowns(config, nj)
+    n_per = state_size(config)
+    a, d, starts = _stack_blocks(asm.blocks, k, n_prof, n_per)
+    n_state = n_per * k
+    # The TTW scales alone have complex coefficients: the solver's cross unknowns; the
+    # shared unknowns are [states, u_o, w (with the surface layer)].
+    cross_columns = n_state + scale_columns(config, nj)
+    shared, data, cross = split_complex_design(a, d, cross_columns)
+    # Process rows link consecutive nodes only: one separator node cuts the chain.
+    partition = separate_nodes(Partition(np.arange(n_state),
+                                         np.arange(n_state, n_state + n_prof
+                                                   - cross_columns.size)),
+                               n_per, evenly_spaced_nodes(k, PART_NODES))
+    problem = LeastSquaresProblem(shared, np.ones(a.shape[0]), data, partition, cross)
+    adcp_rows_ = slice(0, 0)
+    if asm.adcp_block is not None:
+        first = starts[asm.adcp_block]
+        adcp_rows_ = slice(first, first + asm.blocks[asm.adcp_block].n_rows)
+    return a, d, problem, adcp_rows_
+
+
+def _full_solution(sol, n_unknowns: int, cross_columns) -> np.ndarray:
+    """The complex solution over every column of the design: the shared unknowns in their
+    order, the cross unknowns (TTW scales) at `cross_columns`."""
+    x = np.empty(n_unknowns, complex)
+    shared = np.ones(n_unknowns, bool)
+    shared[cross_columns] = False
+    x[shared] = sol.complex_unknowns
+    x[cross_columns] = sol.complex_cross
+    return x
+
+
+def _fit(problem, a, d, adcp_rows_, config: StateSpaceConfig):
+    """(problem with the final row sigmas, solution, row weights, iterations): the fit,
+    by Huber IRLS on the ADCP rows when `robust` (the rows are whitened: sigma 1)."""
+    row_weight = np.ones(a.shape[0])
+    iterations = 0
+    while True:
+        fitted = replace(problem, sigma=1.0 / np.sqrt(row_weight))
+        sol = solve_least_squares(fitted)
+        iterations += 1
+        if not config.robust or iterations >= config.robust_max_iterations:
+            return fitted, sol, row_weight, iterations
+        residual = problem.residuals(sol)[adcp_rows_]       # whitened: sigma 1
+        new_w = huber_weights(residual[:, 0] + 1j * residual[:, 1], config.huber_threshold)
+        change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
+        row_weight[adcp_rows_] = new_w
+        if change < 1e-3:
+            return fitted, sol, row_weight, iterations
+
+
+def fitted_state_space_problem(record: DiveRecord, config: StateSpaceConfig | None = None,
+                               prior: CurrentProfile | None = None):
+    """(problem with the final IRLS sigmas, slice of its ADCP rows, the ensemble index
+    of each ADCP row): the fit as `solve_state_space` makes it, for cross validation
+    (`cross_validation`). The rows are whitened: residual * adcp_cell_noise_m_s is m/s."""
+    config = _check_inputs(record, config)
+    asm = _assemble(record, config, prior, None)
+    a, d, problem, adcp_rows_ = _problem(asm, config)
+    return _fit(problem, a, d, adcp_rows_, config)[0], adcp_rows_, asm.adcp_ensemble
 
 
 def truncate_record(record: DiveRecord, end_time_s: float) -> DiveRecord:
