@@ -31,8 +31,15 @@ def per_call_us(func, *args, repeat=2000):
 
 
 def samples():
-    from glider_adcp_nav.types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample,
-                                       GliderState, GpsFix, TtwSample)
+    from glider_adcp_nav.types import (
+        AdcpEnsemble,
+        Attitude,
+        CurrentProfile,
+        DepthSample,
+        GliderState,
+        GpsFix,
+        TtwSample,
+    )
     n = 30
     ens = AdcpEnsemble(T0, np.arange(n) * 2.0 + 10, np.arange(n) * 2.0 + 1, np.full(n, 0.1),
                        np.full(n, -0.1), np.zeros(n), np.ones(n))

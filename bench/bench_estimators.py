@@ -44,8 +44,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLA
 import numpy as np  # noqa: E402
 
 from glider_adcp_nav.estimators import baselines, skill  # noqa: E402
-from glider_adcp_nav.estimators.inverse import (InverseConfig,  # noqa: E402
-                                                solve_inverse, solve_two_profile_inverse)
+from glider_adcp_nav.estimators.inverse import (  # noqa: E402
+    InverseConfig,
+    solve_inverse,
+    solve_two_profile_inverse,
+)
 from glider_adcp_nav.estimators.statespace import solve_state_space  # noqa: E402
 from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
 
@@ -95,8 +98,10 @@ def cases():
 def window_update_times(n_dives: int = 3) -> tuple[list[float], list[float]]:
     """(wall, cpu) s of add_ensemble + estimate() per ensemble over a real-time-subset
     mission."""
-    from glider_adcp_nav.estimators.sliding_window import (SlidingWindowConfig,
-                                                           SlidingWindowEstimator)
+    from glider_adcp_nav.estimators.sliding_window import (
+        SlidingWindowConfig,
+        SlidingWindowEstimator,
+    )
     from glider_adcp_nav.simulation import iter_mission
     add = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
            "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}

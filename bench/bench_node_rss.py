@@ -45,7 +45,6 @@ def main() -> int:
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="bench_rss_"))
 
     import rclpy
-    from msg_adapters import ros as adapters
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
@@ -54,6 +53,7 @@ def main() -> int:
     from glider_adcp_nav.nodes.graph import quiet_domain_id
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
     from glider_adcp_nav.simulation import iter_mission, load_scenario
+    from msg_adapters import ros as adapters
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=quiet_domain_id())

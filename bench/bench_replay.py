@@ -20,17 +20,17 @@ from __future__ import annotations
 
 import argparse
 import os
-
-import numpy as np
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from glider_adcp_nav.dive import DiveRecord  # noqa: E402
 from glider_adcp_nav.io.bag import write_dive_bag  # noqa: E402
 from glider_adcp_nav.nodes.graph import run_graph  # noqa: E402
-from glider_adcp_nav.dive import DiveRecord  # noqa: E402
 from glider_adcp_nav.simulation import load_scenario, simulate_dive, simulate_mission  # noqa: E402
 
 

@@ -37,16 +37,16 @@ state-space solve time.
    post-dive fix, minus the fix; east and north) within 1.96 sigma (state covariance
    carried to the fix time plus the fix's own variance). The window is skipped.
 
-6. With --missions N [--jobs J] [--seeds S...] [--cache DIR]: navigate_records over N-dive missions (seeds 1 and 2)
-   of six scenarios and real_like, and over the shared real Seaglider missions (when
-   present: GLIDER_ADCP_NAV_SEAGLIDER_DATA or ../shared/data/seaglider), for each of
-   the CANDIDATES window settings: per candidate the later-dive medians of the window
-   and the four baselines, the ratios, the worst dive against the previous-DAC
-   baseline and the coverage of the 95 % surfacing intervals (as in 5); the default's
-   per-dive table (as `navigate` prints it); then leave-one-mission-out cross
-   validation: each mission judged with the candidate that scores best (median window
-   / previous-DAC over later dives) on all the other missions -- the held-out figures.
-   The window is skipped.
+6. With --missions N [--jobs J] [--seeds S...] [--cache DIR]: navigate_records over N-dive
+   missions (seeds 1 and 2) of six scenarios and real_like, and over the shared real
+   Seaglider missions (when present: GLIDER_ADCP_NAV_SEAGLIDER_DATA or
+   ../shared/data/seaglider), for each of the CANDIDATES window settings: per candidate
+   the later-dive medians of the window and the four baselines, the ratios, the worst dive
+   against the previous-DAC baseline and the coverage of the 95 % surfacing intervals (as
+   in 5); the default's per-dive table (as `navigate` prints it); then
+   leave-one-mission-out cross validation: each mission judged with the candidate that
+   scores best (median window / previous-DAC over later dives) on all the other missions
+   -- the held-out figures. The window is skipped.
 
 7. With --statistics N [--seeds S...]: per mission (real and simulated) the medians of
    the ADCP near-cell TTW ratio, the dive-to-dive change of the submerged current and
@@ -60,21 +60,23 @@ for these sizes (thread wake-ups dominate); the figures print which setting ran.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import time
 import tracemalloc
-
-import math
 from pathlib import Path
 
 import numpy as np
 
-from glider_adcp_nav.estimators.mission import navigate_records
 from glider_adcp_nav.estimators import baselines, skill
+from glider_adcp_nav.estimators.mission import navigate_records
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
-from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, solve_state_space,
-                                                   state_space_system)
+from glider_adcp_nav.estimators.statespace import (
+    StateSpaceConfig,
+    solve_state_space,
+    state_space_system,
+)
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import SCENARIO_NAMES, iter_mission, load_scenario, simulate_dive
 

@@ -17,8 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from glider_adcp_nav.estimators.sliding_window import (SlidingWindowConfig,  # noqa: E402
-                                                       SlidingWindowEstimator)
+from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator  # noqa: E402
 from glider_adcp_nav.simulation import load_scenario, simulate_dive  # noqa: E402
 
 ADD = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",

@@ -6,10 +6,16 @@ angles, ADCP velocity sign) are stated once, in `glider_adcp_nav.types`.
 """
 
 from .dive import DiveRecord
-from .errors import (ConfigError, DataFileError, EstimationError, GliderAdcpNavError,
-                     ValidationError)
-from .types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, GliderState,
-                    GpsFix, TtwSample)
+from .errors import ConfigError, DataFileError, EstimationError, GliderAdcpNavError, ValidationError
+from .types import (
+                     AdcpEnsemble,
+                     Attitude,
+                     CurrentProfile,
+                     DepthSample,
+                     GliderState,
+                     GpsFix,
+                     TtwSample,
+)
 
 __version__ = "0.1.0"
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import heapq
 from collections import Counter
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Iterator, Mapping
 
 import numpy as np
 
@@ -72,7 +72,7 @@ class DiveRecord:
     # --- construction -----------------------------------------------------------------
     @classmethod
     def from_unsorted(cls, *, ensembles=(), depths=(), attitudes=(), ttw=(), gps_fixes=(),
-                      metadata=None) -> tuple["DiveRecord", Counter]:
+                      metadata=None) -> tuple[DiveRecord, Counter]:
         """Sort each stream by time and drop samples whose time repeats an earlier one.
 
         Returns the record and a Counter of removed samples by reason

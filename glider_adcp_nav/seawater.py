@@ -30,6 +30,7 @@ def pressure_from_depth(depth_m, latitude_deg):
     for _ in range(6):
         h = 1e-3
         f = depth_from_pressure(p, latitude_deg) - z
-        df = (depth_from_pressure(p + h, latitude_deg) - depth_from_pressure(p - h, latitude_deg)) / (2 * h)
+        df = (depth_from_pressure(p + h, latitude_deg)
+              - depth_from_pressure(p - h, latitude_deg)) / (2 * h)
         p = p - f / df
     return p

@@ -10,13 +10,25 @@ This package module imports neither: it re-exports the kit-free API (errors, the
 table, time conversions, PointCloud2 helpers). The contract is docs/topics.md.
 """
 
-from .convert import (ENSEMBLE_FIELDS, time_ns_from_stamp, time_ns_from_time_s,
-                      time_s_from_stamp, time_s_from_time_ns)
+from .convert import (
+                      ENSEMBLE_FIELDS,
+                      time_ns_from_stamp,
+                      time_ns_from_time_s,
+                      time_s_from_stamp,
+                      time_s_from_time_ns,
+)
 from .errors import REASONS, MessageAdapterError
 from .fields import pack_columns, read_columns
 from .kits import RclpyKit, RosbagsKit, msgtype_of
-from .topics import (INPUT_STREAMS, OUTPUT_TOPICS, QOS_PROFILES, TOPICS, QosSpec, TopicSpec,
-                     topic_name)
+from .topics import (
+                      INPUT_STREAMS,
+                      OUTPUT_TOPICS,
+                      QOS_PROFILES,
+                      TOPICS,
+                      QosSpec,
+                      TopicSpec,
+                      topic_name,
+)
 
 __all__ = [
     "ENSEMBLE_FIELDS", "INPUT_STREAMS", "MessageAdapterError", "OUTPUT_TOPICS", "QOS_PROFILES",

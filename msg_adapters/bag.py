@@ -33,8 +33,14 @@ def bag_qos(name: str):
     """rosbags `Qos` of a QoS profile name or topic name, for bag metadata (so that
     `ros2 bag play` republishes latched topics as transient-local and inputs reliable):
     what a publisher of the topic offers."""
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     if name in TOPICS:
         name = TOPICS[name].publisher_qos

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import array
 import importlib
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -53,13 +53,13 @@ class RclpyKit:
     name = "rclpy"
 
     @staticmethod
-    @lru_cache(maxsize=None)
+    @cache
     def _class(msgtype: str):
         pkg, _, name = msgtype.split("/")
         return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
     @staticmethod
-    @lru_cache(maxsize=None)
+    @cache
     def _field_types(msgtype: str) -> dict:
         return RclpyKit._class(msgtype).get_fields_and_field_types()
 

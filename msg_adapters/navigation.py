@@ -32,11 +32,24 @@ from glider_adcp_nav import frames
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.types import Attitude, GliderState
 
-from .convert import (COVARIANCE_TYPE_APPROXIMATED, COVARIANCE_TYPE_KNOWN,
-                      COVARIANCE_TYPE_UNKNOWN, NAVSATFIX,
-                      NOT_MEASURED, SERVICE_UNKNOWN, STATUS_FIX, STATUS_NO_FIX, adapts,
-                      attitude_from_quaternion_msg, expect_type, finite, float_array, header,
-                      header_time_s, navsat_status)
+from .convert import (
+    COVARIANCE_TYPE_APPROXIMATED,
+    COVARIANCE_TYPE_KNOWN,
+    COVARIANCE_TYPE_UNKNOWN,
+    NAVSATFIX,
+    NOT_MEASURED,
+    SERVICE_UNKNOWN,
+    STATUS_FIX,
+    STATUS_NO_FIX,
+    adapts,
+    attitude_from_quaternion_msg,
+    expect_type,
+    finite,
+    float_array,
+    header,
+    header_time_s,
+    navsat_status,
+)
 from .errors import MessageAdapterError
 from .topics import BASE_FRAME, MAP_FRAME
 

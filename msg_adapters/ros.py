@@ -7,8 +7,8 @@ rclpy message packages, not rclpy itself; rclpy.init is never needed for convers
 
 from __future__ import annotations
 
-from .frontend import public_api
 from .errors import MessageAdapterError
+from .frontend import public_api
 from .kits import RclpyKit
 from .topics import QOS_PROFILES, TOPICS
 

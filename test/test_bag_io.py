@@ -18,8 +18,13 @@ import yaml
 from glider_adcp_nav import seawater
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import DataFileError
-from glider_adcp_nav.io.bag import (FALLBACK_LATITUDE_DEG, BagRecorder, iter_bag_raw,
-                                    read_dive_bag, write_dive_bag)
+from glider_adcp_nav.io.bag import (
+    FALLBACK_LATITUDE_DEG,
+    BagRecorder,
+    iter_bag_raw,
+    read_dive_bag,
+    write_dive_bag,
+)
 from glider_adcp_nav.types import AdcpEnsemble, Attitude, DepthSample, GpsFix, TtwSample
 from msg_adapters import bag as adapters
 from msg_adapters import time_ns_from_time_s
@@ -105,7 +110,7 @@ def test_bag_layout_is_mcap_with_header_stamps_as_bag_time(record, written):
     assert times == sorted(times)
     expected = sorted(time_ns_from_time_s(t) for t, _, _ in record.iter_samples())
     assert times == expected
-    for topic, msgtype, time_ns, data in raw:
+    for _topic, msgtype, time_ns, data in raw:
         msg = adapters.deserialize(data, msgtype)
         assert adapters.time_ns_from_stamp(msg.header.stamp) == time_ns
 

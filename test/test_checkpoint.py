@@ -14,14 +14,13 @@ import sys
 import textwrap
 
 import pytest
+from test_sliding_window import ADD
+from test_statespace import small_scenario
 
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from glider_adcp_nav.io.bag import read_dive_bag, write_dive_bag
 from glider_adcp_nav.nodes import checkpoint
 from glider_adcp_nav.simulation import simulate_dive
-
-from test_sliding_window import ADD
-from test_statespace import small_scenario
 
 CONFIG = dict(max_depth_m=150.0)
 
@@ -110,7 +109,7 @@ def test_kill_9_mid_dive_then_resume_gives_the_same_surfacing_estimate(dive, tmp
 
 def test_checkpoint_of_another_dive_or_config_is_not_resumed(dive, tmp_path):
     est = SlidingWindowEstimator(SlidingWindowConfig(**CONFIG))
-    for t, stream, sample in list(dive.record.iter_samples())[:200]:
+    for _t, stream, sample in list(dive.record.iter_samples())[:200]:
         getattr(est, ADD[stream])(sample)
     path = tmp_path / "c.npz"
     checkpoint.save(est, path)

@@ -96,7 +96,7 @@ def test_each_node_executable_starts_and_exits_zero_on_sigint(colcon_install, tm
                     waiting.discard(exe)
             time.sleep(0.2)
         assert not waiting, {exe: logs[exe].read_text() for exe in waiting}
-        for exe, p in procs.items():
+        for p in procs.values():
             p.send_signal(signal.SIGINT)
         for exe, p in procs.items():
             p.wait(timeout=20)

@@ -14,13 +14,18 @@ import time
 import warnings
 
 import pytest
+from test_bag_io import synthetic_record
 
 from glider_adcp_nav.errors import DataFileError
-from glider_adcp_nav.io.bag import (BagRecorder, TruncatedBagWarning, iter_bag_raw,
-                                    read_dive_bag, recover_mcap, write_dive_bag)
+from glider_adcp_nav.io.bag import (
+    BagRecorder,
+    TruncatedBagWarning,
+    iter_bag_raw,
+    read_dive_bag,
+    recover_mcap,
+    write_dive_bag,
+)
 from glider_adcp_nav.io.load import load_dives
-
-from test_bag_io import synthetic_record
 
 # The child writes the record's messages raw, slowly, as the recorder node does, and
 # prints the message count after every flush: what must survive the kill.

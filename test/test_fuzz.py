@@ -13,6 +13,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_sliding_window import ADD
+from test_statespace import small_scenario
 
 from glider_adcp_nav.errors import EstimationError
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
@@ -20,9 +22,6 @@ from glider_adcp_nav.input_checks import future_stamp
 from glider_adcp_nav.simulation import simulate_mission
 from msg_adapters import MessageAdapterError
 from msg_adapters import bag as adapters
-
-from test_sliding_window import ADD
-from test_statespace import small_scenario
 
 N_MESSAGES = 12_000
 LATITUDE = 47.0

@@ -16,14 +16,15 @@ import math
 import numpy as np
 import pytest
 
-from glider_adcp_nav.estimators.mission import fix_distance_m, navigate_records
 from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+from glider_adcp_nav.estimators.mission import fix_distance_m, navigate_records
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.io.bag import read_dive_bag, write_dive_bag
 from glider_adcp_nav.nodes.graph import run_graph
 from glider_adcp_nav.nodes.recorded import read_graph_outputs, surfacing_estimate
+
 from conftest import REPO_ROOT
 
 SIMULATED = REPO_ROOT / "bags" / "downlooking_shallow_seed1.mcap-bag"
@@ -58,7 +59,8 @@ class Run:
         self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)
         self.surfacing = {}
         self.navigate = navigate_records(
-            [self.record], SlidingWindowConfig(max_depth_m=max_depth_m), on_surfacing=lambda k, est: self.surfacing.setdefault(k, est))[0]
+            [self.record], SlidingWindowConfig(max_depth_m=max_depth_m),
+            on_surfacing=lambda k, est: self.surfacing.setdefault(k, est))[0]
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@ import scipy.sparse as sp
 
 from glider_adcp_nav.errors import EstimationError, ValidationError
 from glider_adcp_nav.estimators import grids
+
 from reference_solver import SparseLeastSquares
 
 T0 = 1.7e9

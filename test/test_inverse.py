@@ -10,8 +10,11 @@ import pytest
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError
 from glider_adcp_nav.estimators import skill
-from glider_adcp_nav.estimators.inverse import (InverseConfig, solve_inverse,
-                                                solve_two_profile_inverse)
+from glider_adcp_nav.estimators.inverse import (
+    InverseConfig,
+    solve_inverse,
+    solve_two_profile_inverse,
+)
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
@@ -372,5 +375,5 @@ def test_from_mapping_and_wrong_config_type(dive):
     assert InverseConfig.from_mapping({"depth_bin_m": 5}).depth_bin_m == 5.0
     with pytest.raises(ConfigError, match="InverseConfig"):
         solve_inverse(dive.record, {"depth_bin_m": 5.0})
-    for name, default, _units, doc in InverseConfig.describe():
+    for name, _default, _units, doc in InverseConfig.describe():
         assert doc, f"{name} has no description"

@@ -6,6 +6,7 @@ import pytest
 
 from glider_adcp_nav.estimators import inverse
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
 from reference_solver import reference_solve
 
 EPS = np.finfo(float).eps

@@ -7,12 +7,19 @@ import scipy.sparse as sp
 
 from glider_adcp_nav.errors import EstimationError
 from glider_adcp_nav.estimators import least_squares
-from glider_adcp_nav.estimators.least_squares import (LeastSquaresProblem, NormalEquations,
-                                                      Partition, chain_parts,
-                                                      evenly_spaced_nodes, huber_weights,
-                                                      separate_nodes, solve_least_squares,
-                                                      solve_normal_equations,
-                                                      split_complex_design)
+from glider_adcp_nav.estimators.least_squares import (
+    LeastSquaresProblem,
+    NormalEquations,
+    Partition,
+    chain_parts,
+    evenly_spaced_nodes,
+    huber_weights,
+    separate_nodes,
+    solve_least_squares,
+    solve_normal_equations,
+    split_complex_design,
+)
+
 from reference_solver import reference_solve
 
 

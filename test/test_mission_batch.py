@@ -3,7 +3,6 @@ failures and exit codes, rejection warnings, output-path errors, CF compliance."
 
 import csv
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path

@@ -21,15 +21,36 @@ from glider_adcp_nav import seawater
 from glider_adcp_nav.errors import ValidationError
 from glider_adcp_nav.estimators.result import Track
 from glider_adcp_nav.geodesy import LocalTangentPlane
-from glider_adcp_nav.types import (MAX_PLAUSIBLE_DEPTH_M, MIN_PLAUSIBLE_DEPTH_M,
-                                   MIN_PLAUSIBLE_TIME_S, PROFILE_LABELS, AdcpEnsemble,
-                                   Attitude, CurrentProfile, DepthSample, GliderState, GpsFix,
-                                   TtwSample)
-from msg_adapters import (ENSEMBLE_FIELDS, QOS_PROFILES, TOPICS, MessageAdapterError, bag,
-                          msgtype_of, ros, time_ns_from_time_s, time_s_from_time_ns,
-                          topic_name)
-from msg_adapters.navigation import (DEFAULT_DEPTH_STD_M, UNANCHORED_POSITION_VARIANCE_M2,
-                                     UNKNOWN_VARIANCE)
+from glider_adcp_nav.types import (
+    MAX_PLAUSIBLE_DEPTH_M,
+    MIN_PLAUSIBLE_DEPTH_M,
+    MIN_PLAUSIBLE_TIME_S,
+    PROFILE_LABELS,
+    AdcpEnsemble,
+    Attitude,
+    CurrentProfile,
+    DepthSample,
+    GliderState,
+    GpsFix,
+    TtwSample,
+)
+from msg_adapters import (
+    ENSEMBLE_FIELDS,
+    QOS_PROFILES,
+    TOPICS,
+    MessageAdapterError,
+    bag,
+    msgtype_of,
+    ros,
+    time_ns_from_time_s,
+    time_s_from_time_ns,
+    topic_name,
+)
+from msg_adapters.navigation import (
+    DEFAULT_DEPTH_STD_M,
+    UNANCHORED_POSITION_VARIANCE_M2,
+    UNKNOWN_VARIANCE,
+)
 from msg_adapters.profiles import PROFILE_FIELDS, TABLE_COLUMNS
 
 FRONT_ENDS = pytest.mark.parametrize("m", [ros, bag], ids=["rclpy", "rosbags"])
@@ -89,9 +110,9 @@ def profiles(draw, label=None):
 
 @st.composite
 def states(draw):
-    l = np.tril(np.array(draw(st.lists(st.floats(-10, 10), min_size=16, max_size=16)))
+    low = np.tril(np.array(draw(st.lists(st.floats(-10, 10), min_size=16, max_size=16)))
                 .reshape(4, 4))
-    cov = l @ l.T + np.eye(4) * 1e-6
+    cov = low @ low.T + np.eye(4) * 1e-6
     # 4.99 not 5: a speed at the plausibility limit may exceed it by one ulp after the
     # body-frame rotation and back, which the core then (rightly) rejects.
     v = st.floats(-4.99, 4.99)

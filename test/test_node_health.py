@@ -1,7 +1,8 @@
 """The diagnostics level of both nodes, case by case, and their services.
 
 `InputHealth` (pure) decides rejection-rate WARN and stale-input ERROR; the nodes add
-their own outcome (estimate / per-dive solution). Node cases use a private Context (the `ros` fixture of conftest.py).
+their own outcome (estimate / per-dive solution). Node cases use a private Context (the
+`ros` fixture of conftest.py).
 """
 
 from __future__ import annotations
@@ -144,10 +145,9 @@ def test_dynamic_parameters_are_checked_and_the_rest_read_only(ros):
 def test_map_frame_parameter_reaches_the_prior_check(ros):
     """With map_frame:=world the estimator accepts the prior the post-dive node (also
     map_frame:=world) publishes in that frame, and rejects one in another frame."""
-    from msg_adapters import ros as adapters
-
     from glider_adcp_nav.nodes.estimator_node import EstimatorNode
     from glider_adcp_nav.types import CurrentProfile
+    from msg_adapters import ros as adapters
 
     node = ros.add(EstimatorNode(context=ros.context, parameter_overrides=[
         Parameter("map_frame", value="world")]))
@@ -172,7 +172,7 @@ def test_reset_service_restarts_the_mission_state(ros):
     old = est.estimator
     est.datum_deg = (47.0, -122.0)
     client_node = ros.add(__import__("rclpy").create_node("client", context=ros.context))
-    for name, node in (("/estimator/reset", est), ("/postdive/reset", post),
+    for name, _node in (("/estimator/reset", est), ("/postdive/reset", post),
                        ("/postdive/resolve_last_dive", post)):
         client = client_node.create_client(Trigger, name)
         assert ros.spin_until(client.service_is_ready, 10), name
@@ -189,10 +189,9 @@ def test_reset_service_restarts_the_mission_state(ros):
 
 
 def test_input_frames_and_pressure_offset_are_parameters(ros):
-    from msg_adapters import ros as adapters
-
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
     from glider_adcp_nav.types import Attitude, DepthSample, GpsFix
+    from msg_adapters import ros as adapters
 
     node = ros.add(PostDiveNode(context=ros.context, parameter_overrides=[
         Parameter("attitude_frame", value="imu_link"), Parameter("gps_frame", value=""),
@@ -211,9 +210,8 @@ def test_input_frames_and_pressure_offset_are_parameters(ros):
 
 
 def test_postdive_path_datum_is_the_latest_published_before_the_dive_end(ros):
-    from msg_adapters import ros as adapters
-
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+    from msg_adapters import ros as adapters
 
     node = ros.add(PostDiveNode(context=ros.context))
     node.first_fix_deg = (10.0, 20.0)
@@ -228,11 +226,11 @@ def test_postdive_path_datum_is_the_latest_published_before_the_dive_end(ros):
 
 def test_inputs_take_best_effort_and_reliable_publishers_and_qos_overrides(ros):
     import rclpy
-    from msg_adapters import ros as adapters
     from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 
     from glider_adcp_nav.nodes.estimator_node import EstimatorNode
     from glider_adcp_nav.types import DepthSample
+    from msg_adapters import ros as adapters
 
     node = ros.add(EstimatorNode(context=ros.context))
     feeder = ros.add(rclpy.create_node("qos_feeder", context=ros.context))

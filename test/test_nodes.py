@@ -61,9 +61,10 @@ def test_replay_and_recorder_pass_every_message_byte_for_byte(ros, short_bag, tm
 
 
 def test_replay_keeps_the_recorded_timing_scaled_by_rate(ros, short_bag):
+    import time
+
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import NavSatFix
-    import time
 
     from glider_adcp_nav.nodes.replay_node import ReplayNode
 
@@ -130,9 +131,8 @@ def _feed_in_lock_step(ros, bag, *consumers, limit=None, namespace=None, skip=()
     replay sharing this thread's executor); then wait until they have taken them all."""
     import rclpy
 
-    from msg_adapters import ros as adapters
-
     from glider_adcp_nav.nodes.replay_node import bag_topics, message_class, relative_topic
+    from msg_adapters import ros as adapters
 
     INPUT_QOS = adapters.qos_profile("input")
 
@@ -174,14 +174,14 @@ def _accounted(status: dict, topics=("adcp/ensemble", "attitude", "pressure", "t
 @pytest.mark.slow
 def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, short_dive,
                                                                         short_bag):
+    from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Path
     from sensor_msgs.msg import PointCloud2
-    from diagnostic_msgs.msg import DiagnosticArray
-    from msg_adapters import ros as adapters
 
     from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
     from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+    from msg_adapters import ros as adapters
 
     node = ros.add(PostDiveNode(context=ros.context, parameter_overrides=_params(
         diagnostics_period_s=0.2)))
@@ -277,9 +277,8 @@ def _estimator_outputs(ros, prefix=""):
 
 @pytest.mark.slow
 def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_bag):
-    from msg_adapters import ros as adapters
-
     from glider_adcp_nav.estimators.mission import navigate_records
+    from msg_adapters import ros as adapters
 
     node = _estimator(ros, diagnostics_period_s=0.2)
     out = _estimator_outputs(ros)
@@ -342,6 +341,7 @@ def _message(msgtype, **fields):
 
 def test_estimator_node_counts_rejected_messages_by_reason(ros, short_dive):
     import rclpy
+
     from msg_adapters import ros as adapters
 
     INPUT_QOS = adapters.qos_profile("input")
@@ -397,6 +397,7 @@ def test_estimator_node_parameters_come_from_the_config_dataclasses(ros, tmp_pat
     from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
     from glider_adcp_nav.nodes.estimator_node import EstimatorNode
     from glider_adcp_nav.nodes.settings import EstimatorNodeConfig
+
     from conftest import REPO_ROOT
 
     node = _estimator(ros, **{"estimator.window_s": 120, "reorder_window_s": 3.0})
@@ -427,8 +428,9 @@ def test_estimator_node_parameters_come_from_the_config_dataclasses(ros, tmp_pat
 def test_config_files_hold_every_setting_with_its_default():
     import yaml
 
-    from conftest import REPO_ROOT
     from glider_adcp_nav.nodes.params import node_param_files, read_params_yaml
+
+    from conftest import REPO_ROOT
 
     # After adding a setting or changing a default, regenerate the files with
     # `python -m glider_adcp_nav.nodes.params` (edited docs alone do not fail this).
@@ -452,9 +454,10 @@ def test_config_files_hold_every_setting_with_its_default():
 
 @pytest.mark.slow
 def test_estimator_node_under_a_namespace_with_sim_time(ros, short_bag):
-    from msg_adapters import ros as adapters
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
+
+    from msg_adapters import ros as adapters
 
     node = _estimator(ros, namespace="sg171", use_sim_time=True, diagnostics_period_s=0.2)
     out = _estimator_outputs(ros, prefix="/sg171/")

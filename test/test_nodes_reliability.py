@@ -12,8 +12,7 @@ import pytest
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.io.bag import write_dive_bag
 
-from test_nodes import (Listener, _estimator, _feed_in_lock_step, _params,  # noqa: F401
-                        short_bag, short_dive)
+from test_nodes import Listener, _estimator, _feed_in_lock_step, _params, short_bag, short_dive  # noqa: F401
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +35,12 @@ def hostile_bag(short_dive, tmp_path_factory):
 
 
 def test_postdive_node_gates_a_fix_at_depth_and_a_depth_spike(ros, short_dive, hostile_bag):
-    from sensor_msgs.msg import PointCloud2
     from diagnostic_msgs.msg import DiagnosticArray
-    from msg_adapters import ros as adapters
+    from sensor_msgs.msg import PointCloud2
 
     from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+    from msg_adapters import ros as adapters
 
     node = ros.add(PostDiveNode(context=ros.context, parameter_overrides=_params(
         diagnostics_period_s=0.2)))
@@ -65,8 +64,8 @@ def test_postdive_node_gates_a_fix_at_depth_and_a_depth_spike(ros, short_dive, h
 def test_a_far_future_stamp_is_rejected_and_later_inputs_are_not_late(ros, short_dive,
                                                                       short_bag):
     import rclpy
-    from msg_adapters import ros as adapters
 
+    from msg_adapters import ros as adapters
     from msg_adapters.ros import qos_profile
     INPUT_QOS = qos_profile("input")
 
@@ -88,8 +87,8 @@ def test_a_far_future_stamp_is_rejected_and_later_inputs_are_not_late(ros, short
 def test_estimator_refuses_a_prior_stamped_at_no_fix_of_its_own(ros, short_dive, short_bag):
     import rclpy
     from sensor_msgs.msg import PointCloud2
-    from msg_adapters import ros as adapters
 
+    from msg_adapters import ros as adapters
     from msg_adapters.ros import qos_profile
     LATCHED_QOS = qos_profile("latched")
 

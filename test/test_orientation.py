@@ -10,10 +10,18 @@ import pytest
 from glider_adcp_nav.cli import main
 from glider_adcp_nav.errors import DataFileError
 from glider_adcp_nav.io.load import load_dive_inputs
-from glider_adcp_nav.io.orientation import (OrientationDecision, cell_consistency_test,
-                                            cell_depths_m, mission_orientations)
-from glider_adcp_nav.io.seaglider import (OrientationUndecided, cell_ranges_m,
-                                          read_adcp_orientation, read_seaglider_dive)
+from glider_adcp_nav.io.orientation import (
+    OrientationDecision,
+    cell_consistency_test,
+    cell_depths_m,
+    mission_orientations,
+)
+from glider_adcp_nav.io.seaglider import (
+    OrientationUndecided,
+    cell_ranges_m,
+    read_adcp_orientation,
+    read_seaglider_dive,
+)
 
 KNOWN = {"sg171_upward": "up", "sg171_ekamsat": "up", "sg265_downward": "down"}
 

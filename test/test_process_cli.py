@@ -11,8 +11,11 @@ from glider_adcp_nav.errors import DataFileError
 from glider_adcp_nav.estimators.inverse import InverseConfig, solve_two_profile_inverse
 from glider_adcp_nav.io.bag import write_dive_bag
 from glider_adcp_nav.io.load import load_dives
-from glider_adcp_nav.io.products import (read_solution_netcdf, solution_summary,
-                                         write_solution_netcdf)
+from glider_adcp_nav.io.products import (
+    read_solution_netcdf,
+    solution_summary,
+    write_solution_netcdf,
+)
 from glider_adcp_nav.io.truth import write_truth_netcdf
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 

@@ -10,8 +10,11 @@ import pytest
 from glider_adcp_nav.estimators.inverse import solve_inverse, solve_two_profile_inverse
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.statespace import solve_state_space
-from glider_adcp_nav.io.apl_uw import (apl_uw_inverse_config, profile_rms_difference,
-                                       read_like_apl_uw)
+from glider_adcp_nav.io.apl_uw import (
+    apl_uw_inverse_config,
+    profile_rms_difference,
+    read_like_apl_uw,
+)
 from glider_adcp_nav.io.seaglider import read_seaglider_dive
 
 METHODS = {"inverse": solve_inverse, "inverse2": solve_two_profile_inverse,

@@ -11,9 +11,14 @@ import pytest
 
 from glider_adcp_nav.errors import ConfigError, DataFileError
 from glider_adcp_nav.frames import heading_deg_to_yaw_rad, rotation_matrix_from_attitude
-from glider_adcp_nav.io.seaglider import (SeagliderDive, cell_depths_m, infer_orientation,
-                                          instrument_to_earth, read_seaglider_dive,
-                                          rotate_heading)
+from glider_adcp_nav.io.seaglider import (
+    SeagliderDive,
+    cell_depths_m,
+    infer_orientation,
+    instrument_to_earth,
+    read_seaglider_dive,
+    rotate_heading,
+)
 from glider_adcp_nav.qc import CELL_REJECTION_REASONS, AdcpQcConfig, apl_uw_qc_config, qc_cells
 
 FOLDERS = {"sg171_upward": ("up", 5, (25.0, 160.0)),

@@ -7,8 +7,14 @@ import pytest
 
 from glider_adcp_nav.errors import ConfigError, DataFileError
 from glider_adcp_nav.geodesy import LocalTangentPlane
-from glider_adcp_nav.simulation import (SCENARIO_NAMES, DiveScenario, iter_mission,
-                                        load_scenario, simulate_dive, simulate_mission)
+from glider_adcp_nav.simulation import (
+    SCENARIO_NAMES,
+    DiveScenario,
+    iter_mission,
+    load_scenario,
+    simulate_dive,
+    simulate_mission,
+)
 from glider_adcp_nav.simulation.flight import ar1
 
 
@@ -403,7 +409,7 @@ def test_scenario_config_errors(field, value, match):
 
 def test_default_scenario_is_valid_and_every_field_documented():
     s = DiveScenario()
-    for name, default, units, doc in DiveScenario.describe():
+    for name, _default, _units, doc in DiveScenario.describe():
         assert doc, name
     assert s.cell_range_m[0] == pytest.approx(2.1)
 

@@ -7,16 +7,18 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_statespace import small_scenario
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
-from glider_adcp_nav.estimators.sliding_window import (Rejection, SlidingWindowConfig,
-                                                       SlidingWindowEstimator)
+from glider_adcp_nav.estimators.sliding_window import (
+    Rejection,
+    SlidingWindowConfig,
+    SlidingWindowEstimator,
+)
 from glider_adcp_nav.estimators.statespace import filtering_estimate, solve_state_space
 from glider_adcp_nav.simulation import simulate_dive, simulate_mission
 from glider_adcp_nav.types import Attitude, CurrentProfile, DepthSample, TtwSample
-
-from test_statespace import small_scenario
 
 # Exactness tolerances of the issue: the window and the batch solve the same linear
 # problem, so only rounding differs (the normal equations have cond ~1e9 for the
@@ -156,7 +158,6 @@ def test_window_is_bounded_in_states_and_memory(dive):
 def test_rejections_have_reasons_and_never_crash(dive):
     r = dive.record
     est, _ = window(r)
-    t = r.ensembles[0].time_s
     z0 = r.depths[0]
     assert est.add_ttw(r.ttw[0]).reason is Rejection.NO_DEPTH_YET
     assert est.add_depth(z0)

@@ -5,17 +5,22 @@ import math
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
 from glider_adcp_nav.estimators import baselines, skill, statespace
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
-from glider_adcp_nav.estimators.statespace import (StateSpaceConfig, filtering_estimate,
-                                                   next_node_times, node_times,
-                                                   prior_profile_moments, solve_state_space,
-                                                   state_size, state_space_system)
+from glider_adcp_nav.estimators.statespace import (
+    StateSpaceConfig,
+    filtering_estimate,
+    next_node_times,
+    node_times,
+    prior_profile_moments,
+    solve_state_space,
+    state_size,
+    state_space_system,
+)
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample

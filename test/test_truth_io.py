@@ -6,8 +6,7 @@ import pytest
 
 from glider_adcp_nav.errors import DataFileError
 from glider_adcp_nav.io.truth import read_truth_netcdf, write_truth_netcdf
-from glider_adcp_nav.simulation import (TRUTH_ARRAYS, DiveTruth, load_scenario,
-                                        simulate_dive)
+from glider_adcp_nav.simulation import TRUTH_ARRAYS, DiveTruth, load_scenario, simulate_dive
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +37,7 @@ def test_cf_attributes(truth_file):
     with netCDF4.Dataset(truth_file) as ds:
         assert ds.Conventions == "CF-1.8"
         assert "downlooking_shallow" in ds.scenario_settings
-        for name, (units, _) in TRUTH_ARRAYS.items():
+        for name, (_units, _) in TRUTH_ARRAYS.items():
             var = ds.variables[name]
             assert var.units and var.long_name, name
         assert ds["time_s"].standard_name == "time"

@@ -6,9 +6,20 @@ import math
 import numpy as np
 import pytest
 
-from glider_adcp_nav import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, DiveRecord,
-                             GliderState, GpsFix, TtwSample, ValidationError)
-from glider_adcp_nav import frames, geodesy, seawater
+from glider_adcp_nav import (
+    AdcpEnsemble,
+    Attitude,
+    CurrentProfile,
+    DepthSample,
+    DiveRecord,
+    GliderState,
+    GpsFix,
+    TtwSample,
+    ValidationError,
+    frames,
+    geodesy,
+    seawater,
+)
 
 T0 = 1.7e9
 
@@ -107,9 +118,9 @@ def test_heading_yaw_round_trip_and_quaternion():
         y, p, r = rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)
         q = frames.quaternion_from_attitude(y, p, r)
         back = frames.attitude_from_quaternion(*q)
-        np.testing.assert_allclose(
-            frames.quaternion_from_attitude(*back), q if q[3] * frames.quaternion_from_attitude(*back)[3] >= 0 else -np.array(q),
-            atol=1e-9)
+        again = frames.quaternion_from_attitude(*back)
+        np.testing.assert_allclose(again, q if q[3] * again[3] >= 0 else -np.array(q),
+                                   atol=1e-9)
     # Nose-up pitch points the body x axis upward in ENU.
     forward = frames.rotation_matrix_from_attitude(0.0, 0.3, 0.0) @ [1, 0, 0]
     assert forward[2] == pytest.approx(math.sin(0.3))

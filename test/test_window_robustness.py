@@ -12,20 +12,22 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_sliding_window import ADD
+from test_statespace import small_scenario
 
 from glider_adcp_nav.dive import DiveRecord
 from glider_adcp_nav.errors import DataFileError, EstimationError
 from glider_adcp_nav.estimators import grids
 from glider_adcp_nav.estimators import sliding_window as sw
 from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
-from glider_adcp_nav.estimators.sliding_window import (Rejection, SlidingWindowConfig,
-                                                       SlidingWindowEstimator)
+from glider_adcp_nav.estimators.sliding_window import (
+    Rejection,
+    SlidingWindowConfig,
+    SlidingWindowEstimator,
+)
 from glider_adcp_nav.estimators.statespace import solve_state_space
 from glider_adcp_nav.simulation import simulate_dive, simulate_mission
 from glider_adcp_nav.types import GpsFix
-
-from test_sliding_window import ADD
-from test_statespace import small_scenario
 
 
 @pytest.fixture(scope="module")

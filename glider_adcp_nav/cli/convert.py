@@ -2,7 +2,8 @@
 
 Each basestation file becomes one rosbag2 MCAP bag (a directory named after the file,
 ``DIR/p1710100.mcap-bag``, the suffix `simulate` uses) with the five input topics of
-docs/topics.md, stamped with the original measurement times, so a real dive replays like a simulated one. With
+docs/topics.md, stamped with the original measurement times, so a real dive replays like
+a simulated one. With
 ``--combine`` consecutive dives of one glider (dive numbers n, n+1, ...) go into one bag
 per run (``DIR/p1710100-0102.mcap-bag``); samples two files share (the GPS fix ending one dive
 and starting the next) are kept once. A file that cannot be read is reported and
@@ -80,7 +81,7 @@ def run(args) -> int:
     out = output_directory(args.output, "--output")
     failures: list = []
     loaded = load_dive_inputs(args.files, options, failures=failures)
-    for path, exc in failures:
+    for _path, exc in failures:
         print(f"glider-adcp-nav convert: skipped: {exc}", file=sys.stderr)
     dives = []
     for item in loaded:

@@ -103,10 +103,10 @@ def profile_table(outputs, truth, surfacing_profile, every_m: float = 50.0) -> s
 
 def run(args) -> int:
     from ..errors import DataFileError
+    from ..estimators.mission import baseline_errors, fix_distance_m
     from ..io.bag import read_dive_bag
     from ..nodes.graph import run_graph
     from ..nodes.recorded import read_graph_outputs, surfacing_estimate
-    from ..estimators.mission import baseline_errors, fix_distance_m
 
     bag = Path(args.bag)
     if not bag.is_dir():
@@ -158,7 +158,8 @@ def run(args) -> int:
     print("\nsurfacing error (distance from the post-dive GPS fix, m):")
     print(f"  onboard sliding-window estimate      {_fmt(error, 8, 1)}"
           + ("" if "estimator" in nodes else "   (estimator_node not available)"))
-    print(f"  dead reckoning, flight model only    {_fmt(baselines['dr_model_only_error_m'], 8, 1)}")
+    model_only = _fmt(baselines['dr_model_only_error_m'], 8, 1)
+    print(f"  dead reckoning, flight model only    {model_only}")
     prev = baselines["dr_previous_dac_error_m"]
     print(f"  dead reckoning + previous dive's DAC {_fmt(prev, 8, 1)}"
           + ("" if previous is not None else "   (no previous dive: pass --previous BAG)"))
@@ -206,7 +207,7 @@ def write_plot(path: Path, outputs, truth, surfacing_profile, record) -> None:
         e = [s.east_m for s in outputs.odometry if s.position_anchored]
         n = [s.north_m for s in outputs.odometry if s.position_anchored]
         ax_xy.plot(e, n, ".", ms=2, label="onboard odometry")
-    for t, e, n in outputs.paths[-1:]:
+    for _t, e, n in outputs.paths[-1:]:
         ax_xy.plot(e, n, label="post-dive smoothed path")
     if record.pre_dive_fix is not None:
         dr = dead_reckon_model_only(record)

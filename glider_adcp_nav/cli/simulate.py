@@ -33,7 +33,7 @@ def add_arguments(parser) -> None:
                         help="replace existing outputs instead of refusing")
 
 
-def scenario_from_args(name: str, overrides) -> "DiveScenario":  # noqa: F821
+def scenario_from_args(name: str, overrides) -> DiveScenario:  # noqa: F821
     """The scenario `name` with FIELD=VALUE overrides applied (ConfigError if bad)."""
     import yaml
 

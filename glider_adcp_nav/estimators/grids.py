@@ -10,8 +10,8 @@
   near-singular pair of nodes.
 - `interpolation_matrix`: sparse linear interpolation from nodes to arbitrary points
   (depth cells, TTW sample times), clamped at the ends.
-- `first_difference_matrix`, `second_difference_matrix` (`second_difference_rows`): sparse derivative operators on
-  (possibly non-uniform) nodes, for smoothness rows.
+- `first_difference_matrix`, `second_difference_matrix` (`second_difference_rows`):
+  sparse derivative operators on (possibly non-uniform) nodes, for smoothness rows.
 - `trapezoid_weights`, `cumulative_trapezoid`: integrals of a piecewise-linear velocity
   (positions are sums of velocities).
 - `split_descent_ascent`: the descent/ascent split. A sample belongs to the *descent* if

@@ -124,13 +124,18 @@ import scipy.sparse as sp
 
 from ..config import ConfigBase, setting
 from ..dive import DiveRecord
-from ..errors import ConfigError
+from ..errors import ConfigError, EstimationError
 from ..types import CurrentProfile
-from ..errors import EstimationError
 from . import baselines, grids
-from .least_squares import (LeastSquaresProblem, LeastSquaresSolution, Partition,
-                            evenly_spaced_nodes, huber_weights, separate_nodes,
-                            solve_least_squares)
+from .least_squares import (
+    LeastSquaresProblem,
+    LeastSquaresSolution,
+    Partition,
+    evenly_spaced_nodes,
+    huber_weights,
+    separate_nodes,
+    solve_least_squares,
+)
 from .observations import DiveInputs, estimation_time_grid, prepare
 from .result import DiveSolution, SolutionStatus, Track
 

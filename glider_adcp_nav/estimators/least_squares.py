@@ -189,7 +189,7 @@ class LeastSquaresProblem:
         d = data[rows, 0] + 1j * data[rows, 1]
         return rhs, (w[rows, None] * c).conj().T @ d
 
-    def hat_trace(self, solution: "LeastSquaresSolution", rows, n_probes: int = 8,
+    def hat_trace(self, solution: LeastSquaresSolution, rows, n_probes: int = 8,
                   seed: int = 0) -> float:
         """Estimate of the sum of the hat-matrix diagonal over `rows` (both components,
         whitened): Hutchinson's trace estimator, z^T H_gg z averaged over Rademacher
@@ -208,7 +208,7 @@ class LeastSquaresProblem:
             total += float(np.sum(z * fitted[rows] / self.sigma[rows, None]))
         return total / n_probes
 
-    def residuals(self, solution: "LeastSquaresSolution") -> np.ndarray:
+    def residuals(self, solution: LeastSquaresSolution) -> np.ndarray:
         """A y + c a - d of every row as (r, 2) [east, north]."""
         r = self.design @ solution.unknowns - self.data
         rows, c = self._cross_rows
@@ -234,13 +234,13 @@ def lower_band(matrix: np.ndarray) -> np.ndarray:
     return ab
 
 
-def solve_least_squares(problem: LeastSquaresProblem) -> "LeastSquaresSolution":
+def solve_least_squares(problem: LeastSquaresProblem) -> LeastSquaresSolution:
     """The least-squares solution of `problem`, with its covariance available from the
     factors (`LeastSquaresSolution`)."""
     return solve_normal_equations(problem.normal_equations())
 
 
-def solve_normal_equations(normal: NormalEquations) -> "LeastSquaresSolution":
+def solve_normal_equations(normal: NormalEquations) -> LeastSquaresSolution:
     """Solve real normal equations (`NormalEquations`); raises EstimationError when they
     are not (numerically) positive definite."""
     return LeastSquaresSolution(normal, _ChainFactor(normal))
@@ -444,7 +444,7 @@ class LeastSquaresSolution:
         y = h - np.column_stack([self._gain[0] @ self.cross, self._gain[1] @ self.cross])
         self.unknowns = y[self.partition.position]
 
-    def with_data(self, rhs, cross_rhs) -> "LeastSquaresSolution":
+    def with_data(self, rhs, cross_rhs) -> LeastSquaresSolution:
         """The solution of the same normal matrix for other right-hand sides (the
         factors are reused)."""
         return LeastSquaresSolution(dataclasses.replace(self._normal, rhs=rhs,

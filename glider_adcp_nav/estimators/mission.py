@@ -160,7 +160,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     (`DiveEndDetector`) the estimate taken just before it, carried to the fix, gives
     the surfacing error; then the post-dive solutions hand the next dive its prior
     (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
-    re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive smoother's settings
+    re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive
+    smoother's settings
     (default: the window's model with the batch's own priors). `on_surfacing(dive_index,
     estimate)`: called with the WindowEstimate taken just before each end-of-dive fix.
     `datum`: (latitude_deg, longitude_deg) of the map origin before the first fix.

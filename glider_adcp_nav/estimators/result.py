@@ -7,8 +7,8 @@ so the CLI product writer, the post-dive node and the tests treat them alike.
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 

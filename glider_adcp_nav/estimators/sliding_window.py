@@ -81,17 +81,38 @@ import scipy.linalg as sla
 from ..config import setting
 from ..errors import DataFileError, EstimationError, GliderAdcpNavError, ValidationError
 from ..geodesy import LocalTangentPlane
-from ..input_checks import (InputCheckConfig, InputGate, Rejection, Verdict, check_prior,
-                            fix_std_m)
-from ..types import (AdcpEnsemble, Attitude, CurrentProfile, DepthSample, GliderState, GpsFix,
-                     TtwSample)
+from ..input_checks import InputCheckConfig, InputGate, Rejection, Verdict, check_prior, fix_std_m
+from ..types import (
+    AdcpEnsemble,
+    Attitude,
+    CurrentProfile,
+    DepthSample,
+    GliderState,
+    GpsFix,
+    TtwSample,
+)
 from . import grids, window_state
-from .statespace import (RowBlock, StateSpaceConfig, adcp_bin_counts, adcp_rows,
-                         anomaly_process, at_surface, first_node_rows, gps_rows,
-                         next_node_times, prior_profile_moments, process_rows,
-                         profile_depth_nodes, profile_prior_rows, profile_unknowns,
-                         scalar_prior_rows, state_size, surface_drift_rows, ttw_rows)
 from .least_squares import NormalEquations, solve_normal_equations
+from .statespace import (
+    RowBlock,
+    StateSpaceConfig,
+    adcp_bin_counts,
+    adcp_rows,
+    anomaly_process,
+    at_surface,
+    first_node_rows,
+    gps_rows,
+    next_node_times,
+    prior_profile_moments,
+    process_rows,
+    profile_depth_nodes,
+    profile_prior_rows,
+    profile_unknowns,
+    scalar_prior_rows,
+    state_size,
+    surface_drift_rows,
+    ttw_rows,
+)
 
 __all__ = ["AddOutcome", "Rejection", "SlidingWindowConfig", "SlidingWindowEstimator",
            "WindowEstimate"]

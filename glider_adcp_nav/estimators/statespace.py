@@ -120,9 +120,15 @@ from ..errors import EstimationError, ValidationError
 from ..geodesy import LocalTangentPlane
 from ..types import CurrentProfile
 from . import grids
-from .least_squares import (LeastSquaresProblem, Partition, evenly_spaced_nodes,
-                            huber_weights, separate_nodes, solve_least_squares,
-                            split_complex_design)
+from .least_squares import (
+    LeastSquaresProblem,
+    Partition,
+    evenly_spaced_nodes,
+    huber_weights,
+    separate_nodes,
+    solve_least_squares,
+    split_complex_design,
+)
 from .result import DiveSolution, SolutionStatus, Track
 
 
@@ -890,7 +896,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         method="statespace", profiles=(profile,), track=track,
         datum_latitude_deg=asm.plane.datum_latitude_deg if asm.plane else math.nan,
         datum_longitude_deg=asm.plane.datum_longitude_deg if asm.plane else math.nan,
-        ttw_scale=abs(scale), ttw_heading_offset_rad=-math.atan2(scale.imag, scale.real),  # model minus true
+        # (the heading offset is the model's direction minus the true one)
+        ttw_scale=abs(scale), ttw_heading_offset_rad=-math.atan2(scale.imag, scale.real),
         adcp_residual_rms_m_s=adcp_rms, n_ensembles=asm.n_ensembles,
         n_observations=asm.n_obs_cells, solve_seconds=time.perf_counter() - started,
         status=status, settings=config.to_dict(), diagnostics=diagnostics)

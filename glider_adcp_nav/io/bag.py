@@ -37,8 +37,8 @@ import shutil
 import time
 import warnings
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
@@ -226,7 +226,8 @@ def read_dive_bag(path, *, namespace: str = "",
     """Read the input topics of a bag into a DiveRecord.
 
     `pressure_offset_pa`: surface pressure subtracted from the FluidPressure (None: from
-    the bag, see the module docstring). Returns (record, rejected) where `rejected` counts messages that were dropped or
+    the bag, see the module docstring). Returns (record, rejected) where `rejected` counts
+    messages that were dropped or
     reordered, by ``"<stream>/<reason>"``. Messages on other topics are ignored.
     """
     path = Path(path)

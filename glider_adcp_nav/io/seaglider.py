@@ -46,9 +46,9 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -56,10 +56,8 @@ from ..dive import DiveRecord
 from ..errors import DataFileError, GliderAdcpNavError, ValidationError
 from ..frames import heading_deg_to_yaw_rad
 from ..qc import AdcpQcConfig, qc_cells
-from ..types import (MIN_PLAUSIBLE_DEPTH_M, AdcpEnsemble, Attitude, DepthSample, GpsFix,
-                     TtwSample)
-from .orientation import (OrientationDecision, cell_depths_m, decide_orientation,
-                          infer_orientation)
+from ..types import MIN_PLAUSIBLE_DEPTH_M, AdcpEnsemble, Attitude, DepthSample, GpsFix, TtwSample
+from .orientation import OrientationDecision, cell_depths_m, decide_orientation, infer_orientation
 
 __all__ = ["SeagliderDive", "SeagliderReference", "read_seaglider_dive",
            "read_adcp_orientation", "instrument_to_earth", "rotate_heading",

@@ -18,8 +18,13 @@ import numpy as np
 
 from ..errors import DataFileError
 from ..simulation.current_field import CurrentField
-from ..simulation.ground_truth import (ENSEMBLE_ARRAYS, PROFILE_ARRAYS, TIME_ARRAYS,
-                                         TRUTH_ARRAYS, DiveTruth)
+from ..simulation.ground_truth import (
+    ENSEMBLE_ARRAYS,
+    PROFILE_ARRAYS,
+    TIME_ARRAYS,
+    TRUTH_ARRAYS,
+    DiveTruth,
+)
 
 _TIME_UNITS = "seconds since 1970-01-01T00:00:00Z"
 

@@ -15,7 +15,8 @@ surfacing). Output stamps are measurement times, so a replay with ``use_sim_time
 gives the same messages as a live run. With ``checkpoint_path`` set the window state is
 saved there atomically every ``checkpoint_period_s`` and, after a restart, resumed if the
 first input belongs to the same dive (`checkpoint.Resume`); priors go through
-`check_prior_profile` (anyone on the domain may publish one). Parameters: `SlidingWindowConfig` under
+`check_prior_profile` (anyone on the domain may publish one). Parameters:
+`SlidingWindowConfig` under
 ``estimator.`` and `EstimatorNodeConfig` (config/estimator.yaml); service ``~/reset``
 (std_srvs/Trigger) restarts the mission state.
 """

@@ -15,7 +15,7 @@ import math
 import threading
 import time
 from collections import deque
-from typing import Callable
+from collections.abc import Callable
 
 OK, WARN, ERROR = 0, 1, 2
 #: Streams that must keep coming while the glider is submerged.

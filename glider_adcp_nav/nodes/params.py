@@ -93,12 +93,11 @@ def config_from_params(path, cls: type[ConfigBase], prefix: str = ""):
 
 def node_param_files() -> dict[str, tuple[str, list]]:
     """{file name: (title, sections)} of every config/*.yaml the package ships."""
-    from ..estimators.sliding_window import SlidingWindowConfig
-    from .settings import EstimatorNodeConfig, PostDiveNodeConfig
-
     from ..estimators.inverse import InverseConfig
+    from ..estimators.sliding_window import SlidingWindowConfig
     from ..estimators.statespace import StateSpaceConfig
     from ..input_checks import InputCheckConfig
+    from .settings import EstimatorNodeConfig, PostDiveNodeConfig
 
     return {
         "estimator.yaml": ("estimator_node parameters (sliding-window estimator)",

@@ -44,10 +44,10 @@ from msg_adapters import INPUT_STREAMS
 from ..dive import DiveRecord
 from ..errors import GliderAdcpNavError
 from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
+from ..estimators.prior import prior_from_solutions
 from ..estimators.statespace import StateSpaceConfig, solve_state_space
 from ..input_checks import InputCheckConfig, InputGate, untrustworthy_solution
 from .inputs import InputNodeServices, OrderedInputs, SampleRejected
-from ..estimators.prior import prior_from_solutions
 from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import PostDiveNodeConfig
 

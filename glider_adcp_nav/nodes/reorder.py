@@ -27,7 +27,7 @@ import heapq
 import itertools
 import math
 import time
-from typing import Callable, Iterator
+from collections.abc import Callable, Iterator
 
 from ..dive import STREAMS
 

@@ -63,8 +63,7 @@ class ReplayConfig(ConfigBase):
 def message_class(msgtype: str):
     """The rclpy class for a type name such as ``sensor_msgs/msg/PointCloud2``
     (`msg_adapters.ros.message_class`); DataFileError naming the type otherwise."""
-    from msg_adapters import MessageAdapterError
-    from msg_adapters import ros
+    from msg_adapters import MessageAdapterError, ros
 
     try:
         return ros.message_class(msgtype)
@@ -110,9 +109,9 @@ class ReplayNode(Node):
 
     # --- set-up -------------------------------------------------------------------------
     def _open(self):
-        from ..io.bag import iter_bag_raw
-
         from msg_adapters import ros
+
+        from ..io.bag import iter_bag_raw
 
         wanted = set(self.config.topics)
         topics = bag_topics(self.config.bag)

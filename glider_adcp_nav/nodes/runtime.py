@@ -15,11 +15,15 @@ from __future__ import annotations
 import sys
 import threading
 from collections import Counter
-from typing import Callable
+from collections.abc import Callable
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -111,8 +115,7 @@ def watch_dynamic_parameters(node: Node, get: Callable[[], ConfigBase],
 
 def topic_publisher(node: Node, topic: str, *, offered: bool = False):
     """A publisher of `topic` with the type and QoS of msg_adapters.TOPICS."""
-    from msg_adapters import TOPICS
-    from msg_adapters import ros
+    from msg_adapters import TOPICS, ros
 
     return node.create_publisher(ros.message_class(TOPICS[topic].msgtype), topic,
                                  ros.qos_profile(topic, offered=offered))
@@ -122,8 +125,7 @@ def topic_subscription(node: Node, topic: str, callback, *, overridable: bool = 
     """A subscription to `topic` with the type and QoS of msg_adapters.TOPICS;
     `overridable`: its history, depth and reliability may be overridden by the
     standard ``qos_overrides.<topic>.subscription.*`` parameters (inputs)."""
-    from msg_adapters import TOPICS
-    from msg_adapters import ros
+    from msg_adapters import TOPICS, ros
 
     options = QoSOverridingOptions.with_default_policies() if overridable else None
     return node.create_subscription(ros.message_class(TOPICS[topic].msgtype), topic, callback,

@@ -71,7 +71,7 @@ class CurrentField:
         object.__setattr__(self, "oscillation_barotropic", bool(self.oscillation_barotropic))
 
     @classmethod
-    def from_scenario(cls, s: DiveScenario, rng: np.random.Generator) -> "CurrentField":
+    def from_scenario(cls, s: DiveScenario, rng: np.random.Generator) -> CurrentField:
         """The field of scenario `s`; `rng` draws the fine structure."""
         k = s.finestructure_components
         wavelength = np.exp(rng.uniform(math.log(s.finestructure_min_wavelength_m),
@@ -150,6 +150,6 @@ class CurrentField:
         return out
 
     @classmethod
-    def from_dict(cls, d) -> "CurrentField":
+    def from_dict(cls, d) -> CurrentField:
         return cls(**{name: d[name] for name in cls.SCALARS + cls.ARRAYS
                       + ("oscillation_barotropic",)})

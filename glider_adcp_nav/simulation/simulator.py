@@ -26,8 +26,8 @@ of `simulate_mission(s, n, seed)` and changing one component's draws leaves the 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Callable, Iterator
 
 import numpy as np
 
