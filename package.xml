@@ -41,6 +41,7 @@
   <test_depend>python3-pytest</test_depend>
   <!-- mcap-ros2-support (a test decodes our bags with a second library): pip. -->
   <test_depend>python3-hypothesis</test_depend>
+  <!-- ruff (test/test_lint.py: the tree is lint-clean) has no rosdep key: pip. -->
   <!-- cfchecker (CF compliance of the products, tests only) has no rosdep key:
        `pip install cfchecker`; it needs the UDUNITS-2 C library (Debian libudunits2-0,
        which .ci/bootstrap installs when missing). -->

@@ -34,7 +34,8 @@ setup(
     ],
     # cfchecker checks the products' CF compliance in the tests; it needs the UDUNITS-2
     # C library (Debian libudunits2-0, installed by .ci/bootstrap when missing).
-    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "cfchecker>=4.1"]},
+    extras_require={"test": ["pytest>=7,<9", "hypothesis>=6.80", "cfchecker>=4.1",
+                             "ruff>=0.6"]},
     zip_safe=True,
     maintainer="glider_adcp_nav developers",
     maintainer_email="dev@glider-adcp-nav.invalid",
