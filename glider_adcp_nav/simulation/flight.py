@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ..errors import ConfigError
 from ..frames import heading_deg_to_yaw_rad
@@ -64,6 +63,10 @@ def ar1(rng: np.random.Generator, n: int, std: float, correlation_s: float,
         dt_s: float) -> np.ndarray:
     """A stationary AR(1) series (n samples, spacing dt_s) of std `std` and e-folding
     correlation time `correlation_s`."""
+    # imported here: scipy.signal costs seconds to import, and every CLI command (process
+    # too) imports this package to list the scenario names in --help
+    from scipy.signal import lfilter
+
     phi = math.exp(-dt_s / correlation_s)
     e = rng.standard_normal(n)
     e[0] /= math.sqrt(1.0 - phi * phi)  # start in the stationary distribution
