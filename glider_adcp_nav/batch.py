@@ -165,7 +165,9 @@ def _run(jobs: list[DiveJob], workers: int, progress) -> list[dict]:
             out.append(process_dive(job))
             progress(1)
         return out
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+    _preload(jobs)
+    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                             mp_context=_fork_context()) as pool:
         out = []
         # chunks keep the per-task overhead small on long missions
         chunk = max(1, min(8, len(jobs) // (4 * workers)))
@@ -173,6 +175,38 @@ def _run(jobs: list[DiveJob], workers: int, progress) -> list[dict]:
             out.append(row)
             progress(1)
         return out
+
+
+def _preload(jobs: list[DiveJob]) -> None:
+    """Import in the parent what the jobs need, so that forked workers inherit it: the
+    imports (numpy, scipy, netCDF4, rosbags) cost a worker more than several dives."""
+    import importlib
+
+    names = ["glider_adcp_nav.io.load", "glider_adcp_nav.io.products",
+             "glider_adcp_nav.estimators.baselines",
+             "glider_adcp_nav.estimators.statespace" if any(j.method == "statespace"
+                                                           for j in jobs)
+             else "glider_adcp_nav.estimators.inverse"]
+    if any(str(j.input).endswith(".nc") for j in jobs):
+        names += ["glider_adcp_nav.io.seaglider", "netCDF4"]
+    if any(not str(j.input).endswith(".nc") for j in jobs):
+        names.append("glider_adcp_nav.io.bag")
+    if any(j.plot is not None for j in jobs):
+        names.append("glider_adcp_nav.plotting")
+    for name in names:
+        importlib.import_module(name)
+
+
+def _fork_context():
+    """Fork where the platform has it (workers start with the parent's imports; the
+    default start method is not fork everywhere, e.g. macOS, Python >= 3.14), else the
+    default (each worker imports for itself)."""
+    import multiprocessing
+
+    try:
+        return multiprocessing.get_context("fork")
+    except ValueError:
+        return None
 
 
 def _worker_init() -> None:
