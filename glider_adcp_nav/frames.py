@@ -40,19 +40,40 @@ def quaternion_from_attitude(yaw_rad: float, pitch_rad: float, roll_rad: float):
     return (x, y, z, w)
 
 
+#: Largest |norm - 1| of a quaternion taken as a rotation (beyond: a corrupt message).
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
 def attitude_from_quaternion(x: float, y: float, z: float, w: float):
     """Inverse of `quaternion_from_attitude`: (yaw_rad, pitch_rad nose-up, roll_rad).
 
     Raises ValueError for a quaternion far from unit length (a corrupt message).
+    The arithmetic is that of `attitudes_from_quaternions` (one code path, so a bag read
+    message by message and one read vectorised give the same bits).
     """
     norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3:
+    if not math.isfinite(norm) or abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ValueError(f"quaternion norm {norm!r} is not 1")
+    yaw, pitch, roll = attitudes_from_quaternions(*(np.array([c], dtype=float)
+                                                    for c in (x, y, z, w)))
+    return float(yaw[0]), float(pitch[0]), float(roll[0])
+
+
+def unit_quaternions(x, y, z, w) -> np.ndarray:
+    """(n,) bool: the quaternions `attitude_from_quaternion` accepts (finite, unit)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        norm = np.sqrt(x * x + y * y + z * z + w * w)
+        return np.isfinite(norm) & (np.abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE)
+
+
+def attitudes_from_quaternions(x, y, z, w):
+    """`attitude_from_quaternion` of (n,) arrays of unit quaternions (check them with
+    `unit_quaternions` first): (yaw_rad, pitch_rad nose-up, roll_rad) arrays."""
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    sin_p = max(-1.0, min(1.0, 2 * (w * y - z * x)))
-    pitch_flu = math.asin(sin_p)
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch_flu = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return yaw, -pitch_flu, roll
 
 

@@ -10,6 +10,8 @@ other numeric datatypes) read correctly. Every inconsistency (a field running pa
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .errors import MessageAdapterError
@@ -68,15 +70,19 @@ def pack_columns(columns) -> tuple[list[tuple[str, int, int]], int, np.ndarray]:
     return fields, offset, records.view(np.uint8).reshape(-1)
 
 
-def read_columns(msg, required, optional=()) -> dict[str, np.ndarray]:
-    """Unpack the named fields of a PointCloud2 as float64 arrays (n points).
+class PointLayout(NamedTuple):
+    """How the points of a PointCloud2 sit in its data (`point_layout`)."""
 
-    Args:
-        msg: an rclpy or rosbags sensor_msgs/PointCloud2.
-        required: field names that must be present (else reason "wrong_fields").
-        optional: field names returned when present.
-    Extra fields are ignored. Every field read must have count 1.
-    """
+    dtype: np.dtype  # one point: the wanted fields at their offsets, itemsize point_step
+    height: int
+    width: int
+    point_step: int
+    row_step: int
+
+
+def point_layout(msg, required, optional=()) -> PointLayout:
+    """The validated layout of the named fields of a PointCloud2 (`read_columns`); also
+    checks that `msg.data` holds height * row_step bytes."""
     try:
         height, width = int(msg.height), int(msg.width)
         point_step, row_step = int(msg.point_step), int(msg.row_step)
@@ -118,22 +124,38 @@ def read_columns(msg, required, optional=()) -> dict[str, np.ndarray]:
     if width * point_step > row_step and height > 0:
         raise MessageAdapterError(f"row_step {row_step} < width {width} * point_step "
                                   f"{point_step}", reason="length_mismatch", msgtype=CLOUD_TYPE)
-    data = as_uint8(raw)
-    if data.size < height * row_step:
-        raise MessageAdapterError(f"data has {data.size} bytes, height {height} * row_step "
+    size = as_uint8(raw).size
+    if size < height * row_step:
+        raise MessageAdapterError(f"data has {size} bytes, height {height} * row_step "
                                   f"{row_step} needs {height * row_step}",
                                   reason="length_mismatch", msgtype=CLOUD_TYPE)
-    n = height * width
-    out = {}
-    if n == 0:
-        return {f[0]: np.zeros(0) for f in wanted}
-    # Drop row padding, then view the points through the structured dtype.
-    rows = data[:height * row_step].reshape(height, row_step)[:, :width * point_step]
-    points = np.ascontiguousarray(rows).reshape(-1)
     dtype = np.dtype({"names": [f[0] for f in wanted],
                       "formats": [order + POINTFIELD_NUMPY[f[2]] for f in wanted],
                       "offsets": [f[1] for f in wanted], "itemsize": point_step})
-    records = np.frombuffer(points.tobytes(), dtype=dtype, count=n)
-    for name, *_ in wanted:
-        out[name] = records[name].astype(np.float64)
-    return out
+    return PointLayout(dtype, height, width, point_step, row_step)
+
+
+def points_of(layout: PointLayout, data: np.ndarray) -> np.ndarray:
+    """The points of clouds of one `layout`: (k, height * width) records of its dtype
+    from (k, >= height * row_step) uint8 data (row padding dropped)."""
+    k = data.shape[0]
+    rows = data[:, :layout.height * layout.row_step].reshape(k, layout.height, layout.row_step)
+    points = np.ascontiguousarray(rows[:, :, :layout.width * layout.point_step])
+    return np.frombuffer(points.tobytes(), dtype=layout.dtype,
+                         count=k * layout.height * layout.width).reshape(k, -1)
+
+
+def read_columns(msg, required, optional=()) -> dict[str, np.ndarray]:
+    """Unpack the named fields of a PointCloud2 as float64 arrays (n points).
+
+    Args:
+        msg: an rclpy or rosbags sensor_msgs/PointCloud2.
+        required: field names that must be present (else reason "wrong_fields").
+        optional: field names returned when present.
+    Extra fields are ignored. Every field read must have count 1.
+    """
+    layout = point_layout(msg, required, optional)
+    if layout.height * layout.width == 0:
+        return {name: np.zeros(0) for name in layout.dtype.names}
+    records = points_of(layout, as_uint8(msg.data)[None, :])[0]
+    return {name: records[name].astype(np.float64) for name in layout.dtype.names}

@@ -221,20 +221,21 @@ def bag_pressure_offset_pa(custom: dict) -> float:
     return STANDARD_ATMOSPHERE_PA
 
 
-def read_dive_bag(path, *, namespace: str = "",
-                  pressure_offset_pa: float | None = None) -> tuple[DiveRecord, Counter]:
+def read_dive_bag(path, *, namespace: str = "", pressure_offset_pa: float | None = None,
+                  vectorised: bool = True) -> tuple[DiveRecord, Counter]:
     """Read the input topics of a bag into a DiveRecord.
 
     `pressure_offset_pa`: surface pressure subtracted from the FluidPressure (None: from
     the bag, see the module docstring). Returns (record, rejected) where `rejected` counts
     messages that were dropped or
     reordered, by ``"<stream>/<reason>"``. Messages on other topics are ignored.
+    `vectorised` (default): decode through `msg_adapters.bulk`, which gives the same
+    result as decoding message by message (False; kept to test exactly that).
     """
     path = Path(path)
     rejected: Counter = Counter()
     topics = {topic_name(name, namespace): name for name in INPUT_STREAMS}
-    streams: dict[str, list] = {s: [] for s in INPUT_STREAMS.values()}
-    pressures = []  # (msg) converted once the latitude is known
+    raw: dict[str, list[bytes]] = {s: [] for s in INPUT_STREAMS.values()}
     messages, custom, recovered = _raw_messages(path, topics)
     if recovered:
         rejected["bag/truncated_recovered"] = recovered
@@ -244,32 +245,21 @@ def read_dive_bag(path, *, namespace: str = "",
         if msgtype != TOPICS[name].msgtype:
             rejected[f"{stream}/wrong_msgtype"] += 1
             continue
-        try:
-            msg = adapters.deserialize(data, msgtype)
-        except Exception:  # rosbags raises assorted errors on malformed CDR
-            rejected[f"{stream}/undecodable"] += 1
-            continue
-        if stream == "depths":
-            pressures.append(msg)
-            continue
-        try:
-            sample = _READERS[stream](msg)
-        except MessageAdapterError as exc:
-            rejected[f"{stream}/{exc.reason}"] += 1
-            continue
-        streams[stream].append(sample)
-    latitude = pressure_latitude_deg(streams["gps_fixes"])
+        raw[stream].append(data)
     try:
         offset = bag_pressure_offset_pa(custom) if pressure_offset_pa is None \
             else float(pressure_offset_pa)
     except ValueError as exc:
         raise DataFileError(path, f"bad {PRESSURE_OFFSET_KEY}: {exc}") from exc
-    for msg in pressures:
-        try:
-            streams["depths"].append(adapters.depth_from_msg(msg, latitude,
-                                                             pressure_offset_pa=offset))
-        except MessageAdapterError as exc:
-            rejected[f"depths/{exc.reason}"] += 1
+    # the fixes first: the depths' pressure conversion needs their latitude
+    streams = {"gps_fixes": _decode_stream("gps_fixes", raw["gps_fixes"], rejected,
+                                           vectorised)}
+    latitude = pressure_latitude_deg([f for f in streams["gps_fixes"] if f is not None])
+    for stream in ("ensembles", "attitudes", "depths", "ttw"):
+        streams[stream] = _decode_stream(stream, raw[stream], rejected, vectorised,
+                                         latitude_deg=latitude, pressure_offset_pa=offset)
+    streams = {s: [sample for sample in streams[s] if sample is not None]
+               for s in INPUT_STREAMS.values()}
     for stream, items in streams.items():
         times = [s.time_s for s in items]
         rejected[f"{stream}/reordered"] += sum(b < a for a, b in zip(times, times[1:]))
@@ -281,6 +271,34 @@ def read_dive_bag(path, *, namespace: str = "",
     for key, count in removed.items():
         rejected[key.replace("duplicate_", "") + "/duplicate"] += count
     return record, +rejected  # unary + drops zero counts
+
+
+def _decode_stream(stream: str, datas: list[bytes], rejected: Counter, vectorised: bool,
+                   **context) -> list:
+    """The samples of one stream's CDR messages, in bag order (None where rejected; the
+    reasons counted in `rejected`)."""
+    msgtype = TOPICS[_STREAM_TOPICS[stream]].msgtype
+
+    def decode_one(i):
+        try:
+            msg = adapters.deserialize(datas[i], msgtype)
+        except Exception:  # rosbags raises assorted errors on malformed CDR
+            rejected[f"{stream}/undecodable"] += 1
+            return None
+        try:
+            if stream == "depths":
+                return adapters.depth_from_msg(msg, context["latitude_deg"],
+                                               pressure_offset_pa=context["pressure_offset_pa"])
+            return _READERS[stream](msg)
+        except MessageAdapterError as exc:
+            rejected[f"{stream}/{exc.reason}"] += 1
+            return None
+
+    if not vectorised:
+        return [decode_one(i) for i in range(len(datas))]
+    from msg_adapters.bulk import decode_many
+
+    return decode_many(msgtype, datas, decode_one, **context)
 
 
 _READERS = {
