@@ -29,6 +29,9 @@ setup(
         "matplotlib>=3.6",
         "rosbags>=0.10",
         "mcap>=1.1",
+        # the C parser of rosbags' YAML library: opening a bag (metadata.yaml and its QoS
+        # strings) drops from ~60 to ~10 ms, a third of reading a dive's bag
+        "ruamel.yaml.clib>=0.2.7; platform_python_implementation == 'CPython'",
         "tqdm>=4.60",  # progress of mission processing (delay= needs 4.60)
         "threadpoolctl>=3.1",
     ],
