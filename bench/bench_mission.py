@@ -5,19 +5,24 @@ against a loop of single `process` calls, in one run.
     .venv/bin/python bench/bench_mission.py --dives 100 --jobs 2 --single 10
     .venv/bin/python bench/bench_mission.py --orientation-cv   # the witness's setting
 
-Every figure is a fresh `glider-adcp-nav process` command (a subprocess: imports and
-start-up included), wall time. The simulated mission (`--scenario`, consecutive dives
-of `simulation.iter_mission`) is written once as bags into `--cache` and reused. The
-"single" figures run `process DIVE --output X.nc` once per dive for the first
-`--single` dives; their per-dive cost is set against the batch's wall time x jobs /
-dives (what one dive costs a worker, imports and set-up paid once). The machine's load
-average is printed before and after: other processes share the cores.
+Each set is one fresh `glider-adcp-nav process` command (a subprocess: imports and
+start-up included): its wall time (the target) and CPU time (its own and its workers':
+less dependent on the other processes sharing the cores). The simulated mission
+(`--scenario`, consecutive dives of `simulation.iter_mission`) is written once as bags
+into `--cache` and reused (its making is not timed). Then, in the same run, a loop of
+`--single` single-dive `process DIVE --output X.nc` calls, a process that only does
+the imports and set-up of one, and the solve timed alone in this process. The per-dive
+target (issue #16: within 1.5x of a single call's solve, imports and set-up paid once)
+is stated both ways: the batch's CPU per dive beyond one set of imports against the
+single call's solve, and against the single call's CPU minus its imports. The load
+average is printed before and after each set: other processes share the cores.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import resource
 import shutil
@@ -82,44 +87,97 @@ def simulated_mission(cache: Path, scenario: str, n_dives: int, seed: int) -> Pa
 
 
 def batch(inputs, out: Path, jobs: int, method: str):
-    """(wall s, rows of the summary CSV) of one mission `process` command."""
+    """(wall s, CPU s, rows of the summary CSV) of one mission `process` command."""
     wall = cli("process", *inputs, "--output", out, "--jobs", jobs, "--method", method,
                "-q", "--overwrite")
-    batch.cpu_s = CPU_SECONDS[-1]
     with open(out / f"mission_{method}.csv", newline="") as stream:
         rows = list(csv.DictReader(stream))
-    return wall, rows
+    return wall, CPU_SECONDS[-1], rows
 
 
 def singles(paths, out: Path, method: str):
-    """(wall s, CPU s) of one single-dive `process` command per path."""
-    walls = [cli("process", p, "--output", out / f"single_{k}.nc", "--method", method,
-                 "-q", "--overwrite") for k, p in enumerate(paths)]
-    return list(zip(walls, CPU_SECONDS[-len(walls):])) if walls else []
+    """[(wall s, CPU s, solve s as the product records)] of one single-dive `process`
+    command per path."""
+    from glider_adcp_nav.io.products import read_product_summary
+
+    out_rows = []
+    for k, path in enumerate(paths):
+        product = out / f"single_{k}.nc"
+        wall = cli("process", path, "--output", product, "--method", method, "-q",
+                   "--overwrite")
+        solve = float(read_product_summary(product).get("solve_seconds") or "nan")
+        out_rows.append((wall, CPU_SECONDS[-1], solve))
+    return out_rows
 
 
-def report(label, wall, rows, jobs, single, target_s):
-    n = len(rows)
-    single_walls = [w for w, _ in single]
+_IMPORTS = """import sys
+from pathlib import Path
+from glider_adcp_nav.cli import blas_threads, build_parser
+from glider_adcp_nav.batch import DiveJob, _preload
+build_parser()
+with blas_threads(1):
+    _preload([DiveJob(Path(p), Path("x.nc"), sys.argv[1], None, None) for p in sys.argv[2:]])
+"""
+
+
+def import_cost(paths, method: str) -> tuple[float, float]:
+    """(wall s, CPU s) of a process that only imports and sets up what `process` does
+    for these inputs (the parser, numpy/scipy/BLAS limits, readers, estimator)."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    cpu0, t0 = _children_cpu_s(), time.perf_counter()
+    subprocess.run([sys.executable, "-c", _IMPORTS, method, *map(str, paths)], check=True,
+                   env=env)
+    return time.perf_counter() - t0, _children_cpu_s() - cpu0
+
+
+def solve_cpu_s(paths, method: str) -> float:
+    """Mean CPU seconds of the solve alone (read first, not timed), in this process."""
+    from glider_adcp_nav.batch import solve
+    from glider_adcp_nav.cli.process import load_config
+    from glider_adcp_nav.io.load import load_dive
+
+    config, total = load_config(method, None), 0.0
+    for path in paths:
+        record = load_dive(path).record
+        cpu0 = time.process_time()
+        solve(method, record, config)
+        total += time.process_time() - cpu0
+    return total / max(len(paths), 1)
+
+
+def report(label, wall, cpu, rows, jobs, single, imports, solve_cpu, target_s):
+    """Print the figures of one set (module docstring)."""
+    n = max(len(rows), 1)
     ok = sum(r["status"] == "ok" for r in rows)
-    solve = sum(float(r["solve_seconds"] or 0) for r in rows) / max(n, 1)
-    per_dive = wall * jobs / max(n, 1)
-    print(f"{label}: {n} dives ({ok} ok) in {wall:.1f} s wall with {jobs} job(s) "
+    print(f"{label}: {len(rows)} dives ({ok} ok) in {wall:.1f} s wall with {jobs} job(s) "
           f"(target < {target_s:g} s: {'met' if wall < target_s else 'NOT met'}); "
-          f"{per_dive * 1e3:.0f} ms per dive per worker = {per_dive / max(solve, 1e-9):.1f} x "
-          f"the solve ({solve * 1e3:.0f} ms)")
-    cpu_per_dive = batch.cpu_s / max(n, 1)
-    print(f"  CPU: {batch.cpu_s:.1f} s in all, {cpu_per_dive * 1e3:.0f} ms per dive "
-          f"(load-independent-ish; on {jobs} idle cores the wall would be about "
-          f"{batch.cpu_s / jobs:.1f} s)")
-    if single:
-        mean = sum(single_walls) / len(single_walls)
-        cpu = sum(c for _, c in single) / len(single)
-        print(f"  loop of {len(single)} single `process` calls: {sum(single_walls):.1f} s wall, "
-              f"{mean * 1e3:.0f} ms wall and {cpu * 1e3:.0f} ms CPU per call (imports and "
-              f"set-up each time); batch / single per dive: wall {per_dive / mean:.2f}, "
-              f"CPU {cpu_per_dive / cpu:.2f}")
-    return per_dive
+          f"{cpu:.1f} s CPU in all")
+    import_wall, import_cpu = imports
+    per_dive = cpu / n
+    marginal = max(cpu - import_cpu, 0.0) / n
+    print(f"  batch CPU per dive: {per_dive * 1e3:.0f} ms all in; {marginal * 1e3:.0f} ms "
+          f"beyond one set of imports and set-up ({import_cpu:.2f} s CPU, "
+          f"{import_wall:.2f} s wall)")
+    solve_wall = sum(float(r["solve_seconds"] or 0) for r in rows) / n
+    print(f"  solve per dive: {solve_cpu * 1e3:.0f} ms CPU (timed alone in this process), "
+          f"{solve_wall * 1e3:.0f} ms wall as the batch's products record it")
+    if not single:
+        return
+    walls, cpus, solves = zip(*single)
+    mean_wall, mean_cpu = sum(walls) / len(walls), sum(cpus) / len(cpus)
+    single_solve = sum(solves) / len(solves)
+    print(f"  loop of {len(single)} single `process` calls: {sum(walls):.1f} s wall "
+          f"(the batch: {wall * len(single) / n:.1f} s for as many dives); per call "
+          f"{mean_wall * 1e3:.0f} ms wall, {mean_cpu * 1e3:.0f} ms CPU, of which "
+          f"{import_cpu * 1e3:.0f} ms imports and set-up; solve {single_solve * 1e3:.0f} ms "
+          f"wall as the product records it")
+    beyond = mean_cpu - import_cpu
+    for name, base in (("the single call's solve (CPU, timed alone)", solve_cpu),
+                       ("the single call's solve (wall, as recorded)", single_solve),
+                       ("the single call's cost minus its imports (CPU)", beyond)):
+        ratio = marginal / base if base > 0 else math.inf
+        print(f"  per-dive target (<= 1.5x): batch {marginal * 1e3:.0f} ms / {name} "
+              f"{base * 1e3:.0f} ms = {ratio:.1f}x ({'met' if ratio <= 1.5 else 'NOT met'})")
 
 
 def orientation_cross_validation(bins_m=(1.0, 2.0, 4.0)) -> None:
@@ -180,19 +238,24 @@ def main(argv=None) -> None:
           f"({os.cpu_count()} cores)")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        sets = []
         if not args.skip_real:
             real = [data_dir() / f for f in FOLDERS]
             files = sorted(p for d in real for p in d.glob("p*.nc"))
-            wall, rows = batch(real, tmp / "real", args.jobs, args.method)
-            loop = singles(files[:args.single], tmp, args.method)
-            report("shared real dives", wall, rows, args.jobs, loop, 10.0)
+            sets.append(("shared real dives", real, files, tmp / "real", 10.0))
         if args.dives or args.mission:
             mission = args.mission or simulated_mission(args.cache, args.scenario,
                                                         args.dives, args.seed)
             bags = sorted(mission.glob("*.mcap-bag"))
-            wall, rows = batch([mission], tmp / "sim", args.jobs, args.method)
-            loop = singles(bags[:args.single], tmp, args.method)
-            report(f"simulated {args.scenario} mission", wall, rows, args.jobs, loop, 120.0)
+            sets.append((f"simulated {args.scenario} mission", [mission], bags, tmp / "sim",
+                         120.0))
+        for label, inputs, dives, out, target_s in sets:
+            wall, cpu, rows = batch(inputs, out, args.jobs, args.method)
+            loop = singles(dives[:args.single], tmp, args.method)
+            imports = import_cost(dives[:1], args.method)
+            solve_cpu = solve_cpu_s(dives[:max(args.single, 3)], args.method)
+            report(label, wall, cpu, rows, args.jobs, loop, imports, solve_cpu, target_s)
+            print(f"  load average now: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -236,6 +236,47 @@ class GpsFix:
                                                     self.horizontal_std_m, low=1e-3, high=1e5))
 
 
+# --- many scalar samples at once ---------------------------------------------------------
+
+#: The field checks of the scalar samples' __post_init__, by type, for
+#: `samples_from_columns`: (field, low, high, NaN allowed) after ``time_s``.
+#: test_types checks that both give the same samples and refuse the same values.
+_FIELD_RULES = {
+    Attitude: (("yaw_rad", -1e3, 1e3, False), ("pitch_rad", -math.pi / 2, math.pi / 2, False),
+               ("roll_rad", -math.pi, math.pi, False)),
+    DepthSample: (("depth_m", MIN_PLAUSIBLE_DEPTH_M, MAX_PLAUSIBLE_DEPTH_M, False),),
+    TtwSample: (("velocity_east_m_s", -MAX_PLAUSIBLE_SPEED_M_S, MAX_PLAUSIBLE_SPEED_M_S, False),
+                ("velocity_north_m_s", -MAX_PLAUSIBLE_SPEED_M_S, MAX_PLAUSIBLE_SPEED_M_S, False),
+                ("velocity_up_m_s", -MAX_PLAUSIBLE_SPEED_M_S, MAX_PLAUSIBLE_SPEED_M_S, True)),
+}
+
+
+def samples_from_columns(kind, time_s, *columns) -> list:
+    """``[kind(t, *values)]`` over (n,) columns (Attitude, DepthSample, TtwSample), with
+    the constructor's checks done on whole columns: a bag's thousands of samples cost
+    a tenth. None where the constructor would raise ValidationError."""
+    rules = _FIELD_RULES[kind]
+    t = np.asarray(time_s, dtype=np.float64)
+    values = [np.asarray(c, dtype=np.float64) for c in columns]
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(t) & (t >= MIN_PLAUSIBLE_TIME_S)
+        for (_name, low, high, allow_nan), v in zip(rules, values):
+            good = np.isfinite(v) & (v >= low) & (v <= high)
+            ok &= (good | np.isnan(v)) if allow_nan else good
+    names = ("time_s",) + tuple(rule[0] for rule in rules)
+    out = []
+    for accepted, *row in zip(ok.tolist(), t.tolist(), *(v.tolist() for v in values)):
+        if not accepted:
+            out.append(None)
+            continue
+        if kind is Attitude:
+            row[1] = math.remainder(row[1], 2 * math.pi)
+        sample = object.__new__(kind)  # checked above: skip the per-sample checks
+        sample.__dict__.update(zip(names, row))
+        out.append(sample)
+    return out
+
+
 # --- estimates -------------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)

@@ -21,7 +21,13 @@ import numpy as np
 
 from glider_adcp_nav import frames, seawater
 from glider_adcp_nav.errors import ValidationError
-from glider_adcp_nav.types import AdcpEnsemble, Attitude, DepthSample, TtwSample
+from glider_adcp_nav.types import (
+    AdcpEnsemble,
+    Attitude,
+    DepthSample,
+    TtwSample,
+    samples_from_columns,
+)
 
 from . import convert
 from . import fields as pc
@@ -183,19 +189,11 @@ def _times_s(records) -> tuple[list, np.ndarray]:
     return [int(v) / convert.NS_PER_S for v in ns.tolist()], ok
 
 
-def _build(make, times, ok, *columns) -> list:
-    """make(t, *values) for each message that passed the checks (None otherwise or when
+def _build(kind, times, ok, *columns) -> list:
+    """The `kind` samples of the messages that passed the checks (None otherwise or where
     the core type refuses the values: the per-message path then gives the reason)."""
-    out = []
-    for t, good, *values in zip(times, ok.tolist(), *(c.tolist() for c in columns)):
-        if not good:
-            out.append(None)
-            continue
-        try:
-            out.append(make(t, *values))
-        except ValidationError:
-            out.append(None)
-    return out
+    samples = samples_from_columns(kind, times, *columns)
+    return [s if good else None for s, good in zip(samples, ok.tolist())]
 
 
 def _attitudes(records, _template, _lat, _offset) -> list:

@@ -163,3 +163,35 @@ def test_config_from_yaml_sections(tmp_path):
     unknown.write_text("max_tilt: 3\n")
     with pytest.raises(ConfigError, match="AdcpQcConfig.max_tilt"):
         AdcpQcConfig.from_yaml(unknown)
+
+
+@pytest.mark.parametrize("kind", [Attitude, DepthSample, TtwSample])
+def test_samples_from_columns_equal_the_constructor_and_refuse_the_same(kind):
+    """The column checks are the constructor's: hostile values (NaN, inf, each bound and
+    just beyond it, implausible times) accepted or refused alike, accepted ones equal."""
+    from glider_adcp_nav.types import samples_from_columns
+
+    rng = np.random.default_rng(11)
+    n = 4000
+    specials = np.array([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e3, -1e3, 1e3 + 1e-9,
+                         math.pi / 2, -math.pi / 2, math.pi, -math.pi, math.pi + 1e-12,
+                         5.0, -5.0, 5.0 + 1e-12, -10.0, -10.0 - 1e-9, 11000.0, 11000.1])
+    n_fields = len(kind.__dataclass_fields__) - 1
+    columns = [np.where(rng.random(n) < 0.3, rng.choice(specials, n), rng.normal(0, 3, n))
+               for _ in range(n_fields)]
+    times = np.where(rng.random(n) < 0.1, rng.choice([math.nan, 0.0, 6.3e8, math.inf], n),
+                     1.75e9 + np.arange(n))
+    got = samples_from_columns(kind, times, *columns)
+    for k, sample in enumerate(got):
+        try:
+            want = kind(times[k], *(float(c[k]) for c in columns))
+        except ValidationError:
+            want = None
+        if want is None or sample is None:
+            assert want is sample, (k, times[k], [c[k] for c in columns])
+            continue
+        assert type(sample) is kind
+        for name in kind.__dataclass_fields__:
+            a, b = getattr(sample, name), getattr(want, name)
+            assert a == b or (math.isnan(a) and math.isnan(b)), (name, a, b)
+    assert 0.1 * n < sum(s is None for s in got) < 0.9 * n  # both kinds were exercised
