@@ -56,7 +56,15 @@ from ..dive import DiveRecord
 from ..errors import DataFileError, GliderAdcpNavError, ValidationError
 from ..frames import heading_deg_to_yaw_rad
 from ..qc import AdcpQcConfig, qc_cells
-from ..types import MIN_PLAUSIBLE_DEPTH_M, AdcpEnsemble, Attitude, DepthSample, GpsFix, TtwSample
+from ..types import (
+    MIN_PLAUSIBLE_DEPTH_M,
+    AdcpEnsemble,
+    Attitude,
+    DepthSample,
+    GpsFix,
+    TtwSample,
+    samples_from_columns,
+)
 from .orientation import OrientationDecision, cell_depths_m, decide_orientation, infer_orientation
 
 __all__ = ["SeagliderDive", "SeagliderReference", "read_seaglider_dive",
@@ -209,6 +217,15 @@ def _interp_finite(t_new, t, x):
     return np.interp(t_new, t[ok][order], x[ok][order])
 
 
+def _samples(kind, *columns) -> list:
+    """``kind(*row)`` for the rows of the columns (`types.samples_from_columns`); a row the
+    type refuses raises its ValidationError, as constructing it one by one would."""
+    out = samples_from_columns(kind, *columns)
+    if any(sample is None for sample in out):
+        return [kind(*row) for row in zip(*columns)]  # raises the refused row's error
+    return out
+
+
 # --- netCDF access --------------------------------------------------------------------------
 
 class _File:
@@ -336,7 +353,7 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     # --- glider streams -----------------------------------------------------------------
     t_sg = f.array("time")
     t_depth, z_depth = _depth_series(f, path, report)
-    depths = [DepthSample(t, z) for t, z in zip(t_depth, z_depth)]
+    depths = _samples(DepthSample, t_depth, z_depth)
 
     attitudes = []
     have_head = f.has("eng_head")
@@ -347,8 +364,8 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         good = np.isfinite(t_sg) & np.isfinite(head) & np.isfinite(pitch) & np.isfinite(roll)
         report["attitude_missing"] += int((~good).sum())
         yaw = heading_deg_to_yaw_rad(head[good] + magvar)
-        attitudes = [Attitude(t, y, p, r) for t, y, p, r in
-                     zip(t_sg[good], yaw, np.radians(pitch[good]), np.radians(roll[good]))]
+        attitudes = _samples(Attitude, t_sg[good], yaw, np.radians(pitch[good]),
+                             np.radians(roll[good]))
         hgood = np.isfinite(t_sg) & np.isfinite(head)
         order = np.argsort(t_sg[hgood], kind="stable")
         t_head, head_deg = t_sg[hgood][order], head[hgood][order]
@@ -367,8 +384,7 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         report["ttw_missing"] += int((~good).sum())
         bearing = np.radians(_interp_angle_deg(t_ctd[good], t_head, head_deg) + magvar)
         east, north = horz[good] * np.sin(bearing), horz[good] * np.cos(bearing)
-        ttw = [TtwSample(t, e, n, w) for t, e, n, w in
-               zip(t_ctd[good], east, north, vert[good])]
+        ttw = _samples(TtwSample, t_ctd[good], east, north, vert[good])
         if not ttw:
             missing.append("flight-model TTW velocity (horz_speed all NaN)")
     elif have_head:
