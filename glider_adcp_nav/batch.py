@@ -42,6 +42,9 @@ class DiveJob:
     orientation_source: str = ""
     history: str = ""
     truth: object = None  # DiveTruth drawn on the figure (simulated dives)
+    #: also return what the mission file takes from the product (row key ``_mission``),
+    #: read back in the worker so the parent does not reopen every product
+    mission_arrays: bool = False
 
 
 def product_name(input_path, method: str) -> str:
@@ -136,6 +139,10 @@ def process_dive(job: DiveJob) -> dict:
             from .plotting import plot_dive
 
             plot_dive(solution, loaded, job.plot, truth=job.truth)
+        if job.mission_arrays:
+            from .io.products import read_product_arrays
+
+            row["_mission"] = read_product_arrays(job.product)
     except OrientationUndecided as exc:
         row.update(status="orientation_undecided", error=str(exc), _decision=exc.decision)
     except GliderAdcpNavError as exc:

@@ -226,8 +226,9 @@ def _run_mission(args, options, config, history) -> int:
         product = out / product_name(path, args.method)
         plot = product.with_suffix(".png") if args.figures else None
         jobs.append(DiveJob(path, product, args.method, config, options, plot=plot,
-                            history=history))
+                            history=history, mission_arrays=True))
     rows = _process_with_progress(jobs, args)
+    arrays = {id(r): r.pop("_mission", None) for r in rows}
     for row in rows:
         _print_dive(row, args)
     failed = [r for r in rows if r["status"] in ("failed", "orientation_undecided")]
@@ -237,7 +238,8 @@ def _run_mission(args, options, config, history) -> int:
     if done:
         from ..io.products import write_mission_netcdf
 
-        write_mission_netcdf([r["product"] for r in done], mission, history=history)
+        write_mission_netcdf([arrays[id(r)] or r["product"] for r in done], mission,
+                             history=history)
         if args.figures:
             from ..plotting import plot_mission_section
 

@@ -430,7 +430,8 @@ def read_product_summary(path) -> dict:
 
 
 def write_mission_netcdf(products, path, *, history: str = "") -> int:
-    """One CF-1.8/ACDD file of a mission from its dive products (in time order):
+    """One CF-1.8/ACDD file of a mission from its dive products (paths, or what
+    `read_product_arrays` read of them), in time order:
     every dive's profiles on one depth grid (``profile`` x ``depth``: u, v, u_std,
     v_std, with profile_time/latitude/longitude), and per profile its dive's input,
     dive number, leg, DAC from the GPS fixes, TTW scale, ADCP residual, status and
@@ -438,7 +439,7 @@ def write_mission_netcdf(products, path, *, history: str = "") -> int:
     import netCDF4
 
     path = Path(path)
-    dives = [_read_product_arrays(p) for p in products]
+    dives = [p if isinstance(p, dict) else read_product_arrays(p) for p in products]
     dives = [d for d in dives if d["u"].size]
     if not dives:
         raise DataFileError(path, "no dive product to gather into a mission file")
@@ -546,8 +547,8 @@ def _char_variable(ds, name, dim, strings, long_name) -> None:
     var[:] = netCDF4.stringtochar(np.array(strings, dtype=f"S{width}"))
 
 
-def _read_product_arrays(path) -> dict:
-    """What `write_mission_netcdf` takes from one dive product."""
+def read_product_arrays(path) -> dict:
+    """What `write_mission_netcdf` takes from one dive product (a picklable dict)."""
     path = Path(path)
     with _open_product(path) as (ds, arr):
         attrs = {k: _from_attr(ds.getncattr(k)) for k in ds.ncattrs()}
