@@ -26,6 +26,9 @@ setup(
         "scipy>=1.10",
         "pyyaml>=6",
         "netCDF4>=1.6",
+        # reads a basestation file's variables lazily (io/hdf5_netcdf.py): netCDF4 builds
+        # ~700 variable objects on open, more than the dive's solve costs
+        "h5py>=3.8",
         "matplotlib>=3.6",
         "rosbags>=0.10",
         "mcap>=1.1",

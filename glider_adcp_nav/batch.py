@@ -196,6 +196,10 @@ def _preload(jobs: list[DiveJob]) -> None:
              else "glider_adcp_nav.estimators.inverse"]
     if any(str(j.input).endswith(".nc") for j in jobs):
         names += ["glider_adcp_nav.io.seaglider", "netCDF4"]
+        try:
+            import h5py  # noqa: F401  (the seaglider reader's fast path, when installed)
+        except ImportError:
+            pass
     if any(not str(j.input).endswith(".nc") for j in jobs):
         names.append("glider_adcp_nav.io.bag")
     if any(j.plot is not None for j in jobs):

@@ -65,6 +65,7 @@ from ..types import (
     TtwSample,
     samples_from_columns,
 )
+from .hdf5_netcdf import NotPlain, VariableAccess, open_hdf5_netcdf
 from .orientation import OrientationDecision, cell_depths_m, decide_orientation, infer_orientation
 
 __all__ = ["SeagliderDive", "SeagliderReference", "read_seaglider_dive",
@@ -228,8 +229,9 @@ def _samples(kind, *columns) -> list:
 
 # --- netCDF access --------------------------------------------------------------------------
 
-class _File:
-    """Thin accessor: float arrays with NaN for fill/masked values."""
+class _File(VariableAccess):
+    """Thin accessor over a netCDF4 Dataset: float arrays with NaN for fill/masked values
+    (`hdf5_netcdf.Hdf5NetcdfFile` gives the same values faster where it can)."""
 
     def __init__(self, ds):
         self.ds = ds
@@ -242,17 +244,15 @@ class _File:
         v = self.ds.variables[name][...]
         return np.ma.filled(np.ma.asarray(v).astype(float), np.nan)
 
-    def scalar(self, name, default=math.nan) -> float:
-        if name not in self.names:
-            return default
-        a = self.array(name).ravel()
-        return float(a[0]) if a.size else default
-
     def chars(self, name) -> np.ndarray:
         import netCDF4
 
         v = self.ds.variables[name][...]
         return np.atleast_1d(netCDF4.chartostring(np.ma.filled(v, b"")))
+
+    def attribute(self, name):
+        """A global attribute, or None."""
+        return self.ds.getncattr(name) if name in self.ds.ncattrs() else None
 
 
 def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
@@ -297,10 +297,29 @@ def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
 
 
 def _with_file(path, read):
-    """`read(_File, path)` on the opened file; every failure a DataFileError naming it."""
+    """`read(accessor, path)` on the opened file; every failure a DataFileError naming it.
+
+    The file is read through h5py first (`hdf5_netcdf`: the same values, a tenth of the
+    time); when that cannot read it, or the read fails in any way, the netCDF4 library
+    reads it again and decides (so errors are the library's, as they always were)."""
+    path = Path(path)
+    try:
+        fast = open_hdf5_netcdf(path)
+    except NotPlain:
+        fast = None
+    if fast is not None:
+        try:
+            return read(fast, path)
+        except Exception:  # NotPlain, or a bad file: netCDF4 reads it and says what
+            pass
+        finally:
+            fast.close()
+    return _with_netcdf4(path, read)
+
+
+def _with_netcdf4(path: Path, read):
     import netCDF4
 
-    path = Path(path)
     try:
         ds = netCDF4.Dataset(str(path), "r")
     except FileNotFoundError as exc:
@@ -329,8 +348,9 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     meta: dict[str, str] = {"source_file": path.name, "source_format": "seaglider_netcdf"}
     for attr, key in (("glider", "glider"), ("dive_number", "dive"), ("mission", "mission"),
                       ("project", "project"), ("platform_id", "platform_id")):
-        if attr in f.ds.ncattrs():
-            meta[key] = str(f.ds.getncattr(attr))
+        value = f.attribute(attr)
+        if value is not None:
+            meta[key] = str(value)
 
     # --- magnetic variation -------------------------------------------------------------
     if magvar_opt == "auto":
@@ -496,10 +516,10 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
 
 
 def _check_required(f: _File, path: Path) -> None:
-    absent = [n for n in ADCP_REQUIRED if n not in f.names]
+    absent = [n for n in ADCP_REQUIRED if not f.has(n)]
     if absent:
         raise DataFileError(path, f"no ADCP data: missing variable(s) {', '.join(absent)}")
-    absent = [n for n in GLIDER_REQUIRED if n not in f.names]
+    absent = [n for n in GLIDER_REQUIRED if not f.has(n)]
     if absent:
         raise DataFileError(path, f"no glider depth record: missing {', '.join(absent)}")
 
