@@ -12,8 +12,8 @@ from pathlib import Path
 import netCDF4
 import numpy as np
 import pytest
+from test_bag_fast_path import assert_identical
 
-from glider_adcp_nav.dive import STREAMS
 from glider_adcp_nav.io import seaglider
 from glider_adcp_nav.io.hdf5_netcdf import NotPlain, open_hdf5_netcdf
 
@@ -102,16 +102,7 @@ def test_what_only_the_library_reads_right_is_refused(sample_file, tmp_path):
 
 
 def _assert_same_dive(a, b):
-    for stream in STREAMS:
-        x, y = getattr(a.record, stream), getattr(b.record, stream)
-        assert len(x) == len(y), stream
-        for s, t in zip(x, y):
-            for key, value in vars(t).items():
-                other = getattr(s, key)
-                if isinstance(value, np.ndarray):
-                    assert np.array_equal(other, value, equal_nan=True), (stream, key)
-                else:
-                    assert other == value or (math.isnan(other) and math.isnan(value))
+    assert_identical(a.record, b.record)
     assert a.qc_report == b.qc_report and dict(a.metadata) == dict(b.metadata)
     assert a.missing == b.missing
     assert all(a.summary[k] == b.summary[k] or (math.isnan(a.summary[k])
