@@ -19,8 +19,10 @@ one latitude per dive costs < 1e-5 relative depth error.)
 Reading never crashes on a bad message: messages that fail to decode or convert are
 counted by reason in the returned Counter (``"<stream>/<reason>"``, reasons from
 `msg_adapters.REASONS` plus ``undecodable``, ``wrong_msgtype``, ``duplicate``,
-``reordered``). A bag cut short (a recorder killed: no MCAP footer or summary, maybe no
-metadata.yaml) is recovered by streaming the MCAP file record by record: every complete
+``reordered``). Messages are decoded vectorised where their layout allows
+(`msg_adapters.bulk`: the same samples and counts as one message at a time). A bag
+cut short (a recorder killed: no MCAP footer or summary, maybe no metadata.yaml) is
+recovered by streaming the MCAP file record by record: every complete
 message is kept, a `TruncatedBagWarning` says "truncated: N recovered" and the count is
 ``"bag/truncated_recovered"``. A missing or unreadable bag raises `DataFileError`.
 

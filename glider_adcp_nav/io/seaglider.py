@@ -40,6 +40,9 @@ How the file maps (the full story, with the reasons, is docs/seaglider.md):
   max(GPS_MIN_STD_M, GPS_UERE_M * HDOP), else GPS_FALLBACK_STD_M when HDOP is unknown.
 - **QC**: `glider_adcp_nav.qc.qc_cells`; rejected cells become NaN, empty ensembles
   are dropped; `SeagliderDive.qc_report` counts everything removed, by reason.
+
+The file is read through h5py where it can (`glider_adcp_nav.io.hdf5_netcdf`: the
+netCDF4 library's values, without building its ~700 variable objects), else by netCDF4.
 """
 
 from __future__ import annotations
