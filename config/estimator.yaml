@@ -106,12 +106,9 @@
       # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
       # Default: 0.0
       gps_position_std_m: 0.0
-      # spectral density q of the white acceleration driving the constant-velocity model
-      # (velocity variance grows by q per second). Loose on purpose: the glider's velocity
-      # jumps by ~0.3 m/s within a minute when it leaves or reaches the surface and at the
-      # bottom turn, and every node's TTW/ADCP rows measure it anyway; a stiff model (1e-4)
-      # smooths those jumps and biases the TTW scale low by ~3 % on simulated dives [m^2/s^3].
-      # Default: 0.01
+      # spectral density q of the white acceleration of the constant-velocity model
+      # (StateSpaceConfig): loose, so that the window follows the velocity jumps at the
+      # surface and the bottom turn as they arrive [m^2/s^3]. Default: 0.01
       acceleration_psd_m2_s3: 0.01
       # one-sigma error of the scaled flight-model TTW velocity, per component [m/s]. Default:
       # 0.04
@@ -149,9 +146,7 @@
       initial_position_std_m: 10000.0
       # prior on the first node's over-ground velocity (0 +- this) [m/s]. Default: 2.0
       initial_velocity_std_m_s: 2.0
-      # Huber loss on the ADCP rows by iteratively reweighted least squares (batch only: the
-      # sliding window stays plain least squares, so it equals the batch with robust off).
-      # Default: false
+      # plain least squares (the Huber loss is batch only). Default: false
       robust: false
       # Huber threshold on |whitened ADCP residual| (east + i north): beyond it a cell's
       # weight falls as threshold / |r|. Default: 2.5

@@ -145,12 +145,13 @@
       # Default: 0.0
       gps_position_std_m: 0.0
       # spectral density q of the white acceleration driving the constant-velocity model
-      # (velocity variance grows by q per second). Loose on purpose: the glider's velocity
-      # jumps by ~0.3 m/s within a minute when it leaves or reaches the surface and at the
-      # bottom turn, and every node's TTW/ADCP rows measure it anyway; a stiff model (1e-4)
-      # smooths those jumps and biases the TTW scale low by ~3 % on simulated dives [m^2/s^3].
-      # Default: 0.01
-      acceleration_psd_m2_s3: 0.01
+      # (velocity variance grows by q per second). Chosen by leave-one-mission-out CV on the
+      # shared real dives, which favours stiffer values on every fold (a held-out ensemble's
+      # glider velocity is predicted from its neighbours), within what the simulator allows:
+      # the glider's velocity jumps by ~0.3 m/s within a minute at the surface and the bottom
+      # turn, and 1e-4 smooths those jumps (profile RMSE on paper_like 0.026 at 1e-2, 0.028 at
+      # 1e-3, 0.033 at 1e-4; docs/method.md section 13) [m^2/s^3]. Default: 0.001
+      acceleration_psd_m2_s3: 0.001
       # one-sigma error of the scaled flight-model TTW velocity, per component [m/s]. Default:
       # 0.04
       ttw_model_error_m_s: 0.04
@@ -186,10 +187,11 @@
       initial_position_std_m: 10000.0
       # prior on the first node's over-ground velocity (0 +- this) [m/s]. Default: 2.0
       initial_velocity_std_m_s: 2.0
-      # Huber loss on the ADCP rows by iteratively reweighted least squares (batch only: the
-      # sliding window stays plain least squares, so it equals the batch with robust off).
-      # Default: false
-      robust: false
+      # Huber loss on the ADCP rows by iteratively reweighted least squares, as the inverse
+      # (chosen by leave-one-mission-out CV; docs/method.md section 13). Batch only: the
+      # sliding window stays plain least squares, so it equals the batch with robust off.
+      # Default: true
+      robust: true
       # Huber threshold on |whitened ADCP residual| (east + i north): beyond it a cell's
       # weight falls as threshold / |r|. Default: 2.5
       huber_threshold: 2.5

@@ -42,6 +42,7 @@ class DiveJob:
     orientation_source: str = ""
     history: str = ""
     truth: object = None  # DiveTruth drawn on the figure (simulated dives)
+    tune_folds: int = 0   # > 0: settings chosen per dive by this-fold CV (`_tuned`)
 
 
 def product_name(input_path, method: str) -> str:
@@ -64,6 +65,20 @@ def solve(method: str, record, config):
         return solve_two_profile_inverse(record, config)
     from .estimators.statespace import solve_state_space
     return solve_state_space(record, config)
+
+
+def _tuned(job: DiveJob, record, row: dict):
+    """`job.config` with the settings `cross_validation.tune` chooses for `record`; the
+    choice (JSON of the changed settings) and its CV ADCP RMS go into `row`."""
+    import json
+
+    from .estimators.cross_validation import tune
+
+    tuning = tune(job.method, record, job.config, job.tune_folds)
+    changed = {k: getattr(tuning.config, k) for k, _ in tuning.candidates[0][0].items()}
+    row["tuned_settings"] = json.dumps(changed, sort_keys=True)
+    row["tuned_cv_adcp_rms_m_s"] = tuning.cv_adcp_rms_m_s
+    return tuning.config
 
 
 def _row_from_loaded(row: dict, loaded) -> None:
@@ -124,7 +139,8 @@ def process_dive(job: DiveJob) -> dict:
     try:
         loaded = load_dive(job.input, job.options, orientation_source=job.orientation_source)
         _row_from_loaded(row, loaded)
-        solution = solve(job.method, loaded.record, job.config)
+        config = _tuned(job, loaded.record, row) if job.tune_folds else job.config
+        solution = solve(job.method, loaded.record, config)
         _row_from_solution(row, solution, loaded.record)
         extra = {k: row.get(k) for k in ("dac_east_m_s", "dac_north_m_s",
                                          "basestation_dac_east_m_s",

@@ -1,5 +1,7 @@
 """k-fold CV over ADCP ensembles and the ADCP noise floor, on simulated dives."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -13,13 +15,71 @@ def sim():
     return simulate_dive(load_scenario("realtime_subset"), 5)
 
 
-def test_noise_floor_recovers_the_simulated_cell_noise():
-    """Without outliers and range growth every cell has the same noise; the floor finds
-    it (the ensemble-common noise and a linear shear cancel in second differences)."""
-    scenario = load_scenario("realtime_subset").replace(outlier_probability=0.0,
-                                                        cell_noise_range_growth=0.0)
-    record = simulate_dive(scenario, 2).record
+def _white_noise_dive(seed=2):
+    scenario = load_scenario("paper_like").replace(outlier_probability=0.0,
+                                                   cell_noise_range_growth=0.0)
+    return scenario, simulate_dive(scenario, seed).record
+
+
+def test_noise_floors_recover_the_simulated_white_cell_noise():
+    """Without outliers and range growth every cell has the same independent noise: both
+    floors find it (the ensemble-common noise and the glider's velocity change cancel)."""
+    scenario, record = _white_noise_dive()
     assert cv.adcp_noise_floor(record) == pytest.approx(scenario.cell_noise_m_s, rel=0.1)
+    assert cv.second_difference_noise(record) == pytest.approx(scenario.cell_noise_m_s,
+                                                               rel=0.1)
+
+
+def test_repeat_floor_sees_noise_correlated_along_the_beam():
+    """Noise correlated between neighbouring cells (a moving average over two cells, rho
+    0.5) cancels in second differences but not between ensembles: the repeat floor finds
+    the total sigma, the second-difference one is low (the reason it is not the floor)."""
+    scenario, record = _white_noise_dive()
+    rng = np.random.default_rng(7)
+    extra = 0.02
+
+    def correlated(n):
+        w = rng.standard_normal(n + 1) + 1j * rng.standard_normal(n + 1)
+        return extra * (w[1:] + w[:-1]) / np.sqrt(2.0)
+
+    ensembles = []
+    for e in record.ensembles:
+        noise = correlated(e.velocity_east_m_s.size)
+        ensembles.append(dataclasses.replace(e, velocity_east_m_s=e.velocity_east_m_s
+                                             + noise.real,
+                                             velocity_north_m_s=e.velocity_north_m_s
+                                             + noise.imag))
+    noisy = dataclasses.replace(record, ensembles=tuple(ensembles))
+    total = np.hypot(scenario.cell_noise_m_s, extra)
+    assert cv.adcp_noise_floor(noisy) == pytest.approx(total, rel=0.1)
+    assert cv.second_difference_noise(noisy) < 0.85 * total
+
+
+def test_within_ensemble_floor_counts_the_removed_mean():
+    _, record = _white_noise_dive()
+    n = np.isfinite(record.cell_velocity_east_m_s).sum(axis=1)
+    n = n[n >= 1]
+    assert cv.within_ensemble_floor(record, 0.01) == pytest.approx(
+        0.01 * np.sqrt((n - 1).sum() / n.sum()))
+
+
+def test_cv_parts_add_up(sim):
+    """Total^2 = ensemble-mean^2 + within^2 (the deviations sum to zero per ensemble)."""
+    result = cv.cross_validate("inverse2", sim.record, n_folds=4)
+    assert result.rms_m_s ** 2 == pytest.approx(result.ensemble_mean_rms_m_s ** 2
+                                                + result.within_ensemble_rms_m_s ** 2)
+    assert result.n_cells > 0
+
+
+def test_tune_chooses_the_candidate_with_the_lowest_cv(sim):
+    """A grid with an absurd TTW sigma: the CV must reject it, and the chosen config is
+    the candidate with the lowest CV of the ones tried."""
+    grid = {"ttw_noise_m_s": (0.02, 2.0), "ocean_smoothness_m_s": (0.005,)}
+    tuning = cv.tune("inverse2", sim.record, grid=grid, n_folds=3)
+    scores = [score for _, score in tuning.candidates]
+    assert len(scores) == 2 and scores[0] < scores[1]
+    assert tuning.config.ttw_noise_m_s == 0.02
+    assert tuning.cv_adcp_rms_m_s == min(scores)
 
 
 @pytest.mark.parametrize("method", ["inverse2", "statespace"])

@@ -12,7 +12,11 @@ top level or under ``inverse`` (inverse, inverse2) or ``statespace``.
 One dive, ``--consistency`` (method inverse2): also solves the state space and adds the
 paper's check to the summary and the figure (inverse2 vs statespace profile RMS and DAC
 difference, `estimators.consistency`); ``--cv-folds K``: the K-fold CV ADCP RMS over
-ensembles and the ADCP noise floor (`estimators.cross_validation`).
+ensembles, its ensemble-mean and within-ensemble parts and the ADCP noise floors
+(`estimators.cross_validation`). ``--tune`` (one dive or a mission): each dive's
+regularisation and TTW sigma chosen by CV (`cross_validation.tune`, ``--cv-folds`` folds
+or 5) among `cross_validation.TUNE_GRID`; the choice is in the summary and the product's
+settings.
 """
 
 from __future__ import annotations
@@ -57,6 +61,10 @@ def add_arguments(parser) -> None:
                         help="one dive: K-fold cross validation over ADCP ensembles "
                              "(cv_adcp_rms_m_s and adcp_noise_floor_m_s in the summary; "
                              "0 = off, the default)")
+    parser.add_argument("--tune", action="store_true",
+                        help="choose each dive's regularisation and TTW sigma by CV over "
+                             "ensembles (--cv-folds K folds, default 5) instead of the "
+                             "defaults or --config (docs/method.md section 13)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace existing outputs (mission: redo dives already done)")
     parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
@@ -112,7 +120,7 @@ def run(args) -> int:
         raise ConfigError("--output", f"{args.output} names a file; several dives or a "
                                       "mission directory write into a directory")
     for flag in ("summary_json", "plot", "truth", "consistency", "cv_folds"):
-        if getattr(args, flag):
+        if getattr(args, flag) and not (flag == "cv_folds" and args.tune):  # tune's folds
             raise ConfigError("--" + flag.replace("_", "-"),
                               "applies to one dive; a mission writes its summary CSV "
                               "(and --figures)")
@@ -135,7 +143,8 @@ def _run_single(args, options, config, history) -> int:
         from ..io.truth import read_truth_netcdf
         truth = read_truth_netcdf(args.truth)
     job = DiveJob(Path(args.inputs[0]), product, args.method, config, options,
-                  plot=Path(args.plot) if args.plot else None, history=history, truth=truth)
+                  plot=Path(args.plot) if args.plot else None, history=history, truth=truth,
+                  tune_folds=_tune_folds(args))
     row = process_dive(job)
     _print_dive(row, args)
     if row["status"] in ("failed", "orientation_undecided"):
@@ -143,7 +152,12 @@ def _run_single(args, options, config, history) -> int:
         return 1
     summary = solution_summary(read_solution_netcdf(product), truth)
     summary.update({k: row.get(k) for k in ("orientation", "orientation_source",
-                                            "rejected_total", "warnings")})
+                                            "rejected_total", "warnings", "tuned_settings",
+                                            "tuned_cv_adcp_rms_m_s") if k in row})
+    if "tuned_settings" in row:
+        import json
+
+        config = config.replace(**json.loads(row["tuned_settings"]))
     lines = _skill_checks(args, options, summary, config, truth)
     if args.summary_json:
         write_summary_json(summary, args.summary_json)
@@ -156,10 +170,18 @@ def _run_single(args, options, config, history) -> int:
             line += (f"; profile RMSE {summary['profile_rmse_m_s']:.4f} m/s, position "
                      f"RMSE {summary['position_rmse_m']:.1f} m")
         print(line)
+        if "tuned_settings" in row:
+            print(f"tuned by {_tune_folds(args)}-fold CV: {row['tuned_settings']} (CV ADCP "
+                  f"RMS {row['tuned_cv_adcp_rms_m_s']:.4f} m/s)")
         for line in lines:
             print(line)
     print(f"wrote {product}")
     return 0
+
+
+def _tune_folds(args) -> int:
+    """Folds of --tune's CV (0 without --tune)."""
+    return (args.cv_folds or 5) if args.tune else 0
 
 
 def _skill_checks(args, options, summary, config, truth) -> list[str]:
@@ -168,19 +190,27 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
     if not (args.consistency or args.cv_folds):
         return []
     from ..estimators.consistency import consistency
-    from ..estimators.cross_validation import adcp_noise_floor, cv_adcp_rms
+    from ..estimators import cross_validation as cv
     from ..io.load import load_dive
     from ..io.products import _json_float, read_solution_netcdf
 
     loaded = load_dive(args.inputs[0], options)
     record, lines = loaded.record, []
     if args.cv_folds:
-        summary["cv_adcp_rms_m_s"] = _json_float(cv_adcp_rms(args.method, record, config,
-                                                             args.cv_folds))
-        summary["adcp_noise_floor_m_s"] = _json_float(adcp_noise_floor(record))
+        result = cv.cross_validate(args.method, record, config, args.cv_folds)
+        summary.update({
+            "cv_adcp_rms_m_s": _json_float(result.rms_m_s),
+            "cv_adcp_ensemble_mean_rms_m_s": _json_float(result.ensemble_mean_rms_m_s),
+            "cv_adcp_within_ensemble_rms_m_s": _json_float(result.within_ensemble_rms_m_s),
+            "adcp_noise_floor_m_s": _json_float(cv.adcp_noise_floor(record)),
+            "cv_within_ensemble_floor_m_s": _json_float(cv.within_ensemble_floor(record))})
         lines.append(f"CV ADCP RMS ({args.cv_folds}-fold over ensembles) "
-                     f"{summary['cv_adcp_rms_m_s'] or math.nan:.4f} m/s, ADCP noise floor "
-                     f"{summary['adcp_noise_floor_m_s'] or math.nan:.4f} m/s")
+                     f"{result.rms_m_s:.4f} m/s (ensemble means "
+                     f"{result.ensemble_mean_rms_m_s:.4f}, within ensembles "
+                     f"{result.within_ensemble_rms_m_s:.4f}); ADCP noise floor "
+                     f"{summary['adcp_noise_floor_m_s'] or math.nan:.4f} m/s, within-"
+                     f"ensemble floor {summary['cv_within_ensemble_floor_m_s'] or math.nan:.4f}"
+                     " m/s")
     if args.consistency:
         from ..estimators.statespace import solve_state_space
 
@@ -192,7 +222,7 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
         summary["statespace_ttw_scale"] = _json_float(compare.ttw_scale)
         if args.cv_folds:
             summary["statespace_cv_adcp_rms_m_s"] = _json_float(
-                cv_adcp_rms("statespace", record, ss_config, args.cv_folds))
+                cv.cv_adcp_rms("statespace", record, ss_config, args.cv_folds))
         note = (f"inverse2 vs statespace: profile RMS difference "
                 f"{check['consistency_profile_rms_m_s']:.3f} m/s, DAC difference "
                 f"{check['consistency_dac_difference_m_s']:.3f} m/s")
@@ -226,7 +256,7 @@ def _run_mission(args, options, config, history) -> int:
         product = out / product_name(path, args.method)
         plot = product.with_suffix(".png") if args.figures else None
         jobs.append(DiveJob(path, product, args.method, config, options, plot=plot,
-                            history=history))
+                            history=history, tune_folds=_tune_folds(args)))
     rows = _process_with_progress(jobs, args)
     for row in rows:
         _print_dive(row, args)

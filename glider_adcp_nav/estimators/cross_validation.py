@@ -1,22 +1,27 @@
 """Skill on real dives without ground truth: k-fold cross validation over whole ADCP
-ensembles, and the ADCP noise floor it should be compared with (docs/method.md
-section 13).
+ensembles, the ADCP noise floor it is compared with, and the per-dive choice of the
+regularisation and TTW weights by that CV (docs/method.md section 13).
 
-- `cv_adcp_rms`: the ensembles are dealt into `n_folds` folds in time order
+- `cross_validate`: the ensembles are dealt into `n_folds` folds in time order
   (ensemble i -> fold i mod n_folds); each fold's ADCP rows are removed (their sigma
   multiplied by HOLD_OUT) and the fit without them predicts their cells' relative
-  velocity. The held-out residuals' RMS per component (m/s) is the CV ADCP RMS. The
-  other rows keep the weights of the full fit (the Huber weights of its IRLS): one
-  solve per fold, the same factorisation path as the estimator.
-- `adcp_noise_floor`: the within-ensemble scatter of the cells, from second
-  differences of neighbouring valid cells (var = 6 sigma^2 for independent errors; a
-  linear shear cancels): what no estimator can beat. Neighbouring cells' errors are
-  correlated a little (overlapping pulses), so the floor is, if anything, low.
+  velocity. The other rows keep the weights of the full fit (the Huber weights of its
+  IRLS): one solve per fold. The held-out residuals split into each ensemble's mean
+  (the glider velocity, which must be predicted from the neighbours) and the cells'
+  deviations from it (the profile's shape at that time).
+- `adcp_noise_floor` (`repeat_noise`): the cell noise from consecutive ensembles seeing
+  the same water (cells at the same depth ~1 min apart, the change of the glider
+  velocity removed); `within_ensemble_floor`: what the within-ensemble CV residual
+  would be with that noise alone. The second differences of neighbouring cells
+  (`second_difference_noise`, the earlier floor) miss the errors correlated along the
+  beam and are low.
+- `tune`: the candidate settings (`TUNE_GRID`) with the lowest CV ADCP RMS.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -29,20 +34,96 @@ HOLD_OUT = 1.0e6
 
 METHODS = ("inverse", "inverse2", "statespace")
 
+#: `tune`'s candidates per method: the profile regularisation and the TTW rows' sigma
+#: (m/s), each around its default (x 1/4 .. x 4 for the smoothness, x 1/2 .. x 2 for the
+#: TTW sigma); every combination is tried.
+TUNE_GRID = {
+    "inverse": {"ocean_smoothness_m_s": (0.00125, 0.005, 0.02),
+                "ttw_noise_m_s": (0.01, 0.02, 0.04)},
+    "statespace": {"profile_difference_m_s": (0.005, 0.02, 0.08),
+                   "ttw_model_error_m_s": (0.02, 0.04, 0.08)},
+}
+TUNE_GRID["inverse2"] = TUNE_GRID["inverse"]
 
-def adcp_noise_floor(record: DiveRecord) -> float:
+
+def second_difference_noise(record: DiveRecord) -> float:
     """One-sigma cell noise per component (m/s) from second differences of neighbouring
-    valid cells within each ensemble; NaN when no ensemble has three valid cells in a
-    row."""
+    valid cells within each ensemble, E|d2|^2 = 2 components x 6 sigma^2 for independent
+    errors (a linear shear cancels); NaN without three valid cells in a row. On the
+    shared dives the errors are correlated over several cells (the implied sigma falls
+    with the order of the difference), so this is low: a diagnostic, not the floor."""
     u = record.cell_velocity_east_m_s + 1j * record.cell_velocity_north_m_s
     if u.ndim != 2 or u.shape[1] < 3:
         return math.nan
     d2 = u[:, 2:] - 2.0 * u[:, 1:-1] + u[:, :-2]
     d2 = d2[np.isfinite(d2)]
-    if not d2.size:
+    return float(np.sqrt(np.mean(np.abs(d2) ** 2) / 12.0)) if d2.size else math.nan
+
+
+#: `repeat_noise` pairs a cell of one ensemble with the next ensemble's cell at most
+#: this far away in depth (m; a quarter of the usual 2 m cell): a shear of 0.01 1/s then
+#: adds at most 5 mm/s.
+REPEAT_MATCH_M = 0.5
+
+
+def repeat_noise(record: DiveRecord) -> float:
+    """One-sigma cell noise per component (m/s) from consecutive ensembles seeing the same
+    water: each cell of ensemble e + 1 paired with the cell of ensemble e nearest in depth
+    (within REPEAT_MATCH_M), the pairs' differences minus their ensemble pair's mean (the
+    change of the glider velocity), sigma^2 = E|d - mean d|^2 / (4 (1 - 1/n)) over pairs
+    of ensembles with n >= 2 such cells. It holds every error a fresh ensemble brings
+    (correlated along the beam or not) and the change of the water in ~1 min, so it is
+    what the cells' deviations from their ensemble's mean can be predicted to from the
+    neighbours: the floor of the within-ensemble CV residual. NaN without pairs."""
+    u = record.cell_velocity_east_m_s + 1j * record.cell_velocity_north_m_s
+    z = record.cell_depth_m
+    if u.ndim != 2 or u.shape[0] < 2:
         return math.nan
-    # E|d2|^2 = 2 components * 6 sigma^2
-    return float(np.sqrt(np.mean(np.abs(d2) ** 2) / 12.0))
+    total, dof = 0.0, 0.0
+    for e in range(u.shape[0] - 1):
+        a_ok, b_ok = np.isfinite(u[e]) & np.isfinite(z[e]), np.isfinite(u[e + 1]) & np.isfinite(z[e + 1])
+        if a_ok.sum() < 2 or b_ok.sum() < 2:
+            continue
+        za, ua = z[e][a_ok], u[e][a_ok]
+        zb, ub = z[e + 1][b_ok], u[e + 1][b_ok]
+        nearest = np.abs(zb[:, None] - za[None, :]).argmin(axis=1)
+        match = np.abs(zb - za[nearest]) <= REPEAT_MATCH_M
+        n = int(match.sum())
+        if n < 2:
+            continue
+        d = ub[match] - ua[nearest[match]]
+        total += float(np.sum(np.abs(d - d.mean()) ** 2))
+        dof += n - 1.0
+    return math.sqrt(total / (4.0 * dof)) if dof else math.nan
+
+
+def adcp_noise_floor(record: DiveRecord) -> float:
+    """The ADCP noise floor (m/s per component): `repeat_noise`."""
+    return repeat_noise(record)
+
+
+def within_ensemble_floor(record: DiveRecord, sigma_m_s: float | None = None) -> float:
+    """RMS per component (m/s) of the cells' deviations from their ensemble's mean that
+    independent cell errors of `sigma_m_s` (default `repeat_noise`) alone give: an
+    ensemble of n valid cells keeps (n - 1) sigma^2 of its n sigma^2."""
+    sigma = repeat_noise(record) if sigma_m_s is None else sigma_m_s
+    n = np.isfinite(record.cell_velocity_east_m_s + 1j * record.cell_velocity_north_m_s
+                    ).sum(axis=1).astype(float)
+    n = n[n >= 1]
+    if not n.size or not math.isfinite(sigma):
+        return math.nan
+    return float(sigma * math.sqrt((n - 1.0).sum() / n.sum()))
+
+
+@dataclasses.dataclass(frozen=True)
+class CrossValidation:
+    """Held-out ADCP residuals of a dive (m/s per component, RMS over the cells): the
+    total, the held-out ensembles' means and the cells' deviations from them."""
+
+    rms_m_s: float
+    ensemble_mean_rms_m_s: float
+    within_ensemble_rms_m_s: float
+    n_cells: int
 
 
 def ensemble_folds(ensemble_of_row, n_folds: int) -> np.ndarray:
@@ -66,9 +147,10 @@ def held_out_residuals(problem: LeastSquaresProblem, rows: np.ndarray, folds: np
     return out
 
 
-def cv_adcp_rms(method: str, record: DiveRecord, config=None, n_folds: int = 5) -> float:
-    """The CV ADCP RMS (m/s per component) of estimator `method` with `config` on
-    `record` (module docstring)."""
+def cross_validate(method: str, record: DiveRecord, config=None,
+                   n_folds: int = 5) -> CrossValidation:
+    """`CrossValidation` of estimator `method` with `config` on `record` (module
+    docstring); NaN with no ADCP row."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
     if not (isinstance(n_folds, int) and n_folds >= 2):
@@ -87,6 +169,53 @@ def cv_adcp_rms(method: str, record: DiveRecord, config=None, n_folds: int = 5) 
         adcp, ensemble, units = system.adcp_rows, system.inputs.cell_ensemble, 1.0
     rows = np.arange(adcp.start, adcp.stop)
     if rows.size == 0:
-        return math.nan
+        return CrossValidation(math.nan, math.nan, math.nan, 0)
     r = held_out_residuals(problem, rows, ensemble_folds(ensemble, n_folds)) * units
-    return float(np.sqrt(np.mean(r ** 2)))
+    _, which, count = np.unique(np.asarray(ensemble), return_inverse=True,
+                                return_counts=True)
+    mean = np.stack([np.bincount(which, weights=r[:, c]) / count for c in (0, 1)], axis=1)
+    rms = lambda x: float(np.sqrt(np.mean(x ** 2)))  # noqa: E731
+    return CrossValidation(rms(r), rms(mean[which]), rms(r - mean[which]), int(rows.size))
+
+
+def cv_adcp_rms(method: str, record: DiveRecord, config=None, n_folds: int = 5) -> float:
+    """The CV ADCP RMS (m/s per component) of estimator `method` with `config` on
+    `record` (`cross_validate`)."""
+    return cross_validate(method, record, config, n_folds).rms_m_s
+
+
+@dataclasses.dataclass(frozen=True)
+class Tuning:
+    """`tune`'s outcome: the chosen config, its CV ADCP RMS (m/s) and every candidate
+    tried as (settings changed, CV ADCP RMS m/s)."""
+
+    config: object
+    cv_adcp_rms_m_s: float
+    candidates: tuple
+
+
+def tune(method: str, record: DiveRecord, config=None, n_folds: int = 5,
+         grid: dict | None = None) -> Tuning:
+    """The combination of `grid` (default `TUNE_GRID[method]`: setting -> candidate
+    values) applied to `config` with the lowest CV ADCP RMS on `record`; a candidate
+    whose CV is not finite is never chosen, and with none finite `config` is kept."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+    if config is None:
+        if method == "statespace":
+            from .statespace import StateSpaceConfig as default
+        else:
+            from .inverse import InverseConfig as default
+        config = default()
+    grid = TUNE_GRID[method] if grid is None else grid
+    names = list(grid)
+    tried, best = [], (math.inf, config)
+    for values in itertools.product(*(grid[n] for n in names)):
+        changed = dict(zip(names, values))
+        candidate = config.replace(**changed)
+        score = cv_adcp_rms(method, record, candidate, n_folds)
+        tried.append((changed, score))
+        if math.isfinite(score) and score < best[0]:
+            best = (score, candidate)
+    score = best[0] if math.isfinite(best[0]) else math.nan
+    return Tuning(best[1], score, tuple(tried))

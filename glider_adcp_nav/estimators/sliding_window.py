@@ -135,6 +135,13 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
     max_depth_m: float = setting(
         1000.0, "deepest profile node of the window (a fixed, bounded depth grid; cells "
                 "below it are dropped)", "m")
+    # The batch's loss and process noise were chosen for post-dive profiles (#15); the
+    # window keeps its own, calibrated onboard (bench/bench_sliding_window.py).
+    robust: bool = setting(False, "plain least squares (the Huber loss is batch only)")
+    acceleration_psd_m2_s3: float = setting(
+        1e-2, "spectral density q of the white acceleration of the constant-velocity "
+              "model (StateSpaceConfig): loose, so that the window follows the velocity "
+              "jumps at the surface and the bottom turn as they arrive", "m^2/s^3")
     # Two priors matter more onboard than after the dive: under water no GPS fixes the
     # level of the current, only the prior and the pre-dive surface drift (which carries
     # windage and a surface layer the deep water does not share) do. Both defaults were

@@ -144,12 +144,14 @@ class StateSpaceConfig(ConfigBase):
         0.0, "one-sigma GPS position error per component; 0 = use each fix's "
              "horizontal_std_m", "m")
     acceleration_psd_m2_s3: float = setting(
-        1e-2, "spectral density q of the white acceleration driving the constant-velocity "
-              "model (velocity variance grows by q per second). Loose on purpose: the "
-              "glider's velocity jumps by ~0.3 m/s within a minute when it leaves or "
-              "reaches the surface and at the bottom turn, and every node's TTW/ADCP rows "
-              "measure it anyway; a stiff model (1e-4) smooths those jumps and biases the "
-              "TTW scale low by ~3 % on simulated dives", "m^2/s^3")
+        1e-3, "spectral density q of the white acceleration driving the constant-velocity "
+              "model (velocity variance grows by q per second). Chosen by leave-one-"
+              "mission-out CV on the shared real dives, which favours stiffer values on "
+              "every fold (a held-out ensemble's glider velocity is predicted from its "
+              "neighbours), within what the simulator allows: the glider's velocity jumps "
+              "by ~0.3 m/s within a minute at the surface and the bottom turn, and 1e-4 "
+              "smooths those jumps (profile RMSE on paper_like 0.026 at 1e-2, 0.028 at "
+              "1e-3, 0.033 at 1e-4; docs/method.md section 13)", "m^2/s^3")
     ttw_model_error_m_s: float = setting(
         0.04, "one-sigma error of the scaled flight-model TTW velocity, per component", "m/s")
     surface_drift_noise_m_s: float = setting(
@@ -182,9 +184,10 @@ class StateSpaceConfig(ConfigBase):
     initial_velocity_std_m_s: float = setting(
         2.0, "prior on the first node's over-ground velocity (0 +- this)", "m/s")
     robust: bool = setting(
-        False, "Huber loss on the ADCP rows by iteratively reweighted least squares "
-               "(batch only: the sliding window stays plain least squares, so it equals "
-               "the batch with robust off)")
+        True, "Huber loss on the ADCP rows by iteratively reweighted least squares, as "
+              "the inverse (chosen by leave-one-mission-out CV; docs/method.md section "
+              "13). Batch only: the sliding window stays plain least squares, so it equals "
+              "the batch with robust off")
     huber_threshold: float = setting(
         2.5, "Huber threshold on |whitened ADCP residual| (east + i north): beyond it a "
              "cell's weight falls as threshold / |r|", "")
