@@ -54,7 +54,7 @@ def _print_table(header, rows) -> None:
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for row in rows:
-        print("| " + " | ".join(row) + " |", flush=True)
+        _print_table_row(row)
 
 
 def trust_table(folds: int):
@@ -73,17 +73,21 @@ def trust_table(folds: int):
                      f"{cv.within_ensemble_floor(record):.4f}",
                      f"{cv.adcp_noise_floor(record):.4f}",
                      f"{cv.second_difference_noise(record):.4f}"])
-        _print_table(header, rows[-1:]) if len(rows) == 1 else _print_table_row(rows[-1])
+        if len(rows) == 1:
+            _print_table(header, [])
+        _print_table_row(rows[-1])
 
 
 def _print_table_row(row) -> None:
     print("| " + " | ".join(row) + " |", flush=True)
 
 
-#: --shares: each difference of the state space from the inverse, switched alone (state
+#: --shares starts from the state space as it was before issue #15's choices (plain
+#: least squares, q = 1e-2) and switches each difference from the inverse alone (state
 #: space settings towards the inverse's, or the inverse's towards the state space's).
+PREVIOUS_STATESPACE = {"robust": False, "acceleration_psd_m2_s3": 1e-2}
 SHARES = (
-    ("state space as default", {}, {}),
+    ("state space before #15", {}, {}),
     ("ss Huber loss (as the inverse)", {"robust": True}, {}),
     ("inverse plain LSQ (as the ss)", {}, {"robust": False}),
     ("ss ADCP sigma 0.02 (inverse's)", {"adcp_cell_noise_m_s": 0.02}, {}),
@@ -97,6 +101,8 @@ SHARES = (
     ("inverse glider smoothness 0.2", {}, {"glider_smoothness_m_s": 0.2}),
     ("inverse descent-ascent prior 0.03", {}, {"profile_difference_m_s": 0.03}),
     ("one profile (inverse, not inverse2)", {}, None),
+    ("both: the current defaults", None, {}),
+    ("current defaults, one profile", None, None),
 )
 
 
@@ -104,12 +110,12 @@ def shares(folds: int, prefix: str = "p1710") -> None:
     """Profile RMS i2-ss and each estimator's CV with one difference switched."""
     recs = [(n, r) for _, n, r in dives() if n.startswith(prefix)]
     header = ["switched"] + [f"{n} RMS / CV i2 / CV ss" for n, _ in recs]
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
+    _print_table(header, [])
     for label, ss_kw, inv_kw in SHARES:
         cells = [label]
         for _, record in recs:
-            ss_cfg = StateSpaceConfig().replace(**ss_kw)
+            ss_cfg = StateSpaceConfig() if ss_kw is None \
+                else StateSpaceConfig(**{**PREVIOUS_STATESPACE, **ss_kw})
             if inv_kw is None:
                 inv, method, inv_cfg = solve_inverse(record), "inverse", InverseConfig()
             else:
@@ -123,31 +129,36 @@ def shares(folds: int, prefix: str = "p1710") -> None:
         _print_table_row(cells)
 
 
-#: --lomo: the state-space candidates (robust loss x process noise).
-LOMO_GRID = {"robust": (False, True), "acceleration_psd_m2_s3": (1e-2, 3e-3, 1e-3, 3e-4)}
+#: --lomo: the state-space candidates (loss x process noise x ADCP sigma).
+LOMO_GRID = {"robust": (False, True), "acceleration_psd_m2_s3": (1e-2, 3e-3, 1e-3, 3e-4),
+             "adcp_cell_noise_m_s": (0.025, 0.02)}
 
 
 def lomo(folds: int) -> None:
     """Each candidate's CV per dive; per held-out mission the candidate with the lowest
-    total CV on the other two, and its CV on the held-out one against the default's."""
+    CV (root sum of squares over the dives) on the other two, and the held-out mission's
+    CV with it, with the settings before #15 and with the current defaults."""
     names = list(LOMO_GRID)
     candidates = [dict(zip(names, v)) for v in itertools.product(*LOMO_GRID.values())]
-    scores: dict[str, dict[int, float]] = {}
+    candidates.append({n: getattr(StateSpaceConfig(), n) for n in names})  # current
+    previous = candidates.index({"robust": False, "acceleration_psd_m2_s3": 1e-2,
+                                 "adcp_cell_noise_m_s": 0.025})
+    sq: dict[str, np.ndarray] = {}
     for mission, name, record in dives():
-        for i, kw in enumerate(candidates):
-            base = StateSpaceConfig(robust=False, acceleration_psd_m2_s3=1e-2)
-            scores.setdefault(mission, {}).setdefault(i, 0.0)
-            value = cv.cv_adcp_rms("statespace", record, base.replace(**kw), folds)
-            scores[mission][i] += value ** 2
-        print(f"{name}: " + "  ".join(f"{i}:{math.sqrt(scores[mission][i]):.4f}"
-                                      for i in range(len(candidates))), flush=True)
-    print("candidates: " + "; ".join(f"{i} {kw}" for i, kw in enumerate(candidates)))
-    for held in scores:
-        rest = [m for m in scores if m != held]
-        best = min(range(len(candidates)), key=lambda i: sum(scores[m][i] for m in rest))
-        print(f"held out {held}: chosen {candidates[best]}; held-out CV (root sum of "
-              f"squares over its dives) {math.sqrt(scores[held][best]):.4f} vs "
-              f"{math.sqrt(scores[held][0]):.4f} with {candidates[0]}")
+        values = np.array([cv.cv_adcp_rms("statespace", record,
+                                          StateSpaceConfig().replace(**kw), folds)
+                           for kw in candidates])
+        sq[mission] = sq.get(mission, 0.0) + values ** 2
+        print(f"{name}: " + " ".join(f"{v:.4f}" for v in values), flush=True)
+    print("candidates (columns above): " + "; ".join(
+        f"{i} {kw}" for i, kw in enumerate(candidates[:-1])) + f"; {len(candidates) - 1} "
+        "the current defaults")
+    for held in sq:
+        rest = sum(sq[m] for m in sq if m != held)[:-1]
+        best = int(np.argmin(rest))
+        print(f"held out {held}: chosen {candidates[best]}; held-out CV {math.sqrt(sq[held][best]):.4f}"  # noqa: E501
+              f", before #15 {math.sqrt(sq[held][previous]):.4f}, current defaults "
+              f"{math.sqrt(sq[held][-1]):.4f}")
 
 
 def surfacing_error_m(record, solve) -> float:
@@ -175,8 +186,7 @@ def heading(folds: int) -> None:
     per = {r: {n: rec for _, n, rec in dives(r)} for r in refs}
     header = ["dive"] + [f"CV i2 {r}" for r in refs] + [f"surfacing error m {r}"
                                                          for r in refs]
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
+    _print_table(header, [])
     for name in per["glider"]:
         row = [name]
         row += [f"{cv.cv_adcp_rms('inverse2', per[r][name], n_folds=folds):.4f}"

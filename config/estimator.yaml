@@ -99,9 +99,8 @@
       # a prior profile must be stamped within this of a GPS fix the estimator accepted (the
       # post-dive node stamps it with the surfacing fix) [s]. Default: 5.0
       prior_time_tolerance_s: 5.0
-      # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
-      # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
-      # --calibration) [m/s]. Default: 0.025
+      # one-sigma noise of an ADCP cell velocity, each horizontal component (calibrated on the
+      # simulator: bench/bench_sliding_window.py --calibration) [m/s]. Default: 0.025
       adcp_cell_noise_m_s: 0.025
       # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
       # Default: 0.0

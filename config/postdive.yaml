@@ -137,10 +137,11 @@
       position_std_max_points: 64
     # --- StateSpaceConfig ---
     statespace:
-      # one-sigma noise of an ADCP cell velocity, each horizontal component (the noise
-      # defaults are calibrated on the simulator: see bench/bench_sliding_window.py
-      # --calibration) [m/s]. Default: 0.025
-      adcp_cell_noise_m_s: 0.025
+      # one-sigma noise of an ADCP cell velocity, each horizontal component (the inverse's;
+      # with the Huber loss 0.025 over-covers the simulator's 95 % profile intervals, 0.994 on
+      # realtime_subset, and the CV on the real dives is the same: docs/method.md section 13)
+      # [m/s]. Default: 0.02
+      adcp_cell_noise_m_s: 0.02
       # one-sigma GPS position error per component; 0 = use each fix's horizontal_std_m [m].
       # Default: 0.0
       gps_position_std_m: 0.0

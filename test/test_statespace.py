@@ -337,8 +337,9 @@ def test_robust_option_resists_outlier_cells(dive, solution):
                                 e.velocity_north_m_s, e.velocity_up_m_s, e.quality))
     r = dive.record
     dirty = DiveRecord(ensembles=tuple(ens), depths=r.depths, ttw=r.ttw, gps_fixes=r.gps_fixes)
-    plain = solve_state_space(dirty)
-    robust = solve_state_space(dirty, StateSpaceConfig(robust=True))
+    plain = solve_state_space(dirty, StateSpaceConfig(robust=False))
+    robust = solve_state_space(dirty)   # the default (docs/method.md section 13)
+    assert StateSpaceConfig().robust
     clean = solution.profiles[0].velocity_east_m_s
     ok = np.isfinite(clean)
     err_plain = np.sqrt(np.mean((plain.profiles[0].velocity_east_m_s - clean)[ok] ** 2))

@@ -79,9 +79,10 @@ def repeat_noise(record: DiveRecord) -> float:
     z = record.cell_depth_m
     if u.ndim != 2 or u.shape[0] < 2:
         return math.nan
+    valid = np.isfinite(u) & np.isfinite(z)
     total, dof = 0.0, 0.0
     for e in range(u.shape[0] - 1):
-        a_ok, b_ok = np.isfinite(u[e]) & np.isfinite(z[e]), np.isfinite(u[e + 1]) & np.isfinite(z[e + 1])
+        a_ok, b_ok = valid[e], valid[e + 1]
         if a_ok.sum() < 2 or b_ok.sum() < 2:
             continue
         za, ua = z[e][a_ok], u[e][a_ok]

@@ -135,8 +135,12 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
     max_depth_m: float = setting(
         1000.0, "deepest profile node of the window (a fixed, bounded depth grid; cells "
                 "below it are dropped)", "m")
-    # The batch's loss and process noise were chosen for post-dive profiles (#15); the
-    # window keeps its own, calibrated onboard (bench/bench_sliding_window.py).
+    # The batch's loss, process noise and ADCP sigma were chosen for post-dive profiles
+    # (#15); the window keeps its own, calibrated onboard (bench/bench_sliding_window.py).
+    adcp_cell_noise_m_s: float = setting(
+        0.025, "one-sigma noise of an ADCP cell velocity, each horizontal component "
+               "(calibrated on the simulator: bench/bench_sliding_window.py "
+               "--calibration)", "m/s")
     robust: bool = setting(False, "plain least squares (the Huber loss is batch only)")
     acceleration_psd_m2_s3: float = setting(
         1e-2, "spectral density q of the white acceleration of the constant-velocity "

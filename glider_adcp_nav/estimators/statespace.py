@@ -137,9 +137,10 @@ class StateSpaceConfig(ConfigBase):
     """Noise levels and grids of the state-space model (the only copy of the defaults)."""
 
     adcp_cell_noise_m_s: float = setting(
-        0.025, "one-sigma noise of an ADCP cell velocity, each horizontal component (the "
-              "noise defaults are calibrated on the simulator: see bench/"
-              "bench_sliding_window.py --calibration)", "m/s")
+        0.02, "one-sigma noise of an ADCP cell velocity, each horizontal component (the "
+             "inverse's; with the Huber loss 0.025 over-covers the simulator's 95 % "
+             "profile intervals, 0.994 on realtime_subset, and the CV on the real dives is "
+             "the same: docs/method.md section 13)", "m/s")
     gps_position_std_m: float = setting(
         0.0, "one-sigma GPS position error per component; 0 = use each fix's "
              "horizontal_std_m", "m")
