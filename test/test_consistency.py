@@ -66,6 +66,34 @@ def test_process_consistency_and_cv_keys(sim, tmp_path, capsys):
     assert np.isfinite(s["consistency_dac_difference_m_s"])
     assert s["adcp_noise_floor_m_s"] > 0 and s["cv_adcp_rms_m_s"] > 0
     assert s["statespace_cv_adcp_rms_m_s"] > 0
+    assert s["cv_adcp_rms_m_s"] ** 2 == pytest.approx(
+        s["cv_adcp_ensemble_mean_rms_m_s"] ** 2 + s["cv_adcp_within_ensemble_rms_m_s"] ** 2)
+    assert 0 < s["cv_within_ensemble_floor_m_s"] < s["adcp_noise_floor_m_s"]
+
+
+@pytest.mark.parametrize("method", ["inverse2", "statespace"])
+def test_process_tune_records_the_choice_in_summary_and_product(sim, tmp_path, capsys,
+                                                                 method):
+    """--tune: the settings chosen by CV are the product's, and the summary's CV is the
+    lowest of the grid's (the grid's CV recomputed for the chosen settings)."""
+    from glider_adcp_nav.estimators import cross_validation as cv
+    from glider_adcp_nav.io.products import read_solution_netcdf
+
+    bag = tmp_path / "dive.mcap-bag"
+    write_dive_bag(sim.record, bag)
+    out, summary = tmp_path / "o.nc", tmp_path / "s.json"
+    assert main(["process", str(bag), "--method", method, "--output", str(out),
+                 "--summary-json", str(summary), "--tune", "--cv-folds", "3"]) == 0
+    assert "tuned by 3-fold CV" in capsys.readouterr().out
+    s = json.loads(summary.read_text())
+    chosen = json.loads(s["tuned_settings"])
+    assert set(chosen) == set(cv.TUNE_GRID[method])
+    settings = read_solution_netcdf(out).settings
+    for name, value in chosen.items():
+        assert float(settings[name]) == pytest.approx(value)
+    tuning = cv.tune(method, sim.record, n_folds=3)
+    assert s["tuned_cv_adcp_rms_m_s"] == pytest.approx(min(v for _, v in tuning.candidates),
+                                                      rel=1e-3)
 
 
 def test_process_consistency_needs_inverse2(sim, tmp_path):
