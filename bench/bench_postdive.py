@@ -5,14 +5,16 @@
     .venv/bin/python bench/bench_postdive.py --shares      # what the i2-ss gap is made of
     .venv/bin/python bench/bench_postdive.py --lomo        # defaults by leave-one-mission-out CV
     .venv/bin/python bench/bench_postdive.py --heading     # heading reference by evidence
+    .venv/bin/python bench/bench_postdive.py --peer        # ours vs the APL-UW defaults
 
 The table: inverse2-vs-statespace profile RMS and DAC difference, each estimator's CV
 ADCP RMS (total and within-ensemble part) against the noise floors. --shares switches
 the differences between the two estimators one at a time on the EKAMSAT dives. --lomo
 chooses state-space settings on two missions and scores them on the third. --heading
 compares the three heading references by CV and by the surfacing error of the track
-solved without the post-dive fix. Data: $GLIDER_ADCP_NAV_SEAGLIDER_DATA (default
-../shared/data/seaglider).
+solved without the post-dive fix. --peer compares our profiles with the mimic of the
+APL-UW code's current defaults, and that with the products stored in the files.
+Data: $GLIDER_ADCP_NAV_SEAGLIDER_DATA (default ../shared/data/seaglider).
 """
 
 from __future__ import annotations
@@ -83,9 +85,11 @@ def _print_table_row(row) -> None:
 
 
 #: --shares starts from the state space as it was before issue #15's choices (plain
-#: least squares, q = 1e-2) and switches each difference from the inverse alone (state
-#: space settings towards the inverse's, or the inverse's towards the state space's).
-PREVIOUS_STATESPACE = {"robust": False, "acceleration_psd_m2_s3": 1e-2}
+#: least squares, q = 1e-2, ADCP sigma 0.025 m/s) and switches each difference from the
+#: inverse alone (state space settings towards the inverse's, or the inverse's towards
+#: the state space's).
+PREVIOUS_STATESPACE = {"robust": False, "acceleration_psd_m2_s3": 1e-2,
+                       "adcp_cell_noise_m_s": 0.025}
 SHARES = (
     ("state space before #15", {}, {}),
     ("ss Huber loss (as the inverse)", {"robust": True}, {}),
@@ -106,7 +110,7 @@ SHARES = (
 )
 
 
-def shares(folds: int, prefix: str = "p1710") -> None:
+def shares(folds: int, prefix: str = "p17101") -> None:
     """Profile RMS i2-ss and each estimator's CV with one difference switched."""
     recs = [(n, r) for _, n, r in dives() if n.startswith(prefix)]
     header = ["switched"] + [f"{n} RMS / CV i2 / CV ss" for n, _ in recs]
@@ -141,8 +145,7 @@ def lomo(folds: int) -> None:
     names = list(LOMO_GRID)
     candidates = [dict(zip(names, v)) for v in itertools.product(*LOMO_GRID.values())]
     candidates.append({n: getattr(StateSpaceConfig(), n) for n in names})  # current
-    previous = candidates.index({"robust": False, "acceleration_psd_m2_s3": 1e-2,
-                                 "adcp_cell_noise_m_s": 0.025})
+    previous = candidates.index(PREVIOUS_STATESPACE)
     sq: dict[str, np.ndarray] = {}
     for mission, name, record in dives():
         values = np.array([cv.cv_adcp_rms("statespace", record,
@@ -196,6 +199,40 @@ def heading(folds: int) -> None:
         _print_table_row(row)
 
 
+def _leg_rms(a, b, label) -> str:
+    """RMS |a - b| (m/s) of two solutions' `label` profiles on a shared depth grid."""
+    pa, pb = a.profile(label), b.profile(label)
+    n = min(pa.depth_m.size, pb.depth_m.size)
+    d = (pa.velocity_east_m_s[:n] - pb.velocity_east_m_s[:n]) \
+        + 1j * (pa.velocity_north_m_s[:n] - pb.velocity_north_m_s[:n])
+    d = d[np.isfinite(d)]
+    return f"{math.sqrt(np.mean(np.abs(d) ** 2)):.3f}" if d.size else "-"
+
+
+def peer(_folds: int) -> None:
+    """Per dive and leg: our defaults against the mimic of the APL-UW code's current
+    defaults (`io.apl_uw`), and the mimic against the products stored in the file."""
+    from glider_adcp_nav.io.apl_uw import (
+        apl_uw_inverse_config,
+        profile_rms_difference,
+        read_like_apl_uw,
+    )
+
+    header = ["dive", "ours - mimic descent", "ours - mimic ascent",
+              "mimic - stored descent", "mimic - stored ascent"]
+    _print_table(header, [])
+    for f in sorted(data_dir().glob("*/p*.nc")):
+        ours = solve_two_profile_inverse(read_seaglider_dive(f).record)
+        like = read_like_apl_uw(f)
+        mimic = solve_two_profile_inverse(like.record, apl_uw_inverse_config(like.record))
+        row = [f.name] + [_leg_rms(ours, mimic, leg) for leg in ("descent", "ascent")]
+        for leg in ("descent", "ascent"):
+            rms, n = (profile_rms_difference(mimic.profile(leg), like.reference, leg)
+                      if like.reference is not None else (math.nan, 0))
+            row.append(f"{rms:.3f} ({n})" if n else "-")
+        _print_table_row(row)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--folds", type=int, default=5)
@@ -203,6 +240,7 @@ def main() -> None:
     mode.add_argument("--shares", action="store_true")
     mode.add_argument("--lomo", action="store_true")
     mode.add_argument("--heading", action="store_true")
+    mode.add_argument("--peer", action="store_true")
     args = parser.parse_args()
     if args.shares:
         shares(args.folds)
@@ -210,6 +248,8 @@ def main() -> None:
         lomo(args.folds)
     elif args.heading:
         heading(args.folds)
+    elif args.peer:
+        peer(args.folds)
     else:
         trust_table(args.folds)
 
