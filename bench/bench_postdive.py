@@ -4,8 +4,10 @@
     .venv/bin/python bench/bench_postdive.py [--folds 5]   # the per-dive table
     .venv/bin/python bench/bench_postdive.py --shares      # what the i2-ss gap is made of
     .venv/bin/python bench/bench_postdive.py --lomo        # defaults by leave-one-mission-out CV
+    .venv/bin/python bench/bench_postdive.py --lomo-tune   # the same over --tune's grid
     .venv/bin/python bench/bench_postdive.py --heading     # heading reference by evidence
     .venv/bin/python bench/bench_postdive.py --peer        # ours vs the APL-UW defaults
+    .venv/bin/python bench/bench_postdive.py --simulator   # RMSE and coverage, 3 seeds
 
 The table: inverse2-vs-statespace profile RMS and DAC difference, each estimator's CV
 ADCP RMS (total and within-ensemble part) against the noise floors. --shares switches
@@ -138,18 +140,21 @@ LOMO_GRID = {"robust": (False, True), "acceleration_psd_m2_s3": (1e-2, 3e-3, 1e-
              "adcp_cell_noise_m_s": (0.025, 0.02)}
 
 
-def lomo(folds: int) -> None:
+def lomo(folds: int, method: str = "statespace", grid=None, previous=None) -> None:
     """Each candidate's CV per dive; per held-out mission the candidate with the lowest
     CV (root sum of squares over the dives) on the other two, and the held-out mission's
-    CV with it, with the settings before #15 and with the current defaults."""
-    names = list(LOMO_GRID)
-    candidates = [dict(zip(names, v)) for v in itertools.product(*LOMO_GRID.values())]
-    candidates.append({n: getattr(StateSpaceConfig(), n) for n in names})  # current
-    previous = candidates.index(PREVIOUS_STATESPACE)
+    CV with it, with `previous` (default: the settings before #15) and with the current
+    defaults. `grid` defaults to LOMO_GRID (state space)."""
+    grid = LOMO_GRID if grid is None else grid
+    previous = PREVIOUS_STATESPACE if previous is None else previous
+    default = StateSpaceConfig() if method == "statespace" else InverseConfig()
+    names = list(grid)
+    candidates = [dict(zip(names, v)) for v in itertools.product(*grid.values())]
+    candidates.append({n: getattr(default, n) for n in names})  # the current defaults
+    before = candidates.index(previous)
     sq: dict[str, np.ndarray] = {}
     for mission, name, record in dives():
-        values = np.array([cv.cv_adcp_rms("statespace", record,
-                                          StateSpaceConfig().replace(**kw), folds)
+        values = np.array([cv.cv_adcp_rms(method, record, default.replace(**kw), folds)
                            for kw in candidates])
         sq[mission] = sq.get(mission, 0.0) + values ** 2
         print(f"{name}: " + " ".join(f"{v:.4f}" for v in values), flush=True)
@@ -159,9 +164,20 @@ def lomo(folds: int) -> None:
     for held in sq:
         rest = sum(sq[m] for m in sq if m != held)[:-1]
         best = int(np.argmin(rest))
-        print(f"held out {held}: chosen {candidates[best]}; held-out CV {math.sqrt(sq[held][best]):.4f}"  # noqa: E501
-              f", before #15 {math.sqrt(sq[held][previous]):.4f}, current defaults "
+        print(f"held out {held}: chosen {candidates[best]}; held-out CV "
+              f"{math.sqrt(sq[held][best]):.4f}, {candidates[before]} "
+              f"{math.sqrt(sq[held][before]):.4f}, current defaults "
               f"{math.sqrt(sq[held][-1]):.4f}")
+
+
+def lomo_tune(folds: int) -> None:
+    """LOMO over `cross_validation.TUNE_GRID` for inverse2 and the state space: how the
+    defaults of the settings --tune adjusts compare with the missions' own choice."""
+    for method in ("inverse2", "statespace"):
+        print(f"\n{method}")
+        grid = cv.TUNE_GRID[method]
+        default = StateSpaceConfig() if method == "statespace" else InverseConfig()
+        lomo(folds, method, grid, {n: getattr(default, n) for n in grid})
 
 
 def surfacing_error_m(record, solve) -> float:
@@ -233,6 +249,25 @@ def peer(_folds: int) -> None:
         _print_table_row(row)
 
 
+def simulator(_folds: int) -> None:
+    """Profile RMSE and 95 % coverage (profile, position) of inverse2 and the state space
+    with their defaults, mean over seeds 1-3 (the issue's targets)."""
+    from glider_adcp_nav.estimators import skill
+    from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+    header = ["scenario", "method", "profile RMSE m/s", "profile cov.", "position cov."]
+    _print_table(header, [])
+    for scenario in ("paper_like", "leg_model_error", "model_slow"):
+        sims = [simulate_dive(load_scenario(scenario), seed) for seed in (1, 2, 3)]
+        for name, solve in (("inverse2", solve_two_profile_inverse),
+                            ("statespace", solve_state_space)):
+            s = [skill.solution_skill(solve(sim.record), sim.truth) for sim in sims]
+            mean = lambda k: np.mean([x[k] for x in s])  # noqa: E731
+            _print_table_row([scenario, name, f"{mean('profile_rmse_m_s'):.4f}",
+                              f"{mean('profile_coverage_95'):.3f}",
+                              f"{mean('position_coverage_95'):.3f}"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--folds", type=int, default=5)
@@ -241,6 +276,8 @@ def main() -> None:
     mode.add_argument("--lomo", action="store_true")
     mode.add_argument("--heading", action="store_true")
     mode.add_argument("--peer", action="store_true")
+    mode.add_argument("--simulator", action="store_true")
+    mode.add_argument("--lomo-tune", action="store_true")
     args = parser.parse_args()
     if args.shares:
         shares(args.folds)
@@ -250,6 +287,10 @@ def main() -> None:
         heading(args.folds)
     elif args.peer:
         peer(args.folds)
+    elif args.simulator:
+        simulator(args.folds)
+    elif args.lomo_tune:
+        lomo_tune(args.folds)
     else:
         trust_table(args.folds)
 
