@@ -103,3 +103,15 @@ def test_bad_arguments_raise(sim):
         cv.cv_adcp_rms("kalman", sim.record)
     with pytest.raises(ValueError):
         cv.cv_adcp_rms("inverse2", sim.record, n_folds=1)
+
+
+def test_tune_keeps_the_config_when_no_candidate_can_be_fitted(sim):
+    """Too few ensembles: every candidate's fit raises; tune keeps the given config (the
+    estimator then reports too_few_ensembles as without tuning) instead of failing."""
+    from glider_adcp_nav.estimators.inverse import InverseConfig
+
+    config = InverseConfig(min_ensembles=10_000)
+    tuning = cv.tune("inverse2", sim.record, config, n_folds=3,
+                     grid={"ttw_noise_m_s": (0.01, 0.02)})
+    assert tuning.config is config and np.isnan(tuning.cv_adcp_rms_m_s)
+    assert all(np.isnan(score) for _, score in tuning.candidates)

@@ -152,11 +152,14 @@ def _run_single(args, options, config, history) -> int:
         return 1
     summary = solution_summary(read_solution_netcdf(product), truth)
     summary.update({k: row.get(k) for k in ("orientation", "orientation_source",
-                                            "rejected_total", "warnings", "tuned_settings",
-                                            "tuned_cv_adcp_rms_m_s") if k in row})
+                                            "rejected_total", "warnings", "tuned_settings")
+                     if k in row})
     if "tuned_settings" in row:
         import json
 
+        from ..io.products import _json_float
+
+        summary["tuned_cv_adcp_rms_m_s"] = _json_float(row["tuned_cv_adcp_rms_m_s"])
         config = config.replace(**json.loads(row["tuned_settings"]))
     lines = _skill_checks(args, options, summary, config, truth)
     if args.summary_json:

@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from ..dive import DiveRecord
+from ..errors import EstimationError
 from .least_squares import LeastSquaresProblem, solve_least_squares
 
 #: Factor on a held-out row's sigma: its weight (1e-12 of the others') is nil.
@@ -199,7 +200,9 @@ def tune(method: str, record: DiveRecord, config=None, n_folds: int = 5,
          grid: dict | None = None) -> Tuning:
     """The combination of `grid` (default `TUNE_GRID[method]`: setting -> candidate
     values) applied to `config` with the lowest CV ADCP RMS on `record`; a candidate
-    whose CV is not finite is never chosen, and with none finite `config` is kept."""
+    whose CV is not finite (or that cannot be fitted) is never chosen, and with none
+    finite `config` is kept (a dive with too few ensembles then solves as without
+    tuning)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
     if config is None:
@@ -214,7 +217,10 @@ def tune(method: str, record: DiveRecord, config=None, n_folds: int = 5,
     for values in itertools.product(*(grid[n] for n in names)):
         changed = dict(zip(names, values))
         candidate = config.replace(**changed)
-        score = cv_adcp_rms(method, record, candidate, n_folds)
+        try:
+            score = cv_adcp_rms(method, record, candidate, n_folds)
+        except EstimationError:     # too few ensembles or TTW samples to fit at all
+            score = math.nan
         tried.append((changed, score))
         if math.isfinite(score) and score < best[0]:
             best = (score, candidate)
