@@ -42,13 +42,10 @@ class DiveJob:
     orientation_source: str = ""
     history: str = ""
     truth: object = None  # DiveTruth drawn on the figure (simulated dives)
-<<<<<<< HEAD
+    tune_folds: int = 0   # > 0: settings chosen per dive by this-fold CV (`_tuned`)
     #: also return what the mission file takes from the product (row key ``_mission``),
     #: read back in the worker so the parent does not reopen every product
     mission_arrays: bool = False
-=======
-    tune_folds: int = 0   # > 0: settings chosen per dive by this-fold CV (`_tuned`)
->>>>>>> main
 
 
 def product_name(input_path, method: str) -> str:

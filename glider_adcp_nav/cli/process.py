@@ -259,11 +259,8 @@ def _run_mission(args, options, config, history) -> int:
         product = out / product_name(path, args.method)
         plot = product.with_suffix(".png") if args.figures else None
         jobs.append(DiveJob(path, product, args.method, config, options, plot=plot,
-<<<<<<< HEAD
-                            history=history, mission_arrays=True))
-=======
-                            history=history, tune_folds=_tune_folds(args)))
->>>>>>> main
+                            history=history, tune_folds=_tune_folds(args),
+                            mission_arrays=True))
     rows = _process_with_progress(jobs, args)
     arrays = {id(r): r.pop("_mission", None) for r in rows}
     for row in rows:
