@@ -220,6 +220,8 @@ def _preload(jobs: list[DiveJob]) -> None:
         names.append("glider_adcp_nav.io.bag")
     if any(j.plot is not None for j in jobs):
         names.append("glider_adcp_nav.plotting")
+    if any(j.tune_folds for j in jobs):
+        names.append("glider_adcp_nav.estimators.cross_validation")
     for name in names:
         importlib.import_module(name)
 
