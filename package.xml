@@ -35,9 +35,9 @@
   <exec_depend>python3-tqdm</exec_depend>
   <!-- mcap (io/bag.py streams a recording cut short, with no footer) has no rosdep key
        (python3-mcap is not one): `pip install mcap`. -->
-  <!-- h5py (io/hdf5_netcdf.py reads Seaglider netCDF-4 files lazily; netCDF4 reads
-       whatever it cannot) has no rosdep key checked here (test/data/rosdep_keys.txt):
-       `pip install h5py`. -->
+  <!-- h5py: io/hdf5_netcdf.py reads Seaglider netCDF-4 files lazily (netCDF4 reads
+       whatever it cannot) -->
+  <exec_depend>python3-h5py</exec_depend>
   <!-- ruamel.yaml.clib (the C parser of rosbags' YAML library; bags open 6x faster)
        has no rosdep key (rosdistro rosdep/python.yaml): `pip install ruamel.yaml.clib`;
        without it rosbags falls back to its pure-Python parser. -->
