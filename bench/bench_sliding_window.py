@@ -214,11 +214,17 @@ MISSION_SCENARIOS = ("paper_like", "realtime_subset", "strong_shear", "turning",
 REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 
 #: The window settings the missions compare (and the cross validation chooses among):
-#: the surface layer w off / on (each run of --missions costs ~30 navigate runs of a
-#: mission per candidate; add candidates here).
+#: the surface layer w off / on, and the forecast of the level across dives
+#: (estimators/forecast.py) with each change model (each run of --missions costs ~10
+#: navigate runs of a mission per candidate; add candidates here).
 CANDIDATES = {
-    "no surface layer": {"surface_layer_std_m_s": 0.0},
-    "surface layer (w from the hand-over)": {},
+    "no surface layer": {"surface_layer_std_m_s": 0.0, "forecast_model": "none"},
+    "surface layer, no forecast": {"forecast_model": "none"},
+    "forecast persistence": {"forecast_model": "persistence"},
+    "forecast smoothing 0.5": {"forecast_model": "smoothing", "forecast_smoothing": 0.5},
+    "forecast trend 0.5": {"forecast_model": "trend", "forecast_trend_damping": 0.5},
+    "forecast trend 1.0": {"forecast_model": "trend", "forecast_trend_damping": 1.0},
+    "forecast tidal": {"forecast_model": "tidal", "forecast_trend_damping": 0.5},
 }
 
 

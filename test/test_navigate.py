@@ -38,8 +38,8 @@ def test_each_dive_is_judged_at_its_own_post_dive_fix(mission, summaries):
     assert [s["dive"] for s in result] == [0, 1]
     for k, (dive, s) in enumerate(zip(mission, result)):
         fix = dive.record.post_dive_fix
-        # The estimate taken just before that fix, from data before it.
-        assert surfacing[k].state.time_s < fix.time_s
+        # The estimate from the data before that fix, carried to its time.
+        assert surfacing[k].state.time_s == fix.time_s
         assert 0 < s["surfacing_gap_s"] < 60.0
         assert s["rejected"] == {}
         # The window beats the flight model alone on these dives (TTW 10 % slow, a

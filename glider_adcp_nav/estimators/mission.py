@@ -104,11 +104,15 @@ class PostDiveResult:
 
 def solve_post_dive(record: DiveRecord, end_fix, inverse_config=None, statespace_config=None,
                     previous: Handover | None = None, prior_method: str = "statespace",
-                    with_inverse: bool = True) -> PostDiveResult:
+                    with_inverse: bool = True,
+                    forecast_settings=None) -> PostDiveResult:
     """The post-dive solutions of a dive (the record up to and including `end_fix`) and
     the next dive's hand-over; the previous dive's prior profile enters the smoother.
     `with_inverse` False skips the two-profile inverse when nothing needs it (the
-    "statespace" hand-over). Raises GliderAdcpNavError when a solver fails."""
+    "statespace" hand-over). `forecast_settings` (`forecast.ForecastSettings`, e.g.
+    `SlidingWindowConfig.forecast_settings()`): the hand-over's level is forecast at the
+    next dive's middle (this dive's middle plus its fix-to-fix time) from this and the
+    earlier dives' profiles. Raises GliderAdcpNavError when a solver fails."""
     from .inverse import solve_two_profile_inverse
     from .statespace import solve_state_space, truncate_record
 
@@ -117,8 +121,14 @@ def solve_post_dive(record: DiveRecord, end_fix, inverse_config=None, statespace
         if with_inverse or prior_method == "inverse2" else None
     statespace = solve_state_space(record, statespace_config,
                                    prior=None if previous is None else previous.profile)
-    handover = handover_from_solutions(inverse, statespace, prior_method,
-                                       time_s=end_fix.time_s, max_depth_m=record.max_depth_m)
+    sub0, sub1 = record.submerged_interval_s
+    middle = 0.5 * (sub0 + sub1)
+    start = record.pre_dive_fix.time_s if record.pre_dive_fix is not None else sub0
+    handover = handover_from_solutions(
+        inverse, statespace, prior_method, time_s=end_fix.time_s,
+        max_depth_m=record.max_depth_m, previous=previous,
+        forecast_settings=forecast_settings, dive_time_s=middle,
+        next_dive_time_s=middle + max(end_fix.time_s - start, 0.0))
     return PostDiveResult(inverse, statespace, handover)
 
 
@@ -139,9 +149,10 @@ def _feeders(estimator):
             "gps_fixes": estimator.add_gps_fix}
 
 
-def _estimate_or_none(estimator):
+def _estimate_or_none(estimator, time_s: float | None = None):
+    """The window's estimate (carried to `time_s` by its own model: `predict`), or None."""
     try:
-        return estimator.estimate()
+        return estimator.estimate() if time_s is None else estimator.predict(time_s)
     except GliderAdcpNavError:
         return None
 
@@ -157,13 +168,14 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     """Run the sliding window over consecutive dive records; one summary dict per dive.
 
     Each sample is fed in time order (the node's order); at the fix that ends a dive
-    (`DiveEndDetector`) the estimate taken just before it, carried to the fix, gives
-    the surfacing error; then the post-dive solutions hand the next dive its prior
+    (`DiveEndDetector`) the window's estimate from the data before it, carried to the
+    fix by its own model (`SlidingWindowEstimator.predict`: drifting at the surface),
+    gives the surfacing error (`surfacing_gap_s`: fix time minus the newest data node); then the post-dive solutions hand the next dive its prior
     (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
     re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive
     smoother's settings
     (default: the window's model with the batch's own priors). `on_surfacing(dive_index,
-    estimate)`: called with the WindowEstimate taken just before each end-of-dive fix.
+    estimate)`: called with that WindowEstimate (at the fix time) at each end-of-dive fix.
     `datum`: (latitude_deg, longitude_deg) of the map origin before the first fix.
     """
     from .sliding_window import SlidingWindowConfig, SlidingWindowEstimator
@@ -190,14 +202,15 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
         last_time[stream] = time_s
         is_end = detector.observe(stream, sample)
         if is_end:
-            estimate = _estimate_or_none(estimator)
+            newest = estimator.newest_time_s
+            estimate = _estimate_or_none(estimator, time_s)
             if on_surfacing is not None:
                 on_surfacing(k, estimate)
             if estimate is not None:
                 lat, lon = estimate.state.position_at(time_s)
                 summary["surfacing_error_m"] = (fix_distance_m(lat, lon, sample)
                                              if math.isfinite(lat) else None)
-                summary["surfacing_gap_s"] = time_s - estimate.state.time_s
+                summary["surfacing_gap_s"] = time_s - newest
                 summary["ttw_scale_at_surfacing"] = float(estimate.ttw_scale)
                 summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
                     estimate.state.covariance[:2, :2])))
@@ -213,13 +226,18 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
             summary["ttw_scale"] = float(estimate.ttw_scale) if estimate else None
             if prior_method != "none":
                 try:
-                    handover = solve_post_dive(records[k], sample, None, statespace_config,
-                                               handover, prior_method,
-                                               with_inverse=False).handover
+                    handover = solve_post_dive(
+                        records[k], sample, None, statespace_config, handover, prior_method,
+                        with_inverse=False,
+                        forecast_settings=window_config.forecast_settings()).handover
                 except GliderAdcpNavError as exc:
                     summary["prior_error"] = str(exc)
                 else:
                     summary["short_dive"] = handover.short_dive
+                    if handover.forecast is not None:
+                        f = handover.forecast
+                        summary["forecast_level_change_m_s"] = abs(f.level - f.newest_level)
+                        summary["forecast_level_std_m_s"] = math.sqrt(f.variance_m2_s2)
                     estimator.hand_over(handover)
         if is_end:
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)

@@ -73,6 +73,7 @@ import json
 import math
 import time
 from collections import Counter, deque
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,6 +182,31 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
              "in quadrature to the std of a w handed over by the post-dive solution",
         "m/s")
 
+    forecast_model: str = setting(
+        "none", "change model of the current's level from one dive to the next, applied "
+                "to the post-dive profile handed over (forecast.MODELS: persistence, "
+                "smoothing, trend, tidal; none = the profile as solved with the "
+                "prior_drift age inflation; docs/method.md §6, \"Forecast\")")
+    forecast_trend_damping: float = setting(
+        0.5, "share of the last dive-to-dive slope of the level the trend forecast "
+             "carries forward (0 = persistence, 1 = straight-line extrapolation)")
+    forecast_smoothing: float = setting(
+        0.5, "weight of the newest post-dive level in the smoothing forecast")
+    forecast_prior_weight: float = setting(
+        2.0, "how many observed dive-to-dive forecast errors the prior_drift variance "
+             "counts as in the forecast's learned level variance")
+
+    def forecast_settings(self):
+        """The hand-over's `forecast.ForecastSettings`, or None (forecast_model none)."""
+        from .forecast import ForecastSettings
+
+        if self.forecast_model == "none":
+            return None
+        return ForecastSettings(self.forecast_model, self.forecast_trend_damping,
+                                self.forecast_smoothing,
+                                self.prior_drift_m_s_per_sqrt_h ** 2,
+                                self.forecast_prior_weight)
+
     def model_config(self) -> StateSpaceConfig:
         """The shared model settings as a StateSpaceConfig (for the batch solve of the
         same model, e.g. the post-dive smoother on the window's depth grid)."""
@@ -208,6 +234,13 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
         self.check("robust", self.robust is False,
                    "the sliding window is plain least squares (robust is batch only)")
         self.check_integer("max_window_states", minimum=1)
+        from .forecast import MODELS
+
+        self.check("forecast_model", self.forecast_model in MODELS + ("none",),
+                   f"must be one of {', '.join(MODELS + ('none',))}")
+        self.check_positive("forecast_prior_weight")
+        for name in ("forecast_trend_damping", "forecast_smoothing"):
+            self.check(name, 0.0 <= getattr(self, name) <= 1.0, "must be in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -331,6 +364,7 @@ class SlidingWindowEstimator:
         self._started = False
         self._pending_prior: CurrentProfile | None = None
         self._pending_scalars: dict = {}
+        self._pending_level_var: float | None = None
         self._prior_has = np.zeros(self._nj, bool)
         self._counts = np.zeros(self._nj, np.int64)
         self._deepest_bin = -1
@@ -484,6 +518,7 @@ class SlidingWindowEstimator:
         self._priors.append(profile)
         if not self._started:
             self._pending_prior = profile
+            self._pending_level_var = None
             return
         at = self._slots[-1][1] if time_s is None else float(time_s)
         self._guarded(lambda: self._replace_profile(profile, at))
@@ -505,11 +540,13 @@ class SlidingWindowEstimator:
                                                 cfg.surface_layer_change_m_s))
         if not isinstance(handover.profile, CurrentProfile):
             raise ValidationError("handover.profile", "expected a CurrentProfile")
+        level_var = getattr(handover, "level_variance_m2_s2", None)
         if not self._started:
             self._pending_prior = handover.profile
             self._pending_scalars = scalars
+            self._pending_level_var = level_var
             return
-        self._replace_profile(handover.profile, self._slots[-1][1], scalars)
+        self._replace_profile(handover.profile, self._slots[-1][1], scalars, level_var)
 
     def move_datum(self, latitude_deg: float, longitude_deg: float) -> None:
         """Re-anchor the map frame at (latitude_deg, longitude_deg), e.g. each dive's
@@ -606,6 +643,28 @@ class SlidingWindowEstimator:
         self._last_good = window_state.snapshot(self, self._CONSTANT, self._last_good)
         self._since_good = 0
         return estimate
+
+    def predict(self, time_s: float) -> WindowEstimate:
+        """The estimate at `time_s` (after the newest node) with no data since: the
+        window's own model carried there -- filling nodes with the surface-drift row
+        while the glider is at the surface (it drifts with u_o(0) + w, no TTW), the weak
+        TTW-gap row under water -- solved, then the window put back as it was. At a
+        surfacing this is the onboard position before the fix (the newest state's
+        velocity still holds the flight model's last TTW, which stops at the surface;
+        docs/method.md §6, "Missions"). Raises EstimationError as `estimate`."""
+        time_s = float(time_s)
+        if not self._slots or time_s <= self._slots[-1][1] \
+                or time_s - self._slots[-1][1] > self.config.max_gap_s:
+            return self.estimate()
+        self.estimate()  # the last good state is the one to return to
+        saved = window_state.snapshot(self, self._CONSTANT)
+        try:
+            self._node_at(time_s, gps=True)
+            return self._solve()
+        except np.linalg.LinAlgError as exc:
+            raise EstimationError(f"the window prediction failed ({exc})") from exc
+        finally:
+            window_state.restore(self, saved)
 
     def _roll_back(self, what: str) -> str:
         """Back to the last good estimate's state (or, before one, a clean state), counted."""
@@ -820,7 +879,9 @@ class SlidingWindowEstimator:
         """First node: the profile prior (pending or default) and the TTW-scale prior."""
         self._started = True
         t0 = self._slots[0][1]
-        prior = prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0)
+        prior = _with_level_variance(
+            prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0),
+            self._pending_level_var)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
         scalars = {self._nj: (1.0, self.config.ttw_scale_prior_std)}
@@ -832,6 +893,7 @@ class SlidingWindowEstimator:
         self._prior_has = prior.has
         self._pending_prior = None
         self._pending_scalars = {}
+        self._pending_level_var = None
 
     def _node_at(self, t: float, gps: bool = False) -> int:
         """Slot of the node at time t, creating filling nodes and the node as needed.
@@ -927,9 +989,10 @@ class SlidingWindowEstimator:
         self._clear(o)
 
     def _replace_profile(self, profile: CurrentProfile, at_time_s: float,
-                         scalars: dict | None = None) -> None:
+                         scalars: dict | None = None, level_var: float | None = None) -> None:
         """Replace the profile (and the dense unknowns in `scalars`, {column: (mean,
-        std)}) by a new prior."""
+        std)}) by a new prior; `level_var`: its depth-coherent variance (a forecast's)
+        instead of the age inflation."""
         # Marginalising the profile couples every state that saw it with every other;
         # first marginalise the window down to its newest state so the chain stays a
         # chain (both steps exact; only the smoothed window track is given up).
@@ -943,7 +1006,9 @@ class SlidingWindowEstimator:
         self._marginalise(out, rest)
         if self._nj in scalars:
             self._keep_circular(rest)
-        prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s)
+        prior = _with_level_variance(
+            prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s),
+            level_var)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
         for column, (mean, std) in sorted(scalars.items()):
@@ -1004,3 +1069,11 @@ class SlidingWindowEstimator:
 
 # What a checkpoint of the window may hold besides the package's types (state_arrays).
 window_state.register(InputGate, InnovationStats)
+
+
+def _with_level_variance(prior, level_var: float | None):
+    """`prior` (statespace.ProfilePrior) with its depth-coherent variance replaced by
+    `level_var` (a forecast's, m^2/s^2) when given and it holds a prior profile."""
+    if level_var is None or not prior.has.any():
+        return prior
+    return dataclasses.replace(prior, common_var=float(level_var))

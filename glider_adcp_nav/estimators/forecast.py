@@ -1,0 +1,179 @@
+"""Forecast of the current's depth-mean level across dives (pure numpy, no ROS).
+
+Under water no row measures the absolute level of the current, so the next dive's level
+rests on its prior: the last post-dive profile. Here that profile keeps its *shape* (the
+ADCP in the window refines it) and its depth-mean *level* is replaced by a forecast from
+the post-dive levels of all earlier dives of the mission: persistence, exponential
+smoothing, a damped local trend, or a tidal (M2 + K1) fit where the history spans a
+tidal cycle. The forecast's variance is learned causally from the same model's one-step
+errors on the earlier dives, shrunk towards the window's age inflation while few are
+known. Chosen by leave-one-mission-out cross validation: docs/method.md §6, "Forecast".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..types import CurrentProfile
+
+#: The change models (`ForecastSettings.model`).
+MODELS = ("persistence", "smoothing", "trend", "tidal")
+#: The levels of this many latest dives are kept (a season's mission holds thousands).
+MAX_HISTORY = 48
+#: Fewest common finite bins for a level taken over the newest profile's bins; with
+#: fewer the older profile's own depth mean stands in.
+_MIN_COMMON_BINS = 3
+#: Tidal constituents of the tidal model: M2 and K1 periods (h).
+TIDAL_PERIODS_H = (12.4206, 23.9345)
+
+
+@dataclass(frozen=True)
+class ForecastSettings:
+    """The change model and its constants (from SlidingWindowConfig's forecast_*).
+
+    model: one of MODELS; damping: the share of the last dive-to-dive slope carried
+    forward by "trend" (0 = persistence, 1 = straight-line extrapolation); smoothing:
+    the weight of the newest level in "smoothing"; prior_rate_m2_s2_per_h: the level
+    variance per hour of horizon assumed before any error is seen (the window's
+    prior_drift^2); prior_weight: how many observed errors that assumption counts as;
+    tidal_min_span_h / tidal_amplitude_std_m_s: the span of history the tidal fit needs
+    and its amplitude prior (a ridge, per constituent and component).
+    """
+
+    model: str = "trend"
+    damping: float = 0.5
+    smoothing: float = 0.5
+    prior_rate_m2_s2_per_h: float = 1e-4
+    prior_weight: float = 2.0
+    tidal_min_span_h: float = 24.0
+    tidal_amplitude_std_m_s: float = 0.1
+
+
+@dataclass(frozen=True, eq=False)
+class DiveProfile:
+    """One finished dive's post-dive profile as the forecast keeps it: its time (s,
+    mid-submerged), depths (m) and complex velocity (m/s, NaN where unknown)."""
+
+    time_s: float
+    depth_m: np.ndarray
+    velocity: np.ndarray
+
+
+@dataclass(frozen=True)
+class LevelForecast:
+    """The forecast level (complex m/s) at `time_s`, its per-component variance
+    (m^2/s^2), the newest dive's own level on the same bins and the one-step errors it
+    was learned from (how many)."""
+
+    time_s: float
+    level: complex
+    variance_m2_s2: float
+    newest_level: complex
+    n_errors: int
+
+
+def dive_profile(profile: CurrentProfile, time_s: float) -> DiveProfile:
+    """`profile` as history (velocity NaN where either component or std is not finite)."""
+    u = np.asarray(profile.velocity_east_m_s) + 1j * np.asarray(profile.velocity_north_m_s)
+    ok = np.isfinite(u) & np.isfinite(profile.std_east_m_s) & np.isfinite(profile.std_north_m_s)
+    return DiveProfile(float(time_s), np.asarray(profile.depth_m, float).copy(),
+                       np.where(ok, u, np.nan + 0j))
+
+
+def levels(history) -> tuple[np.ndarray, np.ndarray]:
+    """(times s, complex levels m/s) of `history` (oldest first): each profile's mean over
+    the newest profile's finite bins it also covers (so that a change of depth range is
+    not taken for a change of the current), else over its own finite bins."""
+    newest = history[-1]
+    bins = newest.depth_m[np.isfinite(newest.velocity)]
+    out = []
+    for dive in history:
+        ok = np.isfinite(dive.velocity)
+        if not ok.any():
+            out.append(complex(math.nan, math.nan))
+            continue
+        z, u = dive.depth_m[ok], dive.velocity[ok]
+        common = bins[(bins >= z[0]) & (bins <= z[-1])]
+        if common.size >= _MIN_COMMON_BINS:
+            out.append(complex(np.mean(np.interp(common, z, u.real)
+                                       + 1j * np.interp(common, z, u.imag))))
+        else:
+            out.append(complex(np.mean(u)))
+    t = np.array([d.time_s for d in history], float)
+    lv = np.array(out, complex)
+    keep = np.isfinite(lv)
+    return t[keep], lv[keep]
+
+
+def predict(times_s: np.ndarray, level: np.ndarray, time_s: float,
+            settings: ForecastSettings) -> complex:
+    """The model's level at `time_s` from the levels at `times_s` (oldest first, >= 1)."""
+    model = settings.model
+    if model == "persistence" or level.size == 1:
+        return complex(level[-1])
+    if model == "smoothing":
+        s = level[0]
+        for x in level[1:]:
+            s = s + settings.smoothing * (x - s)
+        return complex(s)
+    if model == "tidal" and (times_s[-1] - times_s[0]) / 3600.0 >= settings.tidal_min_span_h:
+        return _tidal(times_s, level, time_s, settings)
+    if model not in MODELS:
+        raise ValueError(f"unknown forecast model {model!r}")
+    dt = times_s[-1] - times_s[-2]
+    slope = (level[-1] - level[-2]) / dt if dt > 0 else 0j
+    return complex(level[-1] + settings.damping * slope * (time_s - times_s[-1]))
+
+
+def _tidal(times_s, level, time_s, settings: ForecastSettings) -> complex:
+    """Mean + M2 + K1 harmonics fitted to the levels (ridge on the amplitudes, relative
+    to the noise of a level: the prior rate over the typical spacing), evaluated at
+    time_s; the mean is free."""
+    def design(t):
+        h = np.atleast_1d(t) / 3600.0
+        cols = [np.ones_like(h)]
+        for period in TIDAL_PERIODS_H:
+            cols += [np.cos(2 * np.pi * h / period), np.sin(2 * np.pi * h / period)]
+        return np.column_stack(cols)
+
+    g = design(times_s)
+    spacing_h = max(float(np.median(np.diff(times_s))) / 3600.0, 1e-3)
+    noise_var = settings.prior_rate_m2_s2_per_h * spacing_h
+    ridge = np.full(g.shape[1], noise_var / settings.tidal_amplitude_std_m_s ** 2)
+    ridge[0] = 0.0
+    coef = np.linalg.solve(g.T @ g + np.diag(ridge), g.T @ level)
+    return complex((design(time_s) @ coef)[0])
+
+
+def forecast(history, time_s: float, settings: ForecastSettings) -> LevelForecast | None:
+    """The level forecast at `time_s` from `history` (DiveProfile, oldest first), its
+    variance from the model's own one-step errors on the earlier dives, per hour of
+    horizon, shrunk towards prior_rate (prior_weight pseudo-errors). None without a
+    level to start from."""
+    t, lv = levels(history)
+    if lv.size == 0:
+        return None
+    rates = []
+    for i in range(1, lv.size):
+        hours = (t[i] - t[i - 1]) / 3600.0
+        if hours > 0:
+            e = lv[i] - predict(t[:i], lv[:i], t[i], settings)
+            rates.append(0.5 * abs(e) ** 2 / hours)
+    k0 = settings.prior_weight
+    rate = (k0 * settings.prior_rate_m2_s2_per_h + sum(rates)) / (k0 + len(rates)) \
+        if k0 + len(rates) > 0 else settings.prior_rate_m2_s2_per_h
+    horizon_h = max(time_s - t[-1], 0.0) / 3600.0
+    return LevelForecast(float(time_s), predict(t, lv, time_s, settings),
+                         float(rate * horizon_h), complex(lv[-1]), len(rates))
+
+
+def shifted_profile(profile: CurrentProfile, shift: complex) -> CurrentProfile:
+    """`profile` with `shift` (complex m/s) added to every bin (NaNs stay NaN)."""
+    return CurrentProfile(profile.time_s, profile.depth_m,
+                          profile.velocity_east_m_s + shift.real,
+                          profile.velocity_north_m_s + shift.imag,
+                          profile.std_east_m_s, profile.std_north_m_s,
+                          profile.observation_count, label=profile.label)

@@ -1,0 +1,108 @@
+"""The forecast of the current's level across dives (estimators/forecast.py) and its use
+in the hand-over and the window."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from glider_adcp_nav.errors import ConfigError
+from glider_adcp_nav.estimators import forecast
+from glider_adcp_nav.estimators.forecast import DiveProfile, ForecastSettings
+from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+from glider_adcp_nav.types import CurrentProfile
+
+DEPTHS = np.arange(0.0, 201.0, 5.0)
+HOUR = 3600.0
+
+
+def history(levels, times_h, depths=DEPTHS, shape=None):
+    """Dive profiles of the given complex levels (plus a common shear `shape`)."""
+    shape = np.zeros(depths.size) if shape is None else shape
+    return tuple(DiveProfile(t * HOUR, depths, level + shape)
+                 for level, t in zip(levels, times_h))
+
+
+def test_each_model_on_a_straight_line_of_levels():
+    levels = [0.10 + 0.02j * k for k in range(4)]    # +0.02 m/s north per 2 h
+    hist = history(levels, [0, 2, 4, 6])
+    at = 8 * HOUR
+    last = levels[-1]
+    persistence = forecast.forecast(hist, at, ForecastSettings("persistence"))
+    assert persistence.level == pytest.approx(last)
+    assert persistence.newest_level == pytest.approx(last)
+    full = forecast.forecast(hist, at, ForecastSettings("trend", damping=1.0))
+    assert full.level == pytest.approx(last + 0.02j)
+    half = forecast.forecast(hist, at, ForecastSettings("trend", damping=0.5))
+    assert half.level == pytest.approx(last + 0.01j)
+    smooth = forecast.forecast(hist, at, ForecastSettings("smoothing", smoothing=1.0))
+    assert smooth.level == pytest.approx(last)
+    lagged = forecast.forecast(hist, at, ForecastSettings("smoothing", smoothing=0.5))
+    assert abs(lagged.level - last) > 0.005            # smoothing lags a trend
+    # The exact model for this series makes no one-step error once it has two levels
+    # (from one it is persistence: 0.02 m/s in 2 h, 1e-4 m^2/s^2 per hour per component);
+    # the variance is that and the prior (2 pseudo-errors of 1e-4 per hour) over 5, times
+    # the 2 h horizon; persistence's is larger.
+    assert full.n_errors == 3
+    assert full.variance_m2_s2 == pytest.approx((2e-4 + 1e-4) / 5 * 2)
+    assert persistence.variance_m2_s2 == pytest.approx(5e-4 / 5 * 2)   # errors 1e-4 / h
+
+
+def test_the_variance_is_learned_from_the_observed_changes():
+    rng = np.random.default_rng(3)
+    settings = ForecastSettings("persistence", prior_weight=2.0)
+    for step_std in (0.01, 0.1):
+        steps = step_std * (rng.standard_normal(40) + 1j * rng.standard_normal(40))
+        hist = history(np.cumsum(steps), np.arange(40.0))  # one dive an hour
+        f = forecast.forecast(hist, 40 * HOUR, settings)
+        # Random walk: per-component variance step_std^2 per hour, within sampling error.
+        assert math.sqrt(f.variance_m2_s2) == pytest.approx(step_std, rel=0.3)
+    one = forecast.forecast(history([0.1j], [0.0]), 2 * HOUR, settings)
+    assert one.n_errors == 0 and one.variance_m2_s2 == pytest.approx(2e-4)
+
+
+def test_a_change_of_depth_range_is_not_a_change_of_level():
+    shear = np.linspace(0.3, -0.1, DEPTHS.size)        # strong shear, steady in time
+    shallow = np.where(DEPTHS <= 50.0, shear, np.nan)
+    hist = (DiveProfile(0.0, DEPTHS, shallow + 0j), DiveProfile(HOUR, DEPTHS, shear + 0j),
+            DiveProfile(2 * HOUR, DEPTHS, shallow + 0j))
+    times, lv = forecast.levels(hist)
+    assert np.allclose(lv, lv[-1])          # the same bins compared each time
+    f = forecast.forecast(hist, 3 * HOUR, ForecastSettings("trend", damping=1.0))
+    assert f.level == pytest.approx(f.newest_level)
+
+
+def test_the_tidal_fit_follows_a_tide_once_the_history_spans_it():
+    m2 = 2 * np.pi / forecast.TIDAL_PERIODS_H[0]
+    hours = np.arange(0.0, 36.0, 2.0)
+    tide = 0.05 + 0.1 * np.exp(1j * m2 * hours)
+    settings = ForecastSettings("tidal", damping=0.5)
+    f = forecast.forecast(history(tide, hours), 37 * HOUR, settings)
+    assert abs(f.level - (0.05 + 0.1 * np.exp(1j * m2 * 37))) < 0.01
+    # Persistence is off by the tide's change over the horizon.
+    assert abs(f.newest_level - (0.05 + 0.1 * np.exp(1j * m2 * 37))) > 0.05
+    # A short history falls back to the damped trend.
+    short = history(tide[:4], hours[:4])
+    assert forecast.forecast(short, 7 * HOUR, settings).level == pytest.approx(
+        forecast.forecast(short, 7 * HOUR, ForecastSettings("trend", damping=0.5)).level)
+
+
+def test_shifted_profile_and_settings():
+    p = CurrentProfile(1.7e9, DEPTHS, np.where(DEPTHS < 100, 0.1, np.nan), np.zeros(DEPTHS.size),
+                       np.full(DEPTHS.size, 0.01), np.full(DEPTHS.size, 0.01),
+                       np.ones(DEPTHS.size, int), label="prior")
+    q = forecast.shifted_profile(p, 0.02 - 0.01j)
+    assert np.allclose(q.velocity_east_m_s[DEPTHS < 100], 0.12)
+    assert np.isnan(q.velocity_east_m_s[DEPTHS >= 100]).all()
+    assert np.allclose(q.velocity_north_m_s, -0.01) and q.label == "prior"
+    assert SlidingWindowConfig(forecast_model="none").forecast_settings() is None
+    s = SlidingWindowConfig(forecast_model="trend", forecast_trend_damping=0.25,
+                            prior_drift_m_s_per_sqrt_h=0.02).forecast_settings()
+    assert (s.model, s.damping, s.prior_rate_m2_s2_per_h) == ("trend", 0.25,
+                                                              pytest.approx(4e-4))
+    with pytest.raises(ConfigError):
+        SlidingWindowConfig(forecast_model="crystal_ball")
+    with pytest.raises(ConfigError):
+        SlidingWindowConfig(forecast_trend_damping=1.5)
