@@ -170,7 +170,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     Each sample is fed in time order (the node's order); at the fix that ends a dive
     (`DiveEndDetector`) the window's estimate from the data before it, carried to the
     fix by its own model (`SlidingWindowEstimator.predict`: drifting at the surface),
-    gives the surfacing error (`surfacing_gap_s`: fix time minus the newest data node); then the post-dive solutions hand the next dive its prior
+    gives the surfacing error (`surfacing_gap_s`: fix time minus the newest data node);
+    then the post-dive solutions hand the next dive its prior
     (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
     re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive
     smoother's settings

@@ -69,11 +69,11 @@ no logging, no ROS types.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
 from collections import Counter, deque
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
