@@ -389,3 +389,36 @@ def test_hand_over_replaces_the_scale_and_surface_layer_unless_a_short_dive(dive
     assert scales["short"][1] == pytest.approx(scales["short"][0], abs=1e-6)
     assert is_short_dive(29.0, 200) and is_short_dive(500.0, 10)
     assert not is_short_dive(500.0, 200)
+
+
+def test_predict_is_the_window_carried_by_its_own_model_and_changes_nothing(dive):
+    """predict(t) = the window after a fix at t that carries no information (the same
+    filling nodes and surface-drift rows; its GPS row of 100 km std), and the window is
+    left as it was."""
+    record = dive.record
+    fix = record.post_dive_fix
+    est, _ = window(record)
+    feed(est, record, until=fix.time_s - 1e-3)
+    # The flight model still says 0.3 m/s east at the surface (as on real Seaglider
+    # dives, whose last TTW sample is at 0.4-0.7 m), then no data for five minutes; a fix
+    # of 100 km std (the others: 5 m).
+    assert est.add_ttw(TtwSample(fix.time_s - 0.5, 0.3, 0.0))
+    end = replace(fix, time_s=fix.time_s + 300.0, horizontal_std_m=1e5)
+    last = est.estimate()
+    before = est.state_arrays()
+    pred = est.predict(end.time_s)
+    assert pred.state.time_s == end.time_s
+    after = est.state_arrays()
+    assert before.keys() == after.keys()
+    for key in before:
+        np.testing.assert_array_equal(before[key], after[key], err_msg=key)
+    assert est.estimate().state.time_s == last.state.time_s
+    assert est.add_gps_fix(end)
+    vague = est.estimate().state
+    assert abs(pred.state.east_m - vague.east_m) < 0.05
+    assert abs(pred.state.north_m - vague.north_m) < 0.05
+    assert abs(pred.state.velocity_east_m_s - vague.velocity_east_m_s) < 1e-5
+    assert abs(pred.state.velocity_north_m_s - vague.velocity_north_m_s) < 1e-5
+    # Not the newest state's velocity carried (which holds that TTW): ~0.3 m/s x 300 s.
+    dt = end.time_s - last.state.time_s
+    assert last.state.east_m + last.state.velocity_east_m_s * dt - pred.state.east_m > 50.0
