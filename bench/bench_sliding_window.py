@@ -215,16 +215,16 @@ REAL_MISSIONS = ("sg171_ekamsat", "sg265_downward", "sg171_upward")
 
 #: The window settings the missions compare (and the cross validation chooses among):
 #: the surface layer w off / on, and the forecast of the level across dives
-#: (estimators/forecast.py) with each change model (each run of --missions costs ~10
-#: navigate runs of a mission per candidate; add candidates here).
+#: (estimators/forecast.py): persistence and the damped trend (smoothing did worst on
+#: the real missions in a first run, 211 m; tidal is the trend on missions shorter than
+#: tidal_min_span_h, as all of these are). Each candidate costs 10 navigate runs of a
+#: mission (~4 min on one core); add candidates here.
 CANDIDATES = {
     "no surface layer": {"surface_layer_std_m_s": 0.0, "forecast_model": "none"},
     "surface layer, no forecast": {"forecast_model": "none"},
     "forecast persistence": {"forecast_model": "persistence"},
-    "forecast smoothing 0.5": {"forecast_model": "smoothing", "forecast_smoothing": 0.5},
     "forecast trend 0.5": {"forecast_model": "trend", "forecast_trend_damping": 0.5},
     "forecast trend 1.0": {"forecast_model": "trend", "forecast_trend_damping": 1.0},
-    "forecast tidal": {"forecast_model": "tidal", "forecast_trend_damping": 0.5},
 }
 
 

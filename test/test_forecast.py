@@ -106,3 +106,39 @@ def test_shifted_profile_and_settings():
         SlidingWindowConfig(forecast_model="crystal_ball")
     with pytest.raises(ConfigError):
         SlidingWindowConfig(forecast_trend_damping=1.5)
+
+
+def _solution(level: complex, time_s: float):
+    """What handover_from_solutions reads of a state-space solution."""
+    from types import SimpleNamespace
+
+    n = DEPTHS.size
+    profile = CurrentProfile(time_s, DEPTHS, np.full(n, level.real), np.full(n, level.imag),
+                             np.full(n, 0.01), np.full(n, 0.01), np.ones(n, int),
+                             label="combined")
+    return SimpleNamespace(profiles=[profile], n_ensembles=100,
+                           diagnostics={"ttw_scale_re": 1.2, "ttw_scale_im": 0.0,
+                                        "ttw_scale_std": 0.01})
+
+
+def test_the_hand_over_carries_the_forecast_level_and_its_variance():
+    from glider_adcp_nav.estimators.prior import handover_from_solutions
+
+    t0 = 1.7e9
+    settings = ForecastSettings("trend", damping=1.0)
+    handover = None
+    for k, level in enumerate((0.10 + 0.0j, 0.12 + 0.0j)):
+        mid = t0 + 2 * HOUR * k
+        handover = handover_from_solutions(None, _solution(level, mid + HOUR), time_s=mid + HOUR,
+                                           max_depth_m=200.0, previous=handover,
+                                           forecast_settings=settings, dive_time_s=mid,
+                                           next_dive_time_s=mid + 2 * HOUR)
+    assert len(handover.history) == 2
+    assert np.allclose(handover.profile.velocity_east_m_s, 0.14)   # the trend, one more step
+    assert handover.forecast.newest_level == pytest.approx(0.12)
+    assert handover.level_variance_m2_s2 == pytest.approx(handover.forecast.variance_m2_s2)
+    assert handover.profile.time_s == t0 + 3 * HOUR and handover.profile.label == "prior"
+    plain = handover_from_solutions(None, _solution(0.12 + 0j, t0 + 3 * HOUR),
+                                    time_s=t0 + 3 * HOUR, previous=handover)
+    assert plain.level_variance_m2_s2 is None and plain.forecast is None
+    assert np.allclose(plain.profile.velocity_east_m_s, 0.12)
