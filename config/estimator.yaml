@@ -12,6 +12,10 @@
     datum_latitude_deg: .nan
     # longitude of the map-frame origin; NaN = as datum_latitude_deg [deg]. Default: .nan
     datum_longitude_deg: .nan
+    # a dive ends at the first GPS fix after the glider was deeper than this (the post-dive
+    # node solves it; the estimator moves its map datum there unless datum_*_deg fix it) [m].
+    # Default: 10.0
+    end_of_dive_depth_m: 10.0
     # latitude for pressure -> depth before any GPS fix (and without a datum); afterwards the
     # first fix's latitude is used (45 = io.bag's fallback) [deg]. Default: 45.0
     pressure_latitude_deg: 45.0
@@ -206,3 +210,16 @@
       # dive-to-dive change of the surface-layer velocity w (per component): added in
       # quadrature to the std of a w handed over by the post-dive solution [m/s]. Default: 0.1
       surface_layer_change_m_s: 0.1
+      # change model of the current's level from one dive to the next, applied to the
+      # post-dive profile handed over (forecast.MODELS: persistence, smoothing, trend, tidal;
+      # none = the profile as solved with the prior_drift age inflation; docs/method.md §6,
+      # "Forecast"). Default: "none"
+      forecast_model: "none"
+      # share of the last dive-to-dive slope of the level the trend forecast carries forward
+      # (0 = persistence, 1 = straight-line extrapolation). Default: 0.5
+      forecast_trend_damping: 0.5
+      # weight of the newest post-dive level in the smoothing forecast. Default: 0.5
+      forecast_smoothing: 0.5
+      # how many observed dive-to-dive forecast errors the prior_drift variance counts as in
+      # the forecast's learned level variance. Default: 2.0
+      forecast_prior_weight: 2.0

@@ -12,6 +12,10 @@
     datum_latitude_deg: .nan
     # longitude of the map-frame origin; NaN = as datum_latitude_deg [deg]. Default: .nan
     datum_longitude_deg: .nan
+    # a dive ends at the first GPS fix after the glider was deeper than this (the post-dive
+    # node solves it; the estimator moves its map datum there unless datum_*_deg fix it) [m].
+    # Default: 10.0
+    end_of_dive_depth_m: 10.0
     # latitude for pressure -> depth before any GPS fix (and without a datum); afterwards the
     # first fix's latitude is used (45 = io.bag's fallback) [deg]. Default: 45.0
     pressure_latitude_deg: 45.0
@@ -53,9 +57,6 @@
     # stamp would otherwise make every later input 'late'); covers clock offsets and /clock
     # lagging the messages in a fast replay [s]. Default: 600.0
     future_tolerance_s: 600.0
-    # a dive ends at the first GPS fix after the glider was deeper than this [m]. Default:
-    # 10.0
-    end_of_dive_depth_m: 10.0
     # frame_id of dive/profiles, dive/path and prior_profile (and required on datum). Default:
     # "map"
     map_frame: "map"

@@ -272,6 +272,7 @@ def _estimator_outputs(ros, prefix=""):
                           prefix + "current_profile": (PointCloud2, False),
                           prefix + "current_profile/table": (Float64MultiArray, False),
                           prefix + "markers": (MarkerArray, False),
+                          prefix + "datum": (NavSatFix, True),
                           "/diagnostics": (DiagnosticArray, False)}, name="outputs")
 
 
@@ -297,13 +298,14 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
     navigate_records([record], SlidingWindowConfig(max_depth_m=200.0), prior_method="none",
                      on_surfacing=lambda k, est: surfacing.setdefault(k, est))
     offline = surfacing[0]
-    # The odometry published just before the node took the post-dive fix is the offline
-    # estimate at the same point of the same sample sequence (float64 pose). Not bit-equal:
+    # The odometry published just before the node took the post-dive fix (carried to the
+    # fix time) is the offline estimate at the same point of the same sample sequence
+    # (float64 pose). Not bit-equal:
     # pressure samples before the first GPS fix become depth at the node's fallback
     # latitude, the bag reader (reading ahead) uses the first fix's (< 1e-3 m of depth
     # near the surface): ~1e-7 m here, 1e-5 m allowed.
-    odometry = [m for m in out.messages["odometry"]
-                if adapters.time_s_from_stamp(m.header.stamp) < fix.time_s][-1]
+    odometry = next(m for m in out.messages["odometry"]
+                    if adapters.time_s_from_stamp(m.header.stamp) >= fix.time_s)
     assert odometry.header.frame_id == "map" and odometry.child_frame_id == "base_link"
     assert adapters.time_s_from_stamp(odometry.header.stamp) == offline.state.time_s
     assert odometry.pose.pose.position.x == pytest.approx(offline.state.east_m, abs=1e-5)
@@ -323,7 +325,14 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
     assert "depth_m" in table.layout.dim[1].label
     assert adapters.profile_from_table(table).depth_m.tolist() == cloud.depth_m.tolist()
     assert out.messages["markers"][-1].markers
+    # The map datum: the first fix, then the fix that ended the dive (re-datum per dive),
+    # each published latched once.
+    datums = [adapters.datum_from_navsatfix(m)[1:] for m in out.messages["datum"]]
+    first = record.gps_fixes[0]
+    assert datums == [(first.latitude_deg, first.longitude_deg),
+                      (fix.latitude_deg, fix.longitude_deg)]
     values = out.diagnostics("sliding window")["values"]
+    assert values["datum_moves"] == "1"
     for key in ("update_ms.p50", "update_ms.p99", "innovation.n_adcp", "estimate.ttw_scale",
                 "innovation.last_gps_innovation_m"):
         assert key in values, key

@@ -11,8 +11,11 @@ order across topics, `inputs.OrderedInputs`) -> worker thread: core call -> adap
 (core -> message) -> publish. Only the package's own errors are caught (counted by
 reason in /diagnostics, logged throttled). The estimate is published after every ADCP
 ensemble and GPS fix, and once more just before each GPS fix is taken (the estimate on
-surfacing). Output stamps are measurement times, so a replay with ``use_sim_time``
-gives the same messages as a live run. With ``checkpoint_path`` set the window state is
+surfacing, carried to the fix time: `SlidingWindowEstimator.predict`). At each fix that
+ends a dive (`mission.DiveEndDetector`, ``end_of_dive_depth_m``) the map datum moves to
+that fix unless ``datum_*_deg`` fix it, and the new `datum` is published latched.
+Output stamps are measurement times, so a replay with ``use_sim_time`` gives the same
+messages as a live run. With ``checkpoint_path`` set the window state is
 saved there atomically every ``checkpoint_period_s`` and, after a restart, resumed if the
 first input belongs to the same dive (`checkpoint.Resume`); priors go through
 `check_prior_profile` (anyone on the domain may publish one). Parameters:
@@ -33,6 +36,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..errors import GliderAdcpNavError
+from ..estimators.mission import DiveEndDetector
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from . import checkpoint
 from .inputs import InputNodeServices, OrderedInputs, SampleRejected
@@ -100,6 +104,8 @@ class EstimatorNode(InputNodeServices, Node):
         self.latest = None
         self.datum_deg: tuple[float, float] | None = None
         self._depths: deque = deque(maxlen=2)  # (time_s, depth_m): the depth rate
+        self._dive_end = DiveEndDetector(self.config.end_of_dive_depth_m)
+        self.datum_moves = 0
         self._last_publish_s = -math.inf
         self._resume = None  # a reset mission never resumes an older checkpoint
 
@@ -111,12 +117,18 @@ class EstimatorNode(InputNodeServices, Node):
             self._decide_resume(sample.time_s)
         try:
             if stream == "gps_fixes":
-                # The estimate made from the data before the fix, published first: what
-                # the glider believed on surfacing (the surfacing error).
-                self._update_outputs(sample.time_s, force=True)
+                # The estimate from the data before the fix, carried to its time by the
+                # window's model (drifting at the surface), published first: what the
+                # glider believed on surfacing (the surfacing error of `navigate`).
+                self._update_outputs(sample.time_s, force=True, predict=True)
             outcome = getattr(self.estimator, FEEDERS[stream])(sample)
             if not outcome.accepted:
                 raise SampleRejected(outcome.reason.value, outcome.detail)
+            if self._dive_end.observe(stream, sample) and self._redatum_each_dive:
+                # The map frame follows the glider: each dive in the tangent plane of
+                # its pre-dive fix (docs/method.md §6, "Datum"); published latched next.
+                self.estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
+                self.datum_moves += 1
             self.cells_dropped += outcome.cells_dropped
             if stream == "depths":
                 self._depths.append((sample.time_s, sample.depth_m))
@@ -126,6 +138,11 @@ class EstimatorNode(InputNodeServices, Node):
             # Update time: the core call plus the solve and the outputs it triggers.
             self.update_seconds.append(time.perf_counter() - started)
             self._maybe_checkpoint()
+
+    @property
+    def _redatum_each_dive(self) -> bool:
+        """A datum set by parameter fixes the map frame for the mission."""
+        return math.isnan(self.config.datum_latitude_deg)
 
     def _decide_resume(self, first_time_s: float) -> None:
         """Worker thread, first input after the start: resume the saved window if it is
@@ -187,11 +204,12 @@ class EstimatorNode(InputNodeServices, Node):
         return super().destroy_node()
 
     # --- outputs ------------------------------------------------------------------------
-    def _update_outputs(self, time_s: float, force: bool = False) -> None:
+    def _update_outputs(self, time_s: float, force: bool = False,
+                        predict: bool = False) -> None:
         if not force and time_s - self._last_publish_s < self.config.publish_period_s:
             return
         try:
-            estimate = self.estimator.estimate()
+            estimate = self.estimator.predict(time_s) if predict else self.estimator.estimate()
         except GliderAdcpNavError as exc:
             self.estimate_failures[type(exc).__name__] += 1
             self.estimate_error = str(exc)
@@ -258,6 +276,7 @@ class EstimatorNode(InputNodeServices, Node):
         values["priors_received"] = self.priors_received
         values["priors_after_later_samples"] = self.priors_late
         values["resets"] = self.resets
+        values["datum_moves"] = self.datum_moves
         values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})
         if self.update_seconds:
             upd = np.array(tuple(self.update_seconds))  # tuple(): one atomic copy

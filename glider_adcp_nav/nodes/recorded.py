@@ -2,10 +2,10 @@
 
 `read_graph_outputs` decodes the recorder's bag into core types: the estimator's
 odometry states, window profiles and diagnostics, the post-dive node's profiles, path
-and prior. `surfacing_estimate` picks the estimate the glider had on surfacing: the
-last odometry stamped before the post-dive fix (estimator_node publishes it just
-before it takes the fix), carried to the fix time with its over-ground velocity, the
-same rule as `glider-adcp-nav navigate`.
+and prior (odometry in the recorded `datum` in effect when it was published).
+`surfacing_estimate` picks the estimate the glider had on surfacing: the first odometry
+stamped at the post-dive fix (estimator_node publishes the window carried there just
+before it takes the fix), the same rule as `glider-adcp-nav navigate`.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ class GraphOutputs:
 
 
 def _relative(topic: str) -> str:
-    for name in ("current_profile/table", "current_profile", "odometry", "fix",
+    for name in ("current_profile/table", "current_profile", "odometry", "fix", "datum",
                  "dive/profiles/table", "dive/profiles", "dive/path", "prior_profile",
                  "markers", "/diagnostics"):
         if topic == name or topic.endswith("/" + name.lstrip("/")):
@@ -47,6 +47,7 @@ def read_graph_outputs(path, datum_deg: tuple[float, float]) -> GraphOutputs:
     from ..io.bag import iter_bag_raw
 
     out = GraphOutputs()
+    current = datum_deg   # the estimator moves its datum at each end-of-dive fix
     for topic, msgtype, _t, data in iter_bag_raw(path):
         name = _relative(topic)
         out.counts[name] = out.counts.get(name, 0) + 1
@@ -54,9 +55,11 @@ def read_graph_outputs(path, datum_deg: tuple[float, float]) -> GraphOutputs:
             msg = adapters.deserialize(data, msgtype)
         except Exception as exc:  # rosbags raises assorted errors on malformed CDR
             raise DataFileError(path, f"undecodable {topic} message: {exc}") from exc
-        if name == "odometry":
+        if name == "datum":
+            current = adapters.datum_from_navsatfix(msg, frame_id=None)[1:]
+        elif name == "odometry":
             out.odometry.append(adapters.state_from_odometry(
-                msg, datum_latitude_deg=datum_deg[0], datum_longitude_deg=datum_deg[1]))
+                msg, datum_latitude_deg=current[0], datum_longitude_deg=current[1]))
         elif name == "current_profile":
             out.window_profiles.append(adapters.profile_from_cloud(msg))
         elif name == "dive/profiles":
@@ -76,10 +79,13 @@ def read_graph_outputs(path, datum_deg: tuple[float, float]) -> GraphOutputs:
 
 
 def surfacing_estimate(states, fix):
-    """(lat, lon, state) of the estimate on surfacing at `fix` (NaNs, None if none)."""
+    """(lat, lon, state) of the estimate on surfacing at `fix` (NaNs, None if none): the
+    first state at the fix's time (the estimator publishes its prediction there before
+    taking the fix), else the newest before it carried to the fix."""
+    at = [s for s in states if s.time_s == fix.time_s]
     before = [s for s in states if s.time_s < fix.time_s]
-    if not before:
+    if not at and not before:
         return math.nan, math.nan, None
-    state = before[-1]
+    state = at[0] if at else before[-1]
     lat, lon = state.position_at(fix.time_s)
     return lat, lon, state

@@ -38,6 +38,10 @@ class NodeInputConfig(ConfigBase):
                   "(estimator) or the `datum` topic (post-dive)", "deg")
     datum_longitude_deg: float = setting(
         math.nan, "longitude of the map-frame origin; NaN = as datum_latitude_deg", "deg")
+    end_of_dive_depth_m: float = setting(
+        10.0, "a dive ends at the first GPS fix after the glider was deeper than this (the "
+              "post-dive node solves it; the estimator moves its map datum there unless "
+              "datum_*_deg fix it)", "m", minimum=0.0)
     pressure_latitude_deg: float = setting(
         45.0, "latitude for pressure -> depth before any GPS fix (and without a datum); "
               "afterwards the first fix's latitude is used (45 = io.bag's fallback)", "deg",
@@ -89,7 +93,7 @@ class NodeInputConfig(ConfigBase):
                    "must be in [-90, 90]")
         self.check_positive("reorder_window_s", "pressure_offset_pa", allow_zero=True)
         self.check_positive("idle_flush_s", "diagnostics_period_s", "stale_input_s",
-                            "submerged_depth_m", "future_tolerance_s")
+                            "submerged_depth_m", "future_tolerance_s", "end_of_dive_depth_m")
         self.check_integer("rejection_window_messages", minimum=1)
         self.check("rejection_warn_fraction", 0.0 <= self.rejection_warn_fraction <= 1.0,
                    "must be in [0, 1]")
@@ -140,9 +144,6 @@ class EstimatorNodeConfig(NodeInputConfig):
 
 @dataclass(frozen=True)
 class PostDiveNodeConfig(NodeInputConfig):
-    end_of_dive_depth_m: float = setting(
-        10.0, "a dive ends at the first GPS fix after the glider was deeper than this", "m",
-        minimum=0.0)
     map_frame: str = setting("map", "frame_id of dive/profiles, dive/path and "
                                     "prior_profile (and required on datum)")
     prior_method: str = setting(
@@ -154,7 +155,6 @@ class PostDiveNodeConfig(NodeInputConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        self.check_positive("end_of_dive_depth_m")
         self.check("prior_method", self.prior_method in ("statespace", "inverse2"),
                    "must be statespace or inverse2")
         self.check_integer("max_samples_per_dive", minimum=1)
