@@ -224,6 +224,12 @@ def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, sho
     np.testing.assert_allclose(prior.velocity_east_m_s,
                                statespace.profiles[0].velocity_east_m_s, atol=1e-6,
                                equal_nan=True)
+    # The hand-over is navigate's (estimators/prior.py), from the same solution: this
+    # 150 m dive of ~100 ensembles hands over its TTW scale.
+    handover = node.last_handover
+    assert handover.profile is node.prior and not handover.short_dive
+    assert handover.ttw_scale == pytest.approx(complex(
+        statespace.diagnostics["ttw_scale_re"], statespace.diagnostics["ttw_scale_im"]))
     # Every message accounted for: all of them taken (none rejected in a clean bag).
     counts = _accounted(out.diagnostics("post-dive"))
     sent = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}

@@ -44,7 +44,7 @@ from msg_adapters import INPUT_STREAMS
 from ..dive import DiveRecord
 from ..errors import GliderAdcpNavError
 from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
-from ..estimators.prior import prior_from_solutions
+from ..estimators.prior import handover_from_solutions
 from ..estimators.statespace import StateSpaceConfig, solve_state_space
 from ..input_checks import InputCheckConfig, InputGate, untrustworthy_solution
 from .inputs import InputNodeServices, OrderedInputs, SampleRejected
@@ -145,6 +145,7 @@ class PostDiveNode(InputNodeServices, Node):
         self.last_solve_seconds = math.nan
         self.last_dive_error: str | None = None
         self.prior = None
+        self.last_handover = None
         self._solver_prior = None
         self._last_dive = None  # (record, fix, prior it was solved with): ~/resolve
         # A dive still being solved at a reset belongs to the old mission: its solution
@@ -246,19 +247,23 @@ class PostDiveNode(InputNodeServices, Node):
             trouble = untrustworthy_solution(solution)
             if trouble is not None:  # never published as ok, never the next prior
                 raise UntrustworthyDive(f"{record.describe()}: {trouble}")
-        prior = prior_from_solutions(inverse, statespace, self.config.prior_method,
-                                     time_s=fix.time_s)
+        # The same hand-over as `navigate` (profile, TTW scale, surface layer, short-dive
+        # flag from this one solution); only its profile is published yet (the scale and
+        # the surface layer have no topic: docs/topics.md, prior_profile).
+        handover = handover_from_solutions(inverse, statespace, self.config.prior_method,
+                                           time_s=fix.time_s, max_depth_m=record.max_depth_m)
+        prior = handover.profile
         if mission == self._mission:
             self._last_dive = (record, fix, prior_in)
             self._solver_prior = prior
-        return record, fix, inverse, statespace, prior, time.perf_counter() - started
+        return record, fix, inverse, statespace, handover, time.perf_counter() - started
 
     def _publish_solutions(self) -> None:
         """Executor thread: publish every finished solution, in dive order."""
         while self._solutions and self._solutions[0].done():
             future = self._solutions.popleft()
             try:
-                record, fix, inverse, statespace, prior, seconds = future.result()
+                record, fix, inverse, statespace, handover, seconds = future.result()
             except GliderAdcpNavError as exc:
                 self.dives_completed += 1
                 self.failures[type(exc).__name__] += 1
@@ -268,9 +273,9 @@ class PostDiveNode(InputNodeServices, Node):
             self.dives_completed += 1
             self.last_dive_error = None
             self.last_solve_seconds = seconds
-            self._publish(record, fix, inverse, statespace, prior)
+            self._publish(record, fix, inverse, statespace, handover)
 
-    def _publish(self, record, fix, inverse, statespace, prior) -> None:
+    def _publish(self, record, fix, inverse, statespace, handover) -> None:
         ros = self._ros
         frame = self.config.map_frame
         datum, source = self.map_datum_for(fix.time_s)
@@ -281,11 +286,15 @@ class PostDiveNode(InputNodeServices, Node):
         self._pub["dive/path"].publish(ros.track_to_path(
             statespace.track, statespace.datum_latitude_deg, statespace.datum_longitude_deg,
             map_datum_deg=datum, frame_id=frame))
+        prior = handover.profile
         self.prior = prior
+        self.last_handover = handover
         self._pub["prior_profile"].publish(ros.profile_to_cloud(prior, frame_id=frame))
+        short = " (short dive: its scale is not handed over)" if handover.short_dive else ""
         self.get_logger().info(
             f"dive {self.dives_completed - 1} ended at {fix.time_s:.0f} s: {record.describe()}; "
-            f"TTW scale {statespace.ttw_scale:.3f}, solved in {self.last_solve_seconds:.2f} s")
+            f"TTW scale {statespace.ttw_scale:.3f}{short}, solved in "
+            f"{self.last_solve_seconds:.2f} s")
 
     def destroy_node(self):
         self._pool.shutdown(wait=False, cancel_futures=True)
