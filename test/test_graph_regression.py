@@ -139,8 +139,10 @@ def test_the_surfacing_estimate_equals_navigate(run):
                                atol=1e-8)
     assert fix_distance_m(lat, lon, fix) == pytest.approx(run.navigate["surfacing_error_m"],
                                                           abs=1e-4)
-    # The window's profile on surfacing, through a float32 PointCloud2.
-    profile = [p for p in run.outputs.window_profiles if p.time_s < fix.time_s][-1]
+    # The window's profile on surfacing (published with that estimate, at the fix time),
+    # through a float32 PointCloud2.
+    profile = next(p for p in run.outputs.window_profiles if p.time_s >= fix.time_s)
+    assert profile.time_s == fix.time_s
     np.testing.assert_allclose(profile.velocity_east_m_s,
                                run.surfacing[0].profile.velocity_east_m_s,
                                atol=1e-6, equal_nan=True)
