@@ -115,3 +115,59 @@ def test_tune_keeps_the_config_when_no_candidate_can_be_fitted(sim):
                      grid={"ttw_noise_m_s": (0.01, 0.02)})
     assert tuning.config is config and np.isnan(tuning.cv_adcp_rms_m_s)
     assert all(np.isnan(score) for _, score in tuning.candidates)
+
+
+def _shift_ensemble(record, index, east_m_s):
+    """`record` with ensemble `index`'s cells moved by `east_m_s` (m/s) east."""
+    ensembles = list(record.ensembles)
+    e = ensembles[index]
+    ensembles[index] = dataclasses.replace(e, velocity_east_m_s=e.velocity_east_m_s + east_m_s)
+    return dataclasses.replace(record, ensembles=tuple(ensembles))
+
+
+def _plain(method):
+    from glider_adcp_nav.estimators.inverse import InverseConfig
+    from glider_adcp_nav.estimators.statespace import StateSpaceConfig
+
+    # (without the Huber loss the fit is linear in the data: the check is exact)
+    return (StateSpaceConfig if method == "statespace" else InverseConfig)(robust=False)
+
+
+@pytest.mark.parametrize("method", ["inverse2", "statespace"])
+def test_held_out_predictions_never_see_their_fold(sim, method):
+    """Moving one ensemble's cells moves its held-out residuals by exactly that (its
+    prediction does not depend on its own cells) and leaves the rest of its fold alone;
+    the other folds, fitted with it, do move."""
+    config, index, shift = _plain(method), 30, 0.3
+    t0, r0 = cv.held_out_adcp_residuals(method, sim.record, config, n_folds=3)
+    t1, r1 = cv.held_out_adcp_residuals(method, _shift_ensemble(sim.record, index, shift),
+                                        config, n_folds=3)
+    assert np.array_equal(t0, t1)
+    mine = t0 == sim.record.ensembles[index].time_s
+    fold = cv.ensemble_folds(t0, 3)
+    same_fold = (fold == fold[mine][0]) & ~mine
+    assert mine.sum() > 3 and same_fold.any()
+    np.testing.assert_allclose(r1[mine, 0] - r0[mine, 0], -shift, atol=1e-6)
+    np.testing.assert_allclose(r1[mine, 1], r0[mine, 1], atol=1e-6)
+    np.testing.assert_allclose(r1[same_fold], r0[same_fold], atol=1e-6)
+    assert np.max(np.abs(r1[~(fold == fold[mine][0])] - r0[~(fold == fold[mine][0])])) > 1e-3
+
+
+@pytest.mark.parametrize("method", ["inverse2", "statespace"])
+def test_near_duplicate_ensembles_are_held_out_together(sim, method):
+    """An ensemble repeated 0.05 s later shares its time node (its glider velocity): the
+    two fall in one fold, so the twin cannot predict the original."""
+    r = sim.record
+    index = 30
+    twin = dataclasses.replace(r.ensembles[index], time_s=r.ensembles[index].time_s + 0.05)
+    record = dataclasses.replace(r, ensembles=r.ensembles[:index + 1] + (twin,)
+                                 + r.ensembles[index + 1:])
+    config = _plain(method)
+    t0, r0 = cv.held_out_adcp_residuals(method, record, config, n_folds=3)
+    # moving the twin's cells must not move the original's prediction
+    t1, r1 = cv.held_out_adcp_residuals(method, _shift_ensemble(record, index + 1, 0.3),
+                                        config, n_folds=3)
+    original = np.flatnonzero(t0 == r.ensembles[index].time_s)
+    n = original.size // 2      # the original's rows come first
+    assert n > 3
+    np.testing.assert_allclose(r1[original[:n]], r0[original[:n]], atol=1e-6)

@@ -2,11 +2,13 @@
 ensembles, the ADCP noise floor it is compared with, and the per-dive choice of the
 regularisation and TTW weights by that CV (docs/method.md section 13).
 
-- `cross_validate`: the ensembles are dealt into `n_folds` folds in time order
-  (ensemble i -> fold i mod n_folds); each fold's ADCP rows are removed (their sigma
+- `cross_validate`: the ensembles' time nodes are dealt into `n_folds` folds in time
+  order (node i -> fold i mod n_folds); each fold's ADCP rows are removed (their sigma
   multiplied by HOLD_OUT) and the fit without them predicts their cells' relative
   velocity. The other rows keep the weights of the full fit (the Huber weights of its
-  IRLS): one solve per fold. The held-out residuals split into each ensemble's mean
+  IRLS, which have seen the held-out cells: a small optimism): one solve per fold. The
+  cells enter no other row, so nothing else of a held-out ensemble is seen (a test
+  checks it). The held-out residuals split into each ensemble's mean
   (the glider velocity, which must be predicted from the neighbours) and the cells'
   deviations from it (the profile's shape at that time).
 - `adcp_noise_floor` (`repeat_noise`): the cell noise from consecutive ensembles seeing
@@ -28,6 +30,7 @@ import numpy as np
 
 from ..dive import DiveRecord
 from ..errors import EstimationError
+from . import grids
 from .least_squares import LeastSquaresProblem, solve_least_squares
 
 #: Factor on a held-out row's sigma: its weight (1e-12 of the others') is nil.
@@ -129,7 +132,7 @@ class CrossValidation:
 
 
 def ensemble_folds(ensemble_of_row, n_folds: int) -> np.ndarray:
-    """Fold of each row: its ensemble's rank in time order, mod n_folds."""
+    """Fold of each row: its ensemble's (or time node's) rank in time order, mod n_folds."""
     _, rank = np.unique(np.asarray(ensemble_of_row), return_inverse=True)
     return rank % n_folds
 
@@ -149,10 +152,13 @@ def held_out_residuals(problem: LeastSquaresProblem, rows: np.ndarray, folds: np
     return out
 
 
-def cross_validate(method: str, record: DiveRecord, config=None,
-                   n_folds: int = 5) -> CrossValidation:
-    """`CrossValidation` of estimator `method` with `config` on `record` (module
-    docstring); NaN with no ADCP row."""
+def held_out_adcp_residuals(method: str, record: DiveRecord, config=None,
+                            n_folds: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """(time node s of each ADCP row, (rows, 2) held-out residuals model - cell in m/s,
+    east and north) of estimator `method` with `config` on `record` (module docstring).
+    The folds are dealt by time node, not by ensemble: ensembles stamped within
+    grids.CLOSE_STAMP_S share a node (its glider velocity), so they are held out together
+    (a near-duplicate left in would predict its twin)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
     if not (isinstance(n_folds, int) and n_folds >= 2):
@@ -170,14 +176,26 @@ def cross_validate(method: str, record: DiveRecord, config=None,
                                                 two_profiles=method == "inverse2")
         adcp, ensemble, units = system.adcp_rows, system.inputs.cell_ensemble, 1.0
     rows = np.arange(adcp.start, adcp.stop)
+    node_time_s = grids.merge_close_times(record.ensemble_time_s)[np.asarray(ensemble,
+                                                                             np.int64)]
     if rows.size == 0:
+        return node_time_s, np.zeros((0, 2))
+    r = held_out_residuals(problem, rows, ensemble_folds(node_time_s, n_folds)) * units
+    return node_time_s, r
+
+
+def cross_validate(method: str, record: DiveRecord, config=None,
+                   n_folds: int = 5) -> CrossValidation:
+    """`CrossValidation` of estimator `method` with `config` on `record`
+    (`held_out_adcp_residuals`; the ensemble means are those of each time node); NaN
+    with no ADCP row."""
+    node_time_s, r = held_out_adcp_residuals(method, record, config, n_folds)
+    if r.shape[0] == 0:
         return CrossValidation(math.nan, math.nan, math.nan, 0)
-    r = held_out_residuals(problem, rows, ensemble_folds(ensemble, n_folds)) * units
-    _, which, count = np.unique(np.asarray(ensemble), return_inverse=True,
-                                return_counts=True)
+    _, which, count = np.unique(node_time_s, return_inverse=True, return_counts=True)
     mean = np.stack([np.bincount(which, weights=r[:, c]) / count for c in (0, 1)], axis=1)
     rms = lambda x: float(np.sqrt(np.mean(x ** 2)))  # noqa: E731
-    return CrossValidation(rms(r), rms(mean[which]), rms(r - mean[which]), int(rows.size))
+    return CrossValidation(rms(r), rms(mean[which]), rms(r - mean[which]), int(r.shape[0]))
 
 
 def cv_adcp_rms(method: str, record: DiveRecord, config=None, n_folds: int = 5) -> float:
