@@ -8,6 +8,7 @@
     .venv/bin/python bench/bench_postdive.py --heading     # heading reference by evidence
     .venv/bin/python bench/bench_postdive.py --peer        # ours vs the APL-UW defaults
     .venv/bin/python bench/bench_postdive.py --simulator   # RMSE and coverage, 3 seeds
+    .venv/bin/python bench/bench_postdive.py --irls        # the state space's IRLS stop rule
 
 The table: inverse2-vs-statespace profile RMS and DAC difference, each estimator's CV
 ADCP RMS (total and within-ensemble part) against the noise floors. --shares switches
@@ -16,6 +17,9 @@ chooses state-space settings on two missions and scores them on the third. --hea
 compares the three heading references by CV and by the surfacing error of the track
 solved without the post-dive fix. --peer compares our profiles with the mimic of the
 APL-UW code's current defaults, and that with the products stored in the files.
+--irls: the state space's Huber IRLS stopped by statespace.IRLS_WEIGHT_TOL (and by 1e-3,
+the earlier rule, and 0.05, the inverse's) against the IRLS run to 1e-9: iterations, seconds and the largest profile
+and position change in units of the converged solution's std.
 Data: $GLIDER_ADCP_NAV_SEAGLIDER_DATA (default ../shared/data/seaglider).
 """
 
@@ -268,6 +272,40 @@ def simulator(_folds: int) -> None:
                               f"{mean('position_coverage_95'):.3f}"])
 
 
+def irls(_folds: int) -> None:
+    """The state space's IRLS stop rules against the converged IRLS, per dive."""
+    from glider_adcp_nav.estimators import statespace
+
+    default_tol = statespace.IRLS_WEIGHT_TOL
+    rules = ((f"tol {default_tol:g}", default_tol, 10), ("tol 0.001", 1e-3, 10),
+             ("tol 0.05", 0.05, 10), ("converged", 1e-9, 1000))
+    header = ["dive"] + [f"{label} {what}" for label, _, _ in rules[:-1]
+                         for what in ("its", "s", "profile/std", "position/std")] \
+        + ["converged its", "converged s"]
+    _print_table(header, [])
+    try:
+        for _, name, record in dives():
+            runs = []
+            for _, tol, max_its in rules:
+                statespace.IRLS_WEIGHT_TOL = tol
+                s = solve_state_space(record, StateSpaceConfig(robust_max_iterations=max_its))
+                runs.append(s)
+            ref = runs[-1]
+            p0, t0 = ref.profiles[0], ref.track
+            row = [name]
+            for s in runs[:-1]:
+                p, t = s.profiles[0], s.track
+                dp = np.hypot(p.velocity_east_m_s - p0.velocity_east_m_s,
+                              p.velocity_north_m_s - p0.velocity_north_m_s) / p0.std_east_m_s
+                dx = np.hypot(t.east_m - t0.east_m, t.north_m - t0.north_m) / t0.east_std_m
+                row += [f"{s.diagnostics['robust_iterations']:.0f}", f"{s.solve_seconds:.2f}",
+                        f"{np.nanmax(dp):.3f}", f"{np.nanmax(dx):.3f}"]
+            _print_table_row(row + [f"{ref.diagnostics['robust_iterations']:.0f}",
+                                    f"{ref.solve_seconds:.2f}"])
+    finally:
+        statespace.IRLS_WEIGHT_TOL = default_tol
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--folds", type=int, default=5)
@@ -278,6 +316,7 @@ def main() -> None:
     mode.add_argument("--peer", action="store_true")
     mode.add_argument("--simulator", action="store_true")
     mode.add_argument("--lomo-tune", action="store_true")
+    mode.add_argument("--irls", action="store_true")
     args = parser.parse_args()
     if args.shares:
         shares(args.folds)
@@ -291,6 +330,8 @@ def main() -> None:
         simulator(args.folds)
     elif args.lomo_tune:
         lomo_tune(args.folds)
+    elif args.irls:
+        irls(args.folds)
     else:
         trust_table(args.folds)
 

@@ -244,6 +244,14 @@ class StateSpaceConfig(ConfigBase):
 #: every PART_NODES joins the dense block (bench/bench_estimators.py).
 PART_NODES = 320
 
+#: The robust fit's IRLS stops when no ADCP cell's Huber weight changes by more than this
+#: (or after robust_max_iterations). Against the IRLS run to 1e-9 on the 13 shared real
+#: dives: within 0.03 std (profile and track) in 3-8 solves; 1e-3 took 4-10 (often the
+#: limit) for 0.006 std, 0.05 moves profiles by up to 0.1 std (bench/bench_postdive.py
+#: --irls). Each solve is a fresh factorisation (the weights change the normal matrix),
+#: so a warm start would not save work.
+IRLS_WEIGHT_TOL = 1e-2
+
 
 def profile_unknowns(config: StateSpaceConfig, n_depth_nodes: int) -> int:
     """Unknowns of the dense block: u_o on the depth nodes, a (column J), with the
@@ -957,9 +965,9 @@ def _fit(problem, a, d, adcp_rows_, config: StateSpaceConfig):
         residual = problem.residuals(sol)[adcp_rows_]       # whitened: sigma 1
         new_w = huber_weights(residual[:, 0] + 1j * residual[:, 1], config.huber_threshold)
         change = float(np.max(np.abs(new_w - row_weight[adcp_rows_]), initial=0.0))
-        row_weight[adcp_rows_] = new_w
-        if change < 1e-3:
+        if change < IRLS_WEIGHT_TOL:    # (the weights returned are those of `sol`)
             return fitted, sol, row_weight, iterations
+        row_weight[adcp_rows_] = new_w
 
 
 def fitted_state_space_problem(record: DiveRecord, config: StateSpaceConfig | None = None,
