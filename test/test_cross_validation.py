@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from glider_adcp_nav.estimators import cross_validation as cv
-from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+from glider_adcp_nav.estimators.inverse import InverseConfig, solve_two_profile_inverse
+from glider_adcp_nav.estimators.statespace import StateSpaceConfig
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 
 
@@ -108,8 +109,6 @@ def test_bad_arguments_raise(sim):
 def test_tune_keeps_the_config_when_no_candidate_can_be_fitted(sim):
     """Too few ensembles: every candidate's fit raises; tune keeps the given config (the
     estimator then reports too_few_ensembles as without tuning) instead of failing."""
-    from glider_adcp_nav.estimators.inverse import InverseConfig
-
     config = InverseConfig(min_ensembles=10_000)
     tuning = cv.tune("inverse2", sim.record, config, n_folds=3,
                      grid={"ttw_noise_m_s": (0.01, 0.02)})
@@ -126,9 +125,6 @@ def _shift_ensemble(record, index, east_m_s):
 
 
 def _plain(method):
-    from glider_adcp_nav.estimators.inverse import InverseConfig
-    from glider_adcp_nav.estimators.statespace import StateSpaceConfig
-
     # (without the Huber loss the fit is linear in the data: the check is exact)
     return (StateSpaceConfig if method == "statespace" else InverseConfig)(robust=False)
 
@@ -171,3 +167,15 @@ def test_near_duplicate_ensembles_are_held_out_together(sim, method):
     n = original.size // 2      # the original's rows come first
     assert n > 3
     np.testing.assert_allclose(r1[original[:n]], r0[original[:n]], atol=1e-6)
+
+
+def test_fewer_ensembles_than_folds_give_no_cv(sim):
+    """Three ensembles cannot make five folds: NaN, not a CV of the ones there are (each
+    'fold' would then hold out every ADCP row); tune then keeps the config."""
+    few = dataclasses.replace(sim.record, ensembles=sim.record.ensembles[40:43])
+    result = cv.cross_validate("statespace", few, n_folds=5)
+    assert np.isnan(result.rms_m_s) and result.n_cells > 0
+    assert np.isfinite(cv.cv_adcp_rms("statespace", few, n_folds=3))
+    tuning = cv.tune("statespace", few, n_folds=5)
+    assert np.isnan(tuning.cv_adcp_rms_m_s)
+    assert tuning.config == StateSpaceConfig()

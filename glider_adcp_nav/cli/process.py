@@ -193,6 +193,7 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
     if not (args.consistency or args.cv_folds):
         return []
     from ..estimators import cross_validation as cv
+    from ..errors import EstimationError
     from ..estimators.consistency import consistency
     from ..io.load import load_dive
     from ..io.products import _json_float, read_solution_netcdf
@@ -200,7 +201,11 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
     loaded = load_dive(args.inputs[0], options)
     record, lines = loaded.record, []
     if args.cv_folds:
-        result = cv.cross_validate(args.method, record, config, args.cv_folds)
+        try:
+            result = cv.cross_validate(args.method, record, config, args.cv_folds)
+        except EstimationError as exc:  # too few ensembles to fit: the status says so
+            result = cv.CrossValidation(math.nan, math.nan, math.nan, 0)
+            lines.append(f"CV ADCP RMS not computed: {exc}")
         summary.update({
             "cv_adcp_rms_m_s": _json_float(result.rms_m_s),
             "cv_adcp_ensemble_mean_rms_m_s": _json_float(result.ensemble_mean_rms_m_s),

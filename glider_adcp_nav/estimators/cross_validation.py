@@ -180,6 +180,8 @@ def held_out_adcp_residuals(method: str, record: DiveRecord, config=None,
                                                                              np.int64)]
     if rows.size == 0:
         return node_time_s, np.zeros((0, 2))
+    if np.unique(node_time_s).size < n_folds:   # not n_folds folds: no CV (NaN)
+        return node_time_s, np.full((rows.size, 2), math.nan)
     r = held_out_residuals(problem, rows, ensemble_folds(node_time_s, n_folds)) * units
     return node_time_s, r
 
@@ -188,7 +190,8 @@ def cross_validate(method: str, record: DiveRecord, config=None,
                    n_folds: int = 5) -> CrossValidation:
     """`CrossValidation` of estimator `method` with `config` on `record`
     (`held_out_adcp_residuals`; the ensemble means are those of each time node); NaN
-    with no ADCP row."""
+    with no ADCP row or fewer ensembles (time nodes) than folds. Raises EstimationError
+    when the estimator cannot fit the dive at all (the inverse's too few ensembles)."""
     node_time_s, r = held_out_adcp_residuals(method, record, config, n_folds)
     if r.shape[0] == 0:
         return CrossValidation(math.nan, math.nan, math.nan, 0)
