@@ -306,34 +306,20 @@ def irls(_folds: int) -> None:
         statespace.IRLS_WEIGHT_TOL = default_tol
 
 
+#: The modes (--name: what it prints); no mode: the per-dive trust table.
+MODES = {"shares": shares, "lomo": lomo, "heading": heading, "peer": peer,
+         "simulator": simulator, "lomo-tune": lomo_tune, "irls": irls}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--folds", type=int, default=5)
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--shares", action="store_true")
-    mode.add_argument("--lomo", action="store_true")
-    mode.add_argument("--heading", action="store_true")
-    mode.add_argument("--peer", action="store_true")
-    mode.add_argument("--simulator", action="store_true")
-    mode.add_argument("--lomo-tune", action="store_true")
-    mode.add_argument("--irls", action="store_true")
+    for name in MODES:
+        mode.add_argument("--" + name, action="store_true")
     args = parser.parse_args()
-    if args.shares:
-        shares(args.folds)
-    elif args.lomo:
-        lomo(args.folds)
-    elif args.heading:
-        heading(args.folds)
-    elif args.peer:
-        peer(args.folds)
-    elif args.simulator:
-        simulator(args.folds)
-    elif args.lomo_tune:
-        lomo_tune(args.folds)
-    elif args.irls:
-        irls(args.folds)
-    else:
-        trust_table(args.folds)
+    chosen = [run for name, run in MODES.items() if getattr(args, name.replace("-", "_"))]
+    (chosen[0] if chosen else trust_table)(args.folds)
 
 
 if __name__ == "__main__":
