@@ -75,7 +75,7 @@ def _tuned(job: DiveJob, record, row: dict):
     from .estimators.cross_validation import tune
 
     tuning = tune(job.method, record, job.config, job.tune_folds)
-    changed = {k: getattr(tuning.config, k) for k, _ in tuning.candidates[0][0].items()}
+    changed = {k: getattr(tuning.config, k) for k in tuning.candidates[0][0]}
     row["tuned_settings"] = json.dumps(changed, sort_keys=True)
     row["tuned_cv_adcp_rms_m_s"] = tuning.cv_adcp_rms_m_s
     return tuning.config

@@ -7,7 +7,7 @@ import pytest
 
 from glider_adcp_nav.estimators import cross_validation as cv
 from glider_adcp_nav.estimators.inverse import InverseConfig, solve_two_profile_inverse
-from glider_adcp_nav.estimators.statespace import StateSpaceConfig
+from glider_adcp_nav.estimators.statespace import StateSpaceConfig, solve_state_space
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 
 
@@ -89,7 +89,8 @@ def test_cv_rms_is_out_of_sample(sim, method):
     but not much worse than the cell noise on a dive the model describes."""
     noise = load_scenario("realtime_subset").cell_noise_m_s
     rms = cv.cv_adcp_rms(method, sim.record, n_folds=5)
-    fitted = solve_two_profile_inverse(sim.record).adcp_residual_rms_m_s
+    solve = solve_state_space if method == "statespace" else solve_two_profile_inverse
+    fitted = solve(sim.record).adcp_residual_rms_m_s
     assert rms > fitted
     assert noise < rms < 2.0 * noise
 
