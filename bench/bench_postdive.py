@@ -18,8 +18,8 @@ compares the three heading references by CV and by the surfacing error of the tr
 solved without the post-dive fix. --peer compares our profiles with the mimic of the
 APL-UW code's current defaults, and that with the products stored in the files.
 --irls: the state space's Huber IRLS stopped by statespace.IRLS_WEIGHT_TOL (and by 1e-3,
-the earlier rule, and 0.05, the inverse's) against the IRLS run to 1e-9: iterations, seconds and the largest profile
-and position change in units of the converged solution's std.
+the earlier rule, and 0.05, the inverse's) against the IRLS run to 1e-9: iterations,
+seconds and the largest profile and position change in units of the converged std.
 Data: $GLIDER_ADCP_NAV_SEAGLIDER_DATA (default ../shared/data/seaglider).
 """
 

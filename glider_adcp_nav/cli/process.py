@@ -192,8 +192,8 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
     with the state space); the lines to print."""
     if not (args.consistency or args.cv_folds):
         return []
-    from ..estimators import cross_validation as cv
     from ..errors import EstimationError
+    from ..estimators import cross_validation as cv
     from ..estimators.consistency import consistency
     from ..io.load import load_dive
     from ..io.products import _json_float, read_solution_netcdf

@@ -74,12 +74,13 @@ def repeat_noise(record: DiveRecord) -> float:
     """One-sigma cell noise per component (m/s) from consecutive ensembles seeing the same
     water: each cell of ensemble e + 1 paired with the cell of ensemble e nearest in depth
     (within REPEAT_MATCH_M; consecutive in the record whatever the time between them, so
-    also across a gap in the ensembles or the bottom turn), the pairs' differences minus their ensemble pair's mean (the
-    change of the glider velocity), sigma^2 = E|d - mean d|^2 / (4 (1 - 1/n)) over pairs
-    of ensembles with n >= 2 such cells. It holds every error a fresh ensemble brings
-    (correlated along the beam or not) and the change of the water in ~1 min, so it is
-    what the cells' deviations from their ensemble's mean can be predicted to from the
-    neighbours: the floor of the within-ensemble CV residual. NaN without pairs."""
+    also across a gap in the ensembles or the bottom turn), the pairs' differences minus
+    their ensemble pair's mean (the change of the glider velocity), sigma^2 =
+    E|d - mean d|^2 / (4 (1 - 1/n)) over pairs of ensembles with n >= 2 such cells. It
+    holds every error a fresh ensemble brings (correlated along the beam or not) and the
+    change of the water in ~1 min, so it is what the cells' deviations from their
+    ensemble's mean can be predicted to from the neighbours: the floor of the
+    within-ensemble CV residual. NaN without pairs."""
     u = record.cell_velocity_east_m_s + 1j * record.cell_velocity_north_m_s
     z = record.cell_depth_m
     if u.ndim != 2 or u.shape[0] < 2:
