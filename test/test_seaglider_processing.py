@@ -155,3 +155,25 @@ def test_a_real_dive_without_post_dive_fix_is_processed(dives):
         for profile in sol.profiles:
             speed = np.hypot(profile.velocity_east_m_s, profile.velocity_north_m_s)
             assert not np.any(speed[np.isfinite(speed)] >= 1.0), name
+
+
+def test_statespace_irls_stop_rule_is_close_to_the_converged_irls(seaglider_data_dir,
+                                                                  monkeypatch):
+    """p1710102, the real dive slowest to settle: the Huber IRLS stopped by
+    IRLS_WEIGHT_TOL is within 0.05 std of the IRLS run to 1e-9 (profile and track;
+    0.021 / 0.017 std measured, bench/bench_postdive.py --irls), in fewer solves."""
+    from glider_adcp_nav.estimators import statespace
+
+    record = read_seaglider_dive(seaglider_data_dir / "sg171_ekamsat" / "p1710102.nc").record
+    stopped = solve_state_space(record)
+    monkeypatch.setattr(statespace, "IRLS_WEIGHT_TOL", 1e-9)
+    converged = solve_state_space(record,
+                                  statespace.StateSpaceConfig(robust_max_iterations=1000))
+    assert (stopped.diagnostics["robust_iterations"]
+            < converged.diagnostics["robust_iterations"] < 1000)
+    p, p0 = stopped.profiles[0], converged.profiles[0]
+    dp = np.hypot(p.velocity_east_m_s - p0.velocity_east_m_s,
+                  p.velocity_north_m_s - p0.velocity_north_m_s) / p0.std_east_m_s
+    t, t0 = stopped.track, converged.track
+    dx = np.hypot(t.east_m - t0.east_m, t.north_m - t0.north_m) / t0.east_std_m
+    assert np.nanmax(dp) < 0.05 and np.nanmax(dx) < 0.05, (np.nanmax(dp), np.nanmax(dx))
