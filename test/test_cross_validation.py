@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from glider_adcp_nav.estimators import cross_validation as cv
-from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
+from glider_adcp_nav.estimators.inverse import InverseConfig, solve_two_profile_inverse
+from glider_adcp_nav.estimators.statespace import StateSpaceConfig, solve_state_space
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
 
 
@@ -88,7 +89,8 @@ def test_cv_rms_is_out_of_sample(sim, method):
     but not much worse than the cell noise on a dive the model describes."""
     noise = load_scenario("realtime_subset").cell_noise_m_s
     rms = cv.cv_adcp_rms(method, sim.record, n_folds=5)
-    fitted = solve_two_profile_inverse(sim.record).adcp_residual_rms_m_s
+    solve = solve_state_space if method == "statespace" else solve_two_profile_inverse
+    fitted = solve(sim.record).adcp_residual_rms_m_s
     assert rms > fitted
     assert noise < rms < 2.0 * noise
 
@@ -108,10 +110,73 @@ def test_bad_arguments_raise(sim):
 def test_tune_keeps_the_config_when_no_candidate_can_be_fitted(sim):
     """Too few ensembles: every candidate's fit raises; tune keeps the given config (the
     estimator then reports too_few_ensembles as without tuning) instead of failing."""
-    from glider_adcp_nav.estimators.inverse import InverseConfig
-
     config = InverseConfig(min_ensembles=10_000)
     tuning = cv.tune("inverse2", sim.record, config, n_folds=3,
                      grid={"ttw_noise_m_s": (0.01, 0.02)})
     assert tuning.config is config and np.isnan(tuning.cv_adcp_rms_m_s)
     assert all(np.isnan(score) for _, score in tuning.candidates)
+
+
+def _shift_ensemble(record, index, east_m_s):
+    """`record` with ensemble `index`'s cells moved by `east_m_s` (m/s) east."""
+    ensembles = list(record.ensembles)
+    e = ensembles[index]
+    ensembles[index] = dataclasses.replace(e, velocity_east_m_s=e.velocity_east_m_s + east_m_s)
+    return dataclasses.replace(record, ensembles=tuple(ensembles))
+
+
+def _plain(method):
+    # (without the Huber loss the fit is linear in the data: the check is exact)
+    return (StateSpaceConfig if method == "statespace" else InverseConfig)(robust=False)
+
+
+@pytest.mark.parametrize("method", ["inverse2", "statespace"])
+def test_held_out_predictions_never_see_their_fold(sim, method):
+    """Moving one ensemble's cells moves its held-out residuals by exactly that (its
+    prediction does not depend on its own cells) and leaves the rest of its fold alone;
+    the other folds, fitted with it, do move."""
+    config, index, shift = _plain(method), 30, 0.3
+    t0, r0 = cv.held_out_adcp_residuals(method, sim.record, config, n_folds=3)
+    t1, r1 = cv.held_out_adcp_residuals(method, _shift_ensemble(sim.record, index, shift),
+                                        config, n_folds=3)
+    assert np.array_equal(t0, t1)
+    mine = t0 == sim.record.ensembles[index].time_s
+    fold = cv.ensemble_folds(t0, 3)
+    same_fold = (fold == fold[mine][0]) & ~mine
+    assert mine.sum() > 3 and same_fold.any()
+    np.testing.assert_allclose(r1[mine, 0] - r0[mine, 0], -shift, atol=1e-6)
+    np.testing.assert_allclose(r1[mine, 1], r0[mine, 1], atol=1e-6)
+    np.testing.assert_allclose(r1[same_fold], r0[same_fold], atol=1e-6)
+    assert np.max(np.abs(r1[~(fold == fold[mine][0])] - r0[~(fold == fold[mine][0])])) > 1e-3
+
+
+@pytest.mark.parametrize("method", ["inverse2", "statespace"])
+def test_near_duplicate_ensembles_are_held_out_together(sim, method):
+    """An ensemble repeated 0.05 s later shares its time node (its glider velocity): the
+    two fall in one fold, so the twin cannot predict the original."""
+    r = sim.record
+    index = 30
+    twin = dataclasses.replace(r.ensembles[index], time_s=r.ensembles[index].time_s + 0.05)
+    record = dataclasses.replace(r, ensembles=r.ensembles[:index + 1] + (twin,)
+                                 + r.ensembles[index + 1:])
+    config = _plain(method)
+    t0, r0 = cv.held_out_adcp_residuals(method, record, config, n_folds=3)
+    # moving the twin's cells must not move the original's prediction
+    t1, r1 = cv.held_out_adcp_residuals(method, _shift_ensemble(record, index + 1, 0.3),
+                                        config, n_folds=3)
+    original = np.flatnonzero(t0 == r.ensembles[index].time_s)
+    n = original.size // 2      # the original's rows come first
+    assert n > 3
+    np.testing.assert_allclose(r1[original[:n]], r0[original[:n]], atol=1e-6)
+
+
+def test_fewer_ensembles_than_folds_give_no_cv(sim):
+    """Three ensembles cannot make five folds: NaN, not a CV of the ones there are (each
+    'fold' would then hold out every ADCP row); tune then keeps the config."""
+    few = dataclasses.replace(sim.record, ensembles=sim.record.ensembles[40:43])
+    result = cv.cross_validate("statespace", few, n_folds=5)
+    assert np.isnan(result.rms_m_s) and result.n_cells > 0
+    assert np.isfinite(cv.cv_adcp_rms("statespace", few, n_folds=3))
+    tuning = cv.tune("statespace", few, n_folds=5)
+    assert np.isnan(tuning.cv_adcp_rms_m_s)
+    assert tuning.config == StateSpaceConfig()
