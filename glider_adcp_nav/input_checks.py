@@ -25,7 +25,7 @@ import numpy as np
 
 from .config import ConfigBase, setting
 from .dive import SUBMERGED_DEPTH_M
-from .estimators.statespace import gps_usable  # the batch's rule: one implementation
+from .estimators.state_space_model import gps_usable  # the batch's rule: one implementation
 from .geodesy import LocalTangentPlane
 from .types import CurrentProfile, DepthSample, GpsFix, TtwSample
 

@@ -11,14 +11,16 @@ from glider_adcp_nav.errors import ConfigError, EstimationError, ValidationError
 from glider_adcp_nav.estimators import baselines, skill, statespace
 from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
-from glider_adcp_nav.estimators.statespace import (
+from glider_adcp_nav.estimators.state_space_model import (
     StateSpaceConfig,
-    filtering_estimate,
     next_node_times,
     node_times,
     prior_profile_moments,
-    solve_state_space,
     state_size,
+)
+from glider_adcp_nav.estimators.statespace import (
+    filtering_estimate,
+    solve_state_space,
     state_space_system,
 )
 from glider_adcp_nav.geodesy import LocalTangentPlane

@@ -94,7 +94,7 @@ from ..types import (
 )
 from . import grids, window_state
 from .least_squares import NormalEquations, solve_normal_equations
-from .statespace import (
+from .state_space_model import (
     RowBlock,
     StateSpaceConfig,
     adcp_bin_counts,
@@ -1083,7 +1083,7 @@ window_state.register(InputGate, InnovationStats)
 
 
 def _with_level_variance(prior, level_var: float | None):
-    """`prior` (statespace.ProfilePrior) with its depth-coherent variance replaced by
+    """`prior` (state_space_model.ProfilePrior) with its depth-coherent variance replaced by
     `level_var` (a forecast's, m^2/s^2) when given and it holds a prior profile."""
     if level_var is None or not prior.has.any():
         return prior
