@@ -1,8 +1,8 @@
-"""Sliding-window (fixed-lag) estimator: the state-space model of `statespace`, run causally.
+"""Sliding-window (fixed-lag) estimator: the state-space model, run causally.
 
 The model -- unknowns, rows, priors and noise levels -- is exactly that of
-`glider_adcp_nav.estimators.statespace` (read its docstring); the row builders are the
-same functions, so the window and the batch solve one problem.
+`state_space_model` (read its docstring), which the batch `statespace` solves too; the
+row builders are the same functions, so the window and the batch solve one problem.
 
 Unknowns held (complex, east + i north):
     the profile u_o on the fixed depth nodes 0 .. max_depth_m (bounded), the TTW scale a,
