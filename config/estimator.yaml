@@ -83,6 +83,11 @@
     # later (measurement time) than its newest state: the same dive; otherwise start cold [s].
     # Default: 900.0
     checkpoint_resume_gap_s: 900.0
+    # prior_profile and prior_handover (the post-dive node publishes them together) wait this
+    # long (wall) for each other; then a profile is applied alone (the window keeps its own
+    # TTW scale and surface layer) and lone scalars are dropped, both counted [s]. Default:
+    # 2.0
+    handover_wait_s: 2.0
     # --- SlidingWindowConfig ---
     estimator:
       # TTW samples faster than this are rejected as implausible [m/s]. Default: 2.0
@@ -103,6 +108,12 @@
       # a prior profile must be stamped within this of a GPS fix the estimator accepted (the
       # post-dive node stamps it with the surfacing fix) [s]. Default: 5.0
       prior_time_tolerance_s: 5.0
+      # a hand-over whose TTW scale a is farther than this from 1 (|a - 1|: a flight model 50
+      # % off in speed, or ~30 deg in heading) is rejected with its profile. Default: 0.5
+      max_handover_ttw_scale_error: 0.5
+      # a hand-over whose surface-layer velocity w (surface drift minus the submerged current)
+      # is faster than this is rejected with its profile [m/s]. Default: 1.0
+      max_handover_surface_layer_m_s: 1.0
       # one-sigma noise of an ADCP cell velocity, each horizontal component (calibrated on the
       # simulator: bench/bench_sliding_window.py --calibration) [m/s]. Default: 0.025
       adcp_cell_noise_m_s: 0.025

@@ -48,6 +48,7 @@ class Rejection(str, enum.Enum):
     SOLVE_FAILED = "solve_failed"
     PRIOR_TIME_UNMATCHED = "prior_time_unmatched"
     PRIOR_DISAGREES = "prior_disagrees"
+    HANDOVER_IMPLAUSIBLE = "handover_implausible"
 
 
 @dataclass(frozen=True)
@@ -73,11 +74,18 @@ class InputCheckConfig(ConfigBase):
     prior_time_tolerance_s: float = setting(
         5.0, "a prior profile must be stamped within this of a GPS fix the estimator "
              "accepted (the post-dive node stamps it with the surfacing fix)", "s")
+    max_handover_ttw_scale_error: float = setting(
+        0.5, "a hand-over whose TTW scale a is farther than this from 1 (|a - 1|: a flight "
+             "model 50 % off in speed, or ~30 deg in heading) is rejected with its profile")
+    max_handover_surface_layer_m_s: float = setting(
+        1.0, "a hand-over whose surface-layer velocity w (surface drift minus the "
+             "submerged current) is faster than this is rejected with its profile", "m/s")
 
     def check_limits(self) -> None:
         self.check_positive("max_ttw_speed_m_s", "max_vertical_speed_m_s",
                             "max_gps_speed_m_s", "max_datum_distance_m",
-                            "max_prior_disagreement_m_s", "prior_time_tolerance_s")
+                            "max_prior_disagreement_m_s", "prior_time_tolerance_s",
+                            "max_handover_ttw_scale_error", "max_handover_surface_layer_m_s")
 
     def __post_init__(self):
         self.check_limits()
@@ -244,6 +252,37 @@ def check_prior(config: InputCheckConfig, prior: CurrentProfile, fix_times_s,
         return Verdict(Rejection.PRIOR_DISAGREES,
                        f"depth-mean current differs by {diff:.3f} m/s from the recent "
                        f"history (allowed {allowed:.3f} m/s)")
+    return _OK
+
+
+def check_handover_scalars(config: InputCheckConfig, scalars) -> Verdict:
+    """Whether the scalars of a hand-over (`prior.HandoverScalars`) may replace the
+    window's TTW scale and surface layer: each value given is finite and within the
+    `max_handover_*` limits with a finite positive std (a zero or NaN std would pin the
+    window to it, or poison it), a short dive hands over no scale, and a level variance
+    is finite and non-negative. The profile goes through `check_prior`."""
+    def bad(detail):
+        return Verdict(Rejection.HANDOVER_IMPLAUSIBLE, detail)
+
+    checks = (("TTW scale", scalars.ttw_scale, scalars.ttw_scale_std, 1.0,
+               config.max_handover_ttw_scale_error),
+              ("surface layer", scalars.surface_layer, scalars.surface_layer_std_m_s, 0.0,
+               config.max_handover_surface_layer_m_s))
+    for name, value, std, centre, limit in checks:
+        if value is None:
+            continue
+        if not (math.isfinite(value.real) and math.isfinite(value.imag)):
+            return bad(f"{name} {value} is not finite")
+        if abs(value - centre) > limit:
+            return bad(f"{name} {value:.3f} is {abs(value - centre):.3f} from {centre:g} "
+                       f"(allowed {limit:g})")
+        if not (math.isfinite(std) and std > 0):
+            return bad(f"{name} std {std} is not finite and positive")
+    if scalars.short_dive and scalars.ttw_scale is not None:
+        return bad("a short dive hands over no TTW scale")
+    level_var = scalars.level_variance_m2_s2
+    if level_var is not None and not (math.isfinite(level_var) and level_var >= 0):
+        return bad(f"level variance {level_var} is not finite and non-negative")
     return _OK
 
 

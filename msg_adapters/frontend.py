@@ -9,7 +9,7 @@ from __future__ import annotations
 import functools
 import inspect
 
-from . import convert, navigation, profiles, visual
+from . import convert, handover, navigation, profiles, visual
 
 #: Conversions that build messages (take the kit first).
 BUILDERS = {
@@ -24,6 +24,7 @@ BUILDERS = {
     "profiles_to_cloud": profiles.profiles_to_cloud,
     "profile_to_table": profiles.profile_to_table,
     "profiles_to_table": profiles.profiles_to_table,
+    "handover_to_msg": handover.handover_to_msg,
     "state_to_odometry": navigation.state_to_odometry,
     "state_to_navsatfix": navigation.state_to_navsatfix,
     "datum_to_navsatfix": navigation.datum_to_navsatfix,
@@ -48,6 +49,7 @@ READERS = {
     "profiles_from_cloud": profiles.profiles_from_cloud,
     "profile_from_table": profiles.profile_from_table,
     "profiles_from_table": profiles.profiles_from_table,
+    "handover_from_msg": handover.handover_from_msg,
     "state_from_odometry": navigation.state_from_odometry,
     "datum_from_navsatfix": navigation.datum_from_navsatfix,
     "diagnostics_from_msg": visual.diagnostics_from_msg,

@@ -68,6 +68,7 @@ DIVE_PROFILES = "dive/profiles"
 DIVE_PROFILES_TABLE = "dive/profiles/table"
 DIVE_PATH = "dive/path"
 PRIOR_PROFILE = "prior_profile"
+PRIOR_HANDOVER = "prior_handover"
 DATUM = "datum"
 MARKERS = "markers"
 DIAGNOSTICS = "/diagnostics"
@@ -93,6 +94,7 @@ TOPICS: dict[str, TopicSpec] = {
     DIVE_PROFILES_TABLE: TopicSpec("std_msgs/msg/Float64MultiArray", "", "latched"),
     DIVE_PATH: TopicSpec("nav_msgs/msg/Path", MAP_FRAME, "latched"),
     PRIOR_PROFILE: TopicSpec("sensor_msgs/msg/PointCloud2", MAP_FRAME, "latched"),
+    PRIOR_HANDOVER: TopicSpec("std_msgs/msg/Float64MultiArray", "", "latched"),
     DATUM: TopicSpec("sensor_msgs/msg/NavSatFix", MAP_FRAME, "latched"),
     MARKERS: TopicSpec("visualization_msgs/msg/MarkerArray", MAP_FRAME, "stream"),
     DIAGNOSTICS: TopicSpec("diagnostic_msgs/msg/DiagnosticArray", "", "diagnostics"),

@@ -10,6 +10,7 @@ level can be a forecast across dives (`forecast`; docs/method.md §6, "Hand-over
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -49,6 +50,34 @@ class Handover:
     level_variance_m2_s2: float | None = None
     history: tuple = ()
     forecast: object = None
+
+    @property
+    def scalars(self) -> HandoverScalars:
+        """What the hand-over carries besides its profile (the `prior_handover` topic)."""
+        return HandoverScalars(self.profile.time_s, self.ttw_scale, self.ttw_scale_std,
+                               self.surface_layer, self.surface_layer_std_m_s,
+                               self.short_dive, self.level_variance_m2_s2)
+
+
+@dataclass(frozen=True)
+class HandoverScalars:
+    """The scalars of a `Handover` without its profile, stamped with the profile's time
+    (s): what the post-dive node publishes next to ``prior_profile`` (fields and None
+    as in `Handover`; history and forecast stay with the post-dive node)."""
+
+    time_s: float
+    ttw_scale: complex | None = None
+    ttw_scale_std: float = math.nan
+    surface_layer: complex | None = None
+    surface_layer_std_m_s: float = math.nan
+    short_dive: bool = False
+    level_variance_m2_s2: float | None = None
+
+    def with_profile(self, profile: CurrentProfile) -> Handover:
+        """The whole hand-over: these scalars and `profile` (the one of the same time)."""
+        fields = dataclasses.asdict(self)
+        del fields["time_s"]
+        return Handover(profile, **fields)
 
 
 def is_short_dive(max_depth_m: float, n_ensembles: int) -> bool:

@@ -82,7 +82,15 @@ import scipy.linalg as sla
 from ..config import setting
 from ..errors import DataFileError, EstimationError, GliderAdcpNavError, ValidationError
 from ..geodesy import LocalTangentPlane
-from ..input_checks import InputCheckConfig, InputGate, Rejection, Verdict, check_prior, fix_std_m
+from ..input_checks import (
+    InputCheckConfig,
+    InputGate,
+    Rejection,
+    Verdict,
+    check_handover_scalars,
+    check_prior,
+    fix_std_m,
+)
 from ..types import (
     AdcpEnsemble,
     Attitude,
@@ -308,6 +316,8 @@ class WindowEstimate:
         window_time_s, window_east_m, window_north_m: smoothed positions of the window's
             nodes (oldest first).
         update_seconds: time spent in this solve (diagnostics only; not a clock input).
+        ttw_scale_complex: a itself (complex); surface_layer_m_s: w (complex ENU m/s;
+            None without a surface-layer unknown).
     """
 
     state: GliderState
@@ -321,6 +331,8 @@ class WindowEstimate:
     window_east_m: np.ndarray
     window_north_m: np.ndarray
     update_seconds: float
+    ttw_scale_complex: complex = complex(math.nan, math.nan)
+    surface_layer_m_s: complex | None = None
 
 
 class SlidingWindowEstimator:
@@ -552,12 +564,23 @@ class SlidingWindowEstimator:
         if not isinstance(handover.profile, CurrentProfile):
             raise ValidationError("handover.profile", "expected a CurrentProfile")
         level_var = getattr(handover, "level_variance_m2_s2", None)
+        self._priors.append(handover.profile)
         if not self._started:
             self._pending_prior = handover.profile
             self._pending_scalars = scalars
             self._pending_level_var = level_var
             return
-        self._replace_profile(handover.profile, self._slots[-1][1], scalars, level_var)
+        self._guarded(lambda: self._replace_profile(handover.profile, self._slots[-1][1],
+                                                    scalars, level_var))
+
+    def check_handover(self, handover) -> Verdict:
+        """`check_prior_profile` of the hand-over's profile, then
+        `input_checks.check_handover_scalars` of its scalars (a node taking hand-overs
+        from the graph calls this before `hand_over`)."""
+        verdict = self.check_prior_profile(handover.profile)
+        if verdict.reason is not None:
+            return verdict
+        return check_handover_scalars(self.config, handover.scalars)
 
     def move_datum(self, latitude_deg: float, longitude_deg: float) -> None:
         """Re-anchor the map frame at (latitude_deg, longitude_deg), e.g. each dive's
@@ -754,7 +777,8 @@ class SlidingWindowEstimator:
             innovation_stats=self._innov, n_states=len(order),
             window_time_s=np.array([t for _, t in self._slots]),
             window_east_m=positions.real.copy(), window_north_m=positions.imag.copy(),
-            update_seconds=time.perf_counter() - started)
+            update_seconds=time.perf_counter() - started, ttw_scale_complex=a,
+            surface_layer_m_s=complex(x[n_c + ns + n_act]) if self._layer else None)
         return self._cache
 
     # --- internals ------------------------------------------------------------------------

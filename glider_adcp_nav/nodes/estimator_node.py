@@ -1,7 +1,8 @@
 """The onboard estimator: a thin rclpy shell around `SlidingWindowEstimator`.
 
 Subscribes to the input topics of docs/topics.md and the post-dive node's
-`prior_profile`; publishes the current profile (PointCloud2 + readable table),
+hand-over (`prior_profile` + `prior_handover`, paired by stamp: `prior.HandoverPairing`);
+publishes the current profile (PointCloud2 + readable table),
 odometry in the local ENU map frame, the estimated NavSatFix, the map `datum`
 (latched NavSatFix, whenever the estimator's datum is set or changes), RViz markers and
 /diagnostics. Topics, types and QoS come from `msg_adapters.TOPICS`.
@@ -17,8 +18,8 @@ that fix unless ``datum_*_deg`` fix it, and the new `datum` is published latched
 Output stamps are measurement times, so a replay with ``use_sim_time`` gives the same
 messages as a live run. With ``checkpoint_path`` set the window state is
 saved there atomically every ``checkpoint_period_s`` and, after a restart, resumed if the
-first input belongs to the same dive (`checkpoint.Resume`); priors go through
-`check_prior_profile` (anyone on the domain may publish one). Parameters:
+first input belongs to the same dive (`checkpoint.Resume`); hand-overs go through
+`check_handover` (anyone on the domain may publish one) and `hand_over`. Parameters:
 `SlidingWindowConfig` under
 ``estimator.`` and `EstimatorNodeConfig` (config/estimator.yaml); service ``~/reset``
 (std_srvs/Trigger) restarts the mission state.
@@ -38,8 +39,10 @@ from rclpy.node import Node
 from ..errors import GliderAdcpNavError
 from ..estimators.mission import DiveEndDetector
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
+from ..input_checks import Rejection
 from . import checkpoint
 from .inputs import InputNodeServices, OrderedInputs, SampleRejected
+from .prior import HandoverPairing
 from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import EstimatorNodeConfig
 
@@ -83,6 +86,9 @@ class EstimatorNode(InputNodeServices, Node):
         self.inputs = OrderedInputs(self, self._take, self.config,
                                     fallback_latitude_deg=fallback, worker=True)
         topic_subscription(self, "prior_profile", self._on_prior)
+        topic_subscription(self, "prior_handover", self._on_handover)
+        self.create_timer(0.2, self._expire_handovers,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._serve_mission()  # ~/reset: the datum is chosen again
         # Diagnostics follow the wall clock even with use_sim_time: a replay at R x would
         # otherwise publish them R times as often, and stop with the replay.
@@ -100,6 +106,9 @@ class EstimatorNode(InputNodeServices, Node):
         self.estimate_error: str | None = None
         self.priors_received = 0
         self.priors_late = 0
+        self.handovers_received = 0
+        self.priors_without_handover = 0
+        self._pairing = HandoverPairing(self.config.handover_wait_s)
         self.cells_dropped = 0
         self.latest = None
         self.datum_deg: tuple[float, float] | None = None
@@ -176,28 +185,75 @@ class EstimatorNode(InputNodeServices, Node):
             return
         if self.inputs.rejected_as_future("prior_profile", profile.time_s):
             return
+        scalars = self._pairing.add_profile(profile, time.monotonic())
+        if scalars is not None:
+            self._submit_prior(profile, scalars)
+
+    def _on_handover(self, msg) -> None:
+        try:
+            scalars = self._ros.handover_from_msg(msg)
+        except GliderAdcpNavError as exc:
+            self.inputs.reject("prior_handover", exc)
+            return
+        if self.inputs.rejected_as_future("prior_handover", scalars.time_s):
+            return
+        profile = self._pairing.add_scalars(scalars, time.monotonic())
+        if profile is not None:
+            self._submit_prior(profile, scalars)
+
+    def _expire_handovers(self) -> None:
+        """Timer: a profile whose scalars did not come goes on alone (the old behaviour);
+        scalars whose profile did not come are dropped; both logged and counted."""
+        profiles, lone = self._pairing.expired(time.monotonic())
+        for scalars in lone:
+            self.inputs.reject("prior_handover", SampleRejected(
+                "no_profile", f"no prior_profile stamped {scalars.time_s:.3f} s"))
+            self.get_logger().warning(f"hand-over scalars at {scalars.time_s:.0f} s without "
+                                      "their prior_profile: dropped")
+        for profile in profiles:
+            self.priors_without_handover += 1
+            self.get_logger().warning(
+                f"prior profile at {profile.time_s:.0f} s without its prior_handover: the "
+                "window keeps its own TTW scale and surface layer")
+            self._submit_prior(profile, None)
+
+    def _submit_prior(self, profile, scalars) -> None:
         # Applied in measurement-time order: after the surfacing fix the post-dive node
         # solved for (the prior's time), before anything later.
-        if not self.inputs.submit_at(profile.time_s, lambda: self._set_prior(profile)):
+        if not self.inputs.submit_at(profile.time_s,
+                                     lambda: self._set_prior(profile, scalars)):
             self.priors_late += 1
 
-    def _set_prior(self, profile) -> None:
-        """Worker thread, in order with the samples: the next dive starts from it, if it
-        passes the checks (stamped at a fix this window took, agreeing with the recent
-        priors: `check_prior_profile`; anyone on the domain can publish one)."""
-        verdict = self.estimator.check_prior_profile(profile)
+    def _set_prior(self, profile, scalars=None) -> None:
+        """Worker thread, in order with the samples: the next dive starts from the
+        hand-over (`scalars` None: the profile alone), if it passes the checks (stamped
+        at a fix this window took, agreeing with the recent priors, plausible scalars:
+        `check_handover`; anyone on the domain can publish one). A rejected hand-over
+        is rejected whole."""
+        handover = None if scalars is None else scalars.with_profile(profile)
+        verdict = (self.estimator.check_prior_profile(profile) if handover is None
+                   else self.estimator.check_handover(handover))
         if verdict.reason is not None:
-            self.inputs.reject("prior_profile", SampleRejected(verdict.reason.value,
-                                                               verdict.detail))
+            topic = "prior_handover" if verdict.reason is Rejection.HANDOVER_IMPLAUSIBLE \
+                else "prior_profile"
+            self.inputs.reject(topic, SampleRejected(verdict.reason.value, verdict.detail))
             return
         try:
-            self.estimator.set_prior_profile(profile)
+            if handover is None:
+                self.estimator.set_prior_profile(profile)
+            else:
+                self.estimator.hand_over(handover)
         except GliderAdcpNavError as exc:
             self.inputs.reject("prior_profile", exc)
             return
         self.priors_received += 1
+        self.handovers_received += handover is not None
+        scale = "" if handover is None or handover.ttw_scale is None else \
+            f", TTW scale {handover.ttw_scale:.3f}"
+        layer = "" if handover is None or handover.surface_layer is None else \
+            f", surface layer {handover.surface_layer:.3f} m/s"
         self.get_logger().info(f"prior profile set ({profile.n_bins} bins, "
-                               f"{profile.time_s:.0f} s)")
+                               f"{profile.time_s:.0f} s{scale}{layer})")
 
     def destroy_node(self):
         self.inputs.close()
@@ -275,6 +331,8 @@ class EstimatorNode(InputNodeServices, Node):
         values = self.inputs.diagnostics_values()
         values["priors_received"] = self.priors_received
         values["priors_after_later_samples"] = self.priors_late
+        values["handovers_received"] = self.handovers_received
+        values["priors_without_handover"] = self.priors_without_handover
         values["resets"] = self.resets
         values["datum_moves"] = self.datum_moves
         values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})

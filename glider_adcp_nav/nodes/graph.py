@@ -31,7 +31,7 @@ NODE_NAMES = ("estimator", "postdive")
 REORDER_WALL_S = 0.5
 #: Outputs the recorder must be subscribed to before the replay starts.
 RECORDED_OUTPUTS = ("current_profile", "odometry", "datum", "dive/profiles", "dive/path",
-                    "prior_profile")
+                    "prior_profile", "prior_handover")
 
 
 class GraphError(GliderAdcpNavError):

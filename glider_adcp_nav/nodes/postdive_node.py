@@ -10,7 +10,9 @@ previous surfacing fix, the pre-dive fix, up to and including this fix), runs
   two-profile inverse (latched),
 - ``dive/path``: the state-space smoother's track (latched),
 - ``prior_profile`` (latched, TRANSIENT_LOCAL): the profile handed to the estimator
-  node as the next dive's prior (label "prior").
+  node as the next dive's prior (label "prior"),
+- ``prior_handover`` (latched): the rest of the same hand-over (TTW scale, surface
+  layer, their stds, short-dive flag, level variance), stamped with the profile's time.
 
 The surfacing fix and any later samples start the next dive's buffer. Stamps are
 measurement times (the post-dive fix). The path is in the map frame of the estimator's
@@ -54,7 +56,7 @@ from .settings import PostDiveNodeConfig
 #: `_solve`'s default prior: the one the previous dive's solution made
 _PREVIOUS_DIVE = object()
 OUTPUTS = ("dive/profiles", "dive/profiles/table", "dive/path", "prior_profile",
-           "/diagnostics")
+           "prior_handover", "/diagnostics")
 
 
 class DiveBufferFull(GliderAdcpNavError):
@@ -248,8 +250,7 @@ class PostDiveNode(InputNodeServices, Node):
             if trouble is not None:  # never published as ok, never the next prior
                 raise UntrustworthyDive(f"{record.describe()}: {trouble}")
         # The same hand-over as `navigate` (profile, TTW scale, surface layer, short-dive
-        # flag from this one solution); only its profile is published yet (the scale and
-        # the surface layer have no topic: docs/topics.md, prior_profile).
+        # flag from this one solution): prior_profile + prior_handover.
         handover = handover_from_solutions(inverse, statespace, self.config.prior_method,
                                            time_s=fix.time_s, max_depth_m=record.max_depth_m)
         prior = handover.profile
@@ -290,6 +291,7 @@ class PostDiveNode(InputNodeServices, Node):
         self.prior = prior
         self.last_handover = handover
         self._pub["prior_profile"].publish(ros.profile_to_cloud(prior, frame_id=frame))
+        self._pub["prior_handover"].publish(ros.handover_to_msg(handover.scalars))
         short = " (short dive: its scale is not handed over)" if handover.short_dive else ""
         self.get_logger().info(
             f"dive {self.dives_completed - 1} ended at {fix.time_s:.0f} s: {record.describe()}; "

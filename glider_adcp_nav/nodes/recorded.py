@@ -25,6 +25,7 @@ class GraphOutputs:
     dive_profiles: list = field(default_factory=list)     # tuple of CurrentProfile per dive
     paths: list = field(default_factory=list)             # (time_s, east_m, north_m) arrays
     priors: list = field(default_factory=list)            # CurrentProfile ("prior")
+    handovers: list = field(default_factory=list)         # prior.HandoverScalars
     diagnostics: dict = field(default_factory=dict)       # node -> last status dict
     counts: dict = field(default_factory=dict)            # topic -> messages
 
@@ -32,7 +33,7 @@ class GraphOutputs:
 def _relative(topic: str) -> str:
     for name in ("current_profile/table", "current_profile", "odometry", "fix", "datum",
                  "dive/profiles/table", "dive/profiles", "dive/path", "prior_profile",
-                 "markers", "/diagnostics"):
+                 "prior_handover", "markers", "/diagnostics"):
         if topic == name or topic.endswith("/" + name.lstrip("/")):
             return name
     return topic
@@ -66,6 +67,8 @@ def read_graph_outputs(path, datum_deg: tuple[float, float]) -> GraphOutputs:
             out.dive_profiles.append(adapters.profiles_from_cloud(msg))
         elif name == "prior_profile":
             out.priors.append(adapters.profile_from_cloud(msg))
+        elif name == "prior_handover":
+            out.handovers.append(adapters.handover_from_msg(msg))
         elif name == "dive/path":
             t = np.array([time_s_from_stamp(p.header.stamp) for p in msg.poses])
             e = np.array([p.pose.position.x for p in msg.poses])

@@ -134,12 +134,18 @@ class EstimatorNodeConfig(NodeInputConfig):
         900.0, "resume from the checkpoint only if the first input after the start is at "
                "most this much later (measurement time) than its newest state: the same "
                "dive; otherwise start cold", "s", minimum=0.0)
+    handover_wait_s: float = setting(
+        2.0, "prior_profile and prior_handover (the post-dive node publishes them "
+             "together) wait this long (wall) for each other; then a profile is applied "
+             "alone (the window keeps its own TTW scale and surface layer) and lone "
+             "scalars are dropped, both counted", "s", minimum=0.0)
 
     def __post_init__(self):
         super().__post_init__()
         self.check_positive("publish_period_s", allow_zero=True)
         self.check_positive("default_depth_std_m", "default_attitude_std_rad")
-        self.check_positive("checkpoint_period_s", "checkpoint_resume_gap_s")
+        self.check_positive("checkpoint_period_s", "checkpoint_resume_gap_s",
+                            "handover_wait_s")
 
 
 @dataclass(frozen=True)
