@@ -139,9 +139,9 @@ def test_pairing_in_either_order_and_expiry():
 
 def _estimator_after_a_fix(ros, **params):
     """An estimator node that accepted a few inputs and a GPS fix at T_FIX, in process."""
-    from test_nodes import _estimator
-
     from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+    from test_nodes import _estimator
 
     node = _estimator(ros, diagnostics_period_s=0.2, **params)
     record = simulate_dive(load_scenario("downlooking_shallow"), seed=3).record
