@@ -233,3 +233,44 @@ def test_estimator_node_rejects_a_hostile_handover_whole(ros, hostile):
     assert after.ttw_scale_complex == pytest.approx(own.ttw_scale_complex, abs=1e-9)
     np.testing.assert_allclose(after.profile.velocity_east_m_s, own.profile.velocity_east_m_s,
                                equal_nan=True)
+
+
+# --- both nodes: the window after a dive starts from the post-dive a and w ------------
+
+@pytest.mark.slow
+def test_after_a_dive_the_window_has_the_post_dive_scale_and_surface_layer(ros, tmp_path):
+    """The post-dive node and the estimator node in process, fed a simulated dive up to
+    the fix that ends it: once the hand-over is applied the window's a and w are the
+    post-dive solution's (its own were different), the profile is the published one."""
+    from test_nodes import _estimator, _feed_in_lock_step
+
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+    from glider_adcp_nav.io.bag import iter_bag_raw, write_dive_bag
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+    from glider_adcp_nav.simulation import load_scenario, simulate_dive
+    from msg_adapters import time_ns_from_time_s
+
+    record = simulate_dive(load_scenario("downlooking_shallow"), seed=3).record
+    bag = tmp_path / "dive"
+    write_dive_bag(record, bag)
+    end = time_ns_from_time_s(record.post_dive_fix.time_s)
+    limit = 1 + next(k for k, (topic, _m, t, _d) in enumerate(iter_bag_raw(bag))
+                     if topic == "/gps/fix" and t == end)
+    # The post-dive smoother with the surface-layer unknown navigate's hand-over has.
+    layer_std = SlidingWindowConfig().post_dive_surface_layer_std_m_s
+    postdive = ros.add(PostDiveNode(context=ros.context, parameter_overrides=[
+        __import__("rclpy").parameter.Parameter("statespace.surface_layer_std_m_s",
+                                                value=layer_std)]))
+    estimator = _estimator(ros, diagnostics_period_s=0.2)
+    _feed_in_lock_step(ros, bag, postdive, estimator, limit=limit)
+    assert ros.spin_until(lambda: estimator.handovers_received == 1
+                          and estimator.inputs.held == 0, 120), \
+        dict(estimator.inputs.rejections.counts)
+    handover = postdive.last_handover
+    assert handover.ttw_scale is not None and handover.surface_layer is not None
+    window = estimator.estimator.estimate()
+    assert window.ttw_scale_complex == pytest.approx(handover.ttw_scale, abs=1e-9)
+    assert window.surface_layer_m_s == pytest.approx(handover.surface_layer, abs=1e-9)
+    assert estimator.latest.ttw_scale_complex != pytest.approx(handover.ttw_scale, abs=1e-3)
+    assert estimator.priors_without_handover == 0 and estimator.priors_late == 0
+    assert not estimator.inputs.rejections.counts
