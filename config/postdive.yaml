@@ -242,9 +242,13 @@
       # a prior profile must be stamped within this of a GPS fix the estimator accepted (the
       # post-dive node stamps it with the surfacing fix) [s]. Default: 5.0
       prior_time_tolerance_s: 5.0
-      # a hand-over whose TTW scale a is farther than this from 1 (|a - 1|: a flight model 50
-      # % off in speed, or ~30 deg in heading) is rejected with its profile. Default: 0.5
-      max_handover_ttw_scale_error: 0.5
+      # a hand-over whose TTW scale |a| is outside [1/this, this] (a flight model this many
+      # times off in speed; real Seaglider dives reach ~1.6) is rejected with its profile.
+      # Default: 3.0
+      max_handover_ttw_scale_ratio: 3.0
+      # a hand-over whose TTW scale turns the flight model's direction by more than this (|arg
+      # a|) is rejected with its profile [deg]. Default: 45.0
+      max_handover_ttw_heading_deg: 45.0
       # a hand-over whose surface-layer velocity w (surface drift minus the submerged current)
       # is faster than this is rejected with its profile [m/s]. Default: 1.0
       max_handover_surface_layer_m_s: 1.0

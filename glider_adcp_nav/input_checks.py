@@ -17,6 +17,7 @@ No clock, no logging, no ROS types.
 
 from __future__ import annotations
 
+import cmath
 import enum
 import math
 from dataclasses import dataclass
@@ -74,9 +75,13 @@ class InputCheckConfig(ConfigBase):
     prior_time_tolerance_s: float = setting(
         5.0, "a prior profile must be stamped within this of a GPS fix the estimator "
              "accepted (the post-dive node stamps it with the surfacing fix)", "s")
-    max_handover_ttw_scale_error: float = setting(
-        0.5, "a hand-over whose TTW scale a is farther than this from 1 (|a - 1|: a flight "
-             "model 50 % off in speed, or ~30 deg in heading) is rejected with its profile")
+    max_handover_ttw_scale_ratio: float = setting(
+        3.0, "a hand-over whose TTW scale |a| is outside [1/this, this] (a flight model "
+             "this many times off in speed; real Seaglider dives reach ~1.6) is rejected "
+             "with its profile")
+    max_handover_ttw_heading_deg: float = setting(
+        45.0, "a hand-over whose TTW scale turns the flight model's direction by more "
+              "than this (|arg a|) is rejected with its profile", "deg")
     max_handover_surface_layer_m_s: float = setting(
         1.0, "a hand-over whose surface-layer velocity w (surface drift minus the "
              "submerged current) is faster than this is rejected with its profile", "m/s")
@@ -85,7 +90,8 @@ class InputCheckConfig(ConfigBase):
         self.check_positive("max_ttw_speed_m_s", "max_vertical_speed_m_s",
                             "max_gps_speed_m_s", "max_datum_distance_m",
                             "max_prior_disagreement_m_s", "prior_time_tolerance_s",
-                            "max_handover_ttw_scale_error", "max_handover_surface_layer_m_s")
+                            "max_handover_ttw_scale_ratio", "max_handover_ttw_heading_deg",
+                            "max_handover_surface_layer_m_s")
 
     def __post_init__(self):
         self.check_limits()
@@ -264,20 +270,25 @@ def check_handover_scalars(config: InputCheckConfig, scalars) -> Verdict:
     def bad(detail):
         return Verdict(Rejection.HANDOVER_IMPLAUSIBLE, detail)
 
-    checks = (("TTW scale", scalars.ttw_scale, scalars.ttw_scale_std, 1.0,
-               config.max_handover_ttw_scale_error),
-              ("surface layer", scalars.surface_layer, scalars.surface_layer_std_m_s, 0.0,
-               config.max_handover_surface_layer_m_s))
-    for name, value, std, centre, limit in checks:
+    checks = (("TTW scale", scalars.ttw_scale, scalars.ttw_scale_std),
+              ("surface layer", scalars.surface_layer, scalars.surface_layer_std_m_s))
+    for name, value, std in checks:
         if value is None:
             continue
         if not (math.isfinite(value.real) and math.isfinite(value.imag)):
             return bad(f"{name} {value} is not finite")
-        if abs(value - centre) > limit:
-            return bad(f"{name} {value:.3f} is {abs(value - centre):.3f} from {centre:g} "
-                       f"(allowed {limit:g})")
         if not (math.isfinite(std) and std > 0):
             return bad(f"{name} std {std} is not finite and positive")
+    a, ratio = scalars.ttw_scale, config.max_handover_ttw_scale_ratio
+    if a is not None and not 1.0 / ratio <= abs(a) <= ratio:
+        return bad(f"TTW scale |a| = {abs(a):.3f} outside [{1 / ratio:.3f}, {ratio:g}]")
+    if a is not None and abs(math.degrees(cmath.phase(a))) > config.max_handover_ttw_heading_deg:
+        return bad(f"TTW scale turns the flight model by {math.degrees(cmath.phase(a)):.1f} "
+                   f"deg (allowed {config.max_handover_ttw_heading_deg:g})")
+    w = scalars.surface_layer
+    if w is not None and abs(w) > config.max_handover_surface_layer_m_s:
+        return bad(f"surface layer |w| = {abs(w):.3f} m/s (allowed "
+                   f"{config.max_handover_surface_layer_m_s:g})")
     if scalars.short_dive and scalars.ttw_scale is not None:
         return bad("a short dive hands over no TTW scale")
     level_var = scalars.level_variance_m2_s2

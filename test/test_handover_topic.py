@@ -98,6 +98,8 @@ def test_handover_message_fields_are_found_by_label_and_checked():
 
 @pytest.mark.parametrize("field, value", [
     ("ttw_scale", 25.0 + 0j),               # |a| absurd
+    ("ttw_scale", 0.1 + 0j),
+    ("ttw_scale", -1.0 + 0j),               # the flight model's direction reversed
     ("ttw_scale", complex(math.inf, 0.0)),
     ("ttw_scale_std", math.nan),            # NaN std with a scale
     ("ttw_scale_std", 0.0),                 # would pin the window to it
