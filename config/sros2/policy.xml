@@ -2,7 +2,7 @@
 <!--
   SROS2 access-control policy for the glider graph (README, "Who may steer the estimate").
   Only the GPS driver enclave may publish gps/fix, only the post-dive node may publish
-  prior_profile; the estimator may read them but not write them. Generate the enclaves'
+  prior_profile and prior_handover; the estimator may read them but not write them. Generate the enclaves'
   permissions from it:
     ros2 security create_keystore keystore
     for e in /glider/gps_driver /glider/estimator /glider/postdive; do
@@ -40,6 +40,7 @@
           </topics>
           <topics publish="ALLOW">
             <topic>prior_profile</topic>
+            <topic>prior_handover</topic>
             <topic>dive/profiles</topic>
             <topic>dive/profiles/table</topic>
             <topic>dive/path</topic>
@@ -61,6 +62,7 @@
             <topic>ttw_velocity</topic>
             <topic>gps/fix</topic>
             <topic>prior_profile</topic>
+            <topic>prior_handover</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>current_profile</topic>
@@ -73,6 +75,7 @@
           <topics publish="DENY">
             <topic>gps/fix</topic>
             <topic>prior_profile</topic>
+            <topic>prior_handover</topic>
           </topics>
         </profile>
       </profiles>

@@ -178,28 +178,28 @@ class EstimatorNode(InputNodeServices, Node):
         self.checkpoints_saved += 1
 
     def _on_prior(self, msg) -> None:
-        try:
-            profile = self._ros.profile_from_cloud(msg, frame_id=self.config.map_frame)
-        except GliderAdcpNavError as exc:
-            self.inputs.reject("prior_profile", exc)
-            return
-        if self.inputs.rejected_as_future("prior_profile", profile.time_s):
-            return
-        scalars = self._pairing.add_profile(profile, time.monotonic())
+        profile = self._decoded("prior_profile", msg, lambda m: self._ros.profile_from_cloud(
+            m, frame_id=self.config.map_frame))
+        scalars = None if profile is None else self._pairing.add_profile(profile,
+                                                                         time.monotonic())
         if scalars is not None:
             self._submit_prior(profile, scalars)
 
     def _on_handover(self, msg) -> None:
-        try:
-            scalars = self._ros.handover_from_msg(msg)
-        except GliderAdcpNavError as exc:
-            self.inputs.reject("prior_handover", exc)
-            return
-        if self.inputs.rejected_as_future("prior_handover", scalars.time_s):
-            return
-        profile = self._pairing.add_scalars(scalars, time.monotonic())
+        scalars = self._decoded("prior_handover", msg, self._ros.handover_from_msg)
+        profile = None if scalars is None else self._pairing.add_scalars(scalars,
+                                                                         time.monotonic())
         if profile is not None:
             self._submit_prior(profile, scalars)
+
+    def _decoded(self, topic: str, msg, decode):
+        """One half of a hand-over decoded, or None (malformed or future: counted)."""
+        try:
+            value = decode(msg)
+        except GliderAdcpNavError as exc:
+            self.inputs.reject(topic, exc)
+            return None
+        return None if self.inputs.rejected_as_future(topic, value.time_s) else value
 
     def _expire_handovers(self) -> None:
         """Timer: a profile whose scalars did not come goes on alone (the old behaviour);
