@@ -3,8 +3,9 @@
 One implementation of every rule that decides whether a well-formed sample may steer an
 estimate (docs/reliability.md): per-stream time order, implausible TTW speed,
 depth spikes (implausible vertical speed), GPS fixes taken under water, implausible GPS
-jumps, stamps ahead of the receiving node's clock, and the sanity of a prior profile
-against the recent post-dive history. `InputGate` holds the little state the rules need
+jumps, surfacing fixes far from the dead-reckoned prediction, stamps ahead of the
+receiving node's clock, and the sanity of a prior profile against the recent post-dive
+history. `InputGate` holds the little state the rules need
 (last time per stream, last accepted depth and fix) and never raises on a sample: it
 returns a `Rejection` reason and a readable detail, which callers count.
 
@@ -12,6 +13,11 @@ The datum rule: the first fix is only provisionally right. A run of fixes reject
 jumps that agree with each other and outnumber the fixes that agreed with the reference
 means the reference was wrong (a 0 N 0 E fix from a stray publisher): the gate then
 reports a re-anchor, and the caller restarts its position state from the new fix.
+
+The surfacing rule (`SurfacingPrediction`): the first fix after a dive is compared with
+the pre-dive fix + the flight model's TTW displacement + the previous dive's
+dive-averaged current (DAC) x the dive's duration, the basestation's own dead
+reckoning; both nodes see the same samples, so both reach the same verdict.
 No clock, no logging, no ROS types.
 """
 
@@ -25,6 +31,7 @@ import numpy as np
 
 from .config import ConfigBase, setting
 from .dive import SUBMERGED_DEPTH_M
+from .estimators.mission import END_OF_DIVE_DEPTH_M
 from .estimators.statespace import gps_usable  # the batch's rule: one implementation
 from .geodesy import LocalTangentPlane
 from .types import CurrentProfile, DepthSample, GpsFix, TtwSample
@@ -45,6 +52,7 @@ class Rejection(str, enum.Enum):
     GPS_WHILE_SUBMERGED = "gps_while_submerged"
     IMPLAUSIBLE_GPS_JUMP = "implausible_gps_jump"
     FAR_FROM_DATUM = "far_from_datum"
+    FIX_DISAGREES_WITH_PREDICTION = "fix_disagrees_with_prediction"
     SOLVE_FAILED = "solve_failed"
     PRIOR_TIME_UNMATCHED = "prior_time_unmatched"
     PRIOR_DISAGREES = "prior_disagrees"
@@ -73,11 +81,21 @@ class InputCheckConfig(ConfigBase):
     prior_time_tolerance_s: float = setting(
         5.0, "a prior profile must be stamped within this of a GPS fix the estimator "
              "accepted (the post-dive node stamps it with the surfacing fix)", "s")
+    surfacing_current_change_m_s: float = setting(
+        0.21, "the first fix after a dive is rejected when it is farther from the "
+             "dead-reckoned prediction (TTW + the previous dive's DAC) than this x the "
+             "dive's duration + 3 sigma of both fixes: the change of the dive-averaged "
+             "current from one dive to the next (cross-validated over the missions: "
+             "docs/reliability.md)", "m/s")
+    max_depth_mean_current_m_s: float = setting(
+        1.5, "the same bound for the first dive, without a previous dive's DAC "
+             "(prediction: TTW only): a current a glider cannot make way against", "m/s")
 
     def check_limits(self) -> None:
         self.check_positive("max_ttw_speed_m_s", "max_vertical_speed_m_s",
                             "max_gps_speed_m_s", "max_datum_distance_m",
-                            "max_prior_disagreement_m_s", "prior_time_tolerance_s")
+                            "max_prior_disagreement_m_s", "prior_time_tolerance_s",
+                            "surfacing_current_change_m_s", "max_depth_mean_current_m_s")
 
     def __post_init__(self):
         self.check_limits()
@@ -109,6 +127,87 @@ class Verdict:
 _OK = Verdict()
 
 
+#: TTW samples further apart than this (s) are not bridged by the dead reckoning (the
+#: flight model's output stops at the surface and in data gaps: 0 there, as in
+#: `baselines`).
+MAX_TTW_GAP_S = 120.0
+
+
+class SurfacingPrediction:
+    """Dead reckoning from the last accepted fix, for the surfacing rule (module
+    docstring): the TTW displacement (m, complex ENU: the flight model's velocity held
+    from each sample, while the glider is deeper than SUBMERGED_DEPTH_M), whether the
+    glider went deeper than END_OF_DIVE_DEPTH_M since, and the last dive's DAC."""
+
+    def __init__(self):
+        self.ttw_displacement_m = 0j
+        self.last_ttw: tuple[float, complex] | None = None   # (time s, m/s) held
+        self.dived = False
+        self.submerged = False
+        self.dive_current_m_s: complex | None = None          # the previous dive's DAC
+
+    def observe_depth(self, time_s: float, depth_m: float) -> None:
+        self._advance(time_s)
+        self.submerged = depth_m > SUBMERGED_DEPTH_M
+        self.dived = self.dived or depth_m > END_OF_DIVE_DEPTH_M
+
+    def observe_ttw(self, sample: TtwSample) -> None:
+        self._advance(sample.time_s)
+        self.last_ttw = (sample.time_s,
+                         complex(sample.velocity_east_m_s, sample.velocity_north_m_s))
+
+    def _advance(self, time_s: float) -> None:
+        if self.last_ttw is None:
+            return
+        t0, v = self.last_ttw
+        if self.submerged and time_s - t0 <= MAX_TTW_GAP_S:
+            self.ttw_displacement_m += v * (time_s - t0)
+        self.last_ttw = (time_s, v)
+
+    def check(self, config: InputCheckConfig, reference: GpsFix, fix: GpsFix,
+              sigma_m: float) -> Verdict:
+        """The verdict on `fix`, the first fix after a dive from `reference` (the last
+        accepted fix); `sigma_m`: both fixes' position std summed."""
+        error, allowed, _ = self.misfit_m(config, reference, fix, sigma_m)
+        if error <= allowed:
+            return _OK
+        return Verdict(Rejection.FIX_DISAGREES_WITH_PREDICTION,
+                       f"{error:.0f} m from the dead-reckoned surfacing position "
+                       f"(allowed {allowed:.0f} m)")
+
+    def misfit_m(self, config: InputCheckConfig, reference: GpsFix, fix: GpsFix,
+                 sigma_m: float) -> tuple[float, float, complex]:
+        """(|fix - prediction| m, the allowed distance m, the DAC the fix implies m/s)."""
+        duration = fix.time_s - reference.time_s
+        east, north = LocalTangentPlane(reference.latitude_deg,
+                                        reference.longitude_deg).to_enu(fix.latitude_deg,
+                                                                        fix.longitude_deg)
+        drift = complex(float(east), float(north)) - self._displacement_to(fix.time_s)
+        implied = drift / duration if duration > 0 else 0j
+        if self.dive_current_m_s is None:
+            current, floor = 0j, config.max_depth_mean_current_m_s
+        else:
+            current, floor = self.dive_current_m_s, config.surfacing_current_change_m_s
+        error = abs(drift - current * duration)
+        return error, floor * duration + 3.0 * sigma_m, implied
+
+    def _displacement_to(self, time_s: float) -> complex:
+        if self.last_ttw is None:
+            return self.ttw_displacement_m
+        t0, v = self.last_ttw
+        bridged = self.submerged and time_s - t0 <= MAX_TTW_GAP_S
+        return self.ttw_displacement_m + (v * (time_s - t0) if bridged else 0j)
+
+    def restart(self, time_s: float, dive_current_m_s: complex | None) -> None:
+        """From an accepted fix at `time_s` on (with the DAC of the dive it ended)."""
+        if dive_current_m_s is not None:
+            self.dive_current_m_s = dive_current_m_s
+        self.ttw_displacement_m = 0j
+        if self.last_ttw is not None:
+            self.last_ttw = (time_s, self.last_ttw[1])
+        self.dived = False
+
+
 class InputGate:
     """Per-stream plausibility state (module docstring). Samples must come in time
     order across streams (the nodes' reorder buffer, `DiveRecord.iter_samples`)."""
@@ -130,6 +229,8 @@ class InputGate:
         self.last_fix: GpsFix | None = None                  # the jump reference
         self.fix_support = 0        # accepted fixes agreeing with the reference run
         self.jumped: list[GpsFix] = []                       # consecutive jump rejections
+        self.surfacing = SurfacingPrediction()
+        self.unpredicted: list[GpsFix] = []  # fixes rejected by the surfacing rule since
 
     def check(self, stream: str, sample) -> Verdict:
         """The verdict on `sample` of `stream`; on acceptance the gate's state advances
@@ -149,12 +250,21 @@ class InputGate:
         self.last_time[stream] = sample.time_s
         if stream == "depths":
             self.last_depth = (sample.time_s, sample.depth_m)
+            self.surfacing.observe_depth(sample.time_s, sample.depth_m)
+        elif stream == "ttw":
+            self.surfacing.observe_ttw(sample)
         elif stream == "gps_fixes":
+            current = None
+            if self.last_fix is not None and self.surfacing.dived and not verdict.reanchor:
+                current = self.surfacing.misfit_m(self.config, self.last_fix, sample,
+                                                  self._sigma(self.last_fix, sample))[2]
+            self.surfacing.restart(sample.time_s, current)
             if verdict.reanchor or self.last_fix is None:
                 self.fix_support = 0
             self.last_fix = sample
             self.fix_support += 1
             self.jumped = []
+            self.unpredicted = []
 
     # --- rules -------------------------------------------------------------------------
     def _check_depths(self, sample: DepthSample) -> Verdict:
@@ -183,6 +293,15 @@ class InputGate:
             far = math.hypot(float(e), float(n))
             if far > self.config.max_datum_distance_m:
                 return Verdict(Rejection.FAR_FROM_DATUM, f"{far / 1e3:.0f} km from the datum")
+        if self.last_fix is not None and self.surfacing.dived:
+            verdict = self.surfacing.check(self.config, self.last_fix, fix,
+                                           self._sigma(self.last_fix, fix))
+            if verdict.reason is not None:
+                # Two such fixes that agree with each other: the prediction was wrong
+                # (a current change beyond the bound), not the fixes.
+                if not any(self._agrees(f, fix) for f in self.unpredicted):
+                    self.unpredicted = self.unpredicted[-3:] + [fix]
+                    return verdict
         if self.last_fix is None or self._agrees(self.last_fix, fix):
             return _OK
         # A jump: the new fix, or the reference, is wrong. The reference loses when the
@@ -200,8 +319,11 @@ class InputGate:
                                                                            b.longitude_deg)
         return math.hypot(float(e), float(n))
 
+    def _sigma(self, a: GpsFix, b: GpsFix) -> float:
+        return fix_std_m(a, self.gps_position_std_m) + fix_std_m(b, self.gps_position_std_m)
+
     def _agrees(self, a: GpsFix, b: GpsFix) -> bool:
-        sigma = fix_std_m(a, self.gps_position_std_m) + fix_std_m(b, self.gps_position_std_m)
+        sigma = self._sigma(a, b)
         allowed = self.config.max_gps_speed_m_s * abs(b.time_s - a.time_s) + 3.0 * sigma
         return self._distance_m(a, b) <= allowed
 

@@ -46,10 +46,15 @@ class DiveEndDetector:
     def observe(self, stream: str, sample) -> bool:
         if stream == "depths":
             self.max_depth_m = max(self.max_depth_m, sample.depth_m)
-        elif stream == "gps_fixes" and self.max_depth_m > self.end_of_dive_depth_m:
+        elif self.ends_dive(stream, sample):
             self.max_depth_m = -math.inf
             return True
         return False
+
+    def ends_dive(self, stream: str, sample) -> bool:
+        """Whether `sample` would end the dive (`observe` without the state change: for
+        a fix the estimator may still reject, e.g. as far from the predicted surfacing)."""
+        return stream == "gps_fixes" and self.max_depth_m > self.end_of_dive_depth_m
 
 
 def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:
@@ -188,7 +193,9 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
             _count(summary, "duplicate_" + stream)
             continue
         last_time[stream] = time_s
-        is_end = detector.observe(stream, sample)
+        is_end = detector.ends_dive(stream, sample)
+        if stream == "depths":
+            detector.observe(stream, sample)
         if is_end:
             estimate = _estimate_or_none(estimator)
             if on_surfacing is not None:
@@ -207,8 +214,11 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
         outcome = feed[stream](sample)
         if not outcome.accepted:
             _count(summary, f"{stream}:{outcome.reason.value}")
+            if is_end:  # the dive ends at the next accepted fix
+                summary.update(surfacing_error_m=None, surfacing_gap_s=None)
             continue
         if is_end:
+            detector.observe(stream, sample)
             estimate = _estimate_or_none(estimator)
             summary["ttw_scale"] = float(estimate.ttw_scale) if estimate else None
             if prior_method != "none":

@@ -81,7 +81,15 @@ import scipy.linalg as sla
 from ..config import setting
 from ..errors import DataFileError, EstimationError, GliderAdcpNavError, ValidationError
 from ..geodesy import LocalTangentPlane
-from ..input_checks import InputCheckConfig, InputGate, Rejection, Verdict, check_prior, fix_std_m
+from ..input_checks import (
+    InputCheckConfig,
+    InputGate,
+    Rejection,
+    SurfacingPrediction,
+    Verdict,
+    check_prior,
+    fix_std_m,
+)
 from ..types import (
     AdcpEnsemble,
     Attitude,
@@ -1003,4 +1011,4 @@ class SlidingWindowEstimator:
 
 
 # What a checkpoint of the window may hold besides the package's types (state_arrays).
-window_state.register(InputGate, InnovationStats)
+window_state.register(InputGate, SurfacingPrediction, InnovationStats)
