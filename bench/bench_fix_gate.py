@@ -17,6 +17,7 @@ missions are $GLIDER_ADCP_NAV_SEAGLIDER_DATA (default ../shared/data/seaglider).
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import heapq
 import math
@@ -55,7 +56,7 @@ def _keyed(k, record):  # a function, so that each generator keeps its own k
 
 def samples(records):
     keyed = [_keyed(k, r) for k, r in enumerate(records)]
-    for t, _k, _i, s, x in heapq.merge(*keyed):
+    for _t, _k, _i, s, x in heapq.merge(*keyed):
         yield s, x
 
 
@@ -68,7 +69,7 @@ def surfacings(records, gps_std_m: float) -> list[dict]:
         if stream == "gps_fixes" and gate.last_fix is not None and gate.surfacing.dived \
                 and sample.time_s > gate.last_fix.time_s:
             ref = gate.last_fix
-            sigma = gate._sigma(ref, sample)
+            sigma = gate.pair_std_m(ref, sample)
             misfit, _, _ = gate.surfacing.misfit_m(OPEN, ref, sample, sigma)
             out.append({"misfit_m": misfit, "duration_s": sample.time_s - ref.time_s,
                         "three_sigma_m": 3 * sigma,
@@ -81,8 +82,7 @@ def surfacings(records, gps_std_m: float) -> list[dict]:
 
 
 def _clone(gate):
-    from glider_adcp_nav.estimators.window_state import _copy
-    return _copy(gate)
+    return copy.deepcopy(gate)
 
 
 def needed_floor(s) -> float:
@@ -115,7 +115,8 @@ def main() -> None:
     ap.add_argument("--gps-std-m", type=float, default=0.0,
                     help="fix std override (0: each fix's own)")
     args = ap.parse_args()
-    surf = {name: surfacings(recs, args.gps_std_m) for name, recs in missions(args.sim_dives).items()}
+    surf = {name: surfacings(recs, args.gps_std_m)
+            for name, recs in missions(args.sim_dives).items()}
     print(f"{'mission':<22}{'dives':>6}{'with DAC':>9}{'max needed m/s':>16}"
           f"{'max misfit m':>14}")
     for name, ss in surf.items():

@@ -257,7 +257,7 @@ class InputGate:
             current = None
             if self.last_fix is not None and self.surfacing.dived and not verdict.reanchor:
                 current = self.surfacing.misfit_m(self.config, self.last_fix, sample,
-                                                  self._sigma(self.last_fix, sample))[2]
+                                                  self.pair_std_m(self.last_fix, sample))[2]
             self.surfacing.restart(sample.time_s, current)
             if verdict.reanchor or self.last_fix is None:
                 self.fix_support = 0
@@ -295,7 +295,7 @@ class InputGate:
                 return Verdict(Rejection.FAR_FROM_DATUM, f"{far / 1e3:.0f} km from the datum")
         if self.last_fix is not None and self.surfacing.dived:
             verdict = self.surfacing.check(self.config, self.last_fix, fix,
-                                           self._sigma(self.last_fix, fix))
+                                           self.pair_std_m(self.last_fix, fix))
             if verdict.reason is not None:
                 # Two such fixes that agree with each other: the prediction was wrong
                 # (a current change beyond the bound), not the fixes.
@@ -319,11 +319,12 @@ class InputGate:
                                                                            b.longitude_deg)
         return math.hypot(float(e), float(n))
 
-    def _sigma(self, a: GpsFix, b: GpsFix) -> float:
+    def pair_std_m(self, a: GpsFix, b: GpsFix) -> float:
+        """The position std of two fixes summed (m; a bound on their difference's)."""
         return fix_std_m(a, self.gps_position_std_m) + fix_std_m(b, self.gps_position_std_m)
 
     def _agrees(self, a: GpsFix, b: GpsFix) -> bool:
-        sigma = self._sigma(a, b)
+        sigma = self.pair_std_m(a, b)
         allowed = self.config.max_gps_speed_m_s * abs(b.time_s - a.time_s) + 3.0 * sigma
         return self._distance_m(a, b) <= allowed
 
