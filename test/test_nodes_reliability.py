@@ -103,3 +103,41 @@ def test_estimator_refuses_a_prior_stamped_at_no_fix_of_its_own(ros, short_dive,
     assert ros.spin_until(lambda: node.inputs.rejections.counts.get(
         "prior_profile:prior_time_unmatched"), 20), dict(node.inputs.rejections.counts)
     assert node.priors_received == 0
+
+
+@pytest.mark.slow
+def test_a_3_km_error_on_the_post_dive_fix_is_rejected_by_both_nodes(ros, tmp_path):
+    """Two dives; the second post-dive fix moved 3 km north (#14 item 3: it moved the mean
+    north current 0.014 -> 0.42 m/s, silently). Both nodes reject it with one reason, the
+    post-dive node solves the dive with the next fix, 240 s later."""
+    from sensor_msgs.msg import PointCloud2
+
+    from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
+    from glider_adcp_nav.input_checks import depth_mean_current
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+    from glider_adcp_nav.simulation import load_scenario, simulate_mission
+    from msg_adapters import ros as adapters
+    from test_fix_gate import with_post_fix_moved
+
+    first, second = (d.record for d in simulate_mission(load_scenario("downlooking_shallow"),
+                                                        2, seed=5))
+    bad = with_post_fix_moved(second, 3000.0)
+    both, _ = DiveRecord.from_unsorted(**{s: getattr(first, s) + getattr(bad, s) for s in (
+        "ensembles", "depths", "attitudes", "ttw", "gps_fixes")})
+    write_dive_bag(both, tmp_path / "bag")
+    postdive = ros.add(PostDiveNode(context=ros.context, parameter_overrides=_params(
+        diagnostics_period_s=0.2, **{"statespace.max_depth_m": 200.0})))
+    estimator = _estimator(ros, diagnostics_period_s=0.2)
+    out = Listener(ros, {"prior_profile": (PointCloud2, True)})
+    _feed_in_lock_step(ros, tmp_path / "bag", postdive, estimator)
+    assert ros.spin_until(lambda: postdive.dives_completed == 2 and not postdive._solutions
+                          and len(out.messages["prior_profile"]) >= 2, 120)
+    key = "gps/fix:fix_disagrees_with_prediction"
+    assert postdive.inputs.rejections.counts.get(key) == 1
+    assert estimator.inputs.rejections.counts.get(key) == 1
+    assert not postdive.failures
+    # The second dive's mean current is that of a clean solve, not 3 km / dive time off.
+    clean = solve_state_space(truncate_record(second, second.post_dive_fix.time_s))
+    want, _, _ = depth_mean_current(clean.profiles[0])
+    got, _, _ = depth_mean_current(adapters.profile_from_cloud(out.messages["prior_profile"][-1]))
+    assert abs(got - want) < 0.05, (got, want)
