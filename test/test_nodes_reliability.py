@@ -111,13 +111,13 @@ def test_a_3_km_error_on_the_post_dive_fix_is_rejected_by_both_nodes(ros, tmp_pa
     north current 0.014 -> 0.42 m/s, silently). Both nodes reject it with one reason, the
     post-dive node solves the dive with the next fix, 240 s later."""
     from sensor_msgs.msg import PointCloud2
+    from test_fix_gate import with_post_fix_moved
 
     from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
     from glider_adcp_nav.input_checks import depth_mean_current
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
     from glider_adcp_nav.simulation import load_scenario, simulate_mission
     from msg_adapters import ros as adapters
-    from test_fix_gate import with_post_fix_moved
 
     first, second = (d.record for d in simulate_mission(load_scenario("downlooking_shallow"),
                                                         2, seed=5))
@@ -141,3 +141,62 @@ def test_a_3_km_error_on_the_post_dive_fix_is_rejected_by_both_nodes(ros, tmp_pa
     want, _, _ = depth_mean_current(clean.profiles[0])
     got, _, _ = depth_mean_current(adapters.profile_from_cloud(out.messages["prior_profile"][-1]))
     assert abs(got - want) < 0.05, (got, want)
+
+
+def test_replay_retries_what_a_full_writer_refuses_and_loses_nothing(ros, short_bag):
+    """A reliable keep-all writer whose subscribers do not keep up refuses the write after
+    its blocking time (`RCLError: cannot publish data`, the 30-dive replay at 1000x of
+    #14 item 7): the replay keeps the message, retries, and delivers every one."""
+    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import NavSatFix
+
+    from glider_adcp_nav.nodes.replay_node import ReplayNode
+
+    listener = ros.add(__import__("rclpy").create_node("fix_listener", context=ros.context))
+    fixes = []
+    listener.create_subscription(
+        NavSatFix, "gps/fix", fixes.append,
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    replay = ros.add(ReplayNode(context=ros.context, parameter_overrides=_params(
+        bag=str(short_bag), rate=0.0, topics=["/gps/fix"])))
+    pub = replay._replay_pubs["/gps/fix"]
+    publish, refusals = pub.publish, [3]
+
+    def full_history(data):  # the first three writes of the third fix are refused
+        if replay.published == 2 and refusals[0]:
+            refusals[0] -= 1
+            raise RCLError("cannot publish data")
+        publish(data)
+
+    pub.publish = full_history
+    assert ros.spin_until(lambda: replay.step() is None and len(fixes) == 6, 30)
+    assert replay.publish_retries == 3 and replay.published == 6
+    assert [m.header.stamp.sec for m in fixes] == sorted(m.header.stamp.sec for m in fixes)
+
+
+def test_replay_stops_quietly_once_the_context_is_shut_down(short_bag, tmp_path,
+                                                            monkeypatch):
+    """SIGINT/SIGTERM shut the context down while the replay loop runs: the next step
+    publishes nothing and ends the replay (no RCLError after shutdown)."""
+    import rclpy
+
+    from glider_adcp_nav.nodes.replay_node import ReplayNode
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    replay = ReplayNode(context=context, parameter_overrides=_params(
+        bag=str(short_bag), rate=0.0, wait_for_subscribers_s=0.0, max_messages_per_s=1000.0))
+    try:
+        for _ in range(100):
+            if replay.step() is None or replay.published > 10:
+                break
+        sent = replay.published
+        assert 0 < sent and not replay.done
+        context.try_shutdown()
+        assert replay.step() is None
+        assert replay.stopped_early and replay.published == sent
+    finally:
+        replay.destroy_node()
+        rclpy.try_shutdown(context=context)

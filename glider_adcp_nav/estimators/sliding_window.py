@@ -919,17 +919,23 @@ class SlidingWindowEstimator:
                                   "information is not positive definite") from exc
         self._slots.popleft()
         self._free.append(slot)
-        g_p = np.linalg.solve(c, info[o, :n_p])                   # C^-1 L_op
-        ge = np.linalg.solve(c, eta[o])
-        info[:n_p, :n_p] -= g_p.conj().T @ g_p
-        eta[:n_p] -= g_p.conj().T @ ge
+        # A state's rows touch only the profile nodes near the glider's depth (its ADCP
+        # cells, its TTW row), a and w: the Schur update is confined to those columns
+        # (exact: the other columns of L_op are zero), O(touched^2) instead of O(J^2).
+        c_inv = sla.solve_triangular(c, np.eye(ns), lower=True, check_finite=False)
+        touched = np.flatnonzero(np.any(info[o, :n_p] != 0, axis=0))
+        g_p = c_inv @ info[o, touched]                            # C^-1 L_op
+        ge = c_inv @ eta[o]
+        g_ph = g_p.conj().T
+        info[np.ix_(touched, touched)] -= g_ph @ g_p
+        eta[touched] -= g_ph @ ge
         if self._slots:
             nxt = self._slots[0][0]
             n = slice(n_p + ns * nxt, n_p + ns * nxt + ns)
-            g_n = np.linalg.solve(c, info[o, n])
-            cross = g_p.conj().T @ g_n                            # (n_p, ns)
-            info[:n_p, n] -= cross
-            info[n, :n_p] -= cross.conj().T
+            g_n = c_inv @ info[o, n]
+            cross = g_ph @ g_n                                    # (touched, ns)
+            info[touched, n] -= cross
+            info[n, touched] -= cross.conj().T
             info[n, n] -= g_n.conj().T @ g_n
             eta[n] -= g_n.conj().T @ ge
         self._clear(o)

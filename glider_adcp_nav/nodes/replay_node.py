@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -53,10 +54,14 @@ class ReplayConfig(ConfigBase):
            "number of nodes consuming the bag: messages sent before a subscriber is "
            "matched are lost to it)", minimum=0)
     exit_when_done: bool = setting(True, "exit (status 0) when the bag is finished")
+    publish_retry_s: float = setting(
+        60.0, "a message the transport refuses (the subscribers do not keep up: the "
+              "reliable writer's history is full) is retried for up to this long before "
+              "the replay fails", "s")
 
     def __post_init__(self):
         self.check_positive("rate", "wait_for_subscribers_s", allow_zero=True)
-        self.check_positive("max_messages_per_s")
+        self.check_positive("max_messages_per_s", "publish_retry_s")
         self.check_integer("min_subscribers")
 
 
@@ -94,6 +99,9 @@ class ReplayNode(Node):
         super().__init__("replay", **kwargs)
         self.config = declare_config(self, ReplayConfig)
         self.published = 0
+        self.stopped_early = False  # the context was shut down before the bag's end
+        self.publish_retries = 0    # writes refused by a full writer history, retried
+        self._failing_since = None
         self.done = not self.config.bag
         self._replay_pubs = {}
         self._messages = iter(())
@@ -152,6 +160,11 @@ class ReplayNode(Node):
         rate = self.config.rate
         budget_end = time.monotonic() + 0.05  # stay responsive to SIGINT during a flood
         while True:
+            if not self.context.ok():
+                # SIGINT/SIGTERM shut the context down between two messages: publishing
+                # now raises RCLError ("cannot publish data"). Stop, nothing is owed.
+                self._stopped()
+                return None
             if self._pending is None:
                 self._pending = next(self._messages, None)
                 if self._pending is None:
@@ -169,8 +182,15 @@ class ReplayNode(Node):
                 return wait
             if time.monotonic() > budget_end:
                 return 0.0
-            self._publish(topic, time_ns, data)
+            try:
+                self._publish(topic, time_ns, data)
+            except RCLError as exc:
+                if not self.context.ok():
+                    self._stopped()  # the shutdown came between the check and publish
+                    return None
+                return self._back_pressure(exc)
             self._pending = None
+            self._failing_since = None
 
     def _publish(self, topic, time_ns, data):
         if self._clock_pub is not None and (self._last_clock_ns is None
@@ -182,6 +202,28 @@ class ReplayNode(Node):
         self._replay_pubs[topic].publish(data)
         self.published += 1
 
+    def _back_pressure(self, exc) -> float:
+        """A reliable keep-all writer whose history is full (subscribers that do not keep
+        up) fails the write after its blocking time: "cannot publish data". Keep the
+        message and try again shortly (nothing is dropped; the replay just slows down);
+        give up only when it fails for `publish_retry_s`."""
+        now = time.monotonic()
+        if self._failing_since is None:
+            self._failing_since = now
+            self.get_logger().warning(f"subscribers are not keeping up ({exc}); retrying")
+        elif now - self._failing_since > self.config.publish_retry_s:
+            raise DataFileError(self.config.bag, f"could not publish for "
+                                f"{self.config.publish_retry_s:.0f} s: {exc}") from exc
+        self.publish_retries += 1
+        return 0.01
+
+    def _stopped(self):
+        if not self.done:
+            self.done = True
+            self.stopped_early = True
+            self.get_logger().warning(f"replay stopped by shutdown after "
+                                      f"{self.published} messages")
+
     def _finish(self):
         self.done = True
         # A reliable writer keeps what a reader has not acknowledged; leaving before the
@@ -189,7 +231,8 @@ class ReplayNode(Node):
         from rclpy.duration import Duration
 
         unacked = [topic for topic, pub in self._replay_pubs.items()
-                   if not pub.wait_for_all_acked(Duration(seconds=10.0))]
+                   if self.context.ok()
+                   and not pub.wait_for_all_acked(Duration(seconds=10.0))]
         if unacked:
             self.get_logger().warning(f"not acknowledged by every subscriber: {unacked}")
         self.get_logger().info(f"replay finished: {self.published} messages")
@@ -197,9 +240,10 @@ class ReplayNode(Node):
 
 def spin_replay(executor, node: ReplayNode) -> None:
     """Spin until the bag is done (or forever when idle / exit_when_done is false)."""
-    while True:
+    while node.context.ok():
         wait = node.step()
-        if wait is None and node.config.exit_when_done and node.config.bag:
+        if node.stopped_early or (wait is None and node.config.exit_when_done
+                                  and node.config.bag):
             return
         executor.spin_once(timeout_sec=0.5 if wait is None else min(wait, 0.5))
 
