@@ -1,8 +1,9 @@
-"""Resume after a restart (issue #14): a process running the window and saving checkpoints
-(`nodes.checkpoint`, as estimator_node does) is killed with SIGKILL mid-dive; a new one
-resumes from the checkpoint, loses the inputs of the dead time, and still gives the
+"""Resume after a restart (issue #14): the estimator is killed with SIGKILL mid-dive; a new
+one resumes from the checkpoint, loses the inputs of the dead time, and still gives the
 surfacing estimate of an uninterrupted run within 5 m. Before #14 a restart was a cold
-start: that dive's surfacing estimate was gone (NO_FIX)."""
+start: that dive's surfacing estimate was gone (NO_FIX). Two levels: the real
+`estimator_node` process (its console entry point, real rclpy, the dive published by
+this test), and a child running the window and `nodes.checkpoint` (exact, fast)."""
 
 from __future__ import annotations
 
@@ -121,3 +122,140 @@ def test_checkpoint_of_another_dive_or_config_is_not_resumed(dive, tmp_path):
     path.write_bytes(b"not a checkpoint")
     assert checkpoint.load(path, SlidingWindowConfig(**CONFIG))[0] is None
     assert checkpoint.load(tmp_path / "missing.npz", SlidingWindowConfig(**CONFIG))[0] is None
+
+
+# --- the real estimator_node ------------------------------------------------------------
+
+class _NodeFeed:
+    """This test's side of a real estimator_node process: publishes a bag's messages raw
+    (reliable keep-all, as a replay does) under a namespace of its own, keeps the node's
+    `fix` outputs and its diagnostics."""
+
+    def __init__(self, ros, bag, namespace: str):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import NavSatFix
+
+        from glider_adcp_nav.io.bag import iter_bag_raw
+        from glider_adcp_nav.nodes.replay_node import bag_topics, message_class
+        from msg_adapters.ros import qos_profile
+
+        self.ros, self.namespace = ros, namespace
+        node = ros.add(rclpy.create_node("resume_feeder", namespace=namespace,
+                                         context=ros.context))
+        self.pubs = {t: node.create_publisher(message_class(m), t.lstrip("/"),
+                                              qos_profile("input"))
+                     for t, m in bag_topics(bag).items()}
+        self.messages = list(iter_bag_raw(bag))
+        keep = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        self.fixes = []
+        node.create_subscription(NavSatFix, "fix", self.fixes.append, keep)
+        self.status = {}
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, keep)
+
+    def _on_diag(self, msg):
+        from msg_adapters import ros as adapters
+
+        for status in adapters.diagnostics_from_msg(msg):
+            if f"/{self.namespace}/" in status["name"] + "/" and "estimator" in status["name"]:
+                self.status = {k: v for k, v in status["values"].items()}
+
+    def value(self, key, default=0.0) -> float:
+        return float(self.status.get(key, default))
+
+    def connected(self) -> bool:
+        return all(p.get_subscription_count() >= 1 for p in self.pubs.values())
+
+    def publish(self, start: int, stop: int, per_s: float = 250.0) -> None:
+        """Messages [start, stop) at about `per_s`, spinning in between."""
+        for k, (topic, _msgtype, _t, data) in enumerate(self.messages[start:stop]):
+            self.pubs[topic].publish(data)
+            if k % 10 == 9:
+                self.ros.spin_for(10.0 / per_s)
+
+    def taken(self, n: int) -> bool:
+        """Every one of n messages received by the node and out of its reorder buffer."""
+        got = sum(float(v) for k, v in self.status.items() if k.startswith("received."))
+        return got >= n and self.value("held_for_ordering", 1.0) == 0.0
+
+
+def _surfacing_fix(fixes, post_fix_time_s: float):
+    """The node's `fix` output just before it took the post-dive fix: the newest stamp
+    before it (the node publishes the estimate of the data before the fix first)."""
+    before = [m for m in fixes
+              if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec < post_fix_time_s]
+    return before[-1] if before else None
+
+
+def _run_node(procs, name, namespace, params, overrides):
+    from glider_adcp_nav.nodes.graph import _ros_args
+
+    from rosutil import VENV_BIN
+
+    return procs.start(name, [str(VENV_BIN / "estimator_node")]
+                       + _ros_args(namespace, params, [overrides]))
+
+
+@pytest.mark.slow
+def test_kill_9_of_the_estimator_node_then_restart_resumes_the_dive(ros, dive, tmp_path):
+    from glider_adcp_nav.geodesy import LocalTangentPlane
+    from glider_adcp_nav.nodes.graph import reliable_input_overrides, write_overrides_file
+
+    from rosutil import ChildProcesses, child_env
+
+    bag = tmp_path / "dive.mcap-bag"
+    write_dive_bag(dive.record, bag)
+    record, _ = read_dive_bag(bag)
+    post_fix = record.post_dive_fix.time_s
+    t0, t1 = record.submerged_interval_s
+    procs = ChildProcesses(child_env(ros.domain_id, tmp_path / "roslog"), tmp_path)
+    results = {}
+    try:
+        for run in ("uninterrupted", "killed"):
+            namespace = f"resume{os.getpid()}{run}"
+            overrides = write_overrides_file(tmp_path / f"{run}.yaml",
+                                             reliable_input_overrides(namespace))
+            params = {"estimator.max_depth_m": CONFIG["max_depth_m"],
+                      "checkpoint_path": str(tmp_path / f"{run}.npz"),
+                      "checkpoint_period_s": 0.2, "diagnostics_period_s": 0.2,
+                      "reorder_window_s": 60.0, "idle_flush_s": 0.5}
+            feed = _NodeFeed(ros, bag, namespace)
+            _run_node(procs, run, namespace, params, overrides)
+            assert ros.spin_until(feed.connected, 60), procs.log(run)
+            n = len(feed.messages)
+            mid = next(i for i, m in enumerate(feed.messages) if m[2] * 1e-9 > 0.5 * (t0 + t1))
+            if run == "killed":
+                feed.publish(0, mid - 5)
+                # The last few slowly: each is taken more than a checkpoint period after
+                # the one before, so the checkpoint holds the window up to the kill
+                # (what is lost is then what arrives while no node runs).
+                for k in range(mid - 5, mid):
+                    feed.publish(k, k + 1)
+                    ros.spin_for(0.4)
+                assert ros.spin_until(lambda: feed.taken(mid) and feed.value(
+                    "checkpoints_saved") >= 1, 60), feed.status
+                procs.procs[run].kill()           # SIGKILL mid-dive
+                procs.procs[run].wait()
+                lost = 5                          # sent while nobody listened: gone
+                _run_node(procs, run + "2", namespace, params, overrides)
+                feed.status = {}
+                assert ros.spin_until(lambda: feed.connected() and feed.status, 60), \
+                    procs.log(run + "2")
+                feed.publish(mid + lost, n)
+                assert ros.spin_until(lambda: feed.taken(n - mid - lost), 120), feed.status
+                assert feed.value("resumed_from_checkpoint") == 1, procs.log(run + "2")
+            else:
+                feed.publish(0, n)
+                assert ros.spin_until(lambda: feed.taken(n), 120), feed.status
+            results[run] = _surfacing_fix(feed.fixes, post_fix)
+    finally:
+        procs.stop()
+    clean, resumed = results["uninterrupted"], results["killed"]
+    assert clean is not None and resumed is not None
+    # No dive lost: the resumed node's surfacing estimate is a position fix (a cold start
+    # has none: NO_FIX), within 5 m of the uninterrupted node's.
+    assert resumed.status.status >= 0 and clean.status.status >= 0
+    east, north = LocalTangentPlane(clean.latitude, clean.longitude).to_enu(
+        resumed.latitude, resumed.longitude)
+    assert math.hypot(float(east), float(north)) < 5.0
