@@ -140,18 +140,19 @@ class _Monitor:
     def track_latency(self, input_topic: str, output_topic: str) -> None:
         """Record the arrival (monotonic s) of each stamp on both topics, raw (the header
         stamp is the first field of both messages): `latencies_s()` pairs them."""
-        from .runtime import INPUT_QOS
+        from msg_adapters.ros import qos_profile
+
+        from .replay_node import message_class
 
         self.arrivals = {input_topic: {}, output_topic: {}}
         self._latency_topics = (input_topic, output_topic)
         for topic in (input_topic, output_topic):
             types = {"adcp/ensemble": "sensor_msgs/msg/PointCloud2",
                      "odometry": "nav_msgs/msg/Odometry"}
-            from .replay_node import message_class
-
+            # The profile the nodes use on the topic: it matches its publishers.
             self.node.create_subscription(
                 message_class(types[topic]), topic,
-                lambda data, t=topic: self._arrived(t, data), INPUT_QOS, raw=True)
+                lambda data, t=topic: self._arrived(t, data), qos_profile(topic), raw=True)
 
     def _arrived(self, topic: str, data: bytes) -> None:
         now = time.monotonic()
