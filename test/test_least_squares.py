@@ -145,6 +145,21 @@ def test_complex_information_form_equals_complex_solve():
     normal = NormalEquations.from_complex_information(info, eta, np.arange(n),
                                                       np.arange(n, n + nd), [n + nd])
     assert normal.chain_band.shape == (4, n)          # blocks of 2: bandwidth 3
+    # The window states its bandwidth (only the band is read then): the same equations,
+    # also with the unknowns in another order in the matrix.
+    perm = rng.permutation(n + nd + 1)
+    where = np.argsort(perm)                          # unknown u sits at where[u]
+    shuffled = info[np.ix_(perm, perm)]
+    known = NormalEquations.from_complex_information(
+        shuffled, eta[perm], where[np.arange(n)], where[np.arange(n, n + nd)],
+        [where[n + nd]], chain_bandwidth=3)
+    for name in ("chain_band", "coupling", "dense", "rhs", "cross_coupling",
+                 "cross_block", "cross_rhs"):
+        np.testing.assert_array_equal(getattr(known, name), getattr(normal, name), name)
+    with pytest.raises(EstimationError, match="must be real"):
+        NormalEquations.from_complex_information(info, eta, np.arange(n + 1),
+                                                 np.arange(n + 1, n + nd + 1), [],
+                                                 chain_bandwidth=3)
     sol = solve_normal_equations(normal)
     # Well-conditioned 18x18 system: agreement to ~1e-15; 1e-12 leaves rounding room.
     np.testing.assert_allclose(sol.complex_unknowns, x[:-1], atol=1e-12)

@@ -91,23 +91,40 @@ class NormalEquations:
     cross_rhs: np.ndarray       # b_a (q,) complex
 
     @classmethod
-    def from_complex_information(cls, information, eta, chain, dense, cross=()):
+    def from_complex_information(cls, information, eta, chain, dense, cross=(),
+                                 chain_bandwidth: int | None = None):
         """The real form of complex normal equations Lambda z = eta (z = east + i north,
         Lambda Hermitian: the sliding window's information form) over the unknowns
         `chain` (in chain order) and `dense` (their coefficients must be real: east and
         north decouple there) and `cross` (any complex coupling). The shared unknowns are
-        numbered [chain, dense]."""
+        numbered [chain, dense]. `chain_bandwidth`: the chain's bandwidth when the caller
+        knows it by construction (the window's block-tridiagonal states): only the band
+        is read then, not the whole chain block (a third of the copy)."""
         chain, dense, cross = (np.asarray(i, dtype=np.int64) for i in (chain, dense, cross))
         shared = np.concatenate([chain, dense])
-        block = information[np.ix_(shared, shared)]
-        if np.any(block.imag):
+        n_c = chain.size
+        if chain_bandwidth is None:
+            block = information[np.ix_(shared, shared)]
+            pieces = (block,)
+            band = None
+        else:
+            block = information[np.ix_(dense, shared)]      # [M^T | D] rows
+            band = np.zeros((chain_bandwidth + 1, n_c), complex)
+            for i in range(min(chain_bandwidth + 1, n_c)):
+                band[i, :n_c - i] = information[chain[i:], chain[:n_c - i]]
+            pieces = (block, band)
+        if any(np.any(p.imag) for p in pieces):
             raise EstimationError("the information of the chain and dense unknowns must be "
                                   "real (only cross unknowns may couple east and north)")
-        block = block.real
-        n_c = chain.size
+        if band is None:
+            block = block.real
+            chain_band, coupling, dense_block = (lower_band(block[:n_c, :n_c]),
+                                                 block[:n_c, n_c:], block[n_c:, n_c:])
+        else:
+            block = block.real
+            chain_band, coupling, dense_block = band.real, block[:, :n_c].T, block[:, n_c:]
         return cls(partition=Partition(np.arange(n_c), np.arange(n_c, shared.size)),
-                   chain_band=lower_band(block[:n_c, :n_c]), coupling=block[:n_c, n_c:],
-                   dense=block[n_c:, n_c:],
+                   chain_band=chain_band, coupling=coupling, dense=dense_block,
                    rhs=np.column_stack([eta[shared].real, eta[shared].imag]),
                    cross_coupling=information[np.ix_(shared, cross)],
                    cross_block=information[np.ix_(cross, cross)],

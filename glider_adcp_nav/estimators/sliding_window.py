@@ -628,19 +628,21 @@ class SlidingWindowEstimator:
 
     def _solve(self) -> WindowEstimate:
         started = time.perf_counter()
-        order = [s for s, _ in self._slots]
+        order = np.fromiter((s for s, _ in self._slots), np.int64, len(self._slots))
         ns = self._ns
-        sidx = lambda s: [self._np + ns * s + c for c in range(ns)]  # noqa: E731
         nj = self._nj
         info, eta = self._info, self._eta
         n_act, tail = self._profile_tail()
+        state_idx = self._np + ns * order[:, None] + np.arange(ns)   # (node, component)
         # [oldest state, active profile nodes, w]; a (column nj) is the cross unknown.
-        dense_idx = np.array(sidx(order[0]) + list(range(n_act))
-                             + list(range(nj + 1, self._np)))
-        chain_idx = np.array([i for s in order[1:] for i in sidx(s)], dtype=np.int64)
+        dense_idx = np.concatenate([state_idx[0], np.arange(n_act),
+                                    np.arange(nj + 1, self._np)])
+        chain_idx = state_idx[1:].ravel()
         n_c = chain_idx.size
+        # The states form a block-tridiagonal chain by construction (process rows tie
+        # consecutive nodes; a marginalised state fills in only the next one).
         normal = NormalEquations.from_complex_information(info, eta, chain_idx, dense_idx,
-                                                          [nj])
+                                                          [nj], chain_bandwidth=2 * ns - 1)
         if tail is not None:  # the eliminated deep bins' Schur term on the last active one
             link, col0, y_eta = tail
             last = ns - 1 + n_act
@@ -711,13 +713,15 @@ class SlidingWindowEstimator:
         t = slice(n_act, nj)
         rows = info[t]
         block = rows[:, t]
-        if (np.any(rows[:, :n_act - 1]) or np.any(rows[:, nj:])
-                or np.any(np.triu(block, 2)) or np.any(block.imag)):
+        main, upper = np.diagonal(block), np.diagonal(block, 1)
+        # (float views: `any` on complex entries converts each to bool first)
+        if (rows[:, :n_act - 1].view(float).any() or rows[:, nj:].view(float).any()
+                or block.imag.any() or np.triu(block.real, 2).any()):
             return nj, None  # coupled to more than the link: solve it all
         m = nj - n_act
         ab = np.zeros((2, m))
-        ab[0, 1:] = np.diagonal(block, 1).real
-        ab[1] = np.diagonal(block).real
+        ab[0, 1:] = upper.real
+        ab[1] = main.real
         rhs = np.zeros((m, 2), complex)
         rhs[0, 0] = 1.0
         rhs[:, 1] = self._eta[t]
