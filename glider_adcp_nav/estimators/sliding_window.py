@@ -143,6 +143,17 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
     max_depth_m: float = setting(
         1000.0, "deepest profile node of the window (a fixed, bounded depth grid; cells "
                 "below it are dropped)", "m")
+    # The batch's loss, process noise and ADCP sigma were chosen for post-dive profiles
+    # (#15); the window keeps its own, calibrated onboard (bench/bench_sliding_window.py).
+    adcp_cell_noise_m_s: float = setting(
+        0.025, "one-sigma noise of an ADCP cell velocity, each horizontal component "
+               "(calibrated on the simulator: bench/bench_sliding_window.py "
+               "--calibration)", "m/s")
+    robust: bool = setting(False, "plain least squares (the Huber loss is batch only)")
+    acceleration_psd_m2_s3: float = setting(
+        1e-2, "spectral density q of the white acceleration of the constant-velocity "
+              "model (StateSpaceConfig): loose, so that the window follows the velocity "
+              "jumps at the surface and the bottom turn as they arrive", "m^2/s^3")
     # Two priors matter more onboard than after the dive: under water no GPS fixes the
     # level of the current, only the prior and the pre-dive surface drift (which carries
     # windage and a surface layer the deep water does not share) do. Both defaults were
