@@ -1,8 +1,8 @@
 """The surfacing-fix gate (`input_checks.SurfacingPrediction`) across missions: its bound
 chosen by leave-one-mission-out, the held-out false rejections and detection sizes.
 
-    .venv/bin/python bench/bench_fix_gate.py                 # 3 real + 3 simulated missions
-    .venv/bin/python bench/bench_fix_gate.py --sim-dives 8 --offset-m 3000
+    .venv/bin/python bench/bench_fix_gate.py                 # 3 real + 7 simulated missions
+    .venv/bin/python bench/bench_fix_gate.py --sim-dives 8 --seeds 1 2 3 --offset-m 3000
 
 Each mission's samples go through an `InputGate` in time order (as in both nodes) with
 the surfacing bound open; at every first fix after a dive the misfit |fix - prediction|
@@ -33,7 +33,8 @@ from glider_adcp_nav.simulation import load_scenario, simulate_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ("sg171_upward", "sg265_downward", "sg171_ekamsat")
-SIMULATED = ("realtime_subset", "real_like", "tidal")
+SIMULATED = ("realtime_subset", "real_like", "tidal", "downlooking_shallow", "strong_shear",
+             "turning", "model_slow")
 OPEN = InputCheckConfig(surfacing_current_change_m_s=1e6, max_depth_mean_current_m_s=1e6)
 
 
@@ -42,11 +43,14 @@ def data_dir() -> Path:
                                ROOT.parent / "shared" / "data" / "seaglider"))
 
 
-def missions(sim_dives: int) -> dict:
-    out = {name: load_dives(sorted((data_dir() / name).glob("p*.nc"))) for name in REAL}
+def missions(sim_dives: int, seeds) -> dict:
+    """{mission: [records...] per run}: each real folder one run, each simulated
+    scenario one run per seed (a scenario is one mission for the cross-validation)."""
+    out = {name: [load_dives(sorted((data_dir() / name).glob("p*.nc")))] for name in REAL}
     for name in SIMULATED:
-        out["sim:" + name] = [d.record for d in simulate_mission(load_scenario(name),
-                                                                 sim_dives, seed=11)]
+        out["sim:" + name] = [[d.record for d in simulate_mission(load_scenario(name),
+                                                                  sim_dives, seed=seed)]
+                              for seed in seeds]
     return out
 
 
@@ -112,11 +116,13 @@ def main() -> None:
     ap.add_argument("--margin", type=float, default=1.5,
                     help="floor = margin x the largest floor the training missions need")
     ap.add_argument("--offset-m", type=float, default=3000.0)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 11],
+                    help="simulated missions per scenario (one per seed)")
     ap.add_argument("--gps-std-m", type=float, default=0.0,
                     help="fix std override (0: each fix's own)")
     args = ap.parse_args()
-    surf = {name: surfacings(recs, args.gps_std_m)
-            for name, recs in missions(args.sim_dives).items()}
+    surf = {name: [s for recs in runs for s in surfacings(recs, args.gps_std_m)]
+            for name, runs in missions(args.sim_dives, args.seeds).items()}
     print(f"{'mission':<22}{'dives':>6}{'with DAC':>9}{'max needed m/s':>16}"
           f"{'max misfit m':>14}")
     for name, ss in surf.items():
