@@ -131,6 +131,11 @@ _OK = Verdict()
 #: flight model's output stops at the surface and in data gaps: 0 there, as in
 #: `baselines`).
 MAX_TTW_GAP_S = 120.0
+#: A dive whose submerged time is not covered by TTW samples for more than this fraction
+#: (inputs lost or rejected) gives no DAC, and its fix gets the first dive's broad bound:
+#: the dead reckoning is incomplete (a replay that lost 1300 `late` inputs of one dive
+#: made the next dive's prediction 500 m wrong).
+MAX_UNCOVERED_FRACTION = 0.1
 
 
 class SurfacingPrediction:
@@ -142,6 +147,8 @@ class SurfacingPrediction:
     def __init__(self):
         self.ttw_displacement_m = 0j
         self.last_ttw: tuple[float, complex] | None = None   # (time s, m/s) held
+        self.ttw_time_s: float | None = None                  # of the last TTW sample
+        self.uncovered_s = 0.0        # submerged time since the fix without TTW samples
         self.dived = False
         self.submerged = False
         self.dive_current_m_s: complex | None = None          # the previous dive's DAC
@@ -155,14 +162,21 @@ class SurfacingPrediction:
         self._advance(sample.time_s)
         self.last_ttw = (sample.time_s,
                          complex(sample.velocity_east_m_s, sample.velocity_north_m_s))
+        self.ttw_time_s = sample.time_s
 
     def _advance(self, time_s: float) -> None:
         if self.last_ttw is None:
             return
         t0, v = self.last_ttw
-        if self.submerged and time_s - t0 <= MAX_TTW_GAP_S:
-            self.ttw_displacement_m += v * (time_s - t0)
+        if self.submerged:
+            if time_s - self.ttw_time_s <= MAX_TTW_GAP_S:
+                self.ttw_displacement_m += v * (time_s - t0)
+            else:
+                self.uncovered_s += time_s - t0
         self.last_ttw = (time_s, v)
+
+    def _covered(self, duration_s: float) -> bool:
+        return self.uncovered_s <= MAX_UNCOVERED_FRACTION * duration_s
 
     def check(self, config: InputCheckConfig, reference: GpsFix, fix: GpsFix,
               sigma_m: float) -> Verdict:
@@ -183,11 +197,14 @@ class SurfacingPrediction:
                                         reference.longitude_deg).to_enu(fix.latitude_deg,
                                                                         fix.longitude_deg)
         drift = complex(float(east), float(north)) - self._displacement_to(fix.time_s)
-        implied = drift / duration if duration > 0 else 0j
-        if self.dive_current_m_s is None:
-            current, floor = 0j, config.max_depth_mean_current_m_s
+        covered = self._covered(duration)
+        implied = drift / duration if duration > 0 and covered else None
+        current = self.dive_current_m_s
+        if current is None or not covered:
+            floor = config.max_depth_mean_current_m_s
+            current = current or 0j
         else:
-            current, floor = self.dive_current_m_s, config.surfacing_current_change_m_s
+            floor = config.surfacing_current_change_m_s
         error = abs(drift - current * duration)
         return error, floor * duration + 3.0 * sigma_m, implied
 
@@ -195,14 +212,17 @@ class SurfacingPrediction:
         if self.last_ttw is None:
             return self.ttw_displacement_m
         t0, v = self.last_ttw
-        bridged = self.submerged and time_s - t0 <= MAX_TTW_GAP_S
+        bridged = self.submerged and time_s - self.ttw_time_s <= MAX_TTW_GAP_S
         return self.ttw_displacement_m + (v * (time_s - t0) if bridged else 0j)
 
-    def restart(self, time_s: float, dive_current_m_s: complex | None) -> None:
-        """From an accepted fix at `time_s` on (with the DAC of the dive it ended)."""
-        if dive_current_m_s is not None:
+    def restart(self, time_s: float, dive_current_m_s: complex | None,
+                ended_dive: bool = False) -> None:
+        """From an accepted fix at `time_s` on; `ended_dive`: it ended a dive, whose DAC
+        is `dive_current_m_s` (None: not known, the dead reckoning was incomplete)."""
+        if ended_dive:
             self.dive_current_m_s = dive_current_m_s
         self.ttw_displacement_m = 0j
+        self.uncovered_s = 0.0
         if self.last_ttw is not None:
             self.last_ttw = (time_s, self.last_ttw[1])
         self.dived = False
@@ -254,11 +274,12 @@ class InputGate:
         elif stream == "ttw":
             self.surfacing.observe_ttw(sample)
         elif stream == "gps_fixes":
-            current = None
+            current, ended = None, False
             if self.last_fix is not None and self.surfacing.dived and not verdict.reanchor:
+                ended = True
                 current = self.surfacing.misfit_m(self.config, self.last_fix, sample,
                                                   self.pair_std_m(self.last_fix, sample))[2]
-            self.surfacing.restart(sample.time_s, current)
+            self.surfacing.restart(sample.time_s, current, ended)
             if verdict.reanchor or self.last_fix is None:
                 self.fix_support = 0
             self.last_fix = sample

@@ -147,3 +147,23 @@ def test_a_3_km_error_on_a_real_ekamsat_fix_is_caught(seaglider_data_dir: Path):
         assert len(rejected) == 1 and math.isclose(rejected[0].time_s,
                                                     records[1].post_dive_fix.time_s)
     assert np.isfinite(records[1].post_dive_fix.latitude_deg)
+
+
+def test_a_dive_with_lost_ttw_gives_no_dac_and_no_false_rejection(mission):
+    """Half of the first dive's TTW samples lost (a replay's `late` rejections): its DAC
+    would be wrong, so none is learned and the next dive gets the broad bound."""
+    t0, t1 = mission[0].submerged_interval_s
+    kept = tuple(s for s in mission[0].ttw if not t0 < s.time_s < 0.5 * (t0 + t1))
+    lossy = dataclasses.replace(mission[0], ttw=kept)
+    gate = InputGate(InputCheckConfig())
+    verdicts = []
+    for _t, _k, _i, stream, sample in heapq.merge(_keyed(0, lossy), _keyed(1, mission[1])):
+        verdict = gate.check(stream, sample)
+        if stream == "gps_fixes":
+            verdicts.append(verdict.reason)
+            if sample is mission[1].gps_fixes[0]:
+                assert gate.surfacing.dive_current_m_s is None
+        if verdict.reason is None:
+            gate.accept(stream, sample, verdict)
+    assert REASON not in verdicts
+    assert gate.surfacing.dive_current_m_s is not None   # the complete second dive's
