@@ -43,6 +43,9 @@ class DiveJob:
     history: str = ""
     truth: object = None  # DiveTruth drawn on the figure (simulated dives)
     tune_folds: int = 0   # > 0: settings chosen per dive by this-fold CV (`_tuned`)
+    #: also return what the mission file takes from the product (row key ``_mission``),
+    #: read back in the worker so the parent does not reopen every product
+    mission_arrays: bool = False
 
 
 def product_name(input_path, method: str) -> str:
@@ -75,7 +78,7 @@ def _tuned(job: DiveJob, record, row: dict):
     from .estimators.cross_validation import tune
 
     tuning = tune(job.method, record, job.config, job.tune_folds)
-    changed = {k: getattr(tuning.config, k) for k, _ in tuning.candidates[0][0].items()}
+    changed = {k: getattr(tuning.config, k) for k in tuning.candidates[0][0]}
     row["tuned_settings"] = json.dumps(changed, sort_keys=True)
     row["tuned_cv_adcp_rms_m_s"] = tuning.cv_adcp_rms_m_s
     return tuning.config
@@ -152,6 +155,10 @@ def process_dive(job: DiveJob) -> dict:
             from .plotting import plot_dive
 
             plot_dive(solution, loaded, job.plot, truth=job.truth)
+        if job.mission_arrays:
+            from .io.products import read_product_arrays
+
+            row["_mission"] = read_product_arrays(job.product)
     except OrientationUndecided as exc:
         row.update(status="orientation_undecided", error=str(exc), _decision=exc.decision)
     except GliderAdcpNavError as exc:
@@ -181,7 +188,9 @@ def _run(jobs: list[DiveJob], workers: int, progress) -> list[dict]:
             out.append(process_dive(job))
             progress(1)
         return out
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+    _preload(jobs)
+    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                             mp_context=_fork_context()) as pool:
         out = []
         # chunks keep the per-task overhead small on long missions
         chunk = max(1, min(8, len(jobs) // (4 * workers)))
@@ -189,6 +198,44 @@ def _run(jobs: list[DiveJob], workers: int, progress) -> list[dict]:
             out.append(row)
             progress(1)
         return out
+
+
+def _preload(jobs: list[DiveJob]) -> None:
+    """Import in the parent what the jobs need, so that forked workers inherit it: the
+    imports (numpy, scipy, netCDF4, rosbags) cost a worker more than several dives."""
+    import importlib
+
+    names = ["glider_adcp_nav.io.load", "glider_adcp_nav.io.products",
+             "glider_adcp_nav.estimators.baselines",
+             "glider_adcp_nav.estimators.statespace" if any(j.method == "statespace"
+                                                           for j in jobs)
+             else "glider_adcp_nav.estimators.inverse"]
+    if any(str(j.input).endswith(".nc") for j in jobs):
+        names += ["glider_adcp_nav.io.seaglider", "netCDF4"]
+        try:
+            import h5py  # noqa: F401  (the seaglider reader's fast path, when installed)
+        except ImportError:
+            pass
+    if any(not str(j.input).endswith(".nc") for j in jobs):
+        names.append("glider_adcp_nav.io.bag")
+    if any(j.plot is not None for j in jobs):
+        names.append("glider_adcp_nav.plotting")
+    if any(j.tune_folds for j in jobs):
+        names.append("glider_adcp_nav.estimators.cross_validation")
+    for name in names:
+        importlib.import_module(name)
+
+
+def _fork_context():
+    """Fork where the platform has it (workers start with the parent's imports; the
+    default start method is not fork everywhere, e.g. macOS, Python >= 3.14), else the
+    default (each worker imports for itself)."""
+    import multiprocessing
+
+    try:
+        return multiprocessing.get_context("fork")
+    except ValueError:
+        return None
 
 
 def _worker_init() -> None:

@@ -40,6 +40,9 @@ How the file maps (the full story, with the reasons, is docs/seaglider.md):
   max(GPS_MIN_STD_M, GPS_UERE_M * HDOP), else GPS_FALLBACK_STD_M when HDOP is unknown.
 - **QC**: `glider_adcp_nav.qc.qc_cells`; rejected cells become NaN, empty ensembles
   are dropped; `SeagliderDive.qc_report` counts everything removed, by reason.
+
+The file is read through h5py where it can (`glider_adcp_nav.io.hdf5_netcdf`: the
+netCDF4 library's values, without building its ~700 variable objects), else by netCDF4.
 """
 
 from __future__ import annotations
@@ -56,7 +59,16 @@ from ..dive import DiveRecord
 from ..errors import DataFileError, GliderAdcpNavError, ValidationError
 from ..frames import heading_deg_to_yaw_rad
 from ..qc import AdcpQcConfig, qc_cells
-from ..types import MIN_PLAUSIBLE_DEPTH_M, AdcpEnsemble, Attitude, DepthSample, GpsFix, TtwSample
+from ..types import (
+    MIN_PLAUSIBLE_DEPTH_M,
+    AdcpEnsemble,
+    Attitude,
+    DepthSample,
+    GpsFix,
+    TtwSample,
+    samples_from_columns,
+)
+from .hdf5_netcdf import NotPlain, VariableAccess, open_hdf5_netcdf
 from .orientation import OrientationDecision, cell_depths_m, decide_orientation, infer_orientation
 
 __all__ = ["SeagliderDive", "SeagliderReference", "read_seaglider_dive",
@@ -209,10 +221,20 @@ def _interp_finite(t_new, t, x):
     return np.interp(t_new, t[ok][order], x[ok][order])
 
 
+def _samples(kind, *columns) -> list:
+    """``kind(*row)`` for the rows of the columns (`types.samples_from_columns`); a row the
+    type refuses raises its ValidationError, as constructing it one by one would."""
+    out = samples_from_columns(kind, *columns)
+    if any(sample is None for sample in out):
+        return [kind(*row) for row in zip(*columns)]  # raises the refused row's error
+    return out
+
+
 # --- netCDF access --------------------------------------------------------------------------
 
-class _File:
-    """Thin accessor: float arrays with NaN for fill/masked values."""
+class _File(VariableAccess):
+    """Thin accessor over a netCDF4 Dataset: float arrays with NaN for fill/masked values
+    (`hdf5_netcdf.Hdf5NetcdfFile` gives the same values faster where it can)."""
 
     def __init__(self, ds):
         self.ds = ds
@@ -225,17 +247,15 @@ class _File:
         v = self.ds.variables[name][...]
         return np.ma.filled(np.ma.asarray(v).astype(float), np.nan)
 
-    def scalar(self, name, default=math.nan) -> float:
-        if name not in self.names:
-            return default
-        a = self.array(name).ravel()
-        return float(a[0]) if a.size else default
-
     def chars(self, name) -> np.ndarray:
         import netCDF4
 
         v = self.ds.variables[name][...]
         return np.atleast_1d(netCDF4.chartostring(np.ma.filled(v, b"")))
+
+    def attribute(self, name):
+        """A global attribute, or None."""
+        return self.ds.getncattr(name) if name in self.ds.ncattrs() else None
 
 
 def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
@@ -280,10 +300,29 @@ def read_seaglider_dive(path, qc: AdcpQcConfig | None = None, *,
 
 
 def _with_file(path, read):
-    """`read(_File, path)` on the opened file; every failure a DataFileError naming it."""
+    """`read(accessor, path)` on the opened file; every failure a DataFileError naming it.
+
+    The file is read through h5py first (`hdf5_netcdf`: the same values, a tenth of the
+    time); when that cannot read it, or the read fails in any way, the netCDF4 library
+    reads it again and decides (so errors are the library's, as they always were)."""
+    path = Path(path)
+    try:
+        fast = open_hdf5_netcdf(path)
+    except NotPlain:
+        fast = None
+    if fast is not None:
+        try:
+            return read(fast, path)
+        except Exception:  # NotPlain, or a bad file: netCDF4 reads it and says what
+            pass
+        finally:
+            fast.close()
+    return _with_netcdf4(path, read)
+
+
+def _with_netcdf4(path: Path, read):
     import netCDF4
 
-    path = Path(path)
     try:
         ds = netCDF4.Dataset(str(path), "r")
     except FileNotFoundError as exc:
@@ -312,8 +351,9 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     meta: dict[str, str] = {"source_file": path.name, "source_format": "seaglider_netcdf"}
     for attr, key in (("glider", "glider"), ("dive_number", "dive"), ("mission", "mission"),
                       ("project", "project"), ("platform_id", "platform_id")):
-        if attr in f.ds.ncattrs():
-            meta[key] = str(f.ds.getncattr(attr))
+        value = f.attribute(attr)
+        if value is not None:
+            meta[key] = str(value)
 
     # --- magnetic variation -------------------------------------------------------------
     if magvar_opt == "auto":
@@ -336,7 +376,7 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     # --- glider streams -----------------------------------------------------------------
     t_sg = f.array("time")
     t_depth, z_depth = _depth_series(f, path, report)
-    depths = [DepthSample(t, z) for t, z in zip(t_depth, z_depth)]
+    depths = _samples(DepthSample, t_depth, z_depth)
 
     attitudes = []
     have_head = f.has("eng_head")
@@ -347,8 +387,8 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         good = np.isfinite(t_sg) & np.isfinite(head) & np.isfinite(pitch) & np.isfinite(roll)
         report["attitude_missing"] += int((~good).sum())
         yaw = heading_deg_to_yaw_rad(head[good] + magvar)
-        attitudes = [Attitude(t, y, p, r) for t, y, p, r in
-                     zip(t_sg[good], yaw, np.radians(pitch[good]), np.radians(roll[good]))]
+        attitudes = _samples(Attitude, t_sg[good], yaw, np.radians(pitch[good]),
+                             np.radians(roll[good]))
         hgood = np.isfinite(t_sg) & np.isfinite(head)
         order = np.argsort(t_sg[hgood], kind="stable")
         t_head, head_deg = t_sg[hgood][order], head[hgood][order]
@@ -367,8 +407,7 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
         report["ttw_missing"] += int((~good).sum())
         bearing = np.radians(_interp_angle_deg(t_ctd[good], t_head, head_deg) + magvar)
         east, north = horz[good] * np.sin(bearing), horz[good] * np.cos(bearing)
-        ttw = [TtwSample(t, e, n, w) for t, e, n, w in
-               zip(t_ctd[good], east, north, vert[good])]
+        ttw = _samples(TtwSample, t_ctd[good], east, north, vert[good])
         if not ttw:
             missing.append("flight-model TTW velocity (horz_speed all NaN)")
     elif have_head:
@@ -480,10 +519,10 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
 
 
 def _check_required(f: _File, path: Path) -> None:
-    absent = [n for n in ADCP_REQUIRED if n not in f.names]
+    absent = [n for n in ADCP_REQUIRED if not f.has(n)]
     if absent:
         raise DataFileError(path, f"no ADCP data: missing variable(s) {', '.join(absent)}")
-    absent = [n for n in GLIDER_REQUIRED if n not in f.names]
+    absent = [n for n in GLIDER_REQUIRED if not f.has(n)]
     if absent:
         raise DataFileError(path, f"no glider depth record: missing {', '.join(absent)}")
 
