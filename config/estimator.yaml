@@ -103,6 +103,15 @@
       # a prior profile must be stamped within this of a GPS fix the estimator accepted (the
       # post-dive node stamps it with the surfacing fix) [s]. Default: 5.0
       prior_time_tolerance_s: 5.0
+      # the first fix after a dive is rejected when it is farther from the dead-reckoned
+      # prediction (TTW + the previous dive's DAC) than this x the dive's duration + 3 sigma
+      # of both fixes: the change of the dive-averaged current from one dive to the next
+      # (cross-validated over the missions: docs/reliability.md) [m/s]. Default: 0.21
+      surfacing_current_change_m_s: 0.21
+      # the same bound without a previous dive's DAC (the first dive, or after a dive more
+      # than 10 % without TTW samples): a current a glider cannot make way against [m/s].
+      # Default: 1.5
+      max_depth_mean_current_m_s: 1.5
       # one-sigma noise of an ADCP cell velocity, each horizontal component (calibrated on the
       # simulator: bench/bench_sliding_window.py --calibration) [m/s]. Default: 0.025
       adcp_cell_noise_m_s: 0.025

@@ -88,8 +88,9 @@ class InputCheckConfig(ConfigBase):
              "current from one dive to the next (cross-validated over the missions: "
              "docs/reliability.md)", "m/s")
     max_depth_mean_current_m_s: float = setting(
-        1.5, "the same bound for the first dive, without a previous dive's DAC "
-             "(prediction: TTW only): a current a glider cannot make way against", "m/s")
+        1.5, "the same bound without a previous dive's DAC (the first dive, or after a "
+             "dive more than 10 % without TTW samples): a current a glider cannot make "
+             "way against", "m/s")
 
     def check_limits(self) -> None:
         self.check_positive("max_ttw_speed_m_s", "max_vertical_speed_m_s",
