@@ -78,5 +78,7 @@ def test_the_graphs_surfacing_errors_follow_navigate(mission):
     for k, record in enumerate(records):
         fix = record.post_dive_fix
         lat, lon, _state = surfacing_estimate(outputs.odometry, fix)
-        assert fix_distance_m(lat, lon, fix) == pytest.approx(
-            navigate[k]["surfacing_error_m"], abs=1e-3), k
+        graph = fix_distance_m(lat, lon, fix)
+        print(f"dive {k}: surfacing error graph {graph:.4f} m, navigate "
+              f"{navigate[k]['surfacing_error_m']:.4f} m")  # the figure (pytest -s)
+        assert graph == pytest.approx(navigate[k]["surfacing_error_m"], abs=1e-3), k
