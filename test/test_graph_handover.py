@@ -46,8 +46,8 @@ def mission(tmp_path_factory, seaglider_data_dir):
         bag, tmp_path_factory.mktemp("graph_mission"), rate=500.0,
         estimator_params={"estimator.max_depth_m": MAX_DEPTH_M, "idle_flush_s": 2.0,
                           "reorder_window_s": REORDER_WINDOW_S},
-        postdive_params={"idle_flush_s": 2.0, "statespace.surface_layer_std_m_s":
-                         config.post_dive_surface_layer_std_m_s},
+        # the post-dive node's defaults: its hand-over solve is navigate's model
+        postdive_params={"idle_flush_s": 2.0},
         replay_params={"max_messages_per_s": 1000.0})
     first = combined.gps_fixes[0]
     outputs = read_graph_outputs(graph.recorded_bag, (first.latitude_deg, first.longitude_deg))

@@ -180,9 +180,12 @@ def test_the_post_dive_outputs_equal_the_batch_solvers(run):
     # Positions in float64 Path poses (the only rounding: datum re-expression, ~1e-9 m).
     np.testing.assert_allclose(east, want_e, atol=1e-3)
     np.testing.assert_allclose(north, want_n, atol=1e-3)
+    # The prior is the hand-over's: the same smoother with the surface layer w on (the
+    # node's handover_surface_layer_std_m_s), the model `navigate` hands over.
     prior = run.outputs.priors[-1]
     assert prior.label == "prior"
-    np.testing.assert_allclose(prior.velocity_east_m_s, statespace.profiles[0].velocity_east_m_s,
+    handing = solve_state_space(dive, SlidingWindowConfig().post_dive_config())
+    np.testing.assert_allclose(prior.velocity_east_m_s, handing.profiles[0].velocity_east_m_s,
                                atol=1e-5, equal_nan=True)
 
 

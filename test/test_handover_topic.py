@@ -244,7 +244,6 @@ def test_after_a_dive_the_window_has_the_post_dive_scale_and_surface_layer(ros, 
     """The post-dive node and the estimator node in process, fed a simulated dive up to
     the fix that ends it: once the hand-over is applied the window's a and w are the
     post-dive solution's (its own were different)."""
-    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
     from glider_adcp_nav.io.bag import iter_bag_raw, write_dive_bag
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
     from glider_adcp_nav.simulation import load_scenario, simulate_dive
@@ -258,10 +257,8 @@ def test_after_a_dive_the_window_has_the_post_dive_scale_and_surface_layer(ros, 
     end = time_ns_from_time_s(record.post_dive_fix.time_s)
     limit = 1 + next(k for k, (topic, _m, t, _d) in enumerate(iter_bag_raw(bag))
                      if topic == "/gps/fix" and t == end)
-    # The post-dive smoother with the surface-layer unknown navigate's hand-over has.
-    layer_std = SlidingWindowConfig().post_dive_surface_layer_std_m_s
-    postdive = ros.add(PostDiveNode(context=ros.context, parameter_overrides=_params(
-        **{"statespace.surface_layer_std_m_s": layer_std})))
+    # Default parameters: dive/* without a surface layer, the hand-over with navigate's.
+    postdive = ros.add(PostDiveNode(context=ros.context, parameter_overrides=_params()))
     estimator = _estimator(ros, diagnostics_period_s=0.2)
     _feed_in_lock_step(ros, bag, postdive, estimator, limit=limit)
     assert ros.spin_until(lambda: estimator.handovers_received == 1

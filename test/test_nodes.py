@@ -219,17 +219,25 @@ def test_postdive_node_publishes_the_whole_dive_solutions_and_the_prior(ros, sho
     last = path.poses[-1].pose.position
     # GPS noise (a few m) and the smoother's fit to three fixes: within 3 sigma of 10 m.
     assert math.hypot(last.x - east, last.y - north) < 30.0
+    # The prior is the hand-over's smoother: navigate's model, with the surface layer w.
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+
+    handing = solve_state_space(dive, SlidingWindowConfig().post_dive_config())
     prior = adapters.profile_from_cloud(out.messages["prior_profile"][-1])
     assert prior.label == "prior"
     np.testing.assert_allclose(prior.velocity_east_m_s,
-                               statespace.profiles[0].velocity_east_m_s, atol=1e-6,
+                               handing.profiles[0].velocity_east_m_s, atol=1e-6,
                                equal_nan=True)
     # The hand-over is navigate's (estimators/prior.py), from the same solution: this
     # 150 m dive of ~100 ensembles hands over its TTW scale.
     handover = node.last_handover
     assert handover.profile is node.prior and not handover.short_dive
     assert handover.ttw_scale == pytest.approx(complex(
-        statespace.diagnostics["ttw_scale_re"], statespace.diagnostics["ttw_scale_im"]))
+        handing.diagnostics["ttw_scale_re"], handing.diagnostics["ttw_scale_im"]))
+    assert handover.surface_layer is not None  # w of the same solution
+    assert handover.surface_layer == pytest.approx(complex(
+        handing.diagnostics["surface_layer_east_m_s"],
+        handing.diagnostics["surface_layer_north_m_s"]))
     # Every message accounted for: all of them taken (none rejected in a clean bag).
     counts = _accounted(out.diagnostics("post-dive"))
     sent = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}

@@ -38,6 +38,7 @@ def test_postdive_node_gates_a_fix_at_depth_and_a_depth_spike(ros, short_dive, h
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import PointCloud2
 
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
     from glider_adcp_nav.estimators.statespace import solve_state_space, truncate_record
     from glider_adcp_nav.nodes.postdive_node import PostDiveNode
     from msg_adapters import ros as adapters
@@ -55,7 +56,8 @@ def test_postdive_node_gates_a_fix_at_depth_and_a_depth_spike(ros, short_dive, h
                                                    "pressure:implausible_depth_rate": 1}
     # ... and without effect: the prior is that of the clean dive.
     record = short_dive.record
-    clean = solve_state_space(truncate_record(record, record.post_dive_fix.time_s))
+    clean = solve_state_space(truncate_record(record, record.post_dive_fix.time_s),
+                              SlidingWindowConfig().post_dive_config())  # the hand-over's
     prior = adapters.profile_from_cloud(out.messages["prior_profile"][-1])
     np.testing.assert_allclose(prior.velocity_east_m_s, clean.profiles[0].velocity_east_m_s,
                                atol=1e-6, equal_nan=True)

@@ -36,6 +36,7 @@ import math
 import time
 from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -245,13 +246,22 @@ class PostDiveNode(InputNodeServices, Node):
             prior_in = self._solver_prior
         inverse = solve_two_profile_inverse(record, self.inverse_config)
         statespace = solve_state_space(record, self.statespace_config, prior=prior_in)
-        for solution in (inverse, statespace):
+        # The hand-over's model is navigate's (the window's post_dive_config: w on), so
+        # the vehicle's window starts from what `navigate` was validated with; dive/*
+        # keep the statespace.* model that `process` uses.
+        layer = self.config.handover_surface_layer_std_m_s
+        handing = statespace
+        if layer > 0 and self.statespace_config.surface_layer_std_m_s == 0:
+            handing = solve_state_space(
+                record, replace(self.statespace_config, surface_layer_std_m_s=layer),
+                prior=prior_in)
+        for solution in (inverse, statespace, handing):
             trouble = untrustworthy_solution(solution)
             if trouble is not None:  # never published as ok, never the next prior
                 raise UntrustworthyDive(f"{record.describe()}: {trouble}")
         # The same hand-over as `navigate` (profile, TTW scale, surface layer, short-dive
-        # flag from this one solution): prior_profile + prior_handover.
-        handover = handover_from_solutions(inverse, statespace, self.config.prior_method,
+        # flag from one solution): prior_profile + prior_handover.
+        handover = handover_from_solutions(inverse, handing, self.config.prior_method,
                                            time_s=fix.time_s, max_depth_m=record.max_depth_m)
         prior = handover.profile
         if mission == self._mission:

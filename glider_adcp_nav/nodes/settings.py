@@ -158,9 +158,16 @@ class PostDiveNodeConfig(NodeInputConfig):
     max_samples_per_dive: int = setting(
         500000, "bound on the samples buffered for one dive (memory); more are rejected",
         minimum=1)
+    handover_surface_layer_std_m_s: float = setting(
+        0.3, "prior std of the surface layer w in the smoother that makes the hand-over "
+             "when statespace.surface_layer_std_m_s is 0 (then dive/* keep the "
+             "statespace.* model and a second solve with w makes the hand-over, as "
+             "navigate does: the estimator's post_dive_surface_layer_std_m_s); 0 = hand "
+             "over the dive/* solution (no w)", "m/s")
 
     def __post_init__(self):
         super().__post_init__()
+        self.check_positive("handover_surface_layer_std_m_s", allow_zero=True)
         self.check("prior_method", self.prior_method in ("statespace", "inverse2"),
                    "must be statespace or inverse2")
         self.check_integer("max_samples_per_dive", minimum=1)
