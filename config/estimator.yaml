@@ -76,8 +76,8 @@
     # file the window state is saved to (atomically) and resumed from after a restart; empty =
     # no checkpoints. Default: ""
     checkpoint_path: ""
-    # save the checkpoint at most this often (wall clock) while inputs arrive [s]. Default:
-    # 30.0
+    # save the checkpoint this often (wall clock) if samples were taken since the last save: a
+    # kill loses at most this much input [s]. Default: 30.0
     checkpoint_period_s: 30.0
     # resume from the checkpoint only if the first input after the start is at most this much
     # later (measurement time) than its newest state: the same dive; otherwise start cold [s].

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from collections import Counter
 
 import pytest
 from test_sliding_window import ADD
@@ -134,6 +135,7 @@ class _NodeFeed:
     def __init__(self, ros, bag, namespace: str):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.event_handler import PublisherEventCallbacks
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import NavSatFix
 
@@ -144,9 +146,12 @@ class _NodeFeed:
         self.ros, self.namespace = ros, namespace
         node = ros.add(rclpy.create_node("resume_feeder", namespace=namespace,
                                          context=ros.context))
-        self.pubs = {t: node.create_publisher(message_class(m), t.lstrip("/"),
-                                              qos_profile("input"))
-                     for t, m in bag_topics(bag).items()}
+        self.readers: Counter = Counter()  # readers matched, per topic, ever
+        self.pubs = {t: node.create_publisher(
+            message_class(m), t.lstrip("/"), qos_profile("input"),
+            event_callbacks=PublisherEventCallbacks(
+                matched=lambda info, t=t: self._matched(t, info)))
+            for t, m in bag_topics(bag).items()}
         self.messages = list(iter_bag_raw(bag))
         keep = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         self.fixes = []
@@ -164,8 +169,17 @@ class _NodeFeed:
     def value(self, key, default=0.0) -> float:
         return float(self.status.get(key, default))
 
-    def connected(self) -> bool:
-        return all(p.get_subscription_count() >= 1 for p in self.pubs.values())
+    def _matched(self, topic, info) -> None:
+        self.readers[topic] += max(info.current_count_change, 0)
+
+    def connected(self, readers_before: Counter) -> bool:
+        """Both halves of DDS discovery done for a node started after `readers_before`:
+        each topic's writer matched one more reader (a SIGKILLed node's reader stays
+        matched until its lease ends, so a count alone would not tell), and the node's
+        diagnostics say each of its input subscriptions matched a publisher. Until then
+        a message can be dropped by one side and resent seconds later, so late."""
+        return all(self.readers[t] > readers_before[t] for t in self.pubs) and all(
+            self.value(f"publishers.{t.lstrip('/')}") >= 1 for t in self.pubs)
 
     def publish(self, start: int, stop: int, per_s: float = 250.0) -> None:
         """Messages [start, stop) at about `per_s`, spinning in between."""
@@ -219,28 +233,32 @@ def test_kill_9_of_the_estimator_node_then_restart_resumes_the_dive(ros, dive, t
             params = {"estimator.max_depth_m": CONFIG["max_depth_m"],
                       "checkpoint_path": str(tmp_path / f"{run}.npz"),
                       "checkpoint_period_s": 0.2, "diagnostics_period_s": 0.2,
-                      "reorder_window_s": 60.0, "idle_flush_s": 0.5}
+                      # Held until the input is idle, then taken in order: the topics
+                      # of a flood at 250 messages/s skew by more than a minute of
+                      # measurement time on a loaded machine (late rejections would then
+                      # change the estimate; this test is about the checkpoint).
+                      "reorder_window_s": 3600.0, "idle_flush_s": 2.0}
             feed = _NodeFeed(ros, bag, namespace)
+            before = Counter(feed.readers)
             _run_node(procs, run, namespace, params, overrides)
-            assert ros.spin_until(feed.connected, 60), procs.log(run)
+            assert ros.spin_until(lambda: feed.connected(before), 60), procs.log(run)
             n = len(feed.messages)
             mid = next(i for i, m in enumerate(feed.messages) if m[2] * 1e-9 > 0.5 * (t0 + t1))
             if run == "killed":
-                feed.publish(0, mid - 5)
-                # The last few slowly: each is taken more than a checkpoint period after
-                # the one before, so the checkpoint holds the window up to the kill
-                # (what is lost is then what arrives while no node runs).
-                for k in range(mid - 5, mid):
-                    feed.publish(k, k + 1)
-                    ros.spin_for(0.4)
+                feed.publish(0, mid)
+                # Every message taken and the state saved since: the checkpoint holds the
+                # window up to the kill (what is lost is then what arrives while no node
+                # runs).
                 assert ros.spin_until(lambda: feed.taken(mid) and feed.value(
-                    "checkpoints_saved") >= 1, 60), feed.status
+                    "checkpoints_saved") >= 1 and feed.value(
+                    "checkpoint_unsaved_samples", 1.0) == 0, 60), feed.status
                 procs.procs[run].kill()           # SIGKILL mid-dive
                 procs.procs[run].wait()
                 lost = 5                          # sent while nobody listened: gone
-                _run_node(procs, run + "2", namespace, params, overrides)
+                before = Counter(feed.readers)
                 feed.status = {}
-                assert ros.spin_until(lambda: feed.connected() and feed.status, 60), \
+                _run_node(procs, run + "2", namespace, params, overrides)
+                assert ros.spin_until(lambda: feed.connected(before), 60), \
                     procs.log(run + "2")
                 feed.publish(mid + lost, n)
                 assert ros.spin_until(lambda: feed.taken(n - mid - lost), 120), feed.status

@@ -72,7 +72,8 @@ class EstimatorNode(InputNodeServices, Node):
         self.checkpoint_failures = 0
         self.resumed = False
         self._resume = None
-        self._last_checkpoint = time.monotonic()
+        self.checkpoint_unsaved_samples = 0  # taken since the last save: lost by a kill
+        self._checkpoint_requested = False
         if self.config.checkpoint_path:
             loaded, why = checkpoint.load(self.config.checkpoint_path, self.estimator_config)
             if loaded is None:
@@ -85,6 +86,9 @@ class EstimatorNode(InputNodeServices, Node):
                     else self.config.pressure_latitude_deg)
         self.inputs = OrderedInputs(self, self._take, self.config,
                                     fallback_latitude_deg=fallback, worker=True)
+        if self.config.checkpoint_path:
+            self.create_timer(self.config.checkpoint_period_s, self._request_checkpoint,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         topic_subscription(self, "prior_profile", self._on_prior)
         topic_subscription(self, "prior_handover", self._on_handover)
         self.create_timer(0.2, self._expire_handovers,
@@ -146,7 +150,7 @@ class EstimatorNode(InputNodeServices, Node):
         finally:
             # Update time: the core call plus the solve and the outputs it triggers.
             self.update_seconds.append(time.perf_counter() - started)
-            self._maybe_checkpoint()
+            self.checkpoint_unsaved_samples += 1
 
     @property
     def _redatum_each_dive(self) -> bool:
@@ -163,11 +167,17 @@ class EstimatorNode(InputNodeServices, Node):
         self._resume = None
         self.get_logger().info(f"checkpoint: {note}" if ok else f"cold start: {note}")
 
-    def _maybe_checkpoint(self) -> None:
-        if not self.config.checkpoint_path or \
-                time.monotonic() - self._last_checkpoint < self.config.checkpoint_period_s:
-            return
-        self._last_checkpoint = time.monotonic()
+    def _request_checkpoint(self) -> None:
+        """Timer (every checkpoint_period_s, wall): save in the worker, in order with the
+        samples, if any was taken since the last save. A timer rather than a check per
+        sample, so the state after a burst of inputs (an idle flush) is saved too."""
+        if self.checkpoint_unsaved_samples and not self._checkpoint_requested:
+            self._checkpoint_requested = True
+            self.inputs.submit(self._save_checkpoint)
+
+    def _save_checkpoint(self) -> None:
+        self._checkpoint_requested = False
+        unsaved = self.checkpoint_unsaved_samples
         try:
             checkpoint.save(self.estimator, self.config.checkpoint_path)
         except OSError as exc:
@@ -176,6 +186,7 @@ class EstimatorNode(InputNodeServices, Node):
                                       throttle_duration_sec=60.0)
             return
         self.checkpoints_saved += 1
+        self.checkpoint_unsaved_samples -= unsaved
 
     def _on_prior(self, msg) -> None:
         profile = self._decoded("prior_profile", msg, lambda m: self._ros.profile_from_cloud(
@@ -357,6 +368,7 @@ class EstimatorNode(InputNodeServices, Node):
         values.update({f"window_rollbacks.{k}": n for k, n in self.estimator.rollbacks.items()})
         values.update({f"window_restarts.{k}": n for k, n in self.estimator.restarts.items()})
         values["checkpoints_saved"] = self.checkpoints_saved
+        values["checkpoint_unsaved_samples"] = self.checkpoint_unsaved_samples
         values["checkpoint_failures"] = self.checkpoint_failures
         values["resumed_from_checkpoint"] = int(self.resumed)
         return values

@@ -97,9 +97,10 @@ class OrderedInputs:
             "ttw": lambda msg: ros.ttw_from_msg(msg, frames["ttw"]),
             "gps_fixes": lambda msg: ros.gps_fix_from_msg(msg, frames["gps_fixes"]),
         }
-        for topic, stream in INPUT_STREAMS.items():
-            topic_subscription(node, topic, lambda msg, s=stream: self._on_message(s, msg),
-                               overridable=True)
+        self._subscriptions = {
+            topic: topic_subscription(node, topic, lambda msg, s=stream: self._on_message(s, msg),
+                                      overridable=True)
+            for topic, stream in INPUT_STREAMS.items()}
         # Idle flushing follows the wall clock: with use_sim_time the node clock stops
         # when a replay does, and the last inputs must still be taken.
         node.create_timer(config.idle_flush_s / 2, self.flush_if_idle,
@@ -280,6 +281,10 @@ class OrderedInputs:
         values.update({f"rejected.{r}": n for r, n in sorted(self.rejections.counts.items())})
         values["rejected.total"] = self.rejections.total
         values["held_for_ordering"] = self.held
+        # Publishers this node's input subscriptions have matched: 0 says a driver is not
+        # connected (or its QoS is incompatible) before any data go missing.
+        values.update({f"publishers.{topic}": sub.get_publisher_count()
+                       for topic, sub in sorted(self._subscriptions.items())})
         values.update(self.health.values())
         return values
 

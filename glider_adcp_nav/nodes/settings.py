@@ -128,7 +128,8 @@ class EstimatorNodeConfig(NodeInputConfig):
         "", "file the window state is saved to (atomically) and resumed from after a "
             "restart; empty = no checkpoints")
     checkpoint_period_s: float = setting(
-        30.0, "save the checkpoint at most this often (wall clock) while inputs arrive",
+        30.0, "save the checkpoint this often (wall clock) if samples were taken since "
+              "the last save: a kill loses at most this much input",
         "s", minimum=0.0)
     checkpoint_resume_gap_s: float = setting(
         900.0, "resume from the checkpoint only if the first input after the start is at "
