@@ -1,11 +1,14 @@
 """RViz markers (visualization_msgs/MarkerArray) and diagnostics (DiagnosticArray).
 
 Markers, all in ``map`` (x east, y north, z = -depth, metres):
-- `profile_markers`: namespace ``profile/<label>``, one ARROW per bin (id = bin index)
-  from (x0, y0, -depth) to (x0 + u*s, y0 + v*s, -depth), s = `arrow_scale_s` (metres
-  of arrow per m/s); (x0, y0) is the glider position of `state` when given, else the
-  map origin. A bin without an estimate (NaN) gets action DELETE for its id, so a
-  stale arrow never lingers. Colour per label.
+- `profile_markers`: namespace ``profile/<label>``, id 0: one LINE_LIST, a stick plot,
+  one segment per bin with an estimate from (x0, y0, -depth) to
+  (x0 + u*s, y0 + v*s, -depth), s = `arrow_scale_s` (metres of stick per m/s); (x0, y0)
+  is the glider position of `state` when given, else the map origin. The sticks start on
+  the vertical through the glider, so each points along its current. A profile with no
+  estimate sends DELETE for the id, so a stale one never lingers. Colour per label. One
+  marker, not an ARROW per bin: at a 200x replay 81 arrows per update were most of the
+  estimator node's CPU (building and serialising ~80 Marker messages).
 - `track_markers`: namespace ``track``: id 0 a LINE_STRIP of the track, id 1 a SPHERE
   at its last position.
 
@@ -29,7 +32,7 @@ from .topics import MAP_FRAME
 MARKER = "visualization_msgs/msg/Marker"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
-ARROW, SPHERE, LINE_STRIP = 0, 2, 4
+SPHERE, LINE_STRIP, LINE_LIST = 2, 4, 5
 ADD, DELETE = 0, 2
 LEVELS = {"OK": 0, "WARN": 1, "ERROR": 2, "STALE": 3}
 #: RGBA per profile label.
@@ -54,8 +57,6 @@ def _scale(kit, scale):
 
 
 def _marker(kit, hdr, ns, marker_id, kind, action, *, scale, colour, pose, points=()):
-    # `scale`, `colour`, `pose` are messages, shared between the markers of one array
-    # (serialisation only reads them): building them once per array halves the cost.
     return kit.make(MARKER, header=hdr, ns=ns, id=int(marker_id), type=kind, action=action,
                     pose=pose, scale=scale, color=colour, points=list(points),
                     frame_locked=False)
@@ -63,31 +64,26 @@ def _marker(kit, hdr, ns, marker_id, kind, action, *, scale, colour, pose, point
 
 def profile_markers(kit, profile: CurrentProfile, state=None, *, frame_id: str = MAP_FRAME,
                     arrow_scale_s: float = 1000.0, arrow_width_m: float = 5.0):
-    """MarkerArray of arrows for a profile (see module docstring)."""
+    """MarkerArray with the profile's stick plot (see module docstring)."""
     if not (math.isfinite(arrow_scale_s) and arrow_scale_s > 0 and math.isfinite(arrow_width_m)
             and arrow_width_m > 0):
         raise MessageAdapterError(f"arrow scale {arrow_scale_s!r} s and width "
                                   f"{arrow_width_m!r} m must be finite and > 0",
                                   reason="invalid_value", msgtype=MARKER_ARRAY)
     x0, y0 = (state.east_m, state.north_m) if state is not None else (0.0, 0.0)
-    hdr = header(kit, profile.time_s, frame_id)
-    ns = f"profile/{profile.label}"
-    rgba = LABEL_COLOURS[profile.label]
-    pose, colour = _pose(kit), _colour(kit, rgba)
-    scale = _scale(kit, (arrow_width_m, 2 * arrow_width_m, 0.0))
-    markers = []
-    for i, (z, u, v) in enumerate(zip(profile.depth_m.tolist(),
-                                      profile.velocity_east_m_s.tolist(),
-                                      profile.velocity_north_m_s.tolist())):
-        if not (math.isfinite(u) and math.isfinite(v)):
-            markers.append(_marker(kit, hdr, ns, i, ARROW, DELETE, scale=scale, colour=colour,
-                                   pose=pose))
-            continue
-        points = [_point(kit, x0, y0, -z),
-                  _point(kit, x0 + u * arrow_scale_s, y0 + v * arrow_scale_s, -z)]
-        markers.append(_marker(kit, hdr, ns, i, ARROW, ADD, scale=scale, colour=colour,
-                               pose=pose, points=points))
-    return kit.make(MARKER_ARRAY, markers=markers)
+    u = np.asarray(profile.velocity_east_m_s, float)
+    v = np.asarray(profile.velocity_north_m_s, float)
+    keep = np.isfinite(u) & np.isfinite(v)
+    z = -np.asarray(profile.depth_m, float)[keep]
+    tips_x, tips_y = x0 + u[keep] * arrow_scale_s, y0 + v[keep] * arrow_scale_s
+    points = []
+    for zi, xi, yi in zip(z.tolist(), tips_x.tolist(), tips_y.tolist()):
+        points += (_point(kit, x0, y0, zi), _point(kit, xi, yi, zi))
+    sticks = _marker(kit, header(kit, profile.time_s, frame_id), f"profile/{profile.label}", 0,
+                     LINE_LIST, ADD if points else DELETE, points=points, pose=_pose(kit),
+                     scale=_scale(kit, (arrow_width_m, 0.0, 0.0)),
+                     colour=_colour(kit, LABEL_COLOURS[profile.label]))
+    return kit.make(MARKER_ARRAY, markers=[sticks])
 
 
 def track_markers(kit, track, datum_latitude_deg: float = math.nan,

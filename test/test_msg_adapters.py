@@ -569,17 +569,17 @@ def test_path_and_track_markers_properties(m, track):
 @PROPERTY
 @given(p=profiles())
 def test_profile_markers_properties(m, p):
-    arr = m.profile_markers(p)
-    assert [mk.id for mk in arr.markers] == list(range(p.n_bins))
+    (sticks,) = m.profile_markers(p).markers
+    assert (sticks.id, sticks.type) == (0, 5)
     valid = np.isfinite(p.velocity_east_m_s) & np.isfinite(p.velocity_north_m_s)
-    assert [mk.action for mk in arr.markers] == [0 if v else 2 for v in valid]
-    for mk, z, u, v, ok in zip(arr.markers, p.depth_m, p.velocity_east_m_s,
-                               p.velocity_north_m_s, valid):
-        if ok:
-            a, b = mk.points
-            assert (a.z, b.z) == (-z, -z)
-            # 1000 s of arrow per m/s: arrow = velocity * 1000 (float64 rounding only)
-            assert (b.x - a.x, b.y - a.y) == pytest.approx((u * 1000, v * 1000), abs=1e-9)
+    assert sticks.action == (0 if valid.any() else 2)
+    assert len(sticks.points) == 2 * valid.sum()
+    for k, (z, u, v) in enumerate(zip(p.depth_m[valid], p.velocity_east_m_s[valid],
+                                      p.velocity_north_m_s[valid])):
+        a, b = sticks.points[2 * k], sticks.points[2 * k + 1]
+        assert (a.x, a.y) == (0.0, 0.0) and (a.z, b.z) == (-z, -z)
+        # 1000 m of stick per m/s: stick = velocity * 1000 (float64 rounding only)
+        assert (b.x - a.x, b.y - a.y) == pytest.approx((u * 1000, v * 1000), abs=1e-9)
 
 
 @FRONT_ENDS
@@ -587,12 +587,12 @@ def test_markers(m):
     p = CurrentProfile(T0, [5.0, 10.0, 15.0], [0.1, np.nan, 0.0], [0.0, np.nan, -0.1],
                        [0.01] * 3, [0.01] * 3, [3, 0, 5], "descent")
     s = GliderState(T0, 100.0, 200.0, 10, 0, 0, np.eye(4))
-    arr = m.profile_markers(p, s, arrow_scale_s=100.0)
-    assert [mk.action for mk in arr.markers] == [0, 2, 0]  # NaN bin -> DELETE
-    assert [mk.id for mk in arr.markers] == [0, 1, 2]
-    assert {mk.ns for mk in arr.markers} == {"profile/descent"}
-    a, b = arr.markers[0].points
-    assert (a.x, a.y, a.z, b.x, b.y, b.z) == pytest.approx((100, 200, -5, 110, 200, -5))
+    (sticks,) = m.profile_markers(p, s, arrow_scale_s=100.0).markers
+    assert (sticks.ns, sticks.id, sticks.action) == ("profile/descent", 0, 0)
+    assert [(q.x, q.y, q.z) for q in sticks.points] == pytest.approx(
+        [(100, 200, -5), (110, 200, -5), (100, 200, -15), (100, 190, -15)])  # NaN bin left out
+    empty = CurrentProfile(T0, [5.0], [np.nan], [np.nan], [0.01], [0.01], [0], "descent")
+    assert m.profile_markers(empty).markers[0].action == 2  # DELETE: no stale plot
     tm = m.track_markers(make_track())
     assert [mk.type for mk in tm.markers] == [4, 2]
     assert len(tm.markers[0].points) == 6
