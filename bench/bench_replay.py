@@ -13,7 +13,10 @@ or as an achieved speed below the requested one).
 With ``--dives N`` the bag is an N-dive mission (latency under load, issue #14). It also
 prints the estimator's update p99 and max, the estimator process's CPU time and peak RSS
 (from /proc, read just before it is stopped), and the odometry latency: the arrival of
-each odometry in this process minus that of the ensemble with its stamp.
+each odometry in this process minus that of the ensemble with its stamp. That latency
+includes the reorder hold (`reorder_window_s` / rate of wall time: 0.5 s by default);
+``--reorder-window-s 0`` orders by the topics' watermark alone, so it measures the
+processing (late rejections show whether the topics stayed in order).
 """
 
 from __future__ import annotations
@@ -41,6 +44,10 @@ def main() -> int:
     parser.add_argument("--scenario", default="paper_like")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--dives", type=int, default=1, help="dives in the bag (a mission)")
+    parser.add_argument("--reorder-window-s", type=float, default=None,
+                        help="the nodes' reorder_window_s (default: run_graph's, 0.5 s of "
+                             "wall time at the rate; 0: order by the topics' watermark "
+                             "only, so the latency is the processing, not the hold)")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
     os.environ.setdefault("ROS_LOG_DIR", str(work / "roslog"))
@@ -61,8 +68,11 @@ def main() -> int:
     print(f"{'rate':>6} {'replay s':>9} {'taken s':>8} {'speed':>8} {'msg/s':>7}  rejected "
           "(estimator / postdive)")
     for rate in args.rates:
+        window = {} if args.reorder_window_s is None else {
+            "reorder_window_s": args.reorder_window_s}
         run = run_graph(bag, work / f"rate{rate:g}", rate=rate, latency=True,
-                        finish_timeout_s=600.0)
+                        finish_timeout_s=600.0, estimator_params=dict(window),
+                        postdive_params=dict(window))
         rejected = [run.diagnostics[n]["values"].get("rejected.total", "?") for n in run.nodes]
         speed = span_s / run.processing_wall_s
         replay_s = span_s / rate if rate else float("nan")

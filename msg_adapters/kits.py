@@ -75,6 +75,12 @@ class RclpyKit:
                         value, dtype=np.dtype(code)).tobytes())
         return cls(**fields)
 
+    def points(self, x, y, z) -> list:
+        """geometry_msgs/Point messages from three equal-length sequences (m): the
+        class called directly, half the cost of `make` per point (marker outlines)."""
+        cls = self._class("geometry_msgs/msg/Point")
+        return [cls(x=a, y=b, z=c) for a, b, c in zip(x, y, z)]
+
     @staticmethod
     def byte(value: int):
         return bytes([int(value)])
@@ -127,6 +133,11 @@ class RosbagsKit:
         if fields:
             raise TypeError(f"{msgtype} has no field(s) {sorted(fields)}")
         return cls(**values)
+
+    def points(self, x, y, z) -> list:
+        """geometry_msgs/Point messages from three equal-length sequences (m)."""
+        cls = self.typestore.types["geometry_msgs/msg/Point"]
+        return [cls(x=a, y=b, z=c) for a, b, c in zip(x, y, z)]
 
     @staticmethod
     def byte(value: int):

@@ -74,11 +74,13 @@ def profile_markers(kit, profile: CurrentProfile, state=None, *, frame_id: str =
     u = np.asarray(profile.velocity_east_m_s, float)
     v = np.asarray(profile.velocity_north_m_s, float)
     keep = np.isfinite(u) & np.isfinite(v)
-    z = -np.asarray(profile.depth_m, float)[keep]
-    tips_x, tips_y = x0 + u[keep] * arrow_scale_s, y0 + v[keep] * arrow_scale_s
-    points = []
-    for zi, xi, yi in zip(z.tolist(), tips_x.tolist(), tips_y.tolist()):
-        points += (_point(kit, x0, y0, zi), _point(kit, xi, yi, zi))
+    # Segment k: points 2k (on the glider's vertical) and 2k + 1 (the tip).
+    n = int(keep.sum())
+    xyz = np.empty((3, 2 * n))
+    xyz[0, 0::2], xyz[1, 0::2] = x0, y0
+    xyz[0, 1::2], xyz[1, 1::2] = x0 + u[keep] * arrow_scale_s, y0 + v[keep] * arrow_scale_s
+    xyz[2] = np.repeat(-np.asarray(profile.depth_m, float)[keep], 2)
+    points = kit.points(*xyz.tolist())
     sticks = _marker(kit, header(kit, profile.time_s, frame_id), f"profile/{profile.label}", 0,
                      LINE_LIST, ADD if points else DELETE, points=points, pose=_pose(kit),
                      scale=_scale(kit, (arrow_width_m, 0.0, 0.0)),
@@ -101,7 +103,7 @@ def track_markers(kit, track, datum_latitude_deg: float = math.nan,
                                   msgtype=MARKER_ARRAY)
     idx = np.flatnonzero(keep)
     hdr = header(kit, float(t[idx[-1]]), frame_id)
-    points = [_point(kit, east[i], north[i], -depth[i]) for i in idx]
+    points = kit.points(east[idx].tolist(), north[idx].tolist(), (-depth[idx]).tolist())
     colour = _colour(kit, TRACK_COLOUR)
     line = _marker(kit, hdr, "track", 0, LINE_STRIP, ADD, colour=colour, points=points,
                    scale=_scale(kit, (line_width_m, 0.0, 0.0)), pose=_pose(kit))
