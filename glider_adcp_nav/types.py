@@ -89,6 +89,14 @@ def check_array(name: str, value, *, ndim=1, shape=None, allow_nan=False,
         raise ValidationError(name, f"expected shape {tuple(shape)}, got {a.shape}")
     if a.size < min_size:
         raise ValidationError(name, f"needs at least {min_size} values, got {a.size}")
+    if a.size:
+        # Fast path (two reductions): every value finite and in range. fmin/fmax skip
+        # NaN; min/max propagate it, so a NaN where none is allowed takes the checks below.
+        lo, hi = (np.fmin.reduce(a, axis=None), np.fmax.reduce(a, axis=None)) if allow_nan \
+            else (a.min(), a.max())
+        if low <= lo and hi <= high and math.isfinite(lo) and math.isfinite(hi):
+            a.setflags(write=False)
+            return a
     nan = np.isnan(a)
     if nan.any() and not allow_nan:
         raise ValidationError(name, f"{int(nan.sum())} NaN value(s) where none are allowed")
