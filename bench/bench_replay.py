@@ -80,9 +80,12 @@ def main() -> int:
               f"{n / run.processing_wall_s:7.0f}  {' / '.join(rejected)}")
         est = run.diagnostics["estimator"]["values"]
         usage = run.process_usage.get("estimator", {})
-        print(f"       estimator update p50 {float(est.get('update_ms.p50', 'nan')):.2f} ms, "
-              f"p99 {float(est.get('update_ms.p99', 'nan')):.2f} ms, max "
-              f"{float(est.get('update_ms.max', 'nan')):.1f} ms; estimator CPU "
+        print(f"       estimator update (last 1000 samples) p50 "
+              f"{float(est.get('update_ms.p50', 'nan')):.2f} ms, p99 "
+              f"{float(est.get('update_ms.p99', 'nan')):.2f} ms, max "
+              f"{float(est.get('update_ms.max', 'nan')):.1f} ms wall; p99 "
+              f"{float(est.get('update_cpu_ms.p99', 'nan')):.2f} ms, max "
+              f"{float(est.get('update_cpu_ms.max', 'nan')):.1f} ms CPU; estimator CPU "
               f"{usage.get('cpu_s', float('nan')):.1f} s, peak RSS "
               f"{usage.get('peak_rss_mib', float('nan')):.0f} MiB; post-dive solve "
               f"{float(run.diagnostics['postdive']['values'].get('last_solve_seconds')):.2f} s")

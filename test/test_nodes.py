@@ -347,8 +347,8 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
                       (fix.latitude_deg, fix.longitude_deg)]
     values = out.diagnostics("sliding window")["values"]
     assert values["datum_moves"] == "1"
-    for key in ("update_ms.p50", "update_ms.p99", "innovation.n_adcp", "estimate.ttw_scale",
-                "innovation.last_gps_innovation_m"):
+    for key in ("update_ms.p50", "update_ms.p99", "update_cpu_ms.p99", "innovation.n_adcp",
+                "estimate.ttw_scale", "innovation.last_gps_innovation_m"):
         assert key in values, key
     counts = _accounted(out.diagnostics("sliding window"))
     bag_counts = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}

@@ -67,6 +67,8 @@ class EstimatorNode(InputNodeServices, Node):
         self.estimator_config = declare_config(self, SlidingWindowConfig, "estimator.")
         self.resets = 0
         self._new_mission()
+        # (wall s, worker-thread CPU s) per sample: wall minus CPU is the time the worker
+        # waited for a core or the GIL (other processes, the executor thread).
         self.update_seconds: deque = deque(maxlen=1000)
         self.checkpoints_saved = 0
         self.checkpoint_failures = 0
@@ -125,7 +127,7 @@ class EstimatorNode(InputNodeServices, Node):
     # --- inputs -------------------------------------------------------------------------
     def _take(self, stream: str, sample) -> None:
         """One time-ordered sample: core call, then outputs (errors counted by inputs)."""
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.thread_time()
         if self._resume is not None:
             self._decide_resume(sample.time_s)
         try:
@@ -149,7 +151,8 @@ class EstimatorNode(InputNodeServices, Node):
                 self._update_outputs(sample.time_s, force=stream == "gps_fixes")
         finally:
             # Update time: the core call plus the solve and the outputs it triggers.
-            self.update_seconds.append(time.perf_counter() - started)
+            self.update_seconds.append((time.perf_counter() - started,
+                                        time.thread_time() - started_cpu))
             self.checkpoint_unsaved_samples += 1
 
     @property
@@ -348,10 +351,11 @@ class EstimatorNode(InputNodeServices, Node):
         values["datum_moves"] = self.datum_moves
         values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})
         if self.update_seconds:
-            upd = np.array(tuple(self.update_seconds))  # tuple(): one atomic copy
-            values["update_ms.p50"] = float(np.percentile(upd, 50) * 1e3)
-            values["update_ms.p99"] = float(np.percentile(upd, 99) * 1e3)
-            values["update_ms.max"] = float(upd.max() * 1e3)
+            upd = np.array(tuple(self.update_seconds)) * 1e3  # tuple(): one atomic copy
+            for key, column in (("update_ms", upd[:, 0]), ("update_cpu_ms", upd[:, 1])):
+                values[f"{key}.p50"] = float(np.percentile(column, 50))
+                values[f"{key}.p99"] = float(np.percentile(column, 99))
+                values[f"{key}.max"] = float(column.max())
         est = self.latest
         if est is not None:
             values["estimate.time_s"] = est.state.time_s
