@@ -62,7 +62,7 @@ class Hdf5NetcdfFile(VariableAccess):
     def __init__(self, h5):
         self.h5 = h5
         self._keys = set(h5.keys())
-        self._known: dict[str, str | None] = {}
+        self._known: dict = {}  # netCDF name -> its h5py Dataset, or None (looked up once)
 
     def close(self) -> None:
         self.h5.close()
@@ -76,10 +76,9 @@ class Hdf5NetcdfFile(VariableAccess):
                 label = obj.attrs.get("NAME") if hasattr(obj, "dtype") else None
                 if not (isinstance(label, bytes) and label.startswith(_DIMENSION_ONLY)) \
                         and hasattr(obj, "dtype"):
-                    found = key
+                    found = obj
             self._known[name] = found
-        key = self._known[name]
-        return None if key is None else self.h5[key]
+        return self._known[name]
 
     def has(self, *names) -> bool:
         return all(self._dataset(n) is not None for n in names)
