@@ -112,8 +112,15 @@ def test_regenerated_record_and_truth_agree(regenerated, stem):
             assert a == pytest.approx(b, rel=RTOL, abs=ATOL, nan_ok=True), name
         else:
             assert a == b, name
-    assert truth_a.current_field.to_dict() == pytest.approx(truth_b.current_field.to_dict(),
-                                                            rel=RTOL, abs=ATOL)
+    # (values one by one: pytest.approx cannot compare the lists inside the dict, and a
+    # newer numpy moves the fine-structure lists by an ulp)
+    field_a, field_b = truth_a.current_field.to_dict(), truth_b.current_field.to_dict()
+    assert field_a.keys() == field_b.keys()
+    for name, a in field_a.items():
+        if isinstance(a, bool):
+            assert a == field_b[name], name
+        else:
+            np.testing.assert_allclose(a, field_b[name], rtol=RTOL, atol=ATOL, err_msg=name)
 
 
 def test_the_tolerance_catches_a_changed_value():
