@@ -16,7 +16,11 @@ prints the estimator's update p99 and max, the estimator process's CPU time and 
 each odometry in this process minus that of the ensemble with its stamp. That latency
 includes the reorder hold (`reorder_window_s` / rate of wall time: 0.5 s by default);
 ``--reorder-window-s 0`` orders by the topics' watermark alone, so it measures the
-processing (late rejections show whether the topics stayed in order).
+processing (late rejections show whether the topics stayed in order). Even then an
+ensemble at t waits for the first depth, attitude and TTW samples at or after t (the
+watermark: the glider's depth and velocity at t are interpolated between samples), i.e.
+for (their stamp - t) / rate of wall time; "beyond the ordering wait" subtracts that
+(from the bag's stamps, the replay on schedule), leaving what the graph adds.
 """
 
 from __future__ import annotations
@@ -89,13 +93,32 @@ def main() -> int:
               f"{usage.get('cpu_s', float('nan')):.1f} s, peak RSS "
               f"{usage.get('peak_rss_mib', float('nan')):.0f} MiB; post-dive solve "
               f"{float(run.diagnostics['postdive']['values'].get('last_solve_seconds')):.2f} s")
-        lat = np.array(run.odometry_latency_s) * 1e3
-        if lat.size:
+        if run.odometry_latency_s:
+            stamps = np.array(list(run.odometry_latency_s))
+            lat = np.array(list(run.odometry_latency_s.values())) * 1e3
             print(f"       odometry latency (ensemble arrival -> odometry arrival, "
-                  f"{lat.size} ensembles): p50 {np.percentile(lat, 50):.1f} ms, p99 "
-                  f"{np.percentile(lat, 99):.1f} ms, max {lat.max():.1f} ms")
+                  f"{lat.size} ensembles): {_percentiles(lat)}")
+            if rate:
+                beyond = lat - ordering_wait_s(record, stamps) / rate * 1e3
+                print(f"       beyond the ordering wait: {_percentiles(beyond)}")
     print(f"(bags and logs in {work})")
     return 0
+
+
+def ordering_wait_s(record: DiveRecord, stamps_s: np.ndarray) -> np.ndarray:
+    """Measurement time (s) each ensemble stamp waits for the depth, attitude and TTW
+    samples that bracket it: max over those streams of (first stamp >= t) - t."""
+    wait = np.zeros(stamps_s.size)
+    for stream in ("depths", "attitudes", "ttw"):
+        times = np.sort([x.time_s for x in getattr(record, stream)])
+        i = np.minimum(np.searchsorted(times, stamps_s - 1e-6), times.size - 1)
+        wait = np.maximum(wait, times[i] - stamps_s)
+    return wait
+
+
+def _percentiles(ms: np.ndarray) -> str:
+    return (f"p50 {np.percentile(ms, 50):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, "
+            f"max {ms.max():.1f} ms")
 
 
 if __name__ == "__main__":

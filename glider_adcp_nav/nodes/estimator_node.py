@@ -316,13 +316,14 @@ class EstimatorNode(InputNodeServices, Node):
             attitude_cov = np.eye(3) * config.default_attitude_std_rad ** 2
         up, up_var = self._depth_rate()
         self._publish_datum(state)
-        self._pub["current_profile"].publish(ros.profile_to_cloud(estimate.profile,
-                                                                  frame_id=frame))
-        self._pub["current_profile/table"].publish(ros.profile_to_table(estimate.profile))
+        # Odometry first: it is what a controller waits for; the profile can follow.
         self._pub["odometry"].publish(ros.state_to_odometry(
             state, frame_id=frame, child_frame_id=config.base_frame,
             depth_variance_m2=depth_var, attitude_covariance=attitude_cov,
             velocity_up_m_s=up, velocity_up_variance=up_var))
+        self._pub["current_profile"].publish(ros.profile_to_cloud(estimate.profile,
+                                                                  frame_id=frame))
+        self._pub["current_profile/table"].publish(ros.profile_to_table(estimate.profile))
         # Before any GPS fix: status NO_FIX and an unknown (huge) variance (the adapter).
         self._pub["fix"].publish(ros.state_to_navsatfix(state, frame_id=config.fix_frame,
                                                         depth_variance_m2=depth_var))

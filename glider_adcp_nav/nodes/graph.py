@@ -50,8 +50,9 @@ class GraphRun:
     nodes: tuple = NODE_NAMES
     #: node -> {"cpu_s", "peak_rss_mib"} read just before the processes were stopped
     process_usage: dict = field(default_factory=dict)
-    #: with run_graph(latency=True): odometry arrival - ensemble arrival per stamp (s)
-    odometry_latency_s: list = field(default_factory=list)
+    #: with run_graph(latency=True): {ensemble stamp s: odometry arrival - ensemble
+    #: arrival s}
+    odometry_latency_s: dict = field(default_factory=dict)
 
 
 def executable(name: str) -> str:
@@ -159,10 +160,11 @@ class _Monitor:
         sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the CDR header
         self.arrivals[topic].setdefault(sec * 1_000_000_000 + nanosec, now)
 
-    def latencies_s(self) -> list[float]:
-        """Output arrival minus input arrival, for the stamps seen on both (s)."""
+    def latencies_s(self) -> dict[float, float]:
+        """{stamp (s): output arrival minus input arrival (s)}, for the stamps seen on
+        both."""
         inp, out = (self.arrivals[t] for t in self._latency_topics)
-        return [out[k] - inp[k] for k in inp if k in out]
+        return {k * 1e-9: out[k] - inp[k] for k in inp if k in out}
 
     def _on_diag(self, msg):
         from msg_adapters import ros as adapters
@@ -328,7 +330,7 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
         usage = {n: process_usage(p.pid) for n, p in procs.items() if p.poll() is None}
         codes = stop_processes(procs)
         monitor_status = dict(monitor.status)
-        latencies = monitor.latencies_s() if latency else []
+        latencies = monitor.latencies_s() if latency else {}
         monitor.close()
     logs = {n: (log_dir / f"{n}.log").read_text() for n in procs}
     return GraphRun(recorded, counts, codes, logs, replay_wall, processing_wall,

@@ -114,11 +114,20 @@ def watch_dynamic_parameters(node: Node, get: Callable[[], ConfigBase],
 # --- topics: built from the table of docs/topics.md (msg_adapters.TOPICS) -----------------
 
 def topic_publisher(node: Node, topic: str, *, offered: bool = False):
-    """A publisher of `topic` with the type and QoS of msg_adapters.TOPICS."""
+    """A publisher of `topic` with the type and QoS of msg_adapters.TOPICS.
+
+    Without rclpy's default event handlers (incompatible QoS / type warnings): each is a
+    waitable the executor walks on every wake, and the eight publishers' 16 made a spin
+    of estimator_node cost 450 instead of 270 us, once per input message. A subscriber
+    with an incompatible QoS still reports it on its side (RViz, ``ros2 topic``); the
+    inputs keep theirs, since there the warning is this node's to give."""
+    from rclpy.event_handler import PublisherEventCallbacks
+
     from msg_adapters import TOPICS, ros
 
-    return node.create_publisher(ros.message_class(TOPICS[topic].msgtype), topic,
-                                 ros.qos_profile(topic, offered=offered))
+    return node.create_publisher(
+        ros.message_class(TOPICS[topic].msgtype), topic, ros.qos_profile(topic, offered=offered),
+        event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
 
 
 def topic_subscription(node: Node, topic: str, callback, *, overridable: bool = False):
