@@ -4,6 +4,7 @@
     .venv/bin/python bench/bench_postdive.py [--folds 5]   # the per-dive table
     .venv/bin/python bench/bench_postdive.py --shares      # what the i2-ss gap is made of
     .venv/bin/python bench/bench_postdive.py --lomo        # defaults by leave-one-mission-out CV
+    .venv/bin/python bench/bench_postdive.py --lomo-legs   # one profile or descent and ascent
     .venv/bin/python bench/bench_postdive.py --lomo-tune   # the same over --tune's grid
     .venv/bin/python bench/bench_postdive.py --heading     # heading reference by evidence
     .venv/bin/python bench/bench_postdive.py --peer        # ours vs the APL-UW defaults
@@ -29,6 +30,7 @@ import argparse
 import itertools
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +109,7 @@ SHARES = (
     ("ss time step 60 s (~inverse's nodes)", {"time_step_s": 60.0}, {}),
     ("ss acceleration psd 1e-3 (stiffer)", {"acceleration_psd_m2_s3": 1e-3}, {}),
     ("ss profile difference 0.01/bin", {"profile_difference_m_s": 0.01}, {}),
+    ("ss descent and ascent profiles", {"descent_ascent_profiles": True}, {}),
     ("inverse ocean smoothness 0.02", {}, {"ocean_smoothness_m_s": 0.02}),
     ("inverse glider smoothness 0.2", {}, {"glider_smoothness_m_s": 0.2}),
     ("inverse descent-ascent prior 0.03", {}, {"profile_difference_m_s": 0.03}),
@@ -124,8 +127,8 @@ def shares(folds: int, prefix: str = "p17101") -> None:
     for label, ss_kw, inv_kw in SHARES:
         cells = [label]
         for _, record in recs:
-            ss_cfg = StateSpaceConfig() if ss_kw is None \
-                else StateSpaceConfig(**{**PREVIOUS_STATESPACE, **ss_kw})
+            ss_cfg = StateSpaceConfig() if ss_kw is None else StateSpaceConfig(
+                **{**PREVIOUS_STATESPACE, "descent_ascent_profiles": False, **ss_kw})
             if inv_kw is None:
                 inv, method, inv_cfg = solve_inverse(record), "inverse", InverseConfig()
             else:
@@ -182,6 +185,38 @@ def lomo_tune(folds: int) -> None:
         grid = cv.TUNE_GRID[method]
         default = StateSpaceConfig() if method == "statespace" else InverseConfig()
         lomo(folds, method, grid, {n: getattr(default, n) for n in grid})
+
+
+def lomo_legs(folds: int) -> None:
+    """LOMO of the state space with one profile against descent and ascent profiles
+    (`descent_ascent_profiles`), and each one's per-leg profile RMSE on the simulator."""
+    from glider_adcp_nav.estimators import skill
+    from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+    lomo(folds, "statespace", {"descent_ascent_profiles": (False, True)},
+         {"descent_ascent_profiles": False})
+    print("\nsimulator, per-leg profile RMSE (m/s; one profile scored against each leg's "
+          "truth), seeds 1-3:")
+    for scenario in ("paper_like", "strong_shear", "turning", "tidal", "realtime_subset",
+                     "leg_model_error"):
+        sims = [simulate_dive(load_scenario(scenario), seed) for seed in (1, 2, 3)]
+        cells = [scenario]
+        for name, solve in (("inverse2", solve_two_profile_inverse),
+                            ("one", lambda r: solve_state_space(r, StateSpaceConfig(
+                                descent_ascent_profiles=False))),
+                            ("legs", solve_state_space)):
+            rmse = [skill.profile_rmse(_as_legs(solve(sim.record).profiles), sim.truth)
+                    for sim in sims]
+            cells.append(f"{name} {np.mean(rmse):.4f}")
+        print("  ".join(cells), flush=True)
+
+
+def _as_legs(profiles):
+    """A one-profile solution's profile as both legs (scored against each leg's truth)."""
+    if len(profiles) == 2:
+        return profiles
+    p = profiles[0]
+    return (replace(p, label="descent"), replace(p, label="ascent"))
 
 
 def surfacing_error_m(record, solve) -> float:
@@ -308,7 +343,8 @@ def irls(_folds: int) -> None:
 
 #: The modes (--name: what it prints); no mode: the per-dive trust table.
 MODES = {"shares": shares, "lomo": lomo, "heading": heading, "peer": peer,
-         "simulator": simulator, "lomo-tune": lomo_tune, "irls": irls}
+         "simulator": simulator, "lomo-tune": lomo_tune, "irls": irls,
+         "lomo-legs": lomo_legs}
 
 
 def main() -> None:

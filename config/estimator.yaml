@@ -168,6 +168,17 @@
       # point): a flight model whose error depends on the pitch (batch only; the sliding
       # window keeps one scale). Default: false
       ttw_scale_per_leg: false
+      # one profile (the ascent is not known before the window reaches it). Default: false
+      descent_ascent_profiles: false
+      # two profiles: prior std of descent minus ascent at the top of the dive (the
+      # two-profile inverse's profile_difference_m_s) [m/s]. Default: 0.1
+      leg_difference_m_s: 0.1
+      # two profiles: std of descent minus ascent near the deepest glider depth [m/s].
+      # Default: 0.005
+      leg_bottom_match_m_s: 0.005
+      # two profiles: depth range above the deepest glider depth where they agree [m].
+      # Default: 20.0
+      leg_bottom_match_range_m: 20.0
       # prior on the first node's position (0 +- this): a placeholder that only matters when
       # no GPS fix anchors the track [m]. Default: 10000.0
       initial_position_std_m: 10000.0

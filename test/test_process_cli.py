@@ -36,7 +36,7 @@ def bag_and_truth(sim, tmp_path_factory):
 
 
 @pytest.mark.parametrize("method,n_profiles", [("inverse", 1), ("inverse2", 2),
-                                               ("statespace", 1)])
+                                               ("statespace", 2)])
 @pytest.mark.slow
 def test_process_writes_cf_product_summary_and_plot(bag_and_truth, tmp_path, capsys,
                                                     method, n_profiles):

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from glider_adcp_nav.estimators.consistency import consistency
 from glider_adcp_nav.estimators.inverse import solve_inverse, solve_two_profile_inverse
 from glider_adcp_nav.estimators.result import SolutionStatus
-from glider_adcp_nav.estimators.statespace import solve_state_space
+from glider_adcp_nav.estimators.statespace import StateSpaceConfig, solve_state_space
 from glider_adcp_nav.io.apl_uw import (
     apl_uw_inverse_config,
     profile_rms_difference,
@@ -98,11 +99,13 @@ def test_glider_speeds_are_plausible(dives, solutions):
     assert not bad, f"implausible glider speeds: {bad}"
 
 
-def test_methods_agree_on_the_dive_averaged_profile(dives, solutions):
-    """The one-profile inverse and the state-space smoother solve the same model."""
-    for f, _dive in dives:
-        a = solutions[(f.name, "inverse")].profile("combined")
-        b = solutions[(f.name, "statespace")].profile("combined")
+def test_methods_agree_on_the_dive_averaged_profile(dives):
+    """The one-profile inverse and the one-profile state-space smoother solve the same
+    model."""
+    one = StateSpaceConfig(descent_ascent_profiles=False)
+    for f, dive in dives:
+        a = solve_inverse(dive.record).profile("combined")
+        b = solve_state_space(dive.record, one).profile("combined")
         za = a.depth_m[a.observation_count > 0]
         zb = b.depth_m[b.observation_count > 0]
         lo, hi = max(za.min(), zb.min()), min(za.max(), zb.max())
@@ -114,6 +117,27 @@ def test_methods_agree_on_the_dive_averaged_profile(dives, solutions):
         # measured <= 0.17 m/s (different grids, 2 m vs 5 m, and priors); 0.25 m/s,
         # about the current speed itself, means the two no longer solve the same problem
         assert np.sqrt(np.mean(d ** 2)) < 0.25, f.name
+
+
+#: The paper's check, inverse2 against the state space (profile RMS, m/s), measured with
+#: `bench/bench_postdive.py` (docs/seaglider.md, the trust table).
+MEASURED_CONSISTENCY = {
+    "p1710100.nc": 0.073, "p1710101.nc": 0.034, "p1710102.nc": 0.047,
+    "p1710001.nc": 0.024, "p1710002.nc": 0.026, "p1710003.nc": 0.019,
+    "p1710004.nc": 0.032, "p1710005.nc": 0.036, "p2650001.nc": 0.052,
+    "p2650002.nc": 0.011, "p2650003.nc": 0.014, "p2650004.nc": 0.013,
+    "p2650005.nc": 0.015,
+}
+
+
+def test_inverse2_and_state_space_agree_as_measured(dives, solutions):
+    # Each dive's figure may not grow past 1.25 x measured + 0.01 m/s; with one profile in
+    # the state space (before its descent and ascent profiles) p1710100 read 0.119.
+    for f, dive in dives:
+        c = consistency(solutions[(f.name, "inverse2")], solutions[(f.name, "statespace")],
+                        dive.record.submerged_interval_s)
+        bound = 1.25 * MEASURED_CONSISTENCY[f.name] + 0.01
+        assert c["consistency_profile_rms_m_s"] < bound, (f.name, c)
 
 
 @pytest.mark.slow

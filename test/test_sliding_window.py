@@ -275,6 +275,7 @@ def test_estimate_needs_data_and_config_errors():
                           ({"max_window_states": 0}, "max_window_states"),
                           ({"max_window_states": True}, "max_window_states"),
                           ({"robust": True}, "robust"),
+                          ({"descent_ascent_profiles": True}, "descent_ascent_profiles"),
                           ({"adcp_cell_noise_m_s": 0.0}, "adcp_cell_noise_m_s")):
         with pytest.raises(ConfigError, match=name):
             SlidingWindowConfig(**changes)

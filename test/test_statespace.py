@@ -86,8 +86,9 @@ def solution(dive):
 def test_recovers_truth_and_beats_dead_reckoning(dive, solution):
     sol, truth = solution, dive.truth
     assert sol.method == "statespace" and sol.status is SolutionStatus.OK
+    assert [p.label for p in sol.profiles] == ["descent", "ascent"]  # the default
     p = sol.profiles[0]
-    assert p.label == "combined" and np.isfinite(p.velocity_east_m_s).sum() >= 20
+    assert np.isfinite(p.velocity_east_m_s).sum() >= 20
     rmse = profile_rmse(sol, truth)
     # Posterior std of the bins is ~0.04 m/s at the default noise levels; 0.05 m/s is
     # about 1.3 sigma of the mean bin and 1/3 of the surface current.
@@ -121,15 +122,18 @@ def test_positions_within_their_uncertainty(dive, solution):
     assert np.mean(np.abs(z) < 2.6) > 0.9
 
 
-@pytest.mark.parametrize("anomaly_std, part_nodes", [(0.0, None), (0.05, None), (0.05, 25)])
-def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, monkeypatch):
-    # With and without the current anomaly b (3 or 2 complex unknowns per time node), and
-    # with the chain cut into parts of 25 nodes (separators in the dense block).
+@pytest.mark.parametrize("anomaly_std, part_nodes, legs", [
+    (0.0, None, True), (0.05, None, True), (0.05, 25, True), (0.05, None, False)])
+def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, legs, monkeypatch):
+    # With and without the current anomaly b (3 or 2 complex unknowns per time node),
+    # with the chain cut into parts of 25 nodes (separators in the dense block), with
+    # descent and ascent profiles (dense block [u_o, a, u_o ascent]) and with one.
     # Every position std exact (position_std_max_points=0) to compare with the dense inverse.
     if part_nodes is not None:
         monkeypatch.setattr(statespace, "PART_NODES", part_nodes)
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
-    config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0)
+    config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0,
+                              descent_ascent_profiles=legs)
     ns = state_size(config)
     system = state_space_system(sim.record, config)
     a = system.design.toarray()
@@ -142,16 +146,21 @@ def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, monkeypa
     np.testing.assert_allclose(sol.track.east_m, x[0:ns * k:ns].real, atol=1e-6)
     np.testing.assert_allclose(sol.track.north_m, x[0:ns * k:ns].imag, atol=1e-6)
     np.testing.assert_allclose(sol.track.velocity_otg_east_m_s, x[1:ns * k:ns].real, atol=1e-9)
-    p = sol.profiles[0]
-    ok = np.isfinite(p.velocity_east_m_s)
-    np.testing.assert_allclose(p.velocity_east_m_s[ok], x[ns * k:-1].real[ok], atol=1e-9)
-    np.testing.assert_allclose(p.velocity_north_m_s[ok], x[ns * k:-1].imag[ok], atol=1e-9)
     var = np.diag(cov).real
     np.testing.assert_allclose(sol.track.east_std_m, np.sqrt(var[0:ns * k:ns]), rtol=1e-7)
-    np.testing.assert_allclose(p.std_east_m_s[ok], np.sqrt(var[ns * k:-1][ok]), rtol=1e-7)
-    a_hat = x[-1]
-    assert sol.ttw_scale == pytest.approx(abs(a_hat), abs=1e-9)
-    assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[-1]), rel=1e-7)
+    nj = system.depth_nodes.size
+    scale = ns * k + nj
+    starts = [ns * k, scale + 1] if legs else [ns * k]
+    assert len(sol.profiles) == len(starts)
+    for p, first in zip(sol.profiles, starts):
+        ok = np.isfinite(p.velocity_east_m_s)
+        u = x[first:first + nj]
+        np.testing.assert_allclose(p.velocity_east_m_s[ok], u.real[ok], atol=1e-9)
+        np.testing.assert_allclose(p.velocity_north_m_s[ok], u.imag[ok], atol=1e-9)
+        np.testing.assert_allclose(p.std_east_m_s[ok],
+                                   np.sqrt(var[first:first + nj][ok]), rtol=1e-7)
+    assert sol.ttw_scale == pytest.approx(abs(x[scale]), abs=1e-9)
+    assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[scale]), rel=1e-7)
 
 
 @pytest.mark.parametrize("changes, field", [
@@ -433,13 +442,16 @@ def test_calibrated_with_a_time_varying_current():
     prof, pos, _ = _coverage_and_rmse(load_scenario("realtime_subset").replace(
         max_depth_m=250.0), range(3000, 3020), StateSpaceConfig())
     assert 0.90 < prof < 0.99 and 0.90 < pos < 0.99, (prof, pos)
-    # Without it (sigma_b = 0, the current perfectly known in time) the paper-like dive's
-    # positions are over-confident (coverage measured 0.63 over these seeds, 0.98 with
-    # b) and less accurate (RMSE 37 m vs 25 m); 0.8 and 0.9 sit between them.
+    # With one profile and without b (sigma_b = 0, the current perfectly known in time)
+    # the paper-like dive's positions are over-confident (coverage measured 0.63 over
+    # these seeds, 0.98 with b) and less accurate (RMSE 37 m vs 25 m); 0.8 and 0.9 sit
+    # between them. (Descent and ascent profiles, the default, hold part of the change
+    # themselves: 0.96 without b.)
     paper = load_scenario("paper_like").replace(max_depth_m=300.0)
-    _, pos_on, rmse_on = _coverage_and_rmse(paper, range(3000, 3006), StateSpaceConfig())
+    one = StateSpaceConfig(descent_ascent_profiles=False)
+    _, pos_on, rmse_on = _coverage_and_rmse(paper, range(3000, 3006), one)
     _, pos_off, rmse_off = _coverage_and_rmse(paper, range(3000, 3006),
-                                              StateSpaceConfig(current_anomaly_std_m_s=0.0))
+                                              one.replace(current_anomaly_std_m_s=0.0))
     assert pos_off < 0.8 and pos_on > 0.9, (pos_off, pos_on)
     assert rmse_on < 0.9 * rmse_off, (rmse_on, rmse_off)
 

@@ -121,22 +121,24 @@ def handover_from_solutions(inverse, statespace, method: str = "statespace",
 def prior_from_solutions(inverse, statespace, method: str = "statespace",
                          time_s: float | None = None) -> CurrentProfile:
     """The profile labelled "prior": the state-space smoother's combined profile, or
-    (``method="inverse2"``) the inverse-variance mean of the descent and ascent profiles.
+    (``method="inverse2"``, or a state space with descent and ascent profiles) the
+    inverse-variance mean of the descent and ascent profiles.
 
     A bin that only one of descent/ascent constrains takes that one's value and std.
     `time_s` (the surfacing fix that ended the dive) stamps the prior when later than
     the solution's own time: the estimator node applies the prior after the samples up
     to its stamp, so it must not precede the fix.
     """
-    if method == "statespace":
-        source = statespace.profiles[0]
+    if method not in ("statespace", "inverse2"):
+        raise ValueError(f"unknown prior method {method!r}")
+    legs = inverse if method == "inverse2" else statespace
+    if len(legs.profiles) == 1:
+        source = legs.profiles[0]
         stamp = source.time_s if time_s is None else max(source.time_s, time_s)
         return CurrentProfile(stamp, source.depth_m, source.velocity_east_m_s,
                               source.velocity_north_m_s, source.std_east_m_s,
                               source.std_north_m_s, source.observation_count, label="prior")
-    if method != "inverse2":
-        raise ValueError(f"unknown prior method {method!r}")
-    down, up = inverse.profile("descent"), inverse.profile("ascent")
+    down, up = legs.profile("descent"), legs.profile("ascent")
     components = []
     for vel, std in (("velocity_east_m_s", "std_east_m_s"),
                      ("velocity_north_m_s", "std_north_m_s")):

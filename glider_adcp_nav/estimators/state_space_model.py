@@ -106,6 +106,7 @@ between them, as the global inverse does.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,6 +166,23 @@ class StateSpaceConfig(ConfigBase):
         False, "one complex TTW scale for the descent and another for the ascent (split "
                "at the deepest point): a flight model whose error depends on the pitch "
                "(batch only; the sliding window keeps one scale)")
+    descent_ascent_profiles: bool = setting(
+        True, "a profile for the descent and another for the ascent (split at the "
+               "deepest point), tied like the two-profile inverse's: equal within "
+               "leg_bottom_match_range_m of the bottom, their difference a random walk up "
+               "from there reaching leg_difference_m_s at the top (batch only). Chosen "
+               "by leave-one-mission-out CV on the shared real dives (every fold chooses "
+               "it) and by the per-leg profile RMSE on the simulator: docs/method.md "
+               "section 13")
+    leg_difference_m_s: float = setting(
+        0.1, "two profiles: prior std of descent minus ascent at the top of the dive "
+             "(the two-profile inverse's profile_difference_m_s)", "m/s")
+    leg_bottom_match_m_s: float = setting(
+        0.005, "two profiles: std of descent minus ascent near the deepest glider depth",
+        "m/s")
+    leg_bottom_match_range_m: float = setting(
+        20.0, "two profiles: depth range above the deepest glider depth where they agree",
+        "m")
     initial_position_std_m: float = setting(
         1.0e4, "prior on the first node's position (0 +- this): a placeholder that only "
                "matters when no GPS fix anchors the track", "m")
@@ -217,6 +235,10 @@ class StateSpaceConfig(ConfigBase):
         self.check("robust", isinstance(self.robust, bool), "must be true or false")
         self.check("ttw_scale_per_leg", isinstance(self.ttw_scale_per_leg, bool),
                    "must be true or false")
+        self.check("descent_ascent_profiles", isinstance(self.descent_ascent_profiles, bool),
+                   "must be true or false")
+        self.check_positive("leg_difference_m_s", "leg_bottom_match_m_s",
+                            "leg_bottom_match_range_m")
         self.check_integer("position_std_max_points")
         self.check_integer("robust_max_iterations", minimum=1)
         if self.max_depth_m:
@@ -231,8 +253,52 @@ class StateSpaceConfig(ConfigBase):
 
 def profile_unknowns(config: StateSpaceConfig, n_depth_nodes: int) -> int:
     """Unknowns of the dense block: u_o on the depth nodes, a (column J), with the
-    surface layer on w (column J + 1), with a scale per leg the ascent's a (last)."""
+    surface layer on w (column J + 1), with a scale per leg the ascent's a, then with
+    descent and ascent profiles the ascent's u_o (`ascent_profile_column`; u_o above
+    is then the descent's)."""
+    return ascent_profile_column(config, n_depth_nodes) \
+        + n_depth_nodes * bool(getattr(config, "descent_ascent_profiles", False))
+
+
+def ascent_profile_column(config: StateSpaceConfig, n_depth_nodes: int) -> int:
+    """First dense column of the ascent's profile (with `descent_ascent_profiles`)."""
     return n_depth_nodes + (config.surface_layer_std_m_s > 0) + n_scales(config)
+
+
+def on_ascent_profile(block: RowBlock, ascent_rows, n_depth_nodes: int,
+                      first_column: int) -> RowBlock:
+    """`block` with the profile terms (columns < J) of its rows where `ascent_rows`
+    (bool per row) moved to the ascent's profile, starting at `first_column`."""
+    ascent = np.broadcast_to(np.asarray(ascent_rows, bool), (block.n_rows,))
+    move = ascent[block.p_row] & (block.p_col < n_depth_nodes)
+    return RowBlock(block.n_rows, block.s_row, block.s_col, block.s_val, block.p_row,
+                    np.where(move, block.p_col + first_column, block.p_col), block.p_val,
+                    block.rhs)
+
+
+def leg_tie_rows(config: StateSpaceConfig, depth_nodes, max_depth_m: float) -> RowBlock:
+    """Descent minus ascent, d = u_o - u_o^asc (the two-profile inverse's rows 5): 0 +-
+    leg_bottom_match_m_s at the nodes within leg_bottom_match_range_m of the deepest
+    glider depth; a random walk up from there, d(z_{j+1}) - d(z_j) = 0 +-
+    leg_difference_m_s sqrt(dz / H)."""
+    nj = depth_nodes.size
+    a0 = ascent_profile_column(config, nj)
+    dz = config.depth_bin_m
+    bottom = np.flatnonzero((depth_nodes >= max_depth_m - config.leg_bottom_match_range_m)
+                            & (depth_nodes <= max_depth_m + dz))
+    sm = config.leg_bottom_match_m_s
+    nb = bottom.size
+    r = np.arange(nb)
+    rows, cols, vals = [r, r], [bottom, a0 + bottom], [np.full(nb, 1 / sm), np.full(nb, -1 / sm)]
+    step = config.leg_difference_m_s * math.sqrt(dz / max(max_depth_m, dz))
+    j = np.arange(nj - 1)
+    r = nb + j
+    rows += [r, r, r, r]
+    cols += [j, a0 + j, j + 1, a0 + j + 1]
+    vals += [np.full(nj - 1, 1 / step), np.full(nj - 1, -1 / step),
+             np.full(nj - 1, -1 / step), np.full(nj - 1, 1 / step)]
+    return _block(nb + nj - 1, p=(np.concatenate(rows), np.concatenate(cols),
+                                  np.concatenate(vals)))
 
 
 def state_size(config: StateSpaceConfig) -> int:

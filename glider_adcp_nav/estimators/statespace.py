@@ -37,11 +37,14 @@ from .state_space_model import (
     adcp_bin_counts,
     adcp_rows,
     anomaly_process,
+    ascent_profile_column,
     first_node_rows,
     gps_rows,
     gps_usable,
+    leg_tie_rows,
     n_scales,
     node_times,
+    on_ascent_profile,
     prior_profile_moments,
     process_rows,
     profile_depth_nodes,
@@ -81,6 +84,7 @@ class _Assembly:
     dropped: dict
     gps_time_s: np.ndarray
     adcp_ensemble: np.ndarray  # the record's ensemble index of each ADCP row
+    leg_bin_counts: tuple = ()  # with descent and ascent profiles: the counts per leg
 
 
 def _latest_at_or_before(times: np.ndarray, values: np.ndarray, t):
@@ -143,6 +147,17 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     node_of = lambda t: np.searchsorted(node_t, t, side="right") - 1  # noqa: E731
 
     ns = state_size(config)
+    legs = config.descent_ascent_profiles
+    a0 = ascent_profile_column(config, nodes_z.size)
+    bottom = record.bottom_time_s if legs else math.inf
+
+    def leg_rows(block, times):
+        """Rows of samples after the bottom moved onto the ascent's profile."""
+        if not legs:
+            return block
+        return on_ascent_profile(block, grids.split_descent_ascent(times, bottom),
+                                 nodes_z.size, a0)
+
     blocks = [first_node_rows(config)]
     if node_t.size > 1:
         blocks.append(process_rows(np.arange(node_t.size - 1), np.arange(1, node_t.size),
@@ -164,9 +179,11 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         if nodes.size:
             i = np.searchsorted(record.depth_time_s, node_t[nodes], side="left") - 1
             z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
-            blocks.append(surface_drift_rows(nodes, z, nodes_z, sigma, ns, layer))
+            blocks.append(leg_rows(surface_drift_rows(nodes, z, nodes_z, sigma, ns, layer),
+                                   node_t[nodes]))
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
+    leg_counts = (counts, counts) if legs else ()
     n_cells = 0
     ens_idx = np.zeros(0, np.int64)
     if ens_keep.any():
@@ -175,18 +192,23 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         ua = record.cell_velocity_east_m_s[ens_idx, cell_idx] \
             + 1j * record.cell_velocity_north_m_s[ens_idx, cell_idx]
         adcp_block = len(blocks)
-        blocks.append(adcp_rows(node_of(ens_t[ens_idx]), z, ua, nodes_z,
-                                config.adcp_cell_noise_m_s, ns))
+        blocks.append(leg_rows(adcp_rows(node_of(ens_t[ens_idx]), z, ua, nodes_z,
+                                         config.adcp_cell_noise_m_s, ns), ens_t[ens_idx]))
         counts = adcp_bin_counts(nodes_z, z)
         n_cells = z.size
+        if legs:
+            rising = grids.split_descent_ascent(ens_t[ens_idx], bottom)
+            leg_counts = (adcp_bin_counts(nodes_z, z[~rising]),
+                          adcp_bin_counts(nodes_z, z[rising]))
     if ttw_keep.any():
         up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
         leg = 0
         if config.ttw_scale_per_leg:
             leg = grids.split_descent_ascent(ttw_t[ttw_keep], record.bottom_time_s)
-        blocks.append(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep], up[ttw_keep],
-                               nodes_z, config.ttw_model_error_m_s, ns,
-                               config.surface_layer_std_m_s > 0, leg))
+        blocks.append(leg_rows(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep],
+                                        up[ttw_keep], nodes_z, config.ttw_model_error_m_s,
+                                        ns, config.surface_layer_std_m_s > 0, leg),
+                               ttw_t[ttw_keep]))
     if gps_keep.any():
         fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
         east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
@@ -195,9 +217,13 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma, ns))
     profile_prior = prior_profile_moments(config, nodes_z, prior, float(node_t[0]))
     blocks.append(profile_prior_rows(config, profile_prior))
+    if legs:  # the ascent's own prior (the same one), and the tie between the legs
+        blocks.append(on_ascent_profile(profile_prior_rows(config, profile_prior, False),
+                                        True, nodes_z.size, a0))
+        blocks.append(leg_tie_rows(config, nodes_z, record.max_depth_m))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
                      counts, profile_prior.has, plane, int(gps_keep.sum()), dropped,
-                     gps_t[gps_keep], ens_idx)
+                     gps_t[gps_keep], ens_idx, leg_counts)
 
 
 def _stack_blocks(blocks, n_states: int, n_profile: int, ns: int = 2):
@@ -288,7 +314,11 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     problem, sol, row_weight, iterations = _fit(problem, a, d, adcp_rows_, config)
     x = _full_solution(sol, a.shape[1], n_state + scale_columns(config, nj))
     # (circular noise: east and north variances are equal; the east ones are used)
+    # (shared numbering, the scales taken out: u_o, w with the surface layer, then the
+    # ascent's u_o with descent and ascent profiles)
     var_profile = sol.variance(n_state + np.arange(n_prof - n_scales(config)))[:, 0]
+    legs = config.descent_ascent_profiles
+    a0 = ascent_profile_column(config, nj)
     # (a fix may share the node just before it: samples close in time share a node)
     fix_nodes = np.searchsorted(asm.node_time_s, asm.gps_time_s, "right") - 1
     exact = grids.exact_std_nodes(k, fix_nodes, config.position_std_max_points)
@@ -302,6 +332,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
     anomaly = x_states[2::n_per] if n_per == 3 else np.zeros(k, complex)
     q = n_scales(config)
     u_o = x[n_per * k:n_per * k + nj]
+    u_asc = x[n_per * k + a0:n_per * k + a0 + nj] if legs else u_o
     scales = x[n_per * k + scale_columns(config, nj)]
     # the reported scale: the legs' scales weighted by their TTW samples
     leg_weight = np.array([1.0]) if q == 1 else np.array(
@@ -309,21 +340,34 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
          np.sum(record.ttw_time_s > record.bottom_time_s)], float)
     scale = complex(leg_weight @ scales / max(leg_weight.sum(), 1.0))
     glider_z = record.glider_depth_at(asm.node_time_s)
-    ttw = vel - anomaly - np.interp(glider_z, nodes_z, u_o.real) \
-        - 1j * np.interp(glider_z, nodes_z, u_o.imag)
+    rising = grids.split_descent_ascent(asm.node_time_s, record.bottom_time_s) if legs \
+        else np.zeros(k, bool)
+    water = np.where(rising, _at_depth(nodes_z, u_asc, glider_z),
+                     _at_depth(nodes_z, u_o, glider_z))
+    ttw = vel - anomaly - water
     track = Track(time_s=asm.node_time_s, glider_depth_m=glider_z,
                   east_m=pos.real, north_m=pos.imag, east_std_m=pos_std, north_std_m=pos_std,
                   velocity_otg_east_m_s=vel.real, velocity_otg_north_m_s=vel.imag,
                   velocity_ttw_east_m_s=ttw.real, velocity_ttw_north_m_s=ttw.imag)
 
-    constrained = (asm.bin_counts > 0) | asm.prior_has
-    prof_std = np.sqrt(np.maximum(var_profile[:nj], 0.0))
-    nan = np.where(constrained, 1.0, np.nan)
-    profile = CurrentProfile(
-        time_s=float(asm.node_time_s[-1]), depth_m=nodes_z,
-        velocity_east_m_s=u_o.real * nan, velocity_north_m_s=u_o.imag * nan,
-        std_east_m_s=prof_std * nan, std_north_m_s=prof_std * nan,
-        observation_count=asm.bin_counts, label="combined")
+    def leg_profile(u, var, counts, label, time_s=float(asm.node_time_s[-1])):
+        nan = np.where((counts > 0) | asm.prior_has, 1.0, np.nan)
+        std = np.sqrt(np.maximum(var, 0.0))
+        return CurrentProfile(
+            time_s=time_s, depth_m=nodes_z,
+            velocity_east_m_s=u.real * nan, velocity_north_m_s=u.imag * nan,
+            std_east_m_s=std * nan, std_north_m_s=std * nan, observation_count=counts,
+            label=label)
+
+    if legs:
+        asc = nj + (config.surface_layer_std_m_s > 0)  # (shared numbering, see above)
+        # (stamped at the end of its leg: the descent's at the bottom)
+        profiles = (leg_profile(u_o, var_profile[:nj], asm.leg_bin_counts[0], "descent",
+                                float(record.bottom_time_s)),
+                    leg_profile(u_asc, var_profile[asc:asc + nj], asm.leg_bin_counts[1],
+                                "ascent"))
+    else:
+        profiles = (leg_profile(u_o, var_profile[:nj], asm.bin_counts, "combined"),)
 
     residual = a @ x - d
     adcp_res = residual[adcp_rows_]
@@ -346,12 +390,12 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         if not closed:
             status = SolutionStatus.NO_POST_DIVE_FIX
     if asm.n_obs_cells == 0:
-        profile = CurrentProfile(time_s=profile.time_s, depth_m=nodes_z,
-                                 velocity_east_m_s=np.full(nodes_z.size, np.nan),
-                                 velocity_north_m_s=np.full(nodes_z.size, np.nan),
-                                 std_east_m_s=np.full(nodes_z.size, np.nan),
-                                 std_north_m_s=np.full(nodes_z.size, np.nan),
-                                 observation_count=asm.bin_counts, label="combined")
+        nan = np.full(nodes_z.size, np.nan)
+        profiles = tuple(CurrentProfile(time_s=p.time_s, depth_m=nodes_z,
+                                        velocity_east_m_s=nan, velocity_north_m_s=nan,
+                                        std_east_m_s=nan, std_north_m_s=nan,
+                                        observation_count=p.observation_count,
+                                        label=p.label) for p in profiles)
     diagnostics = {"n_time_nodes": float(k), "n_depth_nodes": float(nodes_z.size),
                    "n_gps_fixes_used": float(asm.n_gps),
                    # (real components: a whitened complex row has E|r|^2 = 2, as the
@@ -371,7 +415,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
                            surface_layer_std_m_s=float(math.sqrt(max(var_profile[nj],
                                                                      0.0))))
     return DiveSolution(
-        method="statespace", profiles=(profile,), track=track,
+        method="statespace", profiles=profiles, track=track,
         datum_latitude_deg=asm.plane.datum_latitude_deg if asm.plane else math.nan,
         datum_longitude_deg=asm.plane.datum_longitude_deg if asm.plane else math.nan,
         # (the heading offset is the model's direction minus the true one)
@@ -379,6 +423,11 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         adcp_residual_rms_m_s=adcp_rms, n_ensembles=asm.n_ensembles,
         n_observations=asm.n_obs_cells, solve_seconds=time.perf_counter() - started,
         status=status, settings=config.to_dict(), diagnostics=diagnostics)
+
+
+def _at_depth(depth_nodes, u, z) -> np.ndarray:
+    """The piecewise-linear profile `u` (complex) at depths z."""
+    return np.interp(z, depth_nodes, u.real) + 1j * np.interp(z, depth_nodes, u.imag)
 
 
 def _problem(asm: _Assembly, config: StateSpaceConfig):

@@ -36,6 +36,8 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
                "(calibrated on the simulator: bench/bench_sliding_window.py "
                "--calibration)", "m/s")
     robust: bool = setting(False, "plain least squares (the Huber loss is batch only)")
+    descent_ascent_profiles: bool = setting(
+        False, "one profile (the ascent is not known before the window reaches it)")
     acceleration_psd_m2_s3: float = setting(
         1e-2, "spectral density q of the white acceleration of the constant-velocity "
               "model (StateSpaceConfig): loose, so that the window follows the velocity "
@@ -119,10 +121,11 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
 
     def post_dive_config(self) -> StateSpaceConfig:
         """The post-dive smoother's settings for the hand-over: the batch's own
-        (GPS-anchored) defaults with this window's surface-layer unknown, so that the
-        hand-over carries a w of the same model."""
+        (GPS-anchored) defaults with this window's surface-layer unknown and its one
+        profile, so that the hand-over carries a w and a profile of the same model."""
         return StateSpaceConfig(surface_layer_std_m_s=self.post_dive_surface_layer_std_m_s
-                                if self.surface_layer_std_m_s > 0 else 0.0)
+                                if self.surface_layer_std_m_s > 0 else 0.0,
+                                descent_ascent_profiles=False)
 
     def __post_init__(self):
         super().__post_init__()
@@ -131,6 +134,9 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
         self.check("ttw_scale_per_leg", not self.ttw_scale_per_leg,
                    "the sliding window estimates one TTW scale (a leg's scale is not "
                    "known before its end)")
+        self.check("descent_ascent_profiles", not self.descent_ascent_profiles,
+                   "the sliding window estimates one profile (the ascent's is not known "
+                   "before the window reaches it)")
         self.check("max_depth_m", self.max_depth_m > 0,
                    "the window needs a fixed depth grid: give a depth > 0")
         self.check_limits()

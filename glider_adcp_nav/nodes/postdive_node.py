@@ -246,15 +246,15 @@ class PostDiveNode(InputNodeServices, Node):
             prior_in = self._solver_prior
         inverse = solve_two_profile_inverse(record, self.inverse_config)
         statespace = solve_state_space(record, self.statespace_config, prior=prior_in)
-        # The hand-over's model is navigate's (the window's post_dive_config: w on), so
-        # the vehicle's window starts from what `navigate` was validated with; dive/*
-        # keep the statespace.* model that `process` uses.
+        # The hand-over's model is navigate's (the window's post_dive_config: w on, one
+        # profile), so the vehicle's window starts from what `navigate` was validated
+        # with; dive/* keep the statespace.* model that `process` uses.
         layer = self.config.handover_surface_layer_std_m_s
-        handing = statespace
-        if layer > 0 and self.statespace_config.surface_layer_std_m_s == 0:
-            handing = solve_state_space(
-                record, replace(self.statespace_config, surface_layer_std_m_s=layer),
-                prior=prior_in)
+        handing_config = replace(self.statespace_config, descent_ascent_profiles=False)
+        if layer > 0 and handing_config.surface_layer_std_m_s == 0:
+            handing_config = replace(handing_config, surface_layer_std_m_s=layer)
+        handing = statespace if handing_config == self.statespace_config else \
+            solve_state_space(record, handing_config, prior=prior_in)
         for solution in (inverse, statespace, handing):
             trouble = untrustworthy_solution(solution)
             if trouble is not None:  # never published as ok, never the next prior
