@@ -13,6 +13,8 @@ from glider_adcp_nav.estimators.baselines import dead_reckon_model_only
 from glider_adcp_nav.estimators.result import SolutionStatus
 from glider_adcp_nav.estimators.state_space_model import (
     StateSpaceConfig,
+    ascent_profile_column,
+    leg_tie_rows,
     next_node_times,
     node_times,
     prior_profile_moments,
@@ -25,7 +27,7 @@ from glider_adcp_nav.estimators.statespace import (
 )
 from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import load_scenario, simulate_dive
-from glider_adcp_nav.types import AdcpEnsemble, GpsFix, TtwSample
+from glider_adcp_nav.types import AdcpEnsemble, CurrentProfile, GpsFix, TtwSample
 
 
 def small_scenario(**changes):
@@ -122,18 +124,23 @@ def test_positions_within_their_uncertainty(dive, solution):
     assert np.mean(np.abs(z) < 2.6) > 0.9
 
 
-@pytest.mark.parametrize("anomaly_std, part_nodes, legs", [
-    (0.0, None, True), (0.05, None, True), (0.05, 25, True), (0.05, None, False)])
-def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, legs, monkeypatch):
+@pytest.mark.parametrize("anomaly_std, part_nodes, legs, layer, per_leg", [
+    (0.0, None, True, 0.0, False), (0.05, None, True, 0.0, False),
+    (0.05, 25, True, 0.0, False), (0.05, None, False, 0.0, False),
+    (0.05, None, True, 0.1, True)])
+def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, legs, layer, per_leg,
+                                               monkeypatch):
     # With and without the current anomaly b (3 or 2 complex unknowns per time node),
     # with the chain cut into parts of 25 nodes (separators in the dense block), with
-    # descent and ascent profiles (dense block [u_o, a, u_o ascent]) and with one.
+    # descent and ascent profiles (dense block [u_o, a, (w), (a ascent), u_o ascent]) and
+    # with one, and with the surface layer w and a scale per leg.
     # Every position std exact (position_std_max_points=0) to compare with the dense inverse.
     if part_nodes is not None:
         monkeypatch.setattr(statespace, "PART_NODES", part_nodes)
     sim = simulate_dive(small_scenario(max_depth_m=40.0, descent_gap_depth_m=5.0), seed=3)
     config = StateSpaceConfig(current_anomaly_std_m_s=anomaly_std, position_std_max_points=0,
-                              descent_ascent_profiles=legs)
+                              descent_ascent_profiles=legs, surface_layer_std_m_s=layer,
+                              ttw_scale_per_leg=per_leg)
     ns = state_size(config)
     system = state_space_system(sim.record, config)
     a = system.design.toarray()
@@ -150,7 +157,7 @@ def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, legs, mo
     np.testing.assert_allclose(sol.track.east_std_m, np.sqrt(var[0:ns * k:ns]), rtol=1e-7)
     nj = system.depth_nodes.size
     scale = ns * k + nj
-    starts = [ns * k, scale + 1] if legs else [ns * k]
+    starts = [ns * k, ns * k + ascent_profile_column(config, nj)] if legs else [ns * k]
     assert len(sol.profiles) == len(starts)
     for p, first in zip(sol.profiles, starts):
         ok = np.isfinite(p.velocity_east_m_s)
@@ -159,8 +166,57 @@ def test_sparse_solution_equals_dense_solution(anomaly_std, part_nodes, legs, mo
         np.testing.assert_allclose(p.velocity_north_m_s[ok], u.imag[ok], atol=1e-9)
         np.testing.assert_allclose(p.std_east_m_s[ok],
                                    np.sqrt(var[first:first + nj][ok]), rtol=1e-7)
-    assert sol.ttw_scale == pytest.approx(abs(x[scale]), abs=1e-9)
+    if per_leg:
+        assert sol.diagnostics["ttw_scale_descent"] == pytest.approx(abs(x[scale]), abs=1e-9)
+    else:
+        assert sol.ttw_scale == pytest.approx(abs(x[scale]), abs=1e-9)
     assert sol.diagnostics["ttw_scale_std"] == pytest.approx(math.sqrt(var[scale]), rel=1e-7)
+    if layer:
+        w = scale + 1
+        assert complex(sol.diagnostics["surface_layer_east_m_s"],
+                       sol.diagnostics["surface_layer_north_m_s"]) == pytest.approx(x[w],
+                                                                                     abs=1e-9)
+        assert sol.diagnostics["surface_layer_std_m_s"] == pytest.approx(math.sqrt(var[w]),
+                                                                         rel=1e-7)
+
+
+def test_leg_tie_holds_the_legs_together_at_the_bottom_of_the_grid():
+    # Descent minus ascent is 0 +- 5 mm/s within 20 m of the deepest glider depth, or of
+    # the grid's last node when the grid stops above it (max_depth_m set): never unanchored.
+    config = StateSpaceConfig()
+    nodes = np.arange(0.0, 105.0, 5.0)
+    for dive_depth, anchored in ((100.0, nodes >= 80.0), (400.0, nodes >= 80.0),
+                                 (50.0, (nodes >= 30.0) & (nodes <= 55.0))):
+        block = leg_tie_rows(config, nodes, dive_depth)
+        bottom = np.isclose(np.abs(block.p_val), 1.0 / config.leg_bottom_match_m_s)
+        descent_cols = np.sort(block.p_col[bottom & (block.p_val > 0)])
+        np.testing.assert_array_equal(descent_cols, np.flatnonzero(anchored))
+        assert block.n_rows == anchored.sum() + nodes.size - 1
+
+
+def test_prior_from_a_two_leg_solution_is_their_mean_with_a_bounded_std():
+    # The hand-over from descent and ascent profiles: their inverse-variance mean; where
+    # both have a value its std is the fully correlated bound (the legs are tied at the
+    # bottom), between the smaller leg's std and the larger's; one leg alone gives its own.
+    from glider_adcp_nav.estimators.prior import prior_from_solutions
+
+    sim = simulate_dive(small_scenario(), seed=11)
+    sol = solve_state_space(sim.record)
+    down, up = sol.profile("descent"), sol.profile("ascent")
+    prior = prior_from_solutions(None, sol, "statespace", time_s=sol.track.time_s[-1] + 60)
+    assert prior.label == "prior" and prior.time_s == sol.track.time_s[-1] + 60
+    both = np.isfinite(down.velocity_east_m_s) & np.isfinite(up.velocity_east_m_s)
+    assert both.sum() >= 10
+    lo = np.minimum(down.std_east_m_s, up.std_east_m_s)[both]
+    hi = np.maximum(down.std_east_m_s, up.std_east_m_s)[both]
+    assert np.all(prior.std_east_m_s[both] >= lo - 1e-12)
+    assert np.all(prior.std_east_m_s[both] <= hi + 1e-12)
+    w = 1 / down.std_east_m_s[both] ** 2
+    w_up = 1 / up.std_east_m_s[both] ** 2
+    mean = (w * down.velocity_east_m_s[both] + w_up * up.velocity_east_m_s[both]) / (w + w_up)
+    np.testing.assert_allclose(prior.velocity_east_m_s[both], mean, atol=1e-12)
+    only_up = ~np.isfinite(down.velocity_east_m_s) & np.isfinite(up.velocity_east_m_s)
+    np.testing.assert_allclose(prior.velocity_east_m_s[only_up], up.velocity_east_m_s[only_up])
 
 
 @pytest.mark.parametrize("changes, field", [
@@ -530,3 +586,27 @@ def test_parts_of_the_chain_are_solved_apart(monkeypatch):
     sol = solve_state_space(sim.record)
     k = int(sol.diagnostics["n_time_nodes"])
     assert seen and len(seen[-1].parts) == round(k / 25)
+
+
+def test_a_prior_profile_counts_once_with_descent_and_ascent_profiles():
+    # A prior profile enters on the descent only; the ascent sees it through the tie.
+    # Far below this 120 m dive (no cell: the prior and the first differences alone) the
+    # descent's std is about the one-profile model's (measured 0.026 / 0.029 m/s) and the
+    # ascent's, loosely tied there, larger (0.083). With the prior on both legs the two
+    # legs read the same std (0.026), as two pieces of evidence.
+    sim = simulate_dive(small_scenario(), seed=11)
+    depth = np.arange(0.0, 305.0, 5.0)
+    prior = CurrentProfile(time_s=sim.record.depths[0].time_s - 600.0, depth_m=depth,
+                           velocity_east_m_s=np.full(depth.size, 0.1),
+                           velocity_north_m_s=np.zeros(depth.size),
+                           std_east_m_s=np.full(depth.size, 0.05),
+                           std_north_m_s=np.full(depth.size, 0.05),
+                           observation_count=np.ones(depth.size, int), label="prior")
+    config = StateSpaceConfig(max_depth_m=300.0, prior_drift_m_s_per_sqrt_h=0.0)
+    sol = solve_state_space(sim.record, config, prior=prior)
+    one = solve_state_space(sim.record, config.replace(descent_ascent_profiles=False),
+                            prior=prior).profile("combined")
+    down, up = sol.profile("descent"), sol.profile("ascent")
+    assert down.depth_m[-1] == one.depth_m[-1] == 300.0
+    assert 0.85 < down.std_east_m_s[-1] / one.std_east_m_s[-1] < 1.05
+    assert up.std_east_m_s[-1] > 1.5 * down.std_east_m_s[-1]

@@ -124,7 +124,9 @@ def prior_from_solutions(inverse, statespace, method: str = "statespace",
     (``method="inverse2"``, or a state space with descent and ascent profiles) the
     inverse-variance mean of the descent and ascent profiles.
 
-    A bin that only one of descent/ascent constrains takes that one's value and std.
+    A bin that only one of descent/ascent constrains takes that one's value and std;
+    where both do, the std is that of the weighted mean with the legs' errors fully
+    correlated (a bound: they share the data near the bottom and are tied there).
     `time_s` (the surfacing fix that ended the dive) stamps the prior when later than
     the solution's own time: the estimator node applies the prior after the samples up
     to its stamp, so it must not precede the fix.
@@ -147,8 +149,12 @@ def prior_from_solutions(inverse, statespace, method: str = "statespace",
         w = np.where(np.isfinite(v) & np.isfinite(s) & (s > 0), 1.0 / np.square(s), 0.0)
         total = w.sum(axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
-            mean = np.where(total > 0, (w * np.nan_to_num(v)).sum(axis=0) / total, np.nan)
-            sigma = np.where(total > 0, 1.0 / np.sqrt(total), np.nan)
+            share = w / total
+            mean = np.where(total > 0, (share * np.nan_to_num(v)).sum(axis=0), np.nan)
+            # The legs' errors are correlated (they share the data near the bottom and
+            # are tied there): the std of the weighted mean as if fully correlated, a
+            # bound (as if independent, 1 / sqrt(total), it read up to sqrt(2) too small).
+            sigma = np.where(total > 0, (share * np.nan_to_num(s)).sum(axis=0), np.nan)
         components += [mean, sigma]
     stamp = max(down.time_s, up.time_s, -math.inf if time_s is None else time_s)
     return CurrentProfile(stamp, down.depth_m, components[0],

@@ -15,7 +15,10 @@ Unknowns (complex):
                   is locally depth-uniform, so b_k is "the current anomaly around the
                   glider at t_k"; a third complex number per node, in the chain;
     u_o[j]        ocean velocity (m/s) at the depth nodes z_j = j * depth_bin_m,
-                  j = 0..J-1 (the profile is piecewise linear between nodes);
+                  j = 0..J-1 (the profile is piecewise linear between nodes); with
+                  `descent_ascent_profiles` (the batch's default) this is the descent's,
+                  and u_o^asc[j] the ascent's: the rows of every sample after the bottom
+                  time use u_o^asc, and `leg_tie_rows` tie the two (docs/method.md §5);
     a             complex TTW scale: a = s exp(i theta) multiplies the flight model's TTW
                   velocity (s = speed scale, theta = heading offset, counter-clockwise);
     w             (when surface_layer_std_m_s > 0) the surface-layer velocity: at the
@@ -279,13 +282,15 @@ def on_ascent_profile(block: RowBlock, ascent_rows, n_depth_nodes: int,
 def leg_tie_rows(config: StateSpaceConfig, depth_nodes, max_depth_m: float) -> RowBlock:
     """Descent minus ascent, d = u_o - u_o^asc (the two-profile inverse's rows 5): 0 +-
     leg_bottom_match_m_s at the nodes within leg_bottom_match_range_m of the deepest
-    glider depth; a random walk up from there, d(z_{j+1}) - d(z_j) = 0 +-
-    leg_difference_m_s sqrt(dz / H)."""
+    glider depth (or of the grid's last node, if shallower); a random walk up from
+    there, d(z_{j+1}) - d(z_j) = 0 +- leg_difference_m_s sqrt(dz / H)."""
     nj = depth_nodes.size
     a0 = ascent_profile_column(config, nj)
     dz = config.depth_bin_m
-    bottom = np.flatnonzero((depth_nodes >= max_depth_m - config.leg_bottom_match_range_m)
-                            & (depth_nodes <= max_depth_m + dz))
+    # (a grid shallower than the dive, `max_depth_m` set: the legs agree at its bottom)
+    deepest = min(max_depth_m, float(depth_nodes[-1]))
+    bottom = np.flatnonzero((depth_nodes >= deepest - config.leg_bottom_match_range_m)
+                            & (depth_nodes <= deepest + dz))
     sm = config.leg_bottom_match_m_s
     nb = bottom.size
     r = np.arange(nb)
@@ -348,8 +353,8 @@ def profile_depth_nodes(config: StateSpaceConfig, deepest_m: float = 0.0) -> np.
 @dataclass
 class RowBlock:
     """Whitened complex rows: state part (COO over ns*node + {0: p, 1: v, 2: b}, ns =
-    `state_size`), profile part
-    (COO over j = 0..J-1 for u_o, J for a) and right-hand side."""
+    `state_size`), profile part (COO over the dense block of `profile_unknowns`: j =
+    0..J-1 for u_o, J for a, ...) and right-hand side."""
 
     n_rows: int
     s_row: np.ndarray
@@ -553,8 +558,6 @@ def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
     (dense rows over those nodes); the other nodes get one row each."""
     mean, std = prior.mean, prior.std
     nj = mean.size
-    d = np.arange(nj - 1)
-    sd = config.profile_difference_m_s
     lone = np.flatnonzero(~prior.has) if prior.common_var > 0 else np.arange(nj)
     rows, cols, vals, rhs = [np.arange(lone.size)], [lone], [1.0 / std[lone]], \
         [mean[lone] / std[lone]]
@@ -569,13 +572,10 @@ def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
         vals.append(w[r, c])
         rhs.append(w @ mean[idx])
         n += idx.size
-    rows += [n + d, n + d]
-    cols += [d, d + 1]
-    vals += [np.full(nj - 1, -1.0 / sd), np.full(nj - 1, 1.0 / sd)]
-    rhs.append(np.zeros(nj - 1))
-    n += nj - 1
-    profile_block = _block(n, p=(np.concatenate(rows), np.concatenate(cols),
-                                 np.concatenate(vals)), rhs=np.concatenate(rhs))
+    profile_block = stack_row_blocks([
+        _block(n, p=(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)),
+               rhs=np.concatenate(rhs)),
+        profile_difference_rows(config, nj)])
     if not with_scale:
         return profile_block
     blocks = [profile_block] + [scalar_prior_rows(int(c), 1.0, config.ttw_scale_prior_std)
@@ -583,6 +583,15 @@ def profile_prior_rows(config: StateSpaceConfig, prior: ProfilePrior,
     if config.surface_layer_std_m_s > 0:
         blocks.append(scalar_prior_rows(nj + 1, 0.0, config.surface_layer_std_m_s))
     return stack_row_blocks(blocks)
+
+
+def profile_difference_rows(config: StateSpaceConfig, n_depth_nodes: int) -> RowBlock:
+    """(u_o[j+1] - u_o[j]) / profile_difference_m_s = 0, every pair of depth nodes."""
+    d = np.arange(n_depth_nodes - 1)
+    sd = config.profile_difference_m_s
+    return _block(d.size, p=(np.concatenate([d, d]), np.concatenate([d, d + 1]),
+                             np.concatenate([np.full(d.size, -1.0 / sd),
+                                             np.full(d.size, 1.0 / sd)])))
 
 
 def stack_row_blocks(blocks) -> RowBlock:

@@ -85,6 +85,7 @@ class _Assembly:
     gps_time_s: np.ndarray
     adcp_ensemble: np.ndarray  # the record's ensemble index of each ADCP row
     leg_bin_counts: tuple = ()  # with descent and ascent profiles: the counts per leg
+    descent_end_s: float = math.nan  # ... and the descent's last ensemble (its stamp)
 
 
 def _latest_at_or_before(times: np.ndarray, values: np.ndarray, t):
@@ -151,11 +152,13 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     a0 = ascent_profile_column(config, nodes_z.size)
     bottom = record.bottom_time_s if legs else math.inf
 
-    def leg_rows(block, times):
-        """Rows of samples after the bottom moved onto the ascent's profile."""
+    def leg_rows(block, nodes):
+        """The rows of `nodes` (one per row) after the bottom moved onto the ascent's
+        profile: split by the node's time, as the track's TTW velocity is (a sample
+        merged into the node just before the bottom stays on the descent)."""
         if not legs:
             return block
-        return on_ascent_profile(block, grids.split_descent_ascent(times, bottom),
+        return on_ascent_profile(block, grids.split_descent_ascent(node_t[nodes], bottom),
                                  nodes_z.size, a0)
 
     blocks = [first_node_rows(config)]
@@ -180,10 +183,11 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
             i = np.searchsorted(record.depth_time_s, node_t[nodes], side="left") - 1
             z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
             blocks.append(leg_rows(surface_drift_rows(nodes, z, nodes_z, sigma, ns, layer),
-                                   node_t[nodes]))
+                                   nodes))
     adcp_block = None
     counts = np.zeros(nodes_z.size, np.int64)
     leg_counts = (counts, counts) if legs else ()
+    descent_end_s = bottom
     n_cells = 0
     ens_idx = np.zeros(0, np.int64)
     if ens_keep.any():
@@ -192,23 +196,25 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         ua = record.cell_velocity_east_m_s[ens_idx, cell_idx] \
             + 1j * record.cell_velocity_north_m_s[ens_idx, cell_idx]
         adcp_block = len(blocks)
-        blocks.append(leg_rows(adcp_rows(node_of(ens_t[ens_idx]), z, ua, nodes_z,
-                                         config.adcp_cell_noise_m_s, ns), ens_t[ens_idx]))
+        cell_node = node_of(ens_t[ens_idx])
+        blocks.append(leg_rows(adcp_rows(cell_node, z, ua, nodes_z,
+                                         config.adcp_cell_noise_m_s, ns), cell_node))
         counts = adcp_bin_counts(nodes_z, z)
         n_cells = z.size
         if legs:
-            rising = grids.split_descent_ascent(ens_t[ens_idx], bottom)
+            rising = grids.split_descent_ascent(node_t[cell_node], bottom)
             leg_counts = (adcp_bin_counts(nodes_z, z[~rising]),
                           adcp_bin_counts(nodes_z, z[rising]))
+            descent_end_s = float(np.max(ens_t[ens_idx][~rising], initial=bottom))
     if ttw_keep.any():
         up = record.ttw_velocity_east_m_s + 1j * record.ttw_velocity_north_m_s
         leg = 0
         if config.ttw_scale_per_leg:
             leg = grids.split_descent_ascent(ttw_t[ttw_keep], record.bottom_time_s)
-        blocks.append(leg_rows(ttw_rows(node_of(ttw_t[ttw_keep]), ttw_z[ttw_keep],
-                                        up[ttw_keep], nodes_z, config.ttw_model_error_m_s,
-                                        ns, config.surface_layer_std_m_s > 0, leg),
-                               ttw_t[ttw_keep]))
+        ttw_node = node_of(ttw_t[ttw_keep])
+        blocks.append(leg_rows(ttw_rows(ttw_node, ttw_z[ttw_keep], up[ttw_keep], nodes_z,
+                                        config.ttw_model_error_m_s, ns,
+                                        config.surface_layer_std_m_s > 0, leg), ttw_node))
     if gps_keep.any():
         fixes = [f for f, k in zip(record.gps_fixes, gps_keep) if k]
         east, north = plane.to_enu(np.array([f.latitude_deg for f in fixes]),
@@ -217,13 +223,18 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
         blocks.append(gps_rows(node_of(gps_t[gps_keep]), east + 1j * north, sigma, ns))
     profile_prior = prior_profile_moments(config, nodes_z, prior, float(node_t[0]))
     blocks.append(profile_prior_rows(config, profile_prior))
-    if legs:  # the ascent's own prior (the same one), and the tie between the legs
-        blocks.append(on_ascent_profile(profile_prior_rows(config, profile_prior, False),
+    if legs:
+        # The ascent: the default weak prior and first differences (regularisation), and
+        # its tie to the descent. A prior profile's information enters once, on the
+        # descent (the leg next to the dive it comes from): on both legs it would count
+        # twice where they are tied.
+        default = prior_profile_moments(config, nodes_z, None, float(node_t[0]))
+        blocks.append(on_ascent_profile(profile_prior_rows(config, default, False),
                                         True, nodes_z.size, a0))
         blocks.append(leg_tie_rows(config, nodes_z, record.max_depth_m))
     return _Assembly(node_t, nodes_z, blocks, adcp_block, n_cells, int(ens_keep.sum()),
                      counts, profile_prior.has, plane, int(gps_keep.sum()), dropped,
-                     gps_t[gps_keep], ens_idx, leg_counts)
+                     gps_t[gps_keep], ens_idx, leg_counts, descent_end_s)
 
 
 def _stack_blocks(blocks, n_states: int, n_profile: int, ns: int = 2):
@@ -246,7 +257,8 @@ def _stack_blocks(blocks, n_states: int, n_profile: int, ns: int = 2):
 @dataclass(frozen=True, eq=False)
 class StateSpaceSystem:
     """The assembled least-squares problem: minimise |design x - data|^2 (rows already
-    whitened), x = [p_0, v_0, ..., p_{K-1}, v_{K-1}, u_o[0..J-1], a] (complex).
+    whitened), x = [p_0, v_0 (, b_0), ..., u_o[0..J-1], a, (w), (the ascent's a),
+    (the ascent's u_o[0..J-1])] (complex; `profile_unknowns` lists the dense block).
 
     For inspection and tests (e.g. a dense solve of a tiny problem); `solve_state_space`
     builds it once and solves it without forming anything dense of full size.
@@ -295,7 +307,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         datum: (latitude_deg, longitude_deg) of the east/north origin; default the
             pre-dive GPS fix, else the first fix.
 
-    Returns a DiveSolution with one "combined" profile, the track at the time nodes
+    Returns a DiveSolution with the "descent" and "ascent" profiles (one "combined"
+    with `descent_ascent_profiles` off), the track at the time nodes
     (positions, OTG velocity, TTW velocity = u_g - u_o(z_g) from the solution), the TTW
     scale |a| and heading offset arg(a). Status NO_GPS when no fix anchors the track
     (positions are relative to the first node), NO_POST_DIVE_FIX when the dive's end is
@@ -361,9 +374,9 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
 
     if legs:
         asc = nj + (config.surface_layer_std_m_s > 0)  # (shared numbering, see above)
-        # (stamped at the end of its leg: the descent's at the bottom)
+        # (each stamped at its leg's end: the descent's last ensemble, or the bottom)
         profiles = (leg_profile(u_o, var_profile[:nj], asm.leg_bin_counts[0], "descent",
-                                float(record.bottom_time_s)),
+                                asm.descent_end_s),
                     leg_profile(u_asc, var_profile[asc:asc + nj], asm.leg_bin_counts[1],
                                 "ascent"))
     else:
