@@ -133,14 +133,14 @@ def prior_from_solutions(inverse, statespace, method: str = "statespace",
     """
     if method not in ("statespace", "inverse2"):
         raise ValueError(f"unknown prior method {method!r}")
-    legs = inverse if method == "inverse2" else statespace
-    if len(legs.profiles) == 1:
-        source = legs.profiles[0]
+    solution = inverse if method == "inverse2" else statespace
+    if len(solution.profiles) == 1:
+        source = solution.profiles[0]
         stamp = source.time_s if time_s is None else max(source.time_s, time_s)
         return CurrentProfile(stamp, source.depth_m, source.velocity_east_m_s,
                               source.velocity_north_m_s, source.std_east_m_s,
                               source.std_north_m_s, source.observation_count, label="prior")
-    down, up = legs.profile("descent"), legs.profile("ascent")
+    down, up = solution.profile("descent"), solution.profile("ascent")
     components = []
     for vel, std in (("velocity_east_m_s", "std_east_m_s"),
                      ("velocity_north_m_s", "std_north_m_s")):
