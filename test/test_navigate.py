@@ -131,3 +131,30 @@ def test_the_datum_holds_over_a_mission(mission, summaries, distance_km):
                            datum=(south, first.longitude_deg))
     for got, want in zip(far, result):
         assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=1.0)
+
+
+#: `navigate`'s window surfacing errors (m) on the shared real missions, dives 1.. (the
+#: later dives, with a previous dive to hand over from): bench/bench_sliding_window.py
+#: --missions 3 (docs/method.md section 12).
+MEASURED_REAL_SURFACING_M = {
+    "sg171_ekamsat": (36, 116),
+    "sg265_downward": (436, 431, 125, 477),
+    "sg171_upward": (226, 155, 176, 91),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("folder", sorted(MEASURED_REAL_SURFACING_M))
+def test_real_missions_surfacing_errors_do_not_grow(seaglider_data_dir, folder):
+    # Each later dive within 1.25 x measured + 20 m. The hand-over's smoother once took
+    # the batch's post-dive settings (#15: Huber, q = 1e-3, 0.02 m/s) instead of the
+    # window's model: ekamsat dive 1 read 77 m (this bound: 65 m), dive 2 159 m (2.3x the
+    # previous-DAC baseline), the real later-dive median 200 m instead of 165 m.
+    from glider_adcp_nav.io.load import load_dives
+
+    records = load_dives(sorted((seaglider_data_dir / folder).glob("p*.nc")))
+    later = [d["surfacing_error_m"] for d in navigate_records(records)[1:]]
+    measured = MEASURED_REAL_SURFACING_M[folder]
+    assert len(later) == len(measured)
+    for k, (got, want) in enumerate(zip(later, measured), start=1):
+        assert got < 1.25 * want + 20.0, (folder, k, got, want)

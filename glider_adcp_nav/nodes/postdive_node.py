@@ -49,10 +49,14 @@ from ..errors import GliderAdcpNavError
 from ..estimators.inverse import InverseConfig, solve_two_profile_inverse
 from ..estimators.prior import handover_from_solutions
 from ..estimators.statespace import StateSpaceConfig, solve_state_space
+from ..estimators.window_types import SlidingWindowConfig
 from ..input_checks import InputCheckConfig, InputGate, untrustworthy_solution
 from .inputs import InputNodeServices, OrderedInputs, SampleRejected
 from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import PostDiveNodeConfig
+
+#: The smoother that makes the hand-over: the default window's (navigate's) model.
+_HANDOVER_MODEL = SlidingWindowConfig().post_dive_config()
 
 #: `_solve`'s default prior: the one the previous dive's solution made
 _PREVIOUS_DIVE = object()
@@ -246,13 +250,12 @@ class PostDiveNode(InputNodeServices, Node):
             prior_in = self._solver_prior
         inverse = solve_two_profile_inverse(record, self.inverse_config)
         statespace = solve_state_space(record, self.statespace_config, prior=prior_in)
-        # The hand-over's model is navigate's (the window's post_dive_config: w on, one
-        # profile), so the vehicle's window starts from what `navigate` was validated
-        # with; dive/* keep the statespace.* model that `process` uses.
-        layer = self.config.handover_surface_layer_std_m_s
-        handing_config = replace(self.statespace_config, descent_ascent_profiles=False)
-        if layer > 0 and handing_config.surface_layer_std_m_s == 0:
-            handing_config = replace(handing_config, surface_layer_std_m_s=layer)
+        # The hand-over's model is navigate's (the window's post_dive_config: its
+        # measurement model, one profile, w on), so the vehicle's window starts from
+        # what `navigate` was validated with; dive/* keep the statespace.* model that
+        # `process` uses.
+        handing_config = replace(_HANDOVER_MODEL, surface_layer_std_m_s=(
+            self.config.handover_surface_layer_std_m_s))
         handing = statespace if handing_config == self.statespace_config else \
             solve_state_space(record, handing_config, prior=prior_in)
         for solution in (inverse, statespace, handing):

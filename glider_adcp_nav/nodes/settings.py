@@ -161,10 +161,10 @@ class PostDiveNodeConfig(NodeInputConfig):
         minimum=1)
     handover_surface_layer_std_m_s: float = setting(
         0.3, "prior std of the surface layer w in the smoother that makes the hand-over "
-             "when statespace.surface_layer_std_m_s is 0 (then dive/* keep the "
-             "statespace.* model and a second solve with w makes the hand-over, as "
-             "navigate does: the estimator's post_dive_surface_layer_std_m_s); 0 = hand "
-             "over the dive/* solution (no w)", "m/s")
+             "(a second solve per dive with the default window's measurement model and "
+             "one profile, as navigate does: the estimator's "
+             "post_dive_surface_layer_std_m_s; dive/* keep the statespace.* model of "
+             "process); 0 = no w", "m/s")
 
     def __post_init__(self):
         super().__post_init__()
