@@ -55,8 +55,11 @@ from .inputs import InputNodeServices, OrderedInputs, SampleRejected
 from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import PostDiveNodeConfig
 
-#: The smoother that makes the hand-over: the default window's (navigate's) model.
+#: The smoother that makes the hand-over: the default window's (navigate's) measurement
+#: model, these fields of it over the node's statespace.* settings.
 _HANDOVER_MODEL = SlidingWindowConfig().post_dive_config()
+_HANDOVER_MODEL_FIELDS = ("robust", "acceleration_psd_m2_s3", "adcp_cell_noise_m_s",
+                          "descent_ascent_profiles")
 
 #: `_solve`'s default prior: the one the previous dive's solution made
 _PREVIOUS_DIVE = object()
@@ -251,11 +254,13 @@ class PostDiveNode(InputNodeServices, Node):
         inverse = solve_two_profile_inverse(record, self.inverse_config)
         statespace = solve_state_space(record, self.statespace_config, prior=prior_in)
         # The hand-over's model is navigate's (the window's post_dive_config: its
-        # measurement model, one profile, w on), so the vehicle's window starts from
-        # what `navigate` was validated with; dive/* keep the statespace.* model that
-        # `process` uses.
-        handing_config = replace(_HANDOVER_MODEL, surface_layer_std_m_s=(
-            self.config.handover_surface_layer_std_m_s))
+        # measurement model, one profile, w on) with the other statespace.* settings
+        # (grids, GPS error), so the vehicle's window starts from what `navigate` was
+        # validated with; dive/* keep the statespace.* model that `process` uses.
+        handing_config = replace(
+            self.statespace_config,
+            **{name: getattr(_HANDOVER_MODEL, name) for name in _HANDOVER_MODEL_FIELDS},
+            surface_layer_std_m_s=self.config.handover_surface_layer_std_m_s)
         handing = statespace if handing_config == self.statespace_config else \
             solve_state_space(record, handing_config, prior=prior_in)
         for solution in (inverse, statespace, handing):
