@@ -119,19 +119,21 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
         return StateSpaceConfig(**{f.name: getattr(self, f.name)
                                    for f in StateSpaceConfig.fields()})
 
-    def post_dive_config(self) -> StateSpaceConfig:
+    def post_dive_config(self, base: StateSpaceConfig | None = None) -> StateSpaceConfig:
         """The post-dive smoother's settings for the hand-over: the batch's own
-        (GPS-anchored) priors with this window's measurement model -- its loss, process
+        (GPS-anchored) settings (`base`, default `StateSpaceConfig()`; e.g. the post-dive
+        node's statespace.*) with this window's measurement model -- its loss, process
         noise and ADCP sigma, one profile, its surface-layer unknown -- so that the
         hand-over's a, w and profile come from the model the window carries on with.
         (With the batch's post-dive choices of #15 instead, Huber, q = 1e-3 and 0.02
         m/s, `navigate`'s real later-dive median was 200 m, not 165 m, and its worst
         dive 2.28x the previous-DAC baseline, not 1.67x: docs/method.md section 12.)"""
-        return StateSpaceConfig(surface_layer_std_m_s=self.post_dive_surface_layer_std_m_s
-                                if self.surface_layer_std_m_s > 0 else 0.0,
-                                descent_ascent_profiles=False, robust=self.robust,
-                                acceleration_psd_m2_s3=self.acceleration_psd_m2_s3,
-                                adcp_cell_noise_m_s=self.adcp_cell_noise_m_s)
+        return (base or StateSpaceConfig()).replace(
+            surface_layer_std_m_s=self.post_dive_surface_layer_std_m_s
+            if self.surface_layer_std_m_s > 0 else 0.0,
+            descent_ascent_profiles=False, robust=self.robust,
+            acceleration_psd_m2_s3=self.acceleration_psd_m2_s3,
+            adcp_cell_noise_m_s=self.adcp_cell_noise_m_s)
 
     def __post_init__(self):
         super().__post_init__()

@@ -55,11 +55,8 @@ from .inputs import InputNodeServices, OrderedInputs, SampleRejected
 from .runtime import declare_config, spin_node, topic_publisher, topic_subscription
 from .settings import PostDiveNodeConfig
 
-#: The smoother that makes the hand-over: the default window's (navigate's) measurement
-#: model, these fields of it over the node's statespace.* settings.
-_HANDOVER_MODEL = SlidingWindowConfig().post_dive_config()
-_HANDOVER_MODEL_FIELDS = ("robust", "acceleration_psd_m2_s3", "adcp_cell_noise_m_s",
-                          "descent_ascent_profiles")
+#: The window whose model makes the hand-over: the default one (navigate's).
+_DEFAULT_WINDOW = SlidingWindowConfig()
 
 #: `_solve`'s default prior: the one the previous dive's solution made
 _PREVIOUS_DIVE = object()
@@ -257,10 +254,8 @@ class PostDiveNode(InputNodeServices, Node):
         # measurement model, one profile, w on) with the other statespace.* settings
         # (grids, GPS error), so the vehicle's window starts from what `navigate` was
         # validated with; dive/* keep the statespace.* model that `process` uses.
-        handing_config = replace(
-            self.statespace_config,
-            **{name: getattr(_HANDOVER_MODEL, name) for name in _HANDOVER_MODEL_FIELDS},
-            surface_layer_std_m_s=self.config.handover_surface_layer_std_m_s)
+        handing_config = replace(_DEFAULT_WINDOW.post_dive_config(self.statespace_config),
+                                 surface_layer_std_m_s=self.config.handover_surface_layer_std_m_s)
         handing = statespace if handing_config == self.statespace_config else \
             solve_state_space(record, handing_config, prior=prior_in)
         for solution in (inverse, statespace, handing):
