@@ -92,6 +92,26 @@ def test_an_active_lagging_stream_holds_release_back():
     assert [x for _t, _s, x in buf.pop_ready()] == [100.0]
 
 
+def test_a_dive_vouches_for_the_gps_the_last_fix_holds_only_the_surface_data():
+    clock = FakeClock()
+    buf = ReorderBuffer(window_s=0.0, idle_s=0.5, clock=clock,
+                        expected=("gps_fixes", "depths"))
+    buf.push(0.0, "gps_fixes", "fix")
+    for t in (2.0, 4.0):  # still at the surface: another fix may come
+        buf.push(t, "depths", t)
+    assert [x for _t, _s, x in buf.pop_ready()] == ["fix"]
+    buf.push(6.0, "depths", 6.0)
+    buf.vouch("gps_fixes", 6.0)  # 6 m deep: no fix can come from there
+    assert [x for _t, _s, x in buf.pop_ready()] == [2.0, 4.0, 6.0]
+    assert clock.t == 0.0  # released without waiting for the GPS to fall idle
+    assert not buf.push(5.0, "gps_fixes", "late fix")
+    buf.vouch("attitudes", 100.0)  # a stream never seen: nothing to advance
+    buf.push(8.0, "depths", 8.0)  # each deep sample vouches only up to its own time
+    assert list(buf.pop_ready()) == []
+    buf.vouch("gps_fixes", 8.0)
+    assert [x for _t, _s, x in buf.pop_ready()] == [8.0]
+
+
 def test_events_wait_for_the_data_and_never_advance_its_clock():
     clock = FakeClock()
     buf = ReorderBuffer(window_s=0.0, idle_s=0.5, clock=clock, expected=("depths",))

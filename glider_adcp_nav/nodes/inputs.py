@@ -40,6 +40,7 @@ from rclpy.node import Node
 
 from msg_adapters import INPUT_STREAMS
 
+from ..dive import SUBMERGED_DEPTH_M
 from ..errors import GliderAdcpNavError
 from ..input_checks import future_stamp
 from .health import InputHealth
@@ -214,6 +215,8 @@ class OrderedInputs:
                                    "taken (reorder_window_s too short?)")
             self.health.outcome(rejected=True)
             return
+        if stream == "depths" and sample.depth_m > SUBMERGED_DEPTH_M:
+            self._reorder.vouch("gps_fixes", sample.time_s)  # no fix from under water
         self._release(self._reorder.pop_ready())
 
     def rejected_as_future(self, stream: str, time_s: float) -> bool:

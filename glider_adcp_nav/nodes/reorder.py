@@ -17,6 +17,13 @@ the offline run see the same sequence. A sample at time t is released when both
 - *window*: t is at least `window_s` older than the newest sample (measurement
   time), which covers transport jitter of a stream that was silent a moment ago.
 
+A stream can also be *vouched for* up to a time (`vouch`): another stream's sample says
+it cannot deliver anything older that has not come yet. A depth sample under water
+does so for the GPS: a fix taken there would be refused anyway (`input_checks`), so
+the last pre-dive fix holds the data after it only until the glider is seen to dive,
+not for `idle_s` of wall time (in a fast replay that was minutes of data, the dive's
+first ensembles among them).
+
 A sample older than one already released is *late*: `push` refuses it (the node
 counts it) rather than feed it out of order.
 """
@@ -80,6 +87,13 @@ class ReorderBuffer:
             self._latest_s[stream] = max(self._latest_s.get(stream, -math.inf), time_s)
             self._arrival[stream] = self._clock()
         return True
+
+    def vouch(self, stream: str, until_s: float) -> None:
+        """`stream` has nothing pending stamped at or before `until_s` (module doc): its
+        newest time advances there, as if it had delivered a sample, without counting as
+        an arrival (a silent stream stays silent)."""
+        if stream in self._latest_s:
+            self._latest_s[stream] = max(self._latest_s[stream], until_s)
 
     def watermark_s(self) -> float:
         """Oldest of the active streams' newest times (inf when none is active)."""
