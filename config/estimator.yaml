@@ -73,6 +73,11 @@
     # minimum measurement time between output updates (0 = after every ADCP ensemble and GPS
     # fix) [s]. Default: 0.0
     publish_period_s: 0.0
+    # minimum measurement time between publications of the window profile (current_profile,
+    # its table, the markers), which a pilot reads over minutes; odometry and fix follow every
+    # update, and a GPS fix publishes the profile too (0 = with every update) [s]. Default:
+    # 60.0
+    profile_period_s: 60.0
     # file the window state is saved to (atomically) and resumed from after a restart; empty =
     # no checkpoints. Default: ""
     checkpoint_path: ""

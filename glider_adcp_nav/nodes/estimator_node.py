@@ -122,6 +122,7 @@ class EstimatorNode(InputNodeServices, Node):
         self._dive_end = DiveEndDetector(self.config.end_of_dive_depth_m)
         self.datum_moves = 0
         self._last_publish_s = -math.inf
+        self._last_profile_s = -math.inf
         self._resume = None  # a reset mission never resumes an older checkpoint
 
     # --- inputs -------------------------------------------------------------------------
@@ -291,7 +292,8 @@ class EstimatorNode(InputNodeServices, Node):
             return
         self.latest = estimate
         self._last_publish_s = time_s
-        self.publish_estimate(estimate)
+        self.publish_estimate(estimate, with_profile=force or time_s - self._last_profile_s
+                              >= self.config.profile_period_s)
 
     def _depth_rate(self) -> tuple[float, float]:
         """(up velocity m/s, variance (m/s)^2) from the last two depth samples; NaN
@@ -306,7 +308,7 @@ class EstimatorNode(InputNodeServices, Node):
         stated = self.inputs.depth_variance_m2
         return stated if math.isfinite(stated) else self.config.default_depth_std_m ** 2
 
-    def publish_estimate(self, estimate) -> None:
+    def publish_estimate(self, estimate, with_profile: bool = True) -> None:
         ros, config = self._ros, self.config
         frame = config.map_frame
         state = estimate.state
@@ -321,12 +323,16 @@ class EstimatorNode(InputNodeServices, Node):
             state, frame_id=frame, child_frame_id=config.base_frame,
             depth_variance_m2=depth_var, attitude_covariance=attitude_cov,
             velocity_up_m_s=up, velocity_up_variance=up_var))
-        self._pub["current_profile"].publish(ros.profile_to_cloud(estimate.profile,
-                                                                  frame_id=frame))
-        self._pub["current_profile/table"].publish(ros.profile_to_table(estimate.profile))
         # Before any GPS fix: status NO_FIX and an unknown (huge) variance (the adapter).
         self._pub["fix"].publish(ros.state_to_navsatfix(state, frame_id=config.fix_frame,
                                                         depth_variance_m2=depth_var))
+        if not with_profile:
+            return
+        # (The profile, its table and markers cost more to build than the odometry.)
+        self._last_profile_s = state.time_s
+        self._pub["current_profile"].publish(ros.profile_to_cloud(estimate.profile,
+                                                                  frame_id=frame))
+        self._pub["current_profile/table"].publish(ros.profile_to_table(estimate.profile))
         self._pub["markers"].publish(ros.profile_markers(estimate.profile, state,
                                                          frame_id=frame))
 

@@ -124,6 +124,11 @@ class EstimatorNodeConfig(NodeInputConfig):
     publish_period_s: float = setting(
         0.0, "minimum measurement time between output updates (0 = after every ADCP "
              "ensemble and GPS fix)", "s", minimum=0.0, dynamic=True)
+    profile_period_s: float = setting(
+        60.0, "minimum measurement time between publications of the window profile "
+              "(current_profile, its table, the markers), which a pilot reads over "
+              "minutes; odometry and fix follow every update, and a GPS fix publishes "
+              "the profile too (0 = with every update)", "s", minimum=0.0, dynamic=True)
     checkpoint_path: str = setting(
         "", "file the window state is saved to (atomically) and resumed from after a "
             "restart; empty = no checkpoints")
@@ -143,7 +148,7 @@ class EstimatorNodeConfig(NodeInputConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        self.check_positive("publish_period_s", allow_zero=True)
+        self.check_positive("publish_period_s", "profile_period_s", allow_zero=True)
         self.check_positive("default_depth_std_m", "default_attitude_std_rad")
         self.check_positive("checkpoint_period_s", "checkpoint_resume_gap_s",
                             "handover_wait_s")
