@@ -8,7 +8,7 @@ time), and the rejected counts (a rate the graph cannot sustain shows up as late
 or as an achieved speed below the requested one).
 
     .venv/bin/python bench/bench_replay.py [--rates 200 400 0] [--scenario paper_like]
-        [--dives 30]
+        [--dives 30] [--executor events]
 
 With ``--dives N`` the bag is an N-dive mission (latency under load, issue #14). It also
 prints the estimator's update p99 and max, the estimator process's CPU time and peak RSS
@@ -52,6 +52,8 @@ def main() -> int:
                         help="the nodes' reorder_window_s (default: run_graph's, 0.5 s of "
                              "wall time at the rate; 0: order by the topics' watermark "
                              "only, so the latency is the processing, not the hold)")
+    parser.add_argument("--executor", choices=("single", "events"), default="single",
+                        help="the nodes' executor (GLIDER_ADCP_NAV_EXECUTOR)")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
     os.environ.setdefault("ROS_LOG_DIR", str(work / "roslog"))
@@ -76,7 +78,7 @@ def main() -> int:
             "reorder_window_s": args.reorder_window_s}
         run = run_graph(bag, work / f"rate{rate:g}", rate=rate, latency=True,
                         finish_timeout_s=600.0, estimator_params=dict(window),
-                        postdive_params=dict(window))
+                        postdive_params=dict(window), executor=args.executor)
         rejected = [run.diagnostics[n]["values"].get("rejected.total", "?") for n in run.nodes]
         speed = span_s / run.processing_wall_s
         replay_s = span_s / rate if rate else float("nan")

@@ -45,7 +45,7 @@ class Run:
     """One dive through the graph and offline. `max_depth_m`: the window's profile grid,
     a little deeper than the dive (the 1000 m default makes every update ~10x dearer)."""
 
-    def __init__(self, bag, out, max_depth_m, rate, one_process=False):
+    def __init__(self, bag, out, max_depth_m, rate, one_process=False, executor=""):
         self.bag = bag
         self.record, self.bag_rejected = read_dive_bag(bag)
         self.graph = run_graph(bag, out, rate=rate,
@@ -53,7 +53,7 @@ class Run:
                                                  "idle_flush_s": IDLE_S},
                                postdive_params={"idle_flush_s": IDLE_S},
                                replay_params={"max_messages_per_s": 1000.0},
-                               one_process=one_process)
+                               one_process=one_process, executor=executor)
         first = self.record.gps_fixes[0]
         self.datum = (first.latitude_deg, first.longitude_deg)
         self.outputs = read_graph_outputs(self.graph.recorded_bag, self.datum)
@@ -72,7 +72,7 @@ def simulated(tmp_path_factory, monkeypatch_module):
 @pytest.fixture(scope="module")
 def simulated_one_process(tmp_path_factory, monkeypatch_module):
     return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim_one"), max_depth_m=200.0,
-               rate=RATES["simulated"], one_process=True)
+               rate=RATES["simulated"], one_process=True, executor="events")
 
 
 @pytest.fixture(scope="module")
@@ -233,7 +233,8 @@ def test_simulated_outputs_against_truth(simulated):
 
 def test_one_process_gives_the_outputs_of_the_multi_process_graph(simulated,
                                                                  simulated_one_process):
-    """onboard_node (estimator + post-dive in one executor) against the two processes:
+    """onboard_node (estimator + post-dive in one executor, rclpy's EventsExecutor)
+    against the two processes (SingleThreadedExecutors):
     the same input sequence, hence the same estimates up to the surfacing fix, the same
     dive solutions and prior. (After the fix the estimator applies the prior when it
     arrives; in a flood replay that is after some later samples, at a point that varies

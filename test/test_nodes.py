@@ -532,3 +532,13 @@ def test_replay_command_publishes_the_bag_and_exits_zero(ros, short_bag, tmp_pat
     bad = subprocess.run([str(VENV_BIN / "glider-adcp-nav"), "replay", str(tmp_path / "none")],
                          env=env, capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no such bag" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_an_unknown_executor_stops_a_node_with_a_clear_error(ros, tmp_path):
+    env = dict(child_env(ros.domain_id, tmp_path / "roslog"),
+               GLIDER_ADCP_NAV_EXECUTOR="multi")
+    bad = subprocess.run([str(VENV_BIN / "estimator_node")], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and "GLIDER_ADCP_NAV_EXECUTOR" in bad.stderr \
+        and "'multi' is not 'single' or 'events'" in bad.stderr, bad.stderr
+    assert "Traceback" not in bad.stderr

@@ -411,11 +411,17 @@ class _ChainFactor:
         positions = np.asarray(positions, dtype=np.int64)
         z = self._schur_term(positions)
         out = z.T @ z
-        chain = np.flatnonzero(positions < self.n_chain)
-        if chain.size:
-            e = np.zeros((self.n_chain, chain.size))
-            e[positions[chain], np.arange(chain.size)] = 1.0
-            out[np.ix_(chain, chain)] += self._chain_solve(e)[positions[chain]]
+        # C^-1[P, P] = Z^T Z, Z = L^-1 E_P: zero above min(P) and outside its part (as
+        # in inverse_diagonal), so only the rows from there to the part's end are solved
+        # (a few for the newest state of a window).
+        for (_start, stop, _columns, _y), sel in self._by_part(positions):
+            first = int(positions[sel].min())
+            e = np.zeros((stop - first, sel.size))
+            e[positions[sel] - first, np.arange(sel.size)] = 1.0
+            zc, info = sla.lapack.dtbtrs(self.chain_factor[:, first:stop], e, uplo="L")
+            if info != 0:
+                raise EstimationError("singular chain factor in the least-squares solve")
+            out[np.ix_(sel, sel)] += zc.T @ zc
         return out
 
 
@@ -440,21 +446,27 @@ class LeastSquaresSolution:
         columns = factor.solve(np.column_stack([normal.rhs, k.real, k.imag]))
         h, g_r, g_i = columns[:, :2], columns[:, 2:2 + q], columns[:, 2 + q:]
         self._gain = (np.hstack([g_r, -g_i]), np.hstack([g_i, g_r]))
-        k_e, k_n = np.hstack([k.real, -k.imag]), np.hstack([k.imag, k.real])
-        qc = normal.cross_block
-        t = np.block([[qc.real, -qc.imag], [qc.imag, qc.real]]) \
-            - k_e.T @ self._gain[0] - k_n.T @ self._gain[1]
-        b_s = np.concatenate([normal.cross_rhs.real, normal.cross_rhs.imag])
+        # T = Q_real - K_e^T G_e - K_n^T G_n, written out in its q x q blocks (K_e^T G_e
+        # + K_n^T G_n = [[Re, -Im], [Im, Re]] of K^H G with G = g_r + i g_i).
+        kg = k.conj().T @ (g_r + 1j * g_i)
+        qc = normal.cross_block - kg
+        t = np.empty((p, p))
+        t[:q, :q] = t[q:, q:] = qc.real
+        t[:q, q:] = -qc.imag
+        t[q:, :q] = qc.imag
+        # b_s - K_e^T h_e - K_n^T h_n: the real form of b_a - K^H (h_e + i h_n).
+        b_a = normal.cross_rhs - k.conj().T @ (h[:, 0] + 1j * h[:, 1])
         if p:
+            # (a few unknowns: numpy's Cholesky and inverse, without scipy's per-call cost)
             try:
-                t_factor = sla.cho_factor(t, lower=True, check_finite=False)
+                t_factor = np.linalg.cholesky(t)
             except np.linalg.LinAlgError as exc:
                 raise EstimationError("the cross unknowns (TTW scale) are not determined: "
                                       f"their Schur complement is not positive definite "
                                       f"({exc})") from exc
-            self.cross = sla.cho_solve(t_factor, b_s - k_e.T @ h[:, 0] - k_n.T @ h[:, 1],
-                                       check_finite=False)
-            self.cross_covariance = sla.cho_solve(t_factor, np.eye(p), check_finite=False)
+            inv_factor = np.linalg.inv(t_factor)
+            self.cross_covariance = inv_factor.T @ inv_factor
+            self.cross = self.cross_covariance @ np.concatenate([b_a.real, b_a.imag])
         else:
             self.cross = np.zeros(0)
             self.cross_covariance = np.zeros((0, 0))

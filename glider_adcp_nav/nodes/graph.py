@@ -232,7 +232,7 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
               start_timeout_s: float = 60.0, finish_timeout_s: float = 120.0,
               nodes=NODE_NAMES, replay_params: dict | None = None,
               one_process: bool = False, reliable_inputs: bool = True,
-              latency: bool = False) -> GraphRun:
+              latency: bool = False, executor: str = "") -> GraphRun:
     """Replay `bag` through the graph; the outputs are recorded to out_dir/recorded.
 
     `nodes`: which of estimator/postdive to start (the demo runs what exists).
@@ -242,6 +242,8 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
     replay offers), so that a flood loses nothing.
     `latency`: measure odometry latency (`GraphRun.odometry_latency_s`: the arrival of
     each odometry at this process minus that of the ADCP ensemble with its stamp).
+    `executor`: the nodes' executor ("single", "events": `runtime.make_executor`); empty =
+    this process's GLIDER_ADCP_NAV_EXECUTOR, else the default.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -273,6 +275,10 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(log_dir / "ros"),
                PYTHONUNBUFFERED="1")
+    if executor:
+        from .runtime import EXECUTOR_ENV
+
+        env[EXECUTOR_ENV] = executor
     replay_wall = processing_wall = float("nan")
     try:
         start("recorder", [executable("recorder_node")] + _ros_args(

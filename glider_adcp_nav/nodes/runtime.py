@@ -12,6 +12,7 @@ a `ConfigError` naming the parameter instead of rclpy's type exception.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 from collections import Counter
@@ -176,24 +177,59 @@ def rejection_reason(stream: str, error: GliderAdcpNavError) -> str:
     return f"{stream}:{reason}"
 
 
+#: Environment variable choosing the executor of a node process (docs/topics.md,
+#: "Executors"): "single" (the default) or "events".
+EXECUTOR_ENV = "GLIDER_ADCP_NAV_EXECUTOR"
+
+
+def make_executor():
+    """The process's executor (`EXECUTOR_ENV`): rclpy's SingleThreadedExecutor, or its
+    EventsExecutor (rclpy.experimental, C++), which does not rebuild a wait set for every
+    message: about half the CPU per input message in a fast replay (bench_replay.py
+    --executor). The vehicle default stays the mature one; at 1x the difference is
+    well under 1 % of a core. Raises ConfigError for an unknown name or an rclpy
+    without the EventsExecutor."""
+    choice = os.environ.get(EXECUTOR_ENV, "") or "single"
+    if choice == "single":
+        return SingleThreadedExecutor()
+    if choice != "events":
+        raise ConfigError(EXECUTOR_ENV, f"{choice!r} is not 'single' or 'events'")
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError as exc:
+        raise ConfigError(EXECUTOR_ENV, "this rclpy has no rclpy.experimental."
+                                        "EventsExecutor; use 'single'") from exc
+    return EventsExecutor()
+
+
+def spin_executor(executor) -> None:
+    """Spin until shutdown. (The EventsExecutor's own spin() busy-waits, a core at 100 %,
+    in rclpy 7.1; spin_once with a timeout blocks as it should.)"""
+    if isinstance(executor, SingleThreadedExecutor):
+        executor.spin()
+        return
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.5)
+
+
 def spin_node(make_node: Callable[[], Node] | tuple, args=None,
               spin: Callable[[SingleThreadedExecutor, Node], None] | None = None) -> int:
-    """The main() of every node: init, build, spin on a SingleThreadedExecutor, exit 0
-    on SIGINT/SIGTERM (ExternalShutdownException) and 2 on a configuration error.
+    """The main() of every node: init, build, spin on the executor of `make_executor`,
+    exit 0 on SIGINT/SIGTERM (ExternalShutdownException) and 2 on a configuration error.
     `make_node` may be a tuple of node factories: they share the process and the one
     executor (`onboard`)."""
     rclpy.init(args=args)
     factories = make_node if isinstance(make_node, tuple) else (make_node,)
     nodes = []
     try:
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
         for node in nodes:  # operators (and tests) see when start-up is over
             node.get_logger().info("ready")
         if spin is None:
-            executor.spin()
+            spin_executor(executor)
         else:
             spin(executor, nodes[0])
         return 0
