@@ -535,6 +535,10 @@ def test_replay_command_publishes_the_bag_and_exits_zero(ros, short_bag, tmp_pat
 
 
 def test_an_unknown_executor_stops_a_node_with_a_clear_error(ros, tmp_path):
+    import subprocess
+
+    from rosutil import VENV_BIN, child_env
+
     env = dict(child_env(ros.domain_id, tmp_path / "roslog"),
                GLIDER_ADCP_NAV_EXECUTOR="multi")
     bad = subprocess.run([str(VENV_BIN / "estimator_node")], env=env, capture_output=True,
