@@ -72,7 +72,7 @@ def simulated(tmp_path_factory, monkeypatch_module):
 @pytest.fixture(scope="module")
 def simulated_one_process(tmp_path_factory, monkeypatch_module):
     return Run(SIMULATED, tmp_path_factory.mktemp("graph_sim_one"), max_depth_m=200.0,
-               rate=RATES["simulated"], one_process=True, executor="events")
+               rate=RATES["simulated"], one_process=True)
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +82,10 @@ def real(tmp_path_factory, seaglider_data_dir, monkeypatch_module):
     folder, name = REAL_DIVE
     bag = tmp_path_factory.mktemp("real_bag") / name.replace(".nc", "")
     write_dive_bag(read_seaglider_dive(seaglider_data_dir / folder / name).record, bag)
+    # (under rclpy's EventsExecutor, GLIDER_ADCP_NAV_EXECUTOR=events: the same checks
+    # against navigate and the batch solvers as the simulated dive's default executor)
     return Run(bag, tmp_path_factory.mktemp("graph_real"), max_depth_m=600.0,
-               rate=RATES["real"])
+               rate=RATES["real"], executor="events")
 
 
 @pytest.fixture(scope="module")
@@ -233,8 +235,7 @@ def test_simulated_outputs_against_truth(simulated):
 
 def test_one_process_gives_the_outputs_of_the_multi_process_graph(simulated,
                                                                  simulated_one_process):
-    """onboard_node (estimator + post-dive in one executor, rclpy's EventsExecutor)
-    against the two processes (SingleThreadedExecutors):
+    """onboard_node (estimator + post-dive in one executor) against the two processes:
     the same input sequence, hence the same estimates up to the surfacing fix, the same
     dive solutions and prior. (After the fix the estimator applies the prior when it
     arrives; in a flood replay that is after some later samples, at a point that varies

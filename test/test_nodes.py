@@ -339,6 +339,15 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
     assert "depth_m" in table.layout.dim[1].label
     assert adapters.profile_from_table(table).depth_m.tolist() == cloud.depth_m.tolist()
     assert out.messages["markers"][-1].markers
+    # The profile at most every profile_period_s (60 s of data) and at every GPS fix;
+    # odometry after every update.
+    fix_times = {f.time_s for f in record.gps_fixes}
+    profile_stamps = [adapters.time_s_from_stamp(m.header.stamp)
+                      for m in out.messages["current_profile"]]
+    assert len(out.messages["current_profile/table"]) == len(profile_stamps)
+    assert 3 < len(profile_stamps) < len(out.messages["odometry"]) / 2
+    for t0, t1 in zip(profile_stamps, profile_stamps[1:]):
+        assert t1 - t0 >= 60.0 or t1 in fix_times, (t0, t1)
     # The map datum: the first fix, then the fix that ended the dive (re-datum per dive),
     # each published latched once.
     datums = [adapters.datum_from_navsatfix(m)[1:] for m in out.messages["datum"]]
@@ -354,6 +363,38 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
     bag_counts = {t: sum(1 for m in iter_bag_raw(short_bag) if m[0] == "/" + t) for t in counts}
     assert sum(bag_counts.values()) == sent
     assert counts == {t: (bag_counts[t], bag_counts[t], 0) for t in counts}
+
+
+def test_the_dive_releases_what_the_last_pre_dive_fix_held(ros, short_dive, short_bag):
+    """With no reorder window the GPS topic, active after the last pre-dive fix, would hold
+    every later sample for idle_flush_s of wall time; the first depth sample under water
+    vouches for it (ReorderBuffer.vouch), so the dive's samples go out as they come."""
+    import time
+
+    from rclpy.serialization import deserialize_message
+
+    from glider_adcp_nav.nodes.replay_node import message_class
+    from msg_adapters import INPUT_STREAMS
+
+    node = _estimator(ros, reorder_window_s=0.0, idle_flush_s=30.0)
+    record = short_dive.record
+    last_fix = max(f.time_s for f in record.gps_fixes if f.time_s < record.ensembles[0].time_s)
+    until_ns = int((record.ensembles[2].time_s + 1.0) * 1e9)
+    fed = after_fix = 0
+    for topic, msgtype, time_ns, data in iter_bag_raw(short_bag):
+        if time_ns > until_ns:
+            break
+        # (fed straight into the callback, faster than any topic can fall idle)
+        node.inputs._on_message(INPUT_STREAMS[topic.lstrip("/")],
+                                deserialize_message(data, message_class(msgtype)))
+        fed += 1
+        after_fix += time_ns > last_fix * 1e9
+    deadline = time.monotonic() + 30.0
+    while node.inputs._unfinished and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert after_fix > 100 and fed > after_fix
+    # Only what the newest ADCP ensemble and the other streams have not yet passed.
+    assert node.inputs.held < 10, (node.inputs.held, after_fix)
 
 
 def _message(msgtype, **fields):

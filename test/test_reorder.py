@@ -110,6 +110,10 @@ def test_a_dive_vouches_for_the_gps_the_last_fix_holds_only_the_surface_data():
     assert list(buf.pop_ready()) == []
     buf.vouch("gps_fixes", 8.0)
     assert [x for _t, _s, x in buf.pop_ready()] == [8.0]
+    # A vouch is not an arrival: the GPS stream still falls idle on the wall clock.
+    clock.t = 0.6
+    buf.push(9.0, "depths", 9.0)
+    assert [x for _t, _s, x in buf.pop_ready()] == [9.0]
 
 
 def test_events_wait_for_the_data_and_never_advance_its_clock():

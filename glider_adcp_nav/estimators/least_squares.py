@@ -395,14 +395,7 @@ class _ChainFactor:
         for (_start, stop, _columns, _y), sel in self._by_part(positions):
             for chunk in range(0, sel.size, _CHUNK):
                 rows = sel[chunk:chunk + _CHUNK]
-                # L^-1 e_r is zero above r and outside its part: solve from the chunk's
-                # first row to the part's end.
-                first = int(positions[rows].min())
-                e = np.zeros((stop - first, rows.size))
-                e[positions[rows] - first, np.arange(rows.size)] = 1.0
-                z, info = sla.lapack.dtbtrs(self.chain_factor[:, first:stop], e, uplo="L")
-                if info != 0:
-                    raise EstimationError("singular chain factor in the least-squares solve")
+                z = self._unit_solve(positions[rows], stop)
                 out[rows] += np.einsum("ij,ij->j", z, z)
         return out
 
@@ -411,18 +404,23 @@ class _ChainFactor:
         positions = np.asarray(positions, dtype=np.int64)
         z = self._schur_term(positions)
         out = z.T @ z
-        # C^-1[P, P] = Z^T Z, Z = L^-1 E_P: zero above min(P) and outside its part (as
-        # in inverse_diagonal), so only the rows from there to the part's end are solved
-        # (a few for the newest state of a window).
+        # C^-1[P, P] = Z^T Z with Z = L^-1 E_P (a few rows for a window's newest state)
         for (_start, stop, _columns, _y), sel in self._by_part(positions):
-            first = int(positions[sel].min())
-            e = np.zeros((stop - first, sel.size))
-            e[positions[sel] - first, np.arange(sel.size)] = 1.0
-            zc, info = sla.lapack.dtbtrs(self.chain_factor[:, first:stop], e, uplo="L")
-            if info != 0:
-                raise EstimationError("singular chain factor in the least-squares solve")
+            zc = self._unit_solve(positions[sel], stop)
             out[np.ix_(sel, sel)] += zc.T @ zc
         return out
+
+    def _unit_solve(self, chain_positions, stop: int) -> np.ndarray:
+        """L^-1 E for the unit columns of `chain_positions` (all in the chain part that
+        ends at `stop`), its rows from min(positions) to `stop`: L^-1 e_r is zero above
+        r and outside its part, so only those rows are solved."""
+        first = int(chain_positions.min())
+        e = np.zeros((stop - first, chain_positions.size))
+        e[chain_positions - first, np.arange(chain_positions.size)] = 1.0
+        z, info = sla.lapack.dtbtrs(self.chain_factor[:, first:stop], e, uplo="L")
+        if info != 0:
+            raise EstimationError("singular chain factor in the least-squares solve")
+        return z
 
 
 class LeastSquaresSolution:

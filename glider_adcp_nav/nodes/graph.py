@@ -242,8 +242,9 @@ def run_graph(bag, out_dir, *, rate: float = 200.0, namespace: str = "",
     replay offers), so that a flood loses nothing.
     `latency`: measure odometry latency (`GraphRun.odometry_latency_s`: the arrival of
     each odometry at this process minus that of the ADCP ensemble with its stamp).
-    `executor`: the nodes' executor ("single", "events": `runtime.make_executor`); empty =
-    this process's GLIDER_ADCP_NAV_EXECUTOR, else the default.
+    `executor`: the executor of every process started (nodes, recorder, replay: "single"
+    or "events", `runtime.make_executor`); empty = this process's
+    GLIDER_ADCP_NAV_EXECUTOR, else the default.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

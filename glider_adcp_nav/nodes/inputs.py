@@ -40,7 +40,7 @@ from rclpy.node import Node
 
 from msg_adapters import INPUT_STREAMS
 
-from ..dive import SUBMERGED_DEPTH_M
+from ..dive import STREAMS, SUBMERGED_DEPTH_M
 from ..errors import GliderAdcpNavError
 from ..input_checks import future_stamp
 from .health import InputHealth
@@ -98,10 +98,15 @@ class OrderedInputs:
             "ttw": lambda msg: ros.ttw_from_msg(msg, frames["ttw"]),
             "gps_fixes": lambda msg: ros.gps_fix_from_msg(msg, frames["gps_fixes"]),
         }
+        # Created in release order (GPS, depth, attitude, TTW, ADCP): a
+        # SingleThreadedExecutor takes the ready subscriptions of one wake in creation
+        # order, so a pre-dive fix and a deeper depth sample queued together come in
+        # stamp order (the depth sample's vouch, below, would otherwise make the fix late).
         self._subscriptions = {
             topic: topic_subscription(node, topic, lambda msg, s=stream: self._on_message(s, msg),
                                       overridable=True)
-            for topic, stream in INPUT_STREAMS.items()}
+            for topic, stream in sorted(INPUT_STREAMS.items(),
+                                        key=lambda item: STREAMS.index(item[1]))}
         # Idle flushing follows the wall clock: with use_sim_time the node clock stops
         # when a replay does, and the last inputs must still be taken.
         node.create_timer(config.idle_flush_s / 2, self.flush_if_idle,
