@@ -22,7 +22,9 @@ it cannot deliver anything older that has not come yet. A depth sample under wat
 does so for the GPS: a fix taken there would be refused anyway (`input_checks`), so
 the last pre-dive fix holds the data after it only until the glider is seen to dive,
 not for `idle_s` of wall time (in a fast replay that was minutes of data, the dive's
-first ensembles among them).
+first ensembles among them). A fix stamped before such a depth sample but arriving
+after it is then late; the nodes subscribe in release order, so that one executor wake
+takes a queued fix before a queued depth sample.
 
 A sample older than one already released is *late*: `push` refuses it (the node
 counts it) rather than feed it out of order.

@@ -185,10 +185,10 @@ EXECUTOR_ENV = "GLIDER_ADCP_NAV_EXECUTOR"
 def make_executor():
     """The process's executor (`EXECUTOR_ENV`): rclpy's SingleThreadedExecutor, or its
     EventsExecutor (rclpy.experimental, C++), which does not rebuild a wait set for every
-    message: about half the CPU per input message in a fast replay (bench_replay.py
-    --executor). The vehicle default stays the mature one; at 1x the difference is
-    well under 1 % of a core. Raises ConfigError for an unknown name or an rclpy
-    without the EventsExecutor."""
+    message: a third less estimator CPU in a 30-dive replay at 400x (bench_replay.py
+    --executor). The vehicle default stays the mature one: at 1x the executor costs
+    about 0.5 % of a core. Raises ConfigError for an unknown name or an rclpy without
+    the EventsExecutor."""
     choice = os.environ.get(EXECUTOR_ENV, "") or "single"
     if choice == "single":
         return SingleThreadedExecutor()
