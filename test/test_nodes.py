@@ -365,6 +365,36 @@ def test_estimator_node_publishes_what_navigate_computes(ros, short_dive, short_
     assert counts == {t: (bag_counts[t], bag_counts[t], 0) for t in counts}
 
 
+def test_a_shutdown_racing_the_executor_is_a_clean_stop():
+    """SIGINT can shut the context down between the executor's ok() check and its wait
+    set: rclpy then raises RCLError ("the given context is not valid"), which spin_node
+    takes as the clean stop it is (exit 0); the same error on a live context is a bug."""
+    import subprocess
+    import sys
+
+    script = """
+import rclpy, sys
+from rclpy.node import Node
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from glider_adcp_nav.nodes.runtime import spin_node
+
+def spin(executor, node):
+    if sys.argv[1] == "shutdown":
+        rclpy.shutdown()
+    raise _rclpy.RCLError("failed to initialize wait set: the given context is not valid")
+
+try:
+    code = spin_node(lambda: Node("racer"), args=[], spin=spin)
+except _rclpy.RCLError:
+    code = 7
+print("exit", code)
+"""
+    for case, expected in (("shutdown", "exit 0"), ("live", "exit 7")):
+        out = subprocess.run([sys.executable, "-c", script, case], capture_output=True,
+                             text=True, timeout=60)
+        assert expected in out.stdout, (case, out.stdout, out.stderr)
+
+
 def test_the_dive_releases_what_the_last_pre_dive_fix_held(ros, short_dive, short_bag):
     """With no reorder window the GPS topic, active after the last pre-dive fix, would hold
     every later sample for idle_flush_s of wall time; the first depth sample under water

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
@@ -234,6 +235,12 @@ def spin_node(make_node: Callable[[], Node] | tuple, args=None,
             spin(executor, nodes[0])
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except _rclpy.RCLError:
+        # SIGINT/SIGTERM shut the context down between the executor's ok() check and
+        # its wait set ("the given context is not valid"): the same clean stop.
+        if rclpy.ok():
+            raise
         return 0
     except GliderAdcpNavError as exc:
         name = nodes[-1].get_name() if len(nodes) == len(factories) and nodes else \
