@@ -292,8 +292,10 @@ class EstimatorNode(InputNodeServices, Node):
             return
         self.latest = estimate
         self._last_publish_s = time_s
-        self.publish_estimate(estimate, with_profile=force or time_s - self._last_profile_s
-                              >= self.config.profile_period_s)
+        with_profile = force or time_s - self._last_profile_s >= self.config.profile_period_s
+        if with_profile:
+            self._last_profile_s = time_s
+        self.publish_estimate(estimate, with_profile=with_profile)
 
     def _depth_rate(self) -> tuple[float, float]:
         """(up velocity m/s, variance (m/s)^2) from the last two depth samples; NaN
@@ -329,7 +331,6 @@ class EstimatorNode(InputNodeServices, Node):
         if not with_profile:
             return
         # (The profile, its table and markers cost more to build than the odometry.)
-        self._last_profile_s = state.time_s
         self._pub["current_profile"].publish(ros.profile_to_cloud(estimate.profile,
                                                                   frame_id=frame))
         self._pub["current_profile/table"].publish(ros.profile_to_table(estimate.profile))
