@@ -25,13 +25,13 @@ no logging, no ROS types. Settings and result types: `window_types`.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import time
 from collections import Counter, deque
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import DataFileError, EstimationError, GliderAdcpNavError, ValidationError
 from ..geodesy import LocalTangentPlane
@@ -53,7 +53,7 @@ from ..types import (
     GpsFix,
     TtwSample,
 )
-from . import grids, window_state
+from . import grids, information_form, window_state
 from .least_squares import NormalEquations, solve_normal_equations
 from .state_space_model import (
     RowBlock,
@@ -553,23 +553,8 @@ class SlidingWindowEstimator:
         n_act = max(deepest + 2, 2)
         if n_act >= nj - 1:
             return nj, None
-        t = slice(n_act, nj)
-        rows = info[t]
-        block = rows[:, t]
-        main, upper = np.diagonal(block), np.diagonal(block, 1)
-        # (float views: `any` on complex entries converts each to bool first)
-        if (rows[:, :n_act - 1].view(float).any() or rows[:, nj:].view(float).any()
-                or block.imag.any() or np.triu(block.real, 2).any()):
-            return nj, None  # coupled to more than the link: solve it all
-        m = nj - n_act
-        ab = np.zeros((2, m))
-        ab[0, 1:] = upper.real
-        ab[1] = main.real
-        rhs = np.zeros((m, 2), complex)
-        rhs[0, 0] = 1.0
-        rhs[:, 1] = self._eta[t]
-        x = sla.solveh_banded(ab, rhs, check_finite=False)
-        return n_act, (info[n_act - 1, n_act], x[:, 0], x[:, 1])
+        tail = information_form.eliminated_tail(info, self._eta, nj, n_act)
+        return (nj, None) if tail is None else (n_act, tail)
 
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
         self.rejections[reason.value] += 1
@@ -652,23 +637,15 @@ class SlidingWindowEstimator:
         return None
 
     def _add_rows(self, block: RowBlock, structural: bool = False) -> None:
-        """Lambda += H^H H, eta += H^H b for the whitened rows of `block` (state columns
-        ns * slot + {0: p, 1: v, 2: b}, profile columns j, a at J). `structural`: the profile prior
-        rows, which touch every node without carrying data."""
-        cols = np.concatenate([self._np + block.s_col, block.p_col])
-        rows = np.concatenate([block.s_row, block.p_row])
-        vals = np.concatenate([block.s_val, block.p_val])
+        """Add the whitened rows of `block` (state columns ns * slot + {0: p, 1: v, 2: b},
+        profile columns j, a at J). `structural`: the profile prior rows, which touch
+        every node without carrying data."""
         if structural is False and block.p_col.size:
             # Deepest profile node any data row touches (see _profile_tail).
             bins = block.p_col[block.p_col < self._nj]
             if bins.size:
                 self._deepest_bin = max(self._deepest_bin, int(bins.max()))
-        uniq, local = np.unique(cols, return_inverse=True)
-        h = np.zeros((block.n_rows, uniq.size), complex)
-        np.add.at(h, (rows, local), vals)
-        hh = h.conj().T
-        self._info[np.ix_(uniq, uniq)] += hh @ h
-        self._eta[uniq] += hh @ block.rhs
+        information_form.add_rows(self._info, self._eta, block, self._np)
         self._cache = None
 
     def _start(self) -> None:
@@ -734,61 +711,19 @@ class SlidingWindowEstimator:
         return self._slots[-1][0]
 
     def _marginalise(self, out_idx: np.ndarray, keep_idx: np.ndarray) -> None:
-        """Schur complement of the unknowns `out_idx` into `keep_idx` (all they couple to)."""
-        info, eta = self._info, self._eta
-        l_oo = info[np.ix_(out_idx, out_idx)]
-        l_ko = info[np.ix_(keep_idx, out_idx)]
-        try:
-            c = np.linalg.cholesky(l_oo)
-        except np.linalg.LinAlgError as exc:
-            raise EstimationError("marginalisation of a window state failed: its "
-                                  "information is not positive definite") from exc
-        g = np.linalg.solve(c, l_ko.conj().T)                     # C^-1 L_ok
-        ge = np.linalg.solve(c, eta[out_idx])
-        info[np.ix_(keep_idx, keep_idx)] -= g.conj().T @ g
-        eta[keep_idx] -= g.conj().T @ ge
-        self._clear(out_idx)
-
-    def _clear(self, idx) -> None:
-        self._info[idx, :] = 0.0
-        self._info[:, idx] = 0.0
-        self._eta[idx] = 0.0
+        information_form.marginalise(self._info, self._eta, out_idx, keep_idx)
         self._cache = None
 
     def _marginalise_oldest(self) -> None:
-        """The oldest state is coupled only to the next state and to [profile, a] (its
-        rows involve one node or two consecutive ones): a rank-ns Schur update of that
-        block, done on contiguous views (the profile block is [0, n_p))."""
-        slot = self._slots[0][0]
-        info, eta, n_p, ns = self._info, self._eta, self._np, self._ns
-        o = slice(n_p + ns * slot, n_p + ns * slot + ns)
-        try:  # before the slot is released: a failure leaves the window as it was
-            c = np.linalg.cholesky(info[o, o])
-        except np.linalg.LinAlgError as exc:
-            raise EstimationError("marginalisation of a window state failed: its "
-                                  "information is not positive definite") from exc
-        self._slots.popleft()
-        self._free.append(slot)
-        # A state's rows touch only the profile nodes near the glider's depth (its ADCP
-        # cells, its TTW row), a and w: the Schur update is confined to those columns
-        # (exact: the other columns of L_op are zero), O(touched^2) instead of O(J^2).
-        c_inv = sla.solve_triangular(c, np.eye(ns), lower=True, check_finite=False)
-        touched = np.flatnonzero(np.any(info[o, :n_p] != 0, axis=0))
-        g_p = c_inv @ info[o, touched]                            # C^-1 L_op
-        ge = c_inv @ eta[o]
-        g_ph = g_p.conj().T
-        info[np.ix_(touched, touched)] -= g_ph @ g_p
-        eta[touched] -= g_ph @ ge
-        if self._slots:
-            nxt = self._slots[0][0]
-            n = slice(n_p + ns * nxt, n_p + ns * nxt + ns)
-            g_n = c_inv @ info[o, n]
-            cross = g_ph @ g_n                                    # (touched, ns)
-            info[touched, n] -= cross
-            info[n, touched] -= cross.conj().T
-            info[n, n] -= g_n.conj().T @ g_n
-            eta[n] -= g_n.conj().T @ ge
-        self._clear(o)
+        """Marginalise the oldest state (`information_form.marginalise_oldest_state`) and
+        release its slot; a failure leaves the window as it was."""
+        n_p, ns = self._np, self._ns
+        state = [slice(n_p + ns * slot, n_p + ns * slot + ns) for slot, _ in
+                 itertools.islice(self._slots, 2)]
+        information_form.marginalise_oldest_state(self._info, self._eta, state[0],
+                                                  state[1] if len(state) > 1 else None, n_p)
+        self._free.append(self._slots.popleft()[0])
+        self._cache = None
 
     def _replace_profile(self, profile: CurrentProfile, at_time_s: float,
                          scalars: dict | None = None, level_var: float | None = None) -> None:
@@ -807,7 +742,7 @@ class SlidingWindowEstimator:
                            for c in range(self._ns)])
         self._marginalise(out, rest)
         if self._nj in scalars:
-            self._keep_circular(rest)
+            information_form.keep_circular(self._info, self._eta, rest)
         prior = _with_level_variance(
             prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s),
             level_var)
@@ -820,19 +755,6 @@ class SlidingWindowEstimator:
         # The newest state keeps (marginal) couplings to the old profile's nodes only
         # through a; the new profile nodes are touched by nothing but the prior yet.
         self._deepest_bin = -1
-
-    def _keep_circular(self, idx) -> None:
-        """After a is marginalised out, its fill-in (through the complex TTW rows) couples
-        east and north of what remains (the newest state, w); the solver needs real
-        information there. Keep the exact mean and the circular part of the
-        information, Re Lambda (the east-north cross-covariance of the newest state is
-        dropped: the one approximation, at a hand-over)."""
-        block = self._info[np.ix_(idx, idx)]
-        if not np.any(block.imag):
-            return
-        mean = np.linalg.solve(block, self._eta[idx])
-        self._info[np.ix_(idx, idx)] = block.real
-        self._eta[idx] = block.real @ mean
 
     def _prediction(self, t: float):
         """The last estimate propagated to t, used once: an innovation is only computed
@@ -853,20 +775,13 @@ class SlidingWindowEstimator:
         i, w = grids.interpolation_weights(self.depth_nodes, z)
         r = ua - ((1 - w) * u_o[i] + w * u_o[i + 1] + b - v)
         rms = float(np.sqrt(np.mean(np.abs(r) ** 2) / 2.0))
-        s = self._innov
-        n = s.n_adcp + 1
-        nsq = (rms / self.config.adcp_cell_noise_m_s) ** 2
-        mean = nsq if s.n_adcp == 0 else \
-            s.mean_adcp_normalised_sq + (nsq - s.mean_adcp_normalised_sq) / n
-        self._innov = InnovationStats(n, rms, mean, s.n_gps, s.last_gps_innovation_m)
+        self._innov = self._innov.with_ensemble(rms, self.config.adcp_cell_noise_m_s)
 
     def _innovate_gps(self, t: float, position: complex) -> None:
         pred = self._prediction(t)
         if pred is None:
             return
-        s = self._innov
-        self._innov = InnovationStats(s.n_adcp, s.last_adcp_rms_m_s, s.mean_adcp_normalised_sq,
-                                      s.n_gps + 1, float(abs(position - pred[1])))
+        self._innov = self._innov.with_fix(float(abs(position - pred[1])))
 
 
 # What a checkpoint of the window may hold besides the package's types (state_arrays).

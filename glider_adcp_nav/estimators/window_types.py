@@ -9,7 +9,7 @@ docs/method.md section 6.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -197,6 +197,20 @@ class InnovationStats:
     mean_adcp_normalised_sq: float = math.nan
     n_gps: int = 0
     last_gps_innovation_m: float = math.nan
+
+    def with_ensemble(self, rms_m_s: float, cell_noise_m_s: float) -> InnovationStats:
+        """These statistics after one more ensemble whose innovation RMS is `rms_m_s`."""
+        n = self.n_adcp + 1
+        nsq = (rms_m_s / cell_noise_m_s) ** 2
+        mean = nsq if self.n_adcp == 0 else \
+            self.mean_adcp_normalised_sq + (nsq - self.mean_adcp_normalised_sq) / n
+        return replace(self, n_adcp=n, last_adcp_rms_m_s=rms_m_s,
+                       mean_adcp_normalised_sq=mean)
+
+    def with_fix(self, distance_m: float) -> InnovationStats:
+        """These statistics after one more fix `distance_m` from its prediction."""
+        return replace(self, n_gps=self.n_gps + 1,
+                       last_gps_innovation_m=distance_m)
 
 
 @dataclass(frozen=True, eq=False)
