@@ -7,7 +7,11 @@ import numpy as np
 import pytest
 
 from glider_adcp_nav.cli import main
-from glider_adcp_nav.estimators.consistency import consistency, profile_rms_difference
+from glider_adcp_nav.estimators.consistency import (
+    consistency,
+    leg_mean_profile,
+    profile_rms_difference,
+)
 from glider_adcp_nav.estimators.inverse import solve_two_profile_inverse
 from glider_adcp_nav.estimators.statespace import solve_state_space
 from glider_adcp_nav.io.bag import write_dive_bag
@@ -43,6 +47,47 @@ def test_a_known_shift_is_reported_as_its_size(sim, solutions):
     assert n > 10 and rms == pytest.approx(0.05, abs=1e-9)
     c = consistency(inverse2, _shifted(inverse2, shift), sim.record.submerged_interval_s)
     assert c["consistency_dac_difference_m_s"] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_legs_are_compared_with_the_same_legs(solutions):
+    # The descent of `a` resolves no top bins; `b`'s descent has values there. Leg by
+    # leg those bins are not compared (0); a mean of the legs would compare a's ascent
+    # alone with the mean of b's two legs there (0.15 m/s off in those bins).
+    inverse2, _ = solutions
+    descent, ascent = inverse2.profiles
+    index = np.arange(descent.depth_m.size)
+    top = (index >= 1) & (index <= 5)
+    assert np.isfinite(ascent.velocity_east_m_s[top]).all()
+    nan_top = lambda v: np.where(top, np.nan, v)  # noqa: E731
+    a_descent = dataclasses.replace(descent, velocity_east_m_s=nan_top(descent.velocity_east_m_s),
+                                    velocity_north_m_s=nan_top(descent.velocity_north_m_s))
+    b_descent = dataclasses.replace(
+        descent, velocity_east_m_s=np.where(top, ascent.velocity_east_m_s + 0.3,
+                                            descent.velocity_east_m_s),
+        velocity_north_m_s=np.where(top, ascent.velocity_north_m_s,
+                                    descent.velocity_north_m_s))
+    a = dataclasses.replace(inverse2, profiles=(a_descent, ascent))
+    b = dataclasses.replace(inverse2, profiles=(b_descent, ascent))
+    rms, n = profile_rms_difference(a, b)
+    assert rms == 0.0
+    assert n == np.isfinite(a_descent.velocity_east_m_s).sum() \
+        + np.isfinite(ascent.velocity_east_m_s).sum()
+    _, mean_a = leg_mean_profile(a)
+    _, mean_b = leg_mean_profile(b)
+    assert np.abs(mean_a - mean_b)[top] == pytest.approx(np.full(5, 0.15))
+
+
+def test_a_one_profile_solution_is_compared_with_the_legs_mean(solutions):
+    inverse2, _ = solutions
+    ascent = inverse2.profiles[1]
+    one_profile = dataclasses.replace(inverse2, profiles=(ascent,))
+    shift = 0.03 - 0.04j
+    rms, n = profile_rms_difference(one_profile, _shifted(inverse2, shift))
+    _, legs_mean = leg_mean_profile(inverse2)
+    d = ascent.velocity_east_m_s + 1j * ascent.velocity_north_m_s - (legs_mean + shift)
+    d = d[np.isfinite(d)]
+    assert n == d.size > 10
+    assert rms == pytest.approx(np.sqrt(np.mean(np.abs(d) ** 2)), rel=1e-9)
 
 
 def test_on_a_simulated_dive_the_two_estimators_agree(sim, solutions):

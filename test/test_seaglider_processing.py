@@ -122,17 +122,18 @@ def test_methods_agree_on_the_dive_averaged_profile(dives):
 #: The paper's check, inverse2 against the state space (profile RMS, m/s), measured with
 #: `bench/bench_postdive.py` (docs/seaglider.md, the trust table).
 MEASURED_CONSISTENCY = {
-    "p1710100.nc": 0.073, "p1710101.nc": 0.034, "p1710102.nc": 0.047,
-    "p1710001.nc": 0.024, "p1710002.nc": 0.026, "p1710003.nc": 0.019,
-    "p1710004.nc": 0.032, "p1710005.nc": 0.036, "p2650001.nc": 0.052,
-    "p2650002.nc": 0.011, "p2650003.nc": 0.014, "p2650004.nc": 0.013,
-    "p2650005.nc": 0.015,
+    "p1710100.nc": 0.053, "p1710101.nc": 0.038, "p1710102.nc": 0.046,
+    "p1710001.nc": 0.024, "p1710002.nc": 0.031, "p1710003.nc": 0.021,
+    "p1710004.nc": 0.016, "p1710005.nc": 0.025, "p2650001.nc": 0.052,
+    "p2650002.nc": 0.013, "p2650003.nc": 0.016, "p2650004.nc": 0.015,
+    "p2650005.nc": 0.017,
 }
 
 
 def test_inverse2_and_state_space_agree_as_measured(dives, solutions):
     # Each dive's figure may not grow past 1.25 x measured + 0.01 m/s; with one profile in
-    # the state space (before its descent and ascent profiles) p1710100 read 0.119.
+    # the state space (before its descent and ascent profiles) p1710100 read 0.119, and
+    # 0.073 compared by the legs' mean instead of leg by leg.
     for f, dive in dives:
         c = consistency(solutions[(f.name, "inverse2")], solutions[(f.name, "statespace")],
                         dive.record.submerged_interval_s)

@@ -2,9 +2,13 @@
 
 Without ground truth, the two-profile inverse and the state space are compared with
 each other (docs/method.md section 13):
-- profile RMS difference: the state-space profile against the inverse's descent and
-  ascent profiles averaged (where only one leg has a value, that leg), the RMS of the
-  vector difference over the depth bins where both have a finite value;
+- profile RMS difference: when both have the same legs (descent and ascent, the
+  defaults of both), each leg against the same leg, pooled: the RMS of the vector
+  difference over the (leg, depth bin) pairs where both have a finite value. Otherwise
+  (a one-profile solution) each solution's legs averaged bin by bin (where only one leg
+  has a value, that leg), compared over the bins where both have a value. (Averaging
+  legs that both have compares, at a bin only one of them resolves, one leg with the
+  mean of two: like with unlike.)
 - DAC difference: |difference| of the dive-averaged currents, each the trapezoid time
   mean of u_g - u_p (the ocean velocity at the glider) over the submerged interval.
 Both are in m/s. Large values mean the two models read the dive differently, so neither
@@ -48,20 +52,37 @@ def leg_mean_profile(solution: DiveSolution) -> tuple[np.ndarray, np.ndarray]:
     return depth, mean
 
 
-def profile_rms_difference(a: DiveSolution, b: DiveSolution) -> tuple[float, int]:
-    """(RMS |a - b| of the leg-mean profiles, m/s; bins compared). `b` is interpolated
-    linearly onto `a`'s depths inside its finite span; NaN and 0 when nothing overlaps."""
-    za, va = leg_mean_profile(a)
-    zb, vb = leg_mean_profile(b)
+def _velocity(profile) -> np.ndarray:
+    return profile.velocity_east_m_s + 1j * profile.velocity_north_m_s
+
+
+def _differences(za, va, zb, vb) -> np.ndarray:
+    """a - b at a's depths where both are finite (b interpolated linearly inside its
+    finite span)."""
     ok = np.isfinite(vb)
     if ok.sum() < 2:
-        return math.nan, 0
+        return np.zeros(0, complex)
     vb_a = np.interp(za, zb[ok], vb[ok].real, left=np.nan, right=np.nan) \
         + 1j * np.interp(za, zb[ok], vb[ok].imag, left=np.nan, right=np.nan)
     both = np.isfinite(va) & np.isfinite(vb_a)
-    if not both.any():
+    return va[both] - vb_a[both]
+
+
+def profile_rms_difference(a: DiveSolution, b: DiveSolution) -> tuple[float, int]:
+    """(RMS |a - b| of the profiles, m/s; bins compared): leg by leg when both have the
+    same profile labels, else of the leg-mean profiles (module docstring); `b` is
+    interpolated linearly onto `a`'s depths inside its finite span. NaN and 0 when
+    nothing overlaps."""
+    labels_a = [p.label for p in a.profiles]
+    if len(labels_a) > 1 and labels_a == [p.label for p in b.profiles]:
+        diffs = [_differences(pa.depth_m, _velocity(pa), pb.depth_m, _velocity(pb))
+                 for pa, pb in zip(a.profiles, b.profiles)]
+        d = np.concatenate(diffs)
+    else:
+        d = _differences(*leg_mean_profile(a), *leg_mean_profile(b))
+    if d.size == 0:
         return math.nan, 0
-    return float(np.sqrt(np.mean(np.abs(va[both] - vb_a[both]) ** 2))), int(both.sum())
+    return float(np.sqrt(np.mean(np.abs(d) ** 2))), int(d.size)
 
 
 def consistency(inverse2: DiveSolution, statespace: DiveSolution,
