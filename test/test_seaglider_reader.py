@@ -362,6 +362,19 @@ def test_truncated_and_corrupt_files_raise_naming_the_path(tmp_path):
         read_seaglider_dive(tmp_path / "absent.nc")
 
 
+@pytest.mark.parametrize("offset", [800, 8000])
+def test_a_file_with_corrupt_hdf5_metadata_raises_naming_the_path(tmp_path, offset):
+    # 4 KiB overwritten past the superblock: h5py opens the file, then raises KeyError
+    # or RuntimeError ("incorrect metadata checksum") listing its variables, which once
+    # escaped the reader and ended a whole mission's `process` with a traceback.
+    path = write_synthetic_dive(tmp_path / "p9990011.nc")
+    with open(path, "r+b") as stream:
+        stream.seek(offset)
+        stream.write(b"\x55" * 4096)
+    with pytest.raises(DataFileError, match=r"p9990011\.nc.*(corrupt|cannot)"):
+        read_seaglider_dive(path)
+
+
 def test_beam_coordinates_refused(tmp_path):
     path = write_synthetic_dive(tmp_path / "p9990007.nc", coordinate_system=2)
     with pytest.raises(DataFileError, match="coordinateSystem 2"):

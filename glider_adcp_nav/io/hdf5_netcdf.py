@@ -41,9 +41,14 @@ def open_hdf5_netcdf(path) -> Hdf5NetcdfFile:
     except ImportError as exc:  # an optional accelerator: netCDF4 reads everything
         raise NotPlain("h5py is not installed") from exc
     try:
-        return Hdf5NetcdfFile(h5py.File(path, "r"))
+        h5 = h5py.File(path, "r")
     except OSError as exc:  # netCDF-3, truncated, not a file: the library says what
         raise NotPlain(str(exc)) from exc
+    try:
+        return Hdf5NetcdfFile(h5)
+    except Exception as exc:  # corrupt metadata (h5py raises RuntimeError, KeyError ...)
+        h5.close()
+        raise NotPlain(f"{type(exc).__name__}: {exc}") from exc
 
 
 class VariableAccess:
