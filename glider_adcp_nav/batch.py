@@ -12,6 +12,7 @@ plain dicts (`SUMMARY_COLUMNS` first), so further statistics are one more key.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -58,6 +59,39 @@ def product_name(input_path, method: str) -> str:
     return f"{name}_{method}{PRODUCT_SUFFIX}"
 
 
+def processing_settings(job: DiveJob) -> dict:
+    """What a dive's product is made with (its ``processing_settings`` attribute, JSON):
+    the method, the estimator's settings, the reader's options as the user gave them (an
+    orientation the mission rule filled in counts as "auto") and the tuning folds. A
+    product made otherwise is not "done" for this job (`_row_from_product`)."""
+    from .qc import AdcpQcConfig
+
+    options = job.options
+    settings = {
+        "method": job.method,
+        "estimator": job.config.to_dict(),
+        "reader": {"adcp_orientation": "auto" if job.orientation_source
+                   else options.adcp_orientation,
+                   "heading_reference": options.heading_reference,
+                   "magnetic_variation_deg": options.magnetic_variation_deg,
+                   "qc": (options.qc or AdcpQcConfig()).to_dict()},
+        "tune_folds": job.tune_folds,
+    }
+    return json.loads(json.dumps(settings))  # the values as the product reads them back
+
+
+def _changed_settings(made_with: dict, wanted: dict, prefix: str = "") -> list[str]:
+    """Dotted names of the settings that differ between two `processing_settings`."""
+    changed = []
+    for key in sorted(set(made_with) | set(wanted)):
+        a, b = made_with.get(key), wanted.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            changed += _changed_settings(a, b, f"{prefix}{key}.")
+        elif a != b:
+            changed.append(f"{prefix}{key}")
+    return changed
+
+
 def solve(method: str, record, config):
     """Run the estimator `method` ("inverse", "inverse2", "statespace") on a record."""
     if method == "inverse":
@@ -73,8 +107,6 @@ def solve(method: str, record, config):
 def _tuned(job: DiveJob, record, row: dict):
     """`job.config` with the settings `cross_validation.tune` chooses for `record`; the
     choice (JSON of the changed settings) and its CV ADCP RMS go into `row`."""
-    import json
-
     from .estimators.cross_validation import tune
 
     tuning = tune(job.method, record, job.config, job.tune_folds)
@@ -150,7 +182,9 @@ def process_dive(job: DiveJob) -> dict:
                                          "basestation_dac_north_m_s")}
         write_solution_netcdf(solution, job.product, source=str(job.input),
                               dive_metadata=loaded.metadata, rejected=loaded.rejected,
-                              history=job.history, extra_attributes=extra)
+                              history=job.history, extra_attributes=extra,
+                              processing_settings=json.dumps(processing_settings(job),
+                                                             sort_keys=True))
         if job.plot is not None:
             from .plotting import plot_dive
 
@@ -174,10 +208,21 @@ def _row_from_product(job: DiveJob) -> dict:
     row = {"input": str(job.input), "product": str(job.product)}
     try:
         row.update(read_product_summary(job.product))
-        row["status"] = "done_before:" + str(row.get("status", ""))
-    except DataFileError as exc:
+        made_with = row.pop("processing_settings", None)
+        # (a product from before the attribute existed is taken as it is)
+        changed = [] if made_with is None else \
+            _changed_settings(json.loads(str(made_with)), processing_settings(job))
+    except (DataFileError, ValueError) as exc:
         row.update(status="failed", error=f"existing product unreadable ({exc}); use "
                                           "--overwrite")
+        return row
+    if changed:
+        more = f" and {len(changed) - 4} more" if len(changed) > 4 else ""
+        row.update(status="failed", error=(
+            f"{job.product} exists, made with other settings ({', '.join(changed[:4])}"
+            f"{more}); use --overwrite to redo it"))
+    else:
+        row["status"] = "done_before:" + str(row.get("status", ""))
     return row
 
 

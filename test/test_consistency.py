@@ -150,15 +150,17 @@ def test_process_consistency_needs_inverse2(sim, tmp_path):
 
 def test_process_cv_on_a_dive_with_too_few_ensembles(sim, tmp_path, capsys):
     """The inverse cannot fit three ensembles (status too_few_ensembles): the product and
-    the summary are still written, the CV keys are null and the reason is printed."""
+    the summary are still written, the CV keys are null, the reason is printed and the
+    exit status says the dive has no profile."""
     few = dataclasses.replace(sim.record, ensembles=sim.record.ensembles[40:43])
     bag = tmp_path / "few.mcap-bag"
     write_dive_bag(few, bag)
     summary = tmp_path / "s.json"
     assert main(["process", str(bag), "--method", "inverse2", "--output",
                  str(tmp_path / "o.nc"), "--summary-json", str(summary), "--cv-folds", "5",
-                 "--consistency"]) == 0
-    assert "CV ADCP RMS not computed: " in capsys.readouterr().out
+                 "--consistency"]) == 1  # no profile: not a dive done
+    printed = capsys.readouterr()
+    assert "CV ADCP RMS not computed: " in printed.out and "no profile: " in printed.err
     s = json.loads(summary.read_text())
     assert s["status"] == "too_few_ensembles"
     assert s["cv_adcp_rms_m_s"] is None and s["statespace_cv_adcp_rms_m_s"] is None

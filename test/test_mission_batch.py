@@ -2,7 +2,9 @@
 failures and exit codes, rejection warnings, output-path errors, CF compliance."""
 
 import csv
+import dataclasses
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +14,7 @@ import numpy as np
 import pytest
 
 from glider_adcp_nav.cli import main
-from glider_adcp_nav.io.bag import BagRecorder, iter_bag_raw
+from glider_adcp_nav.io.bag import BagRecorder, iter_bag_raw, write_dive_bag
 from glider_adcp_nav.io.load import load_dive
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
@@ -81,6 +83,68 @@ def test_one_bad_dive_is_listed_and_the_rest_go_on(mission, tmp_path, capsys):
     assert "cannot open bag" in rows[-1]["error"]
     with netCDF4.Dataset(out / "mission_inverse2.nc") as ds:
         assert ds.dimensions["dive"].size == 3
+
+
+def test_a_corrupt_dive_file_is_listed_and_the_rest_go_on(seaglider_data_dir, tmp_path,
+                                                           capsys):
+    # HDF5 metadata overwritten (the h5py error that once ended the whole command)
+    mission = tmp_path / "mission"
+    mission.mkdir()
+    for name in ("p1710100.nc", "p1710101.nc"):
+        shutil.copy(seaglider_data_dir / "sg171_ekamsat" / name, mission / name)
+    with open(mission / "p1710101.nc", "r+b") as stream:
+        stream.seek(2000)
+        stream.write(b"\x55" * 4096)
+    out = tmp_path / "products"
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 1
+    assert "p1710101.nc: cannot open as netCDF (truncated or corrupt?)" in \
+        capsys.readouterr().err
+    assert [r["status"] for r in _rows(out / "mission_inverse2.csv")] == ["ok", "failed"]
+
+
+def test_a_dive_without_a_profile_is_not_counted_as_done(tmp_path, capsys):
+    record = load_dive(BAGS / f"{STEMS[2]}.mcap-bag").record
+    mission = tmp_path / "mission"
+    mission.mkdir()
+    (mission / "a.mcap-bag").symlink_to(BAGS / f"{STEMS[2]}.mcap-bag")
+    write_dive_bag(dataclasses.replace(record, ensembles=record.ensembles[40:43]),
+                   mission / "b_few.mcap-bag")
+    out = tmp_path / "products"
+    for extra in ([], ["-q"]):  # processed, then done before: the same outcome
+        assert main(["process", str(mission), "--output", str(out), *extra]) == 1
+        printed = capsys.readouterr()
+        assert "1 of 2 dives done, 1 without a profile, 0 failed" in printed.out
+        assert "no profile: " in printed.err and "b_few.mcap-bag" in printed.err
+    assert [r["status"] for r in _rows(out / "mission_inverse2.csv")] == [
+        "done_before:ok", "done_before:too_few_ensembles"]
+    assert main(["process", str(mission / "b_few.mcap-bag"), "-o", str(tmp_path / "b.nc"),
+                 "-q"]) == 1
+    assert "too few ADCP ensembles" in capsys.readouterr().err
+    assert (tmp_path / "b.nc").exists()
+
+
+def test_a_product_made_with_other_settings_is_not_taken_as_done(mission, tmp_path,
+                                                                 capsys):
+    out = tmp_path / "products"
+    (mission / STEMS[0]).with_suffix(".mcap-bag").unlink()
+    (mission / STEMS[1]).with_suffix(".mcap-bag").unlink()
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 0
+    product = out / f"{STEMS[2]}_inverse2.nc"
+    before = product.stat().st_mtime_ns
+    config = tmp_path / "bins.yaml"
+    config.write_text("depth_bin_m: 2.0\n")
+    for change, name in ((["--config", str(config)], "estimator.depth_bin_m"),
+                         (["--heading-reference", "file"], "reader.heading_reference")):
+        assert main(["process", str(mission), "--output", str(out), "-q", *change]) == 1
+        err = capsys.readouterr().err
+        assert f"exists, made with other settings ({name}); use --overwrite" in err
+    assert product.stat().st_mtime_ns == before  # never overwritten without --overwrite
+    assert main(["process", str(mission), "--output", str(out), "-q", "--config",
+                 str(config), "--overwrite"]) == 0
+    with netCDF4.Dataset(product) as ds:
+        assert ds.setting_depth_bin_m == 2.0
+    assert main(["process", str(mission), "--output", str(out), "-q", "--config",
+                 str(config)]) == 0  # now done, with these settings
 
 
 def _corrupt_copy(src, dst, every=10):

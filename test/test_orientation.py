@@ -166,10 +166,18 @@ def test_an_undecided_dive_inherits_its_missions_orientation(seaglider_data_dir,
     assert main(["process", str(weak), "-o", str(tmp_path / "alone.nc")]) == 1
     assert "--adcp-orientation" in capsys.readouterr().err
     out = tmp_path / "products"
-    assert main(["process", str(mission), "-o", str(out), "-q"]) == 0
+    # (1: the weak dive keeps 3 ensembles, too few for a profile; its product is written)
+    assert main(["process", str(mission), "-o", str(out), "-q"]) == 1
+    assert "2 of 3 dives done, 1 without a profile, 0 failed" in capsys.readouterr().out
     with netCDF4.Dataset(out / f"{weak.stem}_inverse2.nc") as ds:
         assert ds.adcp_orientation == "down"
         assert ds.adcp_orientation_source.startswith("mission:")
+    # run again: the orientation the mission rule filled in is the settings' "auto", so
+    # the dive is done before, not "made with other settings"
+    assert main(["process", str(mission), "-o", str(out), "-q"]) == 1
+    printed = capsys.readouterr()
+    assert "other settings" not in printed.err
+    assert "2 of 3 dives done, 1 without a profile, 0 failed" in printed.out
 
 
 @pytest.mark.data

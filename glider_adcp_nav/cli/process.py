@@ -7,8 +7,10 @@ files, or its bags) with ``--output DIR`` write per-dive products ``DIR/<stem>_<
 the mission file ``DIR/mission_<method>.nc``, the summary table (printed and
 ``DIR/mission_<method>.csv``) and with ``--figures`` a PNG per dive and the mission
 section (`glider_adcp_nav.batch`). Exit status: 0 every dive done, 1 some dives
-failed (listed), 2 a usage error. ``--config YAML``: the estimator's settings, at the
-top level or under ``inverse`` (inverse, inverse2) or ``statespace``.
+failed or have no profile (too few ADCP ensembles: the product holds the dead-reckoned
+track and an all-NaN profile; listed), 2 a usage error. ``--config YAML``: the
+estimator's settings, at the top level or under ``inverse`` (inverse, inverse2) or
+``statespace``.
 One dive, ``--consistency`` (method inverse2): also solves the state space and adds the
 paper's check to the summary and the figure (inverse2 vs statespace profile RMS and DAC
 difference, `estimators.consistency`); ``--cv-folds K``: the K-fold CV ADCP RMS over
@@ -30,6 +32,19 @@ from .reader_options import add_reader_arguments, reader_options
 HELP = "estimate current profiles and tracks of a dive or a mission; write CF products"
 
 METHODS = ("inverse", "inverse2", "statespace")
+#: Row statuses of a dive that was not processed (no product written by this run).
+FAILED = ("failed", "orientation_undecided")
+
+
+def _has_no_profile(row) -> bool:
+    """The dive's product exists but holds no profile (status too_few_ensembles, also
+    when it was done before)."""
+    return row["status"].rsplit(":", 1)[-1] == "too_few_ensembles"
+
+
+def _no_profile_note(row) -> str:
+    return (f"no profile: {row['input']}: too few ADCP ensembles with data "
+            f"({row.get('n_ensembles', '?')}); the product holds the dead-reckoned track")
 
 #: Columns of the printed mission table: (summary key, header, format).
 _TABLE = (("input", "dive input", "{}"), ("status", "status", "{}"),
@@ -147,7 +162,7 @@ def _run_single(args, options, config, history) -> int:
                   tune_folds=_tune_folds(args))
     row = process_dive(job)
     _print_dive(row, args)
-    if row["status"] in ("failed", "orientation_undecided"):
+    if row["status"] in FAILED:
         print(f"glider-adcp-nav process: error: {row['error']}", file=sys.stderr)
         return 1
     summary = solution_summary(read_solution_netcdf(product), truth)
@@ -179,6 +194,9 @@ def _run_single(args, options, config, history) -> int:
         for line in lines:
             print(line)
     print(f"wrote {product}")
+    if _has_no_profile(row):
+        print(f"glider-adcp-nav process: {_no_profile_note(row)}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -270,8 +288,9 @@ def _run_mission(args, options, config, history) -> int:
     arrays = {id(r): r.pop("_mission", None) for r in rows}
     for row in rows:
         _print_dive(row, args)
-    failed = [r for r in rows if r["status"] in ("failed", "orientation_undecided")]
-    done = [r for r in rows if r not in failed]
+    failed = [r for r in rows if r["status"] in FAILED]
+    done = [r for r in rows if r not in failed]   # in the mission file
+    no_profile = [r for r in done if _has_no_profile(r)]
     mission, csv_path = out / f"mission_{args.method}.nc", out / f"mission_{args.method}.csv"
     _write_csv(rows, csv_path)
     if done:
@@ -287,9 +306,12 @@ def _run_mission(args, options, config, history) -> int:
         print(format_table(rows))
     for row in failed:
         print(f"glider-adcp-nav process: failed: {row['error']}", file=sys.stderr)
-    print(f"{len(done)} of {len(rows)} dives done, {len(failed)} failed; wrote "
-          f"{csv_path}" + (f" and {mission}" if done else ""))
-    return 1 if failed else 0
+    for row in no_profile:
+        print(f"glider-adcp-nav process: {_no_profile_note(row)}", file=sys.stderr)
+    without = f", {len(no_profile)} without a profile" if no_profile else ""
+    print(f"{len(done) - len(no_profile)} of {len(rows)} dives done{without}, "
+          f"{len(failed)} failed; wrote {csv_path}" + (f" and {mission}" if done else ""))
+    return 1 if failed or no_profile else 0
 
 
 def _process_with_progress(jobs, args):

@@ -65,13 +65,15 @@ def _attr_value(value):
 
 def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
                           dive_metadata=None, rejected=None, history: str = "",
-                          extra_attributes=None) -> None:
+                          extra_attributes=None, processing_settings: str = "") -> None:
     """Write `solution` as CF-1.8 + ACDD-1.3 netCDF (module docstring).
 
     `dive_metadata`: the dive record's metadata (glider, dive, ADCP orientation and its
     source, magnetic variation); `rejected`: the reader's rejection Counter; `history`:
     the command line; `extra_attributes`: further figures ({name: float}, e.g. the
-    dive-averaged current ``dac_east_m_s``). Raises DataFileError."""
+    dive-averaged current ``dac_east_m_s``); `processing_settings`: JSON of everything
+    the product was made with (``processing_settings``: `batch.processing_settings`).
+    Raises DataFileError."""
     import netCDF4
 
     path = Path(path)
@@ -153,6 +155,8 @@ def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
         for key, value in (extra_attributes or {}).items():
             if value is not None and math.isfinite(float(value)):
                 ds.setncattr(_attr_name(key), float(value))
+        if processing_settings:
+            ds.processing_settings = processing_settings
     finally:
         ds.close()
 
@@ -410,7 +414,8 @@ _SUMMARY_ATTRIBUTES = {"status": "status", "method": "method", "glider": "glider
                        "start_time": "time_coverage_start",
                        "dac_east_m_s": "dac_east_m_s", "dac_north_m_s": "dac_north_m_s",
                        "basestation_dac_east_m_s": "basestation_dac_east_m_s",
-                       "basestation_dac_north_m_s": "basestation_dac_north_m_s"}
+                       "basestation_dac_north_m_s": "basestation_dac_north_m_s",
+                       "processing_settings": "processing_settings"}
 
 
 def read_product_summary(path) -> dict:
