@@ -176,6 +176,26 @@ def plot_dive(solution, loaded, path, *, truth=None, compare=None, note: str = "
                   references=references, dac_m_s=dacs, post_dive_fix_m=post_fix)
 
 
+def section_columns(time_s, u, v):
+    """(times s, u, v) of a mission section's columns, in time order: the profiles with
+    a value (a dive's leg without data, stamped like its other leg, would take that
+    leg's column), and a blank column in each long gap (between missions, a lost dive)
+    so that no profile is stretched over it. u, v: (profile, depth) m/s."""
+    import numpy as np
+
+    keep = np.isfinite(u).any(axis=1) | np.isfinite(v).any(axis=1)
+    keep |= not keep.any()  # nothing to show: the blank columns, as they are
+    order = np.flatnonzero(keep)[np.argsort(time_s[keep], kind="stable")]
+    time_s, u, v = time_s[order], u[order], v[order]
+    gaps = np.flatnonzero(np.diff(time_s) > 3 * np.median(np.diff(time_s))) \
+        if time_s.size > 2 else np.array([], int)
+    blank = np.full((gaps.size, u.shape[1]), np.nan)
+    u = np.insert(u, gaps + 1, blank, axis=0)
+    v = np.insert(v, gaps + 1, blank, axis=0)
+    time_s = np.insert(time_s, gaps + 1, 0.5 * (time_s[gaps] + time_s[gaps + 1]))
+    return time_s, u, v
+
+
 def plot_mission_section(mission_path, path) -> None:
     """u and v against time and depth from a mission file, one column per profile."""
     import matplotlib
@@ -195,16 +215,7 @@ def plot_mission_section(mission_path, path) -> None:
             title = str(getattr(ds, "title", "mission"))
     except (OSError, IndexError) as exc:
         raise DataFileError(mission_path, f"cannot read the mission file: {exc}") from exc
-    order = np.argsort(time_s)
-    time_s, u, v = time_s[order], u[order], v[order]
-    # a blank column in each long gap (between missions, a lost dive), so that no
-    # profile is stretched over it
-    gaps = np.flatnonzero(np.diff(time_s) > 3 * np.median(np.diff(time_s))) \
-        if time_s.size > 2 else np.array([], int)
-    blank = np.full((gaps.size, depth.size), np.nan)
-    u = np.insert(u, gaps + 1, blank, axis=0)
-    v = np.insert(v, gaps + 1, blank, axis=0)
-    time_s = np.insert(time_s, gaps + 1, 0.5 * (time_s[gaps] + time_s[gaps + 1]))
+    time_s, u, v = section_columns(time_s, u, v)
     when = mdates.date2num(time_s.astype("datetime64[s]"))
     finite = np.abs(np.r_[u.ravel(), v.ravel()])
     finite = finite[np.isfinite(finite)]
@@ -217,7 +228,9 @@ def plot_mission_section(mission_path, path) -> None:
         ax.set_ylabel("depth (m)")
         ax.set_title(name, loc="left", fontsize="medium")
         fig.colorbar(mesh, ax=ax, label="m/s")
-    axes[1].xaxis.set_major_formatter(mdates.DateFormatter("%Y-%m-%d\n%H:%M"))
+    locator = mdates.AutoDateLocator()
+    axes[1].xaxis.set_major_locator(locator)
+    axes[1].xaxis.set_major_formatter(mdates.ConciseDateFormatter(locator))
     axes[1].set_xlabel("profile time (UTC)")
     fig.suptitle(title)
     fig.tight_layout()

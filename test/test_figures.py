@@ -3,6 +3,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from glider_adcp_nav import plotting
@@ -67,3 +68,17 @@ def test_mission_section_from_the_mission_file(tmp_path):
         assert (out / name).read_bytes()[:8] == PNG
     with pytest.raises(DataFileError, match="cannot read the mission file"):
         plotting.plot_mission_section(tmp_path / "absent.nc", tmp_path / "x.png")
+
+
+def test_an_empty_leg_does_not_take_its_dives_column():
+    # dive 1: a descent and an ascent without data, stamped alike (p2650001's case);
+    # dive 2: both legs. Columns: dive 1's descent, dive 2's two legs.
+    nan = np.full(4, np.nan)
+    time_s = np.array([100.0, 100.0, 400.0, 700.0])
+    u = np.array([np.ones(4), nan, 2 * np.ones(4), 3 * np.ones(4)])
+    t, cu, cv = plotting.section_columns(time_s, u, u.copy())
+    assert t.tolist() == [100.0, 400.0, 700.0]
+    assert cu[:, 0].tolist() == [1.0, 2.0, 3.0] and np.array_equal(cu, cv)
+    # nothing but empty profiles: shown as they are (a blank section, no error)
+    t, cu, _ = plotting.section_columns(time_s, np.full((4, 4), np.nan), np.full((4, 4), np.nan))
+    assert t.size == 4 and np.isnan(cu).all()
