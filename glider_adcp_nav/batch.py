@@ -47,6 +47,11 @@ class DiveJob:
     #: also return what the mission file takes from the product (row key ``_mission``),
     #: read back in the worker so the parent does not reopen every product
     mission_arrays: bool = False
+    #: an input of several dives (a recording, a combined bag) gives a product per dive
+    #: (`part_product`; False: it is refused), each skipped if it exists unless
+    #: `overwrite`
+    split_dives: bool = False
+    overwrite: bool = False
 
 
 def product_name(input_path, method: str) -> str:
@@ -57,6 +62,14 @@ def product_name(input_path, method: str) -> str:
             name = name[: -len(suffix)]
             break
     return f"{name}_{method}{PRODUCT_SUFFIX}"
+
+
+def part_product(product: Path, method: str, k: int, n: int) -> Path:
+    """The product of dive k (0-based) of an input of n dives:
+    ``<stem>_dive<k+1>_<method>.nc`` beside `product` (``<stem>_<method>.nc``)."""
+    tail = f"_{method}{PRODUCT_SUFFIX}"
+    stem = product.name[:-len(tail)] if product.name.endswith(tail) else product.stem
+    return product.with_name(f"{stem}_dive{k + 1:0{len(str(n))}d}{tail}")
 
 
 def processing_settings(job: DiveJob) -> dict:
@@ -164,41 +177,76 @@ def process_dive(job: DiveJob) -> dict:
 
     A dive whose ADCP orientation its own data cannot decide gets status
     ``orientation_undecided`` and its evidence in ``_decision`` (for the mission rule).
+    An input of several dives with `job.split_dives` gets status ``split`` and each
+    dive's row, in order, in ``_dives``.
     """
-    from .io.load import load_dive
-    from .io.products import write_solution_netcdf
+    from .io.load import dives_of, load_dive
     from .io.seaglider import OrientationUndecided
 
     row = {"input": str(job.input), "product": str(job.product), "status": "failed"}
     start = time.perf_counter()
     try:
         loaded = load_dive(job.input, job.options, orientation_source=job.orientation_source)
-        _row_from_loaded(row, loaded)
-        config = _tuned(job, loaded.record, row) if job.tune_folds else job.config
-        solution = solve(job.method, loaded.record, config)
-        _row_from_solution(row, solution, loaded.record)
-        extra = {k: row.get(k) for k in ("dac_east_m_s", "dac_north_m_s",
-                                         "basestation_dac_east_m_s",
-                                         "basestation_dac_north_m_s")}
-        write_solution_netcdf(solution, job.product, source=str(job.input),
-                              dive_metadata=loaded.metadata, rejected=loaded.rejected,
-                              history=job.history, extra_attributes=extra,
-                              processing_settings=json.dumps(processing_settings(job),
-                                                             sort_keys=True))
-        if job.plot is not None:
-            from .plotting import plot_dive
-
-            plot_dive(solution, loaded, job.plot, truth=job.truth)
-        if job.mission_arrays:
-            from .io.products import read_product_arrays
-
-            row["_mission"] = read_product_arrays(job.product)
+        dives = dives_of(loaded)
+        if len(dives) == 1:
+            _process_loaded(job, loaded, row)
+        elif job.split_dives:
+            row.update(status="split", _dives=[_process_part(job, part, k, len(dives))
+                                               for k, part in enumerate(dives)])
+        else:
+            raise DataFileError(job.input, f"holds {len(dives)} dives (a recording or a "
+                                           "combined bag): process it with --output DIR "
+                                           "for a product per dive")
     except OrientationUndecided as exc:
         row.update(status="orientation_undecided", error=str(exc), _decision=exc.decision)
     except GliderAdcpNavError as exc:
         row.update(status="failed", error=str(exc))
     row["elapsed_seconds"] = time.perf_counter() - start
     return row
+
+
+def _process_part(job: DiveJob, loaded, k: int, n: int) -> dict:
+    """The row of dive k of an input of n dives (`process_dive`)."""
+    product = part_product(job.product, job.method, k, n)
+    part = dataclasses.replace(job, product=product, split_dives=False,
+                               plot=None if job.plot is None else product.with_suffix(".png"))
+    label = f"{job.input} (dive {k + 1} of {n})"
+    if product.exists() and not job.overwrite:
+        return dict(_row_from_product(part), input=label)
+    row = {"input": label, "product": str(product), "status": "failed"}
+    start = time.perf_counter()
+    try:
+        _process_loaded(part, loaded, row)
+    except GliderAdcpNavError as exc:
+        row.update(status="failed", error=str(exc))
+    row["elapsed_seconds"] = time.perf_counter() - start
+    return row
+
+
+def _process_loaded(job: DiveJob, loaded, row: dict) -> None:
+    """Solve one loaded dive, write its product (and figure); fill `row`."""
+    from .io.products import write_solution_netcdf
+
+    _row_from_loaded(row, loaded)
+    config = _tuned(job, loaded.record, row) if job.tune_folds else job.config
+    solution = solve(job.method, loaded.record, config)
+    _row_from_solution(row, solution, loaded.record)
+    extra = {k: row.get(k) for k in ("dac_east_m_s", "dac_north_m_s",
+                                     "basestation_dac_east_m_s",
+                                     "basestation_dac_north_m_s")}
+    write_solution_netcdf(solution, job.product, source=str(job.input),
+                          dive_metadata=loaded.metadata, rejected=loaded.rejected,
+                          history=job.history, extra_attributes=extra,
+                          processing_settings=json.dumps(processing_settings(job),
+                                                         sort_keys=True))
+    if job.plot is not None:
+        from .plotting import plot_dive
+
+        plot_dive(solution, loaded, job.plot, truth=job.truth)
+    if job.mission_arrays:
+        from .io.products import read_product_arrays
+
+        row["_mission"] = read_product_arrays(job.product)
 
 
 def _row_from_product(job: DiveJob) -> dict:
@@ -337,7 +385,7 @@ def process_mission(jobs: list[DiveJob], *, workers: int = 1, overwrite: bool = 
     _check_mission_orientation(jobs, rows, written=set(todo))
     for row in rows.values():
         row.pop("_decision", None)
-    return [rows[k] for k in range(len(jobs))]
+    return [r for k in range(len(jobs)) for r in rows[k].pop("_dives", None) or [rows[k]]]
 
 
 class _Undecided:

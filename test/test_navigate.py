@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
+import netCDF4
+import numpy as np
 import pytest
 
 from glider_adcp_nav.cli import main
@@ -158,3 +161,93 @@ def test_real_missions_surfacing_errors_do_not_grow(seaglider_data_dir, folder):
     assert len(later) == len(measured)
     for k, (got, want) in enumerate(zip(later, measured), start=1):
         assert got < 1.25 * want + 20.0, (folder, k, got, want)
+
+
+def _combined(records):
+    from glider_adcp_nav.cli.convert import combine_records
+
+    record, _removed = combine_records(records)
+    return record
+
+
+def test_a_record_of_several_dives_splits_into_them(mission):
+    from glider_adcp_nav.dive import STREAMS
+    from glider_adcp_nav.estimators.mission import split_dives
+
+    records = [d.record for d in mission]
+    parts = split_dives(_combined(records))
+    assert len(parts) == len(records)
+    for k, (part, record) in enumerate(zip(parts, records)):
+        assert part.pre_dive_fix == record.pre_dive_fix
+        assert part.post_dive_fix == record.post_dive_fix
+        assert part.submerged_interval_s == record.submerged_interval_s
+        assert part.metadata["dive_in_input"] == f"{k + 1}/2"
+        for stream in STREAMS:  # every sample of the dive, and the surface around it
+            assert {s.time_s for s in getattr(record, stream)} <= \
+                {s.time_s for s in getattr(part, stream)}, (k, stream)
+    # the surface interval between the dives is in both: after dive 1, before dive 2
+    between = [f.time_s for f in parts[1].gps_fixes if f.time_s <= records[1].pre_dive_fix.time_s]
+    assert between == [f.time_s for f in parts[0].gps_fixes
+                       if f.time_s >= records[0].post_dive_fix.time_s]
+    assert split_dives(records[0]) == [records[0]]  # one dive: as it is
+    # a dive begun at the end of the recording is a dive (with no post-dive fix)
+    under_way = _combined([records[0], dataclasses.replace(
+        records[1], gps_fixes=records[1].gps_fixes[:3])])
+    last = split_dives(under_way)[-1]
+    assert last.post_dive_fix is None and last.max_depth_m > 10.0
+
+
+@pytest.mark.slow
+def test_navigate_and_process_take_a_bag_of_several_dives(mission, tmp_path, capsys):
+    from glider_adcp_nav.estimators.mission import split_dives
+
+    combined = tmp_path / "m" / "both.mcap-bag"
+    combined.parent.mkdir()
+    record = _combined([d.record for d in mission])
+    write_dive_bag(record, combined)
+    single = []  # each dive as the split gives it, in a bag of its own
+    for k, part in enumerate(split_dives(record)):
+        single.append(tmp_path / f"dive{k}.mcap-bag")
+        write_dive_bag(part, single[-1])
+    outs = []
+    for inputs in ([combined], single):
+        outs.append(tmp_path / f"n{len(outs)}.json")
+        assert main(["navigate", *map(str, inputs), "--prior", "none", "--output",
+                     str(outs[-1])]) == 0
+    got, want = (json.loads(o.read_text())["dives"] for o in outs)
+    assert len(got) == 2 and [d["surfacing_error_m"] for d in got] == \
+        pytest.approx([d["surfacing_error_m"] for d in want], abs=1e-6)
+    # process: a product per dive, the same as each dive's own bag gives
+    assert main(["process", str(combined.parent), "-o", str(tmp_path / "p"), "-q"]) == 0
+    assert "2 of 2 dives done" in capsys.readouterr().out
+    for k, bag in enumerate(single):
+        assert main(["process", str(bag), "-o", str(tmp_path / f"s{k}.nc"), "-q"]) == 0
+        with netCDF4.Dataset(tmp_path / "p" / f"both_dive{k + 1}_inverse2.nc") as a, \
+                netCDF4.Dataset(tmp_path / f"s{k}.nc") as b:
+            # (a bag's depths use its first fix's latitude: 1e-7 m/s here)
+            for name in ("u", "v", "u_std", "latitude"):
+                assert np.allclose(a[name][:], b[name][:], rtol=0, atol=1e-6,
+                                   equal_nan=True), name
+    assert main(["process", str(combined.parent), "-o", str(tmp_path / "p"), "-q"]) == 0
+    assert "2 of 2 dives done" in capsys.readouterr().out  # done before, each
+    # one output file cannot hold two dives: refused, saying what to do
+    assert main(["process", str(combined), "-o", str(tmp_path / "x.nc"), "-q"]) == 1
+    assert "holds 2 dives" in capsys.readouterr().err
+
+
+def test_navigate_refuses_dives_out_of_order_or_of_two_gliders(mission, tmp_path, capsys):
+    bags = []
+    for k, dive in enumerate(mission):
+        bags.append(tmp_path / f"dive{k}.mcap-bag")
+        write_dive_bag(dive.record, bags[-1])
+    assert main(["navigate", str(bags[1]), str(bags[0])]) == 2
+    assert "give the dives in time order" in capsys.readouterr().err
+    other = tmp_path / "other.mcap-bag"
+    record = mission[1].record
+    write_dive_bag(dataclasses.replace(record, metadata=dict(record.metadata, glider="999")),
+                   other)
+    first = mission[0].record
+    write_dive_bag(dataclasses.replace(first, metadata=dict(first.metadata, glider="171")),
+                   tmp_path / "g171.mcap-bag")
+    assert main(["navigate", str(tmp_path / "g171.mcap-bag"), str(other)]) == 2
+    assert "gliders 171, 999" in capsys.readouterr().err

@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import DataFileError
+from ..errors import DataFileError, GliderAdcpNavError
 from .reader_options import add_reader_arguments, reader_options
 
 HELP = "run the onboard sliding-window estimator offline over consecutive dives"
@@ -39,8 +39,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..estimators.mission import mission_summary, navigate_records
-    from ..io.load import load_dives
+    from ..estimators.mission import consecutive_problem, mission_summary, navigate_records
+    from ..io.load import load_dive_inputs
     from .paths import output_file
 
     output = Path(args.output) if args.output else None
@@ -53,7 +53,12 @@ def run(args) -> int:
         from ..nodes.params import config_from_params
 
         window_config = config_from_params(args.params, SlidingWindowConfig, "estimator.")
-    records = load_dives([Path(p) for p in args.inputs], options)
+    loaded = load_dive_inputs([Path(p) for p in args.inputs], options)
+    records = [d.record for d in loaded]
+    names = [_name(d) for d in loaded]
+    problem = consecutive_problem(records, names)
+    if problem is not None:
+        raise GliderAdcpNavError(problem)
     dives = navigate_records(records, window_config, args.prior)
     summary = mission_summary(dives)
     print(format_table(dives, summary))
@@ -66,6 +71,12 @@ def run(args) -> int:
             raise DataFileError(output, f"cannot write: {exc}") from exc
         print(f"navigate: wrote {output}", file=sys.stderr)
     return 0
+
+
+def _name(loaded) -> str:
+    """The input's file name, with "k/n" for one of several dives of a bag."""
+    part = loaded.metadata.get("dive_in_input")
+    return loaded.path.name + (f" {part}" if part else "")
 
 
 _COLUMNS = (("window", "window"), ("model_only", "model"), ("previous_dac", "prev DAC"),

@@ -283,7 +283,8 @@ def _run_mission(args, options, config, history) -> int:
         plot = product.with_suffix(".png") if args.figures else None
         jobs.append(DiveJob(path, product, args.method, config, options, plot=plot,
                             history=history, tune_folds=_tune_folds(args),
-                            mission_arrays=True))
+                            mission_arrays=True, split_dives=True,
+                            overwrite=args.overwrite))
     rows = _process_with_progress(jobs, args)
     arrays = {id(r): r.pop("_mission", None) for r in rows}
     for row in rows:

@@ -57,6 +57,79 @@ class DiveEndDetector:
         return stream == "gps_fixes" and self.max_depth_m > self.end_of_dive_depth_m
 
 
+def split_dives(record: DiveRecord, end_of_dive_depth_m: float = END_OF_DIVE_DEPTH_M
+                ) -> list[DiveRecord]:
+    """The dives of a record holding several (a recording or a combined bag).
+
+    A dive ends at the fix `DiveEndDetector` names (the rule postdive_node cuts its input
+    by). The surface interval that follows belongs to both dives it separates, as a
+    dive's own file holds it: to the dive before as its surface drift after surfacing
+    (up to and including the next dive's pre-dive fix, the last fix before the glider is
+    deeper than `dive.SUBMERGED_DEPTH_M` again), and to the dive after as its pre-dive
+    drift (from the end fix on). Samples after the last end fix belong to the last dive,
+    unless the glider went deeper than `end_of_dive_depth_m` again: a dive still under
+    way at the end, kept as one more (it has no post-dive fix). A record of one dive
+    comes back as it is. Each part keeps the metadata, with ``dive_in_input`` ("k/n"),
+    and ``dive`` / ``source_file`` taken from a comma-separated list of n (`convert
+    --combine` writes those)."""
+    from ..dive import SUBMERGED_DEPTH_M
+
+    detector = DiveEndDetector(end_of_dive_depth_m)
+    ends = [t for t, stream, sample in record.iter_samples()
+            if detector.observe(stream, sample)]
+    depth_t, depth = record.depth_time_s, record.depth_m
+    if ends and not (depth[depth_t > ends[-1]] > end_of_dive_depth_m).any():
+        ends.pop()  # the last dive's own end: what follows is its surface wait
+    if not ends:
+        return [record]
+    fix_t = np.array([f.time_s for f in record.gps_fixes])
+    bounds = []  # (first, last) time of each part, inclusive
+    for k, end in enumerate(ends):
+        deep = depth_t[(depth_t > end) & (depth > SUBMERGED_DEPTH_M)]
+        submerge = deep[0] if deep.size else math.inf
+        before = fix_t[(fix_t >= end) & (fix_t <= submerge)]
+        bounds.append((ends[k - 1] if k else -math.inf, before[-1]))
+    bounds.append((ends[-1], math.inf))
+    n = len(bounds)
+    out = []
+    for k, (first, last) in enumerate(bounds):
+        metadata = dict(record.metadata, dive_in_input=f"{k + 1}/{n}")
+        for key in ("dive", "source_file"):
+            values = str(record.metadata.get(key, "")).split(",")
+            if len(values) == n:
+                metadata[key] = values[k]
+        out.append(DiveRecord(metadata=metadata, **{
+            name: tuple(x for x in getattr(record, name) if first <= x.time_s <= last)
+            for name in STREAMS}))
+    return out
+
+
+def consecutive_problem(records, names) -> str | None:
+    """Why `records` (named `names`, e.g. their files) are not one glider's consecutive
+    dives in time order, or None: a dive that submerges before the one given before it
+    has surfaced, or two glider ids among the records' metadata."""
+    gliders = sorted({str(r.metadata["glider"]) for r in records if r.metadata.get("glider")})
+    if len(gliders) > 1:
+        return (f"the dives are from gliders {', '.join(gliders)}: navigate runs one "
+                "glider's consecutive dives")
+    for k in range(1, len(records)):
+        try:
+            _, end = records[k - 1].submerged_interval_s
+            start, _ = records[k].submerged_interval_s
+        except GliderAdcpNavError:
+            continue  # a dive that never submerged: the window skips it and says so
+        if start <= end:
+            return (f"{names[k]} submerges at {_iso(start)}, before {names[k - 1]} (given "
+                    f"before it) surfaced at {_iso(end)}: give the dives in time order")
+    return None
+
+
+def _iso(time_s: float) -> str:
+    from datetime import datetime, timezone
+
+    return datetime.fromtimestamp(time_s, timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:
     """Horizontal distance (m) between a point and a GPS fix (local plane at the fix)."""
     east, north = LocalTangentPlane(fix.latitude_deg, fix.longitude_deg).to_enu(

@@ -168,6 +168,24 @@ def load_dive(path, options: ReaderOptions | None = None, *,
                       rejection_warnings(kind, dive.record, rejected), dive)
 
 
+def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
+    """The dives of one input: a bag holding several (a recording, `convert --combine`)
+    split at its end-of-dive fixes (`estimators.mission.split_dives`), else `loaded`.
+    The bag's reader rejections and warnings go with its first dive (they carry no
+    time to place them by)."""
+    if loaded.seaglider is not None:
+        return [loaded]
+    from ..estimators.mission import split_dives
+
+    parts = split_dives(loaded.record)
+    if len(parts) == 1:
+        return [loaded]
+    return [dataclasses.replace(loaded, record=part,
+                                rejected=loaded.rejected if k == 0 else Counter(),
+                                warnings=loaded.warnings if k == 0 else ())
+            for k, part in enumerate(parts)]
+
+
 def orientation_decision_of(loaded: LoadedDive):
     """The OrientationDecision a Seaglider dive was read with (None for a bag)."""
     from .orientation import OrientationDecision
@@ -201,8 +219,9 @@ def glider_of(path) -> str:
 
 def load_dive_inputs(paths, options: ReaderOptions | None = None, *,
                      failures: list | None = None) -> list[LoadedDive]:
-    """Every dive of `paths` (`expand_inputs`), in order, with the mission rule of the
-    ADCP orientation applied across them. Raises DataFileError; with a `failures`
+    """Every dive of `paths` (`expand_inputs`; a bag of several dives gives each,
+    `dives_of`), in order, with the mission rule of the ADCP orientation applied across
+    them. Raises DataFileError; with a `failures`
     list, a dive that cannot be read is appended to it as (path, error) and skipped
     (a contradiction of the mission rule still raises)."""
     from .orientation import mission_orientations
@@ -236,7 +255,7 @@ def load_dive_inputs(paths, options: ReaderOptions | None = None, *,
                  source)
     else:
         mission_orientations(decided)  # raises on a contradiction
-    return [loaded[p] for p in inputs if p in loaded]
+    return [dive for p in inputs if p in loaded for dive in dives_of(loaded[p])]
 
 
 def load_dives(paths, options: ReaderOptions | None = None) -> list[DiveRecord]:
