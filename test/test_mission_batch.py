@@ -323,3 +323,21 @@ def test_reader_option_errors_name_the_flag(tmp_path, capsys):
         assert main(["navigate", str(bag), *extra]) == 2
         err = capsys.readouterr().err
         assert flag in err and "magnetic_variation_deg" not in err, err
+
+
+def test_a_dive_whose_data_stop_under_water_is_warned_about(seaglider_data_dir, tmp_path,
+                                                            capsys):
+    from glider_adcp_nav.io.load import unrecorded_warnings
+
+    record = load_dive(BAGS / f"{STEMS[2]}.mcap-bag").record
+    assert unrecorded_warnings(record) == ()
+    # the depths stop at the bottom of the dive: the ascent is not recorded
+    cut = dataclasses.replace(record, depths=tuple(
+        d for d in record.depths if d.time_s <= record.bottom_time_s))
+    (warning,) = unrecorded_warnings(cut)
+    assert warning.startswith(f"the data end at {record.max_depth_m:.0f} m, ")
+    # the real one: p2650001, a 51 m trim dive whose file ends 693 s before the fix
+    assert main(["process", str(seaglider_data_dir / "sg265_downward" / "p2650001.nc"),
+                 "-o", str(tmp_path / "p.nc"), "-q"]) == 0
+    assert "p2650001.nc: the data end at 51 m, 693 s before the post-dive fix" in \
+        capsys.readouterr().err

@@ -21,6 +21,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from ..dive import DiveRecord
 from ..errors import DataFileError
 
@@ -147,6 +149,33 @@ def rejection_warnings(kind: str, record: DiveRecord, rejected: Counter) -> tupl
     return ()
 
 
+#: Deeper than this (m) at the last depth sample before the post-dive fix (or the first
+#: after the pre-dive fix), the dive's data end (start) under water: warned about.
+UNRECORDED_DEPTH_M = 10.0
+
+
+def unrecorded_warnings(record: DiveRecord) -> tuple[str, ...]:
+    """Warnings for a dive whose depth samples stop short of the surface: its ascent
+    (or descent) between the data and the fix is not recorded, so the track there is
+    the estimators' extrapolation (p2650001: data end at 51 m, 694 s before the fix)."""
+    out = []
+    t, z = record.depth_time_s, record.depth_m
+    post, pre = record.post_dive_fix, record.pre_dive_fix
+    if post is not None:
+        before = np.flatnonzero(t <= post.time_s)
+        if before.size and z[before[-1]] > UNRECORDED_DEPTH_M:
+            k = before[-1]
+            out.append(f"the data end at {z[k]:.0f} m, {post.time_s - t[k]:.0f} s before "
+                       "the post-dive fix: the ascent from there is not recorded")
+    if pre is not None:
+        after = np.flatnonzero(t >= pre.time_s)
+        if after.size and z[after[0]] > UNRECORDED_DEPTH_M:
+            k = after[0]
+            out.append(f"the data start at {z[k]:.0f} m, {t[k] - pre.time_s:.0f} s after "
+                       "the pre-dive fix: the descent to there is not recorded")
+    return tuple(out)
+
+
 def load_dive(path, options: ReaderOptions | None = None, *,
               orientation_source: str = "") -> LoadedDive:
     """Read one dive input. `options.adcp_orientation` "up"/"down" with
@@ -158,14 +187,16 @@ def load_dive(path, options: ReaderOptions | None = None, *,
         from .bag import read_dive_bag
 
         record, rejected = read_dive_bag(path)
-        return LoadedDive(path, record, rejected, rejection_warnings(kind, record, rejected))
+        return LoadedDive(path, record, rejected, rejection_warnings(kind, record, rejected)
+                          + unrecorded_warnings(record))
     from .seaglider import read_seaglider_dive
 
     dive = read_seaglider_dive(path, **options.seaglider_kwargs(),
                                adcp_orientation_source=orientation_source)
     rejected = Counter(dive.qc_report)
     return LoadedDive(path, dive.record, rejected,
-                      rejection_warnings(kind, dive.record, rejected), dive)
+                      rejection_warnings(kind, dive.record, rejected)
+                      + unrecorded_warnings(dive.record), dive)
 
 
 def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
@@ -180,9 +211,12 @@ def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
     parts = split_dives(loaded.record)
     if len(parts) == 1:
         return [loaded]
+    whole = unrecorded_warnings(loaded.record)
+    bag_warnings = tuple(w for w in loaded.warnings if w not in whole)
     return [dataclasses.replace(loaded, record=part,
                                 rejected=loaded.rejected if k == 0 else Counter(),
-                                warnings=loaded.warnings if k == 0 else ())
+                                warnings=(bag_warnings if k == 0 else ())
+                                + unrecorded_warnings(part))
             for k, part in enumerate(parts)]
 
 
