@@ -23,7 +23,8 @@ from .errors import DataFileError, GliderAdcpNavError
 SUMMARY_COLUMNS = ("input", "status", "glider", "dive", "start_time", "latitude_deg",
                    "longitude_deg", "orientation", "orientation_source", "method",
                    "n_ensembles", "n_observations", "ttw_scale", "adcp_residual_rms_m_s",
-                   "dac_east_m_s", "dac_north_m_s", "basestation_dac_east_m_s",
+                   "dac_east_m_s", "dac_north_m_s", "estimated_dac_east_m_s",
+                   "estimated_dac_north_m_s", "basestation_dac_east_m_s",
                    "basestation_dac_north_m_s", "rejected_total", "rejected",
                    "warnings", "solve_seconds", "product", "error")
 
@@ -147,6 +148,7 @@ def _row_from_solution(row: dict, solution, record) -> None:
     import math
 
     from .estimators import baselines
+    from .estimators.consistency import dive_averaged_current
 
     row["status"] = solution.status.value
     row["method"] = solution.method
@@ -164,6 +166,15 @@ def _row_from_solution(row: dict, solution, record) -> None:
         except GliderAdcpNavError:
             dac = (math.nan, math.nan)
         row["dac_east_m_s"], row["dac_north_m_s"] = float(dac[0]), float(dac[1])
+    # The estimator's own: its ocean velocity at the glider (u_g - u_p, with its TTW
+    # scale) averaged over the submerged interval. dac_* above is the basestation's
+    # (GPS displacement minus the unscaled flight model, fix to fix): on EKAMSAT, with a
+    # flight model ~1.5x slow, the two differ by several cm/s.
+    try:
+        own = dive_averaged_current(solution, record.submerged_interval_s)
+    except GliderAdcpNavError:
+        own = complex(math.nan, math.nan)
+    row["estimated_dac_east_m_s"], row["estimated_dac_north_m_s"] = own.real, own.imag
 
 
 def _iso_time(time_s: float) -> str:
@@ -232,6 +243,7 @@ def _process_loaded(job: DiveJob, loaded, row: dict) -> None:
     solution = solve(job.method, loaded.record, config)
     _row_from_solution(row, solution, loaded.record)
     extra = {k: row.get(k) for k in ("dac_east_m_s", "dac_north_m_s",
+                                     "estimated_dac_east_m_s", "estimated_dac_north_m_s",
                                      "basestation_dac_east_m_s",
                                      "basestation_dac_north_m_s")}
     write_solution_netcdf(solution, job.product, source=str(job.input),

@@ -11,6 +11,7 @@ mission file (`glider_adcp_nav.io.products.write_mission_netcdf`).
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 from .errors import DataFileError
@@ -60,9 +61,11 @@ def plot_solution(solution, path, *, baselines=None, truth=None, title=None,
                                                  ("0.35", "tab:olive", "tab:cyan")):
         ax_u.plot(east, z, ":", color=colour, label=label)
         ax_v.plot(north, z, ":", color=colour, label=label)
-    for (label, (east, north)), style in zip((dac_m_s or {}).items(), ("-.", (0, (1, 3)))):
-        ax_u.axvline(east, color="tab:brown", linestyle=style, linewidth=1, label=label)
-        ax_v.axvline(north, color="tab:brown", linestyle=style, linewidth=1, label=label)
+    styles = itertools.cycle(zip(("-.", (0, (1, 3)), "--"),
+                                 ("tab:brown", "tab:gray", "tab:purple")))
+    for (label, (east, north)), (style, color) in zip((dac_m_s or {}).items(), styles):
+        ax_u.axvline(east, color=color, linestyle=style, linewidth=1, label=label)
+        ax_v.axvline(north, color=color, linestyle=style, linewidth=1, label=label)
     for ax, name in ((ax_u, "east"), (ax_v, "north")):
         ax.invert_yaxis()
         ax.set_xlabel(f"{name} current (m/s)")
@@ -149,11 +152,19 @@ def plot_dive(solution, loaded, path, *, truth=None, compare=None, note: str = "
             dac = None
         if dac is not None:
             tracks["dead reckoning + DAC"] = baselines.dead_reckon_with_dac(record, *dac)
-            dacs["DAC (GPS - TTW)"] = dac
+            dacs["DAC (GPS - model TTW)"] = dac
         if math.isfinite(solution.datum_latitude_deg):
             plane = LocalTangentPlane(solution.datum_latitude_deg,
                                       solution.datum_longitude_deg)
             post_fix = plane.to_enu(post.latitude_deg, post.longitude_deg)
+    from .estimators.consistency import dive_averaged_current
+
+    try:  # the profiles' own: their ocean velocity at the glider, time mean under water
+        own = dive_averaged_current(solution, record.submerged_interval_s)
+    except GliderAdcpNavError:
+        own = complex(math.nan, math.nan)
+    if math.isfinite(own.real) and math.isfinite(own.imag):
+        dacs[f"{solution.method} DAC"] = (own.real, own.imag)
     references = {}
     if compare is not None:
         tracks[compare.method] = compare.track

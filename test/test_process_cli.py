@@ -164,3 +164,23 @@ def test_process_a_real_seaglider_dive(seaglider_data_dir, tmp_path):
         assert ds.status in ("ok", "no_post_dive_fix")
         assert np.isfinite(ds["u"][:]).any()
         assert np.isfinite(ds["latitude"][:]).all()
+
+
+def test_the_product_holds_both_dacs(bag_and_truth, sim, tmp_path):
+    """dac_* is the basestation's (GPS minus the unscaled flight model); estimated_dac_*
+    the estimator's own (its ocean velocity at the glider, submerged time mean)."""
+    from glider_adcp_nav.estimators import baselines
+    from glider_adcp_nav.estimators.consistency import dive_averaged_current
+
+    bag, _ = bag_and_truth
+    out = tmp_path / "out.nc"
+    assert main(["process", str(bag), "--output", str(out), "-q"]) == 0
+    record = load_dives([bag])[0]
+    own = dive_averaged_current(read_solution_netcdf(out), record.submerged_interval_s)
+    with netCDF4.Dataset(out) as ds:
+        assert (ds.estimated_dac_east_m_s, ds.estimated_dac_north_m_s) == \
+            pytest.approx((own.real, own.imag), abs=1e-6)
+        assert (ds.dac_east_m_s, ds.dac_north_m_s) == \
+            pytest.approx(baselines.dive_averaged_current(record), abs=1e-9)
+        # the simulated flight model is slow: the two are not the same figure
+        assert abs(ds.estimated_dac_east_m_s - ds.dac_east_m_s) > 1e-3

@@ -413,6 +413,8 @@ _SUMMARY_ATTRIBUTES = {"status": "status", "method": "method", "glider": "glider
                        "longitude_deg": "datum_longitude_deg",
                        "start_time": "time_coverage_start",
                        "dac_east_m_s": "dac_east_m_s", "dac_north_m_s": "dac_north_m_s",
+                       "estimated_dac_east_m_s": "estimated_dac_east_m_s",
+                       "estimated_dac_north_m_s": "estimated_dac_north_m_s",
                        "basestation_dac_east_m_s": "basestation_dac_east_m_s",
                        "basestation_dac_north_m_s": "basestation_dac_north_m_s",
                        "processing_settings": "processing_settings"}
