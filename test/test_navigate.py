@@ -251,3 +251,19 @@ def test_navigate_refuses_dives_out_of_order_or_of_two_gliders(mission, tmp_path
                    tmp_path / "g171.mcap-bag")
     assert main(["navigate", str(tmp_path / "g171.mcap-bag"), str(other)]) == 2
     assert "gliders 171, 999" in capsys.readouterr().err
+
+
+def test_a_parameter_file_in_another_shape_or_with_a_misspelt_section_is_refused(tmp_path):
+    from glider_adcp_nav.errors import DataFileError
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+    from glider_adcp_nav.nodes.params import config_from_params
+
+    flat = tmp_path / "flat.yaml"
+    flat.write_text("adcp_cell_noise_m_s: 0.02\n")
+    with pytest.raises(DataFileError, match="not in the --params-file format: top-level "
+                                            "key 'adcp_cell_noise_m_s'"):
+        config_from_params(flat, SlidingWindowConfig, "estimator.")
+    misspelt = tmp_path / "misspelt.yaml"
+    misspelt.write_text("/**:\n  ros__parameters:\n    estimatr:\n      window_s: 200.0\n")
+    with pytest.raises(DataFileError, match="unknown section.*'estimatr' .*estimator"):
+        config_from_params(misspelt, SlidingWindowConfig, "estimator.")

@@ -31,7 +31,7 @@ def add_arguments(parser) -> None:
                         default="statespace",
                         help="post-dive solution handed to the next dive as its prior "
                              "(default: statespace, as postdive_node)")
-    parser.add_argument("--output", metavar="JSON",
+    parser.add_argument("--output", "-o", metavar="JSON",
                         help="write the per-dive table and the summary here as JSON")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing --output file instead of refusing")

@@ -77,8 +77,17 @@ def read_params_yaml(path, prefix: str = "") -> dict:
         raise DataFileError(path, "not a ROS parameter file (expected a mapping)")
     for node_name, content in data.items():
         if not isinstance(content, dict) or "ros__parameters" not in content:
-            raise DataFileError(path, f"{node_name!r} has no ros__parameters")
+            raise DataFileError(path, (
+                f"not in the --params-file format: top-level key {node_name!r} has no "
+                "ros__parameters (expected '/**:' or a node name, then "
+                "'ros__parameters:' and the parameters under it, as config/*.yaml)"))
         merged.update(content["ros__parameters"] or {})
+    known = {p.rstrip(".") for _t, sections in node_param_files().values()
+             for p, _cls in sections if p}
+    unknown = sorted(k for k, v in merged.items() if isinstance(v, dict) and k not in known)
+    if unknown:  # a misspelt section would otherwise be ignored
+        raise DataFileError(path, f"unknown section(s) {', '.join(map(repr, unknown))} "
+                                  f"(known: {', '.join(sorted(known))})")
     for part in [p for p in prefix.split(".") if p]:
         merged = merged.get(part) or {}
         if not isinstance(merged, dict):
