@@ -293,6 +293,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                                              if math.isfinite(lat) else None)
                 summary["surfacing_gap_s"] = time_s - newest
                 summary["ttw_scale_at_surfacing"] = float(estimate.ttw_scale)
+                # one sigma per axis (east, north: the mean of their variances); the
+                # 95 % circle of a circular error is 2.45 of it
                 summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
                     estimate.state.covariance[:2, :2])))
         if stream == "gps_fixes" and not estimator.position_anchored:
