@@ -53,6 +53,8 @@ class DiveJob:
     #: `overwrite`
     split_dives: bool = False
     overwrite: bool = False
+    #: the product exists (done before): only draw the missing figure from it
+    figure_only: bool = False
 
 
 def product_name(input_path, method: str) -> str:
@@ -194,6 +196,10 @@ def process_dive(job: DiveJob) -> dict:
     from .io.load import dives_of, load_dive
     from .io.seaglider import OrientationUndecided
 
+    if job.figure_only:
+        row = _row_from_product(job)
+        _draw_from_product(job, row)
+        return row
     row = {"input": str(job.input), "product": str(job.product), "status": "failed"}
     start = time.perf_counter()
     try:
@@ -223,7 +229,10 @@ def _process_part(job: DiveJob, loaded, k: int, n: int) -> dict:
                                plot=None if job.plot is None else product.with_suffix(".png"))
     label = f"{job.input} (dive {k + 1} of {n})"
     if product.exists() and not job.overwrite:
-        return dict(_row_from_product(part), input=label)
+        row = dict(_row_from_product(part), input=label)
+        if _wants_figure(part, row):
+            _draw_from_product(part, row, loaded)
+        return row
     row = {"input": label, "product": str(product), "status": "failed"}
     start = time.perf_counter()
     try:
@@ -232,6 +241,31 @@ def _process_part(job: DiveJob, loaded, k: int, n: int) -> dict:
         row.update(status="failed", error=str(exc))
     row["elapsed_seconds"] = time.perf_counter() - start
     return row
+
+
+def _wants_figure(job: DiveJob, row: dict) -> bool:
+    """A dive done before, asked for a figure it does not have yet."""
+    return job.plot is not None and not job.plot.exists() \
+        and str(row.get("status", "")).startswith("done_before:")
+
+
+def _draw_from_product(job: DiveJob, row: dict, loaded=None) -> None:
+    """Draw `job.plot` of a dive done before from its product and its input (read with
+    the orientation the product was made with); a failure is a warning in `row`."""
+    from .io.load import load_dive
+    from .io.products import read_solution_netcdf
+    from .plotting import plot_dive
+
+    try:
+        if loaded is None:
+            options = job.options
+            if row.get("orientation") in ("up", "down"):
+                options = dataclasses.replace(options, adcp_orientation=row["orientation"])
+            loaded = load_dive(job.input, options,
+                               orientation_source=str(row.get("orientation_source", "")))
+        plot_dive(read_solution_netcdf(job.product), loaded, job.plot)
+    except GliderAdcpNavError as exc:
+        row["warnings"] = "; ".join(filter(None, (row.get("warnings"), f"no figure: {exc}")))
 
 
 def _process_loaded(job: DiveJob, loaded, row: dict) -> None:
@@ -362,12 +396,17 @@ def process_mission(jobs: list[DiveJob], *, workers: int = 1, overwrite: bool = 
     from .io.orientation import OrientationDecision
 
     progress = progress or (lambda n: None)
+    jobs = list(jobs)  # (a done dive's job becomes figure-only here)
     rows: dict[int, dict] = {}
     todo = []
     for k, job in enumerate(jobs):
         if job.product.exists() and not overwrite:
             rows[k] = _row_from_product(job)
-            progress(1)
+            if _wants_figure(job, rows[k]):  # drawn from the product below
+                todo.append(k)
+                jobs[k] = dataclasses.replace(job, figure_only=True)
+            else:
+                progress(1)
         else:
             todo.append(k)
     for k, row in zip(todo, _run([jobs[k] for k in todo], workers, progress)):
@@ -394,7 +433,8 @@ def process_mission(jobs: list[DiveJob], *, workers: int = 1, overwrite: bool = 
                                                  orientation_source=source))
             for k, row in zip(undecided, _run(retry, workers, lambda n: None)):
                 rows[k] = row
-    _check_mission_orientation(jobs, rows, written=set(todo))
+    _check_mission_orientation(jobs, rows,
+                               written={k for k in todo if not jobs[k].figure_only})
     for row in rows.values():
         row.pop("_decision", None)
     return [r for k in range(len(jobs)) for r in rows[k].pop("_dives", None) or [rows[k]]]

@@ -341,3 +341,23 @@ def test_a_dive_whose_data_stop_under_water_is_warned_about(seaglider_data_dir, 
                  "-o", str(tmp_path / "p.nc"), "-q"]) == 0
     assert "p2650001.nc: the data end at 51 m, 693 s before the post-dive fix" in \
         capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_figures_asked_for_later_are_drawn_from_the_products(mission, tmp_path):
+    out = tmp_path / "products"
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 0
+    products = [out / f"{stem}_inverse2.nc" for stem in STEMS]
+    stamps = [p.stat().st_mtime_ns for p in products]
+    assert not list(out.glob("*.png"))
+    assert main(["process", str(mission), "--output", str(out), "-q", "--figures",
+                 "--jobs", "2"]) == 0
+    assert [p.stat().st_mtime_ns for p in products] == stamps  # not redone
+    for stem in STEMS:
+        assert (out / f"{stem}_inverse2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "mission_inverse2.png").exists()
+    # one dive: --figures is its figure beside the product
+    one = tmp_path / "one.nc"
+    assert main(["process", str(mission / f"{STEMS[0]}.mcap-bag"), "-o", str(one), "-q",
+                 "--figures"]) == 0
+    assert one.with_suffix(".png").exists()

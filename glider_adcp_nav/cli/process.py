@@ -67,7 +67,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--truth", metavar="TRUTH.nc",
                         help="one dive: simulator truth file, adds RMSE and coverage")
     parser.add_argument("--figures", action="store_true",
-                        help="mission: a PNG per dive and the mission section plot")
+                        help="a PNG per dive (one dive: beside its product) and, for a "
+                             "mission, the section plot; done dives get theirs from "
+                             "their product")
     parser.add_argument("--config", metavar="YAML", help="estimator settings (YAML)")
     parser.add_argument("--consistency", action="store_true",
                         help="one dive, inverse2: also solve the state space; the summary "
@@ -150,6 +152,8 @@ def _run_single(args, options, config, history) -> int:
 
     dive_kind(args.inputs[0])  # a missing or unknown input is a usage error
     product = output_file(args.output, "--output", args.overwrite)
+    if args.figures and not args.plot:  # one dive: its figure beside its product
+        args.plot = str(product.with_suffix(".png"))
     for flag, path in (("--summary-json", args.summary_json), ("--plot", args.plot)):
         if path:
             output_file(path, flag, args.overwrite)
