@@ -100,6 +100,9 @@ def test_a_corrupt_dive_file_is_listed_and_the_rest_go_on(seaglider_data_dir, tm
     assert "p1710101.nc: cannot open as netCDF (truncated or corrupt?)" in \
         capsys.readouterr().err
     assert [r["status"] for r in _rows(out / "mission_inverse2.csv")] == ["ok", "failed"]
+    # navigate needs every dive of the run: a data error (1), not a usage error (2)
+    assert main(["navigate", str(mission)]) == 1
+    assert "p1710101.nc: cannot open as netCDF" in capsys.readouterr().err
 
 
 def test_a_dive_without_a_profile_is_not_counted_as_done(tmp_path, capsys):

@@ -6,7 +6,9 @@ over consecutive dives (bags or Seaglider p*.nc files), then prints a per-dive t
 surfacing errors -- the window and every dead-reckoning baseline of docs/method.md §9
 -- and a mission summary (median and mean per method over the later dives, the
 window's median as a ratio of each baseline's). `--output` writes the same as JSON
-({"dives": [...], "summary": {...}}).
+({"dives": [...], "summary": {...}}). Exit status: 0 done, 1 an input could not be
+read, 2 a usage error (a missing input, dives out of order or of two gliders, bad
+parameters).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from ..estimators.mission import consecutive_problem, mission_summary, navigate_records
-    from ..io.load import load_dive_inputs
+    from ..io.load import expand_inputs, load_dive_inputs
     from .paths import output_file
 
     output = Path(args.output) if args.output else None
@@ -53,7 +55,12 @@ def run(args) -> int:
         from ..nodes.params import config_from_params
 
         window_config = config_from_params(args.params, SlidingWindowConfig, "estimator.")
-    loaded = load_dive_inputs([Path(p) for p in args.inputs], options)
+    inputs = expand_inputs([Path(p) for p in args.inputs])  # missing, unknown: usage (2)
+    try:
+        loaded = load_dive_inputs(inputs, options)
+    except DataFileError as exc:  # an input that cannot be read: a data error (1)
+        print(f"glider-adcp-nav navigate: error: {exc}", file=sys.stderr)
+        return 1
     records = [d.record for d in loaded]
     names = [_name(d) for d in loaded]
     problem = consecutive_problem(records, names)
