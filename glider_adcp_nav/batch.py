@@ -142,8 +142,14 @@ def _row_from_loaded(row: dict, loaded) -> None:
     row["rejected"] = "; ".join(f"{k} {v}" for k, v in sorted(loaded.rejected.items()))
     row["warnings"] = "; ".join(loaded.warnings)
     summary = getattr(loaded.seaglider, "summary", None) or {}
-    row["basestation_dac_east_m_s"] = summary.get("depth_avg_curr_east")
-    row["basestation_dac_north_m_s"] = summary.get("depth_avg_curr_north")
+    for axis in ("east", "north"):
+        value = summary.get(f"depth_avg_curr_{axis}")
+        if value is None:  # a bag of a converted file carries it in its metadata
+            try:
+                value = float(meta.get(f"basestation_dac_{axis}_m_s", ""))
+            except ValueError:
+                value = None
+        row[f"basestation_dac_{axis}_m_s"] = value
 
 
 def _row_from_solution(row: dict, solution, record) -> None:

@@ -26,6 +26,10 @@ from .types import AdcpEnsemble, Attitude, DepthSample, GpsFix, TtwSample
 SUBMERGED_DEPTH_M = 2.0
 
 STREAMS = ("gps_fixes", "depths", "attitudes", "ttw", "ensembles")
+#: Metadata that differ from dive to dive: a record of several dives holds each as a
+#: comma-separated list, one entry per dive (`convert --combine`, `mission.split_dives`).
+PER_DIVE_METADATA = ("source_file", "dive", "basestation_dac_east_m_s",
+                     "basestation_dac_north_m_s")
 
 
 @dataclass(frozen=True, eq=False)

@@ -364,3 +364,19 @@ def test_figures_asked_for_later_are_drawn_from_the_products(mission, tmp_path):
     assert main(["process", str(mission / f"{STEMS[0]}.mcap-bag"), "-o", str(one), "-q",
                  "--figures"]) == 0
     assert one.with_suffix(".png").exists()
+
+
+def test_a_converted_bag_keeps_each_dives_basestation_dac(seaglider_data_dir, tmp_path):
+    files = [seaglider_data_dir / "sg171_ekamsat" / f"p171010{k}.nc" for k in (0, 1)]
+    bags = tmp_path / "bags"
+    assert main(["convert", *map(str, files), "-o", str(bags), "--combine"]) == 0
+    out = tmp_path / "products"
+    assert main(["process", str(bags), "-o", str(out), "-q"]) == 0
+    for k, f in enumerate(files):
+        with netCDF4.Dataset(f) as src, \
+                netCDF4.Dataset(out / f"p1710100-0101_dive{k + 1}_inverse2.nc") as ds:
+            assert ds.dive_number == f.stem[-3:]
+            assert ds.basestation_dac_east_m_s == pytest.approx(
+                float(src["depth_avg_curr_east"][...]))
+            assert ds.basestation_dac_north_m_s == pytest.approx(
+                float(src["depth_avg_curr_north"][...]))

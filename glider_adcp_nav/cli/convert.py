@@ -55,11 +55,11 @@ def runs_of_consecutive_dives(dives) -> list[list]:
 def combine_records(records):
     """One DiveRecord from several (consecutive) ones; returns (record, removed) with
     removed = Counter of samples present in two records (kept once)."""
-    from ..dive import STREAMS, DiveRecord
+    from ..dive import PER_DIVE_METADATA, STREAMS, DiveRecord
 
     streams = {name: [s for r in records for s in getattr(r, name)] for name in STREAMS}
     metadata = dict(records[0].metadata)
-    for key in ("source_file", "dive"):
+    for key in PER_DIVE_METADATA:
         values = [r.metadata.get(key, "") for r in records]
         metadata[key] = ",".join(values)
     return DiveRecord.from_unsorted(metadata=metadata, **streams)

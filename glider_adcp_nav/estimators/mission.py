@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dive import STREAMS, DiveRecord
+from ..dive import PER_DIVE_METADATA, STREAMS, DiveRecord
 from ..errors import GliderAdcpNavError
 from ..geodesy import LocalTangentPlane
 from . import baselines
@@ -70,7 +70,7 @@ def split_dives(record: DiveRecord, end_of_dive_depth_m: float = END_OF_DIVE_DEP
     unless the glider went deeper than `end_of_dive_depth_m` again: a dive still under
     way at the end, kept as one more (it has no post-dive fix). A record of one dive
     comes back as it is. Each part keeps the metadata, with ``dive_in_input`` ("k/n"),
-    and ``dive`` / ``source_file`` taken from a comma-separated list of n (`convert
+    and the `dive.PER_DIVE_METADATA` taken from a comma-separated list of n (`convert
     --combine` writes those)."""
     from ..dive import SUBMERGED_DEPTH_M
 
@@ -94,7 +94,7 @@ def split_dives(record: DiveRecord, end_of_dive_depth_m: float = END_OF_DIVE_DEP
     out = []
     for k, (first, last) in enumerate(bounds):
         metadata = dict(record.metadata, dive_in_input=f"{k + 1}/{n}")
-        for key in ("dive", "source_file"):
+        for key in PER_DIVE_METADATA:
             values = str(record.metadata.get(key, "")).split(",")
             if len(values) == n:
                 metadata[key] = values[k]

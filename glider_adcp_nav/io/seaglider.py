@@ -492,6 +492,10 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
             velocity_up_m_s=np.where(k, vu[i][c], np.nan),
             quality=np.full(int(c.sum()), np.nan)))
     meta["qc"] = ", ".join(f"{k}={v}" for k, v in qc.to_dict().items())
+    for axis in ("east", "north"):  # carried into a bag (convert), for its products
+        value = f.scalar(f"depth_avg_curr_{axis}")
+        if math.isfinite(value):
+            meta[f"basestation_dac_{axis}_m_s"] = repr(value)
 
     record, dup = DiveRecord.from_unsorted(ensembles=ensembles, depths=depths,
                                            attitudes=attitudes, ttw=ttw, gps_fixes=gps,
