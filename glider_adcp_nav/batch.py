@@ -83,26 +83,36 @@ def processing_settings(job: DiveJob) -> dict:
     from .qc import AdcpQcConfig
 
     options = job.options
-    settings = {
-        "method": job.method,
-        "estimator": job.config.to_dict(),
-        "reader": {"adcp_orientation": "auto" if job.orientation_source
-                   else options.adcp_orientation,
-                   "heading_reference": options.heading_reference,
-                   "magnetic_variation_deg": options.magnetic_variation_deg,
-                   "qc": (options.qc or AdcpQcConfig()).to_dict()},
-        "tune_folds": job.tune_folds,
-    }
+    # A bag carries its own samples: the Seaglider reader's options do not apply to it.
+    reader = "bag" if not str(job.input).endswith(".nc") else {
+        "adcp_orientation": "auto" if job.orientation_source else options.adcp_orientation,
+        "heading_reference": options.heading_reference,
+        "magnetic_variation_deg": options.magnetic_variation_deg,
+        "qc": (options.qc or AdcpQcConfig()).to_dict()}
+    settings = {"method": job.method, "estimator": job.config.to_dict(), "reader": reader,
+                "tune_folds": job.tune_folds}
     return json.loads(json.dumps(settings))  # the values as the product reads them back
 
 
-def _changed_settings(made_with: dict, wanted: dict, prefix: str = "") -> list[str]:
-    """Dotted names of the settings that differ between two `processing_settings`."""
+def _default_settings(job: DiveJob) -> dict:
+    """`processing_settings` of `job` with every setting at its default."""
+    from .io.load import ReaderOptions
+
+    return processing_settings(dataclasses.replace(
+        job, config=type(job.config)(), options=ReaderOptions(), orientation_source=""))
+
+
+def _changed_settings(made_with: dict, wanted: dict, default: dict,
+                      prefix: str = "") -> list[str]:
+    """Dotted names of the settings that differ between two `processing_settings`; a
+    setting the product does not record (newer than it) counts as its default."""
     changed = []
     for key in sorted(set(made_with) | set(wanted)):
-        a, b = made_with.get(key), wanted.get(key)
+        b, d = wanted.get(key), default.get(key) if isinstance(default, dict) else None
+        a = made_with.get(key, d)
         if isinstance(a, dict) and isinstance(b, dict):
-            changed += _changed_settings(a, b, f"{prefix}{key}.")
+            changed += _changed_settings(a, b, d if isinstance(d, dict) else {},
+                                         f"{prefix}{key}.")
         elif a != b:
             changed.append(f"{prefix}{key}")
     return changed
@@ -310,8 +320,8 @@ def _row_from_product(job: DiveJob) -> dict:
         row.update(read_product_summary(job.product))
         made_with = row.pop("processing_settings", None)
         # (a product from before the attribute existed is taken as it is)
-        changed = [] if made_with is None else \
-            _changed_settings(json.loads(str(made_with)), processing_settings(job))
+        changed = [] if made_with is None else _changed_settings(
+            json.loads(str(made_with)), processing_settings(job), _default_settings(job))
     except (DataFileError, ValueError) as exc:
         row.update(status="failed", error=f"existing product unreadable ({exc}); use "
                                           "--overwrite")

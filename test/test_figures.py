@@ -39,7 +39,8 @@ def test_a_real_dive_figure_carries_the_references(seaglider_data_dir, tmp_path,
     assert (tmp_path / "d.png").read_bytes()[:8] == PNG
     assert seen["title"].startswith("glider SG171 dive 101, 2024-05-27")
     assert set(seen["references"]) == {"APL-UW descent", "APL-UW ascent"}
-    assert set(seen["dac_m_s"]) == {"DAC (GPS - TTW)", "basestation DAC"}
+    assert set(seen["dac_m_s"]) == {"DAC (GPS - model TTW)", "basestation DAC",
+                                    f"{solution.method} DAC"}
     east, north = seen["post_dive_fix_m"]
     assert 500 < north < 2000  # SG171 surfaced ~1.2 km north of where it dived
 

@@ -3,6 +3,7 @@ failures and exit codes, rejection warnings, output-path errors, CF compliance."
 
 import csv
 import dataclasses
+import json
 import os
 import shutil
 import subprocess
@@ -136,12 +137,23 @@ def test_a_product_made_with_other_settings_is_not_taken_as_done(mission, tmp_pa
     before = product.stat().st_mtime_ns
     config = tmp_path / "bins.yaml"
     config.write_text("depth_bin_m: 2.0\n")
-    for change, name in ((["--config", str(config)], "estimator.depth_bin_m"),
-                         (["--heading-reference", "file"], "reader.heading_reference")):
-        assert main(["process", str(mission), "--output", str(out), "-q", *change]) == 1
-        err = capsys.readouterr().err
-        assert f"exists, made with other settings ({name}); use --overwrite" in err
+    assert main(["process", str(mission), "--output", str(out), "-q", "--config",
+                 str(config)]) == 1
+    assert "exists, made with other settings (estimator.depth_bin_m); use --overwrite" in \
+        capsys.readouterr().err
+    # the Seaglider reader's options do not apply to a bag: still done
+    assert main(["process", str(mission), "--output", str(out), "-q",
+                 "--heading-reference", "file"]) == 0
     assert product.stat().st_mtime_ns == before  # never overwritten without --overwrite
+    # a setting newer than the product counts as its default there
+    with netCDF4.Dataset(product, "a") as ds:
+        made_with = json.loads(ds.processing_settings)
+        del made_with["estimator"]["depth_bin_m"]
+        ds.processing_settings = json.dumps(made_with)
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 0
+    assert main(["process", str(mission), "--output", str(out), "-q", "--config",
+                 str(config)]) == 1
+    capsys.readouterr()
     assert main(["process", str(mission), "--output", str(out), "-q", "--config",
                  str(config), "--overwrite"]) == 0
     with netCDF4.Dataset(product) as ds:

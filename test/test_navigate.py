@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections import Counter
+from pathlib import Path
 
 import netCDF4
 import numpy as np
@@ -195,6 +197,36 @@ def test_a_record_of_several_dives_splits_into_them(mission):
         records[1], gps_fixes=records[1].gps_fixes[:3])])
     last = split_dives(under_way)[-1]
     assert last.post_dive_fix is None and last.max_depth_m > 10.0
+    # a fix from under water (refused by the nodes' input gate) ends nothing
+    one = records[0]
+    deep = next(d for d in one.depths if d.depth_m > 50.0)
+    stray = dataclasses.replace(one.gps_fixes[0], time_s=deep.time_s + 1.0)
+    with_stray = dataclasses.replace(one, gps_fixes=tuple(sorted(
+        one.gps_fixes + (stray,), key=lambda f: f.time_s)))
+    assert split_dives(with_stray) == [with_stray]
+    # per-dive metadata of another count than the parts: left out, not misattributed
+    listed = dataclasses.replace(_combined(records), metadata={"dive": "7,8,9", "glider": "5"})
+    assert [("dive" in p.metadata, p.metadata["glider"]) for p in split_dives(listed)] == \
+        [(False, "5"), (False, "5")]
+
+
+def test_a_recording_that_stops_early_in_a_descent_keeps_its_last_dive(mission):
+    from glider_adcp_nav.io.load import LoadedDive, dives_of
+
+    records = [d.record for d in mission]
+    # the second dive's first 200 s after its pre-dive fix: a descent (its ADCP not
+    # recording yet)
+    cut = records[1].pre_dive_fix.time_s + 200.0
+    start = dataclasses.replace(records[1], ensembles=(), **{
+        name: tuple(x for x in getattr(records[1], name) if x.time_s <= cut)
+        for name in ("depths", "attitudes", "ttw", "gps_fixes")})
+    assert start.max_depth_m > 10.0 and not start.ensembles
+    loaded = LoadedDive(Path("rec.mcap-bag"), _combined([records[0], start]), Counter())
+    (dive,) = dives_of(loaded)
+    assert dive.record.post_dive_fix == records[0].post_dive_fix
+    assert dive.record.submerged_interval_s == records[0].submerged_interval_s
+    (warning,) = dive.warnings
+    assert "in another descent" in warning and "not processed" in warning
 
 
 @pytest.mark.slow
@@ -267,3 +299,9 @@ def test_a_parameter_file_in_another_shape_or_with_a_misspelt_section_is_refused
     misspelt.write_text("/**:\n  ros__parameters:\n    estimatr:\n      window_s: 200.0\n")
     with pytest.raises(DataFileError, match="unknown section.*'estimatr' .*estimator"):
         config_from_params(misspelt, SlidingWindowConfig, "estimator.")
+    # rclpy's own nested parameters stay allowed (docs/topics.md: QoS overrides)
+    qos = tmp_path / "qos.yaml"
+    qos.write_text("/**:\n  ros__parameters:\n    qos_overrides:\n      /sg171/adcp/ensemble:"
+                   "\n        subscription: {reliability: reliable}\n    estimator:\n"
+                   "      window_s: 200.0\n")
+    assert config_from_params(qos, SlidingWindowConfig, "estimator.").window_s == 200.0

@@ -86,9 +86,10 @@ def run(args) -> int:
     dives = []
     for item in loaded:
         if item.seaglider is None:
-            print(f"glider-adcp-nav convert: skipped: {item.path}: already a bag",
-                  file=sys.stderr)
-            failures.append((item.path, None))
+            if not any(path == item.path for path, _ in failures):  # (once per bag)
+                print(f"glider-adcp-nav convert: skipped: {item.path}: already a bag",
+                      file=sys.stderr)
+                failures.append((item.path, None))
             continue
         dive = item.seaglider
         rejected = ", ".join(f"{k} {v}" for k, v in sorted(dive.qc_report.items())) or "none"

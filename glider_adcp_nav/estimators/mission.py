@@ -68,15 +68,26 @@ def split_dives(record: DiveRecord, end_of_dive_depth_m: float = END_OF_DIVE_DEP
     deeper than `dive.SUBMERGED_DEPTH_M` again), and to the dive after as its pre-dive
     drift (from the end fix on). Samples after the last end fix belong to the last dive,
     unless the glider went deeper than `end_of_dive_depth_m` again: a dive still under
-    way at the end, kept as one more (it has no post-dive fix). A record of one dive
+    way at the end, kept as one more (it has no post-dive fix). A fix taken under water
+    (`state_space_model.gps_usable`) ends nothing; two dives with no usable fix between
+    them are one part (nothing tells them apart). A record of one dive
     comes back as it is. Each part keeps the metadata, with ``dive_in_input`` ("k/n"),
     and the `dive.PER_DIVE_METADATA` taken from a comma-separated list of n (`convert
     --combine` writes those)."""
     from ..dive import SUBMERGED_DEPTH_M
+    from .state_space_model import gps_usable
 
     detector = DiveEndDetector(end_of_dive_depth_m)
-    ends = [t for t, stream, sample in record.iter_samples()
-            if detector.observe(stream, sample)]
+    ends, last_depth = [], None
+    for t, stream, sample in record.iter_samples():
+        if stream == "depths":
+            last_depth = (t, sample.depth_m)
+        # a fix from under water ends nothing (the input gate refuses it: the nodes and
+        # navigate end a dive only at a fix they take)
+        usable = stream != "gps_fixes" or last_depth is None \
+            or gps_usable(last_depth[1], t - last_depth[0])
+        if usable and detector.observe(stream, sample):
+            ends.append(t)
     depth_t, depth = record.depth_time_s, record.depth_m
     if ends and not (depth[depth_t > ends[-1]] > end_of_dive_depth_m).any():
         ends.pop()  # the last dive's own end: what follows is its surface wait
@@ -95,9 +106,13 @@ def split_dives(record: DiveRecord, end_of_dive_depth_m: float = END_OF_DIVE_DEP
     for k, (first, last) in enumerate(bounds):
         metadata = dict(record.metadata, dive_in_input=f"{k + 1}/{n}")
         for key in PER_DIVE_METADATA:
-            values = str(record.metadata.get(key, "")).split(",")
+            if key not in record.metadata:
+                continue
+            values = str(record.metadata[key]).split(",")
             if len(values) == n:
                 metadata[key] = values[k]
+            elif len(values) > 1:  # a list for other dives than these: no one's value
+                del metadata[key]
         out.append(DiveRecord(metadata=metadata, **{
             name: tuple(x for x in getattr(record, name) if first <= x.time_s <= last)
             for name in STREAMS}))

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..dive import DiveRecord
-from ..errors import DataFileError
+from ..errors import DataFileError, GliderAdcpNavError
 
 #: Warn when more than this fraction of a bag's input messages were rejected (corrupt,
 #: wrong type, duplicate, reordered), or of a Seaglider file's ADCP cells removed by QC.
@@ -160,7 +160,10 @@ def unrecorded_warnings(record: DiveRecord) -> tuple[str, ...]:
     the estimators' extrapolation (p2650001: data end at 51 m, 694 s before the fix)."""
     out = []
     t, z = record.depth_time_s, record.depth_m
-    post, pre = record.post_dive_fix, record.pre_dive_fix
+    try:
+        post, pre = record.post_dive_fix, record.pre_dive_fix
+    except GliderAdcpNavError:  # never submerged: no fix to be short of
+        return ()
     if post is not None:
         before = np.flatnonzero(t <= post.time_s)
         if before.size and z[before[-1]] > UNRECORDED_DEPTH_M:
@@ -212,11 +215,23 @@ def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
     if len(parts) == 1:
         return [loaded]
     whole = unrecorded_warnings(loaded.record)
-    bag_warnings = tuple(w for w in loaded.warnings if w not in whole)
+    warnings = [list(w for w in loaded.warnings if w not in whole)] + [[] for _ in parts[1:]]
+    last = parts[-1]
+    if last.post_dive_fix is None and not last.ensembles:
+        # The recording stops early in another dive (or an aborted descent): no ADCP
+        # ensemble, no surfacing -- not a dive to process; said with the one before.
+        parts.pop()
+        start = last.gps_fixes[0].time_s if last.gps_fixes else last.depth_time_s[0]
+        warnings[len(parts) - 1].append(
+            f"the recording ends {last.depth_time_s[-1] - start:.0f} s after this dive's "
+            f"end fix, in another descent (to {last.max_depth_m:.0f} m, no ADCP "
+            "ensemble): not processed")
+        if len(parts) == 1:
+            return [dataclasses.replace(loaded, record=parts[0], warnings=tuple(
+                warnings[0]) + unrecorded_warnings(parts[0]))]
     return [dataclasses.replace(loaded, record=part,
                                 rejected=loaded.rejected if k == 0 else Counter(),
-                                warnings=(bag_warnings if k == 0 else ())
-                                + unrecorded_warnings(part))
+                                warnings=tuple(warnings[k]) + unrecorded_warnings(part))
             for k, part in enumerate(parts)]
 
 

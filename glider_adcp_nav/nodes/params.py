@@ -18,6 +18,10 @@ from pathlib import Path
 from ..config import ConfigBase
 from ..errors import DataFileError
 
+#: Nested parameter mappings of rclpy's own, allowed in a params file beside the
+#: package's sections (docs/topics.md: QoS overrides).
+ROS_SECTIONS = frozenset({"qos_overrides"})
+
 
 def format_value(value) -> str:
     """A parameter value as YAML text: what config/*.yaml, parameter descriptions and
@@ -82,8 +86,9 @@ def read_params_yaml(path, prefix: str = "") -> dict:
                 "ros__parameters (expected '/**:' or a node name, then "
                 "'ros__parameters:' and the parameters under it, as config/*.yaml)"))
         merged.update(content["ros__parameters"] or {})
+    # the config sections, and the nested parameters rclpy itself reads
     known = {p.rstrip(".") for _t, sections in node_param_files().values()
-             for p, _cls in sections if p}
+             for p, _cls in sections if p} | ROS_SECTIONS
     unknown = sorted(k for k, v in merged.items() if isinstance(v, dict) and k not in known)
     if unknown:  # a misspelt section would otherwise be ignored
         raise DataFileError(path, f"unknown section(s) {', '.join(map(repr, unknown))} "
