@@ -61,6 +61,11 @@ def test_a_mission_of_bags_in_one_command(mission, tmp_path, capsys):
         assert np.isfinite(ds["u"][:]).any() and np.isfinite(ds["dac_east"][:]).all()
         for name in ("u", "v", "u_std", "v_std", "ttw_scale", "rejected_total"):
             assert ds[name].units
+        starts = []
+        for stem in STEMS:
+            with netCDF4.Dataset(out / f"{stem}_inverse2.nc") as product:
+                starts.append(product.time_coverage_start)
+        assert ds.time_coverage_start == min(starts)  # the data's start, not a profile's
     # done dives are skipped, and redone only with --overwrite
     before = (out / f"{STEMS[0]}_inverse2.nc").stat().st_mtime_ns
     assert main(["process", str(mission), "--output", str(out), "-q"]) == 0

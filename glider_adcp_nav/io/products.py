@@ -538,6 +538,12 @@ def write_mission_netcdf(products, path, *, history: str = "") -> int:
         _coverage_attributes(ds, (per_profile["profile_time"],),
                              (per_profile["profile_latitude"],),
                              (per_profile["profile_longitude"],), (depth,))
+        # the time covered is the dives' data, not only their profiles' stamps
+        for key, pick in (("time_coverage_start", min), ("time_coverage_end", max)):
+            stamps = [str(d["attrs"][key]) for d in dives if d["attrs"].get(key)]
+            if stamps:  # (ISO 8601 UTC, one format: ordered as text)
+                ds.setncattr(key, pick(stamps + ([ds.getncattr(key)] if key in
+                                                 ds.ncattrs() else [])))
     finally:
         ds.close()
     return n
