@@ -56,38 +56,46 @@ class DiveEndDetector:
         a fix the estimator may still reject, e.g. as far from the predicted surfacing)."""
         return stream == "gps_fixes" and self.max_depth_m > self.end_of_dive_depth_m
 
+    def end_times(self, record: DiveRecord) -> list[float]:
+        """Times of the fixes of `record` that end a dive: `observe` over its samples in
+        `iter_samples` order (a fix before a depth sample of the same time), fix by fix,
+        skipping fixes from under water (`state_space_model.gps_usable`: the input gate
+        refuses those, so the nodes and navigate end no dive there)."""
+        from .state_space_model import gps_usable
+
+        depth_t, depth = record.depth_time_s, record.depth_m
+        ends, since = [], 0  # since: the first depth sample of the dive under way
+        for fix in record.gps_fixes:
+            before = int(np.searchsorted(depth_t, fix.time_s, side="left"))
+            if before == 0 or not gps_usable(depth[before - 1],
+                                             fix.time_s - depth_t[before - 1]):
+                continue
+            if before > since and depth[since:before].max() > self.end_of_dive_depth_m:
+                ends.append(fix.time_s)
+                since = before
+        return ends
+
 
 def split_dives(record: DiveRecord, end_of_dive_depth_m: float = END_OF_DIVE_DEPTH_M
                 ) -> list[DiveRecord]:
     """The dives of a record holding several (a recording or a combined bag).
 
-    A dive ends at the fix `DiveEndDetector` names (the rule postdive_node cuts its input
-    by). The surface interval that follows belongs to both dives it separates, as a
-    dive's own file holds it: to the dive before as its surface drift after surfacing
-    (up to and including the next dive's pre-dive fix, the last fix before the glider is
-    deeper than `dive.SUBMERGED_DEPTH_M` again), and to the dive after as its pre-dive
-    drift (from the end fix on). Samples after the last end fix belong to the last dive,
-    unless the glider went deeper than `end_of_dive_depth_m` again: a dive still under
-    way at the end, kept as one more (it has no post-dive fix). A fix taken under water
-    (`state_space_model.gps_usable`) ends nothing; two dives with no usable fix between
-    them are one part (nothing tells them apart). A record of one dive
-    comes back as it is. Each part keeps the metadata, with ``dive_in_input`` ("k/n"),
-    and the `dive.PER_DIVE_METADATA` taken from a comma-separated list of n (`convert
-    --combine` writes those)."""
+    A dive ends at the fix `DiveEndDetector.end_times` names (the rule postdive_node and
+    navigate cut their input by; a fix from under water ends nothing, so two dives with
+    no usable fix between them stay one part). The surface interval that follows
+    belongs to both dives it separates, as a dive's own file holds it: to the dive before
+    as its surface drift after surfacing (up to and including the next dive's pre-dive
+    fix, the last fix before the glider is deeper than `dive.SUBMERGED_DEPTH_M` again),
+    and to the dive after as its pre-dive drift (from the end fix on). Samples after the
+    last end fix belong to the last dive, unless the glider went deeper than
+    `end_of_dive_depth_m` again: a dive still under way at the end, kept as one more (it
+    has no post-dive fix). A record of one dive comes back as it is. Each part keeps the
+    metadata, with ``dive_in_input`` ("k/n"), and the `dive.PER_DIVE_METADATA` taken from
+    a comma-separated list of n (`convert --combine` writes those; a list of another
+    length is left out)."""
     from ..dive import SUBMERGED_DEPTH_M
-    from .state_space_model import gps_usable
 
-    detector = DiveEndDetector(end_of_dive_depth_m)
-    ends, last_depth = [], None
-    for t, stream, sample in record.iter_samples():
-        if stream == "depths":
-            last_depth = (t, sample.depth_m)
-        # a fix from under water ends nothing (the input gate refuses it: the nodes and
-        # navigate end a dive only at a fix they take)
-        usable = stream != "gps_fixes" or last_depth is None \
-            or gps_usable(last_depth[1], t - last_depth[0])
-        if usable and detector.observe(stream, sample):
-            ends.append(t)
+    ends = DiveEndDetector(end_of_dive_depth_m).end_times(record)
     depth_t, depth = record.depth_time_s, record.depth_m
     if ends and not (depth[depth_t > ends[-1]] > end_of_dive_depth_m).any():
         ends.pop()  # the last dive's own end: what follows is its surface wait
