@@ -29,7 +29,7 @@ STREAMS = ("gps_fixes", "depths", "attitudes", "ttw", "ensembles")
 #: Metadata that differ from dive to dive: a record of several dives holds each as a
 #: comma-separated list, one entry per dive (`convert --combine`, `mission.split_dives`).
 PER_DIVE_METADATA = ("source_file", "dive", "basestation_dac_east_m_s",
-                     "basestation_dac_north_m_s")
+                     "basestation_dac_north_m_s", "reader_removed")
 
 
 @dataclass(frozen=True, eq=False)

@@ -383,17 +383,25 @@ def test_figures_asked_for_later_are_drawn_from_the_products(mission, tmp_path):
     assert one.with_suffix(".png").exists()
 
 
-def test_a_converted_bag_keeps_each_dives_basestation_dac(seaglider_data_dir, tmp_path):
-    files = [seaglider_data_dir / "sg171_ekamsat" / f"p171010{k}.nc" for k in (0, 1)]
+def test_a_converted_bag_keeps_what_each_dives_file_said(seaglider_data_dir, tmp_path,
+                                                        capsys):
+    # p1710001: the reader's QC removes 69 % of its cells (warned about)
+    files = [seaglider_data_dir / "sg171_upward" / f"p171000{k}.nc" for k in (1, 2)]
     bags = tmp_path / "bags"
     assert main(["convert", *map(str, files), "-o", str(bags), "--combine"]) == 0
     out = tmp_path / "products"
     assert main(["process", str(bags), "-o", str(out), "-q"]) == 0
+    assert "p1710001-0002.mcap-bag (dive 1 of 2): 187 of 270 ADCP cells removed by QC" in \
+        capsys.readouterr().err
     for k, f in enumerate(files):
-        with netCDF4.Dataset(f) as src, \
-                netCDF4.Dataset(out / f"p1710100-0101_dive{k + 1}_inverse2.nc") as ds:
-            assert ds.dive_number == f.stem[-3:]
+        assert main(["process", str(f), "-o", str(tmp_path / f"{k}.nc"), "-q"]) == 0
+        with netCDF4.Dataset(f) as src, netCDF4.Dataset(tmp_path / f"{k}.nc") as own, \
+                netCDF4.Dataset(out / f"p1710001-0002_dive{k + 1}_inverse2.nc") as ds:
+            assert ds.dive_number == f.stem[-1]
             assert ds.basestation_dac_east_m_s == pytest.approx(
                 float(src["depth_avg_curr_east"][...]))
             assert ds.basestation_dac_north_m_s == pytest.approx(
                 float(src["depth_avg_curr_north"][...]))
+            removed = {a: own.getncattr(a) for a in own.ncattrs() if a.startswith("rejected_")}
+            assert removed and removed == {a: ds.getncattr(a) for a in ds.ncattrs()
+                                           if a.startswith("rejected_")}

@@ -122,24 +122,29 @@ def expand_inputs(paths) -> list[Path]:
     return out
 
 
-def rejection_warnings(kind: str, record: DiveRecord, rejected: Counter) -> tuple[str, ...]:
-    """The warnings of `load_dive_inputs` for one dive (empty when all is well)."""
-    if kind == "bag":
-        # (messages recovered from a truncated bag are kept, not rejected)
-        rejected = Counter({k: v for k, v in rejected.items()
-                            if k != "bag/truncated_recovered"})
-        n_bad = sum(rejected.values())
-        n_total = n_bad + sum(len(getattr(record, s)) for s in
-                              ("ensembles", "depths", "attitudes", "ttw", "gps_fixes"))
-        if n_total and n_bad / n_total > MAX_REJECTED_MESSAGE_FRACTION:
-            worst = ", ".join(f"{k} {v}" for k, v in rejected.most_common(3))
-            return (f"{n_bad} of {n_total} input messages rejected "
-                    f"({100 * n_bad / n_total:.1f} % > "
-                    f"{100 * MAX_REJECTED_MESSAGE_FRACTION:g} %: {worst})",)
-        return ()
+def message_warnings(record: DiveRecord, rejected: Counter) -> tuple[str, ...]:
+    """The warning for a bag whose reader rejected more than
+    MAX_REJECTED_MESSAGE_FRACTION of its messages (``"<stream>/<reason>"`` counts)."""
+    # (messages recovered from a truncated bag are kept, not rejected)
+    rejected = Counter({k: v for k, v in rejected.items()
+                        if "/" in k and k != "bag/truncated_recovered"})
+    n_bad = sum(rejected.values())
+    n_total = n_bad + sum(len(getattr(record, s)) for s in
+                          ("ensembles", "depths", "attitudes", "ttw", "gps_fixes"))
+    if n_total and n_bad / n_total > MAX_REJECTED_MESSAGE_FRACTION:
+        worst = ", ".join(f"{k} {v}" for k, v in rejected.most_common(3))
+        return (f"{n_bad} of {n_total} input messages rejected "
+                f"({100 * n_bad / n_total:.1f} % > "
+                f"{100 * MAX_REJECTED_MESSAGE_FRACTION:g} %: {worst})",)
+    return ()
+
+
+def qc_warnings(record: DiveRecord, removed_by_qc: Counter) -> tuple[str, ...]:
+    """The warning for a dive whose ADCP QC removed more than MAX_REMOVED_CELL_FRACTION
+    of its cells (the Seaglider reader's counts, by `qc.CELL_REJECTION_REASONS`)."""
     from ..qc import CELL_REJECTION_REASONS
 
-    removed = sum(rejected.get(k, 0) for k in CELL_REJECTION_REASONS)
+    removed = sum(removed_by_qc.get(k, 0) for k in CELL_REJECTION_REASONS)
     kept = sum(int((e.velocity_east_m_s == e.velocity_east_m_s).sum())
                for e in record.ensembles)
     if kept + removed and removed / (kept + removed) > MAX_REMOVED_CELL_FRACTION:
@@ -147,6 +152,22 @@ def rejection_warnings(kind: str, record: DiveRecord, rejected: Counter) -> tupl
                 f"({100 * removed / (kept + removed):.0f} % > "
                 f"{100 * MAX_REMOVED_CELL_FRACTION:g} %)",)
     return ()
+
+
+#: Metadata key of what the Seaglider reader removed (``"reason n; reason n"``), so that a
+#: bag converted from the file still says it (its products' ``rejected_*``, the QC
+#: warning).
+READER_REMOVED_KEY = "reader_removed"
+
+
+def removed_before(metadata) -> Counter:
+    """The Seaglider reader's removals a converted bag carries (READER_REMOVED_KEY)."""
+    out: Counter = Counter()
+    for item in str(metadata.get(READER_REMOVED_KEY, "")).split(";"):
+        reason, _, count = item.strip().rpartition(" ")
+        if reason and count.isdigit():
+            out[reason] += int(count)
+    return out
 
 
 #: Deeper than this (m) at the last depth sample before the post-dive fix (or the first
@@ -190,23 +211,24 @@ def load_dive(path, options: ReaderOptions | None = None, *,
         from .bag import read_dive_bag
 
         record, rejected = read_dive_bag(path)
-        return LoadedDive(path, record, rejected, rejection_warnings(kind, record, rejected)
-                          + unrecorded_warnings(record))
+        before = removed_before(record.metadata)
+        return LoadedDive(path, record, rejected + before, message_warnings(record, rejected)
+                          + qc_warnings(record, before) + unrecorded_warnings(record))
     from .seaglider import read_seaglider_dive
 
     dive = read_seaglider_dive(path, **options.seaglider_kwargs(),
                                adcp_orientation_source=orientation_source)
     rejected = Counter(dive.qc_report)
-    return LoadedDive(path, dive.record, rejected,
-                      rejection_warnings(kind, dive.record, rejected)
+    return LoadedDive(path, dive.record, rejected, qc_warnings(dive.record, rejected)
                       + unrecorded_warnings(dive.record), dive)
 
 
 def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
     """The dives of one input: a bag holding several (a recording, `convert --combine`)
     split at its end-of-dive fixes (`estimators.mission.split_dives`), else `loaded`.
-    The bag's reader rejections and warnings go with its first dive (they carry no
-    time to place them by)."""
+    The bag reader's rejections and their warning go with its first dive (they carry no
+    time to place them by); the Seaglider reader's removals a converted bag carries, per
+    dive (`removed_before`), with each dive."""
     if loaded.seaglider is not None:
         return [loaded]
     from ..estimators.mission import split_dives
@@ -214,8 +236,8 @@ def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
     parts = split_dives(loaded.record)
     if len(parts) == 1:
         return [loaded]
-    whole = unrecorded_warnings(loaded.record)
-    warnings = [list(w for w in loaded.warnings if w not in whole)] + [[] for _ in parts[1:]]
+    bag = Counter({k: v for k, v in loaded.rejected.items() if "/" in k})
+    warnings = [list(message_warnings(loaded.record, bag))] + [[] for _ in parts[1:]]
     last = parts[-1]
     if last.post_dive_fix is None and not last.ensembles:
         # The recording stops early in another dive (or an aborted descent): no ADCP
@@ -226,13 +248,14 @@ def dives_of(loaded: LoadedDive) -> list[LoadedDive]:
             f"the recording ends {last.depth_time_s[-1] - start:.0f} s after this dive's "
             f"end fix, in another descent (to {last.max_depth_m:.0f} m, no ADCP "
             "ensemble): not processed")
-        if len(parts) == 1:
-            return [dataclasses.replace(loaded, record=parts[0], warnings=tuple(
-                warnings[0]) + unrecorded_warnings(parts[0]))]
-    return [dataclasses.replace(loaded, record=part,
-                                rejected=loaded.rejected if k == 0 else Counter(),
-                                warnings=tuple(warnings[k]) + unrecorded_warnings(part))
-            for k, part in enumerate(parts)]
+    out = []
+    for k, part in enumerate(parts):
+        before = removed_before(part.metadata)
+        out.append(dataclasses.replace(
+            loaded, record=part, rejected=(bag if k == 0 else Counter()) + before,
+            warnings=tuple(warnings[k]) + qc_warnings(part, before)
+            + unrecorded_warnings(part)))
+    return out
 
 
 def orientation_decision_of(loaded: LoadedDive):

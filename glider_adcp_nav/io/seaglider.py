@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -508,6 +508,9 @@ def _read(f: _File, path: Path, qc: AdcpQcConfig, magvar_opt, heading_reference,
     if not ensembles:
         missing.append("ADCP ensembles (none passed quality control)")
     report = Counter({k: v for k, v in report.items() if v})
+    # what was removed travels with the record (into a bag: io.load.removed_before)
+    removed = "; ".join(f"{k} {v}" for k, v in sorted(report.items()))
+    record = replace(record, metadata=dict(record.metadata, reader_removed=removed))
     summary = {
         "depth_avg_curr_east": f.scalar("depth_avg_curr_east"),
         "depth_avg_curr_north": f.scalar("depth_avg_curr_north"),
