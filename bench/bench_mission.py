@@ -131,17 +131,26 @@ def import_cost(paths, method: str) -> tuple[float, float]:
 
 
 def solve_cpu_s(paths, method: str) -> float:
-    """Mean CPU seconds of the solve alone (read first, not timed), in this process."""
+    """Mean CPU seconds of the solve alone (read first, not timed), in this process, with
+    one BLAS thread, after one untimed solve (the estimator's own lazy imports, which a
+    batch pays once, are not a dive's solve)."""
+    from threadpoolctl import threadpool_limits
+
     from glider_adcp_nav.batch import solve
     from glider_adcp_nav.cli.process import load_config
     from glider_adcp_nav.io.load import load_dive
 
     config, total = load_config(method, None), 0.0
-    for path in paths:
-        record = load_dive(path).record
-        cpu0 = time.process_time()
-        solve(method, record, config)
-        total += time.process_time() - cpu0
+    records = [load_dive(path).record for path in paths]
+    # one BLAS thread, as the commands run (process CPU time would count idle spinning
+    # threads of a threaded BLAS)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if records:
+            solve(method, records[0], config)
+        for record in records:
+            cpu0 = time.process_time()
+            solve(method, record, config)
+            total += time.process_time() - cpu0
     return total / max(len(paths), 1)
 
 
