@@ -102,6 +102,14 @@ def _default_settings(job: DiveJob) -> dict:
         job, config=type(job.config)(), options=ReaderOptions(), orientation_source=""))
 
 
+def _comparable(job: DiveJob, settings: dict) -> dict:
+    """`settings` without what does not apply to the job's input (a bag: the reader's
+    options, whatever an older product recorded of them)."""
+    if str(job.input).endswith(".nc"):
+        return settings
+    return {k: v for k, v in settings.items() if k != "reader"}
+
+
 def _changed_settings(made_with: dict, wanted: dict, default: dict,
                       prefix: str = "") -> list[str]:
     """Dotted names of the settings that differ between two `processing_settings`; a
@@ -221,8 +229,8 @@ def process_dive(job: DiveJob) -> dict:
     try:
         loaded = load_dive(job.input, job.options, orientation_source=job.orientation_source)
         dives = dives_of(loaded)
-        if len(dives) == 1:
-            _process_loaded(job, loaded, row)
+        if len(dives) == 1:  # (as read, or trimmed of a recording's ADCP-less tail)
+            _process_loaded(job, dives[0], row)
         elif job.split_dives:
             row.update(status="split", _dives=[_process_part(job, part, k, len(dives))
                                                for k, part in enumerate(dives)])
@@ -321,7 +329,8 @@ def _row_from_product(job: DiveJob) -> dict:
         made_with = row.pop("processing_settings", None)
         # (a product from before the attribute existed is taken as it is)
         changed = [] if made_with is None else _changed_settings(
-            json.loads(str(made_with)), processing_settings(job), _default_settings(job))
+            *(_comparable(job, x) for x in (json.loads(str(made_with)),
+                                            processing_settings(job), _default_settings(job))))
     except (DataFileError, ValueError) as exc:
         row.update(status="failed", error=f"existing product unreadable ({exc}); use "
                                           "--overwrite")

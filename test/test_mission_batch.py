@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import netCDF4
@@ -146,9 +147,16 @@ def test_a_product_made_with_other_settings_is_not_taken_as_done(mission, tmp_pa
                  str(config)]) == 1
     assert "exists, made with other settings (estimator.depth_bin_m); use --overwrite" in \
         capsys.readouterr().err
-    # the Seaglider reader's options do not apply to a bag: still done
+    # the Seaglider reader's options do not apply to a bag: still done, also for a product
+    # that recorded them (made before bags were told apart)
     assert main(["process", str(mission), "--output", str(out), "-q",
                  "--heading-reference", "file"]) == 0
+    with netCDF4.Dataset(product, "a") as ds:
+        made_with = json.loads(ds.processing_settings)
+        made_with["reader"] = {"heading_reference": "glider"}
+        ds.processing_settings = json.dumps(made_with)
+    assert main(["process", str(mission), "--output", str(out), "-q"]) == 0
+    before = product.stat().st_mtime_ns
     assert product.stat().st_mtime_ns == before  # never overwritten without --overwrite
     # a setting newer than the product counts as its default there
     with netCDF4.Dataset(product, "a") as ds:
@@ -405,3 +413,13 @@ def test_a_converted_bag_keeps_what_each_dives_file_said(seaglider_data_dir, tmp
             removed = {a: own.getncattr(a) for a in own.ncattrs() if a.startswith("rejected_")}
             assert removed and removed == {a: ds.getncattr(a) for a in ds.ncattrs()
                                            if a.startswith("rejected_")}
+    # read whole (not cut into its dives), the bag's removals are the dives' together
+    from glider_adcp_nav.io.load import removed_before
+
+    whole = removed_before(load_dive(bags / "p1710001-0002.mcap-bag").metadata)
+    both = Counter()
+    for k in (0, 1):
+        with netCDF4.Dataset(tmp_path / f"{k}.nc") as ds:
+            both.update({a[len("rejected_"):]: int(ds.getncattr(a)) for a in ds.ncattrs()
+                         if a.startswith("rejected_")})
+    assert whole == both

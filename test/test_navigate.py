@@ -229,6 +229,59 @@ def test_a_recording_that_stops_early_in_a_descent_keeps_its_last_dive(mission):
     assert "in another descent" in warning and "not processed" in warning
 
 
+def test_process_takes_a_recording_s_dive_without_its_adcp_less_tail(mission, tmp_path,
+                                                                      capsys):
+    records = [d.record for d in mission]
+    cut = records[1].pre_dive_fix.time_s + 200.0
+    start = dataclasses.replace(records[1], ensembles=(), **{
+        name: tuple(x for x in getattr(records[1], name) if x.time_s <= cut)
+        for name in ("depths", "attitudes", "ttw", "gps_fixes")})
+    bag = tmp_path / "rec.mcap-bag"
+    write_dive_bag(_combined([records[0], start]), bag)
+    summary = tmp_path / "s.json"
+    assert main(["process", str(bag), "-o", str(tmp_path / "x.nc"), "-q", "--summary-json",
+                 str(summary), "--cv-folds", "3"]) == 0
+    assert "in another descent" in capsys.readouterr().err
+    assert json.loads(summary.read_text())["status"] == "ok"  # the post-dive fix is found
+
+
+def test_end_times_are_the_streaming_detectors():
+    """`DiveEndDetector.end_times` (fix by fix) against the detector fed every sample in
+    `iter_samples` order, skipping fixes from under water, on combined simulated dives
+    with fixes added at random times (some on depth stamps)."""
+    import numpy as np
+
+    from glider_adcp_nav.estimators.mission import DiveEndDetector
+    from glider_adcp_nav.estimators.state_space_model import gps_usable
+
+    def streamed(record, threshold):
+        detector, last, ends = DiveEndDetector(threshold), None, []
+        for t, stream, sample in record.iter_samples():
+            if stream == "depths":
+                last = (t, sample.depth_m)
+            if stream == "gps_fixes" and last is not None \
+                    and not gps_usable(last[1], t - last[0]):
+                continue
+            if detector.observe(stream, sample):
+                ends.append(t)
+        return ends
+
+    rng = np.random.default_rng(3)
+    base = _combined([d.record for d in simulate_mission(load_scenario("downlooking_shallow"),
+                                                         2, seed=2)])
+    depth_t = base.depth_time_s
+    for _ in range(12):
+        extra = rng.choice(depth_t, 4) + rng.choice([0.0, 1e-6, -1e-6, 3.0], 4)
+        times = {f.time_s for f in base.gps_fixes}
+        fixes = base.gps_fixes + tuple(
+            dataclasses.replace(base.gps_fixes[0], time_s=float(t))
+            for t in extra if t not in times)
+        record = dataclasses.replace(base, gps_fixes=tuple(sorted(fixes,
+                                                                   key=lambda f: f.time_s)))
+        for threshold in (0.5, 10.0, 60.0):
+            assert DiveEndDetector(threshold).end_times(record) == streamed(record, threshold)
+
+
 @pytest.mark.slow
 def test_navigate_and_process_take_a_bag_of_several_dives(mission, tmp_path, capsys):
     from glider_adcp_nav.estimators.mission import split_dives

@@ -217,10 +217,10 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
     from ..errors import EstimationError
     from ..estimators import cross_validation as cv
     from ..estimators.consistency import consistency
-    from ..io.load import load_dive
+    from ..io.load import dives_of, load_dive
     from ..io.products import _json_float, read_solution_netcdf
 
-    loaded = load_dive(args.inputs[0], options)
+    (loaded,) = dives_of(load_dive(args.inputs[0], options))  # the dive as processed
     record, lines = loaded.record, []
     if args.cv_folds:
         try:

@@ -8,7 +8,9 @@
 - a mission directory of ``p*.nc`` files or bags -> each of them, in name order.
 
 `load_dive_inputs` keeps, per dive, the rejection counts of its reader (corrupt
-messages of a bag, QC removals of a Seaglider file) and applies the mission rule of the
+messages of a bag, QC removals of a Seaglider file, also when a bag converted from the
+file carries them: `removed_before`), splits a bag of several dives into them
+(`dives_of`) and applies the mission rule of the
 ADCP orientation (`glider_adcp_nav.io.orientation.mission_orientations`): an undecided
 Seaglider dive inherits its glider's orientation from the other dives read with it.
 """
@@ -27,8 +29,10 @@ from ..dive import DiveRecord
 from ..errors import DataFileError, GliderAdcpNavError
 
 #: Warn when more than this fraction of a bag's input messages were rejected (corrupt,
-#: wrong type, duplicate, reordered), or of a Seaglider file's ADCP cells removed by QC.
+#: wrong type, duplicate, reordered)...
 MAX_REJECTED_MESSAGE_FRACTION = 0.01
+#: ... or of a dive's ADCP cells removed by the Seaglider reader's QC (a file, or a bag
+#: converted from one: `removed_before`).
 MAX_REMOVED_CELL_FRACTION = 0.5
 
 
@@ -163,10 +167,12 @@ READER_REMOVED_KEY = "reader_removed"
 def removed_before(metadata) -> Counter:
     """The Seaglider reader's removals a converted bag carries (READER_REMOVED_KEY)."""
     out: Counter = Counter()
-    for item in str(metadata.get(READER_REMOVED_KEY, "")).split(";"):
-        reason, _, count = item.strip().rpartition(" ")
-        if reason and count.isdigit():
-            out[reason] += int(count)
+    # (a combined bag not cut into its dives: one entry per dive, summed)
+    for entry in str(metadata.get(READER_REMOVED_KEY, "")).split(","):
+        for item in entry.split(";"):
+            reason, _, count = item.strip().rpartition(" ")
+            if reason and count.isdigit():
+                out[reason] += int(count)
     return out
 
 
