@@ -64,9 +64,18 @@ def test_error_when_adcp_or_ttw_goes_stale_while_submerged():
     assert h.status()[0] == OK
     h.taken("depths", T0 + 201.0, depth_m=50.0)
     h.taken("ttw", T0 + 201.0)
+    # just submerged: the surface interval is no ADCP gap (once an ERROR at every descent)
+    assert h.status()[0] == OK
+    h.taken("depths", T0 + 330.0, depth_m=80.0)
+    h.taken("ttw", T0 + 330.0)
     level, message = h.status()
-    assert level == ERROR and "no ADCP ensemble for 201 s while submerged" in message
-    h.taken("ensembles", T0 + 202.0)
+    assert level == ERROR and "no ADCP ensemble for the 129 s since submerging" in message
+    h.taken("ensembles", T0 + 331.0)
+    assert h.status()[0] == OK
+    h.taken("ttw", T0 + 460.0)  # the ADCP stops under water
+    level, message = h.status()
+    assert level == ERROR and "no ADCP ensemble for 129 s while submerged" in message
+    h.taken("ensembles", T0 + 461.0)
     assert h.status()[0] == OK
     wall.t = 121.0  # nothing arrives at all
     assert h.status()[0] == ERROR and "no input at all" in h.status()[1]
@@ -105,6 +114,8 @@ def test_estimator_level_for_each_case(ros):
         node.inputs.health.outcome(rejected=True)
     assert node.diagnostics_level()[0] == WARN
     node.inputs.health.taken("depths", T0 + 1000, depth_m=100.0)
+    assert node.diagnostics_level()[0] == WARN             # just submerged
+    node.inputs.health.taken("depths", T0 + 1001 + node.config.stale_input_s, depth_m=100.0)
     assert node.diagnostics_level()[0] == ERROR            # no ADCP/TTW, submerged
     # hardware_id = the glider's namespace
     from msg_adapters import ros as adapters

@@ -3,9 +3,10 @@
 `InputHealth` watches the inputs a node takes: the rejection rate over the last N
 messages, and, while the glider is submerged, whether ADCP ensembles and TTW samples
 keep coming (measurement time, against the newest input of any topic, so a replay at
-any rate judges alike) and whether anything arrives at all (wall clock). `status()`
-combines that with the node's own outcome (estimate / post-dive solution) into one
-(level, message), the most severe first. The levels are those of
+any rate judges alike; counted from the submergence, so neither the surface interval
+nor the start of a descent makes a stream stale) and whether anything arrives at all
+(wall clock). `status()` combines that with the node's own outcome (estimate /
+post-dive solution) into one (level, message), the most severe first. The levels are those of
 diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2.
 """
 
@@ -37,6 +38,9 @@ class InputHealth:
             self._taken_s: dict[str, float] = {}
             self.newest_s = -math.inf
             self.depth_m = math.nan
+            # measurement time of the first depth sample of this submergence (None at
+            # the surface): a stream's age counts from there, not from the last dive
+            self._submerged_since_s: float | None = None
             self.last_arrival = self._clock()
 
     def arrived(self) -> None:
@@ -53,6 +57,10 @@ class InputHealth:
             self.newest_s = max(self.newest_s, time_s)
             if depth_m is not None:
                 self.depth_m = depth_m
+                if depth_m <= self.config.submerged_depth_m:
+                    self._submerged_since_s = None
+                elif self._submerged_since_s is None:
+                    self._submerged_since_s = time_s
 
     @property
     def rejection_fraction(self) -> float:
@@ -71,10 +79,14 @@ class InputHealth:
         limit = self.config.stale_input_s
         reasons = []
         with self._lock:
+            since_dive = self._submerged_since_s
             for stream, what in SUBMERGED_STREAMS.items():
-                age = self.newest_s - self._taken_s.get(stream, -math.inf)
+                last = self._taken_s.get(stream, -math.inf)
+                start = last if since_dive is None else max(last, since_dive)
+                age = self.newest_s - start
                 if age > limit:
-                    since = "ever" if math.isinf(age) else f"{age:.0f} s"
+                    since = f"{age:.0f} s" if last >= start else \
+                        f"the {age:.0f} s since submerging"
                     reasons.append(f"no {what} for {since} while submerged")
         silent = self._clock() - self.last_arrival
         if silent > limit:
