@@ -4,7 +4,7 @@
 #   python -m glider_adcp_nav.nodes.params
 # Every value below is the default; edit a copy for a vehicle. Use with
 #   ros2 run glider_adcp_nav <node> --ros-args --params-file <this file>
-/**:
+/**/estimator:
   ros__parameters:
     # --- EstimatorNodeConfig ---
     # latitude of the map-frame origin; NaN = the first GPS fix seen (estimator) or the

@@ -519,6 +519,37 @@ def test_estimator_node_parameters_come_from_the_config_dataclasses(ros, tmp_pat
         rclpy.try_shutdown(context=ctx)
 
 
+def test_both_parameter_files_in_one_process_set_each_node_its_own(ros, tmp_path):
+    """onboard_node takes both files: each addresses its node, so a setting both nodes
+    have (stale_input_s, map_frame, ...) is the one of that node's file (with `/**:` the
+    later file set it for both)."""
+    import rclpy
+
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+
+    from conftest import REPO_ROOT
+
+    files = []
+    for name, value in (("estimator", 120.0), ("postdive", 250.0)):
+        text = (REPO_ROOT / "config" / f"{name}.yaml").read_text()
+        assert f"/**/{name}:" in text
+        files.append(tmp_path / f"{name}.yaml")
+        files[-1].write_text(text.replace("    stale_input_s: 300.0",
+                                          f"    stale_input_s: {value}"))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros.domain_id, args=[
+        "--ros-args", "-r", "__ns:=/sg171", "--params-file", str(files[0]),
+        "--params-file", str(files[1])])
+    try:
+        estimator, postdive = EstimatorNode(context=ctx), PostDiveNode(context=ctx)
+        assert (estimator.config.stale_input_s, postdive.config.stale_input_s) == (120.0, 250.0)
+        estimator.destroy_node()
+        postdive.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_config_files_hold_every_setting_with_its_default():
     import yaml
 

@@ -39,14 +39,18 @@ def format_value(value) -> str:
     return repr(value)
 
 
-def render_params_yaml(title: str, sections: list[tuple[str, type[ConfigBase]]]) -> str:
-    """A commented parameter file: `sections` = [(prefix or "", config class), ...]."""
+def render_params_yaml(title: str, sections: list[tuple[str, type[ConfigBase]]],
+                       node: str = "") -> str:
+    """A commented parameter file: `sections` = [(prefix or "", config class), ...];
+    `node`: the node name it is for (``/**/<node>:``, any namespace), else every node
+    (``/**:``). Addressed to its node, a file does not set the same names of another
+    node in the same process (onboard_node runs both with both files)."""
     lines = [f"# {title}", "#",
              "# Generated from the config dataclasses (the only copy of each default) by",
              "#   python -m glider_adcp_nav.nodes.params",
              "# Every value below is the default; edit a copy for a vehicle. Use with",
              "#   ros2 run glider_adcp_nav <node> --ros-args --params-file <this file>",
-             "/**:", "  ros__parameters:"]
+             f"/**/{node}:" if node else "/**:", "  ros__parameters:"]
     for prefix, cls in sections:
         indent = "    "
         if prefix:
@@ -126,7 +130,8 @@ def write_param_files(config_dir) -> list[Path]:
     out = []
     for name, (title, sections) in node_param_files().items():
         path = Path(config_dir) / name
-        path.write_text(render_params_yaml(title, sections))
+        # (each file is named after its node: estimator, postdive)
+        path.write_text(render_params_yaml(title, sections, node=Path(name).stem))
         out.append(path)
     return out
 
