@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 
 from glider_adcp_nav.nodes.health import ERROR, OK, WARN, InputHealth
 from glider_adcp_nav.nodes.settings import EstimatorNodeConfig
-from glider_adcp_nav.types import GliderState
+from glider_adcp_nav.types import GliderState, GpsFix
 
 T0 = 1.75e9
 
@@ -135,6 +135,13 @@ def test_postdive_level_follows_the_latest_dive(ros):
     assert node.diagnostics_level()[0] == ERROR
     node.last_dive_error = None  # what the next good dive does (_publish_solutions)
     assert node.diagnostics_level()[0] == OK
+    # the header stamp: 0 before a dive, then the fix that ended the latest one solved
+    got = []
+    node._pub["/diagnostics"].publish = got.append
+    node.publish_diagnostics()
+    node._last_dive = (None, GpsFix(T0 + 5.0, 47.0, -122.0), None)
+    node.publish_diagnostics()
+    assert [m.header.stamp.sec for m in got] == [0, int(T0 + 5.0)]
 
 
 def test_dynamic_parameters_are_checked_and_the_rest_read_only(ros):

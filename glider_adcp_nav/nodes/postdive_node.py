@@ -338,9 +338,10 @@ class PostDiveNode(InputNodeServices, Node):
     def publish_diagnostics(self) -> None:
         level, message = self.diagnostics_level()
         name = f"{self.get_fully_qualified_name()}: post-dive"
+        last = self._last_dive  # (record, the fix that ended it, prior)
         self._pub["/diagnostics"].publish(self._ros.diagnostics_to_msg(
-            name, level, message, self.diagnostics_values(), None,
-            hardware_id=self.get_namespace()))
+            name, level, message, self.diagnostics_values(),
+            None if last is None else last[1].time_s, hardware_id=self.get_namespace()))
 
 
 def main(args=None) -> int:
