@@ -134,13 +134,16 @@ def _level(value) -> int:
 
 def format_value(value) -> str:
     """A diagnostic value as text: bool true/false, int digits, float 9 significant
-    digits (nan/inf as such), anything else str()."""
+    digits (nan/inf as such) or, from 1e6 to 1e12 (times since the epoch), to the
+    millisecond in fixed point (9 significant digits of a 2024 time are 10 s), anything
+    else str()."""
     if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
-        return format(float(value), ".9g")
+        value = float(value)
+        return f"{value:.3f}" if 1e6 <= abs(value) < 1e12 else format(value, ".9g")
     return str(value)
 
 

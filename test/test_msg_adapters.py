@@ -624,6 +624,8 @@ def test_diagnostics_round_trip(m, values, level, t):
             assert text == ("true" if v else "false")
         elif isinstance(v, float):
             assert float(text) == pytest.approx(v, rel=1e-8, abs=0)  # 9 significant digits
+            if 1e6 <= abs(v) < 1e12:  # a time since the epoch: to the millisecond
+                assert float(text) == pytest.approx(v, abs=5e-4)
         else:
             assert text == str(v)
 
