@@ -1,10 +1,12 @@
 """Post-dive processing of one dive or a whole mission: read, solve, write the products.
 
-`process_dive` is one dive's job (a bag or a ``p*.nc`` file -> a CF product, optionally
-a figure) returning its summary row; a bad dive gives a row with status ``failed`` and
-the error, never an exception. `process_mission` runs the jobs (in worker processes
-with ``jobs > 1``), skips dives whose product exists unless asked to overwrite, applies
-the ADCP-orientation mission rule (`glider_adcp_nav.io.load.resolve_undecided`) to the
+`process_dive` is one input's job (a bag or a ``p*.nc`` file -> a CF product, optionally
+a figure; a bag of several dives -> a product per dive, `part_product`) returning its
+summary row; a bad dive gives a row with status ``failed`` and the error, never an
+exception. `process_mission` runs the jobs (in worker processes with ``jobs > 1``),
+skips dives whose product exists, made with the same `processing_settings`, unless
+asked to overwrite (a missing figure is then drawn from the product), applies the
+ADCP-orientation mission rule (`glider_adcp_nav.io.load.resolve_undecided`) to the
 dives that could not decide alone, and returns the rows in input order. The rows are
 plain dicts (`SUMMARY_COLUMNS` first), so further statistics are one more key.
 """
