@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from .errors import DataFileError, GliderAdcpNavError
+from .types import iso_utc
 
 #: Columns of the mission summary table (CSV and printed), in order.
 SUMMARY_COLUMNS = ("input", "status", "glider", "dive", "start_time", "latitude_deg",
@@ -187,7 +188,7 @@ def _row_from_solution(row: dict, solution, record) -> None:
     row["solve_seconds"] = float(solution.solve_seconds)
     row["latitude_deg"] = float(solution.datum_latitude_deg)
     row["longitude_deg"] = float(solution.datum_longitude_deg)
-    row["start_time"] = _iso_time(record.depth_time_s[0])
+    row["start_time"] = iso_utc(record.depth_time_s[0])
     if record.pre_dive_fix is not None and record.post_dive_fix is not None:
         try:
             dac = baselines.dive_averaged_current(record)
@@ -205,12 +206,6 @@ def _row_from_solution(row: dict, solution, record) -> None:
     row["estimated_dac_east_m_s"], row["estimated_dac_north_m_s"] = own.real, own.imag
 
 
-def _iso_time(time_s: float) -> str:
-    from datetime import datetime, timezone
-
-    return datetime.fromtimestamp(float(time_s), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-
-
 def process_dive(job: DiveJob) -> dict:
     """Read, solve and write one dive; its summary row (module docstring).
 
@@ -219,27 +214,41 @@ def process_dive(job: DiveJob) -> dict:
     An input of several dives with `job.split_dives` gets status ``split`` and each
     dive's row, in order, in ``_dives``.
     """
-    from .io.load import dives_of, load_dive
-    from .io.seaglider import OrientationUndecided
-
     if job.figure_only:
         row = _row_from_product(job)
         _draw_from_product(job, row)
         return row
-    row = {"input": str(job.input), "product": str(job.product), "status": "failed"}
+    return _worked_row({"input": str(job.input), "product": str(job.product)},
+                       lambda row: _process_input(job, row))
+
+
+def _process_input(job: DiveJob, row: dict) -> None:
+    """`process_dive`'s work on its row (raises the package's errors)."""
+    from .io.load import dives_of, load_dive
+
+    loaded = load_dive(job.input, job.options, orientation_source=job.orientation_source)
+    dives = dives_of(loaded)
+    if len(dives) == 1:  # (as read, or trimmed of a recording's ADCP-less tail)
+        _process_loaded(job, dives[0], row)
+    elif job.split_dives:
+        row.update(status="split", _dives=[_process_part(job, part, k, len(dives))
+                                           for k, part in enumerate(dives)])
+    else:
+        raise DataFileError(job.input, f"holds {len(dives)} dives (a recording or a "
+                                       "combined bag): process it with --output DIR for "
+                                       "a product per dive")
+
+
+def _worked_row(row: dict, work) -> dict:
+    """`row` after `work(row)`, with the time it took: status ``failed`` until the work
+    says otherwise; the package's errors go into the row (``orientation_undecided`` with
+    its evidence in ``_decision``), never out."""
+    from .io.seaglider import OrientationUndecided
+
+    row["status"] = "failed"
     start = time.perf_counter()
     try:
-        loaded = load_dive(job.input, job.options, orientation_source=job.orientation_source)
-        dives = dives_of(loaded)
-        if len(dives) == 1:  # (as read, or trimmed of a recording's ADCP-less tail)
-            _process_loaded(job, dives[0], row)
-        elif job.split_dives:
-            row.update(status="split", _dives=[_process_part(job, part, k, len(dives))
-                                               for k, part in enumerate(dives)])
-        else:
-            raise DataFileError(job.input, f"holds {len(dives)} dives (a recording or a "
-                                           "combined bag): process it with --output DIR "
-                                           "for a product per dive")
+        work(row)
     except OrientationUndecided as exc:
         row.update(status="orientation_undecided", error=str(exc), _decision=exc.decision)
     except GliderAdcpNavError as exc:
@@ -259,14 +268,8 @@ def _process_part(job: DiveJob, loaded, k: int, n: int) -> dict:
         if _wants_figure(part, row):
             _draw_from_product(part, row, loaded)
         return row
-    row = {"input": label, "product": str(product), "status": "failed"}
-    start = time.perf_counter()
-    try:
-        _process_loaded(part, loaded, row)
-    except GliderAdcpNavError as exc:
-        row.update(status="failed", error=str(exc))
-    row["elapsed_seconds"] = time.perf_counter() - start
-    return row
+    return _worked_row({"input": label, "product": str(product)},
+                       lambda row: _process_loaded(part, loaded, row))
 
 
 def _wants_figure(job: DiveJob, row: dict) -> bool:

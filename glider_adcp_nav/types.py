@@ -31,6 +31,17 @@ import numpy as np
 from .errors import ValidationError
 from .geodesy import LocalTangentPlane
 
+
+def iso_utc(time_s: float) -> str:
+    """A time (s since the epoch) as ISO 8601 UTC to the second ("" when not finite):
+    the one text form of a time in products, summaries and messages."""
+    from datetime import datetime, timezone
+
+    if not math.isfinite(float(time_s)):
+        return ""
+    return datetime.fromtimestamp(float(time_s), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 #: Speeds above this (m/s) cannot be water or glider velocities; they mean wrong units
 #: (cm/s or mm/s passed as m/s) or a corrupt value.
 MAX_PLAUSIBLE_SPEED_M_S = 5.0

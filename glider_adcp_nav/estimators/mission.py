@@ -20,6 +20,7 @@ import numpy as np
 from ..dive import PER_DIVE_METADATA, STREAMS, DiveRecord
 from ..errors import GliderAdcpNavError
 from ..geodesy import LocalTangentPlane
+from ..types import iso_utc
 from . import baselines
 from .prior import Handover, handover_from_solutions
 
@@ -142,15 +143,9 @@ def consecutive_problem(records, names) -> str | None:
         except GliderAdcpNavError:
             continue  # a dive that never submerged: the window skips it and says so
         if start <= end:
-            return (f"{names[k]} submerges at {_iso(start)}, before {names[k - 1]} (given "
-                    f"before it) surfaced at {_iso(end)}: give the dives in time order")
+            return (f"{names[k]} submerges at {iso_utc(start)}, before {names[k - 1]} (given "
+                    f"before it) surfaced at {iso_utc(end)}: give the dives in time order")
     return None
-
-
-def _iso(time_s: float) -> str:
-    from datetime import datetime, timezone
-
-    return datetime.fromtimestamp(time_s, timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:

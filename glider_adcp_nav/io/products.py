@@ -28,7 +28,7 @@ from .. import __version__
 from ..errors import DataFileError
 from ..estimators.result import DiveSolution, SolutionStatus, Track
 from ..geodesy import LocalTangentPlane
-from ..types import CurrentProfile
+from ..types import CurrentProfile, iso_utc
 
 _FILL = np.nan
 
@@ -200,14 +200,6 @@ def _profile_coordinates(ds, dims, ptime, plat, plon, time_long_name) -> None:
     var[:] = plon
 
 
-def _iso(time_s) -> str:
-    from datetime import datetime, timezone
-
-    if not math.isfinite(float(time_s)):
-        return ""
-    return datetime.fromtimestamp(float(time_s), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-
-
 def _finite_range(*arrays):
     values = np.concatenate([np.ravel(np.asarray(a, float)) for a in arrays])
     values = values[np.isfinite(values)]
@@ -219,7 +211,7 @@ def _coverage_attributes(ds, times, lats, lons, depths) -> None:
     """ACDD time and geospatial coverage (attributes left out where unknown)."""
     t0, t1 = _finite_range(*times)
     if math.isfinite(t0):
-        ds.time_coverage_start, ds.time_coverage_end = _iso(t0), _iso(t1)
+        ds.time_coverage_start, ds.time_coverage_end = iso_utc(t0), iso_utc(t1)
     for name, values, units in (("lat", lats, "degrees_north"),
                                 ("lon", lons, "degrees_east")):
         lo, hi = _finite_range(*values)
