@@ -29,6 +29,7 @@ import argparse
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,7 @@ def main() -> int:
     print(f"{'rate':>6} {'replay s':>9} {'taken s':>8} {'speed':>8} {'msg/s':>7}  rejected "
           "(estimator / postdive)")
     for rate in args.rates:
+        cpu_before = time.process_time()
         window = {} if args.reorder_window_s is None else {
             "reorder_window_s": args.reorder_window_s}
         run = run_graph(bag, work / f"rate{rate:g}", rate=rate, latency=True,
@@ -95,6 +97,10 @@ def main() -> int:
               f"{usage.get('cpu_s', float('nan')):.1f} s, peak RSS "
               f"{usage.get('peak_rss_mib', float('nan')):.0f} MiB; post-dive solve "
               f"{float(run.diagnostics['postdive']['values'].get('last_solve_seconds')):.2f} s")
+        print("       CPU s (peak RSS MiB) by process: " + ", ".join(
+            f"{name} {u['cpu_s']:.1f} ({u['peak_rss_mib']:.0f})"
+            for name, u in sorted(run.process_usage.items()) if u)
+            + f"; this process {time.process_time() - cpu_before:.1f}")
         if run.odometry_latency_s:
             stamps = np.array(list(run.odometry_latency_s))
             lat = np.array(list(run.odometry_latency_s.values())) * 1e3

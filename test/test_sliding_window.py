@@ -338,6 +338,55 @@ def test_mission_of_dives_stays_bounded_and_beats_dead_reckoning():
     assert est._info.shape == shape
 
 
+def test_cached_deep_tail_is_the_tail_of_the_current_information():
+    """The eliminated deep profile nodes are kept between solves while no change
+    reaches them: over a mission (the datum moved and the profile reset at each dive, a
+    prediction at every fix, the window full, and now and then a prior row on the
+    deepest node, which changes the tail but not which nodes are in it) every solve's
+    tail equals one computed afresh from the information as it is, and the cache is
+    actually used."""
+    from glider_adcp_nav.estimators import information_form
+    from glider_adcp_nav.estimators.state_space_model import scalar_prior_rows
+
+    est = SlidingWindowEstimator(SlidingWindowConfig(max_depth_m=300.0, window_s=600.0,
+                                                     max_window_states=24))
+    fresh = information_form.eliminated_tail
+    computed = []
+
+    def counting(*args):
+        computed.append(args[-1])
+        return fresh(*args)
+
+    checked = 0
+    for k, sim in enumerate(simulate_mission(small_scenario(), 3, seed=7)):
+        if k:
+            est.reset_dive()
+            fix = sim.record.pre_dive_fix
+            est.move_datum(fix.latitude_deg, fix.longitude_deg)
+        for _t, stream, sample in sim.record.iter_samples():
+            if stream == "gps_fixes" and est.n_states:
+                est.predict(sample.time_s)
+            assert getattr(est, ADD[stream])(sample)
+            if stream != "ensembles":
+                continue
+            if checked % 40 == 39:
+                est._add_rows(scalar_prior_rows(est._nj - 1, 0.1 * checked, 0.5),
+                              structural=True)
+            information_form.eliminated_tail = counting
+            try:
+                est.estimate()
+            finally:
+                information_form.eliminated_tail = fresh
+            n_act, cached = est._profile_tail()
+            expected = fresh(est._info, est._eta, est._nj, n_act)
+            assert cached is not None and expected is not None
+            for a, b in zip(cached, expected):
+                np.testing.assert_array_equal(a, b)
+            checked += 1
+    assert checked > 100
+    assert 0 < len(computed) < checked / 3
+
+
 def test_moving_the_datum_is_an_exact_translation(dive):
     """move_datum re-anchors the map frame: the same geodetic position, velocity,
     profile and covariance, the positions shifted by the new origin's offset."""

@@ -6,7 +6,10 @@ profile, a (, w) | window states]. These are the exact operations on them, in pl
 adding whitened rows, Schur marginalisation (of any set, and of the oldest state, whose
 structure makes it cheap), the circular projection after a scale is marginalised, and
 the exact elimination of the deep profile nodes no data touch. Pure numpy/scipy on the
-arrays, no window bookkeeping (slots, times, caches stay in `sliding_window`).
+arrays, no window bookkeeping (slots, times, caches stay in `sliding_window`). Each
+in-place operation returns the unknowns whose rows and columns it changed (an entry
+(i, j) changes only if i or j is among them): the window keeps its eliminated tail
+while none of them is in it.
 docs/method.md section 6 is the reference.
 """
 
@@ -19,7 +22,7 @@ from ..errors import EstimationError
 from .state_space_model import RowBlock
 
 
-def add_rows(info: np.ndarray, eta: np.ndarray, block: RowBlock, n_dense: int) -> None:
+def add_rows(info: np.ndarray, eta: np.ndarray, block: RowBlock, n_dense: int) -> np.ndarray:
     """Lambda += H^H H, eta += H^H b for the whitened rows of `block` (state columns
     offset by `n_dense`, the dense block's size; dense columns as they are)."""
     cols = np.concatenate([n_dense + block.s_col, block.p_col])
@@ -31,6 +34,7 @@ def add_rows(info: np.ndarray, eta: np.ndarray, block: RowBlock, n_dense: int) -
     hh = h.conj().T
     info[np.ix_(uniq, uniq)] += hh @ h
     eta[uniq] += hh @ block.rhs
+    return uniq
 
 
 def clear(info: np.ndarray, eta: np.ndarray, idx) -> None:
@@ -45,7 +49,7 @@ _NOT_POSITIVE_DEFINITE = ("marginalisation of a window state failed: its informa
 
 
 def marginalise(info: np.ndarray, eta: np.ndarray, out_idx: np.ndarray,
-                keep_idx: np.ndarray) -> None:
+                keep_idx: np.ndarray) -> np.ndarray:
     """Schur complement of the unknowns `out_idx` into `keep_idx` (all they couple to);
     `out_idx` is cleared. Raises EstimationError, with nothing changed, when their
     information is not positive definite."""
@@ -60,10 +64,11 @@ def marginalise(info: np.ndarray, eta: np.ndarray, out_idx: np.ndarray,
     info[np.ix_(keep_idx, keep_idx)] -= g.conj().T @ g
     eta[keep_idx] -= g.conj().T @ ge
     clear(info, eta, out_idx)
+    return np.concatenate([keep_idx, out_idx])
 
 
 def marginalise_oldest_state(info: np.ndarray, eta: np.ndarray, oldest: slice,
-                             following: slice | None, n_dense: int) -> None:
+                             following: slice | None, n_dense: int) -> np.ndarray:
     """Marginalise the oldest window state (columns `oldest`), which is coupled only to
     the next state (`following`, None if it is the only one) and to the dense block
     [0, n_dense): a rank-ns Schur update of that block on contiguous views; `oldest`
@@ -93,9 +98,13 @@ def marginalise_oldest_state(info: np.ndarray, eta: np.ndarray, oldest: slice,
         info[n, n] -= g_n.conj().T @ g_n
         eta[n] -= g_n.conj().T @ ge
     clear(info, eta, oldest)
+    parts = [touched, np.arange(oldest.start, oldest.stop)]
+    if following is not None:
+        parts.append(np.arange(following.start, following.stop))
+    return np.concatenate(parts)
 
 
-def keep_circular(info: np.ndarray, eta: np.ndarray, idx) -> None:
+def keep_circular(info: np.ndarray, eta: np.ndarray, idx) -> np.ndarray:
     """After a is marginalised out, its fill-in (through the complex TTW rows) couples
     east and north of what remains (the newest state, w); the solver needs real
     information there. Keep the exact mean and the circular part of the information,
@@ -103,10 +112,11 @@ def keep_circular(info: np.ndarray, eta: np.ndarray, idx) -> None:
     approximation, at a hand-over)."""
     block = info[np.ix_(idx, idx)]
     if not np.any(block.imag):
-        return
+        return np.zeros(0, np.int64)
     mean = np.linalg.solve(block, eta[idx])
     info[np.ix_(idx, idx)] = block.real
     eta[idx] = block.real @ mean
+    return np.asarray(idx)
 
 
 def eliminated_tail(info: np.ndarray, eta: np.ndarray, n_profile: int, n_active: int):

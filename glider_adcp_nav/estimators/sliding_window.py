@@ -95,11 +95,11 @@ _ACCEPTED = AddOutcome(True)
 class SlidingWindowEstimator:
     """The causal state-space estimator (module docstring)."""
 
-    #: Attributes that are configuration or grids, not state (neither rolled back nor
-    #: checkpointed); every other attribute is (window_state.snapshot).
+    #: Attributes that are configuration, grids or caches, not state (neither rolled
+    #: back nor checkpointed); every other attribute is (window_state.snapshot).
     _CONSTANT = frozenset({"config", "depth_nodes", "_nj", "_np", "_n_slots", "_ns",
                            "_anomaly", "rejections", "rollbacks", "restarts", "_last_good",
-                           "_since_good"})
+                           "_since_good", "_tail"})
 
     def __init__(self, config: SlidingWindowConfig | None = None):
         config = SlidingWindowConfig() if config is None else config
@@ -117,6 +117,7 @@ class SlidingWindowEstimator:
         n = self._np + self._ns * self._n_slots
         self._info = np.zeros((n, n), complex)
         self._eta = np.zeros(n, complex)
+        self._tail = None  # (n_active, eliminated deep profile nodes): _profile_tail
         self.rejections: Counter = Counter()
         # "sample" / "estimate": what failed; "samples_lost": accepted samples given up
         self.rollbacks: Counter = Counter()
@@ -139,6 +140,7 @@ class SlidingWindowEstimator:
         """The estimation state from scratch (the input gate's order is kept)."""
         self._info[:] = 0.0
         self._eta[:] = 0.0
+        self._touch(slice(None))
         self._slots: deque[tuple[int, float]] = deque()
         self._free = list(range(self._n_slots - 1, -1, -1))
         self._started = False
@@ -361,6 +363,7 @@ class SlidingWindowEstimator:
         for slot, _t in self._slots:
             shift[self._np + self._ns * slot] = offset
         self._eta -= self._info @ shift
+        self._tail = None
         self._datum = new
         self._cache = None
         self._cache_x = None
@@ -456,6 +459,7 @@ class SlidingWindowEstimator:
             raise EstimationError(f"the window prediction failed ({exc})") from exc
         finally:
             window_state.restore(self, saved)
+            self._tail = None
 
     def _roll_back(self, what: str) -> str:
         """Back to the last good estimate's state (or, before one, a clean state), counted."""
@@ -464,6 +468,7 @@ class SlidingWindowEstimator:
         self._since_good = 0
         if self._last_good is not None:
             window_state.restore(self, self._last_good)
+            self._tail = None
             return f"rolled back to {self._slots[-1][1]:.3f} s"
         self._clear_state()
         return "restarted"
@@ -547,14 +552,25 @@ class SlidingWindowEstimator:
         rest only through the first difference to the last active node -- the dense
         block then shrinks from J to n_active nodes (a shallow dive on a deep grid).
         tail = (link, first column of Lambda_TT^-1, Lambda_TT^-1 eta_T), or None."""
-        nj, info = self._nj, self._info
+        nj = self._nj
         has = np.flatnonzero(self._prior_has)
         deepest = max(self._deepest_bin, int(has[-1]) if has.size else -1)
         n_act = max(deepest + 2, 2)
         if n_act >= nj - 1:
             return nj, None
-        tail = information_form.eliminated_tail(info, self._eta, nj, n_act)
-        return (nj, None) if tail is None else (n_act, tail)
+        if self._tail is None or self._tail[0] != n_act:
+            tail = information_form.eliminated_tail(self._info, self._eta, nj, n_act)
+            self._tail = None if tail is None else (n_act, tail)
+        return (nj, None) if self._tail is None else self._tail
+
+    def _touch(self, idx) -> None:
+        """The rows and columns of the unknowns `idx` changed (the information_form
+        operations return them): the cached tail goes if it holds one of them."""
+        if self._tail is not None:
+            if isinstance(idx, slice):
+                self._tail = None
+            elif ((idx >= self._tail[0]) & (idx < self._nj)).any():
+                self._tail = None
 
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
         self.rejections[reason.value] += 1
@@ -645,7 +661,7 @@ class SlidingWindowEstimator:
             bins = block.p_col[block.p_col < self._nj]
             if bins.size:
                 self._deepest_bin = max(self._deepest_bin, int(bins.max()))
-        information_form.add_rows(self._info, self._eta, block, self._np)
+        self._touch(information_form.add_rows(self._info, self._eta, block, self._np))
         self._cache = None
 
     def _start(self) -> None:
@@ -711,7 +727,7 @@ class SlidingWindowEstimator:
         return self._slots[-1][0]
 
     def _marginalise(self, out_idx: np.ndarray, keep_idx: np.ndarray) -> None:
-        information_form.marginalise(self._info, self._eta, out_idx, keep_idx)
+        self._touch(information_form.marginalise(self._info, self._eta, out_idx, keep_idx))
         self._cache = None
 
     def _marginalise_oldest(self) -> None:
@@ -720,8 +736,8 @@ class SlidingWindowEstimator:
         n_p, ns = self._np, self._ns
         state = [slice(n_p + ns * slot, n_p + ns * slot + ns) for slot, _ in
                  itertools.islice(self._slots, 2)]
-        information_form.marginalise_oldest_state(self._info, self._eta, state[0],
-                                                  state[1] if len(state) > 1 else None, n_p)
+        self._touch(information_form.marginalise_oldest_state(
+            self._info, self._eta, state[0], state[1] if len(state) > 1 else None, n_p))
         self._free.append(self._slots.popleft()[0])
         self._cache = None
 
@@ -742,7 +758,7 @@ class SlidingWindowEstimator:
                            for c in range(self._ns)])
         self._marginalise(out, rest)
         if self._nj in scalars:
-            information_form.keep_circular(self._info, self._eta, rest)
+            self._touch(information_form.keep_circular(self._info, self._eta, rest))
         prior = _with_level_variance(
             prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s),
             level_var)
