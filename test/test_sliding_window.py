@@ -338,13 +338,14 @@ def test_mission_of_dives_stays_bounded_and_beats_dead_reckoning():
     assert est._info.shape == shape
 
 
-def test_cached_deep_tail_is_the_tail_of_the_current_information():
+def test_cached_deep_tail_and_the_rollback_copy_are_those_of_the_current_information():
     """The eliminated deep profile nodes are kept between solves while no change
-    reaches them: over a mission (the datum moved and the profile reset at each dive, a
-    prediction at every fix, the window full, and now and then a prior row on the
-    deepest node, which changes the tail but not which nodes are in it) every solve's
-    tail equals one computed afresh from the information as it is, and the cache is
-    actually used."""
+    reaches them, and the rollback snapshot then copies only the rest: over a mission
+    (the datum moved and the profile reset at each dive, a prediction at every fix, the
+    window full, now and then a prior row on the deepest node, which changes the tail
+    but not which nodes are in it, and a rollback) every solve's tail equals one
+    computed afresh from the information as it is, the snapshot equals the information
+    exactly, and the cache is actually used."""
     from glider_adcp_nav.estimators import information_form
     from glider_adcp_nav.estimators.state_space_model import scalar_prior_rows
 
@@ -372,6 +373,8 @@ def test_cached_deep_tail_is_the_tail_of_the_current_information():
             if checked % 40 == 39:
                 est._add_rows(scalar_prior_rows(est._nj - 1, 0.1 * checked, 0.5),
                               structural=True)
+            if checked == 150:
+                est._roll_back("sample")  # (as after a failed update)
             information_form.eliminated_tail = counting
             try:
                 est.estimate()
@@ -382,6 +385,8 @@ def test_cached_deep_tail_is_the_tail_of_the_current_information():
             assert cached is not None and expected is not None
             for a, b in zip(cached, expected):
                 np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(est._last_good["_info"], est._info)
+            np.testing.assert_array_equal(est._last_good["_eta"], est._eta)
             checked += 1
     assert checked > 100
     assert 0 < len(computed) < checked / 3

@@ -99,7 +99,7 @@ class SlidingWindowEstimator:
     #: back nor checkpointed); every other attribute is (window_state.snapshot).
     _CONSTANT = frozenset({"config", "depth_nodes", "_nj", "_np", "_n_slots", "_ns",
                            "_anomaly", "rejections", "rollbacks", "restarts", "_last_good",
-                           "_since_good", "_tail"})
+                           "_since_good", "_tail", "_snapshot_tail"})
 
     def __init__(self, config: SlidingWindowConfig | None = None):
         config = SlidingWindowConfig() if config is None else config
@@ -118,6 +118,7 @@ class SlidingWindowEstimator:
         self._info = np.zeros((n, n), complex)
         self._eta = np.zeros(n, complex)
         self._tail = None  # (n_active, eliminated deep profile nodes): _profile_tail
+        self._snapshot_tail = None  # the _tail in effect at the last good snapshot
         self.rejections: Counter = Counter()
         # "sample" / "estimate": what failed; "samples_lost": accepted samples given up
         self.rollbacks: Counter = Counter()
@@ -434,7 +435,14 @@ class SlidingWindowEstimator:
         except (EstimationError, np.linalg.LinAlgError) as exc:
             when = self._roll_back("estimate")
             raise EstimationError(f"the window solve failed ({exc}); {when}") from exc
-        self._last_good = window_state.snapshot(self, self._CONSTANT, self._last_good)
+        # While the same cached tail stands, no change has reached its rows and columns
+        # since the last snapshot (_touch): they need no copy (two thirds of the
+        # information on a shallow dive).
+        same_tail = self._tail is not None and self._tail is self._snapshot_tail
+        self._last_good = window_state.snapshot(
+            self, self._CONSTANT, self._last_good,
+            unchanged={"_info": slice(self._tail[0], self._nj)} if same_tail else None)
+        self._snapshot_tail = self._tail
         self._since_good = 0
         return estimate
 

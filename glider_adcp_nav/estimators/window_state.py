@@ -32,9 +32,12 @@ FORMAT = "glider_adcp_nav.window_state/1"
 _JSON_KEY = "__state_json__"
 
 
-def snapshot(obj, constant: frozenset, into: dict | None = None) -> dict:
+def snapshot(obj, constant: frozenset, into: dict | None = None,
+             unchanged: dict | None = None) -> dict:
     """{attribute: copy} of `obj`'s state (attributes not in `constant`); arrays go into
-    the same-shaped arrays of a previous snapshot `into` when given."""
+    the same-shaped arrays of a previous snapshot `into` when given. `unchanged`: {name:
+    slice} of square arrays whose rows and columns in the slice are as in `into` (the
+    caller's promise): the rest alone is copied."""
     out = {}
     for name, value in vars(obj).items():
         if name in constant:
@@ -43,7 +46,14 @@ def snapshot(obj, constant: frozenset, into: dict | None = None) -> dict:
             buf = into.get(name) if into is not None else None
             if isinstance(buf, np.ndarray) and buf.shape == value.shape \
                     and buf.dtype == value.dtype:
-                np.copyto(buf, value)
+                skip = unchanged.get(name) if unchanged else None
+                if skip is None:
+                    np.copyto(buf, value)
+                else:
+                    parts = (slice(0, skip.start), slice(skip.stop, value.shape[0]))
+                    for rows in parts:
+                        for cols in parts:
+                            buf[rows, cols] = value[rows, cols]
                 out[name] = buf
             else:
                 out[name] = value.copy()
