@@ -400,7 +400,10 @@ class GliderState:
                                           low=-MAX_PLAUSIBLE_SPEED_M_S,
                                           high=MAX_PLAUSIBLE_SPEED_M_S))
         cov = check_array(n + "covariance", self.covariance, ndim=2, shape=(4, 4))
-        if not np.allclose(cov, cov.T, rtol=1e-6, atol=1e-9 * max(1.0, np.abs(cov).max())):
+        size = np.abs(cov)
+        # (np.allclose(cov, cov.T, rtol=1e-6, atol=1e-9 max(1, max |cov|)) on finite
+        # values, without its cost: a state is validated at every update)
+        if not np.all(np.abs(cov - cov.T) <= 1e-9 * max(1.0, size.max()) + 1e-6 * size.T):
             raise ValidationError(n + "covariance", "must be symmetric")
         if np.any(np.diag(cov) < 0):
             raise ValidationError(n + "covariance", "negative variance on the diagonal")

@@ -7,9 +7,9 @@ adding whitened rows, Schur marginalisation (of any set, and of the oldest state
 structure makes it cheap), the circular projection after a scale is marginalised, and
 the exact elimination of the deep profile nodes no data touch. Pure numpy/scipy on the
 arrays, no window bookkeeping (slots, times, caches stay in `sliding_window`). Each
-in-place operation returns the unknowns whose rows and columns it changed (an entry
-(i, j) changes only if i or j is among them): the window keeps its eliminated tail
-while none of them is in it.
+in-place operation returns the unknowns whose rows and columns it changed, sorted (an
+entry (i, j) changes only if i or j is among them): the window keeps its eliminated
+tail while none of them is in it.
 docs/method.md section 6 is the reference.
 """
 
@@ -64,7 +64,7 @@ def marginalise(info: np.ndarray, eta: np.ndarray, out_idx: np.ndarray,
     info[np.ix_(keep_idx, keep_idx)] -= g.conj().T @ g
     eta[keep_idx] -= g.conj().T @ ge
     clear(info, eta, out_idx)
-    return np.concatenate([keep_idx, out_idx])
+    return np.sort(np.concatenate([keep_idx, out_idx]))
 
 
 def marginalise_oldest_state(info: np.ndarray, eta: np.ndarray, oldest: slice,
@@ -98,10 +98,9 @@ def marginalise_oldest_state(info: np.ndarray, eta: np.ndarray, oldest: slice,
         info[n, n] -= g_n.conj().T @ g_n
         eta[n] -= g_n.conj().T @ ge
     clear(info, eta, oldest)
-    parts = [touched, np.arange(oldest.start, oldest.stop)]
-    if following is not None:
-        parts.append(np.arange(following.start, following.stop))
-    return np.concatenate(parts)
+    states = [oldest] if following is None else sorted([oldest, following],
+                                                       key=lambda s: s.start)
+    return np.concatenate([touched] + [np.arange(s.start, s.stop) for s in states])
 
 
 def keep_circular(info: np.ndarray, eta: np.ndarray, idx) -> np.ndarray:
@@ -116,7 +115,7 @@ def keep_circular(info: np.ndarray, eta: np.ndarray, idx) -> np.ndarray:
     mean = np.linalg.solve(block, eta[idx])
     info[np.ix_(idx, idx)] = block.real
     eta[idx] = block.real @ mean
-    return np.asarray(idx)
+    return np.sort(idx)
 
 
 def eliminated_tail(info: np.ndarray, eta: np.ndarray, n_profile: int, n_active: int):

@@ -89,17 +89,23 @@ class NormalEquations:
     cross_coupling: np.ndarray  # K (n, q) complex, in solver order
     cross_block: np.ndarray     # Q (q, q) complex Hermitian
     cross_rhs: np.ndarray       # b_a (q,) complex
+    #: the caller knows the chain is one connected part (its parts are not searched)
+    connected_chain: bool = False
 
     @classmethod
     def from_complex_information(cls, information, eta, chain, dense, cross=(),
-                                 chain_bandwidth: int | None = None):
+                                 chain_bandwidth: int | None = None,
+                                 connected_chain: bool = False):
         """The real form of complex normal equations Lambda z = eta (z = east + i north,
         Lambda Hermitian: the sliding window's information form) over the unknowns
         `chain` (in chain order) and `dense` (their coefficients must be real: east and
         north decouple there) and `cross` (any complex coupling). The shared unknowns are
         numbered [chain, dense]. `chain_bandwidth`: the chain's bandwidth when the caller
         knows it by construction (the window's block-tridiagonal states): only the band
-        is read then, not the whole chain block (a third of the copy)."""
+        is read then, not the whole chain block (a third of the copy);
+        `connected_chain`: it also knows the chain does not fall apart (every node tied
+        to the next), so its parts are not searched (a speed-up only: solved as one
+        part, a chain that does fall apart is still solved exactly)."""
         chain, dense, cross = (np.asarray(i, dtype=np.int64) for i in (chain, dense, cross))
         shared = np.concatenate([chain, dense])
         n_c = chain.size
@@ -128,7 +134,8 @@ class NormalEquations:
                    rhs=np.column_stack([eta[shared].real, eta[shared].imag]),
                    cross_coupling=information[np.ix_(shared, cross)],
                    cross_block=information[np.ix_(cross, cross)],
-                   cross_rhs=np.asarray(eta[cross], dtype=complex))
+                   cross_rhs=np.asarray(eta[cross], dtype=complex),
+                   connected_chain=connected_chain)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -318,7 +325,9 @@ class _ChainFactor:
         try:
             self.chain_factor = sla.cholesky_banded(band, lower=True, check_finite=False) \
                 if n_c else np.zeros(band.shape)
-            for start, stop in chain_parts(band):
+            parts = ([(0, n_c)] if n_c else []) if normal.connected_chain \
+                else chain_parts(band)
+            for start, stop in parts:
                 columns = np.flatnonzero(np.any(m[start:stop] != 0, axis=0))
                 m_part = m[start:stop, columns]
                 y = sla.cho_solve_banded((self.chain_factor[:, start:stop], True),

@@ -494,10 +494,11 @@ class SlidingWindowEstimator:
                                     np.arange(nj + 1, self._np)])
         chain_idx = state_idx[1:].ravel()
         n_c = chain_idx.size
-        # The states form a block-tridiagonal chain by construction (process rows tie
+        # The states form one block-tridiagonal chain by construction (process rows tie
         # consecutive nodes; a marginalised state fills in only the next one).
         normal = NormalEquations.from_complex_information(info, eta, chain_idx, dense_idx,
-                                                          [nj], chain_bandwidth=2 * ns - 1)
+                                                          [nj], chain_bandwidth=2 * ns - 1,
+                                                          connected_chain=True)
         if tail is not None:  # the eliminated deep bins' Schur term on the last active one
             link, col0, y_eta = tail
             last = ns - 1 + n_act
@@ -572,13 +573,17 @@ class SlidingWindowEstimator:
         return (nj, None) if self._tail is None else self._tail
 
     def _touch(self, idx) -> None:
-        """The rows and columns of the unknowns `idx` changed (the information_form
-        operations return them): the cached tail goes if it holds one of them."""
-        if self._tail is not None:
-            if isinstance(idx, slice):
-                self._tail = None
-            elif ((idx >= self._tail[0]) & (idx < self._nj)).any():
-                self._tail = None
+        """The rows and columns of the unknowns `idx` (sorted; a slice: all) changed (the
+        information_form operations return them): the cached tail goes if it holds one
+        of them."""
+        if self._tail is None:
+            return
+        if isinstance(idx, slice):
+            self._tail = None
+            return
+        first = idx.searchsorted(self._tail[0])   # the first at or below the tail's top
+        if first < idx.size and idx[first] < self._nj:
+            self._tail = None
 
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
         self.rejections[reason.value] += 1
