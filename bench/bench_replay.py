@@ -8,10 +8,10 @@ time), and the rejected counts (a rate the graph cannot sustain shows up as late
 or as an achieved speed below the requested one).
 
     .venv/bin/python bench/bench_replay.py [--rates 200 400 0] [--scenario paper_like]
-        [--dives 30] [--executor events]
+        [--dives 30] [--executor events] [--worst N]
 
 With ``--dives N`` the bag is an N-dive mission (latency under load, issue #14). It also
-prints the estimator's update p99 and max, the estimator process's CPU time and peak RSS
+prints the estimator's update p99 and max, every node process's CPU time and peak RSS
 (from /proc, read just before it is stopped), and the odometry latency: the arrival of
 each odometry in this process minus that of the ensemble with its stamp. That latency
 includes the reorder hold (`reorder_window_s` / rate of wall time: 0.5 s by default);
@@ -21,6 +21,7 @@ ensemble at t waits for the first depth, attitude and TTW samples at or after t 
 watermark: the glider's depth and velocity at t are interpolated between samples), i.e.
 for (their stamp - t) / rate of wall time; "beyond the ordering wait" subtracts that
 (from the bag's stamps, the replay on schedule), leaving what the graph adds.
+``--worst N`` lists the N largest latencies with where they fall in the mission.
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ def main() -> int:
                              "only, so the latency is the processing, not the hold)")
     parser.add_argument("--executor", choices=("single", "events"), default="single",
                         help="the nodes' executor (GLIDER_ADCP_NAV_EXECUTOR)")
+    parser.add_argument("--worst", type=int, default=0,
+                        help="also list the N largest odometry latencies: where in the "
+                             "mission they fall")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
     os.environ.setdefault("ROS_LOG_DIR", str(work / "roslog"))
@@ -109,8 +113,27 @@ def main() -> int:
             if rate:
                 beyond = lat - ordering_wait_s(record, stamps) / rate * 1e3
                 print(f"       beyond the ordering wait: {_percentiles(beyond)}")
+            if args.worst:
+                print(_worst(record, stamps, lat, args.worst))
     print(f"(bags and logs in {work})")
     return 0
+
+
+def _worst(record: DiveRecord, stamps_s: np.ndarray, latency_ms: np.ndarray, n: int) -> str:
+    """The n largest latencies, each with where it falls: measurement seconds after the
+    last GPS fix before it and after the ensemble before it."""
+    fixes = np.array([f.time_s for f in record.gps_fixes])
+    ensembles = np.array([e.time_s for e in record.ensembles])
+    lines = [f"       the {n} largest latencies (ms: s after the last fix, s after the "
+             "previous ensemble):"]
+    for i in np.argsort(latency_ms)[::-1][:n]:
+        t = stamps_s[i]
+        fix = fixes[fixes < t]
+        before = ensembles[ensembles < t]
+        lines.append(f"         {latency_ms[i]:6.1f}: "
+                     f"{t - fix[-1] if fix.size else float('nan'):7.0f} s, "
+                     f"{t - before[-1] if before.size else float('nan'):5.0f} s")
+    return "\n".join(lines)
 
 
 def ordering_wait_s(record: DiveRecord, stamps_s: np.ndarray) -> np.ndarray:
