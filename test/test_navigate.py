@@ -358,3 +358,27 @@ def test_a_parameter_file_in_another_shape_or_with_a_misspelt_section_is_refused
                    "\n        subscription: {reliability: reliable}\n    estimator:\n"
                    "      window_s: 200.0\n")
     assert config_from_params(qos, SlidingWindowConfig, "estimator.").window_s == 200.0
+
+
+def test_dotted_parameter_names_configure_the_window_as_nested_ones_do(tmp_path):
+    # rcl reads `estimator.window_s: 200.0` as the parameter estimator.window_s (checked
+    # with the PyPI rclpy): navigate used to ignore that form without a word
+    from glider_adcp_nav.errors import DataFileError
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
+    from glider_adcp_nav.nodes.params import config_from_params
+
+    dotted = tmp_path / "dotted.yaml"
+    dotted.write_text("/**:\n  ros__parameters:\n    estimator.window_s: 200.0\n"
+                      "/**/estimator:\n  ros__parameters:\n    estimator:\n"
+                      "      max_gap_s: 5000.0\n")
+    config = config_from_params(dotted, SlidingWindowConfig, "estimator.")
+    assert (config.window_s, config.max_gap_s) == (200.0, 5000.0)
+    misspelt = tmp_path / "misspelt.yaml"
+    misspelt.write_text("/**:\n  ros__parameters:\n    estimatr.window_s: 200.0\n")
+    with pytest.raises(DataFileError, match="unknown section.*'estimatr'"):
+        config_from_params(misspelt, SlidingWindowConfig, "estimator.")
+    clash = tmp_path / "clash.yaml"
+    clash.write_text("/**:\n  ros__parameters:\n    estimator: 1.0\n"
+                     "    estimator.window_s: 200.0\n")
+    with pytest.raises(DataFileError, match="both a value and a section"):
+        config_from_params(clash, SlidingWindowConfig, "estimator.")

@@ -2,7 +2,8 @@
 
 Pure Python (no rclpy), so the offline CLI reads the same files as the nodes. A file is
 in the `--params-file` format (``/**: ros__parameters: ...``); a prefixed section such
-as ``estimator.`` is a nested mapping. `render_params_yaml` writes every key with a
+as ``estimator.`` is a nested mapping or dotted names (``estimator.window_s``), as rcl
+reads them. `render_params_yaml` writes every key with a
 comment (meaning, units, default) from the dataclass fields, the only copy of the
 defaults; `python -m glider_adcp_nav.nodes.params` regenerates config/*.yaml and the
 tests check the files are current.
@@ -89,7 +90,7 @@ def read_params_yaml(path, prefix: str = "") -> dict:
                 f"not in the --params-file format: top-level key {node_name!r} has no "
                 "ros__parameters (expected '/**:' or a node name, then "
                 "'ros__parameters:' and the parameters under it, as config/*.yaml)"))
-        merged.update(content["ros__parameters"] or {})
+        _merge(merged, _nested(path, content["ros__parameters"] or {}))
     # the config sections, and the nested parameters rclpy itself reads
     known = {p.rstrip(".") for _t, sections in node_param_files().values()
              for p, _cls in sections if p} | ROS_SECTIONS
@@ -102,6 +103,42 @@ def read_params_yaml(path, prefix: str = "") -> dict:
         if not isinstance(merged, dict):
             raise DataFileError(path, f"section {prefix!r} is not a mapping")
     return {k: v for k, v in merged.items() if not isinstance(v, dict)}
+
+
+def _nested(path, mapping: dict) -> dict:
+    """`mapping` with dotted names (``estimator.window_s: 200``, which rcl reads as the
+    parameter estimator.window_s, as it does the nested form) written as nested
+    sections, so that both forms configure the same setting."""
+    if not isinstance(mapping, dict):
+        raise DataFileError(path, "ros__parameters is not a mapping")
+    out: dict = {}
+    for key, value in mapping.items():
+        *sections, name = str(key).split(".")
+        if not name or not all(sections):
+            raise DataFileError(path, f"bad parameter name {key!r}")
+        node = out
+        for part in sections:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise DataFileError(path, f"{key!r}: {part!r} is both a value and a section")
+        if isinstance(value, dict):
+            value = _nested(path, value)
+            if isinstance(node.get(name), dict):
+                _merge(node[name], value)
+                continue
+        elif isinstance(node.get(name), dict):
+            raise DataFileError(path, f"{key!r} is both a value and a section")
+        node[name] = value
+    return out
+
+
+def _merge(into: dict, other: dict) -> None:
+    """Nested `other` over nested `into` (sections merged, values replaced)."""
+    for key, value in other.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
 
 
 def config_from_params(path, cls: type[ConfigBase], prefix: str = ""):
