@@ -140,3 +140,35 @@ def eliminated_tail(info: np.ndarray, eta: np.ndarray, n_profile: int, n_active:
     rhs[:, 1] = eta[t]
     x = sla.solveh_banded(ab, rhs, check_finite=False)
     return info[n_active - 1, n_active], x[:, 0], x[:, 1]
+
+
+class KeptTail:
+    """`eliminated_tail` kept from solve to solve while no change reaches the nodes it
+    eliminated: the operations above return the unknowns they change, and `touch` with
+    them drops the kept tail when one of them is among its nodes."""
+
+    def __init__(self, n_profile: int):
+        self.n_profile = n_profile
+        self.value = None  # (n_active, tail) or None
+
+    def get(self, info: np.ndarray, eta: np.ndarray, n_active: int):
+        """(n_active, tail) of the information as it is (None: the nodes couple to more)."""
+        if self.value is None or self.value[0] != n_active:
+            tail = eliminated_tail(info, eta, self.n_profile, n_active)
+            self.value = None if tail is None else (n_active, tail)
+        return self.value
+
+    def touch(self, idx) -> None:
+        """The rows and columns of the unknowns `idx` (sorted; a slice: all) changed."""
+        if self.value is None:
+            return
+        if isinstance(idx, slice):
+            self.value = None
+            return
+        first = idx.searchsorted(self.value[0])   # the first at or below the tail's top
+        if first < idx.size and idx[first] < self.n_profile:
+            self.value = None
+
+    def drop(self) -> None:
+        """After a change `touch` does not see (a restore, a shift of eta)."""
+        self.value = None

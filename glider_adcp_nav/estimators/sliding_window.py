@@ -24,7 +24,6 @@ no logging, no ROS types. Settings and result types: `window_types`.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import json
 import math
@@ -117,8 +116,8 @@ class SlidingWindowEstimator:
         n = self._np + self._ns * self._n_slots
         self._info = np.zeros((n, n), complex)
         self._eta = np.zeros(n, complex)
-        self._tail = None  # (n_active, eliminated deep profile nodes): _profile_tail
-        self._snapshot_tail = None  # the _tail in effect at the last good snapshot
+        self._tail = information_form.KeptTail(self._nj)  # the deep nodes: _profile_tail
+        self._snapshot_tail = None  # the kept tail's value at the last good snapshot
         self.rejections: Counter = Counter()
         # "sample" / "estimate": what failed; "samples_lost": accepted samples given up
         self.rollbacks: Counter = Counter()
@@ -141,7 +140,7 @@ class SlidingWindowEstimator:
         """The estimation state from scratch (the input gate's order is kept)."""
         self._info[:] = 0.0
         self._eta[:] = 0.0
-        self._touch(slice(None))
+        self._tail.drop()
         self._slots: deque[tuple[int, float]] = deque()
         self._free = list(range(self._n_slots - 1, -1, -1))
         self._started = False
@@ -364,7 +363,7 @@ class SlidingWindowEstimator:
         for slot, _t in self._slots:
             shift[self._np + self._ns * slot] = offset
         self._eta -= self._info @ shift
-        self._tail = None
+        self._tail.drop()
         self._datum = new
         self._cache = None
         self._cache_x = None
@@ -436,13 +435,14 @@ class SlidingWindowEstimator:
             when = self._roll_back("estimate")
             raise EstimationError(f"the window solve failed ({exc}); {when}") from exc
         # While the same cached tail stands, no change has reached its rows and columns
-        # since the last snapshot (_touch): they need no copy (two thirds of the
+        # since the last snapshot (KeptTail.touch): they need no copy (two thirds of the
         # information on a shallow dive).
-        same_tail = self._tail is not None and self._tail is self._snapshot_tail
+        kept = self._tail.value
+        same_tail = kept is not None and kept is self._snapshot_tail
         self._last_good = window_state.snapshot(
             self, self._CONSTANT, self._last_good,
-            unchanged={"_info": slice(self._tail[0], self._nj)} if same_tail else None)
-        self._snapshot_tail = self._tail
+            unchanged={"_info": slice(kept[0], self._nj)} if same_tail else None)
+        self._snapshot_tail = kept
         self._since_good = 0
         return estimate
 
@@ -467,7 +467,7 @@ class SlidingWindowEstimator:
             raise EstimationError(f"the window prediction failed ({exc})") from exc
         finally:
             window_state.restore(self, saved)
-            self._tail = None
+            self._tail.drop()
 
     def _roll_back(self, what: str) -> str:
         """Back to the last good estimate's state (or, before one, a clean state), counted."""
@@ -476,7 +476,7 @@ class SlidingWindowEstimator:
         self._since_good = 0
         if self._last_good is not None:
             window_state.restore(self, self._last_good)
-            self._tail = None
+            self._tail.drop()
             return f"rolled back to {self._slots[-1][1]:.3f} s"
         self._clear_state()
         return "restarted"
@@ -567,23 +567,8 @@ class SlidingWindowEstimator:
         n_act = max(deepest + 2, 2)
         if n_act >= nj - 1:
             return nj, None
-        if self._tail is None or self._tail[0] != n_act:
-            tail = information_form.eliminated_tail(self._info, self._eta, nj, n_act)
-            self._tail = None if tail is None else (n_act, tail)
-        return (nj, None) if self._tail is None else self._tail
-
-    def _touch(self, idx) -> None:
-        """The rows and columns of the unknowns `idx` (sorted; a slice: all) changed (the
-        information_form operations return them): the cached tail goes if it holds one
-        of them."""
-        if self._tail is None:
-            return
-        if isinstance(idx, slice):
-            self._tail = None
-            return
-        first = idx.searchsorted(self._tail[0])   # the first at or below the tail's top
-        if first < idx.size and idx[first] < self._nj:
-            self._tail = None
+        kept = self._tail.get(self._info, self._eta, n_act)
+        return (nj, None) if kept is None else kept
 
     def _reject(self, reason: Rejection, detail: str) -> AddOutcome:
         self.rejections[reason.value] += 1
@@ -643,15 +628,9 @@ class SlidingWindowEstimator:
         self._last_good = None
         self.restarts[why] += 1
 
-    def _depth_sample_before(self, t: float) -> tuple[float, float] | None:
-        for td, z in reversed(self._depths):
-            if td < t:
-                return td, z
-        return None
-
     def _depth_before(self, t: float) -> float | None:
-        before = self._depth_sample_before(t)
-        return None if before is None else before[1]
+        """The depth (m) of the newest depth sample before t (None: none)."""
+        return next((z for td, z in reversed(self._depths) if td < t), None)
 
     def _prune_depths(self, t: float) -> None:
         """Keep the depth samples from the last one before t on (t: the newest node)."""
@@ -660,10 +639,8 @@ class SlidingWindowEstimator:
             d.popleft()
 
     def _depth_at(self, t: float) -> float | None:
-        for td, z in reversed(self._depths):
-            if td <= t:
-                return z
-        return None
+        """The depth (m) of the newest depth sample at or before t (None: none)."""
+        return next((z for td, z in reversed(self._depths) if td <= t), None)
 
     def _add_rows(self, block: RowBlock, structural: bool = False) -> None:
         """Add the whitened rows of `block` (state columns ns * slot + {0: p, 1: v, 2: b},
@@ -674,16 +651,15 @@ class SlidingWindowEstimator:
             bins = block.p_col[block.p_col < self._nj]
             if bins.size:
                 self._deepest_bin = max(self._deepest_bin, int(bins.max()))
-        self._touch(information_form.add_rows(self._info, self._eta, block, self._np))
+        self._tail.touch(information_form.add_rows(self._info, self._eta, block, self._np))
         self._cache = None
 
     def _start(self) -> None:
         """First node: the profile prior (pending or default) and the TTW-scale prior."""
         self._started = True
         t0 = self._slots[0][1]
-        prior = _with_level_variance(
-            prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0),
-            self._pending_level_var)
+        prior = prior_profile_moments(self.config, self.depth_nodes, self._pending_prior, t0,
+                                      self._pending_level_var)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
         scalars = {self._nj: (1.0, self.config.ttw_scale_prior_std)}
@@ -740,7 +716,7 @@ class SlidingWindowEstimator:
         return self._slots[-1][0]
 
     def _marginalise(self, out_idx: np.ndarray, keep_idx: np.ndarray) -> None:
-        self._touch(information_form.marginalise(self._info, self._eta, out_idx, keep_idx))
+        self._tail.touch(information_form.marginalise(self._info, self._eta, out_idx, keep_idx))
         self._cache = None
 
     def _marginalise_oldest(self) -> None:
@@ -749,7 +725,7 @@ class SlidingWindowEstimator:
         n_p, ns = self._np, self._ns
         state = [slice(n_p + ns * slot, n_p + ns * slot + ns) for slot, _ in
                  itertools.islice(self._slots, 2)]
-        self._touch(information_form.marginalise_oldest_state(
+        self._tail.touch(information_form.marginalise_oldest_state(
             self._info, self._eta, state[0], state[1] if len(state) > 1 else None, n_p))
         self._free.append(self._slots.popleft()[0])
         self._cache = None
@@ -771,10 +747,9 @@ class SlidingWindowEstimator:
                            for c in range(self._ns)])
         self._marginalise(out, rest)
         if self._nj in scalars:
-            self._touch(information_form.keep_circular(self._info, self._eta, rest))
-        prior = _with_level_variance(
-            prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s),
-            level_var)
+            self._tail.touch(information_form.keep_circular(self._info, self._eta, rest))
+        prior = prior_profile_moments(self.config, self.depth_nodes, profile, at_time_s,
+                                      level_var)
         self._add_rows(profile_prior_rows(self.config, prior, with_scale=False),
                        structural=True)
         for column, (mean, std) in sorted(scalars.items()):
@@ -816,10 +791,3 @@ class SlidingWindowEstimator:
 # What a checkpoint of the window may hold besides the package's types (state_arrays).
 window_state.register(InputGate, SurfacingPrediction, InnovationStats)
 
-
-def _with_level_variance(prior, level_var: float | None):
-    """`prior` (state_space_model.ProfilePrior) with its depth-coherent variance replaced by
-    `level_var` (a forecast's, m^2/s^2) when given and it holds a prior profile."""
-    if level_var is None or not prior.has.any():
-        return prior
-    return dataclasses.replace(prior, common_var=float(level_var))

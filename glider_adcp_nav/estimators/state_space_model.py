@@ -605,7 +605,7 @@ def stack_row_blocks(blocks) -> RowBlock:
 
 
 def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentProfile | None,
-                          at_time_s: float) -> ProfilePrior:
+                          at_time_s: float, level_var: float | None = None) -> ProfilePrior:
     """The prior on `depth_nodes` from an optional prior profile.
 
     A prior profile is interpolated linearly between its finite bins (no extrapolation
@@ -615,6 +615,7 @@ def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentP
     dive, not just at its start -- adds a depth-coherent variance prior_drift^2 per hour
     (the current changes between dives mostly as a whole: tides, inertial motions,
     eddies; independent per-node inflation would let the depth average stay certain).
+    `level_var` (m^2/s^2, a forecast's): that depth-coherent variance instead.
     """
     nj = depth_nodes.size
     mean = np.zeros(nj, complex)
@@ -636,8 +637,10 @@ def prior_profile_moments(config: StateSpaceConfig, depth_nodes, prior: CurrentP
     mean[inside] = (np.interp(depth_nodes[inside], z, prior.velocity_east_m_s[ok])
                     + 1j * np.interp(depth_nodes[inside], z, prior.velocity_north_m_s[ok]))
     has[inside] = True
-    age_h = (max(0.0, at_time_s - prior.time_s) + config.prior_lead_s) / 3600.0
-    return ProfilePrior(mean, std, config.prior_drift_m_s_per_sqrt_h ** 2 * age_h, has)
+    if level_var is None:
+        age_h = (max(0.0, at_time_s - prior.time_s) + config.prior_lead_s) / 3600.0
+        level_var = config.prior_drift_m_s_per_sqrt_h ** 2 * age_h
+    return ProfilePrior(mean, std, float(level_var), has)
 
 
 def adcp_bin_counts(depth_nodes, cell_depth_m) -> np.ndarray:
