@@ -221,6 +221,26 @@ def test_usage_errors_exit_2(mission, tmp_path, capsys):
     assert "--magnetic-variation" in capsys.readouterr().err
 
 
+def test_an_input_given_twice_or_two_inputs_of_one_product_name_are_refused(
+        mission, seaglider_data_dir, tmp_path, capsys):
+    """One product would replace the other (Seaglider file names repeat across
+    deployments): a usage error before anything is made, in process and in convert."""
+    out = tmp_path / "products"
+    bag = mission / f"{STEMS[2]}.mcap-bag"
+    assert main(["process", str(mission), str(bag), "--output", str(out)]) == 2
+    assert f"{bag} is given twice" in capsys.readouterr().err
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / bag.name).symlink_to(BAGS / f"{STEMS[0]}.mcap-bag")
+    assert main(["process", str(bag), str(other / bag.name), "--output", str(out)]) == 2
+    assert f"would both write {out / f'{STEMS[2]}_inverse2.nc'}" in capsys.readouterr().err
+    assert not out.exists()
+    dive = seaglider_data_dir / "sg171_upward" / "p1710001.nc"
+    assert main(["convert", str(dive), str(dive), "--output", str(tmp_path / "bags")]) == 2
+    assert "would both write p1710001.mcap-bag" in capsys.readouterr().err
+    assert not any((tmp_path / "bags").iterdir())
+
+
 def test_output_paths_are_reported_as_what_they_are(mission, tmp_path, capsys):
     bag = mission / f"{STEMS[2]}.mcap-bag"
     assert main(["process", str(bag), "--output", str(tmp_path / "nodir" / "p.nc")]) == 2

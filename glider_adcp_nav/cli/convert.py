@@ -16,6 +16,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from ..errors import GliderAdcpNavError
 from .reader_options import add_reader_arguments, reader_options
 
 HELP = "convert Seaglider basestation p*.nc dives into rosbag2 MCAP bags"
@@ -102,6 +103,12 @@ def run(args) -> int:
                   file=sys.stderr)
         dives.append(dive)
     runs = runs_of_consecutive_dives(dives) if args.combine else [[d] for d in dives]
+    names = [_bag_name(r) for r in runs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:  # before any is written (one would replace the other or fail half-way)
+        raise GliderAdcpNavError(f"two inputs would both write {', '.join(twice)}: give "
+                                 "each file once, or convert them into separate "
+                                 "--output directories")
     for run_ in runs:
         if len(run_) == 1:
             record, removed = run_[0].record, Counter()

@@ -275,15 +275,15 @@ def _print_dive(row, args) -> None:
 
 
 def _run_mission(args, options, config, history) -> int:
-    from ..batch import DiveJob, product_name
+    from ..batch import DiveJob
     from ..io.load import expand_inputs
     from .paths import output_directory
 
     inputs = expand_inputs(args.inputs)
+    products = _products(inputs, Path(args.output), args.method)  # before any is made
     out = output_directory(args.output, "--output")
     jobs = []
-    for path in inputs:
-        product = out / product_name(path, args.method)
+    for path, product in products.items():
         plot = product.with_suffix(".png") if args.figures else None
         jobs.append(DiveJob(path, product, args.method, config, options, plot=plot,
                             history=history, tune_folds=_tune_folds(args),
@@ -317,6 +317,30 @@ def _run_mission(args, options, config, history) -> int:
     print(f"{len(done) - len(no_profile)} of {len(rows)} dives done{without}, "
           f"{len(failed)} failed; wrote {csv_path}" + (f" and {mission}" if done else ""))
     return 1 if failed or no_profile else 0
+
+
+def _products(inputs, out: Path, method: str) -> dict[Path, Path]:
+    """{input: its product under `out`}; raises GliderAdcpNavError (a usage error) for an
+    input given twice and for two inputs whose products would have the same name (one
+    would replace the other: Seaglider names repeat across deployments)."""
+    from ..batch import product_name
+    from ..errors import GliderAdcpNavError
+
+    products, first = {}, {}
+    for path in inputs:
+        key = path.resolve()
+        if key in first:
+            also = "" if str(first[key]) == str(path) else f" (also as {first[key]})"
+            raise GliderAdcpNavError(f"{path} is given twice{also}")
+        first[key] = path
+        product = out / product_name(path, method)
+        clash = next((p for p, q in products.items() if q == product), None)
+        if clash is not None:
+            raise GliderAdcpNavError(
+                f"{clash} and {path} would both write {product}: process them into "
+                "separate --output directories")
+        products[path] = product
+    return products
 
 
 def _process_with_progress(jobs, args):
