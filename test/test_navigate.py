@@ -20,6 +20,7 @@ from glider_adcp_nav.simulation import load_scenario, simulate_mission
 #: The dives reach 150 m: a 200 m profile grid instead of the default 1000 m keeps the
 #: window small (and the tests fast) without changing the model above 200 m.
 CONFIG = SlidingWindowConfig(max_depth_m=200.0)
+BAG = Path(__file__).resolve().parents[1] / "bags" / "downlooking_shallow_seed1.mcap-bag"
 
 
 @pytest.fixture(scope="module")
@@ -358,6 +359,36 @@ def test_a_parameter_file_in_another_shape_or_with_a_misspelt_section_is_refused
                    "\n        subscription: {reliability: reliable}\n    estimator:\n"
                    "      window_s: 200.0\n")
     assert config_from_params(qos, SlidingWindowConfig, "estimator.").window_s == 200.0
+
+
+def test_navigate_takes_the_estimator_node_s_parameters_as_the_node_does(tmp_path, capsys):
+    """The entries addressed to the estimator node only (config/postdive.yaml is
+    refused, not silently ignored); its top-level keys checked and those with an
+    offline meaning used; the post-dive node's names warned about as unused."""
+    from glider_adcp_nav.cli.navigate import _from_params
+
+    repo = Path(__file__).resolve().parents[1]
+    assert main(["navigate", str(BAG), "--params", str(repo / "config" / "postdive.yaml")]) == 2
+    assert "no parameters addressed to the estimator node" in capsys.readouterr().err
+    shared = tmp_path / "both.yaml"
+    shared.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n"
+                      "    end_of_dive_depth_m: 60.0\n    prior_method: inverse2\n"
+                      "    datum_latitude_deg: 47.5\n    datum_longitude_deg: -122.5\n"
+                      "    statespace:\n      depth_bin_m: 5.0\n"
+                      "/**/postdive:\n  ros__parameters:\n    estimator:\n"
+                      "      window_s: 100.0\n"
+                      "/sg171/estimator:\n  ros__parameters:\n    estimator:\n"
+                      "      window_s: 200.0\n")
+    window, options = _from_params(shared)
+    assert window.window_s == 200.0  # the postdive node's entry is not the estimator's
+    assert options == {"end_of_dive_depth_m": 60.0, "datum": (47.5, -122.5)}
+    err = capsys.readouterr().err
+    assert "prior_method is a parameter of the postdive node: not used" in err
+    assert "section statespace is the postdive node's: not used" in err
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("/**:\n  ros__parameters:\n    end_of_dive_depht_m: 60.0\n")
+    assert main(["navigate", str(BAG), "--params", str(typo)]) == 2
+    assert "end_of_dive_depht_m: unknown setting" in capsys.readouterr().err
 
 
 def test_dotted_parameter_names_configure_the_window_as_nested_ones_do(tmp_path):

@@ -14,6 +14,7 @@ parameters).
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -49,12 +50,9 @@ def run(args) -> int:
     if output is not None:
         output_file(args.output, "--output", args.overwrite)
     options = reader_options(args)
-    window_config = None
+    window_config, node_options = None, {}
     if args.params:
-        from ..estimators.sliding_window import SlidingWindowConfig
-        from ..nodes.params import config_from_params
-
-        window_config = config_from_params(args.params, SlidingWindowConfig, "estimator.")
+        window_config, node_options = _from_params(args.params)
     inputs = expand_inputs([Path(p) for p in args.inputs])  # missing, unknown: usage (2)
     try:
         loaded = load_dive_inputs(inputs, options)
@@ -66,7 +64,7 @@ def run(args) -> int:
     problem = consecutive_problem(records, names)
     if problem is not None:
         raise GliderAdcpNavError(problem)
-    dives = navigate_records(records, window_config, args.prior)
+    dives = navigate_records(records, window_config, args.prior, **node_options)
     summary = mission_summary(dives)
     print(format_table(dives, summary))
     if output is not None:
@@ -78,6 +76,23 @@ def run(args) -> int:
             raise DataFileError(output, f"cannot write: {exc}") from exc
         print(f"navigate: wrote {output}", file=sys.stderr)
     return 0
+
+
+def _from_params(path):
+    """(window config, navigate_records options) of an estimator_node parameter file:
+    its estimator.* section, and the node settings that mean something offline (the
+    end-of-dive depth, a fixed datum); the other node's names are warned about."""
+    from ..nodes.params import node_configs_from_params
+
+    configs, notes = node_configs_from_params(path, "estimator")
+    for note in notes:
+        print(f"glider-adcp-nav navigate: warning: {path}: {note}: not used",
+              file=sys.stderr)
+    node = configs[""]
+    options = {"end_of_dive_depth_m": node.end_of_dive_depth_m}
+    if math.isfinite(node.datum_latitude_deg):
+        options["datum"] = (node.datum_latitude_deg, node.datum_longitude_deg)
+    return configs["estimator."], options
 
 
 def _name(loaded) -> str:

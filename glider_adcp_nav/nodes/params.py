@@ -11,6 +11,7 @@ tests check the files are current.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import textwrap
@@ -22,6 +23,8 @@ from ..errors import DataFileError
 #: Nested parameter mappings of rclpy's own, allowed in a params file beside the
 #: package's sections (docs/topics.md: QoS overrides).
 ROS_SECTIONS = frozenset({"qos_overrides"})
+#: Parameters every rclpy node has (not in the package's config classes).
+ROS_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 
 
 def format_value(value) -> str:
@@ -75,6 +78,57 @@ def render_params_yaml(title: str, sections: list[tuple[str, type[ConfigBase]]],
 def read_params_yaml(path, prefix: str = "") -> dict:
     """The ``ros__parameters`` mapping of a params file (merged over node names), or its
     nested `prefix` section, as {name: value}."""
+    merged = _read_merged(path)
+    for part in [p for p in prefix.split(".") if p]:
+        merged = merged.get(part) or {}
+        if not isinstance(merged, dict):
+            raise DataFileError(path, f"section {prefix!r} is not a mapping")
+    return _values(merged)
+
+
+def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
+    """({prefix: config} of the `node`'s sections (config/<node>.yaml: "" and e.g.
+    "estimator."), notes) from the entries of a params file addressed to that node
+    (``/**``, ``<node>``, ``/ns/<node>``), as rcl gives them to it. A name no node has
+    raises DataFileError (rcl would not say); the other node's names are listed in
+    `notes` (they set nothing here)."""
+    from ..errors import ConfigError
+
+    files = node_param_files()
+    sections = dict(files[f"{node}.yaml"][1])
+    merged = _read_merged(path, node)
+    if not merged:
+        raise DataFileError(path, f"no parameters addressed to the {node} node (expected "
+                                  f"'/**:' or '/**/{node}:', as config/{node}.yaml)")
+    others = {(p, n): Path(name).stem for name, (_t, secs) in files.items()
+              if name != f"{node}.yaml" for p, cls in secs for n in _names(cls)}
+    configs, notes = {}, []
+    for prefix, cls in sections.items():
+        values = _values(merged.get(prefix.rstrip("."), {}) if prefix else merged)
+        own = _names(cls)
+        for k in sorted(k for k in values if k not in own and (prefix, k) in others):
+            notes.append(f"{prefix}{k} is a parameter of the {others[prefix, k]} node")
+        values = {k: v for k, v in values.items()
+                  if k in own or ((prefix, k) not in others and k not in ROS_PARAMETERS)}
+        try:
+            configs[prefix] = cls.from_mapping(values)
+        except ConfigError as exc:
+            raise DataFileError(path, str(exc)) from exc
+    for k in sorted(k for k, v in merged.items() if isinstance(v, dict)
+                    and k + "." not in sections and k not in ROS_SECTIONS):
+        owner = next(n for (p, _), n in others.items() if p == k + ".")
+        notes.append(f"section {k} is the {owner} node's")
+    return configs, notes
+
+
+def _addressed_to(key, node: str | None) -> bool:
+    """Whether rcl gives the entry `key` (``/**``, ``/ns/name``, ``name``) to `node`."""
+    return node is None or str(key).rstrip("/").rsplit("/", 1)[-1] in ("**", "*", node)
+
+
+def _read_merged(path, node: str | None = None) -> dict:
+    """The nested ``ros__parameters`` of the file's entries (those addressed to `node`
+    when given) merged; a section no node has raises DataFileError."""
     import yaml
 
     try:
@@ -90,7 +144,8 @@ def read_params_yaml(path, prefix: str = "") -> dict:
                 f"not in the --params-file format: top-level key {node_name!r} has no "
                 "ros__parameters (expected '/**:' or a node name, then "
                 "'ros__parameters:' and the parameters under it, as config/*.yaml)"))
-        _merge(merged, _nested(path, content["ros__parameters"] or {}))
+        if _addressed_to(node_name, node):
+            _merge(merged, _nested(path, content["ros__parameters"] or {}))
     # the config sections, and the nested parameters rclpy itself reads
     known = {p.rstrip(".") for _t, sections in node_param_files().values()
              for p, _cls in sections if p} | ROS_SECTIONS
@@ -98,11 +153,15 @@ def read_params_yaml(path, prefix: str = "") -> dict:
     if unknown:  # a misspelt section would otherwise be ignored
         raise DataFileError(path, f"unknown section(s) {', '.join(map(repr, unknown))} "
                                   f"(known: {', '.join(sorted(known))})")
-    for part in [p for p in prefix.split(".") if p]:
-        merged = merged.get(part) or {}
-        if not isinstance(merged, dict):
-            raise DataFileError(path, f"section {prefix!r} is not a mapping")
-    return {k: v for k, v in merged.items() if not isinstance(v, dict)}
+    return merged
+
+
+def _names(cls) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
+def _values(mapping: dict) -> dict:
+    return {k: v for k, v in mapping.items() if not isinstance(v, dict)}
 
 
 def _nested(path, mapping: dict) -> dict:
