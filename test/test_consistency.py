@@ -148,6 +148,34 @@ def test_process_consistency_needs_inverse2(sim, tmp_path):
                  str(tmp_path / "o.nc"), "--consistency"]) == 2
 
 
+def test_consistency_takes_from_a_config_what_the_state_space_has(sim, tmp_path, capsys):
+    """--config's top-level keys are inverse2's: the state space of --consistency takes
+    those it has too (it used to fail on the others, after the product was written), its
+    own `statespace:` section when there is one; a bad key is a usage error naming
+    --config before anything is written."""
+    bag = tmp_path / "dive.mcap-bag"
+    write_dive_bag(sim.record, bag)
+    out, summary = tmp_path / "o.nc", tmp_path / "s.json"
+    config = tmp_path / "c.yaml"
+    config.write_text("ttw_noise_m_s: 0.05\nsurface_drift_noise_m_s: 0.04\n")
+    assert main(["process", str(bag), "--method", "inverse2", "--output", str(out),
+                 "--summary-json", str(summary), "--consistency", "--config",
+                 str(config)]) == 0
+    assert json.loads(summary.read_text())["consistency_profile_rms_m_s"] < 0.05
+    from glider_adcp_nav.cli.process import load_config
+
+    assert load_config("statespace", config, shared_only=True).surface_drift_noise_m_s == 0.04
+    config.write_text("ttw_noise_m_s: 0.05\nstatespace:\n  adcp_cell_noise_m_s: 0.03\n")
+    assert load_config("statespace", config, shared_only=True).adcp_cell_noise_m_s == 0.03
+    config.write_text("ttw_noise_m_s: 0.05\nttw_nosie_m_s: 0.05\n")
+    bad = tmp_path / "bad.nc"
+    assert main(["process", str(bag), "--method", "inverse2", "--output", str(bad),
+                 "--consistency", "--config", str(config)]) == 2
+    err = capsys.readouterr().err
+    assert "--config: inverse setting 'ttw_nosie_m_s': unknown setting" in err
+    assert "InverseConfig" not in err and not bad.exists()
+
+
 def test_process_cv_on_a_dive_with_too_few_ensembles(sim, tmp_path, capsys):
     """The inverse cannot fit three ensembles (status too_few_ensembles): the product and
     the summary are still written, the CV keys are null, the reason is printed and the

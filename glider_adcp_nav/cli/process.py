@@ -94,8 +94,17 @@ def add_arguments(parser) -> None:
     add_reader_arguments(parser)
 
 
-def load_config(method: str, path):
-    """The estimator config for `method` from a YAML file (or the defaults)."""
+def load_config(method: str, path, shared_only: bool = False):
+    """The estimator config for `method` from a --config YAML file (or the defaults):
+    its section (``inverse:``, ``statespace:``), else the whole file; `shared_only`:
+    without its section, only the top-level keys it has too (the state space of
+    --consistency, whose file's top-level keys are inverse2's). Errors name --config,
+    the file and the key."""
+    import dataclasses
+
+    from ..config import read_yaml_mapping
+    from ..errors import ConfigError, DataFileError
+
     if method == "statespace":
         from ..estimators.statespace import StateSpaceConfig as cls
         section = "statespace"
@@ -104,7 +113,16 @@ def load_config(method: str, path):
         section = "inverse"
     if path is None:
         return cls()
-    return cls.from_yaml(path, section, section_required=False)
+    try:
+        data = read_yaml_mapping(path)
+        if shared_only and section not in data:
+            names = {f.name for f in dataclasses.fields(cls)}
+            return cls.from_mapping({k: v for k, v in data.items() if k in names})
+        return cls.from_yaml(path, section, section_required=False)
+    except ConfigError as exc:  # "configuration <Class>.<key>: <why>"
+        key = exc.field.split(".", 1)[-1]
+        why = str(exc).split(": ", 1)[-1]
+        raise DataFileError(path, f"--config: {section} setting {key!r}: {why}") from exc
 
 
 def _is_single_dive(args) -> bool:
@@ -130,9 +148,12 @@ def run(args) -> int:
                                            "--method inverse2")
     options = reader_options(args)
     config = load_config(args.method, args.config)
+    # (read now: a bad setting is a usage error before anything is written)
+    compare = load_config("statespace", args.config, shared_only=True) \
+        if args.consistency else None
     history = getattr(args, "command_line", "glider-adcp-nav process")
     if _is_single_dive(args):
-        return _run_single(args, options, config, history)
+        return _run_single(args, options, config, history, compare)
     if args.output.endswith(".nc") and not Path(args.output).is_dir():
         raise ConfigError("--output", f"{args.output} names a file; several dives or a "
                                       "mission directory write into a directory")
@@ -144,7 +165,7 @@ def run(args) -> int:
     return _run_mission(args, options, config, history)
 
 
-def _run_single(args, options, config, history) -> int:
+def _run_single(args, options, config, history, compare_config) -> int:
     from ..batch import DiveJob, process_dive
     from ..io.load import dive_kind
     from ..io.products import read_solution_netcdf, solution_summary, write_summary_json
@@ -180,7 +201,7 @@ def _run_single(args, options, config, history) -> int:
 
         summary["tuned_cv_adcp_rms_m_s"] = _json_float(row["tuned_cv_adcp_rms_m_s"])
         config = config.replace(**json.loads(row["tuned_settings"]))
-    lines = _skill_checks(args, options, summary, config, truth)
+    lines = _skill_checks(args, options, summary, config, truth, compare_config)
     if args.summary_json:
         write_summary_json(summary, args.summary_json)
     if not args.quiet:
@@ -209,9 +230,9 @@ def _tune_folds(args) -> int:
     return (args.cv_folds or 5) if args.tune else 0
 
 
-def _skill_checks(args, options, summary, config, truth) -> list[str]:
-    """Add the --consistency and --cv-folds keys to `summary` (redrawing the figure
-    with the state space); the lines to print."""
+def _skill_checks(args, options, summary, config, truth, ss_config) -> list[str]:
+    """Add the --consistency (against the state space with `ss_config`) and --cv-folds
+    keys to `summary` (redrawing the figure with the state space); the lines to print."""
     if not (args.consistency or args.cv_folds):
         return []
     from ..errors import EstimationError
@@ -244,7 +265,6 @@ def _skill_checks(args, options, summary, config, truth) -> list[str]:
     if args.consistency:
         from ..estimators.statespace import solve_state_space
 
-        ss_config = load_config("statespace", args.config)
         solution = read_solution_netcdf(args.output)
         compare = solve_state_space(record, ss_config)
         check = consistency(solution, compare, record.submerged_interval_s)
