@@ -302,6 +302,12 @@ def _process_loaded(job: DiveJob, loaded, row: dict) -> None:
     from .io.products import write_solution_netcdf
 
     _row_from_loaded(row, loaded)
+    if job.truth is not None:
+        from .estimators.skill import truth_mismatch
+
+        mismatch = truth_mismatch(job.truth, loaded.record)
+        if mismatch is not None:
+            raise GliderAdcpNavError(f"--truth: {mismatch}")
     config = _tuned(job, loaded.record, row) if job.tune_folds else job.config
     solution = solve(job.method, loaded.record, config)
     _row_from_solution(row, solution, loaded.record)

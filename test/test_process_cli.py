@@ -108,6 +108,25 @@ def test_errors_are_one_line_exit_2(bag_and_truth, tmp_path, capsys):
     assert "--overwrite" in capsys.readouterr().err
 
 
+def test_a_truth_of_another_dive_is_refused_before_the_product(sim, tmp_path, capsys):
+    """It used to end in a TypeError after the product was written (no submerged node
+    to compare: position RMSE None), or with -q in exit 0 and a meaningless RMSE."""
+    import dataclasses
+
+    bag = tmp_path / "dive.mcap-bag"
+    write_dive_bag(sim.record, bag)
+    day = 86400.0
+    other = dataclasses.replace(sim.truth, submerge_time_s=sim.truth.submerge_time_s + day,
+                                surface_time_s=sim.truth.surface_time_s + day)
+    truth = tmp_path / "other_truth.nc"
+    write_truth_netcdf(other, truth)
+    out = tmp_path / "o.nc"
+    assert main(["process", str(bag), "--output", str(out), "--truth", str(truth),
+                 "-q"]) == 1
+    assert "--truth: the truth's dive is submerged from" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_product_round_trip(sim, tmp_path):
     sol = solve_two_profile_inverse(sim.record, InverseConfig(robust=True))
     path = tmp_path / "p.nc"

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..geodesy import LocalTangentPlane
-from ..types import CurrentProfile
+from ..types import CurrentProfile, iso_utc
 from .result import DiveSolution, Track
 
 Z95 = 1.959963984540054
@@ -44,6 +44,19 @@ def position_errors(track: Track, truth, datum_latitude_deg: float,
         err = err - err[0]
     submerged = (track.time_s >= truth.submerge_time_s) & (track.time_s <= truth.surface_time_s)
     return err, submerged
+
+
+def truth_mismatch(truth, record) -> str | None:
+    """Why `truth` (a DiveTruth) is not the truth of `record`'s dive (its submerged
+    interval overlaps less than half of the record's), or None: another dive's truth
+    would give a profile RMSE against the wrong currents and no position RMSE."""
+    t0, t1 = record.submerged_interval_s
+    overlap = min(t1, truth.surface_time_s) - max(t0, truth.submerge_time_s)
+    if overlap >= 0.5 * (t1 - t0):
+        return None
+    return (f"the truth's dive is submerged from {iso_utc(truth.submerge_time_s)} to "
+            f"{iso_utc(truth.surface_time_s)}, this dive from {iso_utc(t0)} to "
+            f"{iso_utc(t1)}: not this dive's truth")
 
 
 def position_rmse(track: Track, truth, datum_latitude_deg: float,
