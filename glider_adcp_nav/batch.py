@@ -314,12 +314,13 @@ def _process_loaded(job: DiveJob, loaded, row: dict) -> None:
     extra = {k: row.get(k) for k in ("dac_east_m_s", "dac_north_m_s",
                                      "estimated_dac_east_m_s", "estimated_dac_north_m_s",
                                      "basestation_dac_east_m_s",
-                                     "basestation_dac_north_m_s")}
+                                     "basestation_dac_north_m_s", "tuned_cv_adcp_rms_m_s")}
     write_solution_netcdf(solution, job.product, source=str(job.input),
                           dive_metadata=loaded.metadata, rejected=loaded.rejected,
                           history=job.history, extra_attributes=extra,
                           processing_settings=json.dumps(processing_settings(job),
-                                                         sort_keys=True))
+                                                         sort_keys=True),
+                          tuned_settings=row.get("tuned_settings", ""))
     if job.plot is not None:
         from .plotting import plot_dive
 

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 
+import netCDF4
 import numpy as np
 import pytest
 
@@ -136,6 +137,10 @@ def test_process_tune_records_the_choice_in_summary_and_product(sim, tmp_path, c
     settings = read_solution_netcdf(out).settings
     for name, value in chosen.items():
         assert float(settings[name]) == pytest.approx(value)
+    with netCDF4.Dataset(out) as ds:  # the choice itself, beside what was asked for
+        assert json.loads(ds.tuned_settings) == chosen
+        assert ds.tuned_cv_adcp_rms_m_s == pytest.approx(s["tuned_cv_adcp_rms_m_s"])
+        assert json.loads(ds.processing_settings)["tune_folds"] == 3
     tuning = cv.tune(method, sim.record, n_folds=3)
     assert s["tuned_cv_adcp_rms_m_s"] == pytest.approx(min(v for _, v in tuning.candidates),
                                                       rel=1e-3)

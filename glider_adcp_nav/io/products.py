@@ -65,15 +65,17 @@ def _attr_value(value):
 
 def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
                           dive_metadata=None, rejected=None, history: str = "",
-                          extra_attributes=None, processing_settings: str = "") -> None:
+                          extra_attributes=None, processing_settings: str = "",
+                          tuned_settings: str = "") -> None:
     """Write `solution` as CF-1.8 + ACDD-1.3 netCDF (module docstring).
 
     `dive_metadata`: the dive record's metadata (glider, dive, ADCP orientation and its
     source, magnetic variation); `rejected`: the reader's rejection Counter; `history`:
     the command line; `extra_attributes`: further figures ({name: float}, e.g. the
     dive-averaged current ``dac_east_m_s``); `processing_settings`: JSON of everything
-    the product was made with (``processing_settings``: `batch.processing_settings`).
-    Raises DataFileError."""
+    the product was made with (``processing_settings``: `batch.processing_settings`);
+    `tuned_settings`: JSON of the settings `--tune` chose (they are the ``setting_*``
+    attributes; processing_settings holds what was asked for). Raises DataFileError."""
     import netCDF4
 
     path = Path(path)
@@ -157,6 +159,8 @@ def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
                 ds.setncattr(_attr_name(key), float(value))
         if processing_settings:
             ds.processing_settings = processing_settings
+        if tuned_settings:
+            ds.tuned_settings = tuned_settings
     finally:
         ds.close()
 
@@ -409,7 +413,9 @@ _SUMMARY_ATTRIBUTES = {"status": "status", "method": "method", "glider": "glider
                        "estimated_dac_north_m_s": "estimated_dac_north_m_s",
                        "basestation_dac_east_m_s": "basestation_dac_east_m_s",
                        "basestation_dac_north_m_s": "basestation_dac_north_m_s",
-                       "processing_settings": "processing_settings"}
+                       "processing_settings": "processing_settings",
+                       "tuned_settings": "tuned_settings",
+                       "tuned_cv_adcp_rms_m_s": "tuned_cv_adcp_rms_m_s"}
 
 
 def read_product_summary(path) -> dict:
