@@ -145,8 +145,9 @@ def test_a_product_made_with_other_settings_is_not_taken_as_done(mission, tmp_pa
     config.write_text("depth_bin_m: 2.0\n")
     assert main(["process", str(mission), "--output", str(out), "-q", "--config",
                  str(config)]) == 1
-    assert "exists, made with other settings (estimator.depth_bin_m); use --overwrite" in \
-        capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "exists, made with other settings (estimator.depth_bin_m); use --overwrite" in err
+    assert f"no dive done: {out / 'mission_inverse2.nc'} is left as an earlier run" in err
     # the Seaglider reader's options do not apply to a bag: still done, also for a product
     # that recorded them (made before bags were told apart)
     assert main(["process", str(mission), "--output", str(out), "-q",

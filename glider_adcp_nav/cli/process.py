@@ -327,6 +327,9 @@ def _run_mission(args, options, config, history) -> int:
             from ..plotting import plot_mission_section
 
             plot_mission_section(mission, out / f"mission_{args.method}.png")
+    elif mission.exists():  # not this run's: say so rather than leave it unexplained
+        print(f"glider-adcp-nav process: warning: no dive done: {mission} is left as an "
+              "earlier run wrote it", file=sys.stderr)
     if not args.quiet:
         print(format_table(rows))
     for row in failed:
