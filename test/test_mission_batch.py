@@ -363,6 +363,16 @@ def test_process_navigate_and_convert_share_the_reader_options():
                 args.qc_config) == ("down", "adcp", "-1.5", "qc.yaml"), argv[0]
 
 
+def test_reader_options_given_for_bags_are_said_to_be_ignored(tmp_path, capsys):
+    bag = BAGS / f"{STEMS[2]}.mcap-bag"
+    assert main(["process", str(bag), "--output", str(tmp_path / "a.nc"), "-q",
+                 "--heading-reference", "file", "--magnetic-variation", "3"]) == 0
+    assert ("--heading-reference, --magnetic-variation apply to Seaglider p*.nc files; "
+            f"ignored for the bag(s) {bag.name}") in capsys.readouterr().err
+    assert main(["process", str(bag), "--output", str(tmp_path / "b.nc"), "-q"]) == 0
+    assert "ignored" not in capsys.readouterr().err
+
+
 def test_reader_option_errors_name_the_flag(tmp_path, capsys):
     qc = tmp_path / "qc.yaml"
     qc.write_text("qc:\n  max_tilt_deg: 120\n")

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from ..errors import DataFileError, GliderAdcpNavError
-from .reader_options import add_reader_arguments, reader_options
+from .reader_options import add_reader_arguments, reader_options, warn_if_ignored
 
 HELP = "run the onboard sliding-window estimator offline over consecutive dives"
 
@@ -54,6 +54,7 @@ def run(args) -> int:
     if args.params:
         window_config, node_options = _from_params(args.params)
     inputs = expand_inputs([Path(p) for p in args.inputs])  # missing, unknown: usage (2)
+    warn_if_ignored(args, inputs, "navigate")
     try:
         loaded = load_dive_inputs(inputs, options)
     except DataFileError as exc:  # an input that cannot be read: a data error (1)

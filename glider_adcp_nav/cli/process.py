@@ -27,7 +27,7 @@ import math
 import sys
 from pathlib import Path
 
-from .reader_options import add_reader_arguments, reader_options
+from .reader_options import add_reader_arguments, reader_options, warn_if_ignored
 
 HELP = "estimate current profiles and tracks of a dive or a mission; write CF products"
 
@@ -172,6 +172,7 @@ def _run_single(args, options, config, history, compare_config) -> int:
     from .paths import output_file
 
     dive_kind(args.inputs[0])  # a missing or unknown input is a usage error
+    warn_if_ignored(args, args.inputs, "process")
     product = output_file(args.output, "--output", args.overwrite)
     if args.figures and not args.plot:  # one dive: its figure beside its product
         args.plot = str(product.with_suffix(".png"))
@@ -300,6 +301,7 @@ def _run_mission(args, options, config, history) -> int:
     from .paths import output_directory
 
     inputs = expand_inputs(args.inputs)
+    warn_if_ignored(args, inputs, "process")
     products = _products(inputs, Path(args.output), args.method)  # before any is made
     out = output_directory(args.output, "--output")
     jobs = []

@@ -50,3 +50,24 @@ def reader_options(args):
     return ReaderOptions(adcp_orientation=args.adcp_orientation,
                          heading_reference=args.heading_reference,
                          magnetic_variation_deg=magvar, qc=qc)
+
+
+#: (flag, argparse attribute, default) of the reader options.
+_FLAGS = (("--adcp-orientation", "adcp_orientation", "auto"),
+          ("--heading-reference", "heading_reference", "glider"),
+          ("--magnetic-variation", "magnetic_variation", "auto"),
+          ("--qc-config", "qc_config", None))
+
+
+def warn_if_ignored(args, inputs, command: str) -> None:
+    """Warn when reader options were given and some inputs are bags (which ignore them)."""
+    import sys
+    from pathlib import Path
+
+    given = [flag for flag, attr, default in _FLAGS if getattr(args, attr) != default]
+    bags = [Path(p).name for p in inputs if not str(p).endswith(".nc")]
+    if given and bags:
+        shown = ", ".join(bags[:3]) + (f" and {len(bags) - 3} more" if len(bags) > 3 else "")
+        verb = "applies" if len(given) == 1 else "apply"
+        print(f"glider-adcp-nav {command}: warning: {', '.join(given)} {verb} to Seaglider "
+              f"p*.nc files; ignored for the bag(s) {shown}", file=sys.stderr)
