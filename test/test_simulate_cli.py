@@ -55,9 +55,9 @@ def test_mission_writes_one_bag_per_dive(tmp_path):
 
 @pytest.mark.parametrize("extra, message", [
     (["--set", "max_depth_m"], "FIELD=VALUE"),
-    (["--set", "max_depht_m=5"], "unknown setting"),
+    (["--set", "max_depht_m=5"], "--set max_depht_m: unknown setting"),
     (["--set", "max_depth_m=[1"], "cannot parse"),
-    (["--set", "pitch_deg=80"], "pitch_deg"),
+    (["--set", "pitch_deg=80"], "--set pitch_deg"),
     (["--dives", "0"], "--dives"),
     (["--seed", "-4"], "seed"),
     (["--scenario", "atlantis"], "neither a scenario name"),

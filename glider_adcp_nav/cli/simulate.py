@@ -55,9 +55,14 @@ def scenario_from_args(name: str, overrides) -> DiveScenario:  # noqa: F821
     values = scenario.to_dict()
     unknown = sorted(set(changes) - set(values))
     if unknown:
-        raise ConfigError(f"DiveScenario.{unknown[0]}", "unknown setting")
+        raise ConfigError(f"--set {unknown[0]}", "unknown setting: not a field of the "
+                                                 f"scenario (fields: {', '.join(values)})")
     values.update(changes)
-    return type(scenario).from_mapping(values)
+    try:
+        return type(scenario).from_mapping(values)
+    except ConfigError as exc:  # "configuration DiveScenario.<field>: <why>"
+        field = exc.field.split(".", 1)[-1]
+        raise ConfigError(f"--set {field}", str(exc).split(": ", 1)[-1]) from exc
 
 
 def output_stem(scenario_name: str, seed: int, dive_number: int | None = None) -> str:
