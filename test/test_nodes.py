@@ -648,3 +648,20 @@ def test_an_unknown_executor_stops_a_node_with_a_clear_error(ros, tmp_path):
     assert bad.returncode == 2 and "GLIDER_ADCP_NAV_EXECUTOR" in bad.stderr \
         and "'multi' is not 'single' or 'events'" in bad.stderr, bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_an_argument_rcl_cannot_parse_stops_a_node_with_a_clear_error(ros, tmp_path):
+    """A missing --params-file or a malformed -p: one line and exit 2, not a traceback
+    from rclpy.init."""
+    import subprocess
+
+    from rosutil import VENV_BIN, child_env
+
+    env = child_env(ros.domain_id, tmp_path / "roslog")
+    cases = ((["--params-file", str(tmp_path / "none.yaml")], "Couldn't parse params file"),
+             (["-p", "window_s"], "Couldn't parse parameter override rule"))
+    for args, why in cases:
+        bad = subprocess.run([str(VENV_BIN / "estimator_node"), "--ros-args", *args], env=env,
+                             capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 2 and why in bad.stderr, bad.stderr
+        assert "Traceback" not in bad.stderr and ", at /" not in bad.stderr

@@ -219,8 +219,14 @@ def spin_node(make_node: Callable[[], Node] | tuple, args=None,
     exit 0 on SIGINT/SIGTERM (ExternalShutdownException) and 2 on a configuration error.
     `make_node` may be a tuple of node factories: they share the process and the one
     executor (`onboard`)."""
-    rclpy.init(args=args)
     factories = make_node if isinstance(make_node, tuple) else (make_node,)
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as exc:  # a bad --params-file, -p or remapping: a usage error
+        name = getattr(factories[0], "__name__", "node")
+        why = str(exc).split(", at /")[0]  # (without rcl's source locations)
+        print(f"{name}: error: {why}", file=sys.stderr)
+        return 2
     nodes = []
     try:
         executor = make_executor()
