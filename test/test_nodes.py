@@ -665,3 +665,33 @@ def test_an_argument_rcl_cannot_parse_stops_a_node_with_a_clear_error(ros, tmp_p
                              capture_output=True, text=True, timeout=60)
         assert bad.returncode == 2 and why in bad.stderr, bad.stderr
         assert "Traceback" not in bad.stderr and ", at /" not in bad.stderr
+
+
+def test_a_misspelt_parameter_is_logged_not_silently_ignored(ros, tmp_path):
+    """rcl passes a name no node declares without a word; the node logs those no
+    glider_adcp_nav node has (another node's names, in a file for both, are not)."""
+    import subprocess
+
+    from rosutil import VENV_BIN, child_env
+
+    params = tmp_path / "typo.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    publish_perod_s: 1.0\n"
+                      "    prior_method: inverse2\n    estimator:\n      windw_s: 100.0\n"
+                      "      window_s: 200.0\n")
+    proc = subprocess.Popen([str(VENV_BIN / "estimator_node"), "--ros-args",
+                             "--params-file", str(params)],
+                            env=child_env(ros.domain_id, tmp_path / "roslog"),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if "ready" in line:
+                break
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    text = "".join(lines)
+    assert "ignored parameter(s) that no glider_adcp_nav node has (misspelt?): " \
+           "estimator.windw_s, publish_perod_s" in text, text
+    assert "prior_method" not in text and "window_s," not in text

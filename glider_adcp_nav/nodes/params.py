@@ -121,6 +121,15 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
     return configs, notes
 
 
+def unknown_parameter_names(names) -> list[str]:
+    """The `names` (full, dotted) that no node of config/*.yaml has and rclpy does not
+    read itself: misspelt ones, which rcl passes on without a word."""
+    known = {prefix + name for _t, sections in node_param_files().values()
+             for prefix, cls in sections for name in _names(cls)}
+    return sorted(n for n in names if n not in known and n not in ROS_PARAMETERS
+                  and n.split(".", 1)[0] not in ROS_SECTIONS)
+
+
 def _addressed_to(key, node: str | None) -> bool:
     """Whether rcl gives the entry `key` (``/**``, ``/ns/name``, ``name``) to `node`."""
     return node is None or str(key).rstrip("/").rsplit("/", 1)[-1] in ("**", "*", node)

@@ -213,6 +213,19 @@ def spin_executor(executor) -> None:
         executor.spin_once(timeout_sec=0.5)
 
 
+def _warn_unknown_parameters(node: Node) -> None:
+    """Log the parameters given to `node` (file, -p) that it does not declare and no
+    node of the package has: rcl ignores a misspelt name without a word."""
+    from .params import unknown_parameter_names
+
+    given = getattr(node, "_parameter_overrides", None) or {}  # (rclpy keeps them there)
+    unknown = [n for n in unknown_parameter_names(given) if not node.has_parameter(n)]
+    if unknown:
+        node.get_logger().warning(
+            f"ignored parameter(s) that no glider_adcp_nav node has (misspelt?): "
+            f"{', '.join(unknown)}")
+
+
 def spin_node(make_node: Callable[[], Node] | tuple, args=None,
               spin: Callable[[SingleThreadedExecutor, Node], None] | None = None) -> int:
     """The main() of every node: init, build, spin on the executor of `make_executor`,
@@ -234,6 +247,7 @@ def spin_node(make_node: Callable[[], Node] | tuple, args=None,
             nodes.append(factory())
             executor.add_node(nodes[-1])
         for node in nodes:  # operators (and tests) see when start-up is over
+            _warn_unknown_parameters(node)
             node.get_logger().info("ready")
         if spin is None:
             spin_executor(executor)
