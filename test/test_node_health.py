@@ -73,6 +73,7 @@ def test_error_when_adcp_or_ttw_goes_stale_while_submerged():
     h.taken("ensembles", T0 + 331.0)
     assert h.status()[0] == OK
     h.taken("ttw", T0 + 460.0)  # the ADCP stops under water
+    h.taken("depths", T0 + 460.0, depth_m=80.0)
     level, message = h.status()
     assert level == ERROR and "no ADCP ensemble for 129 s while submerged" in message
     h.taken("ensembles", T0 + 461.0)
@@ -81,6 +82,38 @@ def test_error_when_adcp_or_ttw_goes_stale_while_submerged():
     assert h.status()[0] == ERROR and "no input at all" in h.status()[1]
     h.arrived()
     assert h.status()[0] == OK
+
+
+def test_error_when_the_depth_goes_stale_while_submerged():
+    """Without depth samples "submerged" rests on the last one: the depth stream is
+    named, not the ADCP that stops once the glider is back at the surface."""
+    h, _ = health(stale_input_s=120.0, submerged_depth_m=5.0)
+    h.taken("depths", T0, depth_m=100.0)
+    for dt in (60.0, 121.0):
+        h.taken("ensembles", T0 + dt)
+        h.taken("ttw", T0 + dt)
+    level, message = h.status()
+    assert level == ERROR and message == "no depth sample for 121 s while submerged"
+
+
+def test_warn_when_one_topic_s_recent_messages_are_all_rejected():
+    """Six refused fixes among a thousand accepted messages are under the pooled rate
+    but are every fix of a surfacing: the topic and the reason are named."""
+    h, _ = health(rejection_window_messages=200, rejection_warn_fraction=0.1)
+    for _ in range(6):
+        h.outcome(False, "gps/fix")
+    for k in range(1000):
+        h.outcome(False, "attitude")
+        if k % 200 == 199:
+            h.outcome(True, "gps/fix", "gps/fix:wrong_frame_id")
+    assert h.status()[0] == WARN
+    assert h.status()[1] == ("the last 5 gps/fix messages were all rejected "
+                             "(gps/fix:wrong_frame_id)")
+    h.outcome(False, "gps/fix")
+    assert h.status() == (OK, "ok")
+    h.outcome(True, "attitude", "attitude:undecodable")
+    h.outcome(True, "attitude", "attitude:undecodable")
+    assert h.status()[0] == OK  # two in a row: not yet a pattern
 
 
 def test_the_node_outcome_comes_first():
@@ -124,6 +157,19 @@ def test_estimator_level_for_each_case(ros):
     node._pub["/diagnostics"].publish = got.append
     node.publish_diagnostics()
     assert adapters.diagnostics_from_msg(got[0])[0]["hardware_id"] == "/sg171"
+
+
+def test_odometry_depth_variance_grows_with_the_depth_sample_s_age(ros):
+    """A pressure stream lost under water left the depth frozen at +-0.5 m for half an
+    hour: beyond 60 s the variance grows as a glider can move vertically (0.5 m/s)."""
+    from glider_adcp_nav.nodes.estimator_node import EstimatorNode
+
+    node = ros.add(EstimatorNode(context=ros.context))
+    stated = node.config.default_depth_std_m ** 2
+    node._depths.append((T0, 50.0))
+    assert node._depth_variance(T0 + 20.0) == stated
+    assert node._depth_variance(T0 + 60.0) == stated
+    assert node._depth_variance(T0 + 1860.0) == pytest.approx(stated + (0.5 * 1800.0) ** 2)
 
 
 def test_postdive_level_follows_the_latest_dive(ros):

@@ -49,6 +49,12 @@ from .settings import EstimatorNodeConfig
 #: DiveRecord stream -> the estimator's method taking it
 FEEDERS = {"ensembles": "add_ensemble", "attitudes": "add_attitude", "depths": "add_depth",
            "ttw": "add_ttw", "gps_fixes": "add_gps_fix"}
+#: A depth sample older than this (s) at the estimate's time no longer vouches for the
+#: depth to its stated error (depth samples come every 5-20 s under water) ...
+DEPTH_FRESH_S = 60.0
+#: ... beyond it the depth variance grows as a glider can move vertically (m/s): the
+#: pressure stream lost under water must not leave a frozen depth looking certain.
+MAX_VERTICAL_SPEED_M_S = 0.5
 OUTPUTS = ("current_profile", "current_profile/table", "odometry", "fix", "datum",
            "markers", "/diagnostics")
 
@@ -306,15 +312,21 @@ class EstimatorNode(InputNodeServices, Node):
         var = 2.0 * self._depth_variance() / (t1 - t0) ** 2
         return -(z1 - z0) / (t1 - t0), var
 
-    def _depth_variance(self) -> float:
+    def _depth_variance(self, time_s: float | None = None) -> float:
+        """The depth's variance (m^2): the pressure message's own (or the default), grown
+        with the last depth sample's age at `time_s` beyond DEPTH_FRESH_S."""
         stated = self.inputs.depth_variance_m2
-        return stated if math.isfinite(stated) else self.config.default_depth_std_m ** 2
+        var = stated if math.isfinite(stated) else self.config.default_depth_std_m ** 2
+        if time_s is not None and self._depths:
+            age = time_s - self._depths[-1][0]
+            var += (MAX_VERTICAL_SPEED_M_S * max(age - DEPTH_FRESH_S, 0.0)) ** 2
+        return var
 
     def publish_estimate(self, estimate, with_profile: bool = True) -> None:
         ros, config = self._ros, self.config
         frame = config.map_frame
         state = estimate.state
-        depth_var = self._depth_variance()
+        depth_var = self._depth_variance(state.time_s)
         attitude_cov = self.inputs.attitude_covariance
         if attitude_cov is None:
             attitude_cov = np.eye(3) * config.default_attitude_std_rad ** 2

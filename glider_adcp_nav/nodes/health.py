@@ -1,12 +1,14 @@
 """What the nodes' /diagnostics level means (pure Python, no rclpy).
 
 `InputHealth` watches the inputs a node takes: the rejection rate over the last N
-messages, and, while the glider is submerged, whether ADCP ensembles and TTW samples
-keep coming (measurement time, against the newest input of any topic, so a replay at
-any rate judges alike; counted from the submergence, so neither the surface interval
-nor the start of a descent makes a stream stale) and whether anything arrives at all
-(wall clock). `status()` combines that with the node's own outcome (estimate /
-post-dive solution) into one (level, message), the most severe first. The levels are those of
+messages, each topic's run of rejected messages (a stream wholly rejected, e.g. every
+fix of a surfacing, is a small share of all the messages), and, while the glider is
+submerged, whether ADCP ensembles, TTW and depth samples keep coming (measurement time,
+against the newest input of any topic, so a replay at any rate judges alike; counted
+from the submergence, so neither the surface interval nor the start of a descent makes
+a stream stale) and whether anything arrives at all (wall clock). `status()` combines
+that with the node's own outcome (estimate / post-dive solution) into one (level,
+message), the most severe first. The levels are those of
 diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2.
 """
 
@@ -19,8 +21,13 @@ from collections import deque
 from collections.abc import Callable
 
 OK, WARN, ERROR = 0, 1, 2
-#: Streams that must keep coming while the glider is submerged.
-SUBMERGED_STREAMS = {"ensembles": "ADCP ensemble", "ttw": "TTW sample"}
+#: Streams that must keep coming while the glider is submerged (without depth samples
+#: "submerged" itself is judged from a stale depth).
+SUBMERGED_STREAMS = {"ensembles": "ADCP ensemble", "ttw": "TTW sample",
+                     "depths": "depth sample"}
+#: A topic whose last this many messages were all rejected is named in a WARN: a
+#: surfacing brings ~6 fixes, and three refused in a row is not chance.
+REJECTED_RUN = 3
 
 
 class InputHealth:
@@ -35,6 +42,7 @@ class InputHealth:
     def reset(self) -> None:
         with self._lock:
             self._outcomes: deque = deque(maxlen=self.config.rejection_window_messages)
+            self._runs: dict[str, tuple[int, str]] = {}  # topic: (rejected in a row, why)
             self._taken_s: dict[str, float] = {}
             self.newest_s = -math.inf
             self.depth_m = math.nan
@@ -46,9 +54,13 @@ class InputHealth:
     def arrived(self) -> None:
         self.last_arrival = self._clock()
 
-    def outcome(self, rejected: bool) -> None:
+    def outcome(self, rejected: bool, topic: str = "", reason: str = "") -> None:
+        """One input message's fate (`reason`: the rejection's counter key)."""
         with self._lock:
             self._outcomes.append(bool(rejected))
+            if topic:
+                run = self._runs.get(topic, (0, ""))[0]
+                self._runs[topic] = (run + 1, reason) if rejected else (0, "")
 
     def taken(self, stream: str, time_s: float, depth_m: float | None = None) -> None:
         """A sample the node took (in measurement-time order)."""
@@ -100,13 +112,18 @@ class InputHealth:
         errors = ([failure] if failure else []) + self.stale()
         if errors:
             return ERROR, "; ".join(errors)
+        warnings = []
         fraction = self.rejection_fraction
         if fraction > self.config.rejection_warn_fraction:
-            return WARN, (f"{fraction:.0%} of the last {len(self._outcomes)} input messages "
-                          "rejected")
+            warnings.append(f"{fraction:.0%} of the last {len(self._outcomes)} input "
+                            "messages rejected")
+        with self._lock:
+            runs = sorted(self._runs.items())
+        warnings += [f"the last {n} {topic} messages were all rejected ({why})"
+                     for topic, (n, why) in runs if n >= REJECTED_RUN]
         if warning:
-            return WARN, warning
-        return OK, ok
+            warnings.append(warning)
+        return (WARN, "; ".join(warnings)) if warnings else (OK, ok)
 
     def values(self) -> dict:
         return {"health.rejected_fraction": self.rejection_fraction,

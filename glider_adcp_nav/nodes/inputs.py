@@ -178,9 +178,10 @@ class OrderedInputs:
             raise RuntimeError("input worker thread failed") from self._worker_error
 
     def reject(self, stream: str, error: GliderAdcpNavError) -> None:
-        self.rejections.reject(rejection_reason(STREAM_TOPIC.get(stream, stream), error), error)
+        reason = rejection_reason(STREAM_TOPIC.get(stream, stream), error)
+        self.rejections.reject(reason, error)
         if stream in STREAM_TOPIC:
-            self.health.outcome(rejected=True)
+            self.health.outcome(True, STREAM_TOPIC[stream], reason)
 
     def reset(self, then: Callable[[], None]) -> None:
         """Restart the ordering (a new mission segment): what is held is taken first (no
@@ -214,11 +215,16 @@ class OrderedInputs:
         # Pressure is converted again when taken, at the latitude known by then; the
         # message is kept for the input variances.
         if not self._reorder.push(sample.time_s, stream, (sample, msg)):
-            self.rejections.reject(f"{STREAM_TOPIC[stream]}:late",
+            behind = self._reorder.released_until_s - sample.time_s
+            hint = "reorder_window_s too short?" \
+                if behind <= 10.0 * max(self.config.reorder_window_s, 1.0) \
+                else f"{behind:.0f} s behind: a clock or stamp error?"
+            reason = f"{STREAM_TOPIC[stream]}:late"
+            self.rejections.reject(reason,
                                    f"{stream} sample at {sample.time_s:.3f} s arrived after "
                                    f"inputs up to {self._reorder.released_until_s:.3f} s were "
-                                   "taken (reorder_window_s too short?)")
-            self.health.outcome(rejected=True)
+                                   f"taken ({hint})")
+            self.health.outcome(True, STREAM_TOPIC[stream], reason)
             return
         if stream == "depths" and sample.depth_m > SUBMERGED_DEPTH_M:
             self._reorder.vouch("gps_fixes", sample.time_s)  # no fix from under water
@@ -230,7 +236,10 @@ class OrderedInputs:
                               self._future_tolerance_s)
         if detail is None:
             return False
-        self.rejections.reject(f"{STREAM_TOPIC.get(stream, stream)}:future", detail)
+        reason = f"{STREAM_TOPIC.get(stream, stream)}:future"
+        self.rejections.reject(reason, detail)
+        if stream in STREAM_TOPIC:
+            self.health.outcome(True, STREAM_TOPIC[stream], reason)
         return True
 
     def flush_if_idle(self) -> None:
@@ -278,7 +287,7 @@ class OrderedInputs:
         elif stream == "attitudes":
             self.attitude_covariance = covariance
         self.accepted[stream] += 1
-        self.health.outcome(rejected=False)
+        self.health.outcome(False, STREAM_TOPIC.get(stream, stream))
         self.health.taken(stream, sample.time_s,
                           sample.depth_m if stream == "depths" else None)
 
