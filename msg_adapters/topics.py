@@ -41,7 +41,9 @@ class QosSpec(NamedTuple):
 #: QoS profiles by name (docs/topics.md "QoS profiles"). "sensor": what the nodes'
 #: input subscriptions request by default, the sensor-data profile (best effort,
 #: volatile) so that best-effort and reliable publishers both connect, with a history of
-#: 100 instead of 5 so a driver's burst is not dropped; overridable per topic by the
+#: 100 instead of 5 so a driver's burst of up to ~100 messages is not dropped (a larger
+#: one loses its oldest without a count: best effort; a driver that bursts should
+#: publish reliable and the topic's override ask for keep_all); overridable per topic by the
 #: ``qos_overrides.<topic>.subscription.*`` parameters. "input": what our own
 #: publishers of inputs offer (replay, bags): reliable keep-all, so a replay flood
 #: loses nothing to a reliable subscriber; "stream": periodic outputs, a short
