@@ -47,9 +47,9 @@
     # diagnostics: WARN when more than this fraction of the last rejection_window_messages
     # inputs was rejected. Default: 0.1
     rejection_warn_fraction: 0.1
-    # diagnostics: ERROR when, submerged, no ADCP ensemble or no TTW sample was taken for this
-    # long (measurement time, against the newest input), or no input at all arrived for this
-    # long (wall clock) [s]. Default: 300.0
+    # diagnostics: ERROR when, submerged, no ADCP ensemble, TTW or depth sample was taken for
+    # this long (measurement time, against the newest input), or no input at all arrived for
+    # this long (wall clock) [s]. Default: 300.0
     stale_input_s: 300.0
     # diagnostics: the glider counts as submerged below this depth [m]. Default: 5.0
     submerged_depth_m: 5.0

@@ -238,7 +238,10 @@ def test_an_input_given_twice_or_two_inputs_of_one_product_name_are_refused(
     assert not out.exists()
     dive = seaglider_data_dir / "sg171_upward" / "p1710001.nc"
     assert main(["convert", str(dive), str(dive), "--output", str(tmp_path / "bags")]) == 2
-    assert "would both write p1710001.mcap-bag" in capsys.readouterr().err
+    assert "p1710001.nc is given twice" in capsys.readouterr().err
+    assert main(["convert", "--combine", str(dive), str(dive.parent), "--output",
+                 str(tmp_path / "bags")]) == 2
+    assert "p1710001.nc is given twice" in capsys.readouterr().err
     assert not any((tmp_path / "bags").iterdir())
 
 

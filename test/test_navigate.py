@@ -391,6 +391,32 @@ def test_navigate_takes_the_estimator_node_s_parameters_as_the_node_does(tmp_pat
     assert "end_of_dive_depht_m: unknown setting" in capsys.readouterr().err
 
 
+def test_a_vehicle_s_parameter_file_is_read_and_a_fleet_s_refused(tmp_path):
+    """Entries for one namespace (a vehicle's file, `/sg171/estimator:`) are read with
+    the wildcard ones; a file for several gliders does not say which one navigate is."""
+    from glider_adcp_nav.cli.navigate import _from_params
+    from glider_adcp_nav.errors import DataFileError
+
+    entry = "{}:\n  ros__parameters:\n    estimator:\n      window_s: {}\n"
+    one = tmp_path / "sg171.yaml"
+    one.write_text(entry.format("/**", 100.0) + entry.format("/sg171/estimator", 200.0))
+    assert _from_params(one)[0].window_s == 200.0
+    fleet = tmp_path / "fleet.yaml"
+    fleet.write_text(entry.format("/sg171/estimator", 200.0)
+                     + entry.format("/sg172/estimator", 900.0))
+    with pytest.raises(DataFileError, match="several namespaces .*/sg171, /sg172"):
+        _from_params(fleet)
+    other = tmp_path / "other_node.yaml"
+    other.write_text(entry.format("/sg171/postdive", 200.0))
+    with pytest.raises(DataFileError, match="no parameters addressed to the estimator"):
+        _from_params(other)
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(entry.format("/**", 100.0).replace("window_s", "window_sz"))
+    with pytest.raises(DataFileError, match=r"estimator\.window_sz: unknown setting") as info:
+        _from_params(typo)
+    assert "SlidingWindowConfig" not in str(info.value)
+
+
 def test_dotted_parameter_names_configure_the_window_as_nested_ones_do(tmp_path):
     # rcl reads `estimator.window_s: 200.0` as the parameter estimator.window_s (checked
     # with the PyPI rclpy): navigate used to ignore that form without a word

@@ -170,6 +170,8 @@ def test_odometry_depth_variance_grows_with_the_depth_sample_s_age(ros):
     assert node._depth_variance(T0 + 20.0) == stated
     assert node._depth_variance(T0 + 60.0) == stated
     assert node._depth_variance(T0 + 1860.0) == pytest.approx(stated + (0.5 * 1800.0) ** 2)
+    node._depths.append((T0 + 2000.0, 0.4))  # at the surface: no samples until it dives
+    assert node._depth_variance(T0 + 2300.0) == stated
 
 
 def test_postdive_level_follows_the_latest_dive(ros):

@@ -76,12 +76,14 @@ def _bag_name(run) -> str:
 def run(args) -> int:
     from ..io.bag import write_dive_bag
     from ..io.load import load_dive_inputs
-    from .paths import output_directory
+    from .paths import output_directory, refuse_repeated_inputs
 
     options = reader_options(args)
     out = output_directory(args.output, "--output")
     failures: list = []
     loaded = load_dive_inputs(args.files, options, failures=failures)
+    # (a dive file named twice, also as a directory's: it would go into two bags)
+    refuse_repeated_inputs(item.path for item in loaded if item.seaglider is not None)
     for _path, exc in failures:
         print(f"glider-adcp-nav convert: skipped: {exc}", file=sys.stderr)
     dives = []

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..errors import DataFileError
+from ..errors import DataFileError, GliderAdcpNavError
 
 
 def output_directory(path, flag: str) -> Path:
@@ -41,3 +41,14 @@ def output_file(path, flag: str, overwrite: bool) -> Path:
     if path.exists() and not overwrite:
         raise DataFileError(path, f"{flag}: exists (use --overwrite to replace it)")
     return path
+
+
+def refuse_repeated_inputs(paths) -> None:
+    """GliderAdcpNavError (a usage error) for an input given twice (as the same file)."""
+    first = {}
+    for path in map(Path, paths):
+        key = path.resolve()
+        if key in first:
+            also = "" if str(first[key]) == str(path) else f" (also as {first[key]})"
+            raise GliderAdcpNavError(f"{path} is given twice{also}")
+        first[key] = path

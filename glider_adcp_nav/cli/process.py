@@ -350,14 +350,11 @@ def _products(inputs, out: Path, method: str) -> dict[Path, Path]:
     would replace the other: Seaglider names repeat across deployments)."""
     from ..batch import product_name
     from ..errors import GliderAdcpNavError
+    from .paths import refuse_repeated_inputs
 
-    products, first = {}, {}
+    refuse_repeated_inputs(inputs)
+    products = {}
     for path in inputs:
-        key = path.resolve()
-        if key in first:
-            also = "" if str(first[key]) == str(path) else f" (also as {first[key]})"
-            raise GliderAdcpNavError(f"{path} is given twice{also}")
-        first[key] = path
         product = out / product_name(path, method)
         clash = next((p for p, q in products.items() if q == product), None)
         if clash is not None:

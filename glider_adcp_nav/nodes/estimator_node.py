@@ -314,12 +314,16 @@ class EstimatorNode(InputNodeServices, Node):
 
     def _depth_variance(self, time_s: float | None = None) -> float:
         """The depth's variance (m^2): the pressure message's own (or the default), grown
-        with the last depth sample's age at `time_s` beyond DEPTH_FRESH_S."""
+        with the last depth sample's age at `time_s` beyond DEPTH_FRESH_S while that
+        sample was under water (at the surface a Seaglider takes none until it dives, and
+        floats at the surface meanwhile)."""
         stated = self.inputs.depth_variance_m2
         var = stated if math.isfinite(stated) else self.config.default_depth_std_m ** 2
         if time_s is not None and self._depths:
-            age = time_s - self._depths[-1][0]
-            var += (MAX_VERTICAL_SPEED_M_S * max(age - DEPTH_FRESH_S, 0.0)) ** 2
+            last_s, last_m = self._depths[-1]
+            if last_m > self.config.submerged_depth_m:
+                var += (MAX_VERTICAL_SPEED_M_S * max(time_s - last_s - DEPTH_FRESH_S,
+                                                     0.0)) ** 2
         return var
 
     def publish_estimate(self, estimate, with_profile: bool = True) -> None:

@@ -88,8 +88,9 @@ def read_params_yaml(path, prefix: str = "") -> dict:
 
 def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
     """({prefix: config} of the `node`'s sections (config/<node>.yaml: "" and e.g.
-    "estimator."), notes) from the entries of a params file addressed to that node
-    (``/**``, ``<node>``, ``/ns/<node>``), as rcl gives them to it. A name no node has
+    "estimator."), notes) from the entries of a params file for that node (``/**``,
+    ``<node>``, ``/**/<node>``, and those of one namespace, ``/sg171/<node>``: a file
+    for several namespaces is refused). A name no node has
     raises DataFileError (rcl would not say); the other node's names are listed in
     `notes` (they set nothing here)."""
     from ..errors import ConfigError
@@ -112,8 +113,9 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
                   if k in own or ((prefix, k) not in others and k not in ROS_PARAMETERS)}
         try:
             configs[prefix] = cls.from_mapping(values)
-        except ConfigError as exc:
-            raise DataFileError(path, str(exc)) from exc
+        except ConfigError as exc:  # "configuration <Class>.<name>: <why>": name the key
+            key = prefix + exc.field.split(".", 1)[-1]
+            raise DataFileError(path, f"{key}: {str(exc).split(': ', 1)[-1]}") from exc
     for k in sorted(k for k, v in merged.items() if isinstance(v, dict)
                     and k + "." not in sections and k not in ROS_SECTIONS):
         owner = next(n for (p, _), n in others.items() if p == k + ".")
@@ -121,18 +123,26 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
     return configs, notes
 
 
-def unknown_parameter_names(names) -> list[str]:
-    """The `names` (full, dotted) that no node of config/*.yaml has and rclpy does not
-    read itself: misspelt ones, which rcl passes on without a word."""
+def unknown_parameter_names(names, other_configs=()) -> list[str]:
+    """The `names` (full, dotted) that no node of the package has (config/*.yaml's, and
+    the `other_configs` classes: the replay and recorder nodes', which import rclpy) and
+    rclpy does not read itself: misspelt ones, which rcl passes on without a word."""
     known = {prefix + name for _t, sections in node_param_files().values()
              for prefix, cls in sections for name in _names(cls)}
+    known.update(name for cls in other_configs for name in _names(cls))
     return sorted(n for n in names if n not in known and n not in ROS_PARAMETERS
                   and n.split(".", 1)[0] not in ROS_SECTIONS)
 
 
-def _addressed_to(key, node: str | None) -> bool:
-    """Whether rcl gives the entry `key` (``/**``, ``/ns/name``, ``name``) to `node`."""
-    return node is None or str(key).rstrip("/").rsplit("/", 1)[-1] in ("**", "*", node)
+def _namespace_of(key, node: str) -> str | None:
+    """The namespace an entry `key` of a params file is for, when it is for `node`: ""
+    for any (``/**``, ``/**/node``, ``node``, ``/node``, ``/*``), else its namespace
+    (``/sg171/node``, ``/*/node``, ``/sg171/*``); None when it is for another node."""
+    key = str(key).rstrip("/")
+    ns, _, name = key.rpartition("/")
+    if name not in (node, "*", "**"):
+        return None
+    return "" if ns in ("", "/**") or name == "**" else ns
 
 
 def _read_merged(path, node: str | None = None) -> dict:
@@ -147,14 +157,23 @@ def _read_merged(path, node: str | None = None) -> dict:
     merged: dict = {}
     if not isinstance(data, dict):
         raise DataFileError(path, "not a ROS parameter file (expected a mapping)")
+    namespaces = set()
     for node_name, content in data.items():
         if not isinstance(content, dict) or "ros__parameters" not in content:
             raise DataFileError(path, (
                 f"not in the --params-file format: top-level key {node_name!r} has no "
                 "ros__parameters (expected '/**:' or a node name, then "
                 "'ros__parameters:' and the parameters under it, as config/*.yaml)"))
-        if _addressed_to(node_name, node):
-            _merge(merged, _nested(path, content["ros__parameters"] or {}))
+        ns = "" if node is None else _namespace_of(node_name, node)
+        if ns is None:
+            continue
+        if ns:
+            namespaces.add(ns)
+        _merge(merged, _nested(path, content["ros__parameters"] or {}))
+    if len(namespaces) > 1:  # a fleet's file: which glider's is meant is not ours to guess
+        raise DataFileError(path, f"entries for the {node} node in several namespaces "
+                                  f"({', '.join(sorted(namespaces))}): give one glider's "
+                                  "parameters")
     # the config sections, and the nested parameters rclpy itself reads
     known = {p.rstrip(".") for _t, sections in node_param_files().values()
              for p, _cls in sections if p} | ROS_SECTIONS

@@ -17,6 +17,7 @@ import sys
 import threading
 from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import (
@@ -217,9 +218,12 @@ def _warn_unknown_parameters(node: Node) -> None:
     """Log the parameters given to `node` (file, -p) that it does not declare and no
     node of the package has: rcl ignores a misspelt name without a word."""
     from .params import unknown_parameter_names
+    from .recorder_node import RecorderConfig
+    from .replay_node import ReplayConfig
 
     given = getattr(node, "_parameter_overrides", None) or {}  # (rclpy keeps them there)
-    unknown = [n for n in unknown_parameter_names(given) if not node.has_parameter(n)]
+    unknown = [n for n in unknown_parameter_names(given, (RecorderConfig, ReplayConfig))
+               if not node.has_parameter(n)]
     if unknown:
         node.get_logger().warning(
             f"ignored parameter(s) that no glider_adcp_nav node has (misspelt?): "
@@ -236,7 +240,7 @@ def spin_node(make_node: Callable[[], Node] | tuple, args=None,
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as exc:  # a bad --params-file, -p or remapping: a usage error
-        name = getattr(factories[0], "__name__", "node")
+        name = Path(sys.argv[0]).name or "node"  # (the executable: no node exists yet)
         why = str(exc).split(", at /")[0]  # (without rcl's source locations)
         print(f"{name}: error: {why}", file=sys.stderr)
         return 2

@@ -74,8 +74,8 @@ class NodeInputConfig(ConfigBase):
              "rejection_window_messages inputs was rejected", minimum=0.0, maximum=1.0,
         dynamic=True)
     stale_input_s: float = setting(
-        300.0, "diagnostics: ERROR when, submerged, no ADCP ensemble or no TTW sample was "
-               "taken for this long (measurement time, against the newest input), or no "
+        300.0, "diagnostics: ERROR when, submerged, no ADCP ensemble, TTW or depth sample "
+               "was taken for this long (measurement time, against the newest input), or no "
                "input at all arrived for this long (wall clock)", "s", minimum=0.0,
         dynamic=True)
     submerged_depth_m: float = setting(
