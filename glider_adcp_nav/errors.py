@@ -29,6 +29,13 @@ class ConfigError(GliderAdcpNavError, ValueError):
     def __init__(self, field: str, message: str):
         super().__init__(f"configuration {field}: {message}")
         self.field = field
+        self.reason = message
+
+    @property
+    def setting(self) -> str:
+        """The setting's name without its class (``InverseConfig.depth_bin_m`` ->
+        ``depth_bin_m``): what a user's file or flag calls it."""
+        return self.field.split(".", 1)[-1]
 
 
 class DataFileError(GliderAdcpNavError):

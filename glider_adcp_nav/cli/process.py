@@ -119,10 +119,9 @@ def load_config(method: str, path, shared_only: bool = False):
             names = {f.name for f in dataclasses.fields(cls)}
             return cls.from_mapping({k: v for k, v in data.items() if k in names})
         return cls.from_yaml(path, section, section_required=False)
-    except ConfigError as exc:  # "configuration <Class>.<key>: <why>"
-        key = exc.field.split(".", 1)[-1]
-        why = str(exc).split(": ", 1)[-1]
-        raise DataFileError(path, f"--config: {section} setting {key!r}: {why}") from exc
+    except ConfigError as exc:  # named by the file's key, not the class
+        raise DataFileError(path, f"--config: {section} setting {exc.setting!r}: "
+                                  f"{exc.reason}") from exc
 
 
 def _is_single_dive(args) -> bool:

@@ -60,9 +60,8 @@ def scenario_from_args(name: str, overrides) -> DiveScenario:  # noqa: F821
     values.update(changes)
     try:
         return type(scenario).from_mapping(values)
-    except ConfigError as exc:  # "configuration DiveScenario.<field>: <why>"
-        field = exc.field.split(".", 1)[-1]
-        raise ConfigError(f"--set {field}", str(exc).split(": ", 1)[-1]) from exc
+    except ConfigError as exc:  # named by the flag, not the class
+        raise ConfigError(f"--set {exc.setting}", exc.reason) from exc
 
 
 def output_stem(scenario_name: str, seed: int, dive_number: int | None = None) -> str:

@@ -113,9 +113,8 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
                   if k in own or ((prefix, k) not in others and k not in ROS_PARAMETERS)}
         try:
             configs[prefix] = cls.from_mapping(values)
-        except ConfigError as exc:  # "configuration <Class>.<name>: <why>": name the key
-            key = prefix + exc.field.split(".", 1)[-1]
-            raise DataFileError(path, f"{key}: {str(exc).split(': ', 1)[-1]}") from exc
+        except ConfigError as exc:  # named by the file's key, not the class
+            raise DataFileError(path, f"{prefix}{exc.setting}: {exc.reason}") from exc
     for k in sorted(k for k, v in merged.items() if isinstance(v, dict)
                     and k + "." not in sections and k not in ROS_SECTIONS):
         owner = next(n for (p, _), n in others.items() if p == k + ".")

@@ -88,7 +88,7 @@ def declare_config(node: Node, config_cls: type[ConfigBase], prefix: str = ""):
     try:
         return config_cls.from_mapping(values)
     except ConfigError as exc:
-        raise ConfigError(f"parameter {prefix}{exc.field.split('.', 1)[-1]}", str(exc)) from exc
+        raise ConfigError(f"parameter {prefix}{exc.setting}", exc.reason) from exc
 
 
 def watch_dynamic_parameters(node: Node, get: Callable[[], ConfigBase],
