@@ -415,6 +415,11 @@ def test_a_vehicle_s_parameter_file_is_read_and_a_fleet_s_refused(tmp_path):
     with pytest.raises(DataFileError, match=r"estimator\.window_sz: unknown setting") as info:
         _from_params(typo)
     assert "SlidingWindowConfig" not in str(info.value)
+    nested = tmp_path / "nested.yaml"
+    nested.write_text("/**:\n  ros__parameters:\n    estimator:\n      forecast:\n"
+                      "        model: trend\n")
+    with pytest.raises(DataFileError, match="estimator.forecast is a section, but"):
+        _from_params(nested)
 
 
 def test_dotted_parameter_names_configure_the_window_as_nested_ones_do(tmp_path):

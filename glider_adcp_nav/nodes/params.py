@@ -105,7 +105,13 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
               if name != f"{node}.yaml" for p, cls in secs for n in _names(cls)}
     configs, notes = {}, []
     for prefix, cls in sections.items():
-        values = _values(merged.get(prefix.rstrip("."), {}) if prefix else merged)
+        section = merged.get(prefix.rstrip("."), {}) if prefix else merged
+        nested = sorted(k for k, v in section.items() if isinstance(v, dict)) if prefix \
+            else []
+        if nested:  # (the top level's sections are checked below)
+            raise DataFileError(path, f"{prefix}{nested[0]} is a section, but "
+                                      f"{prefix.rstrip('.')} has none (a misplaced key?)")
+        values = _values(section)
         own = _names(cls)
         for k in sorted(k for k in values if k not in own and (prefix, k) in others):
             notes.append(f"{prefix}{k} is a parameter of the {others[prefix, k]} node")
