@@ -350,9 +350,10 @@ def test_a_parameter_file_in_another_shape_or_with_a_misspelt_section_is_refused
                                             "key 'adcp_cell_noise_m_s'"):
         config_from_params(flat, SlidingWindowConfig, "estimator.")
     misspelt = tmp_path / "misspelt.yaml"
-    misspelt.write_text("/**:\n  ros__parameters:\n    estimatr:\n      window_s: 200.0\n")
-    with pytest.raises(DataFileError, match="unknown section.*'estimatr' .*estimator"):
-        config_from_params(misspelt, SlidingWindowConfig, "estimator.")
+    for text in ("estimatr:\n      window_s: 200.0\n", "estimatr.window_s: 200.0\n"):
+        misspelt.write_text("/**:\n  ros__parameters:\n    " + text)  # nested, dotted
+        with pytest.raises(DataFileError, match="unknown section.*'estimatr' .*estimator"):
+            config_from_params(misspelt, SlidingWindowConfig, "estimator.")
     # rclpy's own nested parameters stay allowed (docs/topics.md: QoS overrides)
     qos = tmp_path / "qos.yaml"
     qos.write_text("/**:\n  ros__parameters:\n    qos_overrides:\n      /sg171/adcp/ensemble:"
@@ -435,10 +436,6 @@ def test_dotted_parameter_names_configure_the_window_as_nested_ones_do(tmp_path)
                       "      max_gap_s: 5000.0\n")
     config = config_from_params(dotted, SlidingWindowConfig, "estimator.")
     assert (config.window_s, config.max_gap_s) == (200.0, 5000.0)
-    misspelt = tmp_path / "misspelt.yaml"
-    misspelt.write_text("/**:\n  ros__parameters:\n    estimatr.window_s: 200.0\n")
-    with pytest.raises(DataFileError, match="unknown section.*'estimatr'"):
-        config_from_params(misspelt, SlidingWindowConfig, "estimator.")
     clash = tmp_path / "clash.yaml"
     clash.write_text("/**:\n  ros__parameters:\n    estimator: 1.0\n"
                      "    estimator.window_s: 200.0\n")
