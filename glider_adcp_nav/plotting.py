@@ -190,25 +190,44 @@ def plot_dive(solution, loaded, path, *, truth=None, compare=None, note: str = "
 def section_columns(time_s, u, v):
     """(times s, u, v) of a mission section's columns, in time order: the profiles with
     a value (a dive's leg without data, stamped like its other leg, would take that
-    leg's column), and a blank column in each long gap (between missions, a lost dive)
-    so that no profile is stretched over it. u, v: (profile, depth) m/s."""
+    leg's column), and in each long gap (between missions, a lost dive) two blank
+    columns, one typical spacing after the profile before it and one before the profile
+    after it, so that with "nearest" shading no profile is stretched over the gap.
+    u, v: (profile, depth) m/s."""
     import numpy as np
 
     keep = np.isfinite(u).any(axis=1) | np.isfinite(v).any(axis=1)
     keep |= not keep.any()  # nothing to show: the blank columns, as they are
     order = np.flatnonzero(keep)[np.argsort(time_s[keep], kind="stable")]
     time_s, u, v = time_s[order], u[order], v[order]
-    gaps = np.flatnonzero(np.diff(time_s) > 3 * np.median(np.diff(time_s))) \
-        if time_s.size > 2 else np.array([], int)
-    blank = np.full((gaps.size, u.shape[1]), np.nan)
-    u = np.insert(u, gaps + 1, blank, axis=0)
-    v = np.insert(v, gaps + 1, blank, axis=0)
-    time_s = np.insert(time_s, gaps + 1, 0.5 * (time_s[gaps] + time_s[gaps + 1]))
-    return time_s, u, v
+    if time_s.size <= 2:
+        return time_s, u, v
+    spacing = np.median(np.diff(time_s))
+    gaps = np.flatnonzero(np.diff(time_s) > 3 * spacing)
+    at = np.repeat(gaps + 1, 2)
+    blank = np.full((at.size, u.shape[1]), np.nan)
+    edges = np.column_stack([time_s[gaps] + spacing, time_s[gaps + 1] - spacing]).ravel()
+    return (np.insert(time_s, at, edges), np.insert(u, at, blank, axis=0),
+            np.insert(v, at, blank, axis=0))
+
+
+#: Profiles more than this apart (s) are drawn on separate time axes, side by side
+#: (missions months apart would otherwise be hairlines on one axis).
+SEGMENT_GAP_S = 86400.0
+
+
+def mission_segments(time_s) -> list[slice]:
+    """Slices of the time-sorted `time_s` separated by gaps over SEGMENT_GAP_S."""
+    import numpy as np
+
+    cuts = np.flatnonzero(np.diff(time_s) > SEGMENT_GAP_S) + 1
+    bounds = np.r_[0, cuts, len(time_s)]
+    return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def plot_mission_section(mission_path, path) -> None:
-    """u and v against time and depth from a mission file, one column per profile."""
+    """u and v against time and depth from a mission file, one column per profile;
+    segments a day or more apart (several missions) side by side on their own axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -227,22 +246,31 @@ def plot_mission_section(mission_path, path) -> None:
     except (OSError, IndexError) as exc:
         raise DataFileError(mission_path, f"cannot read the mission file: {exc}") from exc
     time_s, u, v = section_columns(time_s, u, v)
-    when = mdates.date2num(time_s.astype("datetime64[s]"))
+    segments = mission_segments(time_s)
     finite = np.abs(np.r_[u.ravel(), v.ravel()])
     finite = finite[np.isfinite(finite)]
     limit = float(np.percentile(finite, 98)) if finite.size else 0.1
-    fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
-    for ax, values, name in ((axes[0], u, "u (east)"), (axes[1], v, "v (north)")):
-        mesh = ax.pcolormesh(when, depth, values.T, shading="nearest", cmap="RdBu_r",
-                             vmin=-limit, vmax=limit)
-        ax.invert_yaxis()
-        ax.set_ylabel("depth (m)")
-        ax.set_title(name, loc="left", fontsize="medium")
-        fig.colorbar(mesh, ax=ax, label="m/s")
-    locator = mdates.AutoDateLocator()
-    axes[1].xaxis.set_major_locator(locator)
-    axes[1].xaxis.set_major_formatter(mdates.ConciseDateFormatter(locator))
-    axes[1].set_xlabel("profile time (UTC)")
+    spans = [max(float(np.ptp(time_s[s])), 1.0) for s in segments]
+    widths = [max(w, 0.2 * max(spans)) for w in spans]  # a short one stays readable
+    fig, axes = plt.subplots(2, len(segments), figsize=(12, 7), sharey=True,
+                             squeeze=False, width_ratios=widths)
+    for row, (values, name) in enumerate(((u, "u (east)"), (v, "v (north)"))):
+        for col, part in enumerate(segments):
+            ax = axes[row, col]
+            when = mdates.date2num(time_s[part].astype("datetime64[s]"))
+            mesh = ax.pcolormesh(when, depth, values[part].T, shading="nearest",
+                                 cmap="RdBu_r", vmin=-limit, vmax=limit)
+            locator = mdates.AutoDateLocator(minticks=2, maxticks=4)
+            ax.xaxis.set_major_locator(locator)
+            ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(locator))
+        axes[row, 0].set_ylabel("depth (m)")
+        axes[row, 0].set_title(name, loc="left", fontsize="medium")
+        fig.colorbar(mesh, ax=list(axes[row]), label="m/s")
+    axes[0, 0].invert_yaxis()  # (once: every axis shares it)
+    for ax in axes[0]:
+        ax.tick_params(labelbottom=False)
+    fig.supxlabel("profile time (UTC)" + (f"; {len(segments)} segments a day or more "
+                                          "apart, each on its own axis"
+                                          if len(segments) > 1 else ""))
     fig.suptitle(title)
-    fig.tight_layout()
     _save(fig, path)

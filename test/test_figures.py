@@ -71,6 +71,30 @@ def test_mission_section_from_the_mission_file(tmp_path):
         plotting.plot_mission_section(tmp_path / "absent.nc", tmp_path / "x.png")
 
 
+def test_a_gap_between_missions_stretches_no_profile():
+    """Two missions a month apart: each profile's column ("nearest" shading: edges half
+    way to its neighbours) stays as wide as the spacing of its own mission."""
+    day = 86400.0
+    time_s = np.array([0.0, 3600.0, 7200.0, 30 * day, 30 * day + 3600.0, 30 * day + 7200.0])
+    u = np.ones((6, 3))
+    t, cu, _ = plotting.section_columns(time_s, u, u.copy())
+    edges = 0.5 * (t[1:] + t[:-1])
+    real = np.flatnonzero(np.isfinite(cu[:, 0]))
+    for k in real[1:-1]:  # every inner profile: its column is 3600 s wide
+        assert edges[k] - edges[k - 1] == pytest.approx(3600.0)
+    assert t.size == 8 and np.isnan(cu[3:5]).all()
+    assert edges[real[2]] - t[real[2]] == pytest.approx(1800.0)  # the last before the gap
+
+
+def test_missions_months_apart_are_drawn_side_by_side(tmp_path):
+    """Each segment a day or more from the next gets its own time axis (on one axis
+    the shared real missions were hairlines over five months)."""
+    day = 86400.0
+    t = np.array([0.0, 3600.0, 40 * day, 40 * day + 3600.0, 90 * day])
+    assert plotting.mission_segments(t) == [slice(0, 2), slice(2, 4), slice(4, 5)]
+    assert plotting.mission_segments(t[:2]) == [slice(0, 2)]
+
+
 def test_an_empty_leg_does_not_take_its_dives_column():
     # dive 1: a descent and an ascent without data, stamped alike (p2650001's case);
     # dive 2: both legs. Columns: dive 1's descent, dive 2's two legs.
