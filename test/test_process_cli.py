@@ -127,6 +127,23 @@ def test_a_truth_of_another_dive_is_refused_before_the_product(sim, tmp_path, ca
     assert not out.exists()
 
 
+def test_the_vertical_coverage_is_what_the_product_resolves(sim, tmp_path):
+    """geospatial_vertical_*: the bins a profile resolves and the glider's depths
+    (clipped at the surface), not the empty bins of the grid."""
+    import dataclasses
+
+    sol = solve_two_profile_inverse(sim.record, InverseConfig())
+    above = dataclasses.replace(sol.track, glider_depth_m=sol.track.glider_depth_m - 1.0)
+    path = tmp_path / "p.nc"
+    write_solution_netcdf(dataclasses.replace(sol, track=above), path)
+    deepest = max(float(p.depth_m[np.isfinite(p.velocity_east_m_s)].max())
+                  for p in sol.profiles)
+    with netCDF4.Dataset(path) as ds:
+        assert ds.geospatial_vertical_max == max(deepest, float(above.glider_depth_m.max()))
+        assert ds.geospatial_vertical_max < float(sol.profiles[0].depth_m.max())
+        assert ds.geospatial_vertical_min == 0.0
+
+
 def test_product_round_trip(sim, tmp_path):
     sol = solve_two_profile_inverse(sim.record, InverseConfig(robust=True))
     path = tmp_path / "p.nc"

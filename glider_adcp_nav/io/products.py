@@ -267,8 +267,14 @@ def _global_attributes(ds, solution, meta, source, history, ptime, plat, plon, d
                 "project", "scenario", "seed"):
         if key in meta:
             ds.setncattr(key, str(meta[key]))
+    # the vertical coverage: the bins some profile resolves and the glider's depths (a
+    # pressure reading a few cm above the surface is the surface)
+    resolved = np.zeros(np.shape(depth), bool)
+    for p in solution.profiles:
+        resolved |= np.isfinite(np.asarray(p.velocity_east_m_s, float))
     _coverage_attributes(ds, (ptime, solution.track.time_s), (plat, lat), (plon, lon),
-                         (depth, solution.track.glider_depth_m))
+                         (np.asarray(depth)[resolved],
+                          np.maximum(solution.track.glider_depth_m, 0.0)))
     ds.method = solution.method
     ds.status = solution.status.value
     ds.profile_labels = " ".join(p.label for p in solution.profiles)
