@@ -120,9 +120,27 @@ def test_checkpoint_of_another_dive_or_config_is_not_resumed(dive, tmp_path):
     assert not checkpoint.Resume(loaded, 900.0).decide(est.newest_time_s + 86400.0)[0]
     other, why = checkpoint.load(path, SlidingWindowConfig(max_depth_m=200.0))
     assert other is None and "configuration" in why
-    path.write_bytes(b"not a checkpoint")
-    assert checkpoint.load(path, SlidingWindowConfig(**CONFIG))[0] is None
+    whole = path.read_bytes()
+    # (an empty or cut file raised EOFError / BadZipFile: the node crash-looped)
+    for blob in (b"not a checkpoint", b"", whole[:len(whole) // 2], whole[:10]):
+        path.write_bytes(blob)
+        loaded, why = checkpoint.load(path, SlidingWindowConfig(**CONFIG))
+        assert loaded is None and "not usable" in why
     assert checkpoint.load(tmp_path / "missing.npz", SlidingWindowConfig(**CONFIG))[0] is None
+
+
+def test_a_failed_save_leaves_no_temporary_file(dive, tmp_path, monkeypatch):
+    """On a full disk the half-written `<path>.tmp` would keep it full."""
+    est = SlidingWindowEstimator(SlidingWindowConfig(**CONFIG))
+    path = tmp_path / "c.npz"
+
+    def full(*_args, **_kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(checkpoint.os, "fsync", full)
+    with pytest.raises(OSError):
+        checkpoint.save(est, path)
+    assert not (tmp_path / "c.npz.tmp").exists() and not path.exists()
 
 
 # --- the real estimator_node ------------------------------------------------------------

@@ -7,13 +7,15 @@ The state itself is the core's (`SlidingWindowEstimator.state_arrays` /
 old checkpoint or the new one, never half of one); `load` returns None for a missing,
 unreadable or foreign file (the node then starts cold and says why). `Resume` decides
 whether a loaded state belongs to the dive being flown: the first input after the start
-must come at most `resume_gap_s` after the state's newest node (and not before it).
+must come within `resume_gap_s` of the state's newest node (an input older than that
+node, held in a queue over the restart, is then refused as out of order and counted).
 No rclpy here.
 """
 
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +28,15 @@ def save(estimator: SlidingWindowEstimator, path) -> None:
     """Write the estimator's state to `path` atomically (tmp file, fsync, rename)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **estimator.state_arrays())
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **estimator.state_arrays())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk must not be filled further by it
+        raise
 
 
 def load(path, config: SlidingWindowConfig) -> tuple[SlidingWindowEstimator | None, str]:
@@ -41,8 +47,9 @@ def load(path, config: SlidingWindowConfig) -> tuple[SlidingWindowEstimator | No
     try:
         with np.load(path, allow_pickle=False) as arrays:
             return SlidingWindowEstimator.from_state_arrays(arrays, config), ""
-    except (GliderAdcpNavError, OSError, ValueError, KeyError) as exc:
-        return None, f"checkpoint {path} not usable: {exc}"
+    except (GliderAdcpNavError, OSError, ValueError, KeyError, EOFError,
+            zipfile.BadZipFile) as exc:  # (an empty or cut file: EOFError, BadZipFile)
+        return None, f"checkpoint {path} not usable: {type(exc).__name__}: {exc}"
 
 
 class Resume:
@@ -60,4 +67,5 @@ class Resume:
         if gap < -self.resume_gap_s or gap > self.resume_gap_s:
             return False, (f"the first input is {gap:.0f} s from the checkpoint's newest "
                            f"state (resume_gap_s {self.resume_gap_s:.0f} s): another dive")
-        return True, f"resumed at {newest:.1f} s ({gap:.0f} s before the first input)"
+        when = f"{gap:.0f} s after it" if gap >= 0 else f"{-gap:.0f} s before it"
+        return True, f"resumed at {newest:.1f} s (the first input {when})"
