@@ -143,6 +143,12 @@ def test_estimator_level_for_each_case(ros):
     level, message = node.diagnostics_level()
     assert level == ERROR and "estimate failed" in message
     node.estimate_error = None
+    node._checkpoint_error = "[Errno 28] No space left on device"  # every save fails
+    level, message = node.diagnostics_level()
+    assert level == WARN and message.startswith("checkpoints not saved (")
+    assert message.endswith("No space left on device")
+    node._checkpoint_error = None
+    assert node.diagnostics_level() == (OK, "ok")
     for _ in range(node.config.rejection_window_messages):
         node.inputs.health.outcome(rejected=True)
     assert node.diagnostics_level()[0] == WARN

@@ -81,6 +81,7 @@ class EstimatorNode(InputNodeServices, Node):
         self.resumed = False
         self._resume = None
         self.checkpoint_unsaved_samples = 0  # taken since the last save: lost by a kill
+        self._checkpoint_error: str | None = None  # the last save's failure, until one works
         self._checkpoint_requested = False
         if self.config.checkpoint_path:
             loaded, why = checkpoint.load(self.config.checkpoint_path, self.estimator_config)
@@ -160,7 +161,8 @@ class EstimatorNode(InputNodeServices, Node):
             # Update time: the core call plus the solve and the outputs it triggers.
             self.update_seconds.append((time.perf_counter() - started,
                                         time.thread_time() - started_cpu))
-            self.checkpoint_unsaved_samples += 1
+            if self.config.checkpoint_path:
+                self.checkpoint_unsaved_samples += 1
 
     @property
     def _redatum_each_dive(self) -> bool:
@@ -192,9 +194,11 @@ class EstimatorNode(InputNodeServices, Node):
             checkpoint.save(self.estimator, self.config.checkpoint_path)
         except OSError as exc:
             self.checkpoint_failures += 1
+            self._checkpoint_error = str(exc)
             self.get_logger().warning(f"checkpoint not saved: {exc}",
                                       throttle_duration_sec=60.0)
             return
+        self._checkpoint_error = None
         self.checkpoints_saved += 1
         self.checkpoint_unsaved_samples -= unsaved
 
@@ -413,6 +417,10 @@ class EstimatorNode(InputNodeServices, Node):
             failure = f"estimate failed: {self.estimate_error}"
         elif not self.latest.state.position_anchored:
             warning = "no GPS fix yet: position not anchored"
+        if self._checkpoint_error is not None:  # a restart would lose the dive
+            saving = (f"checkpoints not saved ({self.checkpoint_unsaved_samples} samples "
+                      f"unsaved): {self._checkpoint_error}")
+            warning = saving if warning is None else f"{warning}; {saving}"
         total = self.inputs.rejections.total
         return self.inputs.health.status(
             failure, warning, ok=f"{total} input(s) rejected" if total else "ok")
