@@ -151,6 +151,26 @@ def test_reads_sqlite3_bags_too(record, written, tmp_path):
         "ensembles", "depths", "attitudes", "ttw", "gps_fixes")}))  # no custom metadata
 
 
+def test_a_vehicle_s_recording_is_read_under_its_namespace(record, written, tmp_path):
+    """No namespace given: the one the inputs are under (process and navigate read a
+    `namespace:=sg171` recording); the inputs of two gliders in one bag are refused."""
+    got, rejected = read_dive_bag(written)
+    assert rejected == {}
+    assert_same_record(got, record)
+    from glider_adcp_nav.io.bag import BagRecorder
+
+    two = tmp_path / "two"
+    with BagRecorder(two) as rec:
+        for topic, msgtype, time_ns, data in iter_bag_raw(written):
+            rec.write_raw(topic, msgtype, time_ns, data)
+            rec.write_raw(topic.replace("/sg171/", "/sg265/"), msgtype, time_ns, data)
+    with pytest.raises(DataFileError, match=r"several namespaces \(/sg171, /sg265\)"):
+        read_dive_bag(two)
+    assert_same_record(read_dive_bag(two, namespace="sg265")[0], DiveRecord(**{
+        k: getattr(record, k) for k in ("ensembles", "depths", "attitudes", "ttw",
+                                        "gps_fixes")}))  # (raw copies: no metadata)
+
+
 def test_wrong_namespace_finds_no_dive(written):
     with pytest.raises(DataFileError, match=r"dive7: bag does not hold a dive: .*depth"):
         read_dive_bag(written, namespace="sg999")

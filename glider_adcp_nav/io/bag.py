@@ -155,13 +155,14 @@ def recover_mcap(path) -> tuple[list[tuple[str, str, int, bytes]], bool]:
 
 def _raw_messages(path: Path, topics=None) -> tuple[list, dict, int]:
     """([(topic, msgtype, time ns, bytes)] in bag time order, custom metadata, recovered
-    count (0 = the bag was whole)). Only `topics` when given."""
+    count (0 = the bag was whole)). Only the topics for which `topics(name)` is true
+    when given."""
     try:
         reader = _open_reader(path)
         try:
             custom = dict(getattr(getattr(reader.storage, "metadata", None), "custom", None)
                           or {})
-            wanted = [c for c in reader.connections if topics is None or c.topic in topics]
+            wanted = [c for c in reader.connections if topics is None or topics(c.topic)]
             # rosbags reads *every* connection when given none: skip instead
             out = [(c.topic, c.msgtype, int(t), bytes(d))
                    for c, t, d in (_iter_messages(path, reader, wanted) if wanted else ())]
@@ -180,7 +181,7 @@ def _raw_messages(path: Path, topics=None) -> tuple[list, dict, int]:
                 from exc
         warnings.warn(f"{path}: truncated: {len(recovered)} recovered", TruncatedBagWarning,
                       stacklevel=3)
-        out = [m for m in recovered if topics is None or m[0] in topics]
+        out = [m for m in recovered if topics is None or topics(m[0])]
         out.sort(key=lambda m: m[2])
         return out, {}, len(recovered)
 
@@ -223,9 +224,14 @@ def bag_pressure_offset_pa(custom: dict) -> float:
     return STANDARD_ATMOSPHERE_PA
 
 
-def read_dive_bag(path, *, namespace: str = "", pressure_offset_pa: float | None = None,
+def read_dive_bag(path, *, namespace: str | None = None,
+                  pressure_offset_pa: float | None = None,
                   vectorised: bool = True) -> tuple[DiveRecord, Counter]:
     """Read the input topics of a bag into a DiveRecord.
+
+    `namespace`: the topics' namespace ("" the root, "sg171"); None (default): the one
+    the bag's input topics are under (a vehicle's recording, `namespace:=sg171`), the
+    root when it has them; a bag with the inputs of several namespaces is refused.
 
     `pressure_offset_pa`: surface pressure subtracted from the FluidPressure (None: from
     the bag, see the module docstring). Returns (record, rejected) where `rejected` counts
@@ -236,9 +242,16 @@ def read_dive_bag(path, *, namespace: str = "", pressure_offset_pa: float | None
     """
     path = Path(path)
     rejected: Counter = Counter()
+    if namespace is None:
+        messages, custom, recovered = _raw_messages(path, lambda t: _input_namespace(t)
+                                                    is not None)
+        namespace = _bag_namespace(path, {_input_namespace(m[0]) for m in messages})
+    else:
+        messages, custom, recovered = _raw_messages(
+            path, {topic_name(name, namespace) for name in INPUT_STREAMS}.__contains__)
     topics = {topic_name(name, namespace): name for name in INPUT_STREAMS}
+    messages = [m for m in messages if m[0] in topics]
     raw: dict[str, list[bytes]] = {s: [] for s in INPUT_STREAMS.values()}
-    messages, custom, recovered = _raw_messages(path, topics)
     if recovered:
         rejected["bag/truncated_recovered"] = recovered
     for topic, msgtype, _time_ns, data in messages:
@@ -273,6 +286,27 @@ def read_dive_bag(path, *, namespace: str = "", pressure_offset_pa: float | None
     for key, count in removed.items():
         rejected[key.replace("duplicate_", "") + "/duplicate"] += count
     return record, +rejected  # unary + drops zero counts
+
+
+def _input_namespace(topic: str) -> str | None:
+    """The namespace ("" the root) of `topic` when it is one of the input topics."""
+    for name in INPUT_STREAMS:
+        if topic == "/" + name:
+            return ""
+        if topic.endswith("/" + name):
+            return topic[:-len(name) - 1].strip("/")
+    return None
+
+
+def _bag_namespace(path, namespaces: set) -> str:
+    """The namespace of a bag's inputs: the root's when present, else the only one."""
+    if "" in namespaces or not namespaces:
+        return ""
+    if len(namespaces) > 1:
+        raise DataFileError(path, "holds the inputs of several namespaces ("
+                                  f"{', '.join('/' + n for n in sorted(namespaces))}): "
+                                  "one glider's recording per bag")
+    return next(iter(namespaces))
 
 
 def _decode_stream(stream: str, datas: list[bytes], rejected: Counter, vectorised: bool,
