@@ -157,8 +157,9 @@ class _NodeFeed:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import NavSatFix
 
+        from glider_adcp_nav.io.bag import bag_topic_types as bag_topics
         from glider_adcp_nav.io.bag import iter_bag_raw
-        from glider_adcp_nav.nodes.replay_node import bag_topics, message_class
+        from glider_adcp_nav.nodes.replay_node import message_class
         from msg_adapters.ros import qos_profile
 
         self.ros, self.namespace = ros, namespace

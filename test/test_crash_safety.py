@@ -104,6 +104,13 @@ def test_truncated_bag_without_metadata_is_accepted_by_load_and_process(source_b
     assert code == 0, capsys.readouterr()
     assert (tmp_path / "dive.nc").is_file()
     assert mcap.stat().st_size > 0
+    # replay takes its topics from the messages recovered (it refused the bag:
+    # "cannot open bag: File end magic is invalid")
+    from glider_adcp_nav.io.bag import bag_topic_types
+
+    with pytest.warns(TruncatedBagWarning):
+        topics = bag_topic_types(out)
+    assert topics == {t: m for t, m, _ns, _d in raw}
 
 
 def test_a_zero_byte_recording_is_a_clear_error(tmp_path):

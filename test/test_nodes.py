@@ -131,7 +131,8 @@ def _feed_in_lock_step(ros, bag, *consumers, limit=None, namespace=None, skip=()
     replay sharing this thread's executor); then wait until they have taken them all."""
     import rclpy
 
-    from glider_adcp_nav.nodes.replay_node import bag_topics, message_class, relative_topic
+    from glider_adcp_nav.io.bag import bag_topic_types as bag_topics
+    from glider_adcp_nav.nodes.replay_node import message_class, relative_topic
     from msg_adapters import ros as adapters
 
     INPUT_QOS = adapters.qos_profile("input")

@@ -206,6 +206,20 @@ def _iter_messages(path: Path, reader: Reader, connections=()):
         raise DataFileError(path, f"corrupt or truncated bag: {exc}") from exc
 
 
+def bag_topic_types(path) -> dict[str, str]:
+    """{topic: message type} of a bag: from its index (no messages read), or for a
+    recording cut short (no footer, no metadata) from the messages it recovers."""
+    path = Path(path)
+    try:
+        reader = _open_reader(path)
+    except DataFileError:
+        return {topic: msgtype for topic, msgtype, _t, _d in _raw_messages(path)[0]}
+    try:
+        return {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        reader.close()
+
+
 def iter_bag_raw(path) -> Iterator[tuple[str, str, int, bytes]]:
     """Every message of a bag as (topic, msgtype, bag time ns, CDR bytes), in bag time
     order, for raw replay (a truncated bag: its recovered messages)."""

@@ -76,18 +76,6 @@ def message_class(msgtype: str):
         raise DataFileError(msgtype, f"unknown message type {msgtype!r}") from exc
 
 
-def bag_topics(path) -> dict[str, str]:
-    """{topic: message type} of a rosbag2 directory (from its metadata, no messages read)."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.rosbag2.errors import ReaderError
-
-    try:
-        with Reader(path) as reader:
-            return {c.topic: c.msgtype for c in reader.connections}
-    except (ReaderError, OSError) as exc:
-        raise DataFileError(path, f"cannot open bag: {exc}") from exc
-
-
 def relative_topic(topic: str) -> str:
     return topic if topic in GLOBAL_TOPICS else topic.lstrip("/")
 
@@ -119,10 +107,10 @@ class ReplayNode(Node):
     def _open(self):
         from msg_adapters import ros
 
-        from ..io.bag import iter_bag_raw
+        from ..io.bag import bag_topic_types, iter_bag_raw
 
         wanted = set(self.config.topics)
-        topics = bag_topics(self.config.bag)
+        topics = bag_topic_types(self.config.bag)
         for topic, msgtype in topics.items():
             if wanted and topic not in wanted:
                 continue
