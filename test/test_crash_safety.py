@@ -159,3 +159,32 @@ def test_kill_9_of_the_recorder_node_mid_stream(tmp_path):
     with pytest.warns(TruncatedBagWarning, match=f"truncated: {sent} recovered"):
         raw = list(iter_bag_raw(out))
     assert len(raw) == sent and all(t == "/gps/fix" for t, *_ in raw)
+
+
+def test_a_recorder_that_cannot_write_says_so_and_counts_what_it_loses(ros, tmp_path):
+    """A full disk ended the recorder with an OSError traceback from its flush timer and
+    nothing in /diagnostics: now it stops writing, keeps what is on disk, counts the
+    messages lost and reports ERROR."""
+    from rclpy.parameter import Parameter
+
+    from glider_adcp_nav.nodes.recorder_node import RecorderNode
+    from msg_adapters import ros as adapters
+
+    node = ros.add(RecorderNode(context=ros.context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "bag"))]))
+    node._record("/odometry", "nav_msgs/msg/Odometry", b"\x00\x01\x00\x00")
+
+    def full(*_args):
+        raise OSError(28, "No space left on device")
+
+    node._recorder.write_raw = full
+    for _ in range(3):
+        node._record("/odometry", "nav_msgs/msg/Odometry", b"\x00\x01\x00\x00")
+    node._flush()  # the timer after the failure: no exception
+    assert node.counts == {"/odometry": 1} and node.lost == 3
+    got = []
+    node._diagnostics.publish = got.append
+    node.publish_diagnostics()
+    (status,) = adapters.diagnostics_from_msg(got[0])
+    assert status["level"] == 2 and "No space left on device" in status["message"]
+    assert "3 message(s) lost" in status["message"] and status["values"]["lost"] == "3"

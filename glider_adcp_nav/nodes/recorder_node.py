@@ -22,7 +22,7 @@ from msg_adapters import OUTPUT_TOPICS
 
 from ..config import ConfigBase, setting
 from .replay_node import message_class
-from .runtime import declare_config, spin_node
+from .runtime import declare_config, spin_node, topic_publisher
 
 #: What the recorder records by default: every output of the estimator and post-dive nodes.
 DEFAULT_TOPICS = OUTPUT_TOPICS
@@ -52,8 +52,13 @@ class RecorderNode(Node):
         super().__init__("recorder", **kwargs)
         self.config = declare_config(self, RecorderConfig)
         self.counts: dict[str, int] = {}
+        self.lost = 0  # messages received after the bag could no longer be written
+        self.failure: str | None = None  # why (a full disk, a vanished directory)
         self._recorder = None
         self._recorded_subs = {}
+        self._diagnostics = topic_publisher(self, "/diagnostics")
+        self.create_timer(1.0, self.publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         if not self.config.output:
             self.get_logger().info("no output parameter set: idle")
             return
@@ -75,7 +80,33 @@ class RecorderNode(Node):
 
     def _flush(self):
         if self._recorder is not None:
-            self._recorder.flush()
+            try:
+                self._recorder.flush()
+            except OSError as exc:
+                self._stop(exc)
+
+    def _stop(self, exc: OSError) -> None:
+        """The bag cannot be written any more: keep what is on disk (a reader recovers
+        it: docs/reliability.md), count what arrives from now on, say so (ERROR)."""
+        self.failure = f"recording stopped: {exc}"
+        self.get_logger().error(f"{self.failure}; {sum(self.counts.values())} messages "
+                                "written before, later ones are counted as lost")
+        recorder, self._recorder = self._recorder, None
+        try:
+            recorder.close()
+        except OSError:
+            pass  # (the footer cannot be written either: the bag reads as truncated)
+
+    def publish_diagnostics(self) -> None:
+        from msg_adapters import ros
+
+        level, message = (2, f"{self.failure}; {self.lost} message(s) lost") \
+            if self.failure else (0, "idle" if not self.config.output else "recording")
+        values = {f"recorded.{t}": n for t, n in sorted(self.counts.items())}
+        values["lost"] = self.lost
+        self._diagnostics.publish(ros.diagnostics_to_msg(
+            f"{self.get_fully_qualified_name()}: recorder", level, message, values, None,
+            hardware_id=self.get_namespace()))
 
     def _discover(self):
         types = dict(self.get_topic_names_and_types())
@@ -101,16 +132,28 @@ class RecorderNode(Node):
                 raw=True)
 
     def _record(self, topic: str, msgtype: str, data: bytes):
+        if self._recorder is None:
+            self.lost += 1
+            return
         stamp_ns = self.get_clock().now().nanoseconds
         if stamp_ns <= 0:  # use_sim_time before the first /clock: the wall clock instead
             stamp_ns = time.time_ns()
-        self._recorder.write_raw(topic, msgtype, stamp_ns, data)
+        try:
+            self._recorder.write_raw(topic, msgtype, stamp_ns, data)
+        except OSError as exc:
+            self.lost += 1
+            self._stop(exc)
+            return
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def close(self):
         if self._recorder is not None:
-            self._recorder.close()
-            self._recorder = None
+            recorder, self._recorder = self._recorder, None
+            try:
+                recorder.close()
+            except OSError as exc:
+                self.get_logger().error(f"bag {self.config.output} not closed: {exc}")
+                return
             total = sum(self.counts.values())
             self.get_logger().info(f"bag {self.config.output} closed: {total} messages")
 
