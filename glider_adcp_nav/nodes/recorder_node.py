@@ -94,8 +94,8 @@ class RecorderNode(Node):
         recorder, self._recorder = self._recorder, None
         try:
             recorder.close()
-        except OSError:
-            pass  # (the footer cannot be written either: the bag reads as truncated)
+        except Exception:  # noqa: BLE001 (the writer after a failed write: any error)
+            pass  # the footer cannot be written either: the bag reads as truncated
 
     def publish_diagnostics(self) -> None:
         from msg_adapters import ros
