@@ -62,6 +62,11 @@ class ConfigBase:
         return list(dataclasses.fields(cls))
 
     @classmethod
+    def names(cls) -> frozenset[str]:
+        """The settings' names (what a file or a parameter calls them)."""
+        return frozenset(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
     def describe(cls) -> list[tuple[str, Any, str, str]]:
         """(name, default, units, doc) for every field, for docs and ROS parameters."""
         return [(f.name, f.default, f.metadata.get("units", ""), f.metadata.get("doc", ""))

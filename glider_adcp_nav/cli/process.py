@@ -100,8 +100,6 @@ def load_config(method: str, path, shared_only: bool = False):
     without its section, only the top-level keys it has too (the state space of
     --consistency, whose file's top-level keys are inverse2's). Errors name --config,
     the file and the key."""
-    import dataclasses
-
     from ..config import read_yaml_mapping
     from ..errors import ConfigError, DataFileError
 
@@ -116,7 +114,7 @@ def load_config(method: str, path, shared_only: bool = False):
     try:
         data = read_yaml_mapping(path)
         if shared_only and section not in data:
-            names = {f.name for f in dataclasses.fields(cls)}
+            names = cls.names()
             return cls.from_mapping({k: v for k, v in data.items() if k in names})
         return cls.from_yaml(path, section, section_required=False)
     except ConfigError as exc:  # named by the file's key, not the class

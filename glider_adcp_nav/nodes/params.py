@@ -11,7 +11,6 @@ tests check the files are current.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import textwrap
@@ -102,7 +101,7 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
         raise DataFileError(path, f"no parameters addressed to the {node} node (expected "
                                   f"'/**:' or '/**/{node}:', as config/{node}.yaml)")
     others = {(p, n): Path(name).stem for name, (_t, secs) in files.items()
-              if name != f"{node}.yaml" for p, cls in secs for n in _names(cls)}
+              if name != f"{node}.yaml" for p, cls in secs for n in cls.names()}
     configs, notes = {}, []
     for prefix, cls in sections.items():
         section = merged.get(prefix.rstrip("."), {}) if prefix else merged
@@ -112,7 +111,7 @@ def node_configs_from_params(path, node: str) -> tuple[dict, list[str]]:
             raise DataFileError(path, f"{prefix}{nested[0]} is a section, but "
                                       f"{prefix.rstrip('.')} has none (a misplaced key?)")
         values = _values(section)
-        own = _names(cls)
+        own = cls.names()
         for k in sorted(k for k in values if k not in own and (prefix, k) in others):
             notes.append(f"{prefix}{k} is a parameter of the {others[prefix, k]} node")
         values = {k: v for k, v in values.items()
@@ -133,8 +132,8 @@ def unknown_parameter_names(names, other_configs=()) -> list[str]:
     the `other_configs` classes: the replay and recorder nodes', which import rclpy) and
     rclpy does not read itself: misspelt ones, which rcl passes on without a word."""
     known = {prefix + name for _t, sections in node_param_files().values()
-             for prefix, cls in sections for name in _names(cls)}
-    known.update(name for cls in other_configs for name in _names(cls))
+             for prefix, cls in sections for name in cls.names()}
+    known.update(name for cls in other_configs for name in cls.names())
     return sorted(n for n in names if n not in known and n not in ROS_PARAMETERS
                   and n.split(".", 1)[0] not in ROS_SECTIONS)
 
@@ -187,10 +186,6 @@ def _read_merged(path, node: str | None = None) -> dict:
         raise DataFileError(path, f"unknown section(s) {', '.join(map(repr, unknown))} "
                                   f"(known: {', '.join(sorted(known))})")
     return merged
-
-
-def _names(cls) -> set[str]:
-    return {f.name for f in dataclasses.fields(cls)}
 
 
 def _values(mapping: dict) -> dict:
