@@ -256,13 +256,10 @@ def read_dive_bag(path, *, namespace: str | None = None,
     """
     path = Path(path)
     rejected: Counter = Counter()
+    messages, custom, recovered = _raw_messages(
+        path, lambda topic: _input_namespace(topic) is not None)
     if namespace is None:
-        messages, custom, recovered = _raw_messages(path, lambda t: _input_namespace(t)
-                                                    is not None)
         namespace = _bag_namespace(path, {_input_namespace(m[0]) for m in messages})
-    else:
-        messages, custom, recovered = _raw_messages(
-            path, {topic_name(name, namespace) for name in INPUT_STREAMS}.__contains__)
     topics = {topic_name(name, namespace): name for name in INPUT_STREAMS}
     messages = [m for m in messages if m[0] in topics]
     raw: dict[str, list[bytes]] = {s: [] for s in INPUT_STREAMS.values()}
@@ -305,9 +302,7 @@ def read_dive_bag(path, *, namespace: str | None = None,
 def _input_namespace(topic: str) -> str | None:
     """The namespace ("" the root) of `topic` when it is one of the input topics."""
     for name in INPUT_STREAMS:
-        if topic == "/" + name:
-            return ""
-        if topic.endswith("/" + name):
+        if topic.endswith("/" + name):  # ("/adcp/ensemble" itself: the root, "")
             return topic[:-len(name) - 1].strip("/")
     return None
 
