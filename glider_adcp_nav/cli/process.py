@@ -350,15 +350,14 @@ def _products(inputs, out: Path, method: str) -> dict[Path, Path]:
     from .paths import refuse_repeated_inputs
 
     refuse_repeated_inputs(inputs)
-    products = {}
+    products, writer = {}, {}  # (input: product, product: input)
     for path in inputs:
         product = out / product_name(path, method)
-        clash = next((p for p, q in products.items() if q == product), None)
-        if clash is not None:
+        if product in writer:
             raise GliderAdcpNavError(
-                f"{clash} and {path} would both write {product}: process them into "
-                "separate --output directories")
-        products[path] = product
+                f"{writer[product]} and {path} would both write {product}: process them "
+                "into separate --output directories")
+        products[path], writer[product] = product, path
     return products
 
 
