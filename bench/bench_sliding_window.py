@@ -77,7 +77,6 @@ from glider_adcp_nav.estimators.statespace import (
     solve_state_space,
     state_space_system,
 )
-from glider_adcp_nav.geodesy import LocalTangentPlane
 from glider_adcp_nav.simulation import SCENARIO_NAMES, iter_mission, load_scenario, simulate_dive
 
 ADD = {"ensembles": "add_ensemble", "depths": "add_depth", "attitudes": "add_attitude",
@@ -169,34 +168,11 @@ def coverage(scenario_name: str, n: int, steady: bool, anomaly: bool):
           f"{np.mean(pos_rmse):8.1f}")
 
 
-def surfacing_z(estimate, fix) -> list[float] | None:
-    """East and north z-scores of the window's surfacing error against `fix`: the newest
-    state carried to the fix time (position + velocity dt, covariance propagated the
-    same way) plus the fix's own variance (module docstring, 5). None when the estimate
-    is missing or not anchored."""
-    if estimate is None or not estimate.state.position_anchored:
-        return None
-    state = estimate.state
-    dt = fix.time_s - state.time_s
-    plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
-    fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
-    pos = (state.east_m, state.north_m)
-    vel = (state.velocity_east_m_s, state.velocity_north_m_s)
-    c = state.covariance  # [east, north, v_east, v_north]
-    return [(pos[i] + vel[i] * dt - float(fix_en[i])) / math.sqrt(
-        c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
-        + fix.horizontal_std_m ** 2) for i in (0, 1)]
-
-
 def surfacing_z_scores(records, config: SlidingWindowConfig) -> np.ndarray:
-    """East and north z-scores of the window's surfacing error at each post-dive fix."""
-    z = []
-
-    def on_surfacing(k, estimate):
-        z.extend(surfacing_z(estimate, records[k].post_dive_fix) or [])
-
-    navigate_records(records, config, on_surfacing=on_surfacing)
-    return np.array(z)
+    """East and north z-scores of the window's surfacing error at each post-dive fix
+    (`mission.surfacing_z`)."""
+    return np.array([x for d in navigate_records(records, config)
+                     for x in d.get("surfacing_z") or ()])
 
 
 def surfacing_table(scenario_name: str, n: int):
@@ -247,8 +223,8 @@ def mission_records(n_dives: int, seeds=(1, 2)) -> dict:
 
 
 def navigate_mission(args):
-    """navigate_records of one (mission, candidate), each dive's summary with its
-    surfacing z-scores (module docstring, 5) added; kept in `cache` (a directory or
+    """navigate_records of one (mission, candidate) (each dive's summary has its
+    surfacing z-scores, module docstring 5); kept in `cache` (a directory or
     None) under the mission, candidate and dive count, so an interrupted run resumes."""
     import json
 
@@ -256,14 +232,7 @@ def navigate_mission(args):
     path = None if cache is None else Path(cache) / f"{key}.json"
     if path is not None and path.exists():
         return json.loads(path.read_text())
-    z = {}
-
-    def on_surfacing(k, estimate):
-        z[k] = surfacing_z(estimate, records[k].post_dive_fix)
-
-    out = navigate_records(records, SlidingWindowConfig(**changes), on_surfacing=on_surfacing)
-    for k, dive in enumerate(out):
-        dive["z"] = z.get(k)
+    out = navigate_records(records, SlidingWindowConfig(**changes))
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(out, default=float))
@@ -290,7 +259,7 @@ def _report(label: str, dives) -> None:
     later = _later(dives)
     best = min((summary[m]["median_m"] for m in METHODS[1:]
                 if summary[m]["median_m"] is not None), default=math.nan)
-    zs = np.array([x for d in later if d["z"] for x in d["z"]])
+    zs = np.array([x for d in later for x in d.get("surfacing_z") or ()])
     worst = max((d["surfacing_error_m"] / d["dr_previous_dac_error_m"] for d in later),
                 default=math.nan)
     print(f"  {label}: {summary['n_dives']} later dives, median (m) " + ", ".join(

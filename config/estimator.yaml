@@ -244,6 +244,13 @@
       # dive-to-dive change of the surface-layer velocity w (per component): added in
       # quadrature to the std of a w handed over by the post-dive solution [m/s]. Default: 0.1
       surface_layer_change_m_s: 0.1
+      # rate of the random walk of the current's level from one dive to the next that the
+      # reported uncertainty assumes until the mission's own post-dive profiles show a change
+      # (then their mean observed rate); only the part beyond prior_drift is added, to the
+      # reported covariance, never to the estimate: no row under water measures the level.
+      # Chosen by leave-one-mission-out cross validation of the surfacing log score; 0 = off
+      # (docs/method.md §6, "Reported uncertainty") [m/s/sqrt(h)]. Default: 0.04
+      level_change_prior_m_s_per_sqrt_h: 0.04
       # change model of the current's level from one dive to the next, applied to the
       # post-dive profile handed over (forecast.MODELS: persistence, smoothing, trend, tidal;
       # none = the profile as solved with the prior_drift age inflation; docs/method.md §6,

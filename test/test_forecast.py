@@ -142,3 +142,48 @@ def test_the_hand_over_carries_the_forecast_level_and_its_variance():
                                     time_s=t0 + 3 * HOUR, previous=handover)
     assert plain.level_variance_m2_s2 is None and plain.forecast is None
     assert np.allclose(plain.profile.velocity_east_m_s, 0.12)
+
+
+EPOCH_S = 1.7e9
+
+
+def _profile_at(time_h, level, depths=DEPTHS):
+    return CurrentProfile(time_s=EPOCH_S + time_h * HOUR, depth_m=depths,
+                          velocity_east_m_s=np.full(depths.size, level.real) + depths * 1e-4,
+                          velocity_north_m_s=np.full(depths.size, level.imag),
+                          std_east_m_s=np.full(depths.size, 0.01),
+                          std_north_m_s=np.full(depths.size, 0.01),
+                          observation_count=np.ones(depths.size, int), label="prior")
+
+
+def test_level_change_rate_is_half_the_squared_change_per_hour():
+    before, after = _profile_at(1.0, 0.1 + 0.0j), _profile_at(3.0, 0.2 + 0.1j)
+    # |change|^2 = 0.02 (m/s)^2 over 2 h, per component: 0.005 (m/s)^2 per h
+    assert forecast.level_change_rate(before, after) == pytest.approx(0.005)
+    # the level over the newest profile's bins: a deeper older profile is cut to them
+    deep = _profile_at(1.0, 0.1 + 0.0j, np.arange(0.0, 501.0, 5.0))
+    assert forecast.level_change_rate(deep, after) == pytest.approx(0.005)
+    assert forecast.level_change_rate(after, after) is None          # no time between
+    empty = _profile_at(0.0, complex(math.nan, math.nan))
+    assert forecast.level_change_rate(empty, after) is None
+
+
+def test_unestimated_level_covariance_is_that_of_a_random_walk_integrated():
+    """Quadrature of the walk's kernel: the level error d(s) has cov r (min(s1, s2) -
+    t_known); the position integrates it from the fix on."""
+    rate_h, age, since = 0.0036, 900.0, 2400.0
+    got = forecast.unestimated_level_covariance(rate_h, age, since)
+    r = rate_h / 3600.0
+    s = np.linspace(0.0, since, 2001)                 # time since the fix
+    kernel = r * (age + np.minimum.outer(s, s))
+    w = np.full(s.size, s[1] - s[0])
+    w[[0, -1]] /= 2
+    var_p = w @ kernel @ w
+    cov_pv = w @ kernel[:, -1]
+    var_v = kernel[-1, -1]
+    want = np.array([[var_p, cov_pv], [cov_pv, var_v]])
+    np.testing.assert_allclose(got[np.ix_([0, 2], [0, 2])], want, rtol=1e-5)
+    np.testing.assert_allclose(got[np.ix_([1, 3], [1, 3])], want, rtol=1e-5)
+    assert got[0, 1] == got[0, 3] == got[2, 3] == 0.0          # east and north independent
+    np.testing.assert_array_equal(got, got.T)
+    assert not forecast.unestimated_level_covariance(rate_h, 0.0, 0.0).any()

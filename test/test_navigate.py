@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from glider_adcp_nav.cli import main
-from glider_adcp_nav.estimators.mission import navigate_records
+from glider_adcp_nav.estimators.mission import mission_summary, navigate_records
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.io.bag import write_dive_bag
 from glider_adcp_nav.simulation import load_scenario, simulate_mission
@@ -147,6 +147,10 @@ MEASURED_REAL_SURFACING_M = {
     "sg265_downward": (436, 431, 125, 477),
     "sg171_upward": (226, 155, 176, 91),
 }
+#: ... and how many of their east and north errors the window's 95 % intervals hold
+#: (within 1.96 sigma; 4 / 5 / 5 of them before the level's change was in the
+#: reported covariance, docs/method.md §6 "Reported uncertainty").
+MEASURED_REAL_WITHIN_95 = {"sg171_ekamsat": 4, "sg265_downward": 6, "sg171_upward": 7}
 
 
 @pytest.mark.slow
@@ -159,11 +163,15 @@ def test_real_missions_surfacing_errors_do_not_grow(seaglider_data_dir, folder):
     from glider_adcp_nav.io.load import load_dives
 
     records = load_dives(sorted((seaglider_data_dir / folder).glob("p*.nc")))
-    later = [d["surfacing_error_m"] for d in navigate_records(records)[1:]]
+    dives = navigate_records(records)
+    later = [d["surfacing_error_m"] for d in dives[1:]]
     measured = MEASURED_REAL_SURFACING_M[folder]
     assert len(later) == len(measured)
     for k, (got, want) in enumerate(zip(later, measured), start=1):
         assert got < 1.25 * want + 20.0, (folder, k, got, want)
+    interval = mission_summary(dives)["window_interval"]
+    assert interval["components"] == 2 * len(measured)
+    assert interval["within_95"] >= MEASURED_REAL_WITHIN_95[folder], (folder, interval)
 
 
 def _combined(records):

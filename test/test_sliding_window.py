@@ -477,3 +477,48 @@ def test_predict_is_the_window_carried_by_its_own_model_and_changes_nothing(dive
     # Not the newest state's velocity carried (which holds that TTW): ~0.3 m/s x 300 s.
     dt = end.time_s - last.state.time_s
     assert last.state.east_m + last.state.velocity_east_m_s * dt - pred.state.east_m > 50.0
+
+
+def test_the_level_change_is_in_the_reported_covariance_not_in_the_estimate(dive):
+    """After a hand-over the reported covariance holds a random walk of the level
+    (forecast.unestimated_level_covariance) at the configured rate until two hand-overs
+    show one, then at the rate they show, less prior_drift's; the estimate does not move
+    and a checkpoint keeps it."""
+    from glider_adcp_nav.estimators import forecast
+    from glider_adcp_nav.estimators.prior import Handover
+
+    r = dive.record
+    depth = np.arange(0.0, 151.0, 5.0)
+    at = r.ensembles[30].time_s
+    first = _flat_prior(at - 1800.0, depth)
+    second = replace(first, time_s=at - 600.0,
+                     velocity_north_m_s=first.velocity_north_m_s + 0.06)
+    windows = {}
+    for sigma0 in (0.0, 0.05):
+        est, cfg = window(r, level_change_prior_m_s_per_sqrt_h=sigma0)
+        feed(est, r, until=at)
+        before = est.estimate().state.covariance
+        est.hand_over(Handover(first))
+        one = est.estimate()
+        est.hand_over(Handover(second))
+        windows[sigma0] = (est, cfg, before, one, est.estimate())
+    est, cfg, before, one, two = windows[0.05]
+    _e, _c, before_off, one_off, two_off = windows[0.0]
+    np.testing.assert_array_equal(before, before_off)        # no hand-over yet: nothing
+    t_fix = max(f.time_s for f in r.gps_fixes if f.time_s <= at)
+    drift2 = cfg.prior_drift_m_s_per_sqrt_h ** 2
+    for got, off, profile, rate in (
+            (one, one_off, first, 0.05 ** 2 - drift2),
+            (two, two_off, second, 0.5 * 0.06 ** 2 / (1200.0 / 3600.0) - drift2)):
+        s, s_off = got.state, off.state
+        assert (s.east_m, s.north_m, s.velocity_east_m_s) == \
+            (s_off.east_m, s_off.north_m, s_off.velocity_east_m_s)
+        want = forecast.unestimated_level_covariance(rate, t_fix - profile.time_s,
+                                                     s.time_s - t_fix)
+        assert want[0, 0] > 100.0                                # tens of metres
+        np.testing.assert_allclose(s.covariance - s_off.covariance, want, atol=1e-9)
+    restored = SlidingWindowEstimator.from_state_arrays(est.state_arrays())
+    np.testing.assert_array_equal(restored.estimate().state.covariance,
+                                  two.state.covariance)
+    with pytest.raises(ConfigError, match="level_change_prior"):
+        SlidingWindowConfig(level_change_prior_m_s_per_sqrt_h=math.nan)

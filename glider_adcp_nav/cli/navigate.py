@@ -130,4 +130,8 @@ def format_table(dives, summary) -> str:
     ratios = summary["window_median_ratio"]
     lines.append(f"{'':>4} {'window/baseline':<16}{'':>9}" + "".join(
         f"{'n/a':>9}" if ratios[m] is None else f"{ratios[m]:9.2f}" for m, _ in _COLUMNS[1:]))
+    interval = summary.get("window_interval")
+    if interval and interval["components"]:
+        lines.append(f"{'':>4} window's 95 % intervals hold {interval['within_95']} of "
+                     f"{interval['components']} errors (east and north, within 1.96 sigma)")
     return "\n".join(lines)

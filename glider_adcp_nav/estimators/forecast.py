@@ -8,6 +8,12 @@ smoothing, a damped local trend, or a tidal (M2 + K1) fit where the history span
 tidal cycle. The forecast's variance is learned causally from the same model's one-step
 errors on the earlier dives, shrunk towards the window's age inflation while few are
 known. Chosen by leave-one-mission-out cross validation: docs/method.md §6, "Forecast".
+
+The level's change during a dive is also what the window's reported uncertainty must
+hold, though no row under water measures it: `level_change_rate` is the random-walk
+rate one pair of successive post-dive profiles shows, `unestimated_level_covariance`
+what a walk of that rate adds to a state's covariance (docs/method.md §6, "Reported
+uncertainty").
 """
 
 from __future__ import annotations
@@ -177,3 +183,32 @@ def shifted_profile(profile: CurrentProfile, shift: complex) -> CurrentProfile:
                           profile.velocity_north_m_s + shift.imag,
                           profile.std_east_m_s, profile.std_north_m_s,
                           profile.observation_count, label=profile.label)
+
+
+def level_change_rate(previous: CurrentProfile, newest: CurrentProfile) -> float | None:
+    """The rate (per component, m^2/s^2 per hour) of a random walk of the level that the
+    change between two successive post-dive profiles shows: 0.5 |level change|^2 over the
+    hours between their stamps, both levels over the newest profile's bins (`levels`).
+    None without a level in either or without time between them."""
+    hours = (newest.time_s - previous.time_s) / 3600.0
+    if not hours > 0:
+        return None
+    _t, lv = levels((dive_profile(previous, previous.time_s),
+                     dive_profile(newest, newest.time_s)))
+    return 0.5 * abs(lv[1] - lv[0]) ** 2 / hours if lv.size == 2 else None
+
+
+def unestimated_level_covariance(rate_m2_s2_per_h: float, level_age_at_fix_s: float,
+                                 since_fix_s: float) -> np.ndarray:
+    """The covariance (4 x 4, [east, north, v_east, v_north], m and m/s) that a random walk
+    of the level at `rate_m2_s2_per_h` (per component), started when the level was last
+    known, adds to a state `since_fix_s` (T) after the last fix, that fix having come
+    `level_age_at_fix_s` (A) after the level was known. The over-ground velocity carries
+    the level's error d(s), the position its integral since the fix:
+    var p = r (A T^2 + T^3 / 3), cov(p, v) = r (A T + T^2 / 2), var v = r (A + T), r the
+    rate per second; east and north are independent."""
+    r = rate_m2_s2_per_h / 3600.0
+    a, t = max(level_age_at_fix_s, 0.0), max(since_fix_s, 0.0)
+    block = r * np.array([[a * t * t + t ** 3 / 3.0, a * t + t * t / 2.0],
+                          [a * t + t * t / 2.0, a + t]])
+    return np.kron(block, np.eye(2))

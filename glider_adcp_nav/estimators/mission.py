@@ -155,6 +155,25 @@ def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:
     return float(math.hypot(east, north))
 
 
+def surfacing_z(estimate, fix) -> list[float] | None:
+    """[east, north] z-scores of an estimate's error at `fix`: the state carried to the
+    fix time (position + velocity dt, covariance propagated the same way) minus the fix,
+    over the std of both (the state's and the fix's own). None without an anchored
+    estimate. Within 1.96: inside the 95 % interval."""
+    if estimate is None or not estimate.state.position_anchored:
+        return None
+    state = estimate.state
+    dt = fix.time_s - state.time_s
+    plane = LocalTangentPlane(state.datum_latitude_deg, state.datum_longitude_deg)
+    fix_en = plane.to_enu(fix.latitude_deg, fix.longitude_deg)
+    pos = (state.east_m, state.north_m)
+    vel = (state.velocity_east_m_s, state.velocity_north_m_s)
+    c = state.covariance  # [east, north, v_east, v_north]
+    return [float((pos[i] + vel[i] * dt - fix_en[i]) / math.sqrt(
+        c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
+        + fix.horizontal_std_m ** 2)) for i in (0, 1)]
+
+
 def track_error_at_fix_m(record: DiveRecord, track) -> float:
     """Distance between a dead-reckoned track at the post-dive fix time and that fix."""
     pre, post = record.pre_dive_fix, record.post_dive_fix
@@ -315,6 +334,7 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 # 95 % circle of a circular error is 2.45 of it
                 summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
                     estimate.state.covariance[:2, :2])))
+                summary["surfacing_z"] = surfacing_z(estimate, sample)
         if stream == "gps_fixes" and not estimator.position_anchored:
             # The datum follows the glider: the first fix, then each surfacing fix.
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
@@ -362,6 +382,9 @@ def mission_summary(summaries, later_only: bool = True) -> dict:
         values = np.array([s[ERROR_KEYS[m]] for s in rows], float)
         out[m] = {"median_m": float(np.median(values)) if rows else None,
                   "mean_m": float(np.mean(values)) if rows else None}
+    z = np.array([x for s in rows for x in s.get("surfacing_z") or ()])
+    out["window_interval"] = {"components": int(z.size),
+                              "within_95": int(np.sum(np.abs(z) <= 1.96))}
     window = out["window"]["median_m"]
     out["window_median_ratio"] = {
         m: (window / out[m]["median_m"] if rows and out[m]["median_m"] else None)

@@ -52,7 +52,7 @@ from ..types import (
     GpsFix,
     TtwSample,
 )
-from . import grids, information_form, window_state
+from . import forecast, grids, information_form, window_state
 from .least_squares import NormalEquations, solve_normal_equations
 from .state_space_model import (
     RowBlock,
@@ -133,6 +133,10 @@ class SlidingWindowEstimator:
     def reset(self) -> None:
         """Forget everything except the configuration (and a datum set by `set_datum`)."""
         self._clear_state()
+        # What the hand-overs showed of the level's change (`_level_walk_rate`): mission
+        # knowledge, kept through a restart of the state.
+        self._handover_profile: CurrentProfile | None = None
+        self._level_rates: deque[float] = deque(maxlen=forecast.MAX_HISTORY)
         self._gate.reset()
         self._last_good = None
 
@@ -324,6 +328,11 @@ class SlidingWindowEstimator:
             raise ValidationError("handover.profile", "expected a CurrentProfile")
         level_var = getattr(handover, "level_variance_m2_s2", None)
         self._priors.append(handover.profile)
+        if self._handover_profile is not None:
+            rate = forecast.level_change_rate(self._handover_profile, handover.profile)
+            if rate is not None:
+                self._level_rates.append(rate)
+        self._handover_profile = handover.profile
         if not self._started:
             self._pending_prior = handover.profile
             self._pending_scalars = scalars
@@ -510,6 +519,8 @@ class SlidingWindowEstimator:
         p, v = x[newest]
         b = x[newest[0] + 2] if ns == 3 else 0j
         cov = sol.covariance(newest)[np.ix_([0, 2, 1, 3], [0, 2, 1, 3])]   # [p_e, p_n, v_e, v_n]
+        t_new = self._slots[-1][1]
+        cov = cov + self._unestimated_level_covariance(t_new)
         profile_at = n_c + ns + np.arange(n_act)
         u_o = np.empty(nj, complex)
         u_o[:n_act] = x[profile_at]
@@ -521,7 +532,6 @@ class SlidingWindowEstimator:
             u_o[n_act:] = y_eta - col0 * np.conj(link) * u_o[n_act - 1]
         a = complex(sol.complex_cross[0])
         known = np.where((self._counts > 0) | self._prior_has, 1.0, np.nan)
-        t_new = self._slots[-1][1]
         z = self._depth_at(t_new)
         positions = np.concatenate([x[n_c:n_c + 1], x[0:n_c:ns]])
         try:  # the types validate the values: an absurd estimate is an error, not clipped
@@ -555,6 +565,26 @@ class SlidingWindowEstimator:
         return self._cache
 
     # --- internals ------------------------------------------------------------------------
+    def _unestimated_level_covariance(self, t: float):
+        """What the level's change since the last hand-over adds to the reported
+        covariance of the state at t (a consider term: the estimate does not move):
+        a random walk at the mean rate the mission's hand-overs showed
+        (`level_change_prior_m_s_per_sqrt_h`^2 before they show one), less the
+        prior_drift rate the prior's age inflation already carries. 0 before a
+        hand-over, before a fix anchored the position, or when off."""
+        cfg = self.config
+        if cfg.level_change_prior_m_s_per_sqrt_h == 0 or self._handover_profile is None \
+                or not self._anchored or not self._fix_times:
+            return 0.0
+        rate = float(np.mean(self._level_rates)) if self._level_rates \
+            else cfg.level_change_prior_m_s_per_sqrt_h ** 2
+        rate -= cfg.prior_drift_m_s_per_sqrt_h ** 2
+        if rate <= 0:
+            return 0.0
+        t_fix = self._fix_times[-1]
+        return forecast.unestimated_level_covariance(
+            rate, t_fix - self._handover_profile.time_s, t - t_fix)
+
     def _profile_tail(self):
         """(n_active, tail): the deep profile nodes below every informed one (no cell, no
         prior) are eliminated exactly before the dense solve, when they couple to the

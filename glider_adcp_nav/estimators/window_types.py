@@ -88,6 +88,15 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
              "in quadrature to the std of a w handed over by the post-dive solution",
         "m/s")
 
+    level_change_prior_m_s_per_sqrt_h: float = setting(
+        0.04, "rate of the random walk of the current's level from one dive to the next "
+              "that the reported uncertainty assumes until the mission's own post-dive "
+              "profiles show a change (then their mean observed rate); only the part "
+              "beyond prior_drift is added, to the reported covariance, never to the "
+              "estimate: no row under water measures the level. Chosen by "
+              "leave-one-mission-out cross validation of the surfacing log score; 0 = "
+              "off (docs/method.md §6, \"Reported uncertainty\")", "m/s/sqrt(h)")
+
     forecast_model: str = setting(
         "none", "change model of the current's level from one dive to the next, applied "
                 "to the post-dive profile handed over (forecast.MODELS: persistence, "
@@ -137,6 +146,9 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        self.check("level_change_prior_m_s_per_sqrt_h",
+                   0 <= self.level_change_prior_m_s_per_sqrt_h < math.inf,
+                   "must be finite and >= 0 (0 = off)")
         self.check_positive("ttw_scale_change_std", "surface_layer_change_m_s",
                             "post_dive_surface_layer_std_m_s")
         self.check("ttw_scale_per_leg", not self.ttw_scale_per_leg,
