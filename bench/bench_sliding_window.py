@@ -53,6 +53,12 @@ state-space solve time.
    the surface drift against the dive's submerged current (the real_like scenario is
    set to match the real missions on these; docs/method.md §12).
 
+8. With --intervals N [--jobs J] [--seeds S...] [--cache DIR]: the missions of 6 with
+   the level's change in the reported covariance at each rate of LEVEL_CHANGE_GRID
+   (`level_change_prior_m_s_per_sqrt_h`; the estimate does not depend on it): the
+   coverage and mean log score of the later dives' 95 % surfacing intervals, and the
+   leave-one-mission-out choice of the rate by that log score with its held-out figures.
+
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
 """
@@ -337,6 +343,59 @@ def missions_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
         _report(f"held out, {kind}", [d for n in names for d in held_out[n][1]])
 
 
+#: The rates of the level's change the reported covariance is tried with (--intervals).
+LEVEL_CHANGE_GRID = (0.0, 0.02, 0.03, 0.035, 0.04, 0.05, 0.06)
+
+
+def _log_score(dives) -> list[float]:
+    """Gaussian log density of each later dive's east and north surfacing errors under
+    the window's reported std (a proper score: it rewards calibrated and tight)."""
+    return [-math.log(sd) - 0.5 * z * z - 0.5 * math.log(2 * math.pi)
+            for d in _later(dives) if d.get("surfacing_z")
+            for z, sd in zip(d["surfacing_z"], d["surfacing_std_m"])]
+
+
+def intervals_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
+    """The level change in the reported covariance (`level_change_prior_m_s_per_sqrt_h`
+    over LEVEL_CHANGE_GRID; the estimate does not depend on it): per rate the coverage
+    and mean log score of the later dives' surfacing intervals, real and simulated;
+    then leave one mission out: each mission judged with the rate of the best mean
+    log score over all the other missions' dives."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    missions = mission_records(n_dives, seeds)
+    tasks = [(m, r) for r in LEVEL_CHANGE_GRID for m in missions]
+    key = lambda m, r: f"{m.replace('/', '_')}-level{r:g}-{n_dives}"  # noqa: E731
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        outs = pool.map(navigate_mission, [
+            (missions[m], {"level_change_prior_m_s_per_sqrt_h": r}, cache, key(m, r))
+            for m, r in tasks])
+        results = {}
+        for (m, r), out in zip(tasks, outs):
+            results.setdefault(r, {})[m] = out
+
+    def figures(per_mission: dict) -> str:
+        parts = []
+        for kind, real in (("real", True), ("simulated", False)):
+            dives = [d for n, ds in per_mission.items() if ("/" not in n) == real for d in ds]
+            zs = np.array([z for d in _later(dives) for z in d.get("surfacing_z") or ()])
+            parts.append(f"{kind} {skill.coverage(zs):.0%} of {zs.size}, log score "
+                         f"{np.mean(_log_score(dives)):.2f}")
+        return "; ".join(parts)
+
+    print("level change rate (m/s/sqrt(h)): 95 % interval coverage and mean log score "
+          "of the later dives")
+    for r in LEVEL_CHANGE_GRID:
+        print(f"  {r:5.3f}: {figures(results[r])}")
+    held_out = {}
+    for m in missions:
+        chosen = max(LEVEL_CHANGE_GRID, key=lambda r: np.mean(
+            [x for n, dives in results[r].items() if n != m for x in _log_score(dives)]))
+        held_out[m] = results[chosen][m]
+        print(f"  {m:18s} chose {chosen:g}")
+    print(f"  held out: {figures(held_out)}")
+
+
 def skill_table(n: int):
     """Per scenario (default currents, time-varying where the scenario says so): mean
     profile/position RMSE of the state-space solution and of the two dead-reckoning
@@ -376,6 +435,9 @@ def main():
                         help="simulation seeds of --missions (default 1 2)")
     parser.add_argument("--statistics", type=int, default=0, metavar="N",
                         help="mission statistics (real vs simulated) over N-dive missions")
+    parser.add_argument("--intervals", type=int, default=0, metavar="N",
+                        help="the level change in the reported covariance over N-dive "
+                             "missions, chosen by leave-one-mission-out log score")
     parser.add_argument("--cache", metavar="DIR",
                         help="keep --missions results here (a rerun reuses them)")
     args = parser.parse_args()
@@ -395,6 +457,9 @@ def main():
         return
     if args.statistics:
         mission_statistics(args.statistics, tuple(args.seeds))
+        return
+    if args.intervals:
+        intervals_table(args.intervals, args.jobs, tuple(args.seeds), args.cache)
         return
     if args.missions:
         missions_table(args.missions, args.jobs, tuple(args.seeds), args.cache)

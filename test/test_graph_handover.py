@@ -13,6 +13,9 @@ hand-over is applied at the fix, as offline, not after later samples.
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 
 from glider_adcp_nav.dive import STREAMS, DiveRecord
@@ -82,3 +85,7 @@ def test_the_graphs_surfacing_errors_follow_navigate(mission):
         print(f"dive {k}: surfacing error graph {graph:.4f} m, navigate "
               f"{navigate[k]['surfacing_error_m']:.4f} m")  # the figure (pytest -s)
         assert graph == pytest.approx(navigate[k]["surfacing_error_m"], abs=1e-3), k
+        # ... and so do their stds, which after a hand-over hold the level's change
+        # (the window learns it from the profiles handed over, either way)
+        std = math.sqrt(0.5 * np.trace(_state.covariance[:2, :2]))
+        assert std == pytest.approx(navigate[k]["window_std_m"], rel=1e-4), k

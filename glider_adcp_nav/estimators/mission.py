@@ -155,11 +155,11 @@ def fix_distance_m(latitude_deg, longitude_deg, fix) -> float:
     return float(math.hypot(east, north))
 
 
-def surfacing_z(estimate, fix) -> list[float] | None:
-    """[east, north] z-scores of an estimate's error at `fix`: the state carried to the
-    fix time (position + velocity dt, covariance propagated the same way) minus the fix,
-    over the std of both (the state's and the fix's own). None without an anchored
-    estimate. Within 1.96: inside the 95 % interval."""
+def surfacing_interval(estimate, fix) -> tuple[list[float], list[float]] | None:
+    """([east, north] z-scores, [east, north] stds in m) of an estimate's error at `fix`:
+    the state carried to the fix time (position + velocity dt, covariance propagated the
+    same way) minus the fix, over the std of both (the state's and the fix's own). None
+    without an anchored estimate. Within 1.96: inside the 95 % interval."""
     if estimate is None or not estimate.state.position_anchored:
         return None
     state = estimate.state
@@ -169,9 +169,9 @@ def surfacing_z(estimate, fix) -> list[float] | None:
     pos = (state.east_m, state.north_m)
     vel = (state.velocity_east_m_s, state.velocity_north_m_s)
     c = state.covariance  # [east, north, v_east, v_north]
-    return [float((pos[i] + vel[i] * dt - fix_en[i]) / math.sqrt(
-        c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
-        + fix.horizontal_std_m ** 2)) for i in (0, 1)]
+    std = [math.sqrt(c[i, i] + 2 * dt * c[i, i + 2] + dt * dt * c[i + 2, i + 2]
+                     + fix.horizontal_std_m ** 2) for i in (0, 1)]
+    return [float((pos[i] + vel[i] * dt - fix_en[i]) / std[i]) for i in (0, 1)], std
 
 
 def track_error_at_fix_m(record: DiveRecord, track) -> float:
@@ -334,7 +334,9 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 # 95 % circle of a circular error is 2.45 of it
                 summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
                     estimate.state.covariance[:2, :2])))
-                summary["surfacing_z"] = surfacing_z(estimate, sample)
+                interval = surfacing_interval(estimate, sample)
+                summary["surfacing_z"], summary["surfacing_std_m"] = \
+                    (None, None) if interval is None else interval
         if stream == "gps_fixes" and not estimator.position_anchored:
             # The datum follows the glider: the first fix, then each surfacing fix.
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
