@@ -125,20 +125,43 @@ def test_cli_errors_are_one_readable_line(tmp_path, capsys):
 
 @pytest.mark.parametrize("distance_km", [100.0, 1000.0])
 def test_the_datum_holds_over_a_mission(mission, summaries, distance_km):
-    """The same dives with the mission's start (the map datum) 0, 100 or 1000 km south:
-    each dive's surfacing error is the same within 1 m, because the window re-anchors
-    its datum at the first fix and at each surfacing fix (one flat plane at the start
-    made the second dive's error 4.6 m shorter at 1000 km, a few percent of a dive's
-    displacement)."""
+    """The window re-anchors its datum at the first fix and at each surfacing fix, so a
+    dive is always within a dive of its datum, where the tangent plane is exact. One
+    flat plane at a mission start 100 or 1000 km south (a datum fixed there, as the
+    node's datum_*_deg parameters fix it) puts each dive's surfacing error metres off at
+    1000 km (the plane stretches east by ~1.2 %): the following datum holds the errors
+    of the dive's own plane to 1 m."""
     result, _, _ = summaries
-    first = mission[0].record.gps_fixes[0]
+    records = [d.record for d in mission]
+    first = records[0].gps_fixes[0]
     south = first.latitude_deg - distance_km / 111.2
-    far = navigate_records([d.record for d in mission], CONFIG,
-                           datum=(south, first.longitude_deg))
-    for got, want in zip(far, result):
+    far = SlidingWindowConfig(max_depth_m=200.0, max_datum_distance_m=2e6)
+    fixed_far = navigate_records(records, far, datum=(south, first.longitude_deg))
+    own_plane = navigate_records(records, CONFIG,
+                                 datum=(first.latitude_deg, first.longitude_deg))
+    shift = [abs(f["surfacing_error_m"] - o["surfacing_error_m"])
+             for f, o in zip(fixed_far, own_plane)]
+    if distance_km == 1000.0:
+        assert max(shift) > 1.0     # what following the glider avoids
+    for got, want in zip(result, own_plane):
         assert got["surfacing_error_m"] == pytest.approx(want["surfacing_error_m"], abs=1.0)
 
 
+def test_a_fixed_datum_judges_the_fixes_as_the_node_does(mission, tmp_path, capsys):
+    """`navigate --params` with datum_*_deg keeps that datum (the estimator node does not
+    move a datum fixed by parameter): fixes farther than max_datum_distance_m from it
+    are rejected and counted, as on the vehicle."""
+    bag = tmp_path / "dive0"
+    write_dive_bag(mission[0].record, bag)
+    params = tmp_path / "far.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    datum_latitude_deg: 0.0\n"
+                      "    datum_longitude_deg: 0.0\n")
+    out = tmp_path / "far.json"
+    assert main(["navigate", str(bag), "--prior", "none", "--params", str(params),
+                 "--output", str(out)]) == 0
+    dive = json.loads(out.read_text())["dives"][0]
+    assert dive["rejected"].get("gps_fixes:far_from_datum", 0) >= 2, dive["rejected"]
+    assert dive["surfacing_error_m"] is None
 #: `navigate`'s window surfacing errors (m) on the shared real missions, dives 1.. (the
 #: later dives, with a previous dive to hand over from): bench/bench_sliding_window.py
 #: --missions 3 (docs/method.md section 12).

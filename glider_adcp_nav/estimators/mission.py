@@ -292,7 +292,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     smoother's settings
     (default: the window's model with the batch's own priors). `on_surfacing(dive_index,
     estimate)`: called with that WindowEstimate (at the fix time) at each end-of-dive fix.
-    `datum`: (latitude_deg, longitude_deg) of the map origin before the first fix.
+    `datum`: (latitude_deg, longitude_deg) of a fixed map origin (the node's datum_*_deg:
+    fixes too far from it are rejected), instead of one that follows the glider.
     """
     from .sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 
@@ -337,8 +338,9 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 interval = surfacing_interval(estimate, sample)
                 summary["surfacing_z"], summary["surfacing_std_m"] = \
                     (None, None) if interval is None else interval
-        if stream == "gps_fixes" and not estimator.position_anchored:
-            # The datum follows the glider: the first fix, then each surfacing fix.
+        if stream == "gps_fixes" and datum is None and not estimator.position_anchored:
+            # The datum follows the glider: the first fix, then each surfacing fix
+            # (a given datum stays, as the node's datum_*_deg parameters do).
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
         outcome = feed[stream](sample)
         if not outcome.accepted:
@@ -365,7 +367,7 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                         summary["forecast_level_change_m_s"] = abs(f.level - f.newest_level)
                         summary["forecast_level_std_m_s"] = math.sqrt(f.variance_m2_s2)
                     estimator.hand_over(handover)
-        if is_end:
+        if is_end and datum is None:
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
     for k, record in enumerate(records):
         summaries[k].update(baseline_errors(record, records[k - 1] if k else None))
