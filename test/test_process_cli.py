@@ -180,7 +180,7 @@ def test_load_dives_dispatch(bag_and_truth, tmp_path, sim):
     bag, truth = bag_and_truth
     (record,) = load_dives(bag)
     assert len(record.ensembles) == len(sim.record.ensembles)
-    with pytest.raises(DataFileError, match="truth files go to --truth"):
+    with pytest.raises(DataFileError, match="a simulator truth file"):
         load_dives(truth)
     other = tmp_path / "notes.txt"
     other.write_text("x")
@@ -200,6 +200,26 @@ def test_process_a_real_seaglider_dive(seaglider_data_dir, tmp_path):
         assert ds.status in ("ok", "no_post_dive_fix")
         assert np.isfinite(ds["u"][:]).any()
         assert np.isfinite(ds["latitude"][:]).all()
+    # A renamed dive file is judged by its contents; a product is not a dive, and one
+    # written into the mission folder is not read back as one.
+    import shutil
+
+    from glider_adcp_nav.io.load import expand_inputs
+
+    renamed = tmp_path / "sg265 dive 1.nc"
+    shutil.copy(path, renamed)
+    (again,) = load_dives(renamed)
+    assert len(again.ensembles) == len(record.ensembles)
+    with pytest.raises(DataFileError, match="a glider_adcp_nav product"):
+        load_dives(out)
+    folder = tmp_path / "mission"
+    folder.mkdir()
+    shutil.copy(path, folder / path.name)
+    shutil.copy(out, folder / f"{path.stem}_inverse2.nc")
+    assert expand_inputs(folder) == [folder / path.name]
+    (tmp_path / "cut.nc").write_bytes(path.read_bytes()[:4000])
+    with pytest.raises(DataFileError, match="cannot be read as netCDF"):
+        load_dives(tmp_path / "cut.nc")
 
 
 def test_the_product_holds_both_dacs(bag_and_truth, sim, tmp_path):

@@ -18,6 +18,7 @@ Seaglider dive inherits its glider's orientation from the other dives read with 
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -85,8 +86,14 @@ def is_bag_dir(path) -> bool:
                               or len(list(path.glob("*.mcap"))) == 1)
 
 
+#: A basestation's per-dive file: p, the glider's three digits, the dive's four.
+SEAGLIDER_NAME = re.compile(r"p\d{7}\.nc")
+
+
 def dive_kind(path) -> str:
-    """"bag" or "seaglider" for a path, or DataFileError saying what it is not."""
+    """"bag" or "seaglider" for a path, or DataFileError saying what it is not. A .nc
+    file not named like a basestation dive file is judged by its contents (a renamed
+    dive file is still one; a product or truth file is not a dive)."""
     path = Path(path)
     if not path.exists():
         raise DataFileError(path, "no such file or directory")
@@ -94,25 +101,51 @@ def dive_kind(path) -> str:
         return "bag"
     if path.is_file() and path.suffix == ".mcap":
         return "bag"
-    if path.is_file() and path.suffix == ".nc" and path.name.startswith("p"):
-        return "seaglider"
     if path.is_file() and path.suffix == ".nc":
-        raise DataFileError(path, "a netCDF file that is not a Seaglider dive file "
-                                  "(p<glider><dive>.nc); truth files go to --truth")
+        if SEAGLIDER_NAME.fullmatch(path.name) or _netcdf_kind(path) == "seaglider":
+            return "seaglider"
+        raise DataFileError(path, {
+            "product": "a glider_adcp_nav product (written by process), not a dive input",
+            "truth": "a simulator truth file, not a dive input (process takes it with "
+                     "--truth)",
+        }.get(_netcdf_kind(path), "a netCDF file that is not a Seaglider dive file (it "
+                                  "has no log_gps_time)"))
     raise DataFileError(path, "not a dive input: expected a rosbag2 directory, an .mcap "
                               "file or a Seaglider p*.nc file")
 
 
+def _netcdf_kind(path: Path) -> str:
+    """"seaglider", "product", "truth" or "other", from a .nc file's variables and
+    attributes; DataFileError when it does not open as netCDF."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path) as ds:
+            if "log_gps_time" in ds.variables:
+                return "seaglider"
+            if str(getattr(ds, "software_version", "")).startswith("glider_adcp_nav"):
+                return "product"
+            if str(getattr(ds, "title", "")).startswith("Ground truth"):
+                return "truth"
+            return "other"
+    except OSError as exc:
+        raise DataFileError(path, f"cannot be read as netCDF (corrupt or cut short?): "
+                                  f"{exc}") from exc
+
+
 def expand_inputs(paths) -> list[Path]:
-    """The dive inputs named by `paths`: a mission directory becomes its ``p*.nc``
-    files, or else its bags (sub-directories with ``metadata.yaml``, ``*.mcap``), in
-    name order. Raises DataFileError for a path that holds no dive."""
+    """The dive inputs named by `paths`: a mission directory becomes its basestation
+    files (``p`` + 7 digits ``.nc``: `SEAGLIDER_NAME`), or else its bags (sub-directories
+    with ``metadata.yaml``, ``*.mcap``), in name order. Raises DataFileError for a path
+    that holds no dive."""
     if isinstance(paths, (str, Path)):
         paths = [paths]
     out = []
     for given in map(Path, paths):
         if given.is_dir() and not is_bag_dir(given):
-            files = sorted(given.glob("p*.nc"))
+            # the basestation's dive files only: products written beside them
+            # (p1710100_inverse2.nc, mission_*.nc) are not dives
+            files = sorted(f for f in given.glob("p*.nc") if SEAGLIDER_NAME.fullmatch(f.name))
             if not files:
                 files = sorted(p for p in given.iterdir()
                                if is_bag_dir(p) or (p.is_file() and p.suffix == ".mcap"))
