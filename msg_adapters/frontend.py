@@ -30,7 +30,6 @@ BUILDERS = {
     "datum_to_navsatfix": navigation.datum_to_navsatfix,
     "track_to_path": navigation.track_to_path,
     "profile_markers": visual.profile_markers,
-    "track_markers": visual.track_markers,
     "diagnostics_to_msg": visual.diagnostics_to_msg,
 }
 

@@ -9,8 +9,6 @@ Markers, all in ``map`` (x east, y north, z = -depth, metres):
   estimate sends DELETE for the id, so a stale one never lingers. Colour per label. One
   marker, not an ARROW per bin: at a 200x replay 81 arrows per update were most of the
   estimator node's CPU (building and serialising ~80 Marker messages).
-- `track_markers`: namespace ``track``: id 0 a LINE_STRIP of the track, id 1 a SPHERE
-  at its last position.
 
 Diagnostics: one DiagnosticStatus per message, values as KeyValue strings (ints as
 digits, floats with 9 significant digits, bools true/false); keys in docs/topics.md.
@@ -26,20 +24,19 @@ from glider_adcp_nav.types import CurrentProfile
 
 from .convert import adapts, expect_type, header, stamp_from_time_s
 from .errors import MessageAdapterError
-from .navigation import _point, track_positions_in_map
+from .navigation import _point
 from .topics import MAP_FRAME
 
 MARKER = "visualization_msgs/msg/Marker"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
-SPHERE, LINE_STRIP, LINE_LIST = 2, 4, 5
+LINE_LIST = 5
 ADD, DELETE = 0, 2
 LEVELS = {"OK": 0, "WARN": 1, "ERROR": 2, "STALE": 3}
 #: RGBA per profile label.
 LABEL_COLOURS = {"descent": (0.2, 0.4, 1.0, 1.0), "ascent": (1.0, 0.3, 0.2, 1.0),
                  "combined": (0.2, 0.8, 0.3, 1.0), "window": (1.0, 0.85, 0.1, 1.0),
                  "prior": (0.6, 0.6, 0.6, 0.8)}
-TRACK_COLOUR = (1.0, 1.0, 1.0, 1.0)
 
 
 def _colour(kit, rgba):
@@ -86,32 +83,6 @@ def profile_markers(kit, profile: CurrentProfile, state=None, *, frame_id: str =
                      scale=_scale(kit, (arrow_width_m, 0.0, 0.0)),
                      colour=_colour(kit, LABEL_COLOURS[profile.label]))
     return kit.make(MARKER_ARRAY, markers=[sticks])
-
-
-def track_markers(kit, track, datum_latitude_deg: float = math.nan,
-                  datum_longitude_deg: float = math.nan, *,
-                  map_datum_deg: tuple[float, float] | None = None,
-                  frame_id: str = MAP_FRAME, line_width_m: float = 5.0):
-    """MarkerArray of a track line and its last position (see module docstring)."""
-    east, north = track_positions_in_map(track, datum_latitude_deg, datum_longitude_deg,
-                                         map_datum_deg)
-    t = np.asarray(track.time_s, float)
-    depth = np.asarray(track.glider_depth_m, float)
-    keep = np.isfinite(t) & np.isfinite(east) & np.isfinite(north) & np.isfinite(depth)
-    if not keep.any():
-        raise MessageAdapterError("track has no finite position", reason="empty",
-                                  msgtype=MARKER_ARRAY)
-    idx = np.flatnonzero(keep)
-    hdr = header(kit, float(t[idx[-1]]), frame_id)
-    points = kit.points(east[idx].tolist(), north[idx].tolist(), (-depth[idx]).tolist())
-    colour = _colour(kit, TRACK_COLOUR)
-    line = _marker(kit, hdr, "track", 0, LINE_STRIP, ADD, colour=colour, points=points,
-                   scale=_scale(kit, (line_width_m, 0.0, 0.0)), pose=_pose(kit))
-    last = idx[-1]
-    head = _marker(kit, hdr, "track", 1, SPHERE, ADD, colour=colour,
-                   pose=_pose(kit, (east[last], north[last], -depth[last])),
-                   scale=_scale(kit, (3 * line_width_m,) * 3))
-    return kit.make(MARKER_ARRAY, markers=[line, head])
 
 
 # --- diagnostics -------------------------------------------------------------------------

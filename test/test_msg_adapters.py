@@ -316,12 +316,11 @@ def _output_messages(m):
     return {"profile_cloud": m.profile_to_cloud(p), "table": m.profile_to_table(p),
             "odometry": m.state_to_odometry(s), "fix": m.state_to_navsatfix(s),
             "path": m.track_to_path(track), "profile_markers": m.profile_markers(p, s),
-            "track_markers": m.track_markers(track),
             "diagnostics": m.diagnostics_to_msg("n", 1, "warn", {"a": 1.5}, T0)}
 
 
 @pytest.mark.parametrize("name", ["profile_cloud", "table", "odometry", "fix", "path",
-                                  "profile_markers", "track_markers", "diagnostics"])
+                                  "profile_markers", "diagnostics"])
 def test_outputs_serialize_and_interoperate(name):
     """Every output publishes (rclpy CDR) and records (rosbags CDR); each side's bytes
     decode on the other into the same message (compared decoded, not byte-wise:
@@ -544,7 +543,7 @@ def tracks(draw):
 @FRONT_ENDS
 @PROPERTY
 @given(track=tracks())
-def test_path_and_track_markers_properties(m, track):
+def test_path_properties(m, track):
     keep = np.flatnonzero(np.isfinite(track.east_m) & np.isfinite(track.north_m))
     if keep.size == 0:
         with raises("empty", "no sample with finite time and position"):
@@ -558,10 +557,6 @@ def test_path_and_track_markers_properties(m, track):
         assert m.time_s_from_stamp(pose.header.stamp) == track.time_s[i]
         q = pose.pose.orientation
         assert math.isclose(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w, 1.0, rel_tol=1e-12)
-    line, head = m.track_markers(track).markers
-    assert len(line.points) == keep.size
-    assert (head.pose.position.x, head.pose.position.y) == \
-        (track.east_m[keep[-1]], track.north_m[keep[-1]])
 
 
 @pytest.mark.slow
@@ -593,10 +588,6 @@ def test_markers(m):
         [(100, 200, -5), (110, 200, -5), (100, 200, -15), (100, 190, -15)])  # NaN bin left out
     empty = CurrentProfile(T0, [5.0], [np.nan], [np.nan], [0.01], [0.01], [0], "descent")
     assert m.profile_markers(empty).markers[0].action == 2  # DELETE: no stale plot
-    tm = m.track_markers(make_track())
-    assert [mk.type for mk in tm.markers] == [4, 2]
-    assert len(tm.markers[0].points) == 6
-    assert tm.markers[1].pose.position.x == 500.0
     with pytest.raises(MessageAdapterError, match="arrow scale"):
         m.profile_markers(p, arrow_scale_s=0.0)
 
