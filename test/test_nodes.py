@@ -97,6 +97,28 @@ def test_replay_node_idles_without_a_bag_and_rejects_bad_parameters(ros, tmp_pat
             bag=str(tmp_path / "nowhere")))
 
 
+def test_replay_topics_are_named_as_recorded_relative_or_namespaced(ros, short_bag):
+    """`replay --topics` takes a topic as the bag names it, relative, or as it is
+    published under the node's namespace; a name that matches none is an error listing
+    the bag's topics (it used to replay nothing and exit 0)."""
+    from glider_adcp_nav.errors import DataFileError
+    from glider_adcp_nav.nodes.replay_node import ReplayNode, chosen_topics
+
+    bag_topics = {"/gps/fix": "sensor_msgs/msg/NavSatFix", "/diagnostics": "x",
+                  "/adcp/ensemble": "sensor_msgs/msg/PointCloud2"}
+    assert chosen_topics((), bag_topics) is None
+    for names in (["/gps/fix"], ["gps/fix"], ["/sg171/gps/fix"]):
+        assert chosen_topics(names, bag_topics, "/sg171") == {"/gps/fix"}
+    assert chosen_topics(["/diagnostics"], bag_topics, "/sg171") == {"/diagnostics"}
+    with pytest.raises(DataFileError, match=r"/nosuch.*its topics: /adcp/ensemble"):
+        chosen_topics(["/nosuch"], bag_topics, "/sg171")
+    with pytest.raises(DataFileError, match="/sg172/gps/fix"):
+        chosen_topics(["/sg172/gps/fix"], bag_topics, "/sg171")
+    with pytest.raises(DataFileError, match="not a topic of the bag"):
+        ReplayNode(context=ros.context, parameter_overrides=_params(
+            bag=str(short_bag), topics=["gps/fixx"]))
+
+
 # --- post-dive node -------------------------------------------------------------------------
 
 class Listener:

@@ -16,7 +16,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rate", type=float, default=1.0,
                         help="multiple of real time (default 1; 0 = as fast as possible)")
     parser.add_argument("--clock", action="store_true", help="also publish /clock")
-    parser.add_argument("--topics", nargs="+", default=None, help="replay only these topics")
+    parser.add_argument("--topics", nargs="+", default=None,
+                        help="replay only these topics (as recorded, relative, or under "
+                             "--namespace; an unknown one is an error)")
     parser.add_argument("--wait-for-subscribers", type=float, default=10.0, metavar="S",
                         help="wait up to S seconds for a subscriber on every topic")
     parser.add_argument("--min-subscribers", type=int, default=1, metavar="N",

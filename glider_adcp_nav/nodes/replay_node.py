@@ -45,7 +45,9 @@ class ReplayConfig(ConfigBase):
                "seconds) and long queues slow the estimator down (2000/s: ~105x)", "1/s",
         minimum=0.0)
     clock: bool = setting(False, "publish /clock with the bag time (for use_sim_time)")
-    topics: tuple = setting((), "topics to replay (as named in the bag); empty = all")
+    topics: tuple = setting((), "topics to replay (as named in the bag, relative, or under "
+                                "the node namespace; one the bag lacks is an error); "
+                                "empty = all")
     wait_for_subscribers_s: float = setting(
         10.0, "before starting, wait up to this long until every replayed topic has a "
               "subscriber (0 = start at once)", "s", minimum=0.0)
@@ -80,6 +82,27 @@ def relative_topic(topic: str) -> str:
     return topic if topic in GLOBAL_TOPICS else topic.lstrip("/")
 
 
+def chosen_topics(names, bag_topics, namespace: str = "/") -> set | None:
+    """The bag topics `names` select (None: all when `names` is empty). A name matches
+    a bag topic as recorded (``/gps/fix``), relative (``gps/fix``) or as it is published
+    under the node's namespace (``/sg171/gps/fix``); a name matching none is an error
+    that lists the bag's topics (replaying nothing would look like success)."""
+    if not names:
+        return None
+    prefix = namespace.rstrip("/") + "/"
+    by_name = {}
+    for topic in bag_topics:
+        published = relative_topic(topic)
+        for alias in (topic, published, published if published.startswith("/")
+                      else prefix + published):
+            by_name[alias] = topic
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise DataFileError(", ".join(unknown), "not a topic of the bag; its topics: "
+                                                + ", ".join(sorted(bag_topics)))
+    return {by_name[n] for n in names}
+
+
 class ReplayNode(Node):
     """Publishes a bag's messages raw with their recorded timing."""
 
@@ -109,10 +132,10 @@ class ReplayNode(Node):
 
         from ..io.bag import bag_topic_types, iter_bag_raw
 
-        wanted = set(self.config.topics)
         topics = bag_topic_types(self.config.bag)
+        wanted = chosen_topics(self.config.topics, topics, self.get_namespace())
         for topic, msgtype in topics.items():
-            if wanted and topic not in wanted:
+            if wanted is not None and topic not in wanted:
                 continue
             # What our input publishers offer (reliable keep-all): a reliable
             # subscriber loses nothing of a flood, a best-effort one still connects.
