@@ -143,11 +143,15 @@ def test_a_product_made_with_other_settings_is_not_taken_as_done(mission, tmp_pa
     before = product.stat().st_mtime_ns
     config = tmp_path / "bins.yaml"
     config.write_text("depth_bin_m: 2.0\n")
+    summary = (out / "mission_inverse2.csv").read_text()
     assert main(["process", str(mission), "--output", str(out), "-q", "--config",
                  str(config)]) == 1
     err = capsys.readouterr().err
     assert "exists, made with other settings (estimator.depth_bin_m); use --overwrite" in err
-    assert f"no dive done: {out / 'mission_inverse2.nc'} is left as an earlier run" in err
+    assert (f"no dive done: {out / 'mission_inverse2.nc'} and "
+            f"{out / 'mission_inverse2.csv'} are left as an earlier run") in err
+    # the summary beside the mission file is still the one that describes it
+    assert (out / "mission_inverse2.csv").read_text() == summary
     # the Seaglider reader's options do not apply to a bag: still done, also for a product
     # that recorded them (made before bags were told apart)
     assert main(["process", str(mission), "--output", str(out), "-q",

@@ -316,7 +316,12 @@ def _run_mission(args, options, config, history) -> int:
     done = [r for r in rows if r not in failed]   # in the mission file
     no_profile = [r for r in done if _has_no_profile(r)]
     mission, csv_path = out / f"mission_{args.method}.nc", out / f"mission_{args.method}.csv"
-    _write_csv(rows, csv_path)
+    # With no dive done an earlier run's mission file and summary stay together (a
+    # summary of this run's failures beside it would contradict it); the failures are
+    # reported below either way.
+    keep_earlier = not done and mission.exists()
+    if not keep_earlier:
+        _write_csv(rows, csv_path)
     if done:
         from ..io.products import write_mission_netcdf
 
@@ -326,9 +331,9 @@ def _run_mission(args, options, config, history) -> int:
             from ..plotting import plot_mission_section
 
             plot_mission_section(mission, out / f"mission_{args.method}.png")
-    elif mission.exists():  # not this run's: say so rather than leave it unexplained
-        print(f"glider-adcp-nav process: warning: no dive done: {mission} is left as an "
-              "earlier run wrote it", file=sys.stderr)
+    elif keep_earlier:  # not this run's: say so rather than leave it unexplained
+        print(f"glider-adcp-nav process: warning: no dive done: {mission} and {csv_path} "
+              "are left as an earlier run wrote them", file=sys.stderr)
     if not args.quiet:
         print(format_table(rows))
     for row in failed:
@@ -336,8 +341,9 @@ def _run_mission(args, options, config, history) -> int:
     for row in no_profile:
         print(f"glider-adcp-nav process: {_no_profile_note(row)}", file=sys.stderr)
     without = f", {len(no_profile)} without a profile" if no_profile else ""
+    wrote = [str(csv_path)] * (not keep_earlier) + [str(mission)] * bool(done)
     print(f"{len(done) - len(no_profile)} of {len(rows)} dives done{without}, "
-          f"{len(failed)} failed; wrote {csv_path}" + (f" and {mission}" if done else ""))
+          f"{len(failed)} failed" + (f"; wrote {' and '.join(wrote)}" if wrote else ""))
     return 1 if failed or no_profile else 0
 
 
