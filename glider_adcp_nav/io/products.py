@@ -114,7 +114,8 @@ def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
         plat = np.interp(ptime, track.time_s, lat) if track.time_s.size else ptime * np.nan
         plon = np.interp(ptime, track.time_s, lon) if track.time_s.size else ptime * np.nan
         _profile_coordinates(ds, ("profile",), ptime, plat, plon,
-                             "time of the newest ensemble used by the profile")
+                             "time of the newest ensemble used by the profile (one "
+                             "without any: the dive's newest ensemble)")
         for name, attr, std_name, long_name in _PROFILE_VARS:
             var = ds.createVariable(name, "f8", ("profile", "depth"), fill_value=_FILL)
             var.units, var.long_name = "m s-1", long_name
@@ -491,7 +492,8 @@ def write_mission_netcdf(products, path, *, history: str = "") -> int:
         _profile_coordinates(ds, ("profile",), np.array(per_profile["profile_time"]),
                              np.array(per_profile["profile_latitude"]),
                              np.array(per_profile["profile_longitude"]),
-                             "time of the newest ensemble used by the profile")
+                             "time of the newest ensemble used by the profile (one "
+                             "without any: the dive's newest ensemble)")
         for name, _attr, std_name, long_name in _PROFILE_VARS:
             var = ds.createVariable(name, "f8", ("profile", "depth"), fill_value=_FILL)
             var.units, var.standard_name, var.long_name = "m s-1", std_name, long_name
