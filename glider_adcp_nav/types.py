@@ -308,7 +308,9 @@ class CurrentProfile:
         velocity_east_m_s, velocity_north_m_s: (n,) ocean velocity over ground, m/s;
             NaN for bins the data do not constrain.
         std_east_m_s, std_north_m_s: (n,) one-sigma uncertainty, m/s; NaN with the velocity.
-        observation_count: (n,) number of ADCP cell observations that informed each bin.
+        observation_count: (n,) number of ADCP cell observations that informed each bin
+            (the inverse: the cells nearest the bin; the state space and the window: a
+            cell counts for both bins it is interpolated between).
         label: one of PROFILE_LABELS ("descent", "ascent", "combined", "window", "prior").
     """
 

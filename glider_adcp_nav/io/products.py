@@ -125,7 +125,10 @@ def write_solution_netcdf(solution: DiveSolution, path, *, source: str = "",
                 var.ancillary_variables = f"{name}_std observation_count"
             var[:] = np.vstack([getattr(p, attr) for p in profiles])
         var = ds.createVariable("observation_count", "i4", ("profile", "depth"))
-        var.long_name = "ADCP cell observations nearest to the node"
+        var.long_name = ("ADCP cell observations nearest to the node"
+                         if solution.method.startswith("inverse") else
+                         "ADCP cell observations interpolated onto the node (a cell "
+                         "counts for both nodes around it)")
         var.units = "1"
         var.coordinates = _PROFILE_COORDINATES
         var[:] = np.vstack([p.observation_count for p in profiles])
