@@ -88,7 +88,8 @@ def profile_rms_difference(a: DiveSolution, b: DiveSolution) -> tuple[float, int
 def consistency(inverse2: DiveSolution, statespace: DiveSolution,
                 submerged_interval_s) -> dict[str, float]:
     """The summary keys of the check (module docstring): profile RMS and DAC difference
-    (m/s), the bins compared and each estimator's DAC east/north (m/s)."""
+    (m/s), the bins compared and each estimator's own DAC east/north (m/s; named
+    estimated_dac_* as in the product: `dac_*` there is GPS minus flight model)."""
     rms, n = profile_rms_difference(inverse2, statespace)
     dac_i = dive_averaged_current(inverse2, submerged_interval_s)
     dac_s = dive_averaged_current(statespace, submerged_interval_s)
@@ -96,7 +97,9 @@ def consistency(inverse2: DiveSolution, statespace: DiveSolution,
         "consistency_profile_rms_m_s": rms,
         "consistency_dac_difference_m_s": float(abs(dac_i - dac_s)),
         "consistency_bins_compared": float(n),
-        "dac_east_m_s_inverse2": dac_i.real, "dac_north_m_s_inverse2": dac_i.imag,
-        "dac_east_m_s_statespace": dac_s.real, "dac_north_m_s_statespace": dac_s.imag,
+        "estimated_dac_east_m_s_inverse2": dac_i.real,
+        "estimated_dac_north_m_s_inverse2": dac_i.imag,
+        "estimated_dac_east_m_s_statespace": dac_s.real,
+        "estimated_dac_north_m_s_statespace": dac_s.imag,
     }
 
