@@ -234,9 +234,14 @@ def _process_input(job: DiveJob, row: dict) -> None:
         row.update(status="split", _dives=[_process_part(job, part, k, len(dives))
                                            for k, part in enumerate(dives)])
     else:
-        raise DataFileError(job.input, f"holds {len(dives)} dives (a recording or a "
-                                       "combined bag): process it with --output DIR for "
-                                       "a product per dive")
+        raise SeveralDives(job.input, f"holds {len(dives)} dives (a recording or a "
+                                      "combined bag): process it with --output DIR for "
+                                      "a product per dive")
+
+
+class SeveralDives(DataFileError):
+    """An input of several dives given one product file: a usage error (status
+    ``several_dives``; `process` exits 2), found only once the input is read."""
 
 
 def _worked_row(row: dict, work) -> dict:
@@ -251,6 +256,8 @@ def _worked_row(row: dict, work) -> dict:
         work(row)
     except OrientationUndecided as exc:
         row.update(status="orientation_undecided", error=str(exc), _decision=exc.decision)
+    except SeveralDives as exc:
+        row.update(status="several_dives", error=str(exc))
     except GliderAdcpNavError as exc:
         row.update(status="failed", error=str(exc))
     row["elapsed_seconds"] = time.perf_counter() - start

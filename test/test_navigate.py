@@ -347,8 +347,8 @@ def test_navigate_and_process_take_a_bag_of_several_dives(mission, tmp_path, cap
                                    equal_nan=True), name
     assert main(["process", str(combined.parent), "-o", str(tmp_path / "p"), "-q"]) == 0
     assert "2 of 2 dives done" in capsys.readouterr().out  # done before, each
-    # one output file cannot hold two dives: refused, saying what to do
-    assert main(["process", str(combined), "-o", str(tmp_path / "x.nc"), "-q"]) == 1
+    # one output file cannot hold two dives: refused as a usage error, saying what to do
+    assert main(["process", str(combined), "-o", str(tmp_path / "x.nc"), "-q"]) == 2
     assert "holds 2 dives" in capsys.readouterr().err
 
 

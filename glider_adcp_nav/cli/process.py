@@ -33,7 +33,7 @@ HELP = "estimate current profiles and tracks of a dive or a mission; write CF pr
 
 METHODS = ("inverse", "inverse2", "statespace")
 #: Row statuses of a dive that was not processed (no product written by this run).
-FAILED = ("failed", "orientation_undecided")
+FAILED = ("failed", "orientation_undecided", "several_dives")
 
 
 def _has_no_profile(row) -> bool:
@@ -187,7 +187,7 @@ def _run_single(args, options, config, history, compare_config) -> int:
     _print_dive(row, args)
     if row["status"] in FAILED:
         print(f"glider-adcp-nav process: error: {row['error']}", file=sys.stderr)
-        return 1
+        return 2 if row["status"] == "several_dives" else 1
     summary = solution_summary(read_solution_netcdf(product), truth)
     summary.update({k: row.get(k) for k in ("orientation", "orientation_source",
                                             "rejected_total", "warnings", "tuned_settings")
