@@ -59,6 +59,11 @@ state-space solve time.
    coverage and mean log score of the later dives' 95 % surfacing intervals, and the
    leave-one-mission-out choice of the rate by that log score with its held-out figures.
 
+9. With --oracle N [--jobs J] [--seeds S...]: N-dive simulated missions of
+   MISSION_SCENARIOS navigated with the hand-over's profile as made, and replaced by the
+   true profile of the dive just finished or of the dive to come: how much of the
+   window's later-dive error is the current's change between dives (docs/method.md §12).
+
 OpenBLAS threads: on a small shared machine, OPENBLAS_NUM_THREADS=1 is usually faster
 for these sizes (thread wake-ups dominate); the figures print which setting ran.
 """
@@ -396,6 +401,76 @@ def intervals_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
     print(f"  held out: {figures(held_out)}")
 
 
+def _oracle_navigate(args):
+    """navigate_records of one simulated mission with the hand-over's profile as made
+    ("as made"), or replaced by the true profile (mean of descent and ascent, on the
+    handed-over bins) of the dive just finished ("previous truth") or of the dive to
+    come ("next truth"); each later dive's surfacing error and previous-DAC error (m)."""
+    import dataclasses
+
+    from glider_adcp_nav.estimators import mission
+    from glider_adcp_nav.simulation import simulate_mission
+    from glider_adcp_nav.types import CurrentProfile
+
+    name, seed, n_dives, which = args
+    dives = simulate_mission(load_scenario(name), n_dives, seed)
+    records = [d.record for d in dives]
+    made = mission.solve_post_dive
+
+    def solve(record, end_fix, *rest, **options):
+        result = made(record, end_fix, *rest, **options)
+        k = next(i for i, r in enumerate(records) if r.post_dive_fix is not None
+                 and r.post_dive_fix.time_s == end_fix.time_s)
+        k += 0 if which == "previous truth" else 1
+        if which == "as made" or k >= len(dives):
+            return result
+        truth, prior = dives[k].truth, result.handover.profile
+        z, ok = prior.depth_m, np.isfinite(prior.velocity_east_m_s)
+        mean = [0.5 * (np.interp(z, truth.profile_depth_m, getattr(truth, f"descent_{c}"))
+                       + np.interp(z, truth.profile_depth_m, getattr(truth, f"ascent_{c}")))
+                for c in ("velocity_east_m_s", "velocity_north_m_s")]
+        std = np.where(ok, 0.003, np.nan)
+        true = CurrentProfile(prior.time_s, z, np.where(ok, mean[0], np.nan),
+                              np.where(ok, mean[1], np.nan), std, std,
+                              prior.observation_count, label="prior")
+        return dataclasses.replace(result, handover=dataclasses.replace(
+            result.handover, profile=true))
+
+    mission.solve_post_dive = solve
+    try:
+        out = navigate_records(records, SlidingWindowConfig())
+    finally:
+        mission.solve_post_dive = made
+    return [(d["surfacing_error_m"], d["dr_previous_dac_error_m"]) for d in out[1:]]
+
+
+def oracle_table(n_dives: int, jobs: int = 1, seeds=(1,)):
+    """How much of the window's later-dive error is the current's change between dives:
+    the hand-over's profile as made, against the true profile of the dive just finished
+    (a perfect post-dive estimate, persisted) and of the dive to come (the change known)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    kinds = ("as made", "previous truth", "next truth")
+    tasks = [(name, seed, n_dives, which) for name in MISSION_SCENARIOS for seed in seeds
+             for which in kinds]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        results = dict(zip(tasks, pool.map(_oracle_navigate, tasks)))
+    print("later-dive window surfacing error, median (m) / median of window / previous DAC")
+    print(f"{'scenario':18s}" + "".join(f"{k:>22s}" for k in kinds))
+    pooled = {k: [] for k in kinds}
+    for name in MISSION_SCENARIOS:
+        cells = []
+        for which in kinds:
+            rows = [r for seed in seeds for r in results[(name, seed, n_dives, which)]]
+            pooled[which] += rows
+            cells.append(f"{np.median([w for w, _ in rows]):9.0f} m / "
+                         f"{np.median([w / b for w, b in rows]):5.2f}")
+        print(f"{name:18s}" + "".join(f"{c:>22s}" for c in cells))
+    print(f"{'all':18s}" + "".join(
+        f"{np.median([w for w, _ in pooled[k]]):9.0f} m / "
+        f"{np.median([w / b for w, b in pooled[k]]):5.2f}".rjust(22) for k in kinds))
+
+
 def skill_table(n: int):
     """Per scenario (default currents, time-varying where the scenario says so): mean
     profile/position RMSE of the state-space solution and of the two dead-reckoning
@@ -438,6 +513,9 @@ def main():
     parser.add_argument("--intervals", type=int, default=0, metavar="N",
                         help="the level change in the reported covariance over N-dive "
                              "missions, chosen by leave-one-mission-out log score")
+    parser.add_argument("--oracle", type=int, default=0, metavar="N",
+                        help="N-dive simulated missions with the hand-over's profile as "
+                             "made and replaced by the truth of the previous / next dive")
     parser.add_argument("--cache", metavar="DIR",
                         help="keep --missions results here (a rerun reuses them)")
     args = parser.parse_args()
@@ -457,6 +535,9 @@ def main():
         return
     if args.statistics:
         mission_statistics(args.statistics, tuple(args.seeds))
+        return
+    if args.oracle:
+        oracle_table(args.oracle, args.jobs, tuple(args.seeds))
         return
     if args.intervals:
         intervals_table(args.intervals, args.jobs, tuple(args.seeds), args.cache)
