@@ -187,3 +187,11 @@ def test_unestimated_level_covariance_is_that_of_a_random_walk_integrated():
     assert got[0, 1] == got[0, 3] == got[2, 3] == 0.0          # east and north independent
     np.testing.assert_array_equal(got, got.T)
     assert not forecast.unestimated_level_covariance(rate_h, 0.0, 0.0).any()
+
+
+def test_the_rate_added_is_the_observed_mean_less_what_the_prior_carries():
+    assert forecast.unestimated_level_rate([], 0.04, 0.01) == pytest.approx(0.04 ** 2 - 1e-4)
+    assert forecast.unestimated_level_rate([0.003, 0.001], 0.04, 0.01) == \
+        pytest.approx(0.002 - 1e-4)
+    assert forecast.unestimated_level_rate([1e-5], 0.04, 0.01) == 0.0    # never negative
+    assert forecast.unestimated_level_rate([0.003], 0.0, 0.01) == 0.0    # off

@@ -520,5 +520,11 @@ def test_the_level_change_is_in_the_reported_covariance_not_in_the_estimate(dive
     restored = SlidingWindowEstimator.from_state_arrays(est.state_arrays())
     np.testing.assert_array_equal(restored.estimate().state.covariance,
                                   two.state.covariance)
+    # a forecast's hand-over carries its level variance into the prior: nothing added
+    forecast_handover = Handover(replace(second, time_s=at), level_variance_m2_s2=1e-3)
+    for sigma0 in windows:
+        windows[sigma0][0].hand_over(forecast_handover)
+    np.testing.assert_array_equal(windows[0.05][0].estimate().state.covariance,
+                                  windows[0.0][0].estimate().state.covariance)
     with pytest.raises(ConfigError, match="level_change_prior"):
         SlidingWindowConfig(level_change_prior_m_s_per_sqrt_h=math.nan)

@@ -11,9 +11,9 @@ known. Chosen by leave-one-mission-out cross validation: docs/method.md §6, "Fo
 
 The level's change during a dive is also what the window's reported uncertainty must
 hold, though no row under water measures it: `level_change_rate` is the random-walk
-rate one pair of successive post-dive profiles shows, `unestimated_level_covariance`
-what a walk of that rate adds to a state's covariance (docs/method.md §6, "Reported
-uncertainty").
+rate one pair of successive post-dive profiles shows, `unestimated_level_rate` the rate
+the window adds, `unestimated_level_covariance` what a walk of that rate adds to a
+state's covariance (docs/method.md §6, "Reported uncertainty").
 """
 
 from __future__ import annotations
@@ -196,6 +196,19 @@ def level_change_rate(previous: CurrentProfile, newest: CurrentProfile) -> float
     _t, lv = levels((dive_profile(previous, previous.time_s),
                      dive_profile(newest, newest.time_s)))
     return 0.5 * abs(lv[1] - lv[0]) ** 2 / hours if lv.size == 2 else None
+
+
+def unestimated_level_rate(observed_rates, prior_m_s_per_sqrt_h: float,
+                           carried_m_s_per_sqrt_h: float) -> float:
+    """The level's walk rate (per component, m^2/s^2 per hour) the window's reported
+    covariance adds: the mean of the `observed_rates` (`level_change_rate` of the
+    mission's successive hand-overs), `prior_m_s_per_sqrt_h`^2 before there is one (0:
+    off), less what the prior's age inflation already carries
+    (`carried_m_s_per_sqrt_h`^2, prior_drift), at least 0."""
+    if prior_m_s_per_sqrt_h == 0:
+        return 0.0
+    rate = float(np.mean(observed_rates)) if len(observed_rates) else prior_m_s_per_sqrt_h ** 2
+    return max(rate - carried_m_s_per_sqrt_h ** 2, 0.0)
 
 
 def unestimated_level_covariance(rate_m2_s2_per_h: float, level_age_at_fix_s: float,

@@ -25,14 +25,13 @@ no logging, no ROS types. Settings and result types: `window_types`.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import time
 from collections import Counter, deque
 
 import numpy as np
 
-from ..errors import DataFileError, EstimationError, GliderAdcpNavError, ValidationError
+from ..errors import EstimationError, ValidationError
 from ..geodesy import LocalTangentPlane
 from ..input_checks import (
     InputGate,
@@ -133,8 +132,8 @@ class SlidingWindowEstimator:
     def reset(self) -> None:
         """Forget everything except the configuration (and a datum set by `set_datum`)."""
         self._clear_state()
-        # What the hand-overs showed of the level's change (`_level_walk_rate`): mission
-        # knowledge, kept through a restart of the state.
+        # What the hand-overs showed of the level's change (`_unestimated_level_
+        # covariance`): mission knowledge, kept through a restart of the state.
         self._handover_profile: CurrentProfile | None = None
         self._level_rates: deque[float] = deque(maxlen=forecast.MAX_HISTORY)
         self._gate.reset()
@@ -328,11 +327,11 @@ class SlidingWindowEstimator:
             raise ValidationError("handover.profile", "expected a CurrentProfile")
         level_var = getattr(handover, "level_variance_m2_s2", None)
         self._priors.append(handover.profile)
-        if self._handover_profile is not None:
+        if self._handover_profile is not None and level_var is None:
             rate = forecast.level_change_rate(self._handover_profile, handover.profile)
-            if rate is not None:
-                self._level_rates.append(rate)
-        self._handover_profile = handover.profile
+            self._level_rates.extend(() if rate is None else (rate,))
+        # (a forecast's profile is shifted, and its level variance is in the prior)
+        self._handover_profile = handover.profile if level_var is None else None
         if not self._started:
             self._pending_prior = handover.profile
             self._pending_scalars = scalars
@@ -398,31 +397,16 @@ class SlidingWindowEstimator:
     def state_arrays(self) -> dict[str, np.ndarray]:
         """The whole state (information matrix and vector, node times and slots, prior,
         input-gate state, counters) as plain arrays, for a checkpoint
-        (`window_state.to_arrays`); `from_state_arrays` rebuilds the estimator."""
-        state = window_state.snapshot(self, self._CONSTANT - {"rejections", "rollbacks",
-                                                              "restarts"})
-        state["_cache"] = None  # recomputed by estimate()
-        arrays = window_state.to_arrays(state)
-        arrays["__config_json__"] = np.array(json.dumps(self.config.to_dict()))
-        return arrays
+        (`window_state.checkpoint`); `from_state_arrays` rebuilds the estimator."""
+        return window_state.checkpoint(
+            self, self._CONSTANT - {"rejections", "rollbacks", "restarts"}, self.config)
 
     @classmethod
     def from_state_arrays(cls, arrays, config: SlidingWindowConfig | None = None):
         """The estimator `state_arrays` saved. `config` must equal the saved one (the
         arrays' shapes depend on it); default: the saved one. Raises DataFileError on a
         foreign or mismatched state."""
-        try:
-            saved = SlidingWindowConfig.from_mapping(json.loads(str(arrays["__config_json__"][()])))
-        except (KeyError, ValueError, TypeError, GliderAdcpNavError) as exc:
-            raise DataFileError("<window state>", f"no usable configuration: {exc}") from exc
-        if config is not None and config != saved:
-            raise DataFileError("<window state>", "saved with another configuration")
-        est = cls(saved if config is None else config)
-        state = window_state.from_arrays(arrays)
-        for name in ("_info", "_eta"):
-            if state.get(name, np.zeros(0)).shape != getattr(est, name).shape:
-                raise DataFileError("<window state>", f"{name} has the wrong shape")
-        window_state.restore(est, state)
+        est = window_state.from_checkpoint(cls, arrays, SlidingWindowConfig, config)
         est._gate.config = est.config
         est._last_good = None
         return est
@@ -567,23 +551,16 @@ class SlidingWindowEstimator:
     # --- internals ------------------------------------------------------------------------
     def _unestimated_level_covariance(self, t: float):
         """What the level's change since the last hand-over adds to the reported
-        covariance of the state at t (a consider term: the estimate does not move):
-        a random walk at the mean rate the mission's hand-overs showed
-        (`level_change_prior_m_s_per_sqrt_h`^2 before they show one), less the
-        prior_drift rate the prior's age inflation already carries. 0 before a
-        hand-over, before a fix anchored the position, or when off."""
-        cfg = self.config
-        if cfg.level_change_prior_m_s_per_sqrt_h == 0 or self._handover_profile is None \
-                or not self._anchored or not self._fix_times:
+        covariance of the state at t (a consider term: the estimate does not move;
+        `forecast.unestimated_level_rate`). 0 before a hand-over (or after one with a
+        forecast), before a fix anchored the position, or when off."""
+        if self._handover_profile is None or not self._anchored or not self._fix_times:
             return 0.0
-        rate = float(np.mean(self._level_rates)) if self._level_rates \
-            else cfg.level_change_prior_m_s_per_sqrt_h ** 2
-        rate -= cfg.prior_drift_m_s_per_sqrt_h ** 2
-        if rate <= 0:
-            return 0.0
-        t_fix = self._fix_times[-1]
+        c, t_fix = self.config, self._fix_times[-1]
+        rate = forecast.unestimated_level_rate(
+            self._level_rates, c.level_change_prior_m_s_per_sqrt_h, c.prior_drift_m_s_per_sqrt_h)
         return forecast.unestimated_level_covariance(
-            rate, t_fix - self._handover_profile.time_s, t - t_fix)
+            rate, t_fix - self._handover_profile.time_s, t - t_fix) if rate > 0 else 0.0
 
     def _profile_tail(self):
         """(n_active, tail): the deep profile nodes below every informed one (no cell, no

@@ -30,6 +30,7 @@ from ..geodesy import LocalTangentPlane
 
 FORMAT = "glider_adcp_nav.window_state/1"
 _JSON_KEY = "__state_json__"
+_CONFIG_KEY = "__config_json__"
 
 
 def snapshot(obj, constant: frozenset, into: dict | None = None,
@@ -121,6 +122,39 @@ def from_arrays(arrays) -> dict:
         raise
     except Exception as exc:  # KeyError, ValueError, TypeError of a foreign file
         raise DataFileError("<window state>", f"not a window state: {exc}") from exc
+
+
+def checkpoint(obj, constant: frozenset, config) -> dict[str, np.ndarray]:
+    """`to_arrays` of `obj`'s state (every attribute but `constant`; a cached estimate is
+    left out) with `config` (a ConfigBase) as JSON beside it."""
+    state = snapshot(obj, constant)
+    state["_cache"] = None  # recomputed by the next estimate
+    arrays = to_arrays(state)
+    arrays[_CONFIG_KEY] = np.array(json.dumps(config.to_dict()))
+    return arrays
+
+
+def from_checkpoint(make, arrays, config_class, config=None):
+    """The object `make(config)` with the state `checkpoint` saved put back. `config`
+    must equal the saved one (the arrays' shapes depend on it; default: the saved one),
+    and the saved arrays must have the shapes of the new object's. Raises DataFileError
+    on a foreign or mismatched state."""
+    from ..errors import GliderAdcpNavError
+
+    try:
+        saved = config_class.from_mapping(json.loads(str(arrays[_CONFIG_KEY][()])))
+    except (KeyError, ValueError, TypeError, GliderAdcpNavError) as exc:
+        raise DataFileError("<window state>", f"no usable configuration: {exc}") from exc
+    if config is not None and config != saved:
+        raise DataFileError("<window state>", "saved with another configuration")
+    obj = make(saved if config is None else config)
+    state = from_arrays(arrays)
+    for name, value in vars(obj).items():
+        if isinstance(value, np.ndarray) and name in state \
+                and np.shape(state[name]) != value.shape:
+            raise DataFileError("<window state>", f"{name} has the wrong shape")
+    restore(obj, state)
+    return obj
 
 
 def _encode(v, arrays):
