@@ -102,14 +102,15 @@ def dive_kind(path) -> str:
     if path.is_file() and path.suffix == ".mcap":
         return "bag"
     if path.is_file() and path.suffix == ".nc":
-        if SEAGLIDER_NAME.fullmatch(path.name) or _netcdf_kind(path) == "seaglider":
-            return "seaglider"
+        kind = "seaglider" if SEAGLIDER_NAME.fullmatch(path.name) else _netcdf_kind(path)
+        if kind == "seaglider":
+            return kind
         raise DataFileError(path, {
             "product": "a glider_adcp_nav product (written by process), not a dive input",
             "truth": "a simulator truth file, not a dive input (process takes it with "
                      "--truth)",
-        }.get(_netcdf_kind(path), "a netCDF file that is not a Seaglider dive file (it "
-                                  "has no log_gps_time)"))
+        }.get(kind, "a netCDF file that is not a Seaglider dive file (it has no "
+                    "log_gps_time)"))
     raise DataFileError(path, "not a dive input: expected a rosbag2 directory, an .mcap "
                               "file or a Seaglider p*.nc file")
 
