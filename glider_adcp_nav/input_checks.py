@@ -436,9 +436,6 @@ def check_handover_scalars(config: InputCheckConfig, scalars) -> Verdict:
                    f"{config.max_handover_surface_layer_m_s:g})")
     if scalars.short_dive and scalars.ttw_scale is not None:
         return bad("a short dive hands over no TTW scale")
-    level_var = scalars.level_variance_m2_s2
-    if level_var is not None and not (math.isfinite(level_var) and level_var >= 0):
-        return bad(f"level variance {level_var} is not finite and non-negative")
     return _OK
 
 

@@ -5,8 +5,9 @@ One row of float64 values, `HANDOVER_FIELDS` in order, named by ``layout.dim[0].
 ``*/table`` topics): ``time_s`` (the profile's time, s: pairs it with ``prior_profile``),
 ``ttw_scale_re``/``ttw_scale_im`` (the complex TTW scale a), ``ttw_scale_std``,
 ``surface_layer_east_m_s``/``surface_layer_north_m_s`` (w, m/s ENU),
-``surface_layer_std_m_s``, ``short_dive`` (0/1), ``level_variance_m2_s2``. NaN = None
-(a short dive's scale, a model without w, no forecast). Plausibility is not judged here
+``surface_layer_std_m_s``, ``short_dive`` (0/1). NaN = None (a short dive's scale, a
+model without w). Other labels are ignored (a ``level_variance_m2_s2`` of earlier
+versions: the window makes its own forecast now). Plausibility is not judged here
 (`input_checks.check_handover_scalars`); docs/topics.md, "prior_handover".
 """
 
@@ -23,7 +24,7 @@ from .errors import MessageAdapterError
 
 HANDOVER_FIELDS = ("time_s", "ttw_scale_re", "ttw_scale_im", "ttw_scale_std",
                    "surface_layer_east_m_s", "surface_layer_north_m_s",
-                   "surface_layer_std_m_s", "short_dive", "level_variance_m2_s2")
+                   "surface_layer_std_m_s", "short_dive")
 HANDOVER_TYPE = "std_msgs/msg/Float64MultiArray"
 
 
@@ -36,10 +37,9 @@ def handover_to_msg(kit, scalars: HandoverScalars):
     if not isinstance(scalars, HandoverScalars):
         raise MessageAdapterError(f"expected HandoverScalars, got {type(scalars).__name__}",
                                   msgtype=HANDOVER_TYPE)
-    level = scalars.level_variance_m2_s2
     values = (scalars.time_s, *_pair(scalars.ttw_scale), scalars.ttw_scale_std,
               *_pair(scalars.surface_layer), scalars.surface_layer_std_m_s,
-              float(bool(scalars.short_dive)), math.nan if level is None else level)
+              float(bool(scalars.short_dive)))
     n = len(HANDOVER_FIELDS)
     layout = kit.make("std_msgs/msg/MultiArrayLayout", dim=[
         kit.make("std_msgs/msg/MultiArrayDimension", label=",".join(HANDOVER_FIELDS),
@@ -86,9 +86,7 @@ def handover_from_msg(msg) -> HandoverScalars:
     if cols["short_dive"] not in (0.0, 1.0):
         raise MessageAdapterError(f"short_dive {cols['short_dive']} is not 0 or 1",
                                   reason="invalid_value", msgtype=HANDOVER_TYPE)
-    level = cols["level_variance_m2_s2"]
     return HandoverScalars(
         cols["time_s"], _complex(cols, "ttw_scale_re", "ttw_scale_im"), cols["ttw_scale_std"],
         _complex(cols, "surface_layer_east_m_s", "surface_layer_north_m_s"),
-        cols["surface_layer_std_m_s"], cols["short_dive"] == 1.0,
-        None if math.isnan(level) else level)
+        cols["surface_layer_std_m_s"], cols["short_dive"] == 1.0)

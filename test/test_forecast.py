@@ -10,12 +10,13 @@ import pytest
 
 from glider_adcp_nav.errors import ConfigError
 from glider_adcp_nav.estimators import forecast
-from glider_adcp_nav.estimators.forecast import DiveProfile, ForecastSettings
+from glider_adcp_nav.estimators.forecast import DiveProfile, ForecastSettings, LevelHistory
 from glider_adcp_nav.estimators.sliding_window import SlidingWindowConfig
 from glider_adcp_nav.types import CurrentProfile
 
 DEPTHS = np.arange(0.0, 201.0, 5.0)
 HOUR = 3600.0
+EPOCH_S = 1.7e9
 
 
 def history(levels, times_h, depths=DEPTHS, shape=None):
@@ -83,10 +84,8 @@ def test_the_tidal_fit_follows_a_tide_once_the_history_spans_it():
     assert abs(f.level - (0.05 + 0.1 * np.exp(1j * m2 * 37))) < 0.01
     # Persistence is off by the tide's change over the horizon.
     assert abs(f.newest_level - (0.05 + 0.1 * np.exp(1j * m2 * 37))) > 0.05
-    # A short history falls back to the damped trend.
-    short = history(tide[:4], hours[:4])
-    assert forecast.forecast(short, 7 * HOUR, settings).level == pytest.approx(
-        forecast.forecast(short, 7 * HOUR, ForecastSettings("trend", damping=0.5)).level)
+    # Before the history spans a day it has nothing to say: the profile as solved.
+    assert forecast.forecast(history(tide[:4], hours[:4]), 7 * HOUR, settings) is None
 
 
 def test_shifted_profile_and_settings():
@@ -108,43 +107,23 @@ def test_shifted_profile_and_settings():
         SlidingWindowConfig(forecast_trend_damping=1.5)
 
 
-def _solution(level: complex, time_s: float):
-    """What handover_from_solutions reads of a state-space solution."""
-    from types import SimpleNamespace
-
-    n = DEPTHS.size
-    profile = CurrentProfile(time_s, DEPTHS, np.full(n, level.real), np.full(n, level.imag),
-                             np.full(n, 0.01), np.full(n, 0.01), np.ones(n, int),
-                             label="combined")
-    return SimpleNamespace(profiles=[profile], n_ensembles=100,
-                           diagnostics={"ttw_scale_re": 1.2, "ttw_scale_im": 0.0,
-                                        "ttw_scale_std": 0.01})
-
-
-def test_the_hand_over_carries_the_forecast_level_and_its_variance():
-    from glider_adcp_nav.estimators.prior import handover_from_solutions
-
-    t0 = 1.7e9
-    settings = ForecastSettings("trend", damping=1.0)
-    handover = None
+def test_the_window_forecasts_the_next_dive_from_the_profiles_it_is_handed():
+    """The window keeps the hand-overs' profiles (`LevelHistory`, stamped at their fixes)
+    and forecasts the level half a dive cycle after the newest; the same offline and on
+    the vehicle, where the post-dive node hands over the profiles as solved."""
+    t0 = EPOCH_S
+    levels = LevelHistory()
     for k, level in enumerate((0.10 + 0.0j, 0.12 + 0.0j)):
-        mid = t0 + 2 * HOUR * k
-        handover = handover_from_solutions(None, _solution(level, mid + HOUR), time_s=mid + HOUR,
-                                           max_depth_m=200.0, previous=handover,
-                                           forecast_settings=settings, dive_time_s=mid,
-                                           next_dive_time_s=mid + 2 * HOUR)
-    assert len(handover.history) == 2
-    assert np.allclose(handover.profile.velocity_east_m_s, 0.14)   # the trend, one more step
-    assert handover.forecast.newest_level == pytest.approx(0.12)
-    assert handover.level_variance_m2_s2 == pytest.approx(handover.forecast.variance_m2_s2)
-    assert handover.profile.time_s == t0 + 3 * HOUR and handover.profile.label == "prior"
-    plain = handover_from_solutions(None, _solution(0.12 + 0j, t0 + 3 * HOUR),
-                                    time_s=t0 + 3 * HOUR, previous=handover)
-    assert plain.level_variance_m2_s2 is None and plain.forecast is None
-    assert np.allclose(plain.profile.velocity_east_m_s, 0.12)
+        levels = levels.with_profile(_profile_at(2.0 * k, level))
+    assert len(levels.profiles) == 2 and levels.rates == pytest.approx([0.5 * 0.02 ** 2 / 2])
+    assert levels.forecast(None) is None
+    assert LevelHistory().with_profile(_profile_at(0.0, 0.1 + 0j)).forecast(
+        ForecastSettings("trend")) is None                       # one hand-over: nothing
+    f = levels.forecast(ForecastSettings("trend", damping=1.0))
+    assert f.time_s == t0 + 3 * HOUR                              # half a 2 h cycle ahead
+    # levels 0.11 and 0.13 (the profiles' depth means: +1e-4 per m of shear)
+    assert f.newest_level == pytest.approx(0.13) and f.level == pytest.approx(0.14 + 0j)
 
-
-EPOCH_S = 1.7e9
 
 
 def _profile_at(time_h, level, depths=DEPTHS):
@@ -157,15 +136,18 @@ def _profile_at(time_h, level, depths=DEPTHS):
 
 
 def test_level_change_rate_is_half_the_squared_change_per_hour():
-    before, after = _profile_at(1.0, 0.1 + 0.0j), _profile_at(3.0, 0.2 + 0.1j)
+    def at(time_h, level, depths=DEPTHS):
+        p = _profile_at(time_h, level, depths)
+        return forecast.dive_profile(p, p.time_s)
+
+    before, after = at(1.0, 0.1 + 0.0j), at(3.0, 0.2 + 0.1j)
     # |change|^2 = 0.02 (m/s)^2 over 2 h, per component: 0.005 (m/s)^2 per h
     assert forecast.level_change_rate(before, after) == pytest.approx(0.005)
     # the level over the newest profile's bins: a deeper older profile is cut to them
-    deep = _profile_at(1.0, 0.1 + 0.0j, np.arange(0.0, 501.0, 5.0))
+    deep = at(1.0, 0.1 + 0.0j, np.arange(0.0, 501.0, 5.0))
     assert forecast.level_change_rate(deep, after) == pytest.approx(0.005)
     assert forecast.level_change_rate(after, after) is None          # no time between
-    empty = _profile_at(0.0, complex(math.nan, math.nan))
-    assert forecast.level_change_rate(empty, after) is None
+    assert forecast.level_change_rate(at(0.0, complex(math.nan, math.nan)), after) is None
 
 
 def test_unestimated_level_covariance_is_that_of_a_random_walk_integrated():

@@ -20,8 +20,8 @@ from msg_adapters import ros as ros_adapters
 
 T0 = 1.7e9 + 0.123456  # a real epoch with a fraction: the float64 time_s must survive
 
-FULL = HandoverScalars(T0, 1.21 - 0.07j, 0.004, 0.05 - 0.1j, 0.02, False, 3e-4)
-SHORT = HandoverScalars(T0, None, math.nan, None, math.nan, True, None)
+FULL = HandoverScalars(T0, 1.21 - 0.07j, 0.004, 0.05 - 0.1j, 0.02, False)
+SHORT = HandoverScalars(T0, None, math.nan, None, math.nan, True)
 
 
 def _profile(time_s=T0, level=0.1 + 0.05j):
@@ -36,7 +36,7 @@ def _profile(time_s=T0, level=0.1 + 0.05j):
 def test_handover_scalars_round_trip(adapters, scalars):
     back = adapters.handover_from_msg(adapters.handover_to_msg(scalars))
     assert back.time_s == scalars.time_s
-    for name in ("ttw_scale", "surface_layer", "level_variance_m2_s2", "short_dive"):
+    for name in ("ttw_scale", "surface_layer", "short_dive"):
         assert getattr(back, name) == getattr(scalars, name), name
     for name in ("ttw_scale_std", "surface_layer_std_m_s"):
         a, b = getattr(back, name), getattr(scalars, name)
@@ -46,7 +46,7 @@ def test_handover_scalars_round_trip(adapters, scalars):
 def test_handover_scalars_make_the_whole_handover_again():
     profile = _profile()
     handover = Handover(profile, FULL.ttw_scale, FULL.ttw_scale_std, FULL.surface_layer,
-                        FULL.surface_layer_std_m_s, False, FULL.level_variance_m2_s2)
+                        FULL.surface_layer_std_m_s, False)
     assert handover.scalars == FULL
     again = handover.scalars.with_profile(profile)
     assert again.profile is profile and again.scalars == FULL
@@ -86,6 +86,9 @@ def test_handover_message_fields_are_found_by_label_and_checked():
     with pytest.raises(MessageAdapterError) as err:
         ros_adapters.handover_from_msg(_message(values[:-1], HANDOVER_FIELDS[:-1]))
     assert err.value.reason == "wrong_fields"
+    # a label this version does not know (an earlier version's level_variance_m2_s2)
+    older = _message(values + [3e-4], HANDOVER_FIELDS + ("level_variance_m2_s2",))
+    assert ros_adapters.handover_from_msg(older) == FULL
     truncated = _message(values)
     truncated.data = values[:-1]
     with pytest.raises(MessageAdapterError) as err:
@@ -105,8 +108,6 @@ def test_handover_message_fields_are_found_by_label_and_checked():
     ("ttw_scale_std", 0.0),                 # would pin the window to it
     ("surface_layer", 3.0 + 0j),            # 3 m/s of windage
     ("surface_layer_std_m_s", math.nan),
-    ("level_variance_m2_s2", -1.0),
-    ("level_variance_m2_s2", math.nan),
     ("short_dive", True),                   # a short dive with a scale
 ])
 def test_implausible_handover_scalars_are_rejected(field, value):

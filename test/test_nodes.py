@@ -701,7 +701,7 @@ def test_a_misspelt_parameter_is_logged_not_silently_ignored(ros, tmp_path):
     params.write_text("/**:\n  ros__parameters:\n    publish_perod_s: 1.0\n"
                       "    prior_method: inverse2\n    rate: 10.0\n"  # postdive's, replay's
                       "    estimator:\n      windw_s: 100.0\n      window_s: 200.0\n"
-                      "      forecast_model: persistence\n")
+                      "      post_dive_surface_layer_std_m_s: 0.2\n")
     proc = subprocess.Popen([str(VENV_BIN / "estimator_node"), "--ros-args",
                              "--params-file", str(params)],
                             env=child_env(ros.domain_id, tmp_path / "roslog"),
@@ -720,4 +720,5 @@ def test_a_misspelt_parameter_is_logged_not_silently_ignored(ros, tmp_path):
            "estimator.windw_s, publish_perod_s" in text, text
     assert "prior_method" not in text and "window_s," not in text and "rate" not in text
     # a setting only navigate's hand-over uses (the post-dive node makes it here)
-    assert "estimator.forecast_model is not used on the vehicle" in text, text
+    assert "estimator.post_dive_surface_layer_std_m_s is not used on the vehicle" in text, \
+        text

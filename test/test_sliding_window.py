@@ -520,11 +520,17 @@ def test_the_level_change_is_in_the_reported_covariance_not_in_the_estimate(dive
     restored = SlidingWindowEstimator.from_state_arrays(est.state_arrays())
     np.testing.assert_array_equal(restored.estimate().state.covariance,
                                   two.state.covariance)
-    # a forecast's hand-over carries its level variance into the prior: nothing added
-    forecast_handover = Handover(replace(second, time_s=at), level_variance_m2_s2=1e-3)
-    for sigma0 in windows:
-        windows[sigma0][0].hand_over(forecast_handover)
-    np.testing.assert_array_equal(windows[0.05][0].estimate().state.covariance,
-                                  windows[0.0][0].estimate().state.covariance)
+    # with a forecast (from the second hand-over on) its variance is in the prior:
+    # nothing is added
+    covariances = []
+    for sigma0 in (0.0, 0.05):
+        est, _ = window(r, level_change_prior_m_s_per_sqrt_h=sigma0,
+                        forecast_model="persistence")
+        feed(est, r, until=at)
+        est.hand_over(Handover(first))
+        est.hand_over(Handover(second))
+        assert est.last_forecast is not None
+        covariances.append(est.estimate().state.covariance)
+    np.testing.assert_array_equal(*covariances)
     with pytest.raises(ConfigError, match="level_change_prior"):
         SlidingWindowConfig(level_change_prior_m_s_per_sqrt_h=math.nan)

@@ -125,13 +125,19 @@ def predict(times_s: np.ndarray, level: np.ndarray, time_s: float,
         for x in level[1:]:
             s = s + settings.smoothing * (x - s)
         return complex(s)
-    if model == "tidal" and (times_s[-1] - times_s[0]) / 3600.0 >= settings.tidal_min_span_h:
-        return _tidal(times_s, level, time_s, settings)
+    if model == "tidal":
+        return _tidal(times_s, level, time_s, settings) if spans_tide(times_s, settings) \
+            else complex(level[-1])
     if model not in MODELS:
         raise ValueError(f"unknown forecast model {model!r}")
     dt = times_s[-1] - times_s[-2]
     slope = (level[-1] - level[-2]) / dt if dt > 0 else 0j
     return complex(level[-1] + settings.damping * slope * (time_s - times_s[-1]))
+
+
+def spans_tide(times_s, settings: ForecastSettings) -> bool:
+    """The history at `times_s` (s, oldest first) is long enough for the tidal fit."""
+    return (times_s[-1] - times_s[0]) / 3600.0 >= settings.tidal_min_span_h
 
 
 def _tidal(times_s, level, time_s, settings: ForecastSettings) -> complex:
@@ -158,10 +164,11 @@ def forecast(history, time_s: float, settings: ForecastSettings) -> LevelForecas
     """The level forecast at `time_s` from `history` (DiveProfile, oldest first), its
     variance from the model's own one-step errors on the earlier dives, per hour of
     horizon, shrunk towards prior_rate (prior_weight pseudo-errors). None without a
-    level to start from."""
+    level to start from, and for the tidal model before the history spans
+    tidal_min_span_h."""
     t, lv = levels(history)
-    if lv.size == 0:
-        return None
+    if lv.size == 0 or (settings.model == "tidal" and not spans_tide(t, settings)):
+        return None   # (tidal: the profile as solved until the history spans a tide)
     rates = []
     for i in range(1, lv.size):
         hours = (t[i] - t[i - 1]) / 3600.0
@@ -185,17 +192,44 @@ def shifted_profile(profile: CurrentProfile, shift: complex) -> CurrentProfile:
                           profile.observation_count, label=profile.label)
 
 
-def level_change_rate(previous: CurrentProfile, newest: CurrentProfile) -> float | None:
+def level_change_rate(previous: DiveProfile, newest: DiveProfile) -> float | None:
     """The rate (per component, m^2/s^2 per hour) of a random walk of the level that the
     change between two successive post-dive profiles shows: 0.5 |level change|^2 over the
-    hours between their stamps, both levels over the newest profile's bins (`levels`).
+    hours between their times, both levels over the newest profile's bins (`levels`).
     None without a level in either or without time between them."""
     hours = (newest.time_s - previous.time_s) / 3600.0
     if not hours > 0:
         return None
-    _t, lv = levels((dive_profile(previous, previous.time_s),
-                     dive_profile(newest, newest.time_s)))
+    _t, lv = levels((previous, newest))
     return 0.5 * abs(lv[1] - lv[0]) ** 2 / hours if lv.size == 2 else None
+
+
+@dataclass(frozen=True)
+class LevelHistory:
+    """What the window keeps of the hand-overs (`SlidingWindowEstimator.hand_over`): their
+    post-dive profiles as solved (`DiveProfile`, stamped at the fix that ended each dive,
+    oldest first) and the `level_change_rate` of each successive pair, the last
+    MAX_HISTORY of each."""
+
+    profiles: tuple = ()
+    rates: tuple = ()
+
+    def with_profile(self, profile: CurrentProfile) -> LevelHistory:
+        """This history with the hand-over profile `profile` added."""
+        new = dive_profile(profile, profile.time_s)
+        rate = level_change_rate(self.profiles[-1], new) if self.profiles else None
+        return LevelHistory((self.profiles + (new,))[-MAX_HISTORY:],
+                            (self.rates + ((rate,) if rate is not None else ()))[-MAX_HISTORY:])
+
+    def forecast(self, settings: ForecastSettings | None) -> LevelForecast | None:
+        """The level forecast at the next dive's middle -- half a dive cycle (the time
+        between the last two hand-overs) after the newest -- or None: no settings, fewer
+        than two hand-overs, or nothing to say yet (`forecast`)."""
+        if settings is None or len(self.profiles) < 2:
+            return None
+        newest = self.profiles[-1].time_s
+        return forecast(self.profiles, newest + 0.5 * (newest - self.profiles[-2].time_s),
+                        settings)
 
 
 def unestimated_level_rate(observed_rates, prior_m_s_per_sqrt_h: float,

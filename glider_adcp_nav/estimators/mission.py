@@ -219,15 +219,11 @@ class PostDiveResult:
 
 def solve_post_dive(record: DiveRecord, end_fix, inverse_config=None, statespace_config=None,
                     previous: Handover | None = None, prior_method: str = "statespace",
-                    with_inverse: bool = True,
-                    forecast_settings=None) -> PostDiveResult:
+                    with_inverse: bool = True) -> PostDiveResult:
     """The post-dive solutions of a dive (the record up to and including `end_fix`) and
     the next dive's hand-over; the previous dive's prior profile enters the smoother.
     `with_inverse` False skips the two-profile inverse when nothing needs it (the
-    "statespace" hand-over). `forecast_settings` (`forecast.ForecastSettings`, e.g.
-    `SlidingWindowConfig.forecast_settings()`): the hand-over's level is forecast at the
-    next dive's middle (this dive's middle plus its fix-to-fix time) from this and the
-    earlier dives' profiles. Raises GliderAdcpNavError when a solver fails."""
+    "statespace" hand-over). Raises GliderAdcpNavError when a solver fails."""
     from .inverse import solve_two_profile_inverse
     from .statespace import solve_state_space, truncate_record
 
@@ -236,14 +232,8 @@ def solve_post_dive(record: DiveRecord, end_fix, inverse_config=None, statespace
         if with_inverse or prior_method == "inverse2" else None
     statespace = solve_state_space(record, statespace_config,
                                    prior=None if previous is None else previous.profile)
-    sub0, sub1 = record.submerged_interval_s
-    middle = 0.5 * (sub0 + sub1)
-    start = record.pre_dive_fix.time_s if record.pre_dive_fix is not None else sub0
-    handover = handover_from_solutions(
-        inverse, statespace, prior_method, time_s=end_fix.time_s,
-        max_depth_m=record.max_depth_m, previous=previous,
-        forecast_settings=forecast_settings, dive_time_s=middle,
-        next_dive_time_s=middle + max(end_fix.time_s - start, 0.0))
+    handover = handover_from_solutions(inverse, statespace, prior_method,
+                                       time_s=end_fix.time_s, max_depth_m=record.max_depth_m)
     return PostDiveResult(inverse, statespace, handover)
 
 
@@ -356,17 +346,16 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 try:
                     handover = solve_post_dive(
                         records[k], sample, None, statespace_config, handover, prior_method,
-                        with_inverse=False,
-                        forecast_settings=window_config.forecast_settings()).handover
+                        with_inverse=False).handover
                 except GliderAdcpNavError as exc:
                     summary["prior_error"] = str(exc)
                 else:
                     summary["short_dive"] = handover.short_dive
-                    if handover.forecast is not None:
-                        f = handover.forecast
+                    estimator.hand_over(handover)
+                    f = estimator.last_forecast
+                    if f is not None:
                         summary["forecast_level_change_m_s"] = abs(f.level - f.newest_level)
                         summary["forecast_level_std_m_s"] = math.sqrt(f.variance_m2_s2)
-                    estimator.hand_over(handover)
         if is_end and datum is None:
             estimator.move_datum(sample.latitude_deg, sample.longitude_deg)
     for k, record in enumerate(records):

@@ -3,9 +3,8 @@
 Shared by the post-dive node and the offline `navigate` command, so the graph and the
 offline run hand the sliding window the same prior: the profile, the TTW scale and the
 surface layer (surface drift minus the submerged current), all from the same post-dive
-solution. A short/trim dive is flagged and does not hand over its scale; the profile's
-level can be a forecast across dives (`forecast`; docs/method.md §6, "Hand-over",
-"Forecast").
+solution. A short/trim dive is flagged and does not hand over its scale (docs/method.md
+§6, "Hand-over"; a forecast of the level across dives is the window's own, "Forecast").
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..types import CurrentProfile
-from .forecast import MAX_HISTORY, ForecastSettings, dive_profile, forecast, shifted_profile
 
 #: A dive shallower than this (m) or with fewer ADCP ensembles than MIN_SCALE_ENSEMBLES
 #: is a short/trim dive: its TTW scale (fitted over a few minutes of flight, often at
@@ -34,11 +32,8 @@ class Handover:
     TTW scale a of the same solution and its std (None: a short dive, keep the window's
     own); surface_layer / surface_layer_std_m_s: the surface-layer velocity (m/s, complex
     ENU: surface drift minus the current at the top of the profile) and its std (None:
-    not estimated); short_dive: the flag; level_variance_m2_s2: the depth-coherent
-    variance of the profile's level (per component) when a forecast set it (None: the
-    window's age inflation); history: the post-dive profiles of this and earlier dives
-    (`forecast.DiveProfile`, oldest first) the next forecast starts from; forecast: the
-    `forecast.LevelForecast` applied (None: the profile as solved).
+    not estimated); short_dive: the flag. (A forecast of the level across dives is the
+    window's own, from the profiles it is handed: `forecast.LevelHistory`.)
     """
 
     profile: CurrentProfile
@@ -47,23 +42,20 @@ class Handover:
     surface_layer: complex | None = None
     surface_layer_std_m_s: float = math.nan
     short_dive: bool = False
-    level_variance_m2_s2: float | None = None
-    history: tuple = ()
-    forecast: object = None
 
     @property
     def scalars(self) -> HandoverScalars:
         """What the hand-over carries besides its profile (the `prior_handover` topic)."""
         return HandoverScalars(self.profile.time_s, self.ttw_scale, self.ttw_scale_std,
                                self.surface_layer, self.surface_layer_std_m_s,
-                               self.short_dive, self.level_variance_m2_s2)
+                               self.short_dive)
 
 
 @dataclass(frozen=True)
 class HandoverScalars:
     """The scalars of a `Handover` without its profile, stamped with the profile's time
     (s): what the post-dive node publishes next to ``prior_profile`` (fields and None
-    as in `Handover`; history and forecast stay with the post-dive node)."""
+    as in `Handover`)."""
 
     time_s: float
     ttw_scale: complex | None = None
@@ -71,7 +63,6 @@ class HandoverScalars:
     surface_layer: complex | None = None
     surface_layer_std_m_s: float = math.nan
     short_dive: bool = False
-    level_variance_m2_s2: float | None = None
 
     def with_profile(self, profile: CurrentProfile) -> Handover:
         """The whole hand-over: these scalars and `profile` (the one of the same time)."""
@@ -87,16 +78,9 @@ def is_short_dive(max_depth_m: float, n_ensembles: int) -> bool:
 
 def handover_from_solutions(inverse, statespace, method: str = "statespace",
                             time_s: float | None = None,
-                            max_depth_m: float = math.inf, previous: Handover | None = None,
-                            forecast_settings: ForecastSettings | None = None,
-                            dive_time_s: float | None = None,
-                            next_dive_time_s: float | None = None) -> Handover:
+                            max_depth_m: float = math.inf) -> Handover:
     """The hand-over of one dive: `prior_from_solutions` plus the state-space
-    solution's TTW scale and surface layer (when it estimated one).
-
-    With `forecast_settings` the profile's level is the forecast at `next_dive_time_s`
-    (the next dive's middle) from this dive's profile (at `dive_time_s`, its middle) and
-    the `previous` hand-over's history, and its level variance the forecast's."""
+    solution's TTW scale and surface layer (when it estimated one)."""
     profile = prior_from_solutions(inverse, statespace, method, time_s)
     short = is_short_dive(max_depth_m, statespace.n_ensembles)
     diag = statespace.diagnostics
@@ -104,18 +88,8 @@ def handover_from_solutions(inverse, statespace, method: str = "statespace",
     layer = None
     if "surface_layer_east_m_s" in diag:
         layer = complex(diag["surface_layer_east_m_s"], diag["surface_layer_north_m_s"])
-    history = () if previous is None else previous.history
-    stamp = profile.time_s if dive_time_s is None else dive_time_s
-    history = (history + (dive_profile(profile, stamp),))[-MAX_HISTORY:]
-    level_var, predicted = None, None
-    if forecast_settings is not None and next_dive_time_s is not None:
-        predicted = forecast(history, next_dive_time_s, forecast_settings)
-        if predicted is not None:
-            profile = shifted_profile(profile, predicted.level - predicted.newest_level)
-            level_var = predicted.variance_m2_s2
     return Handover(profile, scale, float(diag["ttw_scale_std"]), layer,
-                    float(diag.get("surface_layer_std_m_s", math.nan)), short,
-                    level_var, history, predicted)
+                    float(diag.get("surface_layer_std_m_s", math.nan)), short)
 
 
 def prior_from_solutions(inverse, statespace, method: str = "statespace",

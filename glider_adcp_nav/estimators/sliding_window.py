@@ -132,10 +132,8 @@ class SlidingWindowEstimator:
     def reset(self) -> None:
         """Forget everything except the configuration (and a datum set by `set_datum`)."""
         self._clear_state()
-        # What the hand-overs showed of the level's change (`_unestimated_level_
-        # covariance`): mission knowledge, kept through a restart of the state.
-        self._handover_profile: CurrentProfile | None = None
-        self._level_rates: deque[float] = deque(maxlen=forecast.MAX_HISTORY)
+        self._levels = forecast.LevelHistory()     # the hand-overs' (kept by a restart)
+        self.last_forecast: forecast.LevelForecast | None = None
         self._gate.reset()
         self._last_good = None
 
@@ -325,20 +323,20 @@ class SlidingWindowEstimator:
                                                 cfg.surface_layer_change_m_s))
         if not isinstance(handover.profile, CurrentProfile):
             raise ValidationError("handover.profile", "expected a CurrentProfile")
-        level_var = getattr(handover, "level_variance_m2_s2", None)
-        self._priors.append(handover.profile)
-        if self._handover_profile is not None and level_var is None:
-            rate = forecast.level_change_rate(self._handover_profile, handover.profile)
-            self._level_rates.extend(() if rate is None else (rate,))
-        # (a forecast's profile is shifted, and its level variance is in the prior)
-        self._handover_profile = handover.profile if level_var is None else None
+        # A forecast_model's level for the next dive (its variance then in the prior).
+        self._levels = self._levels.with_profile(handover.profile)
+        f = self.last_forecast = self._levels.forecast(cfg.forecast_settings())
+        profile = handover.profile if f is None else \
+            forecast.shifted_profile(handover.profile, f.level - f.newest_level)
+        level_var = None if f is None else f.variance_m2_s2
+        self._priors.append(profile)
         if not self._started:
-            self._pending_prior = handover.profile
+            self._pending_prior = profile
             self._pending_scalars = scalars
             self._pending_level_var = level_var
             return
-        self._guarded(lambda: self._replace_profile(handover.profile, self._slots[-1][1],
-                                                    scalars, level_var))
+        self._guarded(lambda: self._replace_profile(profile, self._slots[-1][1], scalars,
+                                                    level_var))
 
     def check_handover(self, handover) -> Verdict:
         """`check_prior_profile` of the hand-over's profile, then
@@ -554,13 +552,14 @@ class SlidingWindowEstimator:
         covariance of the state at t (a consider term: the estimate does not move;
         `forecast.unestimated_level_rate`). 0 before a hand-over (or after one with a
         forecast), before a fix anchored the position, or when off."""
-        if self._handover_profile is None or not self._anchored or not self._fix_times:
+        if not (self._levels.profiles and self._anchored and self._fix_times) \
+                or self.last_forecast is not None:
             return 0.0
         c, t_fix = self.config, self._fix_times[-1]
         rate = forecast.unestimated_level_rate(
-            self._level_rates, c.level_change_prior_m_s_per_sqrt_h, c.prior_drift_m_s_per_sqrt_h)
+            self._levels.rates, c.level_change_prior_m_s_per_sqrt_h, c.prior_drift_m_s_per_sqrt_h)
         return forecast.unestimated_level_covariance(
-            rate, t_fix - self._handover_profile.time_s, t - t_fix) if rate > 0 else 0.0
+            rate, t_fix - self._levels.profiles[-1].time_s, t - t_fix) if rate > 0 else 0.0
 
     def _profile_tail(self):
         """(n_active, tail): the deep profile nodes below every informed one (no cell, no
@@ -796,5 +795,6 @@ class SlidingWindowEstimator:
 
 
 # What a checkpoint of the window may hold besides the package's types (state_arrays).
-window_state.register(InputGate, SurfacingPrediction, InnovationStats)
+window_state.register(InputGate, SurfacingPrediction, InnovationStats, forecast.LevelHistory,
+                      forecast.DiveProfile, forecast.LevelForecast)
 

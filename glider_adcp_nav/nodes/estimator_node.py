@@ -62,7 +62,6 @@ OUTPUTS = ("current_profile", "current_profile/table", "odometry", "fix", "datum
 #: Window settings that shape the hand-over: `navigate` makes the hand-over from them,
 #: on the vehicle the post-dive node makes it (what it uses instead).
 HANDOVER_SETTINGS = {
-    "forecast_model": "it hands over the profile as solved, no forecast",
     "post_dive_surface_layer_std_m_s": "its handover_surface_layer_std_m_s",
 }
 _DEFAULT_WINDOW = SlidingWindowConfig()
