@@ -212,6 +212,8 @@ CANDIDATES = {
     "forecast persistence": {"forecast_model": "persistence"},
     "forecast trend 0.5": {"forecast_model": "trend", "forecast_trend_damping": 0.5},
     "forecast trend 1.0": {"forecast_model": "trend", "forecast_trend_damping": 1.0},
+    # the profile as solved until the history spans a day: on 3-dive missions, "no forecast"
+    "forecast tidal": {"forecast_model": "tidal"},
 }
 
 
@@ -305,16 +307,18 @@ def mission_statistics(n_dives: int, seeds=(1, 2)) -> None:
               f" {np.median(gap) if gap.size else math.nan:17.3f} m/s")
 
 
-def missions_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
-    """Every candidate on every mission, the per-dive tables of the default window, and
-    the leave-one-mission-out choice among the candidates with its held-out figures."""
+def missions_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None, candidates=None):
+    """Every candidate (of `candidates`, default all) on every mission, the per-dive tables
+    of the default window, and the leave-one-mission-out choice among the candidates with
+    its held-out figures."""
     from concurrent.futures import ProcessPoolExecutor
 
     from glider_adcp_nav.cli.navigate import format_table
     from glider_adcp_nav.estimators.mission import mission_summary
 
     missions = mission_records(n_dives, seeds)
-    tasks = [(m, c) for c in CANDIDATES for m in missions]
+    chosen = {c: CANDIDATES[c] for c in (candidates or CANDIDATES)}
+    tasks = [(m, c) for c in chosen for m in missions]
     key = lambda m, c: f"{m.replace('/', '_')}-{c.replace(' ', '_').replace(',', '')}-{n_dives}"  # noqa: E731
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         outs = pool.map(navigate_mission, [(missions[m], CANDIDATES[c], cache, key(m, c))
@@ -323,7 +327,7 @@ def missions_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
         for (m, c), out in zip(tasks, outs):
             results.setdefault(c, {})[m] = out
     default = SlidingWindowConfig()
-    default_label = next((c for c, ch in CANDIDATES.items()
+    default_label = next((c for c, ch in chosen.items()
                           if SlidingWindowConfig(**ch) == default), None)
     for c, per_mission in results.items():
         print(f"candidate '{c}'{' (the default)' if c == default_label else ''}:")
@@ -339,10 +343,10 @@ def missions_table(n_dives: int, jobs: int = 1, seeds=(1, 2), cache=None):
           "criterion on all the others, judged on the held-out mission")
     held_out = {}
     for m in missions:
-        chosen = min(CANDIDATES, key=lambda c: _score(
+        pick = min(chosen, key=lambda c: _score(
             [d for n, dives in results[c].items() if n != m for d in dives]))
-        held_out[m] = (chosen, results[chosen][m])
-        print(f"  {m:18s} chose '{chosen}'")
+        held_out[m] = (pick, results[pick][m])
+        print(f"  {m:18s} chose '{pick}'")
     for kind, names in (("real", [n for n in held_out if "/" not in n]),
                         ("simulated", [n for n in held_out if "/" in n])):
         _report(f"held out, {kind}", [d for n in names for d in held_out[n][1]])
@@ -516,6 +520,8 @@ def main():
     parser.add_argument("--oracle", type=int, default=0, metavar="N",
                         help="N-dive simulated missions with the hand-over's profile as "
                              "made and replaced by the truth of the previous / next dive")
+    parser.add_argument("--candidates", nargs="+", choices=sorted(CANDIDATES),
+                        metavar="NAME", help="only these CANDIDATES in --missions")
     parser.add_argument("--cache", metavar="DIR",
                         help="keep --missions results here (a rerun reuses them)")
     args = parser.parse_args()
@@ -543,7 +549,8 @@ def main():
         intervals_table(args.intervals, args.jobs, tuple(args.seeds), args.cache)
         return
     if args.missions:
-        missions_table(args.missions, args.jobs, tuple(args.seeds), args.cache)
+        missions_table(args.missions, args.jobs, tuple(args.seeds), args.cache,
+                       args.candidates)
         return
 
     est, updates, adds, rejected, _, _ = run_window(args.scenario, args.dives, trace=False)
