@@ -108,21 +108,31 @@ def test_shifted_profile_and_settings():
 
 
 def test_the_window_forecasts_the_next_dive_from_the_profiles_it_is_handed():
-    """The window keeps the hand-overs' profiles (`LevelHistory`, stamped at their fixes)
-    and forecasts the level half a dive cycle after the newest; the same offline and on
-    the vehicle, where the post-dive node hands over the profiles as solved."""
+    """The window keeps the hand-overs' profiles (`LevelHistory`, stamped at the fixes
+    that ended their dives) and forecasts the next dive's level a dive cycle after the
+    newest; the same offline and on the vehicle, where the post-dive node hands over the
+    profiles as solved. A dive handed over again replaces its entry, an older one is
+    ignored (either would make a horizon of zero: a level variance of 0)."""
     t0 = EPOCH_S
     levels = LevelHistory()
     for k, level in enumerate((0.10 + 0.0j, 0.12 + 0.0j)):
         levels = levels.with_profile(_profile_at(2.0 * k, level))
-    assert len(levels.profiles) == 2 and levels.rates == pytest.approx([0.5 * 0.02 ** 2 / 2])
+    assert len(levels.profiles) == 2
+    assert levels.observed_rates == pytest.approx([0.5 * 0.02 ** 2 / 2])
     assert levels.forecast(None) is None
     assert LevelHistory().with_profile(_profile_at(0.0, 0.1 + 0j)).forecast(
         ForecastSettings("trend")) is None                       # one hand-over: nothing
-    f = levels.forecast(ForecastSettings("trend", damping=1.0))
-    assert f.time_s == t0 + 3 * HOUR                              # half a 2 h cycle ahead
-    # levels 0.11 and 0.13 (the profiles' depth means: +1e-4 per m of shear)
-    assert f.newest_level == pytest.approx(0.13) and f.level == pytest.approx(0.14 + 0j)
+    trend = ForecastSettings("trend", damping=1.0)
+    f = levels.forecast(trend)
+    assert f.time_s == t0 + 4 * HOUR                              # one 2 h cycle ahead
+    # levels 0.11 and 0.13 (the profiles' depth means: +1e-4 per m of shear): a straight
+    # line followed at its own pace
+    assert f.newest_level == pytest.approx(0.13) and f.level == pytest.approx(0.15 + 0j)
+    again = levels.with_profile(_profile_at(2.0, 0.14 + 0.0j))     # the dive re-solved
+    assert len(again.profiles) == 2 and again.observed_rates == pytest.approx(
+        [0.5 * 0.04 ** 2 / 2])
+    assert again.forecast(trend).variance_m2_s2 > 0
+    assert levels.with_profile(_profile_at(1.0, 0.5 + 0.0j)) is levels    # older: ignored
 
 
 

@@ -284,6 +284,14 @@ def test_state_arrays_refuse_foreign_input():
     arrays = est.state_arrays()
     with pytest.raises(DataFileError, match="another configuration"):
         SlidingWindowEstimator.from_state_arrays(arrays, SlidingWindowConfig(max_depth_m=200.0))
+    # a state without its information matrix is not an empty window
+    import json
+
+    doc = json.loads(str(arrays["__state_json__"][()]))
+    del doc["state"]["_info"]
+    cut = dict(arrays, __state_json__=np.array(json.dumps(doc)))
+    with pytest.raises(DataFileError, match="_info is missing"):
+        SlidingWindowEstimator.from_state_arrays(cut)
 
 
 # --- random valid streams ---------------------------------------------------------------

@@ -60,8 +60,9 @@ class ForecastSettings:
 
 @dataclass(frozen=True, eq=False)
 class DiveProfile:
-    """One finished dive's post-dive profile as the forecast keeps it: its time (s,
-    mid-submerged), depths (m) and complex velocity (m/s, NaN where unknown)."""
+    """One finished dive's post-dive profile as the forecast keeps it: its time (s; the
+    window stamps it at the fix that ended the dive), depths (m) and complex velocity
+    (m/s, NaN where unknown)."""
 
     time_s: float
     depth_m: np.ndarray
@@ -208,28 +209,39 @@ def level_change_rate(previous: DiveProfile, newest: DiveProfile) -> float | Non
 class LevelHistory:
     """What the window keeps of the hand-overs (`SlidingWindowEstimator.hand_over`): their
     post-dive profiles as solved (`DiveProfile`, stamped at the fix that ended each dive,
-    oldest first) and the `level_change_rate` of each successive pair, the last
-    MAX_HISTORY of each."""
+    oldest first) and, for each, the `level_change_rate` from the one before it (None:
+    the first, or no level in either), the last MAX_HISTORY."""
 
     profiles: tuple = ()
     rates: tuple = ()
 
     def with_profile(self, profile: CurrentProfile) -> LevelHistory:
-        """This history with the hand-over profile `profile` added."""
+        """This history with the hand-over profile `profile` added: one of the newest's
+        time replaces it (a dive handed over again, re-solved), an older one is ignored
+        (it would make a horizon of zero or less)."""
         new = dive_profile(profile, profile.time_s)
-        rate = level_change_rate(self.profiles[-1], new) if self.profiles else None
-        return LevelHistory((self.profiles + (new,))[-MAX_HISTORY:],
-                            (self.rates + ((rate,) if rate is not None else ()))[-MAX_HISTORY:])
+        profiles, rates = self.profiles, self.rates
+        if profiles and new.time_s < profiles[-1].time_s:
+            return self
+        if profiles and new.time_s == profiles[-1].time_s:
+            profiles, rates = profiles[:-1], rates[:-1]
+        rate = level_change_rate(profiles[-1], new) if profiles else None
+        return LevelHistory((profiles + (new,))[-MAX_HISTORY:], (rates + (rate,))[-MAX_HISTORY:])
+
+    @property
+    def observed_rates(self) -> list[float]:
+        """The rates the successive pairs showed (those with a level in both)."""
+        return [r for r in self.rates if r is not None]
 
     def forecast(self, settings: ForecastSettings | None) -> LevelForecast | None:
-        """The level forecast at the next dive's middle -- half a dive cycle (the time
-        between the last two hand-overs) after the newest -- or None: no settings, fewer
-        than two hand-overs, or nothing to say yet (`forecast`)."""
+        """The level forecast of the next dive, one dive cycle (the time between the last
+        two hand-overs) after the newest -- each level is a dive's, stamped at the fix
+        that ended it, so that is where the next one will be stamped -- or None: no
+        settings, fewer than two hand-overs, or nothing to say yet (`forecast`)."""
         if settings is None or len(self.profiles) < 2:
             return None
         newest = self.profiles[-1].time_s
-        return forecast(self.profiles, newest + 0.5 * (newest - self.profiles[-2].time_s),
-                        settings)
+        return forecast(self.profiles, 2 * newest - self.profiles[-2].time_s, settings)
 
 
 def unestimated_level_rate(observed_rates, prior_m_s_per_sqrt_h: float,

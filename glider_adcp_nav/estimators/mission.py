@@ -336,7 +336,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
         if not outcome.accepted:
             _count(summary, f"{stream}:{outcome.reason.value}")
             if is_end:  # the dive ends at the next accepted fix
-                summary.update(surfacing_error_m=None, surfacing_gap_s=None)
+                summary.update(surfacing_error_m=None, surfacing_gap_s=None,
+                               window_std_m=None, surfacing_z=None, surfacing_std_m=None)
             continue
         if is_end:
             detector.observe(stream, sample)

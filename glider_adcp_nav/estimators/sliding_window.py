@@ -85,8 +85,6 @@ _DEPTH_HISTORY = 4096
 #: (the recent post-dive history a new prior must agree with).
 _FIX_HISTORY = 64
 _PRIOR_HISTORY = 3
-
-
 _ACCEPTED = AddOutcome(True)
 
 
@@ -299,6 +297,7 @@ class SlidingWindowEstimator:
             raise ValidationError("profile", "expected a CurrentProfile, got "
                                              f"{type(profile).__name__}")
         self._priors.append(profile)
+        self.last_forecast = None   # a plain prior: its level's change is reported again
         if not self._started:
             self._pending_prior = profile
             self._pending_level_var = None
@@ -379,7 +378,7 @@ class SlidingWindowEstimator:
         inflated with time like any prior). States and TTW scale carry on."""
         if not self._started:
             return
-        prior = self._profile_as_prior()
+        prior, self.last_forecast = self._profile_as_prior(), None
         self._guarded(lambda: self._replace_profile(prior, self._slots[-1][1]))
 
     def _profile_as_prior(self) -> CurrentProfile:
@@ -401,10 +400,10 @@ class SlidingWindowEstimator:
 
     @classmethod
     def from_state_arrays(cls, arrays, config: SlidingWindowConfig | None = None):
-        """The estimator `state_arrays` saved. `config` must equal the saved one (the
-        arrays' shapes depend on it); default: the saved one. Raises DataFileError on a
-        foreign or mismatched state."""
-        est = window_state.from_checkpoint(cls, arrays, SlidingWindowConfig, config)
+        """The estimator `state_arrays` saved (`window_state.from_checkpoint`: `config`,
+        default the saved one, must equal it; DataFileError on a foreign state)."""
+        est = window_state.from_checkpoint(cls, arrays, SlidingWindowConfig, cls._CONSTANT,
+                                           config)
         est._gate.config = est.config
         est._last_good = None
         return est
@@ -557,7 +556,8 @@ class SlidingWindowEstimator:
             return 0.0
         c, t_fix = self.config, self._fix_times[-1]
         rate = forecast.unestimated_level_rate(
-            self._levels.rates, c.level_change_prior_m_s_per_sqrt_h, c.prior_drift_m_s_per_sqrt_h)
+            self._levels.observed_rates, c.level_change_prior_m_s_per_sqrt_h,
+            c.prior_drift_m_s_per_sqrt_h)
         return forecast.unestimated_level_covariance(
             rate, t_fix - self._levels.profiles[-1].time_s, t - t_fix) if rate > 0 else 0.0
 

@@ -134,11 +134,11 @@ def checkpoint(obj, constant: frozenset, config) -> dict[str, np.ndarray]:
     return arrays
 
 
-def from_checkpoint(make, arrays, config_class, config=None):
+def from_checkpoint(make, arrays, config_class, constant: frozenset, config=None):
     """The object `make(config)` with the state `checkpoint` saved put back. `config`
     must equal the saved one (the arrays' shapes depend on it; default: the saved one),
-    and the saved arrays must have the shapes of the new object's. Raises DataFileError
-    on a foreign or mismatched state."""
+    and the saved state must hold every array of the new object but the `constant`
+    ones, each of its shape. Raises DataFileError on a foreign or mismatched state."""
     from ..errors import GliderAdcpNavError
 
     try:
@@ -149,10 +149,11 @@ def from_checkpoint(make, arrays, config_class, config=None):
         raise DataFileError("<window state>", "saved with another configuration")
     obj = make(saved if config is None else config)
     state = from_arrays(arrays)
-    for name, value in vars(obj).items():
-        if isinstance(value, np.ndarray) and name in state \
-                and np.shape(state[name]) != value.shape:
-            raise DataFileError("<window state>", f"{name} has the wrong shape")
+    for name, value in vars(obj).items():  # its arrays are its structure: all of them
+        if isinstance(value, np.ndarray) and name not in constant \
+                and np.shape(state.get(name)) != value.shape:
+            raise DataFileError("<window state>", f"{name} is missing or has the wrong "
+                                                  "shape")
     restore(obj, state)
     return obj
 

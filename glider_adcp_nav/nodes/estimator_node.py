@@ -38,6 +38,7 @@ from rclpy.node import Node
 
 from ..errors import GliderAdcpNavError
 from ..estimators.mission import DiveEndDetector
+from ..estimators.prior import Handover
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
 from ..input_checks import Rejection
 from . import checkpoint
@@ -276,11 +277,8 @@ class EstimatorNode(InputNodeServices, Node):
                 else "prior_profile"
             self.inputs.reject(topic, SampleRejected(verdict.reason.value, verdict.detail))
             return
-        try:
-            if handover is None:
-                self.estimator.set_prior_profile(profile)
-            else:
-                self.estimator.hand_over(handover)
+        try:  # (a profile alone is a hand-over that keeps the window's a and w)
+            self.estimator.hand_over(Handover(profile) if handover is None else handover)
         except GliderAdcpNavError as exc:
             self.inputs.reject("prior_profile", exc)
             return
