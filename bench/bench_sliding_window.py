@@ -265,8 +265,12 @@ def _score(dives) -> float:
                             for d in later])) if later else math.nan
 
 
+#: Hours into a mission after which --missions also reports the later dives alone.
+AFTER_A_DAY_H = 26.0
+
+
 def _report(label: str, dives) -> None:
-    from glider_adcp_nav.estimators.mission import METHODS, mission_summary
+    from glider_adcp_nav.estimators.mission import ERROR_KEYS, METHODS, mission_summary
 
     summary = mission_summary(dives)
     later = _later(dives)
@@ -281,6 +285,14 @@ def _report(label: str, dives) -> None:
         f"window / previous DAC {_score(dives):.2f} (median of ratios), worst dive "
         f"{worst:.2f}x previous DAC; 95 % interval coverage "
         f"{skill.coverage(zs) if zs.size else math.nan:.0%} ({zs.size} components)")
+    # where a tidal forecast has a day of history to work from
+    after = [d for d in later if d.get("hours_into_mission", 0.0) > AFTER_A_DAY_H]
+    if after:
+        print(f"    after the first {AFTER_A_DAY_H:g} h of their missions: {len(after)} later "
+              f"dives, window / previous DAC {_score(after):.2f} (median of ratios), "
+              "median (m) " + ", ".join(
+                  f"{m} {np.median([d[ERROR_KEYS[m]] for d in after]):.0f}"
+                  for m in ("window", "previous_dac")))
 
 
 def mission_statistics(n_dives: int, seeds=(1, 2)) -> None:

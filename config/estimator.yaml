@@ -252,10 +252,11 @@
       # (docs/method.md §6, "Reported uncertainty") [m/s/sqrt(h)]. Default: 0.04
       level_change_prior_m_s_per_sqrt_h: 0.04
       # change model of the current's level from one dive to the next, applied to the
-      # post-dive profile handed over (forecast.MODELS: persistence, smoothing, trend, tidal;
-      # none = the profile as solved with the prior_drift age inflation; docs/method.md §6,
-      # "Forecast"). Default: "none"
-      forecast_model: "none"
+      # post-dive profile handed over (forecast.MODELS: persistence, smoothing, trend, tidal
+      # -- the profile as solved until the hand-overs span tidal_min_span_h, 24 h; none = the
+      # profile as solved with the prior_drift age inflation). Chosen by leave-one-mission-out
+      # cross validation on 14-dive missions (docs/method.md §6, "Forecast"). Default: "tidal"
+      forecast_model: "tidal"
       # share of the last dive-to-dive slope of the level the trend forecast carries forward
       # (0 = persistence, 1 = straight-line extrapolation). Default: 0.5
       forecast_trend_damping: 0.5

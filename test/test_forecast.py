@@ -187,3 +187,22 @@ def test_the_rate_added_is_the_observed_mean_less_what_the_prior_carries():
         pytest.approx(0.002 - 1e-4)
     assert forecast.unestimated_level_rate([1e-5], 0.04, 0.01) == 0.0    # never negative
     assert forecast.unestimated_level_rate([0.003], 0.0, 0.01) == 0.0    # off
+
+
+def test_the_default_window_forecasts_a_tide_once_it_has_a_day_of_hand_overs():
+    """The default forecast_model (tidal): nothing before the hand-overs span 24 h (the
+    profile as solved: every shared real mission), then the tide's level at the next
+    dive's end, which persistence misses."""
+    from glider_adcp_nav.estimators.prior import Handover
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowEstimator
+
+    m2 = 2 * np.pi / forecast.TIDAL_PERIODS_H[0]
+    tide = lambda h: 0.05 + 0.1 * np.exp(1j * m2 * h)  # noqa: E731
+    est = SlidingWindowEstimator(SlidingWindowConfig(max_depth_m=200.0))
+    for k in range(14):
+        hours = 2.5 * k
+        est.hand_over(Handover(_profile_at(hours, tide(hours))))
+        assert (est.last_forecast is None) == (hours < 24.0), hours
+    f = est.last_forecast
+    want = tide(2.5 * 14) + 0.01    # (the profiles' shear adds 0.01 to their depth mean)
+    assert abs(f.level - want) < 0.02 and abs(f.newest_level - want) > 0.05

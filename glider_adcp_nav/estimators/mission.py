@@ -275,7 +275,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     Each sample is fed in time order (the node's order); at the fix that ends a dive
     (`DiveEndDetector`) the window's estimate from the data before it, carried to the
     fix by its own model (`SlidingWindowEstimator.predict`: drifting at the surface),
-    gives the surfacing error (`surfacing_gap_s`: fix time minus the newest data node);
+    gives the surfacing error (`surfacing_gap_s`: fix time minus the newest data node;
+    `hours_into_mission`: the fix's time after the first sample of the first record);
     then the post-dive solutions hand the next dive its prior
     (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
     re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive
@@ -300,6 +301,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                   "surfacing_gap_s": None, "rejected": {}} for k, r in enumerate(records)]
     handover = None
     last_time = {}
+    start_s = min((getattr(r, s)[0].time_s for r in records for s in STREAMS
+                   if getattr(r, s)), default=math.nan)
     for time_s, stream, sample, k in _merged_samples(records):
         summary = summaries[k]
         if time_s <= last_time.get(stream, -math.inf):
@@ -320,6 +323,7 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 summary["surfacing_error_m"] = (fix_distance_m(lat, lon, sample)
                                              if math.isfinite(lat) else None)
                 summary["surfacing_gap_s"] = time_s - newest
+                summary["hours_into_mission"] = (time_s - start_s) / 3600.0
                 summary["ttw_scale_at_surfacing"] = float(estimate.ttw_scale)
                 # one sigma per axis (east, north: the mean of their variances); the
                 # 95 % circle of a circular error is 2.45 of it

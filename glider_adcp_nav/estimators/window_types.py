@@ -98,10 +98,12 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
               "off (docs/method.md §6, \"Reported uncertainty\")", "m/s/sqrt(h)")
 
     forecast_model: str = setting(
-        "none", "change model of the current's level from one dive to the next, applied "
-                "to the post-dive profile handed over (forecast.MODELS: persistence, "
-                "smoothing, trend, tidal; none = the profile as solved with the "
-                "prior_drift age inflation; docs/method.md §6, \"Forecast\")")
+        "tidal", "change model of the current's level from one dive to the next, applied "
+                 "to the post-dive profile handed over (forecast.MODELS: persistence, "
+                 "smoothing, trend, tidal -- the profile as solved until the hand-overs "
+                 "span tidal_min_span_h, 24 h; none = the profile as solved with the "
+                 "prior_drift age inflation). Chosen by leave-one-mission-out cross "
+                 "validation on 14-dive missions (docs/method.md §6, \"Forecast\")")
     forecast_trend_damping: float = setting(
         0.5, "share of the last dive-to-dive slope of the level the trend forecast "
              "carries forward (0 = persistence, 1 = straight-line extrapolation)")
