@@ -341,7 +341,7 @@ def _run_mission(args, options, config, history) -> int:
     for row in no_profile:
         print(f"glider-adcp-nav process: {_no_profile_note(row)}", file=sys.stderr)
     without = f", {len(no_profile)} without a profile" if no_profile else ""
-    wrote = [str(csv_path)] * (not keep_earlier) + [str(mission)] * bool(done)
+    wrote = ([] if keep_earlier else [str(csv_path)]) + ([str(mission)] if done else [])
     print(f"{len(done) - len(no_profile)} of {len(rows)} dives done{without}, "
           f"{len(failed)} failed" + (f"; wrote {' and '.join(wrote)}" if wrote else ""))
     return 1 if failed or no_profile else 0

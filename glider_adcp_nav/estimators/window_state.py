@@ -25,7 +25,7 @@ from collections import Counter, deque
 import numpy as np
 
 from .. import types
-from ..errors import DataFileError
+from ..errors import DataFileError, GliderAdcpNavError
 from ..geodesy import LocalTangentPlane
 
 FORMAT = "glider_adcp_nav.window_state/1"
@@ -139,8 +139,6 @@ def from_checkpoint(make, arrays, config_class, constant: frozenset, config=None
     must equal the saved one (the arrays' shapes depend on it; default: the saved one),
     and the saved state must hold every array of the new object but the `constant`
     ones, each of its shape. Raises DataFileError on a foreign or mismatched state."""
-    from ..errors import GliderAdcpNavError
-
     try:
         saved = config_class.from_mapping(json.loads(str(arrays[_CONFIG_KEY][()])))
     except (KeyError, ValueError, TypeError, GliderAdcpNavError) as exc:

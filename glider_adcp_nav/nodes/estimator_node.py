@@ -60,14 +60,6 @@ OUTPUTS = ("current_profile", "current_profile/table", "odometry", "fix", "datum
            "markers", "/diagnostics")
 
 
-#: Window settings that shape the hand-over: `navigate` makes the hand-over from them,
-#: on the vehicle the post-dive node makes it (what it uses instead).
-HANDOVER_SETTINGS = {
-    "post_dive_surface_layer_std_m_s": "its handover_surface_layer_std_m_s",
-}
-_DEFAULT_WINDOW = SlidingWindowConfig()
-
-
 class EstimatorNode(InputNodeServices, Node):
     """Sliding-window current profile and navigation estimate, live."""
 
@@ -80,11 +72,14 @@ class EstimatorNode(InputNodeServices, Node):
         self._ros = ros
         self.config = declare_config(self, EstimatorNodeConfig)
         self.estimator_config = declare_config(self, SlidingWindowConfig, "estimator.")
-        for name, where in HANDOVER_SETTINGS.items():
-            if getattr(self.estimator_config, name) != getattr(_DEFAULT_WINDOW, name):
-                self.get_logger().warning(
-                    f"estimator.{name} is not used on the vehicle: the post-dive node makes "
-                    f"the hand-over ({where}); offline, navigate uses it")
+        if self.estimator_config.post_dive_surface_layer_std_m_s \
+                != SlidingWindowConfig().post_dive_surface_layer_std_m_s:
+            # navigate's hand-over smoother uses it; on the vehicle the post-dive node's
+            # own setting does
+            self.get_logger().warning(
+                "estimator.post_dive_surface_layer_std_m_s is not used on the vehicle: the "
+                "post-dive node makes the hand-over (its handover_surface_layer_std_m_s); "
+                "offline, navigate uses it")
         self.resets = 0
         self._new_mission()
         # (wall s, worker-thread CPU s) per sample: wall minus CPU is the time the worker
