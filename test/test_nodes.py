@@ -722,3 +722,35 @@ def test_a_misspelt_parameter_is_logged_not_silently_ignored(ros, tmp_path):
     # a setting only navigate's hand-over uses (the post-dive node makes it here)
     assert "estimator.post_dive_surface_layer_std_m_s is not used on the vehicle" in text, \
         text
+
+
+def test_a_hand_over_at_the_surface_survives_a_restart(ros, short_dive, tmp_path):
+    """A hand-over comes in the surface gap, when no sample arrives: it is checkpointed
+    all the same, and the latched pair re-delivered to a restarted node, before any
+    sample, is checked against the resumed window (it was rejected against the cold one:
+    "matches no accepted GPS fix", and the next dive lost its prior, scale and layer)."""
+    import dataclasses
+
+    from glider_adcp_nav.estimators.prior import HandoverScalars
+
+    record, path = short_dive.record, tmp_path / "window.npz"
+    params = dict(checkpoint_path=str(path), checkpoint_period_s=3600.0,
+                  checkpoint_resume_gap_s=1e6)
+    first = _estimator(ros, **params)
+    fix = record.post_dive_fix
+    for t, stream, sample in record.iter_samples():
+        if t > fix.time_s:
+            break
+        first._take(stream, sample)
+    prior = dataclasses.replace(first.estimator.estimate().profile, time_s=fix.time_s,
+                                label="prior")
+    scalars = HandoverScalars(fix.time_s, 1.1 + 0j, 0.01, None, math.nan, False)
+    unsaved = first.checkpoint_unsaved_samples
+    first._set_prior(prior, scalars)
+    assert first.handovers_received == 1
+    assert first.checkpoint_unsaved_samples == unsaved + 1     # the next save takes it
+    first._save_checkpoint()
+    second = _estimator(ros, **params)
+    second._set_prior(prior, scalars)                          # the latched pair, first
+    assert second.resumed and second.handovers_received == 1, second.inputs.rejected
+    assert [p.time_s for p in second.estimator._levels.profiles] == [fix.time_s]

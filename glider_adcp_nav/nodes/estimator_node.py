@@ -264,6 +264,10 @@ class EstimatorNode(InputNodeServices, Node):
         at a fix this window took, agreeing with the recent priors, plausible scalars:
         `check_handover`; anyone on the domain can publish one). A rejected hand-over
         is rejected whole."""
+        if self._resume is not None:
+            # A latched hand-over re-delivered to a restarted node comes before any
+            # sample: the saved window (whose fixes it is stamped at) decides first.
+            self._decide_resume(profile.time_s)
         handover = None if scalars is None else scalars.with_profile(profile)
         verdict = (self.estimator.check_prior_profile(profile) if handover is None
                    else self.estimator.check_handover(handover))
@@ -279,6 +283,8 @@ class EstimatorNode(InputNodeServices, Node):
             return
         self.priors_received += 1
         self.handovers_received += handover is not None
+        if self.config.checkpoint_path:  # saved by the next checkpoint, samples or not
+            self.checkpoint_unsaved_samples += 1
         scale = "" if handover is None or handover.ttw_scale is None else \
             f", TTW scale {handover.ttw_scale:.3f}"
         layer = "" if handover is None or handover.surface_layer is None else \
