@@ -754,3 +754,24 @@ def test_a_hand_over_at_the_surface_survives_a_restart(ros, short_dive, tmp_path
     second._set_prior(prior, scalars)                          # the latched pair, first
     assert second.resumed and second.handovers_received == 1, second.inputs.rejected
     assert [p.time_s for p in second.estimator._levels.profiles] == [fix.time_s]
+
+
+def test_a_dive_whose_inverse_fails_still_hands_over(ros, seaglider_data_dir):
+    """sg265's 12-minute trim dive p2650001: the two-profile inverse has no ascent bin,
+    so its products are withheld (counted, logged), but the "statespace" hand-over needs
+    only the hand-over smoother, as navigate's does (the graph used to withhold the
+    hand-over too, and its next dive was 64 m worse than navigate's)."""
+    from glider_adcp_nav.input_checks import untrustworthy_solution
+    from glider_adcp_nav.io.seaglider import read_seaglider_dive
+    from glider_adcp_nav.nodes.postdive_node import PostDiveNode
+
+    record = read_seaglider_dive(seaglider_data_dir / "sg265_downward" / "p2650001.nc").record
+    node = ros.add(PostDiveNode(context=ros.context))
+    record_, fix, inverse, statespace, handover, _s = node._solve(
+        record, record.post_dive_fix, node._mission)
+    assert untrustworthy_solution(inverse) is not None       # the inverse did fail
+    assert handover.profile.time_s == fix.time_s
+    node._publish(record_, fix, inverse, statespace, handover)
+    assert node.failures["UntrustworthyDive"] == 1 and "hand-over was made" in \
+        node.last_dive_error
+    assert node.last_handover is handover

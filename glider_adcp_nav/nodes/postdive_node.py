@@ -258,9 +258,13 @@ class PostDiveNode(InputNodeServices, Node):
                                  surface_layer_std_m_s=self.config.handover_surface_layer_std_m_s)
         handing = statespace if handing_config == self.statespace_config else \
             solve_state_space(record, handing_config, prior=prior_in)
-        for solution in (inverse, statespace, handing):
+        # The hand-over needs only the solutions it is made from (navigate solves no
+        # inverse for a "statespace" one); an untrustworthy one is never the next prior.
+        # The others' products are withheld alone (`_publish`).
+        needed = (handing, inverse) if self.config.prior_method == "inverse2" else (handing,)
+        for solution in needed:
             trouble = untrustworthy_solution(solution)
-            if trouble is not None:  # never published as ok, never the next prior
+            if trouble is not None:
                 raise UntrustworthyDive(f"{record.describe()}: {trouble}")
         # The same hand-over as `navigate` (profile, TTW scale, surface layer, short-dive
         # flag from one solution): prior_profile + prior_handover.
@@ -294,12 +298,23 @@ class PostDiveNode(InputNodeServices, Node):
         frame = self.config.map_frame
         datum, source = self.map_datum_for(fix.time_s)
         self.datum_source = source
-        self._pub["dive/profiles"].publish(ros.profiles_to_cloud(inverse.profiles,
-                                                                 frame_id=frame))
-        self._pub["dive/profiles/table"].publish(ros.profiles_to_table(inverse.profiles))
-        self._pub["dive/path"].publish(ros.track_to_path(
-            statespace.track, statespace.datum_latitude_deg, statespace.datum_longitude_deg,
-            map_datum_deg=datum, frame_id=frame))
+        # A product never goes out from an untrustworthy solution; the hand-over (its
+        # own solutions checked in _solve) still does.
+        inverse_trouble, statespace_trouble = map(untrustworthy_solution, (inverse, statespace))
+        if inverse_trouble is None:
+            self._pub["dive/profiles"].publish(ros.profiles_to_cloud(inverse.profiles,
+                                                                     frame_id=frame))
+            self._pub["dive/profiles/table"].publish(ros.profiles_to_table(inverse.profiles))
+        if statespace_trouble is None:
+            self._pub["dive/path"].publish(ros.track_to_path(
+                statespace.track, statespace.datum_latitude_deg,
+                statespace.datum_longitude_deg, map_datum_deg=datum, frame_id=frame))
+        withheld = [t for t in (inverse_trouble, statespace_trouble) if t is not None]
+        if withheld:
+            self.failures["UntrustworthyDive"] += 1
+            self.last_dive_error = (f"{record.describe()}: not published: "
+                                    + "; ".join(withheld) + " (the hand-over was made)")
+            self.get_logger().error(self.last_dive_error)
         prior = handover.profile
         self.prior = prior
         self.last_handover = handover
