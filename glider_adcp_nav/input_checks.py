@@ -415,15 +415,19 @@ def check_handover_scalars(config: InputCheckConfig, scalars) -> Verdict:
     def bad(detail):
         return Verdict(Rejection.HANDOVER_IMPLAUSIBLE, detail)
 
-    checks = (("TTW scale", scalars.ttw_scale, scalars.ttw_scale_std),
-              ("surface layer", scalars.surface_layer, scalars.surface_layer_std_m_s))
-    for name, value, std in checks:
+    # (a std wider than the value's whole allowed range says nothing, yet it would make
+    # the window forget what it knows of the value)
+    checks = (("TTW scale", scalars.ttw_scale, scalars.ttw_scale_std,
+               config.max_handover_ttw_scale_ratio),
+              ("surface layer", scalars.surface_layer, scalars.surface_layer_std_m_s,
+               config.max_handover_surface_layer_m_s))
+    for name, value, std, widest in checks:
         if value is None:
             continue
         if not (math.isfinite(value.real) and math.isfinite(value.imag)):
             return bad(f"{name} {value} is not finite")
-        if not (math.isfinite(std) and std > 0):
-            return bad(f"{name} std {std} is not finite and positive")
+        if not (math.isfinite(std) and 0 < std <= widest):
+            return bad(f"{name} std {std} is not in (0, {widest:g}]")
     a, ratio = scalars.ttw_scale, config.max_handover_ttw_scale_ratio
     if a is not None and not 1.0 / ratio <= abs(a) <= ratio:
         return bad(f"TTW scale |a| = {abs(a):.3f} outside [{1 / ratio:.3f}, {ratio:g}]")

@@ -68,6 +68,10 @@ def handover_from_msg(msg) -> HandoverScalars:
         raise MessageAdapterError(f"layout has {len(dims)} dimensions, expected 1",
                                   reason="wrong_fields", msgtype=HANDOVER_TYPE)
     labels = tuple(str(dims[0].label).split(","))
+    twice = sorted({f for f in labels if labels.count(f) > 1})
+    if twice:
+        raise MessageAdapterError(f"field label(s) {twice} given twice", reason="wrong_fields",
+                                  msgtype=HANDOVER_TYPE)
     missing = [f for f in HANDOVER_FIELDS if f not in labels]
     if missing:
         raise MessageAdapterError(f"field label(s) {missing} missing from {labels}",

@@ -86,6 +86,10 @@ def test_handover_message_fields_are_found_by_label_and_checked():
     with pytest.raises(MessageAdapterError) as err:
         ros_adapters.handover_from_msg(_message(values[:-1], HANDOVER_FIELDS[:-1]))
     assert err.value.reason == "wrong_fields"
+    twice = _message(values + [2.9], HANDOVER_FIELDS + ("ttw_scale_re",))
+    with pytest.raises(MessageAdapterError, match="given twice") as err:
+        ros_adapters.handover_from_msg(twice)
+    assert err.value.reason == "wrong_fields"
     # a label this version does not know (an earlier version's level_variance_m2_s2)
     older = _message(values + [3e-4], HANDOVER_FIELDS + ("level_variance_m2_s2",))
     assert ros_adapters.handover_from_msg(older) == FULL
@@ -106,6 +110,8 @@ def test_handover_message_fields_are_found_by_label_and_checked():
     ("ttw_scale", complex(math.inf, 0.0)),
     ("ttw_scale_std", math.nan),            # NaN std with a scale
     ("ttw_scale_std", 0.0),                 # would pin the window to it
+    ("ttw_scale_std", 1e6),                 # would make the window forget its own
+    ("surface_layer_std_m_s", 5.0),
     ("surface_layer", 3.0 + 0j),            # 3 m/s of windage
     ("surface_layer_std_m_s", math.nan),
     ("short_dive", True),                   # a short dive with a scale
