@@ -145,8 +145,7 @@ class EstimatorNode(InputNodeServices, Node):
     def _take(self, stream: str, sample) -> None:
         """One time-ordered sample: core call, then outputs (errors counted by inputs)."""
         started, started_cpu = time.perf_counter(), time.thread_time()
-        if self._resume is not None:
-            self._decide_resume(sample.time_s)
+        self._decide_resume(sample.time_s)
         try:
             if stream == "gps_fixes":
                 # The estimate from the data before the fix, carried to its time by the
@@ -179,8 +178,11 @@ class EstimatorNode(InputNodeServices, Node):
         return math.isnan(self.config.datum_latitude_deg)
 
     def _decide_resume(self, first_time_s: float) -> None:
-        """Worker thread, first input after the start: resume the saved window if it is
-        the same dive, else start cold (the file is overwritten by the next save)."""
+        """Worker thread, first input after the start (a sample or a hand-over; later
+        ones find nothing pending): resume the saved window if it is the same dive, else
+        start cold (the file is overwritten by the next save)."""
+        if self._resume is None:
+            return
         ok, note = self._resume.decide(first_time_s)
         if ok:
             self.estimator = self._resume.estimator
@@ -264,10 +266,9 @@ class EstimatorNode(InputNodeServices, Node):
         at a fix this window took, agreeing with the recent priors, plausible scalars:
         `check_handover`; anyone on the domain can publish one). A rejected hand-over
         is rejected whole."""
-        if self._resume is not None:
-            # A latched hand-over re-delivered to a restarted node comes before any
-            # sample: the saved window (whose fixes it is stamped at) decides first.
-            self._decide_resume(profile.time_s)
+        # A latched hand-over re-delivered to a restarted node comes before any sample:
+        # the saved window (whose fixes it is stamped at) decides first.
+        self._decide_resume(profile.time_s)
         handover = None if scalars is None else scalars.with_profile(profile)
         verdict = (self.estimator.check_prior_profile(profile) if handover is None
                    else self.estimator.check_handover(handover))
