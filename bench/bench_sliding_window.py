@@ -440,14 +440,12 @@ def _oracle_navigate(args):
         k += 0 if which == "previous truth" else 1
         if which == "as made" or k >= len(dives):
             return result
-        truth, prior = dives[k].truth, result.handover.profile
-        z, ok = prior.depth_m, np.isfinite(prior.velocity_east_m_s)
-        mean = [0.5 * (np.interp(z, truth.profile_depth_m, getattr(truth, f"descent_{c}"))
-                       + np.interp(z, truth.profile_depth_m, getattr(truth, f"ascent_{c}")))
-                for c in ("velocity_east_m_s", "velocity_north_m_s")]
+        prior = result.handover.profile
+        east, north = skill.true_profile(dives[k].truth, "combined", prior.depth_m)
+        ok = np.isfinite(prior.velocity_east_m_s) & np.isfinite(east)
         std = np.where(ok, 0.003, np.nan)
-        true = CurrentProfile(prior.time_s, z, np.where(ok, mean[0], np.nan),
-                              np.where(ok, mean[1], np.nan), std, std,
+        true = CurrentProfile(prior.time_s, prior.depth_m, np.where(ok, east, np.nan),
+                              np.where(ok, north, np.nan), std, std,
                               prior.observation_count, label="prior")
         return dataclasses.replace(result, handover=dataclasses.replace(
             result.handover, profile=true))
