@@ -206,3 +206,36 @@ def test_the_default_window_forecasts_a_tide_once_it_has_a_day_of_hand_overs():
     f = est.last_forecast
     want = tide(2.5 * 14) + 0.01    # (the profiles' shear adds 0.01 to their depth mean)
     assert abs(f.level - want) < 0.02 and abs(f.newest_level - want) > 0.05
+
+
+def test_the_level_model_is_reported_as_it_stands():
+    """What a pilot reads on /diagnostics (`level_model_values`): nothing held at first;
+    after two hand-overs the change between them and the walk the covariance adds (their
+    mean less prior_drift^2); once the forecast moves the level, the walk is 0 and the
+    forecast's change and std take its place."""
+    from glider_adcp_nav.estimators.prior import Handover
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowEstimator
+
+    config = SlidingWindowConfig(max_depth_m=200.0, forecast_model="persistence",
+                                 forecast_prior_weight=1.0)
+    est = SlidingWindowEstimator(config)
+    values = forecast.level_model_values(est.levels, est.last_forecast, config, None)
+    assert values == {"level.forecast_model": "persistence", "level.handovers_held": 0,
+                      "level.changes_seen": 0, "level.walk_m_s_per_sqrt_h": 0.0}
+    est.hand_over(Handover(_profile_at(0.0, 0.10 + 0.0j)))
+    values = forecast.level_model_values(est.levels, est.last_forecast, config,
+                                         EPOCH_S + 3 * HOUR)
+    assert values["level.walk_m_s_per_sqrt_h"] == pytest.approx(math.sqrt(
+        config.level_change_prior_m_s_per_sqrt_h ** 2 - config.prior_drift_m_s_per_sqrt_h ** 2))
+    assert values["level.hours_since_handover"] == pytest.approx(3.0)
+    assert "level.observed_walk_m_s_per_sqrt_h" not in values
+    est.hand_over(Handover(_profile_at(2.0, 0.16 + 0.0j)))
+    values = forecast.level_model_values(est.levels, est.last_forecast, config, None)
+    assert values["level.handovers_held"] == 2 and values["level.changes_seen"] == 1
+    assert values["level.observed_walk_m_s_per_sqrt_h"] == pytest.approx(
+        math.sqrt(0.5 * 0.06 ** 2 / 2))
+    f = est.last_forecast
+    assert f is not None and values["level.walk_m_s_per_sqrt_h"] == 0.0
+    assert values["level.forecast_std_m_s"] == pytest.approx(math.sqrt(f.variance_m2_s2))
+    assert values["level.forecast_change_m_s"] == pytest.approx(abs(f.level - f.newest_level))
+    assert values["level.forecast_errors"] == f.n_errors

@@ -70,6 +70,16 @@ def test_every_dive_hands_over_profile_and_scalars(mission):
     assert values["priors_without_handover"] == "0"
     assert values["priors_after_later_samples"] == "0"
     assert values["rejected.total"] == "0"
+    # the across-dive level model as it stands after the last hand-over (3 hours of
+    # hand-overs: no tide fitted yet, so the covariance carries the walk seen, less what
+    # the prior's age inflation carries -- on these dives nothing is left)
+    assert values["level.forecast_model"] == "tidal"
+    assert values["level.handovers_held"] == str(len(records))
+    assert values["level.changes_seen"] == str(len(records) - 1)
+    seen = float(values["level.observed_walk_m_s_per_sqrt_h"])
+    carried = SlidingWindowConfig().prior_drift_m_s_per_sqrt_h
+    assert 0 < seen and float(values["level.walk_m_s_per_sqrt_h"]) == pytest.approx(
+        math.sqrt(max(seen ** 2 - carried ** 2, 0.0)), abs=1e-8)
 
 
 @pytest.mark.slow

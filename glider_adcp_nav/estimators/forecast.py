@@ -257,6 +257,44 @@ def unestimated_level_rate(observed_rates, prior_m_s_per_sqrt_h: float,
     return max(rate - carried_m_s_per_sqrt_h ** 2, 0.0)
 
 
+def walk_rate_in_effect(history: LevelHistory, last_forecast, config) -> float:
+    """The level's walk rate (per component, m^2/s^2 per hour) the window's reported
+    covariance adds after its newest hand-over: 0 without one, or after one the
+    forecast moved (`last_forecast`: its variance carries the change), else
+    `unestimated_level_rate` of `history` with `config`'s (a SlidingWindowConfig)
+    level_change_prior and prior_drift."""
+    if not history.profiles or last_forecast is not None:
+        return 0.0
+    return unestimated_level_rate(history.observed_rates,
+                                  config.level_change_prior_m_s_per_sqrt_h,
+                                  config.prior_drift_m_s_per_sqrt_h)
+
+
+def level_model_values(history: LevelHistory, last_forecast, config,
+                       time_s: float | None) -> dict:
+    """The across-dive level model as /diagnostics values (docs/topics.md): hand-overs
+    held and the changes seen between them, the walk the reported covariance adds now
+    (m/s per sqrt(h); 0: none), the hours from the newest hand-over's profile to
+    `time_s` (the estimate's time), and the newest hand-over's forecast: the change it
+    made to the level (m/s), its std (m/s) and the one-step errors it was learned from."""
+    rates = history.observed_rates
+    values = {"level.forecast_model": config.forecast_model,
+              "level.handovers_held": len(history.profiles),
+              "level.changes_seen": len(rates),
+              "level.walk_m_s_per_sqrt_h": math.sqrt(
+                  walk_rate_in_effect(history, last_forecast, config))}
+    if rates:
+        values["level.observed_walk_m_s_per_sqrt_h"] = math.sqrt(float(np.mean(rates)))
+    if history.profiles and time_s is not None:
+        values["level.hours_since_handover"] = (time_s - history.profiles[-1].time_s) / 3600.0
+    if last_forecast is not None:
+        values["level.forecast_change_m_s"] = abs(last_forecast.level
+                                                  - last_forecast.newest_level)
+        values["level.forecast_std_m_s"] = math.sqrt(last_forecast.variance_m2_s2)
+        values["level.forecast_errors"] = last_forecast.n_errors
+    return values
+
+
 def unestimated_level_covariance(rate_m2_s2_per_h: float, level_age_at_fix_s: float,
                                  since_fix_s: float) -> np.ndarray:
     """The covariance (4 x 4, [east, north, v_east, v_north], m and m/s) that a random walk

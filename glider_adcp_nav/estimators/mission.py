@@ -21,7 +21,7 @@ from ..dive import PER_DIVE_METADATA, STREAMS, DiveRecord
 from ..errors import GliderAdcpNavError
 from ..geodesy import LocalTangentPlane
 from ..types import iso_utc
-from . import baselines
+from . import baselines, forecast
 from .prior import Handover, handover_from_solutions
 
 #: A dive ends at the first GPS fix after the glider was deeper than this (m): the
@@ -276,7 +276,9 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
     (`DiveEndDetector`) the window's estimate from the data before it, carried to the
     fix by its own model (`SlidingWindowEstimator.predict`: drifting at the surface),
     gives the surfacing error (`surfacing_gap_s`: fix time minus the newest data node;
-    `hours_into_mission`: the fix's time after the first sample of the first record);
+    `hours_into_mission`: the fix's time after the first sample of the first record;
+    `level_walk_m_s_per_sqrt_h`: the level walk its covariance carried,
+    `forecast.walk_rate_in_effect`);
     then the post-dive solutions hand the next dive its prior
     (`prior_method` "statespace" / "inverse2", "none" = no hand-over) and the window
     re-anchors its datum there (and at the first fix). `statespace_config`: the post-dive
@@ -329,6 +331,8 @@ def navigate_records(records, window_config=None, prior_method: str = "statespac
                 # 95 % circle of a circular error is 2.45 of it
                 summary["window_std_m"] = float(math.sqrt(0.5 * np.trace(
                     estimate.state.covariance[:2, :2])))
+                summary["level_walk_m_s_per_sqrt_h"] = math.sqrt(forecast.walk_rate_in_effect(
+                    estimator.levels, estimator.last_forecast, estimator.config))
                 interval = surfacing_interval(estimate, sample)
                 summary["surfacing_z"], summary["surfacing_std_m"] = \
                     (None, None) if interval is None else interval

@@ -170,6 +170,11 @@ class SlidingWindowEstimator:
         self._gate.datum = (float(latitude_deg), float(longitude_deg))
 
     @property
+    def levels(self) -> forecast.LevelHistory:
+        """The hand-overs' profiles the across-dive level model holds."""
+        return self._levels
+
+    @property
     def n_states(self) -> int:
         return len(self._slots)
 
@@ -549,17 +554,12 @@ class SlidingWindowEstimator:
     def _unestimated_level_covariance(self, t: float):
         """What the level's change since the last hand-over adds to the reported
         covariance of the state at t (a consider term: the estimate does not move;
-        `forecast.unestimated_level_rate`). 0 before a hand-over (or after one with a
-        forecast), before a fix anchored the position, or when off."""
-        if not (self._levels.profiles and self._anchored and self._fix_times) \
-                or self.last_forecast is not None:
+        `forecast.walk_rate_in_effect`); 0 before a fix anchored the position."""
+        rate = forecast.walk_rate_in_effect(self._levels, self.last_forecast, self.config)
+        if not (rate > 0 and self._anchored and self._fix_times):
             return 0.0
-        c, t_fix = self.config, self._fix_times[-1]
-        rate = forecast.unestimated_level_rate(
-            self._levels.observed_rates, c.level_change_prior_m_s_per_sqrt_h,
-            c.prior_drift_m_s_per_sqrt_h)
-        return forecast.unestimated_level_covariance(
-            rate, t_fix - self._levels.profiles[-1].time_s, t - t_fix) if rate > 0 else 0.0
+        t_fix, level_s = self._fix_times[-1], self._levels.profiles[-1].time_s
+        return forecast.unestimated_level_covariance(rate, t_fix - level_s, t - t_fix)
 
     def _profile_tail(self):
         """(n_active, tail): the deep profile nodes below every informed one (no cell, no

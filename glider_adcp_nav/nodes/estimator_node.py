@@ -37,6 +37,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..errors import GliderAdcpNavError
+from ..estimators import forecast
 from ..estimators.mission import DiveEndDetector
 from ..estimators.prior import Handover
 from ..estimators.sliding_window import SlidingWindowConfig, SlidingWindowEstimator
@@ -409,6 +410,9 @@ class EstimatorNode(InputNodeServices, Node):
                 values[f"innovation.{key}"] = value
         if self.datum_deg is not None:
             values["datum.latitude_deg"], values["datum.longitude_deg"] = self.datum_deg
+        values.update(forecast.level_model_values(
+            self.estimator.levels, self.estimator.last_forecast, self.estimator.config,
+            None if est is None else est.state.time_s))
         values["adcp_cells_dropped"] = self.cells_dropped
         values.update({f"window_rollbacks.{k}": n for k, n in self.estimator.rollbacks.items()})
         values.update({f"window_restarts.{k}": n for k, n in self.estimator.restarts.items()})
