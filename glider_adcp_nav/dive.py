@@ -25,11 +25,33 @@ from .types import AdcpEnsemble, Attitude, DepthSample, GpsFix, TtwSample
 #: post-dive GPS fixes and the dive's start and end.
 SUBMERGED_DEPTH_M = 2.0
 
+#: Deeper than this (m) at the last depth sample before the post-dive fix (or the first
+#: after the pre-dive fix), the dive's data end (start) under water: the ascent to that
+#: fix (the descent from it) is not recorded (`DiveRecord.unrecorded_spans`).
+UNRECORDED_DEPTH_M = 10.0
+
 STREAMS = ("gps_fixes", "depths", "attitudes", "ttw", "ensembles")
 #: Metadata that differ from dive to dive: a record of several dives holds each as a
 #: comma-separated list, one entry per dive (`convert --combine`, `mission.split_dives`).
 PER_DIVE_METADATA = ("source_file", "dive", "basestation_dac_east_m_s",
                      "basestation_dac_north_m_s", "reader_removed")
+
+
+@dataclass(frozen=True)
+class UnrecordedSpan:
+    """A fix-to-data span of a dive no depth sample covers (`DiveRecord.unrecorded_spans`):
+    start and end times (s), the depth (m) of the sample at its recorded end, and the
+    leg it hides ("descent": from the pre-dive fix; "ascent": to the post-dive fix)."""
+
+    start_s: float
+    end_s: float
+    depth_m: float
+    leg: str
+
+    @property
+    def fix_time_s(self) -> float:
+        """The time of its fix, where the glider is at the surface."""
+        return self.start_s if self.leg == "descent" else self.end_s
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,6 +221,28 @@ class DiveRecord:
         _, end = self.submerged_interval_s
         after = [f for f in self.gps_fixes if f.time_s >= end]
         return after[0] if after else None
+
+    @cached_property
+    def unrecorded_spans(self) -> tuple[UnrecordedSpan, ...]:
+        """The spans between a fix and depth samples that stop (or start) deeper than
+        UNRECORDED_DEPTH_M: from the last depth sample at or before the post-dive fix to
+        that fix (its ascent is not recorded), from the pre-dive fix to the first sample
+        at or after it (the descent). Empty when the depths reach the surface at both
+        ends (p2650001: the data end at 51 m, 693 s before its post-dive fix)."""
+        t, z = self.depth_time_s, self.depth_m
+        spans = []
+        pre, post = self.pre_dive_fix, self.post_dive_fix
+        if pre is not None:
+            after = np.flatnonzero(t >= pre.time_s)
+            if after.size and z[after[0]] > UNRECORDED_DEPTH_M:
+                spans.append(UnrecordedSpan(pre.time_s, float(t[after[0]]),
+                                            float(z[after[0]]), "descent"))
+        if post is not None:
+            before = np.flatnonzero(t <= post.time_s)
+            if before.size and z[before[-1]] > UNRECORDED_DEPTH_M:
+                spans.append(UnrecordedSpan(float(t[before[-1]]), post.time_s,
+                                            float(z[before[-1]]), "ascent"))
+        return tuple(spans)
 
     def describe(self) -> str:
         """One line for logs: counts and span."""

@@ -48,3 +48,35 @@ def test_95_percent_intervals_cover_the_truth(case):
     print(f"{case}: profile coverage {profile_cov:.3f}, position coverage {position_cov:.3f}")
     assert 0.90 <= profile_cov <= 0.99
     assert 0.90 <= position_cov <= 0.99
+
+
+def _without_ascent(record):
+    """`record` as a file that ends at the bottom of the dive (p2650001's kind): every
+    stream but the fixes cut there, the post-dive fix kept."""
+    import dataclasses
+
+    def kept(samples):
+        return tuple(s for s in samples if s.time_s <= record.bottom_time_s)
+
+    return dataclasses.replace(record, depths=kept(record.depths), ttw=kept(record.ttw),
+                               ensembles=kept(record.ensembles),
+                               attitudes=kept(record.attitudes))
+
+
+@pytest.mark.parametrize("scenario", ["realtime_subset", "paper_like", "real_like"])
+def test_a_dive_whose_ascent_is_not_recorded_keeps_its_intervals(scenario):
+    """The GPS displacement holds an ascent no row sees. With the span's TTW rows each
+    a glider's speed (the old model) their mean was pinned to 0 +- speed / sqrt(n), and
+    the descent profile's 95 % intervals covered 33-93 % of its bins on these dives (z
+    RMS 1.2-3.0); with the span's mean TTW unknown (docs/method.md section 2,
+    "Unrecorded spans") they cover >= 0.9 on 17 of 18 dive-estimator pairs of three
+    seeds each (0.72: real_like seed 1, state space)."""
+    from glider_adcp_nav.estimators.statespace import solve_state_space
+
+    sim = simulate_dive(load_scenario(scenario), 2)
+    record = _without_ascent(sim.record)
+    assert [s.leg for s in record.unrecorded_spans] == ["ascent"]
+    for solve in (solve_two_profile_inverse, solve_state_space):
+        z = skill.profile_z_scores(solve(record).profiles[0], sim.truth)
+        assert skill.coverage(z) >= 0.9 and np.sqrt(np.mean(z ** 2)) < 1.3, \
+            (solve.__name__, skill.coverage(z), np.sqrt(np.mean(z ** 2)))

@@ -167,7 +167,10 @@ def test_a_fixed_datum_judges_the_fixes_as_the_node_does(mission, tmp_path, caps
 #: --missions 3 (docs/method.md section 12).
 MEASURED_REAL_SURFACING_M = {
     "sg171_ekamsat": (36, 116),
-    "sg265_downward": (436, 431, 125, 477),
+    # (dive 1 follows p2650001, whose ascent is not recorded: 436 m while the estimators
+    # took that span as drifting with the water at 51 m, 596 m since its TTW displacement
+    # is unknown, docs/method.md section 12)
+    "sg265_downward": (596, 431, 125, 477),
     "sg171_upward": (226, 155, 176, 91),
 }
 #: ... and how many of their east and north errors the window's 95 % intervals hold

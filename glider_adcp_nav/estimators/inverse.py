@@ -44,8 +44,11 @@ Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
    with sigma = surface_drift_noise_m_s for windage and the shear between the surface
    and the top node. Submerged nodes outside the span of the TTW samples get
    u_p_model = 0 with sigma = UNCOVERED_TTW_NOISE_M_S (practically no information; it
-   only keeps the system determined). A record without TTW samples raises
-   EstimationError.
+   only keeps the system determined). Nodes of an unrecorded ascent or descent (depth
+   samples that stop deep before the fix, `DiveRecord.unrecorded_spans`) get
+   u_p_model = 0 with sigma = speed x sqrt(n) (`observations.unrecorded_ttw_sigma`:
+   the span's mean TTW is unknown to a glider's speed), and from the span's fix on the
+   glider is at 0 m. A record without TTW samples raises EstimationError.
 3. glider smoothness, every interior time node j:
        h^2 d2u_g/dt2 (t_j) = 0                                  sigma = glider_smoothness_m_s
    with h the nominal node spacing (a second difference per time step).
@@ -136,7 +139,14 @@ from .least_squares import (
     separate_nodes,
     solve_least_squares,
 )
-from .observations import DiveInputs, estimation_time_grid, prepare
+from .observations import (
+    DiveInputs,
+    beyond_unrecorded_fix,
+    estimation_time_grid,
+    prepare,
+    unrecorded_span_index,
+    unrecorded_ttw_sigma,
+)
 from .result import DiveSolution, SolutionStatus, Track
 
 #: One-sigma error (m) of each node-to-node trapezoid step of the position rows: the
@@ -358,7 +368,9 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     grid = estimation_time_grid(inputs, baselines.DEFAULT_SPACING_S)
     t = grid.time_s
     k = t.size
-    z_g = record.glider_depth_at(t)
+    # at the fix of an unrecorded ascent (descent) and beyond it the glider is at the
+    # surface, whatever depth was recorded last (first)
+    z_g = np.where(beyond_unrecorded_fix(record, t), 0.0, record.glider_depth_at(t))
     depth = grids.depth_grid(0.0, max(float(inputs.cell_depth_m.max()), float(z_g.max())),
                              config.depth_bin_m)
     m = depth.size
@@ -395,6 +407,9 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     at_surface = (t < sub0) | (t > sub1)
     ttw_sigma = np.where(uncovered, UNCOVERED_TTW_NOISE_M_S, config.ttw_noise_m_s)
     ttw_sigma[at_surface] = config.surface_drift_noise_m_s
+    # an unrecorded ascent or descent: under water, where it flew unknown
+    span = unrecorded_span_index(record, t)
+    ttw_sigma = np.where(span >= 0, unrecorded_ttw_sigma(record, span), ttw_sigma)
     ttw = rows.add(np.column_stack([ig + np.arange(k), gbase, gbase + 1]),
                    np.column_stack([np.ones(k), -(1.0 - gw), -gw]),
                    0.0 if config.fit_ttw_scale else p_model, ttw_sigma)

@@ -95,6 +95,54 @@ class DiveInputs:
         return self.plane.to_geodetic(pos.real, pos.imag)
 
 
+#: The glider's speed through the water (m/s) over an unrecorded span of a record
+#: without TTW samples (`unrecorded_ttw_sigma`): a Seaglider's typical 0.2-0.3 m/s.
+UNRECORDED_SPEED_M_S = 0.3
+
+
+def unrecorded_span_index(record: DiveRecord, time_s) -> np.ndarray:
+    """For each time, the index in `record.unrecorded_spans` of the span strictly inside
+    which it lies (-1: none). Its fix (the span's surface end) is not inside."""
+    t = np.asarray(time_s, dtype=float)
+    out = np.full(t.shape, -1, dtype=np.int64)
+    for k, span in enumerate(record.unrecorded_spans):
+        out[(t > span.start_s) & (t < span.end_s)] = k
+    return out
+
+
+def beyond_unrecorded_fix(record: DiveRecord, time_s) -> np.ndarray:
+    """Times at or beyond the fix of an unrecorded span, away from the data (before the
+    pre-dive fix of an unrecorded descent, after the post-dive fix of an unrecorded
+    ascent): the glider is at the surface there, whatever depth was recorded last."""
+    t = np.asarray(time_s, dtype=float)
+    out = np.zeros(t.shape, dtype=bool)
+    for span in record.unrecorded_spans:
+        out |= (t <= span.start_s) if span.leg == "descent" else (t >= span.end_s)
+    return out
+
+
+def unrecorded_ttw_sigma(record: DiveRecord, span_index: np.ndarray) -> np.ndarray:
+    """Per node, the sigma (m/s) of the TTW row of a node inside an unrecorded span
+    (`unrecorded_span_index` >= 0; NaN elsewhere): sqrt(n) times the glider's speed, n the
+    span's nodes, so that the rows together say only that the span's mean TTW velocity
+    is 0 +- that speed per component. Where the glider flew while no depth was recorded
+    is unknown, and the GPS displacement across the span holds it; independent rows of
+    a glider's speed each would average to a tight mean and make the level look known
+    (p2650001: a std of 0.03 m/s for a level that the span's models move by 0.3). The
+    speed: the median |model TTW| of the record (UNRECORDED_SPEED_M_S without TTW), a
+    bound per component, as the heading over the span is not known either."""
+    speed = UNRECORDED_SPEED_M_S
+    if len(record.ttw):
+        p = np.hypot(record.ttw_velocity_east_m_s, record.ttw_velocity_north_m_s)
+        p = p[np.isfinite(p)]
+        speed = float(np.median(p)) if p.size else speed
+    sigma = np.full(span_index.shape, np.nan)
+    for k in np.unique(span_index[span_index >= 0]):
+        inside = span_index == k
+        sigma[inside] = speed * np.sqrt(inside.sum())
+    return sigma
+
+
 def prepare(record: DiveRecord, surface_fix_window_s: float = 0.0) -> DiveInputs:
     """Extract the estimation span, anchor fix and valid ADCP cells from `record`."""
     sub0, sub1 = record.submerged_interval_s

@@ -66,7 +66,10 @@ Rows (each divided by its sigma; w(z) are linear-interpolation weights in depth)
                 may still be flying). Filling nodes under water (a flight-model gap, e.g.
                 at the bottom turn) get the same row with sigma = ttw_gap_std_m_s (a
                 glider's speed): without it the loose process model would let the velocity
-                wander through a long gap;
+                wander through a long gap. The nodes of an unrecorded ascent or descent
+                (`DiveRecord.unrecorded_spans`) get it with sigma = speed x sqrt(n)
+                (`observations.unrecorded_ttw_sigma`: only the span's mean TTW is
+                bounded, by a glider's speed), and at the span's fix the glider is at 0 m;
     GPS         p_k = position of the fix in the local tangent plane at the datum,
                 sigma = gps_position_std_m, or the fix's horizontal_std_m when that is 0.
 Priors (also rows; they make the problem well posed without changing it much):

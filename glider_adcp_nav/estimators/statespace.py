@@ -31,6 +31,7 @@ from .least_squares import (
     solve_least_squares,
     split_complex_design,
 )
+from .observations import beyond_unrecorded_fix, unrecorded_span_index, unrecorded_ttw_sigma
 from .result import DiveSolution, SolutionStatus, Track
 from .state_space_model import (
     StateSpaceConfig,
@@ -169,19 +170,34 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     # Surface-drift rows at the nodes not measured by the flight model: GPS-fix nodes
     # and filling nodes at the surface (a node of a TTW sample has the TTW row instead,
     # also while the glider still flies in the top metres).
-    # Filling nodes under water get the weak "flying at a glider's speed" row.
+    # Filling nodes under water get the weak "flying at a glider's speed" row, and the
+    # nodes of an unrecorded ascent or descent without a TTW sample one whose sigma says
+    # only that the span's mean TTW is within a glider's speed
+    # (`observations.unrecorded_ttw_sigma`). At and beyond such a span's fix the glider
+    # is at the surface, at 0 m.
     filler = ~np.isin(node_t, epochs)
-    at_top = _surface_mask(record, node_t)
+    span = unrecorded_span_index(record, node_t)
+    beyond = beyond_unrecorded_fix(record, node_t)
+    at_top = (_surface_mask(record, node_t) | beyond) & (span < 0)
     gps_node = np.zeros(node_t.size, bool)
     gps_node[node_of(gps_t[gps_keep])] = True
+    ttw_node = np.zeros(node_t.size, bool)
+    ttw_node[node_of(ttw_t[ttw_keep])] = True
     surface = np.flatnonzero(at_top & (filler | gps_node))
-    gap = np.flatnonzero(filler & ~at_top)
+    gap = np.flatnonzero(filler & ~at_top & (span < 0))
+    unrecorded = np.flatnonzero((span >= 0) & ~ttw_node)
+    unrecorded_sigma = unrecorded_ttw_sigma(record, np.where(ttw_node, -1, span))
     for nodes, sigma, layer in ((surface, config.surface_drift_noise_m_s,
                                  config.surface_layer_std_m_s > 0),
-                                (gap, config.ttw_gap_std_m_s, False)):
+                                (gap, config.ttw_gap_std_m_s, False),
+                                (unrecorded, unrecorded_sigma[unrecorded], False)):
         if nodes.size:
             i = np.searchsorted(record.depth_time_s, node_t[nodes], side="left") - 1
-            z = np.where(i < 0, 0.0, record.depth_m[np.maximum(i, 0)])
+            # (before the first depth sample: the surface, or an unrecorded descent's
+            # recorded end)
+            z = np.where(i < 0, np.where(span[nodes] >= 0, record.depth_m[0], 0.0),
+                         record.depth_m[np.maximum(i, 0)])
+            z = np.where(beyond[nodes], 0.0, z)
             blocks.append(leg_rows(surface_drift_rows(nodes, z, nodes_z, sigma, ns, layer),
                                    nodes))
     adcp_block = None

@@ -24,8 +24,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from ..dive import DiveRecord
 from ..errors import DataFileError, GliderAdcpNavError
 
@@ -210,34 +208,20 @@ def removed_before(metadata) -> Counter:
     return out
 
 
-#: Deeper than this (m) at the last depth sample before the post-dive fix (or the first
-#: after the pre-dive fix), the dive's data end (start) under water: warned about.
-UNRECORDED_DEPTH_M = 10.0
-
-
 def unrecorded_warnings(record: DiveRecord) -> tuple[str, ...]:
-    """Warnings for a dive whose depth samples stop short of the surface: its ascent
-    (or descent) between the data and the fix is not recorded, so the track there is
-    the estimators' extrapolation (p2650001: data end at 51 m, 694 s before the fix)."""
-    out = []
-    t, z = record.depth_time_s, record.depth_m
+    """Warnings for a dive whose depth samples stop short of the surface
+    (`DiveRecord.unrecorded_spans`): its ascent (or descent) between the data and the fix
+    is not recorded, and the estimators take that span's through-the-water displacement
+    as unknown (docs/method.md section 2)."""
     try:
-        post, pre = record.post_dive_fix, record.pre_dive_fix
+        spans = record.unrecorded_spans
     except GliderAdcpNavError:  # never submerged: no fix to be short of
         return ()
-    if post is not None:
-        before = np.flatnonzero(t <= post.time_s)
-        if before.size and z[before[-1]] > UNRECORDED_DEPTH_M:
-            k = before[-1]
-            out.append(f"the data end at {z[k]:.0f} m, {post.time_s - t[k]:.0f} s before "
-                       "the post-dive fix: the ascent from there is not recorded")
-    if pre is not None:
-        after = np.flatnonzero(t >= pre.time_s)
-        if after.size and z[after[0]] > UNRECORDED_DEPTH_M:
-            k = after[0]
-            out.append(f"the data start at {z[k]:.0f} m, {t[k] - pre.time_s:.0f} s after "
-                       "the pre-dive fix: the descent to there is not recorded")
-    return tuple(out)
+    return tuple(
+        f"the data start at {s.depth_m:.0f} m, {s.end_s - s.start_s:.0f} s after the "
+        "pre-dive fix: the descent to there is not recorded" if s.leg == "descent" else
+        f"the data end at {s.depth_m:.0f} m, {s.end_s - s.start_s:.0f} s before the "
+        "post-dive fix: the ascent from there is not recorded" for s in spans)
 
 
 def load_dive(path, options: ReaderOptions | None = None, *,
