@@ -3,6 +3,7 @@ in the hand-over and the window."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -239,3 +240,61 @@ def test_the_level_model_is_reported_as_it_stands():
     assert values["level.forecast_std_m_s"] == pytest.approx(math.sqrt(f.variance_m2_s2))
     assert values["level.forecast_change_m_s"] == pytest.approx(abs(f.level - f.newest_level))
     assert values["level.forecast_errors"] == f.n_errors
+
+
+def test_a_dive_handed_over_again_moments_later_is_one_dive():
+    """A re-solved or re-delivered hand-over stamped 1 us (or minutes) after the first:
+    one entry, no rate. The rate used to divide the level change by that 1 us (2e4
+    m^2/s^2 per hour: a position std of 1.8e6 m three hours on) and stayed in the mean."""
+    first = LevelHistory().with_profile(_profile_at(0.0, 0.10 + 0j))
+    for lag_s in (1e-6, 0.5, 300.0):
+        again = first.with_profile(_profile_at(lag_s / HOUR, 0.12 + 0j))
+        assert len(again.profiles) == 1 and again.observed_rates == [], lag_s
+        assert again.profiles[0].time_s == pytest.approx(EPOCH_S + lag_s)    # the newer
+    two = again.with_profile(_profile_at(3.0, 0.14 + 0j))
+    assert two.observed_rates == pytest.approx([0.5 * 0.02 ** 2 / (3.0 - 300.0 / HOUR)])
+    assert forecast.level_change_rate(DiveProfile(0.0, DEPTHS, np.full(DEPTHS.size, 0.1 + 0j)),
+                                      DiveProfile(1.0, DEPTHS, np.full(DEPTHS.size, 0.2 + 0j))) \
+        is None
+
+
+def test_a_shallow_dive_before_a_deep_one_is_no_change_of_level():
+    """A steady sheared current seen by a 30 m trim dive and then a 200 m dive: the
+    levels compare the same bins either way round (it read a 0.19 m/s change, a rate
+    ten times the default, one way and none the other)."""
+    shear = 0.3 - 1e-3 * DEPTHS
+    shallow = DEPTHS <= 30.0
+    trim = DiveProfile(0.0, DEPTHS, np.where(shallow, shear, np.nan) + 0j)
+    deep = DiveProfile(2 * HOUR, DEPTHS, shear + 0j)
+    assert forecast.level_change_rate(trim, deep) == pytest.approx(0.0, abs=1e-12)
+    later_trim = dataclasses.replace(trim, time_s=4 * HOUR)
+    assert forecast.level_change_rate(deep, later_trim) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_tidal_fit_without_prior_drift_does_not_fail():
+    """prior_drift 0 (allowed) made the tidal ridge 0 and the solve singular with fewer
+    than five levels spanning a day: a LinAlgError out of the node's input worker."""
+    levels = history([0.1 + 0j, 0.12 + 0j, 0.11 + 0j], [0.0, 13.0, 25.0])
+    f = forecast.forecast(levels, 27.0 * HOUR, ForecastSettings("tidal",
+                                                                 prior_rate_m2_s2_per_h=0.0))
+    assert np.isfinite(f.level) and np.isfinite(f.variance_m2_s2)
+
+
+def test_a_hand_over_older_than_the_last_is_refused():
+    """An earlier dive's hand-over arriving late used to replace the prior with the
+    newest's forecast applied to it; now `check_handover` refuses it and `hand_over`
+    raises."""
+    from glider_adcp_nav.errors import ValidationError
+    from glider_adcp_nav.estimators.prior import Handover
+    from glider_adcp_nav.estimators.sliding_window import SlidingWindowEstimator
+    from glider_adcp_nav.input_checks import Rejection
+
+    est = SlidingWindowEstimator(SlidingWindowConfig(max_depth_m=200.0))
+    est.hand_over(Handover(_profile_at(3.0, 0.1 + 0j)))
+    late = Handover(_profile_at(1.0, 0.3 + 0j))
+    assert est.check_handover(late).reason is Rejection.PRIOR_TIME_UNMATCHED
+    with pytest.raises(ValidationError):
+        est.hand_over(late)
+    assert est.levels.older_than_newest(late.profile)
+    assert est.levels.holds(_profile_at(3.0, 0.1 + 0j))
+    assert not est.levels.holds(_profile_at(3.0, 0.2 + 0j))

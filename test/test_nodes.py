@@ -752,8 +752,54 @@ def test_a_hand_over_at_the_surface_survives_a_restart(ros, short_dive, tmp_path
     first._save_checkpoint()
     second = _estimator(ros, **params)
     second._set_prior(prior, scalars)                          # the latched pair, first
-    assert second.resumed and second.handovers_received == 1, second.inputs.rejected
-    assert [p.time_s for p in second.estimator._levels.profiles] == [fix.time_s]
+    # resumed, and the hand-over it already took is not applied again
+    assert second.resumed and second.handovers_received == 0
+    assert second.handovers_redelivered == 1
+    assert [p.time_s for p in second.estimator.levels.profiles] == [fix.time_s]
+
+
+@pytest.mark.parametrize("sample_first", [False, True])
+def test_a_restart_well_into_a_dive_keeps_what_the_dive_showed(ros, short_dive, tmp_path,
+                                                                sample_first):
+    """Restarted 30 min into a dive (the default 900 s resume gap), the node gets the
+    latched pair again: the previous surfacing's hand-over, stamped 30 min before the
+    checkpoint's newest state. It used to decide "another dive" by that stamp and start
+    cold (the pair then refused: no state, no prior, no scale), or, a sample first,
+    resume and then apply the hand-over again (30 minutes of ADCP information gone).
+    The saved window holds that hand-over: the node resumes and does not take it twice."""
+    from glider_adcp_nav.estimators.prior import HandoverScalars
+    from glider_adcp_nav.types import CurrentProfile
+
+    record, path = short_dive.record, tmp_path / "window.npz"
+    params = dict(checkpoint_path=str(path), checkpoint_period_s=3600.0)
+    first = _estimator(ros, **params)
+    pre = record.pre_dive_fix.time_s
+    samples = list(record.iter_samples())
+    i = 0
+    while samples[i][0] <= pre:
+        first._take(samples[i][1], samples[i][2])
+        i += 1
+    d = np.arange(0.0, 151.0, 5.0)
+    prior = CurrentProfile(pre, d, np.full(d.size, 0.1), np.zeros(d.size),
+                           np.full(d.size, 0.02), np.full(d.size, 0.02),
+                           np.ones(d.size, int), label="prior")
+    scalars = HandoverScalars(pre, 1.1 + 0j, 0.01, None, math.nan, False)
+    first._set_prior(prior, scalars)
+    assert first.handovers_received == 1
+    while samples[i][0] <= pre + 1800.0:
+        first._take(samples[i][1], samples[i][2])
+        i += 1
+    before = first.estimator.estimate()
+    first._save_checkpoint()
+    second = _estimator(ros, **params)
+    if sample_first:
+        second._take(samples[i][1], samples[i][2])
+    second._set_prior(prior, scalars)                          # re-delivered
+    assert second.resumed and second.handovers_redelivered == 1
+    after = second.estimator.estimate()
+    assert after.profile.observation_count.sum() == before.profile.observation_count.sum()
+    assert after.ttw_scale == pytest.approx(before.ttw_scale, abs=1e-3)
+    assert after.n_states >= before.n_states
 
 
 def test_a_dive_whose_inverse_fails_still_hands_over(ros, seaglider_data_dir):

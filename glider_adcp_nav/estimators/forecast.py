@@ -32,6 +32,9 @@ MAX_HISTORY = 48
 #: Fewest common finite bins for a level taken over the newest profile's bins; with
 #: fewer the older profile's own depth mean stands in.
 _MIN_COMMON_BINS = 3
+#: Hand-overs stamped closer than this (s) are one dive handed over again (re-solved,
+#: re-delivered): the newer replaces the older. A dive takes far longer.
+SAME_DIVE_S = 600.0
 #: Tidal constituents of the tidal model: M2 and K1 periods (h).
 TIDAL_PERIODS_H = (12.4206, 23.9345)
 
@@ -95,7 +98,9 @@ def levels(history) -> tuple[np.ndarray, np.ndarray]:
     the newest profile's finite bins it also covers (so that a change of depth range is
     not taken for a change of the current), else over its own finite bins."""
     newest = history[-1]
-    bins = newest.depth_m[np.isfinite(newest.velocity)]
+    ok_new = np.isfinite(newest.velocity)
+    bins, u_new = newest.depth_m[ok_new], newest.velocity[ok_new]
+    ref = complex(np.mean(u_new)) if u_new.size else complex(math.nan, math.nan)
     out = []
     for dive in history:
         ok = np.isfinite(dive.velocity)
@@ -103,10 +108,14 @@ def levels(history) -> tuple[np.ndarray, np.ndarray]:
             out.append(complex(math.nan, math.nan))
             continue
         z, u = dive.depth_m[ok], dive.velocity[ok]
-        common = bins[(bins >= z[0]) & (bins <= z[-1])]
-        if common.size >= _MIN_COMMON_BINS:
-            out.append(complex(np.mean(np.interp(common, z, u.real)
-                                       + 1j * np.interp(common, z, u.imag))))
+        sel = (bins >= z[0]) & (bins <= z[-1])
+        if sel.sum() >= _MIN_COMMON_BINS:
+            # the newest's level plus this dive's mean difference from it on the bins
+            # both cover (either way round, a change of depth range is not a change)
+            common = bins[sel]
+            out.append(ref + complex(np.mean(np.interp(common, z, u.real)
+                                              + 1j * np.interp(common, z, u.imag)
+                                              - u_new[sel])))
         else:
             out.append(complex(np.mean(u)))
     t = np.array([d.time_s for d in history], float)
@@ -155,7 +164,8 @@ def _tidal(times_s, level, time_s, settings: ForecastSettings) -> complex:
     g = design(times_s)
     spacing_h = max(float(np.median(np.diff(times_s))) / 3600.0, 1e-3)
     noise_var = settings.prior_rate_m2_s2_per_h * spacing_h
-    ridge = np.full(g.shape[1], noise_var / settings.tidal_amplitude_std_m_s ** 2)
+    # (a floor: prior_drift 0 made the fit singular with fewer than 5 levels)
+    ridge = np.full(g.shape[1], max(noise_var, 1e-8) / settings.tidal_amplitude_std_m_s ** 2)
     ridge[0] = 0.0
     coef = np.linalg.solve(g.T @ g + np.diag(ridge), g.T @ level)
     return complex((design(time_s) @ coef)[0])
@@ -173,7 +183,7 @@ def forecast(history, time_s: float, settings: ForecastSettings) -> LevelForecas
     rates = []
     for i in range(1, lv.size):
         hours = (t[i] - t[i - 1]) / 3600.0
-        if hours > 0:
+        if hours >= SAME_DIVE_S / 3600.0:
             e = lv[i] - predict(t[:i], lv[:i], t[i], settings)
             rates.append(0.5 * abs(e) ** 2 / hours)
     k0 = settings.prior_weight
@@ -199,7 +209,7 @@ def level_change_rate(previous: DiveProfile, newest: DiveProfile) -> float | Non
     hours between their times, both levels over the newest profile's bins (`levels`).
     None without a level in either or without time between them."""
     hours = (newest.time_s - previous.time_s) / 3600.0
-    if not hours > 0:
+    if not hours >= SAME_DIVE_S / 3600.0:
         return None
     _t, lv = levels((previous, newest))
     return 0.5 * abs(lv[1] - lv[0]) ** 2 / hours if lv.size == 2 else None
@@ -221,12 +231,26 @@ class LevelHistory:
         (it would make a horizon of zero or less)."""
         new = dive_profile(profile, profile.time_s)
         profiles, rates = self.profiles, self.rates
-        if profiles and new.time_s < profiles[-1].time_s:
+        if profiles and new.time_s < profiles[-1].time_s - SAME_DIVE_S:
             return self
-        if profiles and new.time_s == profiles[-1].time_s:
+        if profiles and new.time_s <= profiles[-1].time_s + SAME_DIVE_S:
             profiles, rates = profiles[:-1], rates[:-1]
         rate = level_change_rate(profiles[-1], new) if profiles else None
         return LevelHistory((profiles + (new,))[-MAX_HISTORY:], (rates + (rate,))[-MAX_HISTORY:])
+
+    def holds(self, profile: CurrentProfile) -> bool:
+        """`profile` is the newest hand-over, as it was taken (a latched re-delivery:
+        taking it again would forget what the dive since has shown)."""
+        if not self.profiles or self.profiles[-1].time_s != profile.time_s:
+            return False
+        again, newest = dive_profile(profile, profile.time_s), self.profiles[-1]
+        return np.array_equal(again.velocity, newest.velocity, equal_nan=True) \
+            and np.array_equal(again.depth_m, newest.depth_m)
+
+    def older_than_newest(self, profile: CurrentProfile) -> bool:
+        """`profile` is stamped more than SAME_DIVE_S before the newest hand-over: an
+        earlier dive's, come too late to be the prior of the next one."""
+        return bool(self.profiles) and profile.time_s < self.profiles[-1].time_s - SAME_DIVE_S
 
     @property
     def observed_rates(self) -> list[float]:

@@ -296,8 +296,7 @@ class SlidingWindowEstimator:
         and the newest state keep what they know. The prior's variance is inflated to
         `time_s` (default: the newest node; before any data: the first node to come).
         Unchecked: a node taking priors from the graph calls `check_prior_profile` first.
-        Raises EstimationError (the window rolled back) if the replacement fails.
-        """
+        Raises EstimationError (the window rolled back) if the replacement fails."""
         if not isinstance(profile, CurrentProfile):
             raise ValidationError("profile", "expected a CurrentProfile, got "
                                              f"{type(profile).__name__}")
@@ -314,19 +313,19 @@ class SlidingWindowEstimator:
         """Start the next dive from a post-dive `prior.Handover`: its profile, and its
         TTW scale and surface layer where it has them (each std inflated in quadrature
         by the dive-to-dive change settings), replacing what the window knew of them
-        (exactly, as `set_prior_profile`). A short dive's hand-over has no scale: the
-        window keeps its own."""
+        (exactly, as `set_prior_profile`; a short dive's has no scale)."""
         cfg = self.config
         scalars = {}
         if handover.ttw_scale is not None:
             scalars[self._nj] = (handover.ttw_scale,
                                  math.hypot(handover.ttw_scale_std, cfg.ttw_scale_change_std))
         if self._layer and handover.surface_layer is not None:
-            scalars[self._nj + 1] = (handover.surface_layer,
-                                     math.hypot(handover.surface_layer_std_m_s,
-                                                cfg.surface_layer_change_m_s))
-        if not isinstance(handover.profile, CurrentProfile):
-            raise ValidationError("handover.profile", "expected a CurrentProfile")
+            scalars[self._nj + 1] = (handover.surface_layer, math.hypot(
+                handover.surface_layer_std_m_s, cfg.surface_layer_change_m_s))
+        if not isinstance(handover.profile, CurrentProfile) \
+                or self._levels.older_than_newest(handover.profile):
+            raise ValidationError("handover.profile", "expected a CurrentProfile no older "
+                                                      "than the last hand-over")
         # A forecast_model's level for the next dive (its variance then in the prior).
         self._levels = self._levels.with_profile(handover.profile)
         f = self.last_forecast = self._levels.forecast(cfg.forecast_settings())
@@ -349,6 +348,9 @@ class SlidingWindowEstimator:
         verdict = self.check_prior_profile(handover.profile)
         if verdict.reason is not None:
             return verdict
+        if self._levels.older_than_newest(handover.profile):
+            return Verdict(Rejection.PRIOR_TIME_UNMATCHED, f"prior at "
+                           f"{handover.profile.time_s:.1f} s is older than the last hand-over")
         return check_handover_scalars(self.config, handover.scalars)
 
     def move_datum(self, latitude_deg: float, longitude_deg: float) -> None:
@@ -409,8 +411,7 @@ class SlidingWindowEstimator:
         default the saved one, must equal it; DataFileError on a foreign state)."""
         est = window_state.from_checkpoint(cls, arrays, SlidingWindowConfig, cls._CONSTANT,
                                            config)
-        est._gate.config = est.config
-        est._last_good = None
+        est._gate.config, est._last_good = est.config, None
         return est
 
     def estimate(self) -> WindowEstimate:
@@ -437,8 +438,7 @@ class SlidingWindowEstimator:
         self._last_good = window_state.snapshot(
             self, self._CONSTANT, self._last_good,
             unchanged={"_info": slice(kept[0], self._nj)} if same_tail else None)
-        self._snapshot_tail = kept
-        self._since_good = 0
+        self._snapshot_tail, self._since_good = kept, 0
         return estimate
 
     def predict(self, time_s: float) -> WindowEstimate:

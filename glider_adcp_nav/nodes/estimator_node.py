@@ -130,6 +130,7 @@ class EstimatorNode(InputNodeServices, Node):
         self.priors_received = 0
         self.priors_late = 0
         self.handovers_received = 0
+        self.handovers_redelivered = 0   # latched pairs this window had taken already
         self.priors_without_handover = 0
         self._pairing = HandoverPairing(self.config.handover_wait_s)
         self.cells_dropped = 0
@@ -269,7 +270,14 @@ class EstimatorNode(InputNodeServices, Node):
         is rejected whole."""
         # A latched hand-over re-delivered to a restarted node comes before any sample:
         # the saved window (whose fixes it is stamped at) decides first.
+        # (by the saved window's own hand-over, not the stamp: a restart an hour into
+        # the next dive gets the previous dive's hand-over, an hour older than the state)
+        if self._resume is not None and self._resume.estimator.levels.holds(profile):
+            self._decide_resume(self._resume.estimator.newest_time_s)
         self._decide_resume(profile.time_s)
+        if self.estimator.levels.holds(profile):   # re-delivered: taken already
+            self.handovers_redelivered += 1
+            return
         handover = None if scalars is None else scalars.with_profile(profile)
         verdict = (self.estimator.check_prior_profile(profile) if handover is None
                    else self.estimator.check_handover(handover))
@@ -388,6 +396,7 @@ class EstimatorNode(InputNodeServices, Node):
         values["priors_received"] = self.priors_received
         values["priors_after_later_samples"] = self.priors_late
         values["handovers_received"] = self.handovers_received
+        values["handovers_redelivered"] = self.handovers_redelivered
         values["priors_without_handover"] = self.priors_without_handover
         values["resets"] = self.resets
         values["datum_moves"] = self.datum_moves
