@@ -821,3 +821,36 @@ def test_a_dive_whose_inverse_fails_still_hands_over(ros, seaglider_data_dir):
     assert node.failures["UntrustworthyDive"] == 1 and "hand-over was made" in \
         node.last_dive_error
     assert node.last_handover is handover
+
+
+def test_an_imu_that_leaves_one_variance_unstated_keeps_the_outputs(ros, short_dive):
+    """An Imu with diag(1e-4, 1e-4, 0): 0 means "not stated" (docs/topics.md), so that
+    axis gets default_attitude_std_rad; the odometry adapter refused the 0 and every
+    output of the dive stopped, each failure counted as a rejection of the ADCP
+    ensemble or fix that triggered it. A failing output is now counted as such
+    (`publish_failed.<error>`), never against the input that was taken."""
+    from msg_adapters.errors import MessageAdapterError
+
+    node = _estimator(ros)
+    node.inputs.attitude_covariance = np.diag([1e-4, 1e-4, 0.0])
+    default = node.config.default_attitude_std_rad ** 2
+    assert np.array_equal(node._attitude_covariance(), np.diag([1e-4, 1e-4, default]))
+    samples = iter(short_dive.record.iter_samples())
+    for _t, stream, sample in samples:
+        node._take(stream, sample)
+        if node.latest is not None:
+            break
+    assert not node.publish_failures and node.inputs.rejections.total == 0
+
+    def refused(*_args, **_kwargs):
+        raise MessageAdapterError("refused", reason="invalid_value")
+
+    node.publish_estimate = refused
+    for _t, stream, sample in samples:
+        node._take(stream, sample)
+        if node.publish_failures:
+            break
+    n = node.publish_failures["MessageAdapterError"]
+    assert n >= 1 and set(node.publish_failures) == {"MessageAdapterError"}
+    assert node.inputs.rejections.total == 0
+    assert node.diagnostics_values()["publish_failed.MessageAdapterError"] == n

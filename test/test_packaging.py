@@ -4,6 +4,7 @@
   executable it starts is a console script of setup.py, every argument it reads is
   declared (and every declared one used), its parameter files are shipped and hold
   valid settings, and setup.py installs it;
+- config/sros2/policy.xml: allows each node exactly the topics it uses;
 - package.xml: every dependency is a rosdep key of test/data/rosdep_keys.txt; its
   license matches setup.py's and the LICENSE file.
 """
@@ -95,3 +96,24 @@ def test_readme_vehicle_section_shows_the_launch_and_the_isolation():
                  "ros2 run glider_adcp_nav", "ROS_DOMAIN_ID",
                  "ROS_AUTOMATIC_DISCOVERY_RANGE"):
         assert text in readme, text
+
+
+def test_the_sros2_policy_allows_what_the_nodes_use():
+    """config/sros2/policy.xml against the nodes' own topic lists: under Enforce a topic
+    left out is silently cut (it lacked `datum`, and the post-dive node then laid its
+    path in its own first fix's frame, a different map from the odometry's)."""
+    from glider_adcp_nav.nodes import estimator_node, postdive_node
+    from msg_adapters.topics import INPUT_STREAMS
+
+    root = ET.parse(REPO_ROOT / "config" / "sros2" / "policy.xml").getroot()
+
+    def allowed(node, direction):
+        profile = root.find(f".//profile[@node='{node}']")
+        return {t.text for block in profile.findall(f"topics[@{direction}='ALLOW']")
+                for t in block.findall("topic")}
+
+    inputs = set(INPUT_STREAMS)
+    assert allowed("estimator", "publish") == set(estimator_node.OUTPUTS)
+    assert allowed("estimator", "subscribe") == inputs | {"prior_profile", "prior_handover"}
+    assert allowed("postdive", "publish") == set(postdive_node.OUTPUTS)
+    assert allowed("postdive", "subscribe") == inputs | {"datum"}

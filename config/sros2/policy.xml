@@ -2,7 +2,9 @@
 <!--
   SROS2 access-control policy for the glider graph (README, "Who may steer the estimate").
   Only the GPS driver enclave may publish gps/fix, only the post-dive node may publish
-  prior_profile and prior_handover; the estimator may read them but not write them. Generate the enclaves'
+  prior_profile and prior_handover; the estimator may read them but not write them; only
+  the estimator may publish datum, the map origin the post-dive node lays its path in
+  (test_packaging checks each node's lists against the nodes' own). Generate the enclaves'
   permissions from it:
     ros2 security create_keystore keystore
     for e in /glider/gps_driver /glider/estimator /glider/postdive; do
@@ -37,6 +39,7 @@
             <topic>pressure</topic>
             <topic>ttw_velocity</topic>
             <topic>gps/fix</topic>
+            <topic>datum</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>prior_profile</topic>
@@ -48,6 +51,7 @@
           </topics>
           <topics publish="DENY">
             <topic>gps/fix</topic>
+            <topic>datum</topic>
           </topics>
         </profile>
       </profiles>
@@ -69,6 +73,7 @@
             <topic>current_profile/table</topic>
             <topic>odometry</topic>
             <topic>fix</topic>
+            <topic>datum</topic>
             <topic>markers</topic>
             <topic>/diagnostics</topic>
           </topics>

@@ -126,6 +126,7 @@ class EstimatorNode(InputNodeServices, Node):
             self.estimator.set_datum(self.config.datum_latitude_deg,
                                      self.config.datum_longitude_deg)
         self.estimate_failures: Counter = Counter()
+        self.publish_failures: Counter = Counter()   # outputs an adapter refused
         self.estimate_error: str | None = None
         self.priors_received = 0
         self.priors_late = 0
@@ -327,7 +328,14 @@ class EstimatorNode(InputNodeServices, Node):
         with_profile = force or time_s - self._last_profile_s >= self.config.profile_period_s
         if with_profile:
             self._last_profile_s = time_s
-        self.publish_estimate(estimate, with_profile=with_profile)
+        try:
+            self.publish_estimate(estimate, with_profile=with_profile)
+        except GliderAdcpNavError as exc:
+            # The input that triggered it was taken: count the output that failed, not
+            # a rejection of the input.
+            self.publish_failures[type(exc).__name__] += 1
+            self.get_logger().error(f"outputs not published: {exc}",
+                                    throttle_duration_sec=10.0)
 
     def _depth_rate(self) -> tuple[float, float]:
         """(up velocity m/s, variance (m/s)^2) from the last two depth samples; NaN
@@ -352,14 +360,28 @@ class EstimatorNode(InputNodeServices, Node):
                                                      0.0)) ** 2
         return var
 
+    def _attitude_covariance(self) -> np.ndarray:
+        """The Imu's orientation covariance (rad^2), with `default_attitude_std_rad` on
+        each axis whose variance it leaves 0 ("not stated", docs/topics.md) or on all
+        three when it states none: an output never carries 0 on a diagonal (the
+        odometry adapter refuses it, and every output stopped on such an Imu)."""
+        default = self.config.default_attitude_std_rad ** 2
+        cov = self.inputs.attitude_covariance
+        if cov is None:
+            return np.eye(3) * default
+        unstated = np.flatnonzero(np.diag(cov) == 0.0)
+        if unstated.size:
+            cov = np.array(cov, dtype=float)
+            cov[unstated, :] = cov[:, unstated] = 0.0
+            cov[unstated, unstated] = default
+        return cov
+
     def publish_estimate(self, estimate, with_profile: bool = True) -> None:
         ros, config = self._ros, self.config
         frame = config.map_frame
         state = estimate.state
         depth_var = self._depth_variance(state.time_s)
-        attitude_cov = self.inputs.attitude_covariance
-        if attitude_cov is None:
-            attitude_cov = np.eye(3) * config.default_attitude_std_rad ** 2
+        attitude_cov = self._attitude_covariance()
         up, up_var = self._depth_rate()
         self._publish_datum(state)
         # Odometry first: it is what a controller waits for; the profile can follow.
@@ -401,6 +423,7 @@ class EstimatorNode(InputNodeServices, Node):
         values["resets"] = self.resets
         values["datum_moves"] = self.datum_moves
         values.update({f"estimate_failed.{k}": n for k, n in self.estimate_failures.items()})
+        values.update({f"publish_failed.{k}": n for k, n in self.publish_failures.items()})
         if self.update_seconds:
             upd = np.array(tuple(self.update_seconds)) * 1e3  # tuple(): one atomic copy
             for key, column in (("update_ms", upd[:, 0]), ("update_cpu_ms", upd[:, 1])):

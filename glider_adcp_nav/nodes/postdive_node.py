@@ -12,7 +12,7 @@ previous surfacing fix, the pre-dive fix, up to and including this fix), runs
 - ``prior_profile`` (latched, TRANSIENT_LOCAL): the profile handed to the estimator
   node as the next dive's prior (label "prior"),
 - ``prior_handover`` (latched): the rest of the same hand-over (TTW scale, surface
-  layer, their stds, short-dive flag, level variance), stamped with the profile's time.
+  layer, their stds, short-dive flag), stamped with the profile's time.
 
 The surfacing fix and any later samples start the next dive's buffer. Stamps are
 measurement times (the post-dive fix). The path is in the map frame of the estimator's
