@@ -10,6 +10,7 @@
     .venv/bin/python bench/bench_postdive.py --peer        # ours vs the APL-UW defaults
     .venv/bin/python bench/bench_postdive.py --simulator   # RMSE and coverage, 3 seeds
     .venv/bin/python bench/bench_postdive.py --irls        # the state space's IRLS stop rule
+    .venv/bin/python bench/bench_postdive.py --unrecorded  # a dive whose ascent is not recorded
 
 The table: inverse2-vs-statespace profile RMS and DAC difference, each estimator's CV
 ADCP RMS (total and within-ensemble part) against the noise floors. --shares switches
@@ -342,9 +343,59 @@ def irls(_folds: int) -> None:
 
 
 #: The modes (--name: what it prints); no mode: the per-dive trust table.
+def unrecorded(_folds: int) -> None:
+    """Simulated dives cut at the bottom (a file that ends there, as p2650001's does; the
+    post-dive fix kept): the descent profile's RMSE, 95 % coverage and z RMS with the
+    unrecorded ascent modelled (its mean TTW unknown to a glider's speed; docs/method.md
+    section 2) and as the estimators took it before (the span's nodes as any other:
+    surface drift with the water at the last depth in the inverse, a flight-model gap
+    of 0.3 m/s per node in the state space), 3 scenarios x seeds 1-3; and the real one,
+    p2650001: inverse2 vs state space and each one's estimated DAC."""
+    import dataclasses
+
+    from glider_adcp_nav.dive import DiveRecord
+    from glider_adcp_nav.estimators import skill
+    from glider_adcp_nav.simulation import load_scenario, simulate_dive
+
+    def cut(record):
+        kept = lambda xs: tuple(x for x in xs if x.time_s <= record.bottom_time_s)  # noqa: E731
+        return dataclasses.replace(record, depths=kept(record.depths), ttw=kept(record.ttw),
+                                   ensembles=kept(record.ensembles),
+                                   attitudes=kept(record.attitudes))
+
+    sims = [simulate_dive(load_scenario(name), seed)
+            for name in ("realtime_subset", "paper_like", "real_like") for seed in (1, 2, 3)]
+    real = read_seaglider_dive(data_dir() / "sg265_downward" / "p2650001.nc").record
+    modelled = DiveRecord.unrecorded_spans
+    _print_table(["model of the span", "method", "profile RMSE m/s", "coverage", "z RMS",
+                  "p2650001 i2-ss m/s", "p2650001 DAC m/s"], [])
+    try:
+        for label in ("mean TTW unknown (now)", "as any other node (before)"):
+            if label.endswith("(before)"):
+                DiveRecord.unrecorded_spans = property(lambda self: ())
+            i2, ss = solve_two_profile_inverse(real), solve_state_space(real)
+            c = consistency(i2, ss, real.submerged_interval_s)
+            for name, solve in (("inverse2", solve_two_profile_inverse),
+                                ("statespace", solve_state_space)):
+                z, err = [], []
+                for sim in sims:
+                    profile = solve(cut(sim.record)).profiles[0]
+                    z.append(skill.profile_z_scores(profile, sim.truth))
+                    err.append(skill.profile_errors(profile, sim.truth)[0])
+                z, err = np.concatenate(z), np.concatenate(err)
+                dac = complex(c[f"estimated_dac_east_m_s_{name}"],
+                              c[f"estimated_dac_north_m_s_{name}"])
+                _print_table_row([label, name, f"{np.sqrt(np.mean(abs(err) ** 2)):.3f}",
+                                  f"{skill.coverage(z):.2f}", f"{np.sqrt(np.mean(z ** 2)):.2f}",
+                                  f"{c['consistency_profile_rms_m_s']:.3f}",
+                                  f"{dac.real:+.3f} {dac.imag:+.3f}i"])
+    finally:
+        DiveRecord.unrecorded_spans = modelled
+
+
 MODES = {"shares": shares, "lomo": lomo, "heading": heading, "peer": peer,
          "simulator": simulator, "lomo-tune": lomo_tune, "irls": irls,
-         "lomo-legs": lomo_legs}
+         "lomo-legs": lomo_legs, "unrecorded": unrecorded}
 
 
 def main() -> None:
