@@ -80,3 +80,27 @@ def test_a_dive_whose_ascent_is_not_recorded_keeps_its_intervals(scenario):
         z = skill.profile_z_scores(solve(record).profiles[0], sim.truth)
         assert skill.coverage(z) >= 0.9 and np.sqrt(np.mean(z ** 2)) < 1.3, \
             (solve.__name__, skill.coverage(z), np.sqrt(np.mean(z ** 2)))
+
+
+def test_flight_model_samples_inside_an_unrecorded_span_have_no_depth():
+    """The pressure stream stops at the bottom while the flight model and the ADCP go on
+    (a bag whose pressure topic dropped out): a TTW sample there has no depth for its
+    u_o(z), so the state space takes its node as the span's (counted in
+    `ttw_in_unrecorded_span`), as the inverse does; it used to keep it as a tight row at
+    the last depth (coverage 0.68, z RMS 1.99 on this dive), and the track read the
+    last depth at the post-dive fix instead of 0 m."""
+    import dataclasses
+
+    from glider_adcp_nav.estimators.statespace import solve_state_space
+
+    sim = simulate_dive(load_scenario("paper_like"), 2)
+    record = sim.record
+    record = dataclasses.replace(record, depths=tuple(
+        d for d in record.depths if d.time_s <= record.bottom_time_s))
+    solution = solve_state_space(record)
+    assert solution.diagnostics["ttw_in_unrecorded_span"] > 0
+    z = skill.profile_z_scores(solution.profiles[0], sim.truth)
+    assert skill.coverage(z) >= 0.9 and np.sqrt(np.mean(z ** 2)) < 1.3
+    track = solution.track
+    assert track.glider_depth_m[np.argmin(abs(track.time_s - record.post_dive_fix.time_s))] \
+        == 0.0

@@ -752,6 +752,7 @@ def test_a_hand_over_at_the_surface_survives_a_restart(ros, short_dive, tmp_path
     first._save_checkpoint()
     second = _estimator(ros, **params)
     second._set_prior(prior, scalars)                          # the latched pair, first
+    second._take(stream, sample)               # the first sample decides the resume
     # resumed, and the hand-over it already took is not applied again
     assert second.resumed and second.handovers_received == 0
     assert second.handovers_redelivered == 1
@@ -795,6 +796,8 @@ def test_a_restart_well_into_a_dive_keeps_what_the_dive_showed(ros, short_dive, 
     if sample_first:
         second._take(samples[i][1], samples[i][2])
     second._set_prior(prior, scalars)                          # re-delivered
+    if not sample_first:
+        second._take(samples[i][1], samples[i][2])   # the first sample decides the resume
     assert second.resumed and second.handovers_redelivered == 1
     after = second.estimator.estimate()
     assert after.profile.observation_count.sum() == before.profile.observation_count.sum()
@@ -854,3 +857,52 @@ def test_an_imu_that_leaves_one_variance_unstated_keeps_the_outputs(ros, short_d
     assert n >= 1 and set(node.publish_failures) == {"MessageAdapterError"}
     assert node.inputs.rejections.total == 0
     assert node.diagnostics_values()["publish_failed.MessageAdapterError"] == n
+    # ... and the status says so: ERROR until an output goes out again
+    level, message = node.diagnostics_level()
+    assert level == 2 and message.startswith("outputs not published: refused"), message
+    del node.publish_estimate
+    for _t, stream, sample in samples:
+        node._take(stream, sample)
+        if node.publish_error is None:
+            break
+    assert node.diagnostics_level()[0] == 0
+
+
+def test_the_resume_gap_holds_whichever_input_comes_first(ros, short_dive, tmp_path):
+    """Restarted 1500 s after its saved state (resume gap 300 s), with the latched pair
+    the saved window took: a cold start whether the pair or a sample comes first (the
+    pair used to resume the window, hours old, by the saved window's own time)."""
+    from glider_adcp_nav.estimators.prior import HandoverScalars
+    from glider_adcp_nav.types import CurrentProfile
+
+    record, path = short_dive.record, tmp_path / "window.npz"
+    params = dict(checkpoint_path=str(path), checkpoint_period_s=3600.0,
+                  checkpoint_resume_gap_s=300.0)
+    first = _estimator(ros, **params)
+    pre = record.pre_dive_fix.time_s
+    samples = list(record.iter_samples())
+    i = 0
+    while samples[i][0] <= pre:
+        first._take(samples[i][1], samples[i][2])
+        i += 1
+    d = np.arange(0.0, 151.0, 5.0)
+    prior = CurrentProfile(pre, d, np.full(d.size, 0.1), np.zeros(d.size),
+                           np.full(d.size, 0.02), np.full(d.size, 0.02),
+                           np.ones(d.size, int), label="prior")
+    scalars = HandoverScalars(pre, 1.1 + 0j, 0.01, None, math.nan, False)
+    first._set_prior(prior, scalars)
+    while samples[i][0] <= pre + 600.0:
+        first._take(samples[i][1], samples[i][2])
+        i += 1
+    newest = first.estimator.newest_time_s
+    first._save_checkpoint()
+    while samples[i][0] <= newest + 1500.0:
+        i += 1
+    for sample_first in (True, False):
+        second = _estimator(ros, **params)
+        if sample_first:
+            second._take(samples[i][1], samples[i][2])
+        second._set_prior(prior, scalars)
+        if not sample_first:
+            second._take(samples[i][1], samples[i][2])
+        assert not second.resumed, sample_first

@@ -134,6 +134,12 @@ def _assemble(record: DiveRecord, config: StateSpaceConfig, prior, datum) -> _As
     ttw_depth_idx, ttw_z = _latest_at_or_before(record.depth_time_s, record.depth_m, ttw_t)
     ttw_keep = ttw_depth_idx >= 0
     dropped["ttw_before_first_depth"] = int(np.sum(~ttw_keep))
+    # a TTW sample of an unrecorded span has no depth for its u_o(z): its node takes the
+    # span's row (its mean TTW unknown to a glider's speed), as in the inverse
+    in_span = ttw_keep & (unrecorded_span_index(record, ttw_t) >= 0)
+    dropped["ttw_in_unrecorded_span"] = int(np.sum(in_span))
+    ttw_keep &= ~in_span
+    ttw_z = np.where(beyond_unrecorded_fix(record, ttw_t), 0.0, ttw_z)  # at the surface
     gps_t = np.array([f.time_s for f in record.gps_fixes], float)
     i = np.searchsorted(record.depth_time_s, gps_t, side="left") - 1
     gps_keep = np.array([gps_usable(None if k < 0 else float(record.depth_m[k]),
@@ -368,7 +374,8 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         [np.sum(record.ttw_time_s <= record.bottom_time_s),
          np.sum(record.ttw_time_s > record.bottom_time_s)], float)
     scale = complex(leg_weight @ scales / max(leg_weight.sum(), 1.0))
-    glider_z = record.glider_depth_at(asm.node_time_s)
+    glider_z = np.where(beyond_unrecorded_fix(record, asm.node_time_s), 0.0,
+                        record.glider_depth_at(asm.node_time_s))
     rising = grids.split_descent_ascent(asm.node_time_s, record.bottom_time_s) if legs \
         else np.zeros(k, bool)
     water = np.where(rising, _at_depth(nodes_z, u_asc, glider_z),

@@ -127,6 +127,7 @@ class EstimatorNode(InputNodeServices, Node):
                                      self.config.datum_longitude_deg)
         self.estimate_failures: Counter = Counter()
         self.publish_failures: Counter = Counter()   # outputs an adapter refused
+        self.publish_error: str | None = None        # the last publish's failure, until one works
         self.estimate_error: str | None = None
         self.priors_received = 0
         self.priors_late = 0
@@ -273,8 +274,12 @@ class EstimatorNode(InputNodeServices, Node):
         # the saved window (whose fixes it is stamped at) decides first.
         # (by the saved window's own hand-over, not the stamp: a restart an hour into
         # the next dive gets the previous dive's hand-over, an hour older than the state)
+        # The saved window took it already: taken (as re-delivered), and the first sample
+        # decides the resume by checkpoint_resume_gap_s (a cold start would refuse the
+        # pair anyway: it is stamped at a fix the cold window never took).
         if self._resume is not None and self._resume.estimator.levels.holds(profile):
-            self._decide_resume(self._resume.estimator.newest_time_s)
+            self.handovers_redelivered += 1
+            return
         self._decide_resume(profile.time_s)
         if self.estimator.levels.holds(profile):   # re-delivered: taken already
             self.handovers_redelivered += 1
@@ -330,10 +335,12 @@ class EstimatorNode(InputNodeServices, Node):
             self._last_profile_s = time_s
         try:
             self.publish_estimate(estimate, with_profile=with_profile)
+            self.publish_error = None
         except GliderAdcpNavError as exc:
             # The input that triggered it was taken: count the output that failed, not
             # a rejection of the input.
             self.publish_failures[type(exc).__name__] += 1
+            self.publish_error = str(exc)
             self.get_logger().error(f"outputs not published: {exc}",
                                     throttle_duration_sec=10.0)
 
@@ -464,6 +471,8 @@ class EstimatorNode(InputNodeServices, Node):
                                            if self.estimate_error else "")
         elif self.estimate_error:
             failure = f"estimate failed: {self.estimate_error}"
+        elif self.publish_error:
+            failure = f"outputs not published: {self.publish_error}"
         elif not self.latest.state.position_anchored:
             warning = "no GPS fix yet: position not anchored"
         if self._checkpoint_error is not None:  # a restart would lose the dive
