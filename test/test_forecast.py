@@ -296,5 +296,9 @@ def test_a_hand_over_older_than_the_last_is_refused():
     with pytest.raises(ValidationError):
         est.hand_over(late)
     assert est.levels.older_than_newest(late.profile)
+    # one a minute older than the newest, too: it would replace the newer one
+    just_before = Handover(_profile_at(3.0 - 1.0 / 60.0, 0.3 + 0j))
+    assert est.check_handover(just_before).reason is Rejection.PRIOR_TIME_UNMATCHED
+    assert est.levels.with_profile(just_before.profile) is est.levels
     assert est.levels.holds(_profile_at(3.0, 0.1 + 0j))
     assert not est.levels.holds(_profile_at(3.0, 0.2 + 0j))

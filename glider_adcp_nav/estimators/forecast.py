@@ -226,12 +226,12 @@ class LevelHistory:
     rates: tuple = ()
 
     def with_profile(self, profile: CurrentProfile) -> LevelHistory:
-        """This history with the hand-over profile `profile` added: one of the newest's
-        time replaces it (a dive handed over again, re-solved), an older one is ignored
-        (it would make a horizon of zero or less)."""
+        """This history with the hand-over profile `profile` added: one stamped within
+        SAME_DIVE_S after the newest replaces it (that dive handed over again, re-solved
+        or re-delivered), an older one is ignored (`older_than_newest`)."""
         new = dive_profile(profile, profile.time_s)
         profiles, rates = self.profiles, self.rates
-        if profiles and new.time_s < profiles[-1].time_s - SAME_DIVE_S:
+        if self.older_than_newest(profile):
             return self
         if profiles and new.time_s <= profiles[-1].time_s + SAME_DIVE_S:
             profiles, rates = profiles[:-1], rates[:-1]
@@ -248,9 +248,9 @@ class LevelHistory:
             and np.array_equal(again.depth_m, newest.depth_m)
 
     def older_than_newest(self, profile: CurrentProfile) -> bool:
-        """`profile` is stamped more than SAME_DIVE_S before the newest hand-over: an
-        earlier dive's, come too late to be the prior of the next one."""
-        return bool(self.profiles) and profile.time_s < self.profiles[-1].time_s - SAME_DIVE_S
+        """`profile` is stamped before the newest hand-over: an earlier dive's (or an
+        earlier fix's), come too late to be the prior of the next one."""
+        return bool(self.profiles) and profile.time_s < self.profiles[-1].time_s
 
     @property
     def observed_rates(self) -> list[float]:
