@@ -254,8 +254,8 @@
       # (then their mean observed rate); only the part beyond prior_drift is added, to the
       # reported covariance, never to the estimate: no row under water measures the level.
       # Chosen by leave-one-mission-out cross validation of the surfacing log score; 0 = off
-      # (docs/method.md §6, "Reported uncertainty") [m/s/sqrt(h)]. Default: 0.04
-      level_change_prior_m_s_per_sqrt_h: 0.04
+      # (docs/method.md §6, "Reported uncertainty") [m/s/sqrt(h)]. Default: 0.05
+      level_change_prior_m_s_per_sqrt_h: 0.05
       # change model of the current's level from one dive to the next, applied to the
       # post-dive profile handed over (forecast.MODELS: persistence, smoothing, trend, tidal
       # -- the profile as solved until the hand-overs span tidal_min_span_h, 24 h; none = the

@@ -89,7 +89,7 @@ class SlidingWindowConfig(StateSpaceConfig, InputCheckConfig):
         "m/s")
 
     level_change_prior_m_s_per_sqrt_h: float = setting(
-        0.04, "rate of the random walk of the current's level from one dive to the next "
+        0.05, "rate of the random walk of the current's level from one dive to the next "
               "that the reported uncertainty assumes until the mission's own post-dive "
               "profiles show a change (then their mean observed rate); only the part "
               "beyond prior_drift is added, to the reported covariance, never to the "
