@@ -759,6 +759,29 @@ def test_a_hand_over_at_the_surface_survives_a_restart(ros, short_dive, tmp_path
     assert [p.time_s for p in second.estimator.levels.profiles] == [fix.time_s]
 
 
+def _handed_over_at_the_pre_dive_fix(ros, short_dive, params):
+    """(node, samples, index of the first sample after the pre-dive fix, prior, scalars):
+    an estimator node fed the dive up to its pre-dive fix and handed over a flat 0.1 m/s
+    east profile with a TTW scale of 1.1 there."""
+    from glider_adcp_nav.estimators.prior import HandoverScalars
+    from glider_adcp_nav.types import CurrentProfile
+
+    node = _estimator(ros, **params)
+    pre = short_dive.record.pre_dive_fix.time_s
+    samples = list(short_dive.record.iter_samples())
+    i = 0
+    while samples[i][0] <= pre:
+        node._take(samples[i][1], samples[i][2])
+        i += 1
+    d = np.arange(0.0, 151.0, 5.0)
+    prior = CurrentProfile(pre, d, np.full(d.size, 0.1), np.zeros(d.size),
+                           np.full(d.size, 0.02), np.full(d.size, 0.02),
+                           np.ones(d.size, int), label="prior")
+    scalars = HandoverScalars(pre, 1.1 + 0j, 0.01, None, math.nan, False)
+    node._set_prior(prior, scalars)
+    return node, samples, i, prior, scalars
+
+
 @pytest.mark.parametrize("sample_first", [False, True])
 def test_a_restart_well_into_a_dive_keeps_what_the_dive_showed(ros, short_dive, tmp_path,
                                                                 sample_first):
@@ -768,24 +791,10 @@ def test_a_restart_well_into_a_dive_keeps_what_the_dive_showed(ros, short_dive, 
     cold (the pair then refused: no state, no prior, no scale), or, a sample first,
     resume and then apply the hand-over again (30 minutes of ADCP information gone).
     The saved window holds that hand-over: the node resumes and does not take it twice."""
-    from glider_adcp_nav.estimators.prior import HandoverScalars
-    from glider_adcp_nav.types import CurrentProfile
-
-    record, path = short_dive.record, tmp_path / "window.npz"
-    params = dict(checkpoint_path=str(path), checkpoint_period_s=3600.0)
-    first = _estimator(ros, **params)
-    pre = record.pre_dive_fix.time_s
-    samples = list(record.iter_samples())
-    i = 0
-    while samples[i][0] <= pre:
-        first._take(samples[i][1], samples[i][2])
-        i += 1
-    d = np.arange(0.0, 151.0, 5.0)
-    prior = CurrentProfile(pre, d, np.full(d.size, 0.1), np.zeros(d.size),
-                           np.full(d.size, 0.02), np.full(d.size, 0.02),
-                           np.ones(d.size, int), label="prior")
-    scalars = HandoverScalars(pre, 1.1 + 0j, 0.01, None, math.nan, False)
-    first._set_prior(prior, scalars)
+    params = dict(checkpoint_path=str(tmp_path / "window.npz"), checkpoint_period_s=3600.0)
+    first, samples, i, prior, scalars = _handed_over_at_the_pre_dive_fix(ros, short_dive,
+                                                                          params)
+    pre = prior.time_s
     assert first.handovers_received == 1
     while samples[i][0] <= pre + 1800.0:
         first._take(samples[i][1], samples[i][2])
@@ -873,25 +882,11 @@ def test_the_resume_gap_holds_whichever_input_comes_first(ros, short_dive, tmp_p
     the saved window took: a cold start whether the pair or a sample comes first (the
     pair used to resume the window, hours old, by the saved window's own time), which
     keeps the checkpoint's level history (within `checkpoint_level_history_s`)."""
-    from glider_adcp_nav.estimators.prior import HandoverScalars
-    from glider_adcp_nav.types import CurrentProfile
-
-    record, path = short_dive.record, tmp_path / "window.npz"
-    params = dict(checkpoint_path=str(path), checkpoint_period_s=3600.0,
+    params = dict(checkpoint_path=str(tmp_path / "window.npz"), checkpoint_period_s=3600.0,
                   checkpoint_resume_gap_s=300.0)
-    first = _estimator(ros, **params)
-    pre = record.pre_dive_fix.time_s
-    samples = list(record.iter_samples())
-    i = 0
-    while samples[i][0] <= pre:
-        first._take(samples[i][1], samples[i][2])
-        i += 1
-    d = np.arange(0.0, 151.0, 5.0)
-    prior = CurrentProfile(pre, d, np.full(d.size, 0.1), np.zeros(d.size),
-                           np.full(d.size, 0.02), np.full(d.size, 0.02),
-                           np.ones(d.size, int), label="prior")
-    scalars = HandoverScalars(pre, 1.1 + 0j, 0.01, None, math.nan, False)
-    first._set_prior(prior, scalars)
+    first, samples, i, prior, scalars = _handed_over_at_the_pre_dive_fix(ros, short_dive,
+                                                                          params)
+    pre = prior.time_s
     while samples[i][0] <= pre + 600.0:
         first._take(samples[i][1], samples[i][2])
         i += 1
