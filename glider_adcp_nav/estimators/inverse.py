@@ -44,11 +44,11 @@ Rows (each weighted by 1/sigma^2, sigma from `InverseConfig`):
    with sigma = surface_drift_noise_m_s for windage and the shear between the surface
    and the top node. Submerged nodes outside the span of the TTW samples get
    u_p_model = 0 with sigma = UNCOVERED_TTW_NOISE_M_S (practically no information; it
-   only keeps the system determined). Nodes of an unrecorded ascent or descent (depth
-   samples that stop deep before the fix, `DiveRecord.unrecorded_spans`) get
-   u_p_model = 0 with sigma = speed x sqrt(n) (`observations.unrecorded_ttw_sigma`:
-   the span's mean TTW is unknown to a glider's speed), and from the span's fix on the
-   glider is at 0 m. A record without TTW samples raises EstimationError.
+   only keeps the system determined). Nodes of an unrecorded ascent or descent
+   (`DiveRecord.unrecorded_spans`) get u_p_model = 0 with sigma = speed x sqrt(n)
+   (`observations.unrecorded_ttw_sigma`: its mean TTW unknown to a glider's speed), and
+   from its fix on the glider is at 0 m. A record without TTW samples raises
+   EstimationError.
 3. glider smoothness, every interior time node j:
        h^2 d2u_g/dt2 (t_j) = 0                                  sigma = glider_smoothness_m_s
    with h the nominal node spacing (a second difference per time step).
@@ -368,8 +368,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     grid = estimation_time_grid(inputs, baselines.DEFAULT_SPACING_S)
     t = grid.time_s
     k = t.size
-    # at the fix of an unrecorded ascent (descent) and beyond it the glider is at the
-    # surface, whatever depth was recorded last (first)
+    # at and beyond an unrecorded span's fix the glider is at the surface
     z_g = np.where(beyond_unrecorded_fix(record, t), 0.0, record.glider_depth_at(t))
     depth = grids.depth_grid(0.0, max(float(inputs.cell_depth_m.max()), float(z_g.max())),
                              config.depth_bin_m)
@@ -407,8 +406,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     at_surface = (t < sub0) | (t > sub1)
     ttw_sigma = np.where(uncovered, UNCOVERED_TTW_NOISE_M_S, config.ttw_noise_m_s)
     ttw_sigma[at_surface] = config.surface_drift_noise_m_s
-    # an unrecorded ascent or descent: under water, where it flew unknown
-    span = unrecorded_span_index(record, t)
+    span = unrecorded_span_index(record, t)  # unrecorded ascent/descent: flight unknown
     ttw_sigma = np.where(span >= 0, unrecorded_ttw_sigma(record, span), ttw_sigma)
     ttw = rows.add(np.column_stack([ig + np.arange(k), gbase, gbase + 1]),
                    np.column_stack([np.ones(k), -(1.0 - gw), -gw]),

@@ -278,13 +278,12 @@ class EstimatorNode(InputNodeServices, Node):
         at a fix this window took, agreeing with the recent priors, plausible scalars:
         `check_handover`; anyone on the domain can publish one). A rejected hand-over
         is rejected whole."""
-        # A latched hand-over re-delivered to a restarted node comes before any sample:
-        # the saved window (whose fixes it is stamped at) decides first.
-        # (by the saved window's own hand-over, not the stamp: a restart an hour into
-        # the next dive gets the previous dive's hand-over, an hour older than the state)
-        # The saved window took it already: taken (as re-delivered), and the first sample
-        # decides the resume by checkpoint_resume_gap_s (a cold start would refuse the
-        # pair anyway: it is stamped at a fix the cold window never took).
+        # A latched pair re-delivered to a restarted node, which the saved window took
+        # already: counted, not taken again, and the first sample decides the resume by
+        # checkpoint_resume_gap_s (its stamp says nothing: a restart an hour into the
+        # next dive gets the previous surfacing's pair; and a cold window would refuse
+        # it, stamped at a fix it never took). A new pair (the node restarted at the
+        # surface before it came) decides the resume by its stamp, the saved fixes'.
         if self._resume is not None and self._resume.estimator.levels.holds(profile):
             self.handovers_redelivered += 1
             return
