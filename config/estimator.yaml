@@ -88,11 +88,6 @@
     # later (measurement time) than its newest state: the same dive; otherwise start cold [s].
     # Default: 900.0
     checkpoint_resume_gap_s: 900.0
-    # starting cold (the checkpoint is another dive's), keep its across-dive level history --
-    # the hand-overs' profiles, the level changes learned from them, the tidal forecast's day
-    # -- if the first input is at most this much later than its newest state: the same
-    # mission; 0: never [s]. Default: 86400.0
-    checkpoint_level_history_s: 86400.0
     # prior_profile and prior_handover (the post-dive node publishes them together) wait this
     # long (wall) for each other; then a profile is applied alone (the window keeps its own
     # TTW scale and surface layer) and lone scalars are dropped, both counted [s]. Default:

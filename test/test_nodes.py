@@ -880,8 +880,7 @@ def test_an_imu_that_leaves_one_variance_unstated_keeps_the_outputs(ros, short_d
 def test_the_resume_gap_holds_whichever_input_comes_first(ros, short_dive, tmp_path):
     """Restarted 1500 s after its saved state (resume gap 300 s), with the latched pair
     the saved window took: a cold start whether the pair or a sample comes first (the
-    pair used to resume the window, hours old, by the saved window's own time), which
-    keeps the checkpoint's level history (within `checkpoint_level_history_s`)."""
+    pair used to resume the window, hours old, by the saved window's own time)."""
     params = dict(checkpoint_path=str(tmp_path / "window.npz"), checkpoint_period_s=3600.0,
                   checkpoint_resume_gap_s=300.0)
     first, samples, i, prior, scalars = _handed_over_at_the_pre_dive_fix(ros, short_dive,
@@ -902,10 +901,3 @@ def test_the_resume_gap_holds_whichever_input_comes_first(ros, short_dive, tmp_p
         if not sample_first:
             second._take(samples[i][1], samples[i][2])
         assert not second.resumed, sample_first
-        # ... but the same mission: the across-dive level history is kept (what the
-        # hand-overs showed of the current's change, a day of them for the tide)
-        assert [p.time_s for p in second.estimator.levels.profiles] == [pre]
-        assert second.diagnostics_values()["checkpoint_level_history_kept"] == 1
-    never = _estimator(ros, **params, checkpoint_level_history_s=0.0)
-    never._take(samples[i][1], samples[i][2])
-    assert not never.resumed and not never.estimator.levels.profiles

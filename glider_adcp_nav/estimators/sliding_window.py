@@ -24,7 +24,6 @@ no logging, no ROS types. Settings and result types: `window_types`.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 import time
@@ -172,13 +171,8 @@ class SlidingWindowEstimator:
 
     @property
     def levels(self) -> forecast.LevelHistory:
-        """The hand-overs' profiles the across-dive level model holds (set by a node that
-        starts cold within its mission: `checkpoint.Resume.level_history`)."""
+        """The hand-overs' profiles the across-dive level model holds."""
         return self._levels
-
-    @levels.setter
-    def levels(self, history: forecast.LevelHistory) -> None:
-        self._levels = history
 
     @property
     def n_states(self) -> int:
@@ -395,7 +389,13 @@ class SlidingWindowEstimator:
         self._guarded(lambda: self._replace_profile(prior, self._slots[-1][1]))
 
     def _profile_as_prior(self) -> CurrentProfile:
-        return dataclasses.replace(self.estimate().profile, label="prior")
+        current = self.estimate().profile
+        return CurrentProfile(time_s=current.time_s, depth_m=current.depth_m,
+                              velocity_east_m_s=current.velocity_east_m_s,
+                              velocity_north_m_s=current.velocity_north_m_s,
+                              std_east_m_s=current.std_east_m_s,
+                              std_north_m_s=current.std_north_m_s,
+                              observation_count=current.observation_count, label="prior")
 
     # --- state as values ----------------------------------------------------------------
     def state_arrays(self) -> dict[str, np.ndarray]:

@@ -8,9 +8,7 @@ old checkpoint or the new one, never half of one); `load` returns None for a mis
 unreadable or foreign file (the node then starts cold and says why). `Resume` decides
 whether a loaded state belongs to the dive being flown: the first input after the start
 must come within `resume_gap_s` of the state's newest node (an input older than that
-node, held in a queue over the restart, is then refused as out of order and counted);
-starting cold within the mission, the node keeps the state's level history
-(`Resume.level_history`).
+node, held in a queue over the restart, is then refused as out of order and counted).
 No rclpy here.
 """
 
@@ -71,13 +69,3 @@ class Resume:
                            f"state (resume_gap_s {self.resume_gap_s:.0f} s): another dive")
         when = f"{gap:.0f} s after it" if gap >= 0 else f"{-gap:.0f} s before it"
         return True, f"resumed at {newest:.1f} s (the first input {when})"
-
-    def level_history(self, first_time_s: float, max_gap_s: float):
-        """The saved window's across-dive level history (`forecast.LevelHistory`) for a
-        cold start whose first input comes 0 to `max_gap_s` after the saved newest state
-        (the same mission: its hand-overs still say how the current changes), else None
-        (none held, an input from before the state, or too late)."""
-        newest, levels = self.estimator.newest_time_s, self.estimator.levels
-        if newest is None or not levels.profiles:
-            return None
-        return levels if 0.0 <= first_time_s - newest <= max_gap_s else None

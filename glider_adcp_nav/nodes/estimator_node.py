@@ -89,7 +89,6 @@ class EstimatorNode(InputNodeServices, Node):
         self.checkpoints_saved = 0
         self.checkpoint_failures = 0
         self.resumed = False
-        self.level_history_kept = 0   # hand-overs kept from a checkpoint, starting cold
         self._resume = None
         self.checkpoint_unsaved_samples = 0  # taken since the last save: lost by a kill
         self._checkpoint_error: str | None = None  # the last save's failure, until one works
@@ -192,13 +191,6 @@ class EstimatorNode(InputNodeServices, Node):
         if ok:
             self.estimator = self._resume.estimator
             self.resumed = True
-        else:
-            levels = self._resume.level_history(first_time_s,
-                                                self.config.checkpoint_level_history_s)
-            if levels is not None:
-                self.estimator.levels = levels
-                self.level_history_kept = len(levels.profiles)
-                note += f"; its level history kept ({len(levels.profiles)} hand-overs)"
         self._resume = None
         self.get_logger().info(f"checkpoint: {note}" if ok else f"cold start: {note}")
 
@@ -466,7 +458,6 @@ class EstimatorNode(InputNodeServices, Node):
         values["checkpoint_unsaved_samples"] = self.checkpoint_unsaved_samples
         values["checkpoint_failures"] = self.checkpoint_failures
         values["resumed_from_checkpoint"] = int(self.resumed)
-        values["checkpoint_level_history_kept"] = self.level_history_kept
         return values
 
     def diagnostics_level(self) -> tuple[int, str]:

@@ -140,12 +140,6 @@ class EstimatorNodeConfig(NodeInputConfig):
         900.0, "resume from the checkpoint only if the first input after the start is at "
                "most this much later (measurement time) than its newest state: the same "
                "dive; otherwise start cold", "s", minimum=0.0)
-    checkpoint_level_history_s: float = setting(
-        86400.0, "starting cold (the checkpoint is another dive's), keep its across-dive "
-                 "level history -- the hand-overs' profiles, the level changes learned "
-                 "from them, the tidal forecast's day -- if the first input is at most "
-                 "this much later than its newest state: the same mission; 0: never",
-        "s", minimum=0.0)
     handover_wait_s: float = setting(
         2.0, "prior_profile and prior_handover (the post-dive node publishes them "
              "together) wait this long (wall) for each other; then a profile is applied "
