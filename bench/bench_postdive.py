@@ -365,6 +365,7 @@ def unrecorded(_folds: int) -> None:
 
     sims = [simulate_dive(load_scenario(name), seed)
             for name in ("realtime_subset", "paper_like", "real_like") for seed in (1, 2, 3)]
+    cuts = [cut(sim.record) for sim in sims]
     real = read_seaglider_dive(data_dir() / "sg265_downward" / "p2650001.nc").record
     modelled = DiveRecord.unrecorded_spans
     _print_table(["model of the span", "method", "profile RMSE m/s", "coverage", "z RMS",
@@ -378,8 +379,8 @@ def unrecorded(_folds: int) -> None:
             for name, solve in (("inverse2", solve_two_profile_inverse),
                                 ("statespace", solve_state_space)):
                 z, err = [], []
-                for sim in sims:
-                    profile = solve(cut(sim.record)).profiles[0]
+                for sim, record in zip(sims, cuts):
+                    profile = solve(record).profiles[0]
                     z.append(skill.profile_z_scores(profile, sim.truth))
                     err.append(skill.profile_errors(profile, sim.truth)[0])
                 z, err = np.concatenate(z), np.concatenate(err)

@@ -141,8 +141,8 @@ from .least_squares import (
 )
 from .observations import (
     DiveInputs,
-    beyond_unrecorded_fix,
     estimation_time_grid,
+    glider_depth_m,
     prepare,
     unrecorded_span_index,
     unrecorded_ttw_sigma,
@@ -368,8 +368,7 @@ def _assemble(record: DiveRecord, config: InverseConfig, two_profiles: bool,
     grid = estimation_time_grid(inputs, baselines.DEFAULT_SPACING_S)
     t = grid.time_s
     k = t.size
-    # at and beyond an unrecorded span's fix the glider is at the surface
-    z_g = np.where(beyond_unrecorded_fix(record, t), 0.0, record.glider_depth_at(t))
+    z_g = glider_depth_m(record, t)  # (0 at and beyond an unrecorded span's fix)
     depth = grids.depth_grid(0.0, max(float(inputs.cell_depth_m.max()), float(z_g.max())),
                              config.depth_bin_m)
     m = depth.size

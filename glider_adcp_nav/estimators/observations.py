@@ -121,6 +121,14 @@ def beyond_unrecorded_fix(record: DiveRecord, time_s) -> np.ndarray:
     return out
 
 
+def glider_depth_m(record: DiveRecord, time_s) -> np.ndarray:
+    """Glider depth (m) at `time_s`: the record's, interpolated, and 0 at and beyond the
+    fix of an unrecorded span (`beyond_unrecorded_fix`), where the record's last (first)
+    depth is still a deep one."""
+    t = np.asarray(time_s, dtype=float)
+    return np.where(beyond_unrecorded_fix(record, t), 0.0, record.glider_depth_at(t))
+
+
 def unrecorded_ttw_sigma(record: DiveRecord, span_index: np.ndarray) -> np.ndarray:
     """Per node, the sigma (m/s) of the TTW row of a node inside an unrecorded span
     (`unrecorded_span_index` >= 0; NaN elsewhere): sqrt(n) times the glider's speed, n the

@@ -31,7 +31,12 @@ from .least_squares import (
     solve_least_squares,
     split_complex_design,
 )
-from .observations import beyond_unrecorded_fix, unrecorded_span_index, unrecorded_ttw_sigma
+from .observations import (
+    beyond_unrecorded_fix,
+    glider_depth_m,
+    unrecorded_span_index,
+    unrecorded_ttw_sigma,
+)
 from .result import DiveSolution, SolutionStatus, Track
 from .state_space_model import (
     StateSpaceConfig,
@@ -374,8 +379,7 @@ def solve_state_space(record: DiveRecord, config: StateSpaceConfig | None = None
         [np.sum(record.ttw_time_s <= record.bottom_time_s),
          np.sum(record.ttw_time_s > record.bottom_time_s)], float)
     scale = complex(leg_weight @ scales / max(leg_weight.sum(), 1.0))
-    glider_z = np.where(beyond_unrecorded_fix(record, asm.node_time_s), 0.0,
-                        record.glider_depth_at(asm.node_time_s))
+    glider_z = glider_depth_m(record, asm.node_time_s)
     rising = grids.split_descent_ascent(asm.node_time_s, record.bottom_time_s) if legs \
         else np.zeros(k, bool)
     water = np.where(rising, _at_depth(nodes_z, u_asc, glider_z),

@@ -276,13 +276,11 @@ class EstimatorNode(InputNodeServices, Node):
         # next dive gets the previous surfacing's pair; and a cold window would refuse
         # it, stamped at a fix it never took). A new pair (the node restarted at the
         # surface before it came) decides the resume by its stamp, the saved fixes'.
-        if self._resume is not None and self._resume.estimator.levels.holds(profile):
+        window = self.estimator if self._resume is None else self._resume.estimator
+        if window.levels.holds(profile):   # re-delivered: taken already
             self.handovers_redelivered += 1
             return
         self._decide_resume(profile.time_s)
-        if self.estimator.levels.holds(profile):   # re-delivered: taken already
-            self.handovers_redelivered += 1
-            return
         handover = None if scalars is None else scalars.with_profile(profile)
         verdict = (self.estimator.check_prior_profile(profile) if handover is None
                    else self.estimator.check_handover(handover))
